@@ -1,6 +1,7 @@
 //! Python bindings of the ballbot robot model and simulator (PyO3 + rust-numpy), built by
 //! maturin into the extension module `ballbot._native` and re-exported by the pure-Python
-//! package `ballbot`. The simulator (`ballbot.Sim`) is in `sim.rs`.
+//! package `ballbot`. The simulator (`ballbot.Sim`) is in `sim.rs`, the scenario runner
+//! (`ballbot.scenario`) in `scenario.rs`.
 //!
 //! Every algorithm call reuses the `Data` workspace held by the Python `Model` object: the only
 //! allocation per call is the returned numpy array. Inputs are 1-D float64 numpy arrays; a
@@ -8,6 +9,7 @@
 
 use std::borrow::Cow;
 
+mod scenario;
 mod sim;
 
 use ballbot_model::{Data, FrameId, Model as RsModel, ModelError as RsModelError};
@@ -742,6 +744,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ModelError", py.get_type::<ModelError>())?;
     m.add("UnknownFrameError", unknown_frame_error_type(py)?)?;
     sim::add_to_module(m)?;
+    scenario::add_to_module(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("CMU_BALLBOT_7DOF_URDF", CMU_BALLBOT_7DOF_URDF)?;
     m.add("CMU_BALLBOT_2DOF_URDF", CMU_BALLBOT_2DOF_URDF)?;

@@ -31,6 +31,7 @@ from ._native import (
     FallenError,
     Model,
     ModelError,
+    ScenarioError,
     Sensors,
     Sim,
     SimError,
@@ -39,6 +40,7 @@ from ._native import (
     UnknownFrameError,
     __version__,
 )
+from . import scenario
 
 __all__ = [
     "CMU_BALLBOT_2DOF_URDF",
@@ -46,6 +48,7 @@ __all__ = [
     "FallenError",
     "Model",
     "ModelError",
+    "ScenarioError",
     "Sensors",
     "Sim",
     "SimError",
@@ -53,4 +56,5 @@ __all__ = [
     "SimUnknownFrameError",
     "UnknownFrameError",
     "__version__",
+    "scenario",
 ]

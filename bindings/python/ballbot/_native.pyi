@@ -1,5 +1,6 @@
 """Type stubs of the native extension ``ballbot._native`` (re-exported by ``ballbot``): the
-robot model (``Model``) and the simulator (``Sim``).
+robot model (``Model``), the simulator (``Sim``) and the scenario runner (``scenario_*``, wrapped
+by ``ballbot.scenario``).
 
 Array arguments: ``q``, ``v``, ``a``, ``tau`` must be 1-D numpy arrays of dtype float64 and
 length ``nv`` (contiguous or strided views are both fine; a strided one is gathered once).
@@ -17,7 +18,7 @@ mass nor the COM.
 """
 
 from os import PathLike
-from typing import Dict, List, Optional, Union
+from typing import Any, Dict, List, Optional, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -49,6 +50,30 @@ class FallenError(SimError):
 class SimUnknownFrameError(SimError, UnknownFrameError):
     """No frame of this name in the simulated robot (``push``): a SimError, an
     UnknownFrameError and so a KeyError."""
+
+class ScenarioError(ValueError):
+    """A scenario could not be run: unknown scenario (the message lists them), unknown
+    override key (the message names it and lists the valid keys), a value of the wrong type or
+    outside its physical range (named, with the range), or a simulator, controller, log or
+    plot failure. A fall is not an error: it is the metric ``fell``."""
+
+def scenario_run(
+    name: str,
+    *,
+    mcap: Optional[Union[str, "PathLike[str]"]] = None,
+    plot: Optional[Union[str, "PathLike[str]"]] = None,
+    progress: bool = False,
+    **overrides: Union[bool, int, float, str],
+) -> Dict[str, Any]:
+    """Run a scenario (see ``ballbot.scenario.run``): a dict of ``name``, ``metrics``
+    (str -> float or bool), ``series`` (str -> float64 array) and ``params`` (str -> str)."""
+
+def scenario_list() -> List[str]:
+    """Names of the scenarios, in catalogue order."""
+
+def scenario_describe(name: str) -> Dict[str, Any]:
+    """A scenario's thesis section, summary, target and parameters (see
+    ``ballbot.scenario.describe``)."""
 
 class Model:
     """A robot model (kinematic tree of a URDF) and its reusable algorithm workspace.

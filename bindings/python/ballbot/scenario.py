@@ -1,0 +1,66 @@
+"""The thesis experiments as named scenarios, run on the built-in simulator through the
+controller's executive: the same runner as ``ballbot scenario run`` (SPEC.md section 6).
+
+Example::
+
+    import ballbot.scenario
+
+    ballbot.scenario.list()                                  # ['lift-10kg-2dof', ...]
+    r = ballbot.scenario.run("lift-10kg-2dof", payload_kg=12.5, seed=3)
+    r["metrics"]["ball_error_max_m"], r["metrics"]["mass_estimate_kg"]
+    r["series"]["t"], r["series"]["ball_x"]                  # float64 arrays, one per 2 ms tick
+    ballbot.scenario.run("lift-10kg-2dof", com_compensation=False)   # the ablation
+
+Every physical parameter, gain, payload, timing and noise switch of a scenario is an override
+(``describe(name)["params"]`` lists them with defaults, ranges and units). An unknown key, a
+value of the wrong type or one outside its physical range raises
+:class:`ballbot.ScenarioError` (a ``ValueError``) naming the key; for an unknown key the
+message lists the valid ones. A fall is a result (``metrics["fell"]``), not an error.
+"""
+
+from __future__ import annotations
+
+from os import PathLike
+from typing import Any, Dict, List, Optional, Union
+
+from ._native import ScenarioError, scenario_describe, scenario_list, scenario_run
+
+__all__ = ["ScenarioError", "describe", "list", "run"]
+
+_Path = Union[str, "PathLike[str]"]
+
+
+def list() -> List[str]:  # noqa: A001 - the SPEC's name, shadowing the builtin inside this module only
+    """Names of the scenarios, in catalogue order."""
+    return scenario_list()
+
+
+def describe(name: str) -> Dict[str, Any]:
+    """The scenario ``name``: ``thesis`` (section, figure), ``summary``, ``target`` (the thesis
+    figure to match or beat) and ``params`` (key -> ``default``, ``min``, ``max``, ``unit``,
+    ``help``). Raises :class:`ScenarioError` for an unknown scenario, listing the known ones."""
+    return scenario_describe(name)
+
+
+def run(
+    name: str,
+    *,
+    mcap: Optional[_Path] = None,
+    plot: Optional[_Path] = None,
+    progress: bool = False,
+    **overrides: Union[bool, int, float, str],
+) -> Dict[str, Any]:
+    """Run scenario ``name`` with keyword overrides and return its result.
+
+    The result is a dict: ``"name"``; ``"metrics"`` (``fell``, ``duration_s``,
+    ``ball_error_max_m``, ``ball_error_steady_m``, ``lean_max_deg``, ``lean_final_deg``,
+    ``mass_true_kg``, and the scenario's own, e.g. ``mass_estimate_kg``); ``"series"``
+    (channel -> float64 array, one sample per 2 ms control tick: ``t``, ``ball_x``,
+    ``ball_ref_x``, ``ball_err_x``, ``lean_x``, ``lean_cmd_x``, ``tilt``, ``yaw``,
+    ``payload_kg``, ``payload_est_kg``, ``q_<joint>`` and ``q_<joint>_ref``, ...);
+    ``"params"`` (every parameter as run, key -> text).
+
+    ``mcap`` writes the MCAP log of every tick, ``plot`` the PNG; ``progress`` prints a line to
+    stderr every simulated second. The GIL is released while the scenario runs.
+    """
+    return scenario_run(name, mcap=mcap, plot=plot, progress=progress, **overrides)
