@@ -129,14 +129,20 @@ fn lift_increasing_payload_balances_15_and_21_kg_on_the_forearms() {
     assert!(num(&on, "ball_error_max_m") <= 0.2);
     assert!(num(&max, "ball_error_max_m") <= 0.2);
     assert!(num(&off, "ball_error_max_m") > 2.0 * num(&on, "ball_error_max_m"));
+    // The plank weighed from the joint torques (4.6.1.1: within 11% worst case).
+    assert!((num(&on, "mass_estimate_kg") - 15.0).abs() <= 0.5);
+    assert!((num(&max, "mass_estimate_kg") - 21.0).abs() <= 0.5);
+    // More payload, more lean back (the lean's sign: backward is negative lean x).
+    assert!(num(&max, "lean_steady_deg") < num(&on, "lean_steady_deg") - 0.3 && num(&on, "lean_steady_deg") < -3.0);
 }
 
 #[test]
-#[ignore = "not reached: 2.9 deg at 15 kg and 3.1 deg at 21 kg (thesis 4.6 / 5.3 deg): the plank on our forearm midpoints shifts the COM less; the torque-based estimate reads 12.2 of 15 kg with sensor noise"]
+#[ignore = "not reached: 3.7 deg at 15 kg and 4.2 deg at 21 kg (thesis 4.6 / 5.3 deg); the lean is what the COM needs for the plank at our forearm midpoints (0.22 m ahead of the lean axis); the thesis gives neither the plank's position nor the robot's COM with arms, and its 0.12 deg/kg slope implies a load about 0.1 m further forward"]
 fn lift_increasing_payload_leans_as_the_thesis_reports() {
     let on = metrics("lift-increasing-payload", &[]);
+    let max = metrics("lift-increasing-payload", &["payload_kg=21"]);
     assert!((num(&on, "lean_steady_deg").abs() - 4.6).abs() <= 0.5);
-    assert!((num(&on, "mass_estimate_kg") - 15.0).abs() <= 1.0);
+    assert!((num(&max, "lean_steady_deg").abs() - 5.3).abs() <= 0.5);
 }
 
 #[test]

@@ -158,7 +158,10 @@ pub const CATALOG: [Definition; 8] = [
                 Spec::real("step_kg", 2.5, 0.1, 30.0, "kg", "mass of each added weight"),
                 Spec::real("step_every_s", 3.0, 0.5, 60.0, "s", "time between weights"),
                 Spec::real("elbow_deg", 90.0, 0.0, 160.0, "deg", "elbow flexion holding the plank"),
-                Spec::real("duration_s", 30.0, 1.0, 600.0, "s", "simulated time"),
+                Spec::real("move_start_s", 1.0, 0.0, 60.0, "s", "start of the forearm raise"),
+                Spec::real("move_s", 3.0, 0.5, 30.0, "s", "duration of the forearm raise"),
+                Spec::real("first_weight_after_s", 3.0, 0.0, 60.0, "s", "time after the raise at which the first weight goes on"),
+                Spec::real("duration_s", 34.0, 1.0, 600.0, "s", "simulated time"),
             ]
         },
         build: |p| arms_7dof(p, ArmShape::IncreasingPayload),
@@ -387,7 +390,6 @@ fn arms_7dof(p: &Params, shape: ArmShape) -> Result<(Setup, Box<dyn Script>), Sc
     let duration = p.real("duration_s");
     let mut plan = ArmPlan::new(variant);
     let mut weights = Vec::new();
-    let mut sim = sim;
     let last_motion = match shape {
         ArmShape::SingleExtension => {
             let (t0, dur) = (p.real("move_start_s"), p.real("move_s"));
@@ -423,15 +425,13 @@ fn arms_7dof(p: &Params, shape: ArmShape) -> Result<(Setup, Box<dyn Script>), Sc
             t
         }
         ArmShape::IncreasingPayload => {
-            let elbow = p.real("elbow_deg").to_radians();
-            plan.hold_both_arms_joint(ELBOW, elbow);
-            let mut q = vec![0.0; sim.nv()];
-            q[5 + ELBOW] = elbow;
-            q[12 + ELBOW] = elbow;
-            sim.reset(Some(&q), None)?;
+            // The robot balances with its arms hanging, raises the forearms to hold the plank
+            // (Fig. 4.29 a), and the weights go on once it has settled.
+            let (t0, dur) = (p.real("move_start_s"), p.real("move_s"));
+            plan.both_arms_joint(t0, ELBOW, p.real("elbow_deg").to_radians(), dur)?;
             let (step, every, total) = (p.real("step_kg"), p.real("step_every_s"), p.real("payload_kg"));
             let mut m = 0.0;
-            let mut t = 3.0;
+            let mut t = t0 + dur + p.real("first_weight_after_s");
             while m < total - 1e-9 {
                 m = (m + step).min(total);
                 weights.push((t, m));

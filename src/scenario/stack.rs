@@ -8,7 +8,7 @@ use ballbot_balance::{
     OdometryConfig, OdometryInput,
 };
 use ballbot_io::{ActuatorCommand, SensorFrame, MAX_ARM};
-use ballbot_model::ballbot::{MAX_NV, NB};
+use ballbot_model::ballbot::{forearm_midpoint, Arm, MAX_NV, NB};
 use ballbot_model::{Data, FrameId, Model, ModelError};
 use ballbot_sim::Variant;
 use nalgebra::Vector3;
@@ -25,6 +25,8 @@ pub enum StackError {
     Model(#[from] ModelError),
     #[error("arm plan: {reason}")]
     Plan { reason: String },
+    #[error("the arm joint-space inertia is not positive definite at a gain design pose")]
+    ArmInertia,
 }
 
 /// How the payload mass is sensed.
@@ -135,32 +137,31 @@ impl BallbotStack {
         bc.lean_rate_feedback = config.lean_rate_feedback;
         let controller = BalanceController::new(bc)?;
         let odometry = BallOdometry::new(OdometryConfig::from_params(&params, config.design.dt, config.design.velocity_filter_tau))?;
-        let (names, offsets) = match (config.payload, config.variant) {
-            (PayloadSensing::ForearmTorque, Variant::SevenDof) => {
-                let half = |j: &str| model.joint_index(j).map(|k| model.joints()[k].placement.trans * 0.5).unwrap_or_default();
-                (["left_link4", "right_link4"], [half("left_j5"), half("right_j5")])
-            }
-            (PayloadSensing::ForearmTorque, Variant::TwoDof) => (["left_link2", "right_link2"], [Vector3::new(0.0, 0.0, -0.28); 2]),
-            _ => (["ee_left", "ee_right"], [Vector3::zeros(); 2]),
+        let sites = match config.payload {
+            PayloadSensing::ForearmTorque => Arm::BOTH.map(|arm| forearm_midpoint(&model, arm).map(|(frame, offset)| Site { frame, offset })),
+            PayloadSensing::None | PayloadSensing::TwoDofTorque => [model.frame("ee_left"), model.frame("ee_right")].map(|f| f.map(|frame| Site { frame, offset: Vector3::zeros() })),
         };
-        let com_lean = ComLean::with_sites(model.clone(), (names[0], offsets[0]), (names[1], offsets[1]))?;
-        let site = |i: usize| -> Result<Site, StackError> { Ok(Site { frame: model.frame(names[i])?, offset: offsets[i] }) };
-        let sites = [site(0)?, site(1)?];
+        let [left, right] = sites;
+        let sites = [left?, right?];
+        let name = |s: &Site| model.frames().get(s.frame).map(|f| f.name.clone()).unwrap_or_default();
+        let com_lean = ComLean::with_sites(model.clone(), (&name(&sites[0]), sites[0].offset), (&name(&sites[1]), sites[1].offset))?;
         let mut kp = [0.0; MAX_ARM];
         let mut kd = [0.0; MAX_ARM];
         let mut effort = [0.0; MAX_ARM];
-        let mut data = Data::new(&model);
-        let inertia = model.crba(&mut data, &q0)?.clone_owned();
+        let data = Data::new(&model);
+        let apparent = match config.variant {
+            Variant::SevenDof => Some(apparent_arm_inertia(&model, n_arm)?),
+            Variant::TwoDof => None,
+        };
         for i in 0..n_arm.min(MAX_ARM) {
             let e = model.joints()[NB + i].effort;
             effort[i] = e;
             kp[i] = config.arm_stiffness_per_effort * e;
             kd[i] = kp[i] * config.arm_damping_time;
-            if config.variant == Variant::SevenDof {
-                // A PD sampled at 250 Hz stays stable only up to about 8 Hz on the joint's own
-                // inertia: the light wrist joints get softer gains than their torque allows.
-                let m = inertia[(NB + i, NB + i)];
-                let w = 2.0 * std::f64::consts::PI * 8.0;
+            if let Some(m) = apparent.as_ref().and_then(|a| a.get(i)) {
+                // A PD sampled at 250 Hz stays stable only up to about 8 Hz; the light wrist
+                // and forearm joints get softer gains than their torque allows.
+                let w = 2.0 * std::f64::consts::PI * ARM_BANDWIDTH_HZ;
                 kp[i] = kp[i].min(m * w * w);
                 kd[i] = kd[i].min(2.0 * m * w);
             }
@@ -354,6 +355,50 @@ impl ControlStack for BallbotStack {
             command.arm[i] = tau.clamp(-self.effort[i], self.effort[i]);
         }
     }
+}
+
+/// Bandwidth of the 7-DOF arm joint loops (Hz): a PD sampled at 250 Hz with a sample of
+/// latency and a filtered velocity keeps its phase margin up to about this.
+const ARM_BANDWIDTH_HZ: f64 = 8.0;
+
+/// Arm poses (one 7-DOF arm; both arms take it) over which the arm gains are designed: hanging,
+/// elbow at 90 deg, shoulder flexed 90 deg, both, and a multi-joint pose.
+const ARM_DESIGN_POSES: [[f64; 7]; 5] = [
+    [0.0; 7],
+    [0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0],
+    [std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [std::f64::consts::FRAC_PI_2, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0],
+    [0.7, 0.5, 0.5, 1.2, 0.5, 0.5, 0.3],
+];
+
+/// Smallest apparent inertia of each arm joint over `ARM_DESIGN_POSES`: `1 / (A^-1)_ii` of the
+/// arm's block `A` of the joint-space inertia, the inertia the joint drives when the others
+/// yield. The diagonal `A_ii` overstates it many times where the light wrist and the forearm
+/// couple (up to 14 times at the elbow), and gains placed on `A_ii` close the coupled loops at
+/// 100-180 Hz, unstable at 250 Hz: the arms limit-cycle at about 36 Hz.
+fn apparent_arm_inertia(model: &Model, n_arm: usize) -> Result<[f64; MAX_ARM], StackError> {
+    let mut data = Data::new(model);
+    let dof = n_arm / 2;
+    let mut apparent = [f64::INFINITY; MAX_ARM];
+    let mut q = vec![0.0; model.nv()];
+    for pose in ARM_DESIGN_POSES {
+        for side in 0..2 {
+            for (k, angle) in pose.iter().take(dof).enumerate() {
+                q[NB + side * dof + k] = *angle;
+            }
+        }
+        let m = model.crba(&mut data, &q)?;
+        for side in 0..2 {
+            let first = NB + side * dof;
+            let block = m.view((first, first), (dof, dof)).clone_owned();
+            let inverse = block.cholesky().ok_or(StackError::ArmInertia)?.inverse();
+            for k in 0..dof {
+                let a = &mut apparent[side * dof + k];
+                *a = a.min(1.0 / inverse[(k, k)]);
+            }
+        }
+    }
+    Ok(apparent)
 }
 
 /// Arm joint references as minimum-jerk moves at given times (the scenario's arm script).

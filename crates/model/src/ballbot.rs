@@ -1,7 +1,11 @@
 //! The CMU ballbot's coordinates as every crate indexes them (SPEC.md §3, eq. 5.3 / 6.1):
 //! `q = [ball x, ball y, lean x, lean y, yaw, left arm, right arm]`, and which arm is which.
 
-use crate::model::Model;
+use nalgebra::Vector3;
+
+use crate::data::Data;
+use crate::error::ModelError;
+use crate::model::{FrameId, Model};
 
 /// Ball position x, y (prismatic), lean x, lean y (revolute), yaw (continuous).
 pub const BALL_X: usize = 0;
@@ -39,6 +43,54 @@ impl Arm {
         match self {
             Arm::Left => "left",
             Arm::Right => "right",
+        }
+    }
+}
+
+/// Where a plank carried across both forearms rests on `arm` (4.6.2.4): the forearm midpoint,
+/// halfway between the elbow (`j4`) and the wrist (`j6`) joints on a 7-DOF arm (elbow to
+/// wrist 353.5 mm, Table 4.2), on the distal forearm link `link5`; halfway along the tube
+/// (`link2` to the end effector) on a 2-DOF arm. Returned as the link's frame and the point in
+/// that frame's coordinates.
+pub fn forearm_midpoint(model: &Model, arm: Arm) -> Result<(FrameId, Vector3<f64>), ModelError> {
+    let side = arm.prefix();
+    let seven = model.joint_index(&format!("{side}_j5")).is_some();
+    let (link, from, to) = if seven {
+        (format!("{side}_link5"), format!("{side}_j4"), format!("{side}_j6"))
+    } else {
+        (format!("{side}_link2"), format!("{side}_link2"), format!("ee_{side}"))
+    };
+    let (link, from, to) = (model.frame(&link)?, model.frame(&from)?, model.frame(&to)?);
+    let mut data = Data::new(model);
+    model.forward_kinematics(&mut data, &vec![0.0; model.nv()])?;
+    let place = |f: FrameId| data.frame_placement(f).copied().ok_or(ModelError::FrameOutOfRange { index: f, count: model.frames().len() });
+    let mid = (place(from)?.trans + place(to)?.trans) * 0.5;
+    Ok((link, place(link)?.inverse().act_point(&mid)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn forearm_midpoints_of_the_shipped_robots() {
+        let seven = Model::from_urdf_str(include_str!("../../../robots/cmu_ballbot_7dof.urdf")).unwrap_or_else(|e| panic!("{e}"));
+        let two = Model::from_urdf_str(include_str!("../../../robots/cmu_ballbot_2dof.urdf")).unwrap_or_else(|e| panic!("{e}"));
+        for (model, arm_length) in [(&seven, 0.3535), (&two, 0.56)] {
+            let mut data = Data::new(model);
+            model.forward_kinematics(&mut data, &vec![0.0; model.nv()]).unwrap_or_else(|e| panic!("{e}"));
+            for arm in Arm::BOTH {
+                let (frame, point) = forearm_midpoint(model, arm).unwrap_or_else(|e| panic!("{e}"));
+                let world = data.frame_placement(frame).map(|m| m.act_point(&point)).unwrap_or_else(|| panic!("no frame"));
+                let side = arm.prefix();
+                let (a, b) = if model.nv() == 19 { (format!("{side}_j4"), format!("{side}_j6")) } else { (format!("{side}_link2"), format!("ee_{side}")) };
+                let pa = data.frame_placement(model.frame(&a).unwrap_or_else(|e| panic!("{e}"))).map(|m| m.trans).unwrap_or_default();
+                let pb = data.frame_placement(model.frame(&b).unwrap_or_else(|e| panic!("{e}"))).map(|m| m.trans).unwrap_or_default();
+                // Equidistant from the elbow and the wrist, half the Table 4.2 length (the
+                // elbow is off-centre, so the joint origins are a little further apart).
+                assert!(((world - pa).norm() - (world - pb).norm()).abs() < 1e-12);
+                assert!(((pb - pa).norm() - arm_length).abs() < 0.01, "{}", (pb - pa).norm());
+            }
         }
     }
 }

@@ -1,6 +1,7 @@
 //! Payloads held by the robot (3.3, 4.6): a rigid mass with inertia in one hand, split between
 //! both hands, or a plank across both forearms (4.6.2.4).
 
+use ballbot_model::ballbot::{forearm_midpoint, Arm};
 use ballbot_model::{FrameId, Inertia, Model, Se3};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
@@ -14,7 +15,8 @@ pub enum Attachment {
     /// One object held by both hands; modelled as two halves, one at each end effector
     /// (the closed kinematic loop of the object is not modelled).
     BothHands,
-    /// A plank resting across both forearms; two halves at the forearm midpoints.
+    /// A plank resting across both forearms; two halves at the forearm midpoints (halfway
+    /// from elbow to wrist, `ballbot_model::ballbot::forearm_midpoint`).
     Forearms,
 }
 
@@ -120,24 +122,12 @@ impl PayloadSites {
             let f = &model.frames()[id];
             Ok((f.body, f.placement))
         };
-        let forearm = |side: &str| -> Result<(usize, Se3), SimError> {
-            // Midpoint between the elbow-side joint frame of the forearm link and the next joint.
-            let (link, next) = if model.joint_index(&format!("{side}_j5")).is_some() {
-                (format!("{side}_link4"), format!("{side}_j5"))
-            } else {
-                (format!("{side}_link2"), format!("ee_{side}_joint"))
-            };
-            let (body, start) = site(&link)?;
-            let (nbody, end) = site(&next)?;
-            // A moving joint's frame sits on its own body: take its placement in the forearm's.
-            let end = match model.joint_index(&next) {
-                Some(k) if nbody != body => model.joints()[k].placement,
-                _ => end,
-            };
-            let mid = (start.trans + end.trans) * 0.5;
-            Ok((body, Se3::new(start.rot, mid)))
+        let forearm = |arm: Arm| -> Result<(usize, Se3), SimError> {
+            let (frame, point) = forearm_midpoint(model, arm)?;
+            let f = &model.frames()[frame];
+            Ok((f.body, Se3::new(f.placement.rot, f.placement.act_point(&point))))
         };
-        Ok(PayloadSites { hands: [site("ee_left")?, site("ee_right")?], forearms: [forearm("left")?, forearm("right")?] })
+        Ok(PayloadSites { hands: [site("ee_left")?, site("ee_right")?], forearms: [forearm(Arm::Left)?, forearm(Arm::Right)?] })
     }
 }
 
