@@ -64,7 +64,7 @@ fn transport_handover_2dof_tracks_the_plan_and_weighs_the_payload() {
 }
 
 #[test]
-#[ignore = "not reached: 0.079 m after a 2 s handover (thesis 0.02 m); releasing 10 kg held 0.55 m forward moves the COM 5.7 cm, and the ball must move under it"]
+#[ignore = "not reached: 0.079 m after a 2 s handover, 0.039 m over 5 s, 0.17 m sudden (thesis 0.02 m): a sudden release leaves the COM 5.7 cm behind the ball, which must get under it; over a ramp the lean lags the falling COM-lean by about 0.3 deg, which the thesis's soft ball PD turns into centimetres; a payload-rate feed-forward closes a loop through the torque-based estimate and oscillates"]
 fn transport_handover_2dof_ball_within_2_cm_after_the_release() {
     let on = metrics("transport-handover-2dof", &[]);
     assert!(num(&on, "ball_error_after_release_m") <= 0.02);
@@ -113,7 +113,7 @@ fn choreography_keeps_the_ball_within_5_cm() {
 }
 
 #[test]
-#[ignore = "not reached: 3.0 deg of lean (thesis 2 deg); our choreography's poses shift the COM further than the thesis's, and the lean is what balance needs for them"]
+#[ignore = "not reached: 3.0 deg of lean (thesis 2 deg); the lean tracks the static COM-lean of our poses within 0.05 deg (2.97 deg at the widest pose), so it is what balance needs for them; the thesis's poses (Fig. 4.27-4.28) are not in its text"]
 fn choreography_leans_at_most_2_deg() {
     let on = metrics("choreography", &[]);
     assert!(num(&on, "lean_max_deg") <= 2.0);
@@ -143,6 +143,15 @@ fn lift_increasing_payload_leans_as_the_thesis_reports() {
     let max = metrics("lift-increasing-payload", &["payload_kg=21"]);
     assert!((num(&on, "lean_steady_deg").abs() - 4.6).abs() <= 0.5);
     assert!((num(&max, "lean_steady_deg").abs() - 5.3).abs() <= 0.5);
+}
+
+#[test]
+fn seven_dof_arms_hold_still_and_weigh_nothing_before_the_first_weight() {
+    // The weights go on from 7 s; before, the forearms are raised and held at 90 deg: a guard
+    // on the arm loops and the estimate (an arm limit cycle reads as a payload).
+    let m = metrics("lift-increasing-payload", &["duration_s=6.9"]);
+    assert!(num(&m, "mass_estimate_kg").abs() <= 0.5, "{}", num(&m, "mass_estimate_kg"));
+    assert!(num(&m, "ball_error_max_m") <= 0.05);
 }
 
 #[test]

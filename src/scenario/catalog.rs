@@ -188,6 +188,7 @@ fn common_specs() -> Vec<Spec> {
         Spec::real("outer_zeta", 0.8, 0.1, 2.0, "", "ball-position pole pair damping"),
         Spec::real("outer_integral", 0.0, 0.0, 5.0, "rad/s", "ball-position integral pole (0: the thesis's pure PD, eq. 3.4)"),
         Spec::real("yaw_omega", 4.0, 0.5, 40.0, "rad/s", "yaw loop triple pole"),
+        Spec::real("mass_filter_s", 0.15, 0.005, 5.0, "s", "time constant of the payload mass estimate"),
     ]
 }
 
@@ -209,6 +210,7 @@ fn stack_config(p: &Params, variant: Variant, payload: PayloadSensing) -> StackC
     c.design.outer.zeta = p.real("outer_zeta");
     c.design.outer_integral = p.real("outer_integral");
     c.design.yaw_omega = p.real("yaw_omega");
+    c.mass_filter_tau = p.real("mass_filter_s");
     c.payload = payload;
     c
 }
@@ -416,8 +418,10 @@ fn arms_7dof(p: &Params, shape: ArmShape) -> Result<(Setup, Box<dyn Script>), Sc
             ];
             let mut t = 2.0;
             for (i, pose) in poses.iter().enumerate() {
-                // Asymmetric: on odd poses the right arm stays one pose behind.
-                let right = if i % 2 == 1 { &poses[i - 1] } else { pose };
+                // Asymmetric: on odd poses the right arm stays one pose behind; both arms end
+                // at zero.
+                let last = i + 1 == poses.len();
+                let right = if i % 2 == 1 && !last { &poses[i - 1] } else { pose };
                 let dur = 3.0 * k;
                 plan.arms_to(t, pose, right, dur)?;
                 t += dur + 1.5 * k;

@@ -374,8 +374,8 @@ const ARM_DESIGN_POSES: [[f64; 7]; 5] = [
 /// Smallest apparent inertia of each arm joint over `ARM_DESIGN_POSES`: `1 / (A^-1)_ii` of the
 /// arm's block `A` of the joint-space inertia, the inertia the joint drives when the others
 /// yield. The diagonal `A_ii` overstates it many times where the light wrist and the forearm
-/// couple (up to 14 times at the elbow), and gains placed on `A_ii` close the coupled loops at
-/// 100-180 Hz, unstable at 250 Hz: the arms limit-cycle at about 36 Hz.
+/// couple (14 times at the elbow), and gains placed on `A_ii` close the coupled velocity loops
+/// at up to 1100 1/s, four times what a 250 Hz loop can sample: the arms limit-cycle at 36 Hz.
 fn apparent_arm_inertia(model: &Model, n_arm: usize) -> Result<[f64; MAX_ARM], StackError> {
     let mut data = Data::new(model);
     let dof = n_arm / 2;
@@ -487,5 +487,48 @@ impl ArmPlan {
             }
         }
         (q, qd)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{DMatrix, DVector, SymmetricEigen};
+
+    /// Over the design poses, the fastest undamped mode (Hz) of the arm joint loops
+    /// `A q'' = -K q - D q'` and the fastest rate of their velocity feedback `D / A` (1/s).
+    fn fastest_arm_modes(model: &Model, kp: &[f64], kd: &[f64]) -> (f64, f64) {
+        let mut data = Data::new(model);
+        let mut q = vec![0.0; model.nv()];
+        let (mut stiff, mut damp): (f64, f64) = (0.0, 0.0);
+        for pose in ARM_DESIGN_POSES {
+            q[NB..NB + 7].copy_from_slice(&pose);
+            let a = model.crba(&mut data, &q).unwrap_or_else(|e| panic!("{e}")).view((NB, NB), (7, 7)).clone_owned();
+            let l_inv = a.cholesky().unwrap_or_else(|| panic!("not positive definite")).l().try_inverse().unwrap_or_else(|| panic!("singular"));
+            let modal = |g: &[f64]| SymmetricEigen::new(&l_inv * DMatrix::from_diagonal(&DVector::from_column_slice(&g[..7])) * l_inv.transpose()).eigenvalues.max();
+            stiff = stiff.max(modal(kp).sqrt() / (2.0 * std::f64::consts::PI));
+            damp = damp.max(modal(kd));
+        }
+        (stiff, damp)
+    }
+
+    #[test]
+    fn seven_dof_arm_gains_hold_every_coupled_mode_at_250_hz() {
+        let stack = BallbotStack::new(StackConfig::new(Variant::SevenDof)).unwrap_or_else(|e| panic!("{e}"));
+        let arm_period = 2.0 * stack.dt;
+        let (stiff, damp) = fastest_arm_modes(&stack.model, &stack.kp, &stack.kd);
+        assert!(stiff <= 1.5 * ARM_BANDWIDTH_HZ, "fastest arm mode {stiff} Hz");
+        assert!(damp * arm_period <= 1.0, "velocity feedback {damp} 1/s at {arm_period} s");
+        // Gains placed on the diagonal of the inertia, as before, close the coupled velocity
+        // loops far faster than the 250 Hz loop can sample them (a 36 Hz limit cycle).
+        let mut data = Data::new(&stack.model);
+        let m = stack.model.crba(&mut data, &vec![0.0; stack.model.nv()]).unwrap_or_else(|e| panic!("{e}")).clone_owned();
+        let w = 2.0 * std::f64::consts::PI * ARM_BANDWIDTH_HZ;
+        let kp: Vec<f64> = (0..7).map(|i| (5.0 * stack.effort[i]).min(m[(NB + i, NB + i)] * w * w)).collect();
+        let kd: Vec<f64> = (0..7).map(|i| (0.08 * kp[i]).min(2.0 * m[(NB + i, NB + i)] * w)).collect();
+        let (_, damp_diagonal) = fastest_arm_modes(&stack.model, &kp, &kd);
+        assert!(damp_diagonal * arm_period > 4.0, "{damp_diagonal}");
+        // Both arms get the same gains.
+        assert_eq!(stack.kp[..7], stack.kp[7..14]);
     }
 }
