@@ -64,7 +64,7 @@ fn transport_handover_2dof_tracks_the_plan_and_weighs_the_payload() {
 }
 
 #[test]
-#[ignore = "not reached: 0.079 m after a 2 s handover, 0.039 m over 5 s, 0.17 m sudden (thesis 0.02 m): a sudden release leaves the COM 5.7 cm behind the ball, which must get under it; over a ramp the lean lags the falling COM-lean by about 0.3 deg, which the thesis's soft ball PD turns into centimetres; a payload-rate feed-forward closes a loop through the torque-based estimate and oscillates"]
+#[ignore = "not reached: 0.079 m after a 2 s handover, 0.039 m over 5 s, 0.17 m sudden (thesis 0.02 m): a sudden release leaves the COM 5.7 cm behind the ball, which must get under it; over a ramp the lean lags its falling command by 0.3-0.7 deg, which the thesis's soft ball PD turns into centimetres; a payload-rate feed-forward closes a loop through the torque-based estimate and oscillates"]
 fn transport_handover_2dof_ball_within_2_cm_after_the_release() {
     let on = metrics("transport-handover-2dof", &[]);
     assert!(num(&on, "ball_error_after_release_m") <= 0.02);
@@ -137,7 +137,7 @@ fn lift_increasing_payload_balances_15_and_21_kg_on_the_forearms() {
 }
 
 #[test]
-#[ignore = "not reached: 3.7 deg at 15 kg and 4.2 deg at 21 kg (thesis 4.6 / 5.3 deg); the lean is what the COM needs for the plank at our forearm midpoints (0.22 m ahead of the lean axis); the thesis gives neither the plank's position nor the robot's COM with arms, and its 0.12 deg/kg slope implies a load about 0.1 m further forward"]
+#[ignore = "not reached: 3.7 deg at 15 kg and 4.2 deg at 21 kg (thesis 4.6 / 5.3 deg); the lean is what the COM needs for the plank at our forearm midpoints (0.22 m ahead of the lean axis); the thesis gives neither the plank's position nor the pose; its figures lie between the plank at the J5 frames (3.5 deg at 15 kg) and at the wrists (5.2 deg, robots/README.md)"]
 fn lift_increasing_payload_leans_as_the_thesis_reports() {
     let on = metrics("lift-increasing-payload", &[]);
     let max = metrics("lift-increasing-payload", &["payload_kg=21"]);
