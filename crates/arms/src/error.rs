@@ -19,6 +19,12 @@ pub enum ArmsError {
     ArmDof { arm: &'static str, expected: usize, found: usize },
     #[error("trajectory: {count} waypoints exceed the capacity of {capacity}")]
     TooManyWaypoints { count: usize, capacity: usize },
+    #[error("quaternion norm {norm} is not 1 (within 1e-6)")]
+    NonUnitQuaternion { norm: f64 },
+    #[error("target {distance:.3} m from the shoulder is out of the arm's reach of {reach:.3} m")]
+    TargetOutOfReach { distance: f64, reach: f64 },
+    #[error("a force target needs the force or compliance law; the controller runs the motion law")]
+    ForceTargetInMotionMode,
     #[error("model error in `{field}`: {source}")]
     Model {
         field: &'static str,

@@ -8,15 +8,24 @@
 //! at construction with errors that name the field. Arms of any number of joints `N` (7 for
 //! the ch. 4 arms, 2 for the ch. 3 arms) use fixed-size `SVector<f64, N>`.
 //!
-//! Still to come here: task-space admittance (4.4.2), floating-base task-space impedance with
-//! null-space projection (ch. 5), slerp orientation splines and the dual-arm object frame.
+//! Task space (ch. 5, 4.4.2): floating-base task-space impedance of each arm on the whole
+//! 19-DOF model with motion, force and compliance laws and the dynamically consistent
+//! null-space projection, ball position method 2 ([`taskspace`]); minimum-jerk pose splines
+//! with slerp orientation and the dual-arm object frame ([`pose`]); fixed-base task-space
+//! admittance ([`admittance`]).
 
 mod error;
+pub mod admittance;
 pub mod impedance;
+pub mod pose;
 pub mod safety;
+pub mod taskspace;
 pub mod trajectory;
 
 pub use error::ArmsError;
 pub use impedance::{Arm, InertiaSchedule, JointImpedance, JointImpedanceConfig, JointImpedanceInput, JointImpedanceOutput};
 pub use safety::{SafetyCheck, SafetyConfig, SafetyOutput};
 pub use trajectory::{min_jerk_duration, JointSample, JointTrajectory, Quintic, Waypoint};
+pub use admittance::{Admittance, AdmittanceConfig, AdmittanceOutput};
+pub use pose::{orientation_error, pose_error, pose_move_duration, rotation_angle, ObjectFrame, Pose, PoseSample, PoseSpline};
+pub use taskspace::{first_coordinate, BallIntegration, EndEffectorState, TaskLaw, TaskSpaceConfig, TaskSpaceImpedance, TaskSpaceInput, TaskSpaceOutput, TaskStatus};
