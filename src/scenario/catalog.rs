@@ -4,6 +4,7 @@
 
 use ballbot_sim::{Attachment, Payload, Sim, SimConfig, Variant};
 
+use super::manipulation;
 use super::metrics::{self, Metric, Metrics};
 use super::params::{Params, Spec};
 use super::record::Recorder;
@@ -31,7 +32,7 @@ impl Definition {
     }
 }
 
-pub const CATALOG: [Definition; 8] = [
+pub const CATALOG: [Definition; 10] = [
     Definition {
         name: "lift-10kg-2dof",
         thesis: "3.3.1, Fig. 3.7",
@@ -163,6 +164,22 @@ pub const CATALOG: [Definition; 8] = [
         },
         build: |p| arms_7dof(p, ArmShape::IncreasingPayload),
     },
+    Definition {
+        name: "wrench-estimate",
+        thesis: "4.6.1.1, Fig. 4.20",
+        summary: "on legs, six masses held in turn in the right hand, weighed from the estimated hand wrench",
+        target: "force error <= 11% worst, 6.8% mean",
+        specs: manipulation::wrench_estimate_specs,
+        build: manipulation::wrench_estimate,
+    },
+    Definition {
+        name: "ee-min-jerk",
+        thesis: "5.4.2.1, Figs. 5.5-5.6, Table 5.1",
+        summary: "balancing, the right hand follows a minimum-jerk move of 0.27 m with a 90 deg turn in task space",
+        target: "error <= 0.01 m, 0.1 rad; final 0.007 m, 0.0277 rad; under 6 s",
+        specs: manipulation::ee_min_jerk_specs,
+        build: manipulation::ee_min_jerk,
+    },
 ];
 
 /// The scenario called `name`.
@@ -188,7 +205,7 @@ fn common_specs() -> Vec<Spec> {
     ]
 }
 
-fn sim_config(p: &Params, variant: Variant) -> SimConfig {
+pub(super) fn sim_config(p: &Params, variant: Variant) -> SimConfig {
     let mut c = SimConfig::new(variant);
     c.seed = p.count("seed");
     c.sensors.noise = p.flag("noise");
@@ -196,7 +213,7 @@ fn sim_config(p: &Params, variant: Variant) -> SimConfig {
     c
 }
 
-fn stack_config(p: &Params, variant: Variant, payload: PayloadSensing) -> StackConfig {
+pub(super) fn stack_config(p: &Params, variant: Variant, payload: PayloadSensing) -> StackConfig {
     let mut c = StackConfig::new(variant);
     c.com_compensation = p.flag("com_compensation");
     c.lean_rate_feedback = p.flag("lean_rate_feedback");

@@ -11,6 +11,8 @@ pub mod plot;
 pub mod record;
 mod runner;
 pub mod stack;
+pub mod taskspace;
+pub mod manipulation;
 
 pub use catalog::{find, Definition, CATALOG};
 pub use metrics::{Metric, Metrics};

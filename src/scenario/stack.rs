@@ -14,6 +14,7 @@ use ballbot_sim::Variant;
 use nalgebra::Vector3;
 use thiserror::Error;
 
+use super::taskspace::TaskSpaceArms;
 use crate::executive::ControlStack;
 
 
@@ -36,6 +37,8 @@ pub enum PayloadSensing {
     TwoDofTorque,
     /// A plank across both forearms (4.6.2.4), weighed from the joint torques.
     ForearmTorque,
+    /// Loads in the hands weighed from the estimated hand wrenches (eq. 4.21, [`TaskSpaceArms`]).
+    HandWrench,
 }
 
 /// Stack configuration.
@@ -121,6 +124,10 @@ pub struct BallbotStack {
     arm_integral: [f64; MAX_ARM],
     effort: [f64; MAX_ARM],
     dt: f64,
+    /// Ball position and velocity from the odometry of the last balancing tick.
+    ball: ballbot_balance::BallState,
+    /// Observers and task-space arm control (ch. 5), when the scenario installs them.
+    task_space: Option<Box<TaskSpaceArms>>,
 }
 
 impl BallbotStack {
@@ -195,6 +202,8 @@ impl BallbotStack {
             kd,
             arm_integral: [0.0; MAX_ARM],
             effort,
+            ball: ballbot_balance::BallState::default(),
+            task_space: None,
         })
     }
 
@@ -215,6 +224,21 @@ impl BallbotStack {
     /// Estimated payload mass (kg).
     pub fn payload_estimate(&self) -> f64 {
         self.mass
+    }
+
+    /// Install the observers and task-space arm control.
+    pub fn set_task_space(&mut self, arms: TaskSpaceArms) {
+        self.task_space = Some(Box::new(arms));
+    }
+    pub fn task_space(&self) -> Option<&TaskSpaceArms> {
+        self.task_space.as_deref()
+    }
+    pub fn task_space_mut(&mut self) -> Option<&mut TaskSpaceArms> {
+        self.task_space.as_deref_mut()
+    }
+    /// Ball position and velocity estimate of the last tick.
+    pub fn ball_estimate(&self) -> ballbot_balance::BallState {
+        self.ball
     }
 
     /// Start the arm references at `q` (no initial jump).
@@ -297,8 +321,13 @@ impl ControlStack for BallbotStack {
             Ok(g) => self.gravity[..nv].copy_from_slice(g.as_slice()),
             Err(_) => self.gravity = [0.0; MAX_NV],
         }
+        if let Some(ts) = self.task_space.as_deref_mut() {
+            ts.estimate(frame, &self.q[..nv], &self.ball, &self.arm_rate[..n]);
+        }
         // The torque sensors have their first reading after the first step.
-        if self.config.payload != PayloadSensing::None && frame.t > 0.1 && self.estimate_payload(frame).is_err() {
+        if self.config.payload == PayloadSensing::HandWrench {
+            self.mass = self.task_space.as_deref().map_or(0.0, |ts| ts.payload_estimate());
+        } else if self.config.payload != PayloadSensing::None && frame.t > 0.1 && self.estimate_payload(frame).is_err() {
             self.mass = 0.0;
         }
         let _ = self.com_lean.set_payloads(0.5 * self.mass, 0.5 * self.mass);
@@ -312,6 +341,7 @@ impl ControlStack for BallbotStack {
         let eq = if self.config.com_compensation { self.com } else { [0.0; 2] };
         let lean_rate = [self.rate[0], self.rate[1]];
         let ball = self.odometry.step(&OdometryInput { ball_angle: self.ball_angle, lean: [self.q[2], self.q[3]], lean_rate, equilibrium_lean: eq });
+        self.ball = ball;
         let reference = BalanceReference {
             position: self.refs.ball,
             velocity: self.refs.ball_vel,
@@ -333,6 +363,9 @@ impl ControlStack for BallbotStack {
         command.drive = out.drive_torque;
         command.yaw = out.yaw_torque;
         self.lean_command = out.lean_command;
+        if let Some(ts) = self.task_space.as_deref_mut() {
+            ts.record_drive(out.drive_torque, out.yaw_torque);
+        }
     }
 
     fn arms(&mut self, _t: f64, command: &mut ActuatorCommand) {
@@ -352,6 +385,9 @@ impl ControlStack for BallbotStack {
             }
             let tau = g[NB + i] + self.kp[i] * e + self.kd[i] * ed + self.arm_integral[i];
             command.arm[i] = tau.clamp(-self.effort[i], self.effort[i]);
+        }
+        if let Some(ts) = self.task_space.as_deref_mut() {
+            ts.arms(_t, command);
         }
     }
 }

@@ -9,10 +9,13 @@
 //!
 //! - `Lambda = (J M^-1 J^T)^-1`, `mu = Lambda (J M^-1 h - J̇ q̇)` (eq. 5.9);
 //! - the task acceleration `ẍ*` of the law, with `e = x_d - x` and every law restoring
-//!   (SPEC.md §5): motion `ẍ_d + K_d e + B_d ė` (5.16; the feed-forward `ẍ_d` of the
-//!   reference added), force `K_fp e_f + K_fd ė_f - B_f ẋ` (5.22, `e_f = F_ext - F_d`, with a
-//!   velocity damping `B_f` so that the law is stable in free space), compliance
+//!   (SPEC.md §5): motion `ẍ_d + Lambda^-1 (K_d e + B_d ė)` (5.16; the feed-forward `ẍ_d` of
+//!   the reference added), force `K_fp e_f + K_fd ė_f - B_f ẋ` (5.22, `e_f = F_ext - F_d`, with
+//!   a velocity damping `B_f` so that the law is stable in free space), compliance
 //!   `ẍ_d + M_d^-1 (K_d e + B_d ė + e_f)` (5.27);
+//! - the gains are physical (N/m, N m/rad): Tables 5.1 and 5.2 set `b_i = 2 sqrt(k_i m_i)`,
+//!   critical damping of a spring `k_i` on a mass `m_i`, which is the task inertia `Lambda_ii`
+//!   in the motion law (so 5.16's `K̄_d = Lambda^-1 K_d`) and `M_d` in the compliance law;
 //! - `F* = Lambda ẍ* + mu - F_ext` and `tau = J^T F* + (I - J^T J^T#) tau_null` (5.31) with
 //!   `J^T# = Lambda J M^-1` (5.32) and `tau_null = K_qp (q_d - q) - K_qd q̇ + h` (5.33 with the
 //!   restoring sign, plus `h` so that the null space is gravity-compensated as well; the sum
@@ -103,11 +106,12 @@ pub enum TaskLaw {
 pub struct TaskSpaceConfig {
     pub arm: Arm,
     pub law: TaskLaw,
-    /// `K_d = diag(k_tran, k_rot)` (1/s^2 per unit desired inertia; Tables 5.1, 5.2).
+    /// `K_d = diag(k_tran, k_rot)` (N/m, N m/rad; Tables 5.1, 5.2).
     pub stiffness: Vector6<f64>,
-    /// `B_d`; `None`: critical damping `b_i = 2 sqrt(k_i m_i)` (Tables 5.1, 5.2).
+    /// `B_d`; `None`: critical damping `b_i = 2 sqrt(k_i m_i)` (Tables 5.1, 5.2) with `m_i`
+    /// the task inertia `Lambda_ii` (motion law) or `M_d` (compliance law), every tick.
     pub damping: Option<Vector6<f64>>,
-    /// `M_d` of the compliance law (eq. 5.26); the motion law has unit inertia.
+    /// `M_d` of the compliance law (eq. 5.26, kg and kg m^2).
     pub inertia: Vector6<f64>,
     /// Force law gains `K_fp`, `K_fd` (eq. 5.22) and its velocity damping `B_f`.
     pub force_p: Vector6<f64>,
@@ -198,9 +202,9 @@ impl TaskSpaceConfig {
         Ok(())
     }
 
-    /// `B_d`, given or critical.
-    pub fn damping_or_critical(&self) -> Vector6<f64> {
-        self.damping.unwrap_or_else(|| self.stiffness.zip_map(&self.inertia, |k, m| 2.0 * (k * m).sqrt()))
+    /// `B_d`, given or critical for the masses `m`.
+    pub fn damping_or_critical(&self, m: &Vector6<f64>) -> Vector6<f64> {
+        self.damping.unwrap_or_else(|| self.stiffness.zip_map(m, |k, m| 2.0 * (k * m.max(0.0)).sqrt()))
     }
 }
 
@@ -247,7 +251,6 @@ pub struct TaskSpaceOutput {
 #[derive(Clone, Copy, Debug)]
 pub struct TaskSpaceImpedance {
     config: TaskSpaceConfig,
-    damping: Vector6<f64>,
     first: usize,
     spline: PoseSpline,
     force_target: Vector6<f64>,
@@ -261,7 +264,6 @@ impl TaskSpaceImpedance {
         config.validate()?;
         let hold = Pose::new(Vector3::zeros(), nalgebra::UnitQuaternion::identity());
         Ok(TaskSpaceImpedance {
-            damping: config.damping_or_critical(),
             first: first_coordinate(config.arm),
             config,
             spline: PoseSpline::hold(0.0, hold),
@@ -372,15 +374,21 @@ impl TaskSpaceImpedance {
         let lambda = lambda_chol.inverse();
         let e_f = input.wrench - self.force_target;
         let xdd = match c.law {
-            // eq. 5.16 with the reference's feed-forward acceleration.
-            TaskLaw::Motion => reference.acceleration + c.stiffness.component_mul(&e) + self.damping.component_mul(&ed),
+            // eq. 5.16 with the reference's feed-forward acceleration, K̄_d = Lambda^-1 K_d.
+            TaskLaw::Motion => {
+                let b = c.damping_or_critical(&lambda.diagonal());
+                reference.acceleration + lambda_inv * (c.stiffness.component_mul(&e) + b.component_mul(&ed))
+            }
             // eq. 5.22 plus velocity damping.
             TaskLaw::Force => {
                 let de_f = self.last_force_error.map_or(Vector6::zeros(), |prev| (e_f - prev) / c.dt);
                 c.force_p.component_mul(&e_f) + c.force_d.component_mul(&de_f) - c.force_damping.component_mul(&ee.twist)
             }
             // eq. 5.27: M_d (ë) + B_d ė + K_d e = e_f, restoring with e = x_d - x.
-            TaskLaw::Compliance => reference.acceleration + (c.stiffness.component_mul(&e) + self.damping.component_mul(&ed) + e_f).component_div(&c.inertia),
+            TaskLaw::Compliance => {
+                let b = c.damping_or_critical(&c.inertia);
+                reference.acceleration + (c.stiffness.component_mul(&e) + b.component_mul(&ed) + e_f).component_div(&c.inertia)
+            }
         };
         self.last_force_error = Some(e_f);
         // eq. 5.9: mu = Lambda (J M^-1 h - J̇ q̇).

@@ -125,8 +125,8 @@ fn tracks_a_min_jerk_pose_move_of_the_right_hand() {
     assert!(worst_p < 0.01 && worst_r < 0.05);
     // The floating-base projector (5.31) is exact for the whole model; only the arm rows are
     // applied (the base is the balancer's, here the legs'), so the posture regulation leaks
-    // a little into the task: a steady 0.006 rad with the soft Table 5.1 rotation stiffness.
-    assert!(final_p < 1e-3 && final_r < 0.01);
+    // a little into the task (0.6 mrad here with the Table 5.1 gains).
+    assert!(final_p < 1e-3 && final_r < 2e-3);
     assert!(left < 1e-3);
 }
 

@@ -1,0 +1,322 @@
+//! The manipulation experiments of 4.6.1 and ch. 5 as scenarios: the wrench estimate on legs,
+//! task-space trajectory and posture control while balancing, and the applications of 5.5.
+//! Each installs [`TaskSpaceArms`] in the balancing stack, scripts hand targets and
+//! disturbances, and reports the hand metrics measured on the simulator's true state (as the
+//! thesis measured them with an external camera, 5.4.1).
+
+use ballbot_arms::{first_coordinate, Arm, Pose, TaskSpaceConfig};
+use ballbot_model::ballbot::MAX_NV;
+use ballbot_model::{Data, FrameId, Model};
+use ballbot_sim::{Attachment, Payload, Sim, Variant};
+use nalgebra::{UnitQuaternion, Vector3};
+
+use super::catalog::{sim_config, stack_config};
+use super::metrics::{Metric, Metrics};
+use super::params::{Params, Spec};
+use super::record::Recorder;
+use super::runner::{ScenarioError, Script, Setup};
+use super::stack::{BallbotStack, PayloadSensing, StackError};
+use super::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig, WrenchSource};
+
+const DT: f64 = 0.002;
+
+fn plan_err(e: ballbot_arms::ArmsError) -> ScenarioError {
+    ScenarioError::Stack(StackError::Plan { reason: e.to_string() })
+}
+
+/// Joint pose of both arms (left, right) with the elbows bent and the hands in front.
+fn hands_forward(shoulder_flexion: f64, elbow: f64, abduction: f64) -> Vec<f64> {
+    let mut q = vec![0.0; MAX_NV];
+    for (arm, sign) in [(Arm::Left, 1.0), (Arm::Right, -1.0)] {
+        let a = first_coordinate(arm);
+        q[a] = shoulder_flexion;
+        q[a + 1] = abduction * sign;
+        q[a + 3] = elbow;
+    }
+    q
+}
+
+/// The hand's true pose in the simulator.
+struct Truth {
+    model: Model,
+    data: Data,
+    frames: [FrameId; 2],
+}
+
+impl Truth {
+    fn new(sim: &Sim) -> Result<Truth, ScenarioError> {
+        let model = sim.plant().model().clone();
+        let frames = [model.frame("ee_left").map_err(StackError::from)?, model.frame("ee_right").map_err(StackError::from)?];
+        Ok(Truth { data: Data::new(&model), model, frames })
+    }
+
+    fn poses(&mut self, sim: &Sim) -> [Pose; 2] {
+        let q = sim.state().q.as_slice();
+        if self.model.forward_kinematics(&mut self.data, q).is_err() {
+            return [Pose::new(Vector3::repeat(f64::NAN), UnitQuaternion::identity()); 2];
+        }
+        self.frames.map(|f| self.data.frame_placement(f).map_or(Pose::new(Vector3::repeat(f64::NAN), UnitQuaternion::identity()), |p| Pose::from_rotation(&p.rot, p.trans)))
+    }
+
+    /// Linear velocity of the hands' origins (true state).
+    fn velocities(&mut self, sim: &Sim) -> [Vector3<f64>; 2] {
+        let (q, v) = (sim.state().q.as_slice(), sim.state().v.as_slice());
+        let mut out = [Vector3::zeros(); 2];
+        for (k, f) in self.frames.iter().enumerate() {
+            if let Ok(j) = self.model.frame_jacobian(&mut self.data, q, *f) {
+                out[k] = Vector3::new((0..v.len()).map(|c| j[(0, c)] * v[c]).sum(), (0..v.len()).map(|c| j[(1, c)] * v[c]).sum(), (0..v.len()).map(|c| j[(2, c)] * v[c]).sum());
+            }
+        }
+        out
+    }
+}
+
+/// Largest and last hand errors (true pose against the reference) over a time window.
+#[derive(Clone, Copy, Debug, Default)]
+struct HandErrors {
+    pos_max: f64,
+    rot_max: f64,
+    /// Largest rotation error about the world x and y axes (the thesis's "x and y axis").
+    rot_xy_max: f64,
+    pos_final: f64,
+    rot_final: f64,
+}
+
+impl HandErrors {
+    fn add(&mut self, actual: &Pose, reference: &Pose) {
+        let p = (actual.position - reference.position).norm();
+        let r = actual.orientation.angle_to(&reference.orientation);
+        let axis = (reference.orientation * actual.orientation.inverse()).scaled_axis();
+        self.pos_max = self.pos_max.max(p);
+        self.rot_max = self.rot_max.max(r);
+        self.rot_xy_max = self.rot_xy_max.max(axis.x.abs().max(axis.y.abs()));
+        self.pos_final = p;
+        self.rot_final = r;
+    }
+
+    fn report(&self, m: &mut Metrics) {
+        m.insert("ee_pos_error_max_m".into(), Metric::Number(self.pos_max));
+        m.insert("ee_rot_error_max_rad".into(), Metric::Number(self.rot_max));
+        m.insert("ee_pos_error_final_m".into(), Metric::Number(self.pos_final));
+        m.insert("ee_rot_error_final_rad".into(), Metric::Number(self.rot_final));
+    }
+}
+
+/// The task-space configuration of Table 5.1 or 5.2 for `arm`, holding the posture of `q`.
+fn task_config(model: &Model, arm: Arm, table: u32, q: &[f64]) -> Result<TaskSpaceConfig, ScenarioError> {
+    let r = reach(model, arm).map_err(StackError::from)?;
+    let mut c = if table == 1 { TaskSpaceConfig::table_5_1(arm, effort(model, arm), r) } else { TaskSpaceConfig::table_5_2(arm, effort(model, arm), r) };
+    c.dt = 2.0 * DT;
+    let a = first_coordinate(arm);
+    c.null_posture = nalgebra::SVector::<f64, 7>::from_fn(|i, _| q.get(a + i).copied().unwrap_or(0.0));
+    Ok(c)
+}
+
+/// Build the 7-DOF robot at joint pose `q` (legs deployed if asked) with the stack and the
+/// task-space arms.
+fn robot(p: &Params, q: &[f64], legs: bool, configs: [Option<TaskSpaceConfig>; 2], payload: PayloadSensing, source: WrenchSource) -> Result<(Sim, BallbotStack), ScenarioError> {
+    let torque_feedback = p.real("torque_feedback");
+    let variant = Variant::SevenDof;
+    let mut sim = Sim::new(sim_config(p, variant))?;
+    sim.reset(Some(q), None)?;
+    if legs {
+        sim.deploy_legs();
+    }
+    let mut stack = BallbotStack::new(stack_config(p, variant, payload))?;
+    let mut arm_q = [0.0; ballbot_io::MAX_ARM];
+    for (dst, src) in arm_q.iter_mut().zip(q.iter().skip(5)) {
+        *dst = *src;
+    }
+    stack.initialise_arms(&arm_q);
+    let mut c = TaskSpaceArmsConfig::new(DT);
+    c.controllers = configs;
+    c.wrench_source = source;
+    c.torque_feedback = torque_feedback;
+    // The controller's model of the robot, without the payloads it does not know about.
+    let model = Model::from_urdf_str(variant.urdf()).map_err(StackError::from)?;
+    stack.set_task_space(TaskSpaceArms::new(model, c)?);
+    Ok((sim, stack))
+}
+
+fn ts(stack: &mut BallbotStack) -> Result<&mut TaskSpaceArms, ScenarioError> {
+    stack.task_space_mut().ok_or_else(|| ScenarioError::Stack(StackError::Plan { reason: "no task-space arms installed".into() }))
+}
+
+/// Switch both arms (those with controllers) to task mode at `from`, holding the hands.
+fn hold_hands_from(stack: &mut BallbotStack, t: f64, from: f64) -> Result<(), ScenarioError> {
+    let arms = ts(stack)?;
+    for arm in Arm::BOTH {
+        if t >= from && arms.mode(arm) == ArmMode::Joint && arms.target(arm).is_some() {
+            arms.set_mode(arm, ArmMode::Task, t).map_err(plan_err)?;
+        }
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------
+// wrench-estimate (4.6.1.1)
+
+pub(super) fn wrench_estimate_specs() -> Vec<Spec> {
+    vec![
+        Spec::real("mass_step_kg", 1.0, 0.1, 2.0, "kg", "the six masses are 1..6 times this"),
+        Spec::real("hold_s", 4.0, 1.0, 60.0, "s", "time each mass is held"),
+        Spec::real("gap_s", 1.5, 0.5, 60.0, "s", "empty hand between masses"),
+        Spec::real("torque_feedback", 0.0, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
+        Spec::real("null_kp", 20.0, 0.0, 500.0, "N m/rad", "posture stiffness of the holding arms (eq. 5.33)"),
+        Spec::real("null_kd", 2.0, 0.0, 50.0, "N m s/rad", "posture damping of the holding arms (eq. 5.33)"),
+        Spec::flag("floating_observer", true, "wrench from the floating-base observer (false: the per-arm fixed-base observer of 4.4.3)"),
+        Spec::real("duration_s", 36.0, 1.0, 600.0, "s", "simulated time"),
+    ]
+}
+
+struct WrenchEstimate {
+    /// (start, end, mass) of each hold.
+    holds: Vec<(f64, f64, f64)>,
+    next: usize,
+    holding: bool,
+}
+
+pub(super) fn wrench_estimate(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    let q = hands_forward(0.3, 1.4, 0.1);
+    let source = if p.flag("floating_observer") { WrenchSource::FloatingBase } else { WrenchSource::FixedBase };
+    let model = Model::from_urdf_str(Variant::SevenDof.urdf()).map_err(StackError::from)?;
+    // Both hands held in task space (Table 5.2 gains, with a damped posture: the thesis's
+    // K_qa,d = 0.01 leaves the null space undamped, and a moving arm is weighed worse): the
+    // joint PD of the balancing stack, sized on the straight arm's inertia, is too stiff for
+    // the bent arm's lighter shoulder.
+    let mut configs = [Some(task_config(&model, Arm::Left, 2, &q)?), Some(task_config(&model, Arm::Right, 2, &q)?)];
+    for c in configs.iter_mut().flatten() {
+        c.null_kp = nalgebra::SVector::from_element(p.real("null_kp"));
+        c.null_kd = nalgebra::SVector::from_element(p.real("null_kd"));
+    }
+    let (sim, stack) = robot(p, &q, true, configs, PayloadSensing::HandWrench, source)?;
+    let (hold, gap, step) = (p.real("hold_s"), p.real("gap_s"), p.real("mass_step_kg"));
+    let mut holds = Vec::new();
+    let mut t = 2.0;
+    for k in 1..=6 {
+        holds.push((t, t + hold, k as f64 * step));
+        t += hold + gap;
+    }
+    let duration = p.real("duration_s").max(t);
+    Ok((Setup { sim, stack, duration, steady_from: duration }, Box::new(WrenchEstimate { holds, next: 0, holding: false })))
+}
+
+impl Script for WrenchEstimate {
+    fn tick(&mut self, t: f64, sim: &mut Sim, stack: &mut BallbotStack) -> Result<(), ScenarioError> {
+        hold_hands_from(stack, t, 0.05)?;
+        if let Some(&(start, end, mass)) = self.holds.get(self.next) {
+            if !self.holding && t >= start {
+                sim.add_payload(Attachment::RightHand, Payload::point(mass))?;
+                self.holding = true;
+            }
+            if self.holding && t >= end {
+                sim.remove_payload(Attachment::RightHand)?;
+                self.holding = false;
+                self.next += 1;
+            }
+        }
+        Ok(())
+    }
+
+    fn finish(&self, rec: &Recorder, m: &mut Metrics) {
+        let mut errors = Vec::new();
+        for (k, &(_, end, mass)) in self.holds.iter().enumerate() {
+            // The estimate over the last 1.5 s of the hold (the arm has settled).
+            let est = super::metrics::mean_between(rec, "payload_est_kg", end - 1.5, end - 0.01);
+            m.insert(format!("mass_{}_estimate_kg", k + 1), Metric::Number(est));
+            m.insert(format!("mass_{}_true_kg", k + 1), Metric::Number(mass));
+            errors.push(100.0 * (est - mass).abs() / mass);
+        }
+        let max = errors.iter().copied().fold(0.0, f64::max);
+        let mean = errors.iter().sum::<f64>() / errors.len().max(1) as f64;
+        m.insert("force_error_max_pct".into(), Metric::Number(if errors.iter().all(|e| e.is_finite()) { max } else { f64::NAN }));
+        m.insert("force_error_mean_pct".into(), Metric::Number(mean));
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// ee-min-jerk (5.4.2.1)
+
+pub(super) fn ee_min_jerk_specs() -> Vec<Spec> {
+    vec![
+        Spec::real("distance_m", 0.27, 0.0, 0.4, "m", "length of the hand's translation"),
+        Spec::real("turn_deg", 90.0, 0.0, 120.0, "deg", "turn of the hand about the world y axis"),
+        Spec::real("move_s", 5.5, 0.5, 30.0, "s", "duration of the minimum-jerk move (thesis: < 6 s)"),
+        Spec::real("move_start_s", 2.0, 0.5, 60.0, "s", "start of the move"),
+        Spec::real("torque_feedback", 0.5, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
+        Spec::real("duration_s", 12.0, 1.0, 600.0, "s", "simulated time"),
+    ]
+}
+
+struct EeMinJerk {
+    start: f64,
+    move_s: f64,
+    distance: f64,
+    turn: f64,
+    planned: bool,
+    truth: Truth,
+    errors: HandErrors,
+    final_errors: HandErrors,
+    goal: Option<Pose>,
+}
+
+pub(super) fn ee_min_jerk(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    // Forearm forward, the right wrist flexed 0.75 rad: the 90 deg turn about y takes the
+    // wrist (limits +-90 deg) through the middle of its range.
+    let mut q = hands_forward(0.2, 1.4, 0.15);
+    q[first_coordinate(Arm::Right) + 5] = 0.75;
+    let model = Model::from_urdf_str(Variant::SevenDof.urdf()).map_err(StackError::from)?;
+    let right = task_config(&model, Arm::Right, 1, &q)?;
+    let (sim, stack) = robot(p, &q, false, [None, Some(right)], PayloadSensing::None, WrenchSource::FloatingBase)?;
+    let truth = Truth::new(&sim)?;
+    let duration = p.real("duration_s");
+    let script = EeMinJerk {
+        start: p.real("move_start_s"),
+        move_s: p.real("move_s"),
+        distance: p.real("distance_m"),
+        turn: p.real("turn_deg").to_radians(),
+        planned: false,
+        truth,
+        errors: HandErrors::default(),
+        final_errors: HandErrors::default(),
+        goal: None,
+    };
+    Ok((Setup { sim, stack, duration, steady_from: duration }, Box::new(script)))
+}
+
+impl Script for EeMinJerk {
+    fn tick(&mut self, t: f64, sim: &mut Sim, stack: &mut BallbotStack) -> Result<(), ScenarioError> {
+        let arms = ts(stack)?;
+        if t >= 0.2 && arms.mode(Arm::Right) == ArmMode::Joint {
+            arms.set_mode(Arm::Right, ArmMode::Task, t).map_err(plan_err)?;
+        }
+        if !self.planned && t >= self.start {
+            let from = arms.reference(Arm::Right, t).map_or(arms.hand_pose(Arm::Right), |r| r.pose);
+            // Up and in by `distance`; the palm turned about the world y axis.
+            let d = Vector3::new(-0.3, 0.2, 0.9).normalize() * self.distance;
+            let goal = Pose::new(from.position + d, UnitQuaternion::from_axis_angle(&Vector3::y_axis(), self.turn) * from.orientation);
+            arms.set_target(Arm::Right, t, goal, Some(self.move_s)).map_err(plan_err)?;
+            self.goal = Some(goal);
+            self.planned = true;
+        }
+        if self.planned {
+            let reference = arms.reference(Arm::Right, t).map(|r| r.pose);
+            let actual = self.truth.poses(sim)[1];
+            if let Some(r) = reference {
+                self.errors.add(&actual, &r);
+            }
+            if let Some(g) = self.goal {
+                self.final_errors.add(&actual, &g);
+            }
+        }
+        Ok(())
+    }
+
+    fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
+        let mut e = self.errors;
+        e.pos_final = self.final_errors.pos_final;
+        e.rot_final = self.final_errors.rot_final;
+        e.report(m);
+    }
+}
+

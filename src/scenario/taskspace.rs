@@ -1,0 +1,356 @@
+//! The manipulation layer of the control stack (4.4.3, ch. 5): every base tick the whole-model
+//! rigid-body terms at the measured configuration, the residual observers (one per arm on the
+//! fixed-base arm model, one on the floating-base model with the measured base motion), the
+//! hand wrenches (eq. 4.13) and payload masses (eq. 4.21); every arm tick the floating-base
+//! task-space impedance of each arm in task mode (eqs. 5.19-5.33). Arms in joint mode keep the
+//! joint controller of the balancing stack (eq. 4.1).
+
+use ballbot_arms::{first_coordinate, Arm, ArmsError, EndEffectorState, Pose, PoseSample, TaskSpaceConfig, TaskSpaceImpedance, TaskSpaceInput, TaskSpaceOutput};
+use ballbot_balance::BallState;
+use ballbot_estimation::{drive_generalised_forces, payload_mass, ResidualObserver, RigidBodyTerms, WrenchEstimator};
+use ballbot_io::{ActuatorCommand, SensorFrame};
+use ballbot_model::ballbot::{MAX_NV, NB};
+use ballbot_model::{Data, FrameId, Model, ModelError};
+use nalgebra::{SVector, Vector3, Vector6};
+
+/// Samples of the wrench moving average (4.4.3): 50 at 500 Hz, 0.1 s.
+pub const WRENCH_WINDOW: usize = 50;
+const ARM_DOF: usize = 7;
+
+/// Which observer's residual the hand wrenches are computed from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WrenchSource {
+    /// Per-arm fixed-base observers (4.4.3).
+    FixedBase,
+    /// The arm rows of the floating-base observer (beyond the thesis).
+    FloatingBase,
+}
+
+/// How an arm is controlled.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ArmMode {
+    /// The balancing stack's joint controller (eq. 4.1) on the scenario's joint references.
+    Joint,
+    /// Floating-base task-space impedance (ch. 5).
+    Task,
+}
+
+/// Configuration of [`TaskSpaceArms`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TaskSpaceArmsConfig {
+    /// Task-space controllers (left, right); `None`: the arm stays in joint mode.
+    pub controllers: [Option<TaskSpaceConfig>; 2],
+    /// Observer cut-off (1/s) and base period (s).
+    pub observer_gain: f64,
+    pub dt: f64,
+    pub wrench_source: WrenchSource,
+    /// Time at which the wrench estimates are tared (`W_0`, eq. 4.13), after the observers
+    /// have converged.
+    pub tare_at: f64,
+    /// Damping of the wrench pseudo-inverse (m).
+    pub wrench_damping: f64,
+    /// Joint torque feedback `K_t` of the inner loop (eq. 4.1, Fig. 4.15):
+    /// `tau_m = tau* + K_t (tau* - tau)`, `K_t < 1` for the sampled loop (as in
+    /// `ballbot_arms::JointImpedance`); it cuts the joint friction the task feels to `1 / (1 + K_t)`.
+    pub torque_feedback: f64,
+}
+
+impl TaskSpaceArmsConfig {
+    pub fn new(dt: f64) -> TaskSpaceArmsConfig {
+        TaskSpaceArmsConfig { controllers: [None, None], observer_gain: 50.0, dt, wrench_source: WrenchSource::FloatingBase, tare_at: 0.5, wrench_damping: 1e-3, torque_feedback: 0.5 }
+    }
+}
+
+/// Observers, wrench estimates and task-space controllers of both arms.
+pub struct TaskSpaceArms {
+    config: TaskSpaceArmsConfig,
+    model: Model,
+    data: Data,
+    terms: RigidBodyTerms,
+    q: SVector<f64, MAX_NV>,
+    ee: [EndEffectorState; 2],
+    frames: [FrameId; 2],
+    shoulders: [FrameId; 2],
+    controllers: [Option<TaskSpaceImpedance>; 2],
+    modes: [ArmMode; 2],
+    arm_observers: [ResidualObserver<ARM_DOF>; 2],
+    whole: ResidualObserver<MAX_NV>,
+    wrench: [WrenchEstimator<ARM_DOF, WRENCH_WINDOW>; 2],
+    outputs: [Option<TaskSpaceOutput>; 2],
+    ball_radius: f64,
+    drive: [f64; 2],
+    yaw_torque: f64,
+    /// Measured arm joint torques of this tick.
+    torque: [f64; 14],
+    tared: bool,
+    t: f64,
+    model_ok: bool,
+}
+
+fn arm_of(k: usize) -> Arm {
+    if k == 0 {
+        Arm::Left
+    } else {
+        Arm::Right
+    }
+}
+
+/// The shoulder frame of an arm (the J2 axis point, Table 4.2 "shoulder").
+fn shoulder_frame(arm: Arm) -> &'static str {
+    match arm {
+        Arm::Left => "left_link2",
+        Arm::Right => "right_link2",
+    }
+}
+
+/// The arm's reach from its shoulder: the straight arm of the zero pose (Table 4.2, 0.7355 m).
+pub fn reach(model: &Model, arm: Arm) -> Result<f64, ModelError> {
+    let mut data = Data::new(model);
+    let q = vec![0.0; model.nv()];
+    model.forward_kinematics(&mut data, &q)?;
+    let s = data.frame_placement(model.frame(shoulder_frame(arm))?).map(|p| p.trans).unwrap_or_default();
+    let e = data.frame_placement(model.frame(if arm == Arm::Left { "ee_left" } else { "ee_right" })?).map(|p| p.trans).unwrap_or_default();
+    Ok((e - s).norm())
+}
+
+/// Effort limits of an arm's joints.
+pub fn effort(model: &Model, arm: Arm) -> SVector<f64, ARM_DOF> {
+    let a = first_coordinate(arm);
+    SVector::from_fn(|i, _| model.joints().get(a + i).map_or(0.0, |j| j.effort))
+}
+
+impl TaskSpaceArms {
+    pub fn new(model: Model, config: TaskSpaceArmsConfig) -> Result<TaskSpaceArms, super::stack::StackError> {
+        let plan = |e: ArmsError| super::stack::StackError::Plan { reason: e.to_string() };
+        let est = |e: ballbot_estimation::EstimationError| super::stack::StackError::Plan { reason: e.to_string() };
+        if !(0.0..1.0).contains(&config.torque_feedback) {
+            return Err(super::stack::StackError::Plan { reason: format!("torque_feedback {} must be in [0, 1)", config.torque_feedback) });
+        }
+        if model.nv() != MAX_NV {
+            return Err(super::stack::StackError::Plan { reason: format!("task-space control needs the 19-DOF ballbot, the model has {} coordinates", model.nv()) });
+        }
+        let frames = [model.frame("ee_left")?, model.frame("ee_right")?];
+        let shoulders = [model.frame(shoulder_frame(Arm::Left))?, model.frame(shoulder_frame(Arm::Right))?];
+        let mut controllers = [None, None];
+        for (slot, cfg) in controllers.iter_mut().zip(config.controllers.iter()) {
+            if let Some(c) = cfg {
+                *slot = Some(TaskSpaceImpedance::new(*c).map_err(plan)?);
+            }
+        }
+        let k = config.observer_gain;
+        let arm_obs = ResidualObserver::new(SVector::from_element(k), config.dt).map_err(est)?;
+        let whole = ResidualObserver::new(SVector::from_element(k), config.dt).map_err(est)?;
+        let wrench = WrenchEstimator::new(config.wrench_damping).map_err(est)?;
+        let ball_radius = ballbot_balance::params::ball_radius(&model);
+        Ok(TaskSpaceArms {
+            data: Data::new(&model),
+            model,
+            config,
+            terms: RigidBodyTerms::default(),
+            q: SVector::zeros(),
+            ee: [EndEffectorState::default(); 2],
+            frames,
+            shoulders,
+            controllers,
+            modes: [ArmMode::Joint; 2],
+            arm_observers: [arm_obs; 2],
+            whole,
+            wrench: [wrench; 2],
+            outputs: [None, None],
+            ball_radius,
+            drive: [0.0; 2],
+            yaw_torque: 0.0,
+            torque: [0.0; 14],
+            tared: false,
+            t: 0.0,
+            model_ok: false,
+        })
+    }
+
+    /// The drive and yaw torques the balancer commanded this tick (inputs of the floating-base
+    /// observer's base rows).
+    pub fn record_drive(&mut self, drive: [f64; 2], yaw: f64) {
+        self.drive = drive;
+        self.yaw_torque = yaw;
+    }
+
+    /// Base tick: terms, end effectors, observers and wrenches at the measured state (`q` of
+    /// the stack with the lean, yaw and arm joints; the ball from the odometry).
+    pub fn estimate(&mut self, frame: &SensorFrame, q_stack: &[f64], ball: &BallState, arm_rate: &[f64]) {
+        self.t = frame.t;
+        for (dst, src) in self.q.iter_mut().zip(q_stack.iter()) {
+            *dst = *src;
+        }
+        let mut v = SVector::<f64, MAX_NV>::zeros();
+        // On legs the base stands still where the legs were deployed (4.6.1).
+        if frame.legs_deployed == 0 {
+            self.q[0] = ball.position[0];
+            self.q[1] = ball.position[1];
+            v[0] = ball.velocity[0];
+            v[1] = ball.velocity[1];
+            v[2] = frame.rate[0];
+            v[3] = frame.rate[1];
+            v[4] = frame.rate[2];
+        }
+        for (dst, src) in v.iter_mut().skip(NB).zip(arm_rate.iter()) {
+            *dst = *src;
+        }
+        let q = self.q;
+        self.model_ok = self.terms.update(&self.model, &mut self.data, q.as_slice(), v.as_slice()).is_ok()
+            && (0..2).all(|k| self.ee[k].update(&self.model, &mut self.data, q.as_slice(), v.as_slice(), self.frames[k]).is_ok());
+        if !self.model_ok {
+            return;
+        }
+        let mut tau = SVector::<f64, MAX_NV>::zeros();
+        let base = drive_generalised_forces(frame.lean, self.ball_radius, self.drive, self.yaw_torque);
+        tau.fixed_rows_mut::<NB>(0).copy_from(&base);
+        for (dst, src) in tau.iter_mut().skip(NB).zip(frame.arm_torque.iter()) {
+            *dst = *src;
+        }
+        for (dst, src) in self.torque.iter_mut().zip(frame.arm_torque.iter()) {
+            *dst = *src;
+        }
+        let r_whole = self.whole.step(&self.terms.floating_base(tau));
+        if !self.tared && frame.t >= self.config.tare_at {
+            self.tare();
+        }
+        for k in 0..2 {
+            let a = first_coordinate(arm_of(k));
+            let r_arm = self.arm_observers[k].step(&self.terms.fixed_base(a, tau.fixed_rows::<ARM_DOF>(a).into_owned()));
+            let r = match self.config.wrench_source {
+                WrenchSource::FixedBase => r_arm,
+                WrenchSource::FloatingBase => r_whole.fixed_rows::<ARM_DOF>(a).into_owned(),
+            };
+            let j = self.ee[k].jacobian.fixed_columns::<ARM_DOF>(a).into_owned();
+            self.wrench[k].step(&r, &j);
+        }
+    }
+
+    /// Tare both wrench estimates now (`W_0` of eq. 4.13).
+    pub fn tare(&mut self) {
+        for w in &mut self.wrench {
+            w.tare();
+        }
+        self.tared = true;
+    }
+
+    /// Arm tick: the task-mode arms' torques into `command`.
+    pub fn arms(&mut self, t: f64, command: &mut ActuatorCommand) {
+        for k in 0..2 {
+            if self.modes[k] != ArmMode::Task || !self.model_ok {
+                continue;
+            }
+            let a = first_coordinate(arm_of(k));
+            let ee = self.ee[k];
+            let wrench = self.wrench[k].last().wrench;
+            let Some(ctrl) = self.controllers[k].as_mut() else { continue };
+            let input = TaskSpaceInput {
+                t,
+                mass: &self.terms.mass,
+                nonlinear: &self.terms.nonlinear,
+                v: &self.terms.v,
+                q_arm: self.q.fixed_rows::<ARM_DOF>(a).into_owned(),
+                end_effector: &ee,
+                wrench,
+            };
+            let out = ctrl.step(&input);
+            let kt = self.config.torque_feedback;
+            let limits = ctrl.config().effort;
+            for (i, (dst, src)) in command.arm.iter_mut().skip(a - NB).zip(out.torque.iter()).enumerate() {
+                let measured = self.torque.get(a - NB + i).copied().unwrap_or(*src);
+                let limit = limits.get(i).copied().unwrap_or(0.0);
+                // eq. 4.1's torque feedback around the task-space command.
+                *dst = (src + kt * (src - measured)).clamp(-limit, limit);
+            }
+            self.outputs[k] = Some(out);
+        }
+    }
+
+    /// Switch an arm's mode at time `t`; task mode starts holding the measured hand pose.
+    pub fn set_mode(&mut self, arm: Arm, mode: ArmMode, t: f64) -> Result<(), ArmsError> {
+        let k = arm as usize;
+        if mode == ArmMode::Task {
+            let pose = self.ee[k].pose;
+            let Some(ctrl) = self.controllers[k].as_mut() else {
+                return Err(ArmsError::UnknownName { what: "task-space controller for arm", name: arm.prefix().into() });
+            };
+            ctrl.start(t, pose)?;
+        }
+        self.modes[k] = mode;
+        Ok(())
+    }
+
+    /// New pose target (minimum-jerk spline from the current reference in `duration` s, or
+    /// timed by the configured peak speeds when `None`).
+    pub fn set_target(&mut self, arm: Arm, t: f64, target: Pose, duration: Option<f64>) -> Result<(), ArmsError> {
+        let k = arm as usize;
+        let shoulder = self.shoulder(arm);
+        let Some(ctrl) = self.controllers[k].as_mut() else {
+            return Err(ArmsError::UnknownName { what: "task-space controller for arm", name: arm.prefix().into() });
+        };
+        match duration {
+            Some(d) => ctrl.set_target_in(t, target, shoulder, d),
+            None => ctrl.set_target(t, target, shoulder),
+        }
+    }
+
+    /// Desired wrench of an arm under the force or compliance law.
+    pub fn set_force_target(&mut self, arm: Arm, wrench: Vector6<f64>) -> Result<(), ArmsError> {
+        match self.controllers[arm as usize].as_mut() {
+            Some(c) => c.set_force_target(wrench),
+            None => Err(ArmsError::UnknownName { what: "task-space controller for arm", name: arm.prefix().into() }),
+        }
+    }
+
+    fn shoulder(&mut self, arm: Arm) -> Vector3<f64> {
+        let q = self.q;
+        if self.model.forward_kinematics(&mut self.data, q.as_slice()).is_err() {
+            return Vector3::repeat(f64::NAN);
+        }
+        self.data.frame_placement(self.shoulders[arm as usize]).map_or(Vector3::repeat(f64::NAN), |p| p.trans)
+    }
+
+    /// The estimated hand pose (from the measured configuration).
+    pub fn hand_pose(&self, arm: Arm) -> Pose {
+        self.ee[arm as usize].pose
+    }
+    /// The hand's reference at `t` (task mode).
+    pub fn reference(&self, arm: Arm, t: f64) -> Option<PoseSample> {
+        self.controllers[arm as usize].as_ref().map(|c| c.reference(t))
+    }
+    pub fn target(&self, arm: Arm) -> Option<Pose> {
+        self.controllers[arm as usize].as_ref().map(|c| *c.target())
+    }
+    pub fn mode(&self, arm: Arm) -> ArmMode {
+        self.modes[arm as usize]
+    }
+    pub fn output(&self, arm: Arm) -> Option<&TaskSpaceOutput> {
+        self.outputs[arm as usize].as_ref()
+    }
+    /// The filtered hand wrench the environment applies (eq. 4.13).
+    pub fn wrench(&self, arm: Arm) -> Vector6<f64> {
+        self.wrench[arm as usize].last().wrench
+    }
+    /// Residual of the floating-base observer.
+    pub fn floating_residual(&self) -> SVector<f64, MAX_NV> {
+        self.whole.residual()
+    }
+    /// Payload mass in one hand from its wrench (eq. 4.21).
+    pub fn hand_payload(&self, arm: Arm) -> f64 {
+        payload_mass(&self.wrench(arm).fixed_rows::<3>(0).into_owned(), &self.model.gravity())
+    }
+    /// Payload mass in both hands (kg, not below zero).
+    pub fn payload_estimate(&self) -> f64 {
+        (self.hand_payload(Arm::Left) + self.hand_payload(Arm::Right)).max(0.0)
+    }
+    /// The whole-model terms of this tick.
+    pub fn terms(&self) -> &RigidBodyTerms {
+        &self.terms
+    }
+    pub fn end_effector(&self, arm: Arm) -> &EndEffectorState {
+        &self.ee[arm as usize]
+    }
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+}
