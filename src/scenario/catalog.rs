@@ -32,7 +32,7 @@ impl Definition {
     }
 }
 
-pub const CATALOG: [Definition; 10] = [
+pub const CATALOG: [Definition; 13] = [
     Definition {
         name: "lift-10kg-2dof",
         thesis: "3.3.1, Fig. 3.7",
@@ -179,6 +179,30 @@ pub const CATALOG: [Definition; 10] = [
         target: "error <= 0.01 m, 0.1 rad; final 0.007 m, 0.0277 rad; under 6 s",
         specs: manipulation::ee_min_jerk_specs,
         build: manipulation::ee_min_jerk,
+    },
+    Definition {
+        name: "posture-under-push",
+        thesis: "5.4.2.2, Figs. 5.7-5.8, Table 5.2",
+        summary: "balancing, both hands hold world poses while pushes move the ball +-0.2 m, then the body yaws +-30 deg",
+        target: "pushes: hands within 0.05 m, +-4 deg (x, y); yaw: within 0.1 m",
+        specs: manipulation::posture_under_push_specs,
+        build: manipulation::posture_under_push,
+    },
+    Definition {
+        name: "wine-glass",
+        thesis: "5.5.1, Fig. 5.9",
+        summary: "a free glass rests on the right palm while the balancing robot is pushed",
+        target: "the glass neither slides nor tips",
+        specs: manipulation::wine_glass_specs,
+        build: manipulation::wine_glass,
+    },
+    Definition {
+        name: "cup-circle",
+        thesis: "5.5.2, Fig. 5.10",
+        summary: "the right hand carries a cup of water on a horizontal circle, the left hand holds, the ball station-keeps",
+        target: "circle tracked, cup upright (no spill)",
+        specs: manipulation::cup_circle_specs,
+        build: manipulation::cup_circle,
     },
 ];
 

@@ -320,3 +320,296 @@ impl Script for EeMinJerk {
     }
 }
 
+
+// ---------------------------------------------------------------------------------------
+// posture-under-push (5.4.2.2), wine-glass (5.5.1), cup-circle (5.5.2)
+
+/// A push on the body `height` above the ball centre: `[force; moment]` at the body origin.
+fn body_push(force: Vector3<f64>, height: f64) -> [f64; 6] {
+    let m = Vector3::new(0.0, 0.0, height).cross(&force);
+    [force.x, force.y, force.z, m.x, m.y, m.z]
+}
+
+/// A free object resting on the right palm (5.5.1, 5.5.2): it stays if the contact force it
+/// needs, `f = m (a - g)` with `a` the palm's acceleration, lies inside the friction cone
+/// (`|f_t| <= mu f_n`) and inside the tipping limit (`|f_t| <= (r / h) f_n`, base radius `r`,
+/// centre of mass height `h`); `f_n` along the palm normal (the hand axis that pointed up at
+/// the start). The palm acceleration is the difference of the true hand velocity low-passed
+/// over `tau` (the free object does not feel contact chatter faster than that).
+#[derive(Clone, Copy, Debug)]
+struct FreeObject {
+    limit: f64,
+    normal_in_hand: Vector3<f64>,
+    last_velocity: Option<Vector3<f64>>,
+    accel: Vector3<f64>,
+    tau: f64,
+    ratio_max: f64,
+    tilt_max: f64,
+}
+
+impl FreeObject {
+    fn new(mu: f64, radius: f64, height: f64, hand: &Pose) -> FreeObject {
+        // The hand axis closest to the world's up.
+        let axes = [Vector3::x(), Vector3::y(), Vector3::z(), -Vector3::x(), -Vector3::y(), -Vector3::z()];
+        let normal_in_hand = axes.iter().copied().max_by(|a, b| (hand.orientation * a).z.total_cmp(&(hand.orientation * b).z)).unwrap_or(Vector3::z());
+        FreeObject { limit: mu.min(radius / height), normal_in_hand, last_velocity: None, accel: Vector3::zeros(), tau: 0.02, ratio_max: 0.0, tilt_max: 0.0 }
+    }
+
+    fn add(&mut self, hand: &Pose, velocity: &Vector3<f64>, dt: f64) {
+        if let Some(v0) = self.last_velocity {
+            let raw = (velocity - v0) / dt;
+            self.accel += (raw - self.accel) * (dt / (self.tau + dt));
+        }
+        self.last_velocity = Some(*velocity);
+        let f = self.accel - Vector3::new(0.0, 0.0, -9.81);
+        let n = hand.orientation * self.normal_in_hand;
+        let fn_ = f.dot(&n);
+        let ft = (f - n * fn_).norm();
+        let ratio = if fn_ > 0.0 { ft / fn_ } else { f64::INFINITY };
+        self.ratio_max = self.ratio_max.max(ratio);
+        self.tilt_max = self.tilt_max.max(ft.atan2(fn_));
+    }
+
+    fn report(&self, m: &mut Metrics, prefix: &str) {
+        m.insert(format!("{prefix}_force_ratio_max"), Metric::Number(self.ratio_max));
+        m.insert(format!("{prefix}_force_ratio_limit"), Metric::Number(self.limit));
+        m.insert(format!("{prefix}_tilt_max_deg"), Metric::Number(self.tilt_max.to_degrees()));
+        m.insert(format!("{prefix}_stayed"), Metric::Flag(self.ratio_max <= self.limit));
+    }
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum HoldShape {
+    PostureUnderPush,
+    WineGlass,
+    CupCircle,
+}
+
+/// Both hands in task space holding world poses while the body is pushed and yawed, or the
+/// right hand on a circle.
+struct HoldScript {
+    shape: HoldShape,
+    truth: Truth,
+    /// (time, force, duration) pushes on the body.
+    pushes: Vec<(f64, Vector3<f64>, f64)>,
+    next_push: usize,
+    push_height: f64,
+    /// (start, end, from, to) yaw reference moves.
+    yaws: Vec<(f64, f64, f64, f64)>,
+    /// Time from which the yaw phase counts.
+    yaw_from: f64,
+    measure_from: f64,
+    targets: Option<[Pose; 2]>,
+    translation: [HandErrors; 2],
+    yawing: [HandErrors; 2],
+    object: Option<FreeObject>,
+    object_spec: (f64, f64, f64),
+    circle: Option<(f64, f64, f64)>,
+    radius_error_max: f64,
+}
+
+pub(super) fn posture_under_push_specs() -> Vec<Spec> {
+    vec![
+        Spec::real("push_n", 40.0, 0.0, 1000.0, "N", "horizontal push on the body (each of four, +-x, +-y; 40 N for 1 s moves the ball 0.2 m)"),
+        Spec::real("push_s", 1.0, 0.01, 10.0, "s", "duration of each push"),
+        Spec::real("push_height_m", 1.0, 0.0, 1.7, "m", "height of the push above the ball centre"),
+        Spec::real("yaw_deg", 30.0, 0.0, 90.0, "deg", "body yaw of the second phase, +- (Fig. 5.8)"),
+        Spec::real("torque_feedback", 0.5, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
+        Spec::real("duration_s", 44.0, 1.0, 600.0, "s", "simulated time"),
+    ]
+}
+
+pub(super) fn wine_glass_specs() -> Vec<Spec> {
+    vec![
+        Spec::real("push_n", 40.0, 0.0, 1000.0, "N", "horizontal push on the body (each of four, +-x, +-y; 40 N for 1 s moves the ball 0.2 m)"),
+        Spec::real("push_s", 1.0, 0.01, 10.0, "s", "duration of each push"),
+        Spec::real("push_height_m", 1.0, 0.0, 1.7, "m", "height of the push above the ball centre"),
+        Spec::real("glass_kg", 0.3, 0.0, 2.0, "kg", "mass of the filled glass"),
+        Spec::real("mu", 0.5, 0.05, 2.0, "", "friction coefficient glass-palm"),
+        Spec::real("base_radius_m", 0.035, 0.005, 0.2, "m", "radius of the glass's foot"),
+        Spec::real("com_height_m", 0.09, 0.01, 0.5, "m", "height of the filled glass's centre of mass above the palm"),
+        Spec::real("torque_feedback", 0.5, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
+        Spec::real("duration_s", 24.0, 1.0, 600.0, "s", "simulated time"),
+    ]
+}
+
+pub(super) fn cup_circle_specs() -> Vec<Spec> {
+    vec![
+        Spec::real("radius_m", 0.08, 0.0, 0.2, "m", "radius of the horizontal circle"),
+        Spec::real("period_s", 8.0, 1.0, 60.0, "s", "time of one circle"),
+        Spec::real("loops", 2.0, 0.5, 10.0, "", "circles"),
+        Spec::real("cup_kg", 0.3, 0.0, 2.0, "kg", "mass of the cup of water"),
+        Spec::real("spill_deg", 15.0, 1.0, 45.0, "deg", "tilt of the apparent gravity in the cup at which the water spills"),
+        Spec::real("torque_feedback", 0.5, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
+        Spec::real("duration_s", 24.0, 1.0, 600.0, "s", "simulated time"),
+    ]
+}
+
+fn hold(p: &Params, shape: HoldShape) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    // Hands close in front of the body (elbows well bent), so that the arms can reach out
+    // as far as a push moves the body back; the forearms level, the wrists flexed up.
+    let mut q = hands_forward(0.0, 1.8, 0.15);
+    for arm in Arm::BOTH {
+        q[first_coordinate(arm) + 2] = 0.0;
+        q[first_coordinate(arm) + 5] = -0.3;
+    }
+    let model = Model::from_urdf_str(Variant::SevenDof.urdf()).map_err(StackError::from)?;
+    let configs = [Some(task_config(&model, Arm::Left, 2, &q)?), Some(task_config(&model, Arm::Right, 2, &q)?)];
+    let (mut sim, stack) = robot(p, &q, false, configs, PayloadSensing::None, WrenchSource::FloatingBase)?;
+    let truth = Truth::new(&sim)?;
+    let duration = p.real("duration_s");
+    let mut pushes = Vec::new();
+    let mut yaws = Vec::new();
+    let mut yaw_from = f64::INFINITY;
+    let mut circle = None;
+    let mut object_spec = (0.5, 0.035, 0.09);
+    match shape {
+        HoldShape::PostureUnderPush | HoldShape::WineGlass => {
+            let (f, d) = (p.real("push_n"), p.real("push_s"));
+            for (k, dir) in [Vector3::x(), -Vector3::x(), Vector3::y(), -Vector3::y()].iter().enumerate() {
+                pushes.push((4.0 + 5.0 * k as f64, dir * f, d));
+            }
+            if shape == HoldShape::PostureUnderPush {
+                let yaw = p.real("yaw_deg").to_radians();
+                yaw_from = 24.0;
+                yaws = vec![(24.0, 27.0, 0.0, yaw), (30.0, 36.0, yaw, -yaw), (38.0, 41.0, -yaw, 0.0)];
+            } else {
+                sim.add_payload(Attachment::RightHand, Payload::point(p.real("glass_kg")))?;
+                object_spec = (p.real("mu"), p.real("base_radius_m"), p.real("com_height_m"));
+            }
+        }
+        HoldShape::CupCircle => {
+            sim.add_payload(Attachment::RightHand, Payload::point(p.real("cup_kg")))?;
+            circle = Some((p.real("radius_m"), p.real("period_s"), p.real("loops")));
+            // A cup of water: it spills where the apparent gravity tilts by `spill_deg`.
+            object_spec = (p.real("spill_deg").to_radians().tan(), 1.0, 1.0);
+        }
+    }
+    let script = HoldScript {
+        shape,
+        truth,
+        pushes,
+        next_push: 0,
+        push_height: if shape == HoldShape::CupCircle { 0.0 } else { p.real("push_height_m") },
+        yaws,
+        yaw_from,
+        measure_from: 2.0,
+        targets: None,
+        translation: [HandErrors::default(); 2],
+        yawing: [HandErrors::default(); 2],
+        object: None,
+        object_spec,
+        circle,
+        radius_error_max: 0.0,
+    };
+    Ok((Setup { sim, stack, duration, steady_from: duration }, Box::new(script)))
+}
+
+pub(super) fn posture_under_push(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    hold(p, HoldShape::PostureUnderPush)
+}
+pub(super) fn wine_glass(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    hold(p, HoldShape::WineGlass)
+}
+pub(super) fn cup_circle(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    hold(p, HoldShape::CupCircle)
+}
+
+impl Script for HoldScript {
+    fn tick(&mut self, t: f64, sim: &mut Sim, stack: &mut BallbotStack) -> Result<(), ScenarioError> {
+        hold_hands_from(stack, t, 0.05)?;
+        while let Some(&(at, f, d)) = self.pushes.get(self.next_push) {
+            if t < at {
+                break;
+            }
+            sim.push("body", body_push(f, self.push_height), d)?;
+            self.next_push += 1;
+        }
+        for &(t0, t1, from, to) in &self.yaws {
+            if t >= t0 && t <= t1 + DT {
+                let s = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
+                let (f, df) = (s * s * s * (10.0 - 15.0 * s + 6.0 * s * s), 30.0 * s * s * (1.0 - s) * (1.0 - s));
+                let r = stack.references_mut();
+                r.yaw = from + (to - from) * f;
+                r.yaw_rate = (to - from) * df / (t1 - t0);
+            }
+        }
+        let actual = self.truth.poses(sim);
+        let velocity = self.truth.velocities(sim);
+        if t < self.measure_from {
+            return Ok(());
+        }
+        let arms = ts(stack)?;
+        let targets = match self.targets {
+            Some(x) => x,
+            None => {
+                // Hold the hands where the references are now (world frame, 5.4.2.2).
+                let x = [arms.reference(Arm::Left, t).map_or(actual[0], |r| r.pose), arms.reference(Arm::Right, t).map_or(actual[1], |r| r.pose)];
+                self.targets = Some(x);
+                let (mu, r, h) = self.object_spec;
+                if self.shape != HoldShape::PostureUnderPush {
+                    self.object = Some(FreeObject::new(mu, r, h, &actual[1]));
+                }
+                x
+            }
+        };
+        let mut reference = targets;
+        if let Some((radius, period, loops)) = self.circle {
+            let start = self.measure_from + 1.0;
+            let end = start + period * loops;
+            // The hand starts at the circle's +x point; the circle is horizontal about a centre
+            // `radius` behind it. Each tick the spline is re-planned 0.3 s ahead on the circle.
+            let lead = 0.3;
+            let phase = |t: f64| 2.0 * std::f64::consts::PI * ((t - start).clamp(0.0, end - start)) / period;
+            let on_circle = |t: f64| targets[1].position + Vector3::new(radius * (phase(t).cos() - 1.0), radius * phase(t).sin(), 0.0);
+            if t >= start - lead && t <= end + lead {
+                let goal = Pose::new(on_circle(t + lead), targets[1].orientation);
+                arms.set_target(Arm::Right, t, goal, Some(lead)).map_err(plan_err)?;
+            }
+            if t >= start && t <= end {
+                let centre = targets[1].position - Vector3::new(radius, 0.0, 0.0);
+                let d = actual[1].position - centre;
+                self.radius_error_max = self.radius_error_max.max((d.xy().norm() - radius).abs().max(d.z.abs()));
+            }
+            reference[1] = arms.reference(Arm::Right, t).map_or(targets[1], |r| r.pose);
+        }
+        let yawing = t >= self.yaw_from;
+        for k in 0..2 {
+            if yawing {
+                self.yawing[k].add(&actual[k], &reference[k]);
+            } else {
+                self.translation[k].add(&actual[k], &reference[k]);
+            }
+        }
+        if let Some(o) = self.object.as_mut() {
+            o.add(&actual[1], &velocity[1], DT);
+        }
+        Ok(())
+    }
+
+    fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
+        let worst = |e: &[HandErrors; 2]| HandErrors {
+            pos_max: e[0].pos_max.max(e[1].pos_max),
+            rot_max: e[0].rot_max.max(e[1].rot_max),
+            rot_xy_max: e[0].rot_xy_max.max(e[1].rot_xy_max),
+            pos_final: e[0].pos_final.max(e[1].pos_final),
+            rot_final: e[0].rot_final.max(e[1].rot_final),
+        };
+        let tr = worst(&self.translation);
+        tr.report(m);
+        m.insert("ee_rot_error_xy_max_rad".into(), Metric::Number(tr.rot_xy_max));
+        if self.yaw_from.is_finite() {
+            let y = worst(&self.yawing);
+            m.insert("ee_pos_error_yaw_max_m".into(), Metric::Number(y.pos_max));
+            m.insert("ee_rot_error_yaw_max_rad".into(), Metric::Number(y.rot_max));
+            m.insert("ee_pos_error_final_m".into(), Metric::Number(y.pos_final));
+            m.insert("ee_rot_error_final_rad".into(), Metric::Number(y.rot_final));
+        }
+        if let Some(o) = &self.object {
+            o.report(m, if self.shape == HoldShape::CupCircle { "cup" } else { "glass" });
+        }
+        if self.circle.is_some() {
+            m.insert("circle_radius_error_max_m".into(), Metric::Number(self.radius_error_max));
+        }
+    }
+}
