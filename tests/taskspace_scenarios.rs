@@ -128,3 +128,17 @@ fn cup_circle_tracks_the_circle_with_the_cup_upright() {
     assert!(num(&m, "ee_rot_error_max_rad") <= 0.05);
     assert!(flag(&m, "cup_stayed"));
 }
+
+#[test]
+fn box_pick_squeezes_lifts_and_holds_the_box_while_balancing() {
+    let m = metrics("box-pick", &[]);
+    hand("box-pick", &m);
+    println!("box-pick: lifted {:.3} m, squeeze {:.1} N (min while lifted {:.1} N, estimated {:.1} N)", num(&m, "box_lift_m"), num(&m, "squeeze_force_max_n"), num(&m, "squeeze_force_min_lifted_n"), num(&m, "squeeze_force_estimated_n"));
+    assert!(!fell(&m));
+    assert!(flag(&m, "box_held"));
+    // Lifted by at least 80% of the 0.15 m (the hands sag under the box by weight / stiffness).
+    assert!(num(&m, "box_lift_m") >= 0.12);
+    // The wrench observer feels the squeeze it applies.
+    let (est, true_min) = (num(&m, "squeeze_force_estimated_n"), num(&m, "squeeze_force_min_lifted_n"));
+    assert!((est - true_min).abs() <= 0.1 * true_min);
+}

@@ -32,7 +32,7 @@ impl Definition {
     }
 }
 
-pub const CATALOG: [Definition; 13] = [
+pub const CATALOG: [Definition; 14] = [
     Definition {
         name: "lift-10kg-2dof",
         thesis: "3.3.1, Fig. 3.7",
@@ -203,6 +203,14 @@ pub const CATALOG: [Definition; 13] = [
         target: "circle tracked, cup upright (no spill)",
         specs: manipulation::cup_circle_specs,
         build: manipulation::cup_circle,
+    },
+    Definition {
+        name: "box-pick",
+        thesis: "5.5.3, Fig. 5.11",
+        summary: "balancing, both hands squeeze a box through the object frame (midpoint pose + separation, mirrored hands) and lift it",
+        target: "box held and lifted while balancing",
+        specs: manipulation::box_pick_specs,
+        build: manipulation::box_pick,
     },
 ];
 

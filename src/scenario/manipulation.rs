@@ -4,7 +4,7 @@
 //! disturbances, and reports the hand metrics measured on the simulator's true state (as the
 //! thesis measured them with an external camera, 5.4.1).
 
-use ballbot_arms::{first_coordinate, Arm, Pose, TaskSpaceConfig};
+use ballbot_arms::{first_coordinate, Arm, ObjectFrame, Pose, TaskSpaceConfig};
 use ballbot_model::ballbot::MAX_NV;
 use ballbot_model::{Data, FrameId, Model};
 use ballbot_sim::{Attachment, Payload, Sim, Variant};
@@ -611,5 +611,171 @@ impl Script for HoldScript {
         if self.circle.is_some() {
             m.insert("circle_radius_error_max_m".into(), Metric::Number(self.radius_error_max));
         }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// box-pick (5.5.3)
+
+pub(super) fn box_pick_specs() -> Vec<Spec> {
+    vec![
+        Spec::real("box_kg", 2.0, 0.0, 10.0, "kg", "mass of the box"),
+        Spec::real("clearance_m", 0.03, 0.0, 0.2, "m", "gap between each hand and the box at the start"),
+        Spec::real("squeeze_m", 0.07, 0.0, 0.2, "m", "how far inside the box's width the separation target goes (the hands' 800 N/m in series with the sides)"),
+        Spec::real("contact_stiffness", 3000.0, 100.0, 1e5, "N/m", "stiffness of the box's sides"),
+        Spec::real("mu", 0.6, 0.05, 2.0, "", "friction coefficient hand-box"),
+        Spec::real("lift_m", 0.15, 0.0, 0.4, "m", "lift height of the object frame"),
+        Spec::real("lift_s", 3.0, 0.5, 30.0, "s", "duration of the lift"),
+        Spec::real("torque_feedback", 0.5, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
+        Spec::real("duration_s", 14.0, 1.0, 600.0, "s", "simulated time"),
+    ]
+}
+
+/// The box between the hands: its sides push each hand out with `k (w - s)` along the
+/// object's y axis when the hands' separation `s` is below the width `w`; it is lifted with
+/// the hands (a payload split between them) once friction can carry it, `2 mu f_n >= m g`.
+struct BoxPick {
+    truth: Truth,
+    mass: f64,
+    clearance: f64,
+    squeeze: f64,
+    stiffness: f64,
+    mu: f64,
+    lift: f64,
+    lift_s: f64,
+    frame: Option<ObjectFrame>,
+    width: f64,
+    start_z: f64,
+    grasped: bool,
+    dropped: bool,
+    squeeze_max: f64,
+    squeeze_min_lifted: f64,
+    squeeze_estimated: f64,
+    lift_achieved: f64,
+    errors: [HandErrors; 2],
+}
+
+const SQUEEZE_AT: f64 = 2.0;
+const GRASP_AT: f64 = 4.0;
+const LIFT_AT: f64 = 4.5;
+
+pub(super) fn box_pick(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    let q = hands_forward(0.0, 1.8, 0.15);
+    let model = Model::from_urdf_str(Variant::SevenDof.urdf()).map_err(StackError::from)?;
+    let configs = [Some(task_config(&model, Arm::Left, 2, &q)?), Some(task_config(&model, Arm::Right, 2, &q)?)];
+    let (sim, stack) = robot(p, &q, false, configs, PayloadSensing::None, WrenchSource::FloatingBase)?;
+    let script = BoxPick {
+        truth: Truth::new(&sim)?,
+        mass: p.real("box_kg"),
+        clearance: p.real("clearance_m"),
+        squeeze: p.real("squeeze_m"),
+        stiffness: p.real("contact_stiffness"),
+        mu: p.real("mu"),
+        lift: p.real("lift_m"),
+        lift_s: p.real("lift_s"),
+        frame: None,
+        width: 0.0,
+        start_z: 0.0,
+        grasped: false,
+        dropped: false,
+        squeeze_max: 0.0,
+        squeeze_min_lifted: f64::INFINITY,
+        squeeze_estimated: 0.0,
+        lift_achieved: 0.0,
+        errors: [HandErrors::default(); 2],
+    };
+    Ok((Setup { sim, stack, duration: p.real("duration_s"), steady_from: p.real("duration_s") }, Box::new(script)))
+}
+
+impl Script for BoxPick {
+    fn tick(&mut self, t: f64, sim: &mut Sim, stack: &mut BallbotStack) -> Result<(), ScenarioError> {
+        hold_hands_from(stack, t, 0.05)?;
+        let actual = self.truth.poses(sim);
+        let arms = ts(stack)?;
+        if t < 1.0 {
+            return Ok(());
+        }
+        let frame = match self.frame {
+            Some(f) => f,
+            None => {
+                // The object frame of the hands as they are; the box fills the gap but the
+                // clearance on each side.
+                let (l, r) = (arms.reference(Arm::Left, t).map_or(actual[0], |x| x.pose), arms.reference(Arm::Right, t).map_or(actual[1], |x| x.pose));
+                let f = ObjectFrame::from_hands(&l, &r);
+                self.width = f.separation - 2.0 * self.clearance;
+                self.start_z = f.pose.position.z;
+                self.frame = Some(f);
+                let (hl, hr) = f.hands();
+                arms.set_target(Arm::Left, t, hl, Some(0.5)).map_err(plan_err)?;
+                arms.set_target(Arm::Right, t, hr, Some(0.5)).map_err(plan_err)?;
+                f
+            }
+        };
+        let plan = |arms: &mut TaskSpaceArms, f: ObjectFrame, d: f64| -> Result<(), ScenarioError> {
+            let (hl, hr) = f.hands();
+            arms.set_target(Arm::Left, t, hl, Some(d)).map_err(plan_err)?;
+            arms.set_target(Arm::Right, t, hr, Some(d)).map_err(plan_err)
+        };
+        if (t - SQUEEZE_AT).abs() < 0.5 * DT {
+            let f = ObjectFrame { separation: self.width - self.squeeze, ..frame };
+            self.frame = Some(f);
+            plan(arms, f, 1.5)?;
+        }
+        if (t - LIFT_AT).abs() < 0.5 * DT && self.grasped {
+            let mut f = self.frame.unwrap_or(frame);
+            f.pose.position.z += self.lift;
+            self.frame = Some(f);
+            plan(arms, f, self.lift_s)?;
+        }
+        // The box's sides on the hands.
+        let y = frame.pose.orientation * Vector3::y();
+        let separation = (actual[0].position - actual[1].position).dot(&y);
+        let normal = (self.stiffness * (self.width - separation)).max(0.0);
+        if normal > 0.0 {
+            let f = y * normal;
+            sim.push("ee_left", [f.x, f.y, f.z, 0.0, 0.0, 0.0], DT)?;
+            sim.push("ee_right", [-f.x, -f.y, -f.z, 0.0, 0.0, 0.0], DT)?;
+        }
+        self.squeeze_max = self.squeeze_max.max(normal);
+        let carried = 2.0 * self.mu * normal >= self.mass * 9.81;
+        if !self.grasped && t >= GRASP_AT && carried && self.mass > 0.0 {
+            sim.add_payload(Attachment::BothHands, Payload::point(self.mass))?;
+            self.grasped = true;
+        }
+        if self.grasped && !self.dropped {
+            self.squeeze_min_lifted = self.squeeze_min_lifted.min(normal);
+            if !carried {
+                sim.remove_payload(Attachment::BothHands)?;
+                self.dropped = true;
+            }
+            let mid = 0.5 * (actual[0].position + actual[1].position);
+            self.lift_achieved = mid.z - self.start_z;
+            // The squeeze as the left hand's wrench estimate feels it (the box pushes it +y).
+            self.squeeze_estimated = arms.wrench(Arm::Left).fixed_rows::<3>(0).dot(&y);
+        }
+        for (k, arm) in Arm::BOTH.iter().enumerate() {
+            if let Some(r) = arms.reference(*arm, t) {
+                self.errors[k].add(&actual[k], &r.pose);
+            }
+        }
+        Ok(())
+    }
+
+    fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
+        let e = HandErrors {
+            pos_max: self.errors[0].pos_max.max(self.errors[1].pos_max),
+            rot_max: self.errors[0].rot_max.max(self.errors[1].rot_max),
+            rot_xy_max: 0.0,
+            pos_final: self.errors[0].pos_final.max(self.errors[1].pos_final),
+            rot_final: self.errors[0].rot_final.max(self.errors[1].rot_final),
+        };
+        e.report(m);
+        m.insert("box_width_m".into(), Metric::Number(self.width));
+        m.insert("box_lift_m".into(), Metric::Number(self.lift_achieved));
+        m.insert("box_held".into(), Metric::Flag(self.grasped && !self.dropped));
+        m.insert("squeeze_force_max_n".into(), Metric::Number(self.squeeze_max));
+        m.insert("squeeze_force_min_lifted_n".into(), Metric::Number(if self.squeeze_min_lifted.is_finite() { self.squeeze_min_lifted } else { 0.0 }));
+        m.insert("squeeze_force_estimated_n".into(), Metric::Number(self.squeeze_estimated));
+        m.insert("mass_true_kg".into(), Metric::Number(self.mass));
     }
 }
