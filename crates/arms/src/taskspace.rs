@@ -365,9 +365,10 @@ impl TaskSpaceImpedance {
         let minv_jt: SMatrix<f64, NV, 6> = chol.solve(&j.transpose());
         let lambda_inv = j * minv_jt;
         let ja = j.fixed_columns::<ARM_DOF>(self.first);
-        let smallest = (ja * ja.transpose()).symmetric_eigenvalues().min();
         let floor2 = c.singular_value_floor * c.singular_value_floor;
-        let singular = !(smallest > floor2);
+        // The smallest singular value is above the floor iff J_a J_a^T - floor^2 I is positive
+        // definite.
+        let singular = (ja * ja.transpose() - SMatrix::<f64, 6, 6>::identity() * floor2).cholesky().is_none();
         let Some(lambda_chol) = lambda_inv.cholesky() else {
             return self.held();
         };

@@ -147,17 +147,11 @@ impl RigidBodyTerms {
         self.gravity.copy_from(model.generalized_gravity(data, q)?);
         self.nonlinear.copy_from(model.nonlinear_effects(data, q, v)?);
         self.v.copy_from_slice(v);
-        let c = model.coriolis_matrix(data, q, v)?;
-        // C^T v without a heap temporary.
-        for (k, out) in self.coriolis_transpose_v.iter_mut().enumerate() {
-            *out = c.column(k).dot(&self.v);
-        }
+        self.coriolis_transpose_v.copy_from(model.coriolis_transpose_v(data, q, v)?);
         self.v_fixed = self.v;
         self.v_fixed.fixed_rows_mut::<NB>(0).fill(0.0);
-        let c = model.coriolis_matrix(data, q, self.v_fixed.as_slice())?;
-        for (k, out) in self.coriolis_transpose_v_fixed.iter_mut().enumerate() {
-            *out = c.column(k).dot(&self.v_fixed);
-        }
+        let v_fixed = self.v_fixed;
+        self.coriolis_transpose_v_fixed.copy_from(model.coriolis_transpose_v(data, q, v_fixed.as_slice())?);
         Ok(())
     }
 

@@ -47,9 +47,10 @@ impl<const N: usize, const L: usize> WrenchEstimator<N, L> {
     pub fn step(&mut self, residual: &SVector<f64, N>, jacobian: &SMatrix<f64, 6, N>) -> WrenchEstimate {
         let jjt = jacobian * jacobian.transpose();
         let lambda2 = self.damping * self.damping;
-        let smallest = jjt.symmetric_eigenvalues().min();
-        let damped = !(smallest > lambda2);
-        let a = if damped { jjt + SMatrix::<f64, 6, 6>::identity() * lambda2 } else { jjt };
+        // Every eigenvalue of J J^T is above lambda^2 iff J J^T - lambda^2 I is positive definite.
+        let shift = SMatrix::<f64, 6, 6>::identity() * lambda2;
+        let damped = (jjt - shift).cholesky().is_none();
+        let a = if damped { jjt + shift } else { jjt };
         let Some(chol) = a.cholesky() else {
             return WrenchEstimate { damped: true, ..self.last };
         };

@@ -329,6 +329,31 @@ impl Model {
         Ok(&data.coriolis)
     }
 
+    /// `C(q, v)^T v` in O(n), without the Coriolis matrix: it is the gradient of the kinetic
+    /// energy, `dT/dq_i = -H_i . (S_i x v_parent(i))`, with `H_i` the world spatial momentum of
+    /// the subtree of joint `i` (turning joint `i` moves its subtree rigidly and re-aims the
+    /// descendants' axes, which changes `T` only through the parent's twist seen from the
+    /// subtree). Result in `data.tau`.
+    pub fn coriolis_transpose_v<'d>(&self, data: &'d mut Data, q: &[f64], v: &[f64]) -> Result<&'d DVector<f64>, ModelError> {
+        self.check_data(data)?;
+        self.check_len("q", q)?;
+        self.check_len("v", v)?;
+        self.world_velocities(data, q, v);
+        data.f[0] = Force::ZERO;
+        for b in 1..self.nbodies() {
+            let oi = InertiaAtOrigin::from_inertia(&data.o_m_r[b].act_inertia(&self.inertias[b]));
+            data.f[b] = oi.mul_motion(&data.o_v[b]);
+        }
+        for b in (1..self.nbodies()).rev() {
+            let p = self.parents[b];
+            let w = data.o_s[b].cross(&data.o_v[p]);
+            data.tau[b - 1] = -w.dot(&data.f[b]);
+            let h = data.f[b];
+            data.f[p] += h;
+        }
+        Ok(&data.tau)
+    }
+
     /// Centre of mass of the moving bodies, in the world frame.
     pub fn center_of_mass(&self, data: &mut Data, q: &[f64]) -> Result<Vector3<f64>, ModelError> {
         self.check_data(data)?;

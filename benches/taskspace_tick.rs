@@ -1,0 +1,93 @@
+//! The whole 500 Hz control tick with both arms in floating-base task-space impedance and both
+//! observers (SPEC.md §8: <= 20 us median, <= 50 us p99.9): ball odometry, rigid-body terms of
+//! the 19-DOF model, the per-arm and floating-base residual observers, both hand wrenches, the
+//! balancing cascade with COM-lean, and (every tick here, the worst case; the executive runs it
+//! every second tick) both arms' task-space laws.
+//!
+//! Run: `cargo bench --bench taskspace_tick -- --warm-up-time 1 --measurement-time 3`.
+//! Besides criterion's estimate, `tick/percentiles` prints the median, p99 and p99.9 of
+//! individually timed ticks (criterion reports no tail percentiles).
+//!
+//! The sensor frames are recorded first from a closed-loop run on the simulator (sensor noise
+//! on, the robot balancing with both hands held), then replayed into the stack.
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use ballbot::executive::{ControlStack, Executive, Schedule};
+use ballbot::scenario::stack::{BallbotStack, StackConfig};
+use ballbot::scenario::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig};
+use ballbot_arms::{Arm, TaskSpaceConfig};
+use ballbot_io::{ActuatorCommand, SensorFrame, SimTransport};
+use ballbot_model::Model;
+use ballbot_sim::{Sim, SimConfig, Variant};
+use criterion::{criterion_group, criterion_main, Criterion};
+
+fn stack() -> BallbotStack {
+    let model = Model::from_urdf_str(Variant::SevenDof.urdf()).unwrap_or_else(|e| panic!("{e}"));
+    let mut stack = BallbotStack::new(StackConfig::new(Variant::SevenDof)).unwrap_or_else(|e| panic!("{e}"));
+    let mut c = TaskSpaceArmsConfig::new(0.002);
+    for (slot, arm) in c.controllers.iter_mut().zip(Arm::BOTH) {
+        let r = reach(&model, arm).unwrap_or_else(|e| panic!("{e}"));
+        *slot = Some(TaskSpaceConfig::table_5_2(arm, effort(&model, arm), r));
+    }
+    stack.set_task_space(TaskSpaceArms::new(model, c).unwrap_or_else(|e| panic!("{e}")));
+    stack
+}
+
+/// Frames of a 2 s closed-loop run, the stack left in task mode on both arms.
+fn recorded() -> (BallbotStack, Vec<SensorFrame>) {
+    let sim = Sim::new(SimConfig::new(Variant::SevenDof)).unwrap_or_else(|e| panic!("{e}"));
+    let transport = SimTransport::new(sim, 0.002).unwrap_or_else(|e| panic!("{e}"));
+    let mut exec = Executive::new(transport, stack(), Schedule::default()).unwrap_or_else(|e| panic!("{e}"));
+    let mut frames = Vec::with_capacity(1000);
+    for k in 0..1000 {
+        if k == 10 {
+            let ts = exec.stack_mut().task_space_mut().unwrap_or_else(|| panic!("task space"));
+            for arm in Arm::BOTH {
+                ts.set_mode(arm, ArmMode::Task, 0.02).unwrap_or_else(|e| panic!("{e}"));
+            }
+        }
+        let tick = exec.step().unwrap_or_else(|e| panic!("{e}"));
+        frames.push(tick.frame);
+    }
+    let (_, stack) = exec.parts_mut();
+    let stack = std::mem::replace(stack, self::stack());
+    (stack, frames)
+}
+
+#[inline]
+fn tick(stack: &mut BallbotStack, frame: &SensorFrame, t: f64, command: &mut ActuatorCommand) {
+    stack.estimate(frame, t);
+    stack.balance(t, command);
+    stack.arms(t, command);
+}
+
+fn bench_tick(c: &mut Criterion) {
+    let (mut stack, frames) = recorded();
+    let mut command = ActuatorCommand::default();
+    let mut k = 0usize;
+    c.bench_function("tick/taskspace_both_arms_both_observers", |b| {
+        b.iter(|| {
+            let f = &frames[k % frames.len()];
+            tick(&mut stack, black_box(f), f.t, &mut command);
+            k += 1;
+            black_box(command.arm[0]);
+        })
+    });
+    // Tail percentiles of individually timed ticks.
+    let n = 20_000;
+    let mut times = Vec::with_capacity(n);
+    for i in 0..n {
+        let f = &frames[i % frames.len()];
+        let start = Instant::now();
+        tick(&mut stack, black_box(f), f.t, &mut command);
+        times.push(start.elapsed().as_secs_f64() * 1e6);
+    }
+    times.sort_by(f64::total_cmp);
+    let pct = |p: f64| times[((p * n as f64) as usize).min(n - 1)];
+    println!("tick/percentiles: median {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.2} us ({n} ticks)", pct(0.5), pct(0.99), pct(0.999), times[n - 1]);
+}
+
+criterion_group!(benches, bench_tick);
+criterion_main!(benches);

@@ -1,0 +1,76 @@
+//! The 500 Hz control tick with both arms in task-space impedance and both observers does
+//! not touch the heap: a counting global allocator around 1000 ticks of the stack (estimate,
+//! balance, both arms every tick) on sensor frames recorded from a closed-loop run.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use ballbot::executive::{ControlStack, Executive, Schedule};
+use ballbot::scenario::stack::{BallbotStack, StackConfig};
+use ballbot::scenario::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig};
+use ballbot_arms::{Arm, TaskSpaceConfig};
+use ballbot_io::{ActuatorCommand, SimTransport};
+use ballbot_model::Model;
+use ballbot_sim::{Sim, SimConfig, Variant};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn stack() -> BallbotStack {
+    let model = Model::from_urdf_str(Variant::SevenDof.urdf()).unwrap();
+    let mut stack = BallbotStack::new(StackConfig::new(Variant::SevenDof)).unwrap();
+    let mut c = TaskSpaceArmsConfig::new(0.002);
+    for (slot, arm) in c.controllers.iter_mut().zip(Arm::BOTH) {
+        *slot = Some(TaskSpaceConfig::table_5_2(arm, effort(&model, arm), reach(&model, arm).unwrap()));
+    }
+    stack.set_task_space(TaskSpaceArms::new(model, c).unwrap());
+    stack
+}
+
+#[test]
+fn the_task_space_tick_does_not_allocate() {
+    let sim = Sim::new(SimConfig::new(Variant::SevenDof)).unwrap();
+    let transport = SimTransport::new(sim, 0.002).unwrap();
+    let mut exec = Executive::new(transport, stack(), Schedule::default()).unwrap();
+    let mut frames = Vec::with_capacity(1000);
+    for k in 0..1000 {
+        if k == 10 {
+            let ts = exec.stack_mut().task_space_mut().unwrap();
+            for arm in Arm::BOTH {
+                ts.set_mode(arm, ArmMode::Task, 0.02).unwrap();
+            }
+        }
+        frames.push(exec.step().unwrap().frame);
+    }
+    let stack = exec.stack_mut();
+    let mut command = ActuatorCommand::default();
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    for f in &frames {
+        stack.estimate(f, f.t);
+        stack.balance(f.t, &mut command);
+        stack.arms(f.t, &mut command);
+    }
+    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    assert!(command.is_finite());
+    let ts = stack.task_space().unwrap();
+    assert!(ts.output(Arm::Right).is_some(), "the right arm ran its task-space law");
+    assert_eq!(after - before, 0, "{} allocations in {} ticks", after - before, frames.len());
+}
