@@ -366,3 +366,60 @@ class Sim:
     def schedule_remove_payload(self, t: float, where: _Where) -> None: ...
     def schedule_deploy_legs(self, t: float) -> None: ...
     def schedule_retract_legs(self, t: float) -> None: ...
+
+class ResidualObserver:
+    """Residual momentum observer of the 7-DOF ballbot (thesis 4.4.3, eq. 4.12 in the standard
+    form of De Luca et al. 2006): ``r = K [p - p(0) - int (tau + C^T v - g + r)]`` with
+    ``p = M(q) v`` converges, at cut-off ``gain`` (1/s), to ``J^T F`` of the wrenches the
+    environment applies. ``fixed_base=False`` (default): the whole floating-base model, so
+    that base motion (measured ``v`` of the ball, lean and yaw) is momentum, not contact;
+    ``fixed_base=True``: each arm on a fixed body (base velocity ignored, base rows zero).
+    ``gain * dt`` must be below 1 (ValueError otherwise). Each ``step`` also updates both
+    hands' wrench estimates ``W = J^T# r - W_0`` (eq. 4.13, a 50-sample moving average)."""
+
+    def __init__(self, gain: float = 50.0, dt: float = 0.002, fixed_base: bool = False, wrench_damping: float = 1e-3) -> None: ...
+    def step(self, q: _F64, v: _F64, tau: _F64) -> _F64:
+        """One sample: ``q``, ``v``, ``tau`` (19 each; ``tau`` the drive's generalised forces on
+        the base coordinates and the measured joint torques on the arms). Returns the residual
+        (19)."""
+    def tare(self) -> None:
+        """Take the next wrench estimates as the bias ``W_0``."""
+    def wrench(self, arm: str) -> _F64:
+        """``[force; moment]`` (6) the environment applies at the ``"left"`` or ``"right"`` hand."""
+    def payload_mass(self, arm: str) -> float:
+        """Payload in the hand, ``F . g / |g|^2`` (eq. 4.21, kg)."""
+    @property
+    def residual(self) -> _F64: ...
+
+class TaskSpaceImpedance:
+    """Floating-base task-space impedance of one arm on the 19-DOF ballbot (thesis ch. 5):
+    ``tau = J^T F* + (I - J^T J^T#) tau_null`` with ``J^T# = Lambda J M^-1`` (eqs. 5.31-5.32),
+    the motion (5.19), force (5.25) or compliance (5.30) law for ``F*``, joint regulation in the
+    null space (5.33), minimum-jerk pose splines with slerp orientation (5.3.7) re-planned from
+    the current reference on every new target. ``gains``: ``"table_5_1"`` or ``"table_5_2"``
+    (physical stiffness, critical damping ``b = 2 sqrt(k Lambda_ii)``). Torques saturate to the
+    joints' effort limits."""
+
+    def __init__(self, arm: str = "right", gains: str = "table_5_1", law: str = "motion", dt: float = 0.004) -> None: ...
+    @property
+    def joint_indices(self) -> List[int]:
+        """This arm's coordinates in ``q`` (Sim input ``3 + (index - 5)``)."""
+    def hand_pose(self, q: _F64) -> "tuple[_F64, _F64]":
+        """``(position (3,), quaternion [x, y, z, w] (4,))`` of the hand at ``q``."""
+    def start(self, t: float, q: _F64) -> None:
+        """Hold the hand pose of ``q`` from ``t``."""
+    def set_target(self, t: float, position: _F64, quaternion: _F64, q: _F64, duration: Optional[float] = None) -> None:
+        """New pose target; ValueError for a non-unit quaternion, NaN, or a target out of the
+        arm's reach from its shoulder (at ``q``); the previous target then stays."""
+    def set_force_target(self, wrench: _F64) -> None:
+        """Desired wrench (6) of the environment on the hand; ValueError under the motion law."""
+    def step(self, t: float, q: _F64, v: _F64, wrench: Optional[_F64] = None) -> _F64:
+        """The arm's 7 joint torques at ``t``, ``q``, ``v``; ``wrench`` the estimated hand
+        wrench (used by the force and compliance laws). NaN input holds the last command."""
+    @property
+    def status(self) -> str:
+        """``"ok"``, ``"singular"`` (arm Jacobian near singular) or ``"held"``."""
+    @property
+    def error(self) -> _F64:
+        """Pose error ``[p_d - p; e_theta]`` of the last step."""
+    def reference_position(self, t: float) -> _F64: ...
