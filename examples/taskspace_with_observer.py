@@ -41,6 +41,7 @@ while t < 9.0:
     if abs(t - 3.0) < dt / 2:
         observer.tare()  # W_0 with the empty hand (eq. 4.13)
     if abs(t - 4.0) < dt / 2:
+        p_before, _ = arms[1].hand_pose(sim.state.q)
         sim.add_payload("right", 2.0)
     u = np.zeros(sim.nu)
     for arm in arms:
@@ -49,6 +50,10 @@ while t < 9.0:
         sim.step(u)
     t += dt
 
+goal = p0 + np.array([-0.05, 0.0, 0.1])
 p, _ = arms[1].hand_pose(sim.state.q)
-print(f"hand moved {np.linalg.norm(p - p0):.3f} m (target 0.112 m), status {arms[1].status}")
+print(f"hand {np.linalg.norm(p_before - goal) * 1000:.1f} mm from its target before the load, "
+      f"{np.linalg.norm(p - goal) * 1000:.1f} mm with 2 kg (800 N/m of Table 5.2), status {arms[1].status}")
+# Joint friction (stick-slip) biases the weighing by a few tenths of a kilogram here; see
+# tests/taskspace_scenarios.rs (wrench-estimate) for the measured errors.
 print(f"payload estimate {observer.payload_mass('right'):.2f} kg (2.00 kg in the hand)")

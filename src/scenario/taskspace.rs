@@ -103,14 +103,24 @@ fn shoulder_frame(arm: Arm) -> &'static str {
     }
 }
 
-/// The arm's reach from its shoulder: the straight arm of the zero pose (Table 4.2, 0.7355 m).
+/// The arm's reach from its shoulder: the farthest the hand gets over the elbow's range (the
+/// off-centre elbow puts the maximum a little past the straight arm's 0.7355 m, Table 4.2).
 pub fn reach(model: &Model, arm: Arm) -> Result<f64, ModelError> {
     let mut data = Data::new(model);
-    let q = vec![0.0; model.nv()];
-    model.forward_kinematics(&mut data, &q)?;
-    let s = data.frame_placement(model.frame(shoulder_frame(arm))?).map(|p| p.trans).unwrap_or_default();
-    let e = data.frame_placement(model.frame(if arm == Arm::Left { "ee_left" } else { "ee_right" })?).map(|p| p.trans).unwrap_or_default();
-    Ok((e - s).norm())
+    let mut q = vec![0.0; model.nv()];
+    let elbow = first_coordinate(arm) + 3;
+    let (lo, hi) = model.joints().get(elbow).map_or((0.0, 0.0), |j| (j.lower, j.upper));
+    let shoulder = model.frame(shoulder_frame(arm))?;
+    let hand = model.frame(if arm == Arm::Left { "ee_left" } else { "ee_right" })?;
+    let mut best = 0.0f64;
+    for k in 0..=400 {
+        q[elbow] = lo + (hi - lo) * k as f64 / 400.0;
+        model.forward_kinematics(&mut data, &q)?;
+        let s = data.frame_placement(shoulder).map(|p| p.trans).unwrap_or_default();
+        let e = data.frame_placement(hand).map(|p| p.trans).unwrap_or_default();
+        best = best.max((e - s).norm());
+    }
+    Ok(best)
 }
 
 /// Effort limits of an arm's joints.
