@@ -141,4 +141,7 @@ fn box_pick_squeezes_lifts_and_holds_the_box_while_balancing() {
     // The wrench observer feels the squeeze it applies.
     let (est, true_min) = (num(&m, "squeeze_force_estimated_n"), num(&m, "squeeze_force_min_lifted_n"));
     assert!((est - true_min).abs() <= 0.1 * true_min);
+    // And weighs the box from both hands' wrenches (eq. 4.21) for the COM-lean.
+    println!("box-pick: mass estimate {:.3} kg (true {:.1})", num(&m, "mass_estimate_kg"), num(&m, "mass_true_kg"));
+    assert!((num(&m, "mass_estimate_kg") - num(&m, "mass_true_kg")).abs() <= 0.1 * num(&m, "mass_true_kg"));
 }

@@ -663,7 +663,8 @@ pub(super) fn box_pick(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioE
     let q = hands_forward(0.0, 1.8, 0.15);
     let model = Model::from_urdf_str(Variant::SevenDof.urdf()).map_err(StackError::from)?;
     let configs = [Some(task_config(&model, Arm::Left, 2, &q)?), Some(task_config(&model, Arm::Right, 2, &q)?)];
-    let (sim, stack) = robot(p, &q, false, configs, PayloadSensing::None, WrenchSource::FloatingBase)?;
+    // The box is weighed from both hands' wrenches (eq. 4.21) for the COM-lean.
+    let (sim, stack) = robot(p, &q, false, configs, PayloadSensing::HandWrench, WrenchSource::FloatingBase)?;
     let script = BoxPick {
         truth: Truth::new(&sim)?,
         mass: p.real("box_kg"),
@@ -761,7 +762,9 @@ impl Script for BoxPick {
         Ok(())
     }
 
-    fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
+    fn finish(&self, rec: &Recorder, m: &mut Metrics) {
+        let end = rec.channel("t").and_then(|t| t.last().copied()).unwrap_or(0.0);
+        m.insert("mass_estimate_kg".into(), Metric::Number(super::metrics::mean_between(rec, "payload_est_kg", end - 1.0, end)));
         let e = HandErrors {
             pos_max: self.errors[0].pos_max.max(self.errors[1].pos_max),
             rot_max: self.errors[0].rot_max.max(self.errors[1].rot_max),

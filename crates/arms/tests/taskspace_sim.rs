@@ -72,13 +72,13 @@ impl Rig {
         self.data.frame_placement(self.shoulder).unwrap().trans
     }
 
-    /// One 4 ms arm tick (two 2 ms... simulator steps of 1 ms each, four of them).
+    /// One 4 ms arm tick: four 1 ms simulator steps.
     fn tick(&mut self, t: f64) -> [ballbot_arms::TaskSpaceOutput; 2] {
         self.update();
         let s = self.sim.state().clone();
         let mut u = vec![0.0; self.sim.nu()];
         let mut outs = [*self.ctrl[0].last(); 2];
-        for k in 0..2 {
+        for (k, out) in outs.iter_mut().enumerate() {
             let arm = if k == 0 { Arm::Left } else { Arm::Right };
             let a = first_coordinate(arm);
             let input = TaskSpaceInput {
@@ -90,9 +90,9 @@ impl Rig {
                 end_effector: &self.ee[k],
                 wrench: Vector6::zeros(),
             };
-            outs[k] = self.ctrl[k].step(&input);
-            for i in 0..7 {
-                u[3 + (a - 5) + i] = outs[k].torque[i];
+            *out = self.ctrl[k].step(&input);
+            for (dst, src) in u.iter_mut().skip(3 + (a - 5)).zip(out.torque.iter()) {
+                *dst = *src;
             }
         }
         for _ in 0..4 {
