@@ -5,6 +5,8 @@
 //! every second tick) both arms' task-space laws.
 //!
 //! Run: `cargo bench --bench taskspace_tick -- --warm-up-time 1 --measurement-time 3`.
+//! `tick/taskspace_amortised_arms_at_250_hz` is the executive's schedule (arms every second
+//! tick).
 //! Besides criterion's estimate, `tick/percentiles` prints the median, p99 and p99.9 of
 //! individually timed ticks (criterion reports no tail percentiles).
 //!
@@ -75,7 +77,21 @@ fn bench_tick(c: &mut Criterion) {
             black_box(command.arm[0]);
         })
     });
-    // Tail percentiles of individually timed ticks.
+    // As the executive schedules it: the arms every second tick (250 Hz).
+    let mut k2 = 0usize;
+    c.bench_function("tick/taskspace_amortised_arms_at_250_hz", |b| {
+        b.iter(|| {
+            let f = &frames[k2 % frames.len()];
+            stack.estimate(black_box(f), f.t);
+            stack.balance(f.t, &mut command);
+            if k2 % 2 == 0 {
+                stack.arms(f.t, &mut command);
+            }
+            k2 += 1;
+            black_box(command.arm[0]);
+        })
+    });
+    // Tail percentiles of individually timed ticks (arms every tick).
     let n = 20_000;
     let mut times = Vec::with_capacity(n);
     for i in 0..n {
