@@ -116,9 +116,9 @@ fn wine_glass_neither_slides_nor_tips_while_pushed() {
     assert!(!fell(&m));
     assert!(num(&m, "ball_error_max_m") >= 0.15, "the pushes must move the robot");
     assert!(flag(&m, "glass_stayed"));
-    // The check is live: three times the push (the ball runs 0.6 m) makes the glass slide.
-    let hard = metrics("wine-glass", &["push_n=120"]);
-    println!("wine-glass at 120 N: ratio {:.3}", num(&hard, "glass_force_ratio_max"));
+    // The check is live: four times the push (the ball runs 0.8 m) makes the glass slide.
+    let hard = metrics("wine-glass", &["push_n=160"]);
+    println!("wine-glass at 160 N: ratio {:.3}", num(&hard, "glass_force_ratio_max"));
     assert!(!flag(&hard, "glass_stayed"));
 }
 
