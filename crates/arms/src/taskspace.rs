@@ -467,3 +467,39 @@ impl BallIntegration {
         ([self.position.x, self.position.y], [self.velocity.x, self.velocity.y])
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ball_method_2_integrates_the_task_acceleration_through_j_ps_weighted_by_alpha() {
+        // J_Ps of a hand: the ball columns move the hand 1:1 in x and y.
+        let mut j = SMatrix::<f64, 6, NV>::zeros();
+        j[(0, 0)] = 1.0;
+        j[(1, 1)] = 1.0;
+        let mut b = BallIntegration::new([0.0, 0.5], 0.01, 10.0, [1.0, 2.0]).unwrap();
+        let xdd = Vector6::new(0.2, -0.4, 1.0, 0.0, 0.0, 0.0);
+        let (mut p, mut v) = ([0.0; 2], [0.0; 2]);
+        for _ in 0..100 {
+            (p, v) = b.step([xdd * 10.0, xdd], [&j, &j]);
+        }
+        // After 1 s: x-dot* = xdd * 1 s; only the right arm counts, at alpha 0.5 (eq. 5.36).
+        assert!((v[0] - 0.1).abs() < 1e-12 && (v[1] + 0.2).abs() < 1e-12, "{v:?}");
+        // Euler sum of the ramp: 0.5 * 0.2 * dt^2 * (1 + ... + 100).
+        assert!((p[0] - (1.0 + 0.5 * 0.2 * 1e-4 * 5050.0)).abs() < 1e-12, "{p:?}");
+        assert!(BallIntegration::new([1.2, 0.0], 0.01, 1.0, [0.0; 2]).is_err());
+    }
+
+    #[test]
+    fn ball_method_2_saturates_the_ball_speed() {
+        let mut j = SMatrix::<f64, 6, NV>::zeros();
+        j[(0, 0)] = 1.0;
+        let mut b = BallIntegration::new([1.0, 1.0], 0.01, 0.3, [0.0; 2]).unwrap();
+        let mut v = [0.0; 2];
+        for _ in 0..1000 {
+            (_, v) = b.step([Vector6::new(5.0, 0.0, 0.0, 0.0, 0.0, 0.0); 2], [&j, &j]);
+        }
+        assert!((v[0] - 0.3).abs() < 1e-12);
+    }
+}
