@@ -4,6 +4,7 @@
 
 use ballbot_sim::{Attachment, Payload, Sim, SimConfig, Variant};
 
+use super::manipulation;
 use super::metrics::{self, Metric, Metrics};
 use super::params::{Params, Spec};
 use super::record::Recorder;
@@ -31,7 +32,7 @@ impl Definition {
     }
 }
 
-pub const CATALOG: [Definition; 8] = [
+pub const CATALOG: [Definition; 14] = [
     Definition {
         name: "lift-10kg-2dof",
         thesis: "3.3.1, Fig. 3.7",
@@ -166,6 +167,54 @@ pub const CATALOG: [Definition; 8] = [
         },
         build: |p| arms_7dof(p, ArmShape::IncreasingPayload),
     },
+    Definition {
+        name: "wrench-estimate",
+        thesis: "4.6.1.1, Fig. 4.20",
+        summary: "on legs, six masses held in turn in the right hand, weighed from the estimated hand wrench",
+        target: "force error <= 11% worst, 6.8% mean",
+        specs: manipulation::wrench_estimate_specs,
+        build: manipulation::wrench_estimate,
+    },
+    Definition {
+        name: "ee-min-jerk",
+        thesis: "5.4.2.1, Figs. 5.5-5.6, Table 5.1",
+        summary: "balancing, the right hand follows a minimum-jerk move of 0.27 m with a 90 deg turn in task space",
+        target: "error <= 0.01 m, 0.1 rad; final 0.007 m, 0.0277 rad; under 6 s",
+        specs: manipulation::ee_min_jerk_specs,
+        build: manipulation::ee_min_jerk,
+    },
+    Definition {
+        name: "posture-under-push",
+        thesis: "5.4.2.2, Figs. 5.7-5.8, Table 5.2",
+        summary: "balancing, both hands hold world poses while pushes move the ball +-0.2 m, then the body yaws +-30 deg",
+        target: "pushes: hands within 0.05 m, +-4 deg (x, y); yaw: within 0.1 m",
+        specs: manipulation::posture_under_push_specs,
+        build: manipulation::posture_under_push,
+    },
+    Definition {
+        name: "wine-glass",
+        thesis: "5.5.1, Fig. 5.9",
+        summary: "a free glass rests on the right palm while the balancing robot is pushed",
+        target: "the glass neither slides nor tips",
+        specs: manipulation::wine_glass_specs,
+        build: manipulation::wine_glass,
+    },
+    Definition {
+        name: "cup-circle",
+        thesis: "5.5.2, Fig. 5.10",
+        summary: "the right hand carries a cup of water on a horizontal circle, the left hand holds, the ball station-keeps",
+        target: "circle tracked, cup upright (no spill)",
+        specs: manipulation::cup_circle_specs,
+        build: manipulation::cup_circle,
+    },
+    Definition {
+        name: "box-pick",
+        thesis: "5.5.3, Fig. 5.11",
+        summary: "balancing, both hands squeeze a box through the object frame (midpoint pose + separation, mirrored hands) and lift it",
+        target: "box held and lifted while balancing",
+        specs: manipulation::box_pick_specs,
+        build: manipulation::box_pick,
+    },
 ];
 
 /// The scenario called `name`.
@@ -192,7 +241,7 @@ fn common_specs() -> Vec<Spec> {
     ]
 }
 
-fn sim_config(p: &Params, variant: Variant) -> SimConfig {
+pub(super) fn sim_config(p: &Params, variant: Variant) -> SimConfig {
     let mut c = SimConfig::new(variant);
     c.seed = p.count("seed");
     c.sensors.noise = p.flag("noise");
@@ -200,7 +249,7 @@ fn sim_config(p: &Params, variant: Variant) -> SimConfig {
     c
 }
 
-fn stack_config(p: &Params, variant: Variant, payload: PayloadSensing) -> StackConfig {
+pub(super) fn stack_config(p: &Params, variant: Variant, payload: PayloadSensing) -> StackConfig {
     let mut c = StackConfig::new(variant);
     c.com_compensation = p.flag("com_compensation");
     c.lean_rate_feedback = p.flag("lean_rate_feedback");

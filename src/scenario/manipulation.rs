@@ -1,0 +1,784 @@
+//! The manipulation experiments of 4.6.1 and ch. 5 as scenarios: the wrench estimate on legs,
+//! task-space trajectory and posture control while balancing, and the applications of 5.5.
+//! Each installs [`TaskSpaceArms`] in the balancing stack, scripts hand targets and
+//! disturbances, and reports the hand metrics measured on the simulator's true state (as the
+//! thesis measured them with an external camera, 5.4.1).
+
+use ballbot_arms::{first_coordinate, Arm, ObjectFrame, Pose, TaskSpaceConfig};
+use ballbot_model::ballbot::MAX_NV;
+use ballbot_model::{Data, FrameId, Model};
+use ballbot_sim::{Attachment, Payload, Sim, Variant};
+use nalgebra::{UnitQuaternion, Vector3};
+
+use super::catalog::{sim_config, stack_config};
+use super::metrics::{Metric, Metrics};
+use super::params::{Params, Spec};
+use super::record::Recorder;
+use super::runner::{ScenarioError, Script, Setup};
+use super::stack::{BallbotStack, PayloadSensing, StackError};
+use super::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig, WrenchSource};
+
+const DT: f64 = 0.002;
+
+fn plan_err(e: ballbot_arms::ArmsError) -> ScenarioError {
+    ScenarioError::Stack(StackError::Plan { reason: e.to_string() })
+}
+
+/// Joint pose of both arms (left, right) with the elbows bent and the hands in front.
+fn hands_forward(shoulder_flexion: f64, elbow: f64, abduction: f64) -> Vec<f64> {
+    let mut q = vec![0.0; MAX_NV];
+    for (arm, sign) in [(Arm::Left, 1.0), (Arm::Right, -1.0)] {
+        let a = first_coordinate(arm);
+        q[a] = shoulder_flexion;
+        q[a + 1] = abduction * sign;
+        q[a + 3] = elbow;
+    }
+    q
+}
+
+/// The hand's true pose in the simulator.
+struct Truth {
+    model: Model,
+    data: Data,
+    frames: [FrameId; 2],
+}
+
+impl Truth {
+    fn new(sim: &Sim) -> Result<Truth, ScenarioError> {
+        let model = sim.plant().model().clone();
+        let frames = [model.frame("ee_left").map_err(StackError::from)?, model.frame("ee_right").map_err(StackError::from)?];
+        Ok(Truth { data: Data::new(&model), model, frames })
+    }
+
+    fn poses(&mut self, sim: &Sim) -> [Pose; 2] {
+        let q = sim.state().q.as_slice();
+        if self.model.forward_kinematics(&mut self.data, q).is_err() {
+            return [Pose::new(Vector3::repeat(f64::NAN), UnitQuaternion::identity()); 2];
+        }
+        self.frames.map(|f| self.data.frame_placement(f).map_or(Pose::new(Vector3::repeat(f64::NAN), UnitQuaternion::identity()), |p| Pose::from_rotation(&p.rot, p.trans)))
+    }
+
+    /// Linear velocity of the hands' origins (true state).
+    fn velocities(&mut self, sim: &Sim) -> [Vector3<f64>; 2] {
+        let (q, v) = (sim.state().q.as_slice(), sim.state().v.as_slice());
+        let mut out = [Vector3::zeros(); 2];
+        for (k, f) in self.frames.iter().enumerate() {
+            if let Ok(j) = self.model.frame_jacobian(&mut self.data, q, *f) {
+                out[k] = Vector3::new((0..v.len()).map(|c| j[(0, c)] * v[c]).sum(), (0..v.len()).map(|c| j[(1, c)] * v[c]).sum(), (0..v.len()).map(|c| j[(2, c)] * v[c]).sum());
+            }
+        }
+        out
+    }
+}
+
+/// Largest and last hand errors (true pose against the reference) over a time window.
+#[derive(Clone, Copy, Debug, Default)]
+struct HandErrors {
+    pos_max: f64,
+    rot_max: f64,
+    /// Largest rotation error about the world x and y axes (the thesis's "x and y axis").
+    rot_xy_max: f64,
+    pos_final: f64,
+    rot_final: f64,
+}
+
+impl HandErrors {
+    fn add(&mut self, actual: &Pose, reference: &Pose) {
+        let p = (actual.position - reference.position).norm();
+        let r = actual.orientation.angle_to(&reference.orientation);
+        let axis = (reference.orientation * actual.orientation.inverse()).scaled_axis();
+        self.pos_max = self.pos_max.max(p);
+        self.rot_max = self.rot_max.max(r);
+        self.rot_xy_max = self.rot_xy_max.max(axis.x.abs().max(axis.y.abs()));
+        self.pos_final = p;
+        self.rot_final = r;
+    }
+
+    fn report(&self, m: &mut Metrics) {
+        m.insert("ee_pos_error_max_m".into(), Metric::Number(self.pos_max));
+        m.insert("ee_rot_error_max_rad".into(), Metric::Number(self.rot_max));
+        m.insert("ee_pos_error_final_m".into(), Metric::Number(self.pos_final));
+        m.insert("ee_rot_error_final_rad".into(), Metric::Number(self.rot_final));
+    }
+}
+
+/// The task-space configuration of Table 5.1 or 5.2 for `arm`, holding the posture of `q`.
+fn task_config(model: &Model, arm: Arm, table: u32, q: &[f64]) -> Result<TaskSpaceConfig, ScenarioError> {
+    let r = reach(model, arm).map_err(StackError::from)?;
+    let mut c = if table == 1 { TaskSpaceConfig::table_5_1(arm, effort(model, arm), r) } else { TaskSpaceConfig::table_5_2(arm, effort(model, arm), r) };
+    c.dt = 2.0 * DT;
+    let a = first_coordinate(arm);
+    c.null_posture = nalgebra::SVector::<f64, 7>::from_fn(|i, _| q.get(a + i).copied().unwrap_or(0.0));
+    Ok(c)
+}
+
+/// Build the 7-DOF robot at joint pose `q` (legs deployed if asked) with the stack and the
+/// task-space arms.
+fn robot(p: &Params, q: &[f64], legs: bool, configs: [Option<TaskSpaceConfig>; 2], payload: PayloadSensing, source: WrenchSource) -> Result<(Sim, BallbotStack), ScenarioError> {
+    let torque_feedback = p.real("torque_feedback");
+    let variant = Variant::SevenDof;
+    let mut sim = Sim::new(sim_config(p, variant))?;
+    sim.reset(Some(q), None)?;
+    if legs {
+        sim.deploy_legs();
+    }
+    let mut stack = BallbotStack::new(stack_config(p, variant, payload))?;
+    let mut arm_q = [0.0; ballbot_io::MAX_ARM];
+    for (dst, src) in arm_q.iter_mut().zip(q.iter().skip(5)) {
+        *dst = *src;
+    }
+    stack.initialise_arms(&arm_q);
+    let mut c = TaskSpaceArmsConfig::new(DT);
+    c.controllers = configs;
+    c.wrench_source = source;
+    c.torque_feedback = torque_feedback;
+    // The controller's model of the robot, without the payloads it does not know about.
+    let model = Model::from_urdf_str(variant.urdf()).map_err(StackError::from)?;
+    stack.set_task_space(TaskSpaceArms::new(model, c)?);
+    Ok((sim, stack))
+}
+
+fn ts(stack: &mut BallbotStack) -> Result<&mut TaskSpaceArms, ScenarioError> {
+    stack.task_space_mut().ok_or_else(|| ScenarioError::Stack(StackError::Plan { reason: "no task-space arms installed".into() }))
+}
+
+/// Switch both arms (those with controllers) to task mode at `from`, holding the hands.
+fn hold_hands_from(stack: &mut BallbotStack, t: f64, from: f64) -> Result<(), ScenarioError> {
+    let arms = ts(stack)?;
+    for arm in Arm::BOTH {
+        if t >= from && arms.mode(arm) == ArmMode::Joint && arms.target(arm).is_some() {
+            arms.set_mode(arm, ArmMode::Task, t).map_err(plan_err)?;
+        }
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------
+// wrench-estimate (4.6.1.1)
+
+pub(super) fn wrench_estimate_specs() -> Vec<Spec> {
+    vec![
+        Spec::real("mass_step_kg", 1.0, 0.1, 2.0, "kg", "the six masses are 1..6 times this"),
+        Spec::real("hold_s", 4.0, 1.0, 60.0, "s", "time each mass is held"),
+        Spec::real("gap_s", 1.5, 0.5, 60.0, "s", "empty hand between masses"),
+        Spec::real("torque_feedback", 0.0, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
+        Spec::real("null_kp", 20.0, 0.0, 500.0, "N m/rad", "posture stiffness of the holding arms (eq. 5.33)"),
+        Spec::real("null_kd", 2.0, 0.0, 50.0, "N m s/rad", "posture damping of the holding arms (eq. 5.33)"),
+        Spec::flag("floating_observer", true, "wrench from the floating-base observer (false: the per-arm fixed-base observer of 4.4.3)"),
+        Spec::real("duration_s", 36.0, 1.0, 600.0, "s", "simulated time"),
+    ]
+}
+
+struct WrenchEstimate {
+    /// (start, end, mass) of each hold.
+    holds: Vec<(f64, f64, f64)>,
+    next: usize,
+    holding: bool,
+}
+
+pub(super) fn wrench_estimate(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    let q = hands_forward(0.3, 1.4, 0.1);
+    let source = if p.flag("floating_observer") { WrenchSource::FloatingBase } else { WrenchSource::FixedBase };
+    let model = Model::from_urdf_str(Variant::SevenDof.urdf()).map_err(StackError::from)?;
+    // Both hands held in task space (Table 5.2 gains, with a damped posture: the thesis's
+    // K_qa,d = 0.01 leaves the null space undamped, and a moving arm is weighed worse): the
+    // joint PD of the balancing stack, sized on the straight arm's inertia, is too stiff for
+    // the bent arm's lighter shoulder.
+    let mut configs = [Some(task_config(&model, Arm::Left, 2, &q)?), Some(task_config(&model, Arm::Right, 2, &q)?)];
+    for c in configs.iter_mut().flatten() {
+        c.null_kp = nalgebra::SVector::from_element(p.real("null_kp"));
+        c.null_kd = nalgebra::SVector::from_element(p.real("null_kd"));
+    }
+    let (sim, stack) = robot(p, &q, true, configs, PayloadSensing::HandWrench, source)?;
+    let (hold, gap, step) = (p.real("hold_s"), p.real("gap_s"), p.real("mass_step_kg"));
+    let mut holds = Vec::new();
+    let mut t = 2.0;
+    for k in 1..=6 {
+        holds.push((t, t + hold, k as f64 * step));
+        t += hold + gap;
+    }
+    let duration = p.real("duration_s").max(t);
+    Ok((Setup { sim, stack, duration, steady_from: duration }, Box::new(WrenchEstimate { holds, next: 0, holding: false })))
+}
+
+impl Script for WrenchEstimate {
+    fn tick(&mut self, t: f64, sim: &mut Sim, stack: &mut BallbotStack) -> Result<(), ScenarioError> {
+        hold_hands_from(stack, t, 0.05)?;
+        if let Some(&(start, end, mass)) = self.holds.get(self.next) {
+            if !self.holding && t >= start {
+                sim.add_payload(Attachment::RightHand, Payload::point(mass))?;
+                self.holding = true;
+            }
+            if self.holding && t >= end {
+                sim.remove_payload(Attachment::RightHand)?;
+                self.holding = false;
+                self.next += 1;
+            }
+        }
+        Ok(())
+    }
+
+    fn finish(&self, rec: &Recorder, m: &mut Metrics) {
+        let mut errors = Vec::new();
+        for (k, &(_, end, mass)) in self.holds.iter().enumerate() {
+            // The estimate over the last 1.5 s of the hold (the arm has settled).
+            let est = super::metrics::mean_between(rec, "payload_est_kg", end - 1.5, end - 0.01);
+            m.insert(format!("mass_{}_estimate_kg", k + 1), Metric::Number(est));
+            m.insert(format!("mass_{}_true_kg", k + 1), Metric::Number(mass));
+            errors.push(100.0 * (est - mass).abs() / mass);
+        }
+        let max = errors.iter().copied().fold(0.0, f64::max);
+        let mean = errors.iter().sum::<f64>() / errors.len().max(1) as f64;
+        m.insert("force_error_max_pct".into(), Metric::Number(if errors.iter().all(|e| e.is_finite()) { max } else { f64::NAN }));
+        m.insert("force_error_mean_pct".into(), Metric::Number(mean));
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// ee-min-jerk (5.4.2.1)
+
+pub(super) fn ee_min_jerk_specs() -> Vec<Spec> {
+    vec![
+        Spec::real("distance_m", 0.27, 0.0, 0.4, "m", "length of the hand's translation"),
+        Spec::real("turn_deg", 90.0, 0.0, 120.0, "deg", "turn of the hand about the world y axis"),
+        Spec::real("move_s", 5.5, 0.5, 30.0, "s", "duration of the minimum-jerk move (thesis: < 6 s)"),
+        Spec::real("move_start_s", 2.0, 0.5, 60.0, "s", "start of the move"),
+        Spec::real("torque_feedback", 0.5, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
+        Spec::real("duration_s", 12.0, 1.0, 600.0, "s", "simulated time"),
+    ]
+}
+
+struct EeMinJerk {
+    start: f64,
+    move_s: f64,
+    distance: f64,
+    turn: f64,
+    planned: bool,
+    truth: Truth,
+    errors: HandErrors,
+    final_errors: HandErrors,
+    goal: Option<Pose>,
+}
+
+pub(super) fn ee_min_jerk(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    // Forearm forward, the right wrist flexed 0.75 rad: the 90 deg turn about y takes the
+    // wrist (limits +-90 deg) through the middle of its range.
+    let mut q = hands_forward(0.2, 1.4, 0.15);
+    q[first_coordinate(Arm::Right) + 5] = 0.75;
+    let model = Model::from_urdf_str(Variant::SevenDof.urdf()).map_err(StackError::from)?;
+    let right = task_config(&model, Arm::Right, 1, &q)?;
+    let (sim, stack) = robot(p, &q, false, [None, Some(right)], PayloadSensing::None, WrenchSource::FloatingBase)?;
+    let truth = Truth::new(&sim)?;
+    let duration = p.real("duration_s");
+    let script = EeMinJerk {
+        start: p.real("move_start_s"),
+        move_s: p.real("move_s"),
+        distance: p.real("distance_m"),
+        turn: p.real("turn_deg").to_radians(),
+        planned: false,
+        truth,
+        errors: HandErrors::default(),
+        final_errors: HandErrors::default(),
+        goal: None,
+    };
+    Ok((Setup { sim, stack, duration, steady_from: duration }, Box::new(script)))
+}
+
+impl Script for EeMinJerk {
+    fn tick(&mut self, t: f64, sim: &mut Sim, stack: &mut BallbotStack) -> Result<(), ScenarioError> {
+        let arms = ts(stack)?;
+        if t >= 0.2 && arms.mode(Arm::Right) == ArmMode::Joint {
+            arms.set_mode(Arm::Right, ArmMode::Task, t).map_err(plan_err)?;
+        }
+        if !self.planned && t >= self.start {
+            let from = arms.reference(Arm::Right, t).map_or(arms.hand_pose(Arm::Right), |r| r.pose);
+            // Up and in by `distance`; the palm turned about the world y axis.
+            let d = Vector3::new(-0.3, 0.2, 0.9).normalize() * self.distance;
+            let goal = Pose::new(from.position + d, UnitQuaternion::from_axis_angle(&Vector3::y_axis(), self.turn) * from.orientation);
+            arms.set_target(Arm::Right, t, goal, Some(self.move_s)).map_err(plan_err)?;
+            self.goal = Some(goal);
+            self.planned = true;
+        }
+        if self.planned {
+            let reference = arms.reference(Arm::Right, t).map(|r| r.pose);
+            let actual = self.truth.poses(sim)[1];
+            if let Some(r) = reference {
+                self.errors.add(&actual, &r);
+            }
+            if let Some(g) = self.goal {
+                self.final_errors.add(&actual, &g);
+            }
+        }
+        Ok(())
+    }
+
+    fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
+        let mut e = self.errors;
+        e.pos_final = self.final_errors.pos_final;
+        e.rot_final = self.final_errors.rot_final;
+        e.report(m);
+    }
+}
+
+
+// ---------------------------------------------------------------------------------------
+// posture-under-push (5.4.2.2), wine-glass (5.5.1), cup-circle (5.5.2)
+
+/// A push on the body `height` above the ball centre: `[force; moment]` at the body origin.
+fn body_push(force: Vector3<f64>, height: f64) -> [f64; 6] {
+    let m = Vector3::new(0.0, 0.0, height).cross(&force);
+    [force.x, force.y, force.z, m.x, m.y, m.z]
+}
+
+/// A free object resting on the right palm (5.5.1, 5.5.2): it stays if the contact force it
+/// needs, `f = m (a - g)` with `a` the palm's acceleration, lies inside the friction cone
+/// (`|f_t| <= mu f_n`) and inside the tipping limit (`|f_t| <= (r / h) f_n`, base radius `r`,
+/// centre of mass height `h`); `f_n` along the palm normal (the hand axis that pointed up at
+/// the start). The palm acceleration is the difference of the true hand velocity low-passed
+/// over `tau` (the free object does not feel contact chatter faster than that).
+#[derive(Clone, Copy, Debug)]
+struct FreeObject {
+    limit: f64,
+    normal_in_hand: Vector3<f64>,
+    last_velocity: Option<Vector3<f64>>,
+    accel: Vector3<f64>,
+    tau: f64,
+    ratio_max: f64,
+    tilt_max: f64,
+}
+
+impl FreeObject {
+    fn new(mu: f64, radius: f64, height: f64, hand: &Pose) -> FreeObject {
+        // The hand axis closest to the world's up.
+        let axes = [Vector3::x(), Vector3::y(), Vector3::z(), -Vector3::x(), -Vector3::y(), -Vector3::z()];
+        let normal_in_hand = axes.iter().copied().max_by(|a, b| (hand.orientation * a).z.total_cmp(&(hand.orientation * b).z)).unwrap_or(Vector3::z());
+        FreeObject { limit: mu.min(radius / height), normal_in_hand, last_velocity: None, accel: Vector3::zeros(), tau: 0.02, ratio_max: 0.0, tilt_max: 0.0 }
+    }
+
+    fn add(&mut self, hand: &Pose, velocity: &Vector3<f64>, dt: f64) {
+        if let Some(v0) = self.last_velocity {
+            let raw = (velocity - v0) / dt;
+            self.accel += (raw - self.accel) * (dt / (self.tau + dt));
+        }
+        self.last_velocity = Some(*velocity);
+        let f = self.accel - Vector3::new(0.0, 0.0, -9.81);
+        let n = hand.orientation * self.normal_in_hand;
+        let fn_ = f.dot(&n);
+        let ft = (f - n * fn_).norm();
+        let ratio = if fn_ > 0.0 { ft / fn_ } else { f64::INFINITY };
+        self.ratio_max = self.ratio_max.max(ratio);
+        self.tilt_max = self.tilt_max.max(ft.atan2(fn_));
+    }
+
+    fn report(&self, m: &mut Metrics, prefix: &str) {
+        m.insert(format!("{prefix}_force_ratio_max"), Metric::Number(self.ratio_max));
+        m.insert(format!("{prefix}_force_ratio_limit"), Metric::Number(self.limit));
+        m.insert(format!("{prefix}_tilt_max_deg"), Metric::Number(self.tilt_max.to_degrees()));
+        m.insert(format!("{prefix}_stayed"), Metric::Flag(self.ratio_max <= self.limit));
+    }
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum HoldShape {
+    PostureUnderPush,
+    WineGlass,
+    CupCircle,
+}
+
+/// Both hands in task space holding world poses while the body is pushed and yawed, or the
+/// right hand on a circle.
+struct HoldScript {
+    shape: HoldShape,
+    truth: Truth,
+    /// (time, force, duration) pushes on the body.
+    pushes: Vec<(f64, Vector3<f64>, f64)>,
+    next_push: usize,
+    push_height: f64,
+    /// (start, end, from, to) yaw reference moves.
+    yaws: Vec<(f64, f64, f64, f64)>,
+    /// Time from which the yaw phase counts.
+    yaw_from: f64,
+    measure_from: f64,
+    targets: Option<[Pose; 2]>,
+    translation: [HandErrors; 2],
+    yawing: [HandErrors; 2],
+    object: Option<FreeObject>,
+    object_spec: (f64, f64, f64),
+    circle: Option<(f64, f64, f64)>,
+    radius_error_max: f64,
+}
+
+pub(super) fn posture_under_push_specs() -> Vec<Spec> {
+    vec![
+        Spec::real("push_n", 40.0, 0.0, 1000.0, "N", "horizontal push on the body (each of four, +-x, +-y; 40 N for 1 s moves the ball 0.2 m)"),
+        Spec::real("push_s", 1.0, 0.01, 10.0, "s", "duration of each push"),
+        Spec::real("push_height_m", 1.0, 0.0, 1.7, "m", "height of the push above the ball centre"),
+        Spec::real("yaw_deg", 30.0, 0.0, 90.0, "deg", "body yaw of the second phase, +- (Fig. 5.8)"),
+        Spec::real("torque_feedback", 0.5, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
+        Spec::real("duration_s", 44.0, 1.0, 600.0, "s", "simulated time"),
+    ]
+}
+
+pub(super) fn wine_glass_specs() -> Vec<Spec> {
+    vec![
+        Spec::real("push_n", 40.0, 0.0, 1000.0, "N", "horizontal push on the body (each of four, +-x, +-y; 40 N for 1 s moves the ball 0.2 m)"),
+        Spec::real("push_s", 1.0, 0.01, 10.0, "s", "duration of each push"),
+        Spec::real("push_height_m", 1.0, 0.0, 1.7, "m", "height of the push above the ball centre"),
+        Spec::real("glass_kg", 0.3, 0.0, 2.0, "kg", "mass of the filled glass"),
+        Spec::real("mu", 0.5, 0.05, 2.0, "", "friction coefficient glass-palm"),
+        Spec::real("base_radius_m", 0.035, 0.005, 0.2, "m", "radius of the glass's foot"),
+        Spec::real("com_height_m", 0.09, 0.01, 0.5, "m", "height of the filled glass's centre of mass above the palm"),
+        Spec::real("torque_feedback", 0.5, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
+        Spec::real("duration_s", 24.0, 1.0, 600.0, "s", "simulated time"),
+    ]
+}
+
+pub(super) fn cup_circle_specs() -> Vec<Spec> {
+    vec![
+        Spec::real("radius_m", 0.08, 0.0, 0.2, "m", "radius of the horizontal circle"),
+        Spec::real("period_s", 8.0, 1.0, 60.0, "s", "time of one circle"),
+        Spec::real("loops", 2.0, 0.5, 10.0, "", "circles"),
+        Spec::real("cup_kg", 0.3, 0.0, 2.0, "kg", "mass of the cup of water"),
+        Spec::real("spill_deg", 15.0, 1.0, 45.0, "deg", "tilt of the apparent gravity in the cup at which the water spills"),
+        Spec::real("torque_feedback", 0.5, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
+        Spec::real("duration_s", 24.0, 1.0, 600.0, "s", "simulated time"),
+    ]
+}
+
+fn hold(p: &Params, shape: HoldShape) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    // Hands close in front of the body (elbows well bent), so that the arms can reach out
+    // as far as a push moves the body back; the forearms level, the wrists flexed up.
+    let mut q = hands_forward(0.0, 1.8, 0.15);
+    for arm in Arm::BOTH {
+        q[first_coordinate(arm) + 2] = 0.0;
+        q[first_coordinate(arm) + 5] = -0.3;
+    }
+    let model = Model::from_urdf_str(Variant::SevenDof.urdf()).map_err(StackError::from)?;
+    let configs = [Some(task_config(&model, Arm::Left, 2, &q)?), Some(task_config(&model, Arm::Right, 2, &q)?)];
+    let (mut sim, stack) = robot(p, &q, false, configs, PayloadSensing::None, WrenchSource::FloatingBase)?;
+    let truth = Truth::new(&sim)?;
+    let duration = p.real("duration_s");
+    let mut pushes = Vec::new();
+    let mut yaws = Vec::new();
+    let mut yaw_from = f64::INFINITY;
+    let mut circle = None;
+    let mut object_spec = (0.5, 0.035, 0.09);
+    match shape {
+        HoldShape::PostureUnderPush | HoldShape::WineGlass => {
+            let (f, d) = (p.real("push_n"), p.real("push_s"));
+            for (k, dir) in [Vector3::x(), -Vector3::x(), Vector3::y(), -Vector3::y()].iter().enumerate() {
+                pushes.push((4.0 + 5.0 * k as f64, dir * f, d));
+            }
+            if shape == HoldShape::PostureUnderPush {
+                let yaw = p.real("yaw_deg").to_radians();
+                yaw_from = 24.0;
+                yaws = vec![(24.0, 27.0, 0.0, yaw), (30.0, 36.0, yaw, -yaw), (38.0, 41.0, -yaw, 0.0)];
+            } else {
+                sim.add_payload(Attachment::RightHand, Payload::point(p.real("glass_kg")))?;
+                object_spec = (p.real("mu"), p.real("base_radius_m"), p.real("com_height_m"));
+            }
+        }
+        HoldShape::CupCircle => {
+            sim.add_payload(Attachment::RightHand, Payload::point(p.real("cup_kg")))?;
+            circle = Some((p.real("radius_m"), p.real("period_s"), p.real("loops")));
+            // A cup of water: it spills where the apparent gravity tilts by `spill_deg`.
+            object_spec = (p.real("spill_deg").to_radians().tan(), 1.0, 1.0);
+        }
+    }
+    let script = HoldScript {
+        shape,
+        truth,
+        pushes,
+        next_push: 0,
+        push_height: if shape == HoldShape::CupCircle { 0.0 } else { p.real("push_height_m") },
+        yaws,
+        yaw_from,
+        measure_from: 2.0,
+        targets: None,
+        translation: [HandErrors::default(); 2],
+        yawing: [HandErrors::default(); 2],
+        object: None,
+        object_spec,
+        circle,
+        radius_error_max: 0.0,
+    };
+    Ok((Setup { sim, stack, duration, steady_from: duration }, Box::new(script)))
+}
+
+pub(super) fn posture_under_push(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    hold(p, HoldShape::PostureUnderPush)
+}
+pub(super) fn wine_glass(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    hold(p, HoldShape::WineGlass)
+}
+pub(super) fn cup_circle(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    hold(p, HoldShape::CupCircle)
+}
+
+impl Script for HoldScript {
+    fn tick(&mut self, t: f64, sim: &mut Sim, stack: &mut BallbotStack) -> Result<(), ScenarioError> {
+        hold_hands_from(stack, t, 0.05)?;
+        while let Some(&(at, f, d)) = self.pushes.get(self.next_push) {
+            if t < at {
+                break;
+            }
+            sim.push("body", body_push(f, self.push_height), d)?;
+            self.next_push += 1;
+        }
+        for &(t0, t1, from, to) in &self.yaws {
+            if t >= t0 && t <= t1 + DT {
+                let s = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
+                let (f, df) = (s * s * s * (10.0 - 15.0 * s + 6.0 * s * s), 30.0 * s * s * (1.0 - s) * (1.0 - s));
+                let r = stack.references_mut();
+                r.yaw = from + (to - from) * f;
+                r.yaw_rate = (to - from) * df / (t1 - t0);
+            }
+        }
+        let actual = self.truth.poses(sim);
+        let velocity = self.truth.velocities(sim);
+        if t < self.measure_from {
+            return Ok(());
+        }
+        let arms = ts(stack)?;
+        let targets = match self.targets {
+            Some(x) => x,
+            None => {
+                // Hold the hands where the references are now (world frame, 5.4.2.2).
+                let x = [arms.reference(Arm::Left, t).map_or(actual[0], |r| r.pose), arms.reference(Arm::Right, t).map_or(actual[1], |r| r.pose)];
+                self.targets = Some(x);
+                let (mu, r, h) = self.object_spec;
+                if self.shape != HoldShape::PostureUnderPush {
+                    self.object = Some(FreeObject::new(mu, r, h, &actual[1]));
+                }
+                x
+            }
+        };
+        let mut reference = targets;
+        if let Some((radius, period, loops)) = self.circle {
+            let start = self.measure_from + 1.0;
+            let end = start + period * loops;
+            // The hand starts at the circle's +x point; the circle is horizontal about a centre
+            // `radius` behind it. Each tick the spline is re-planned 0.3 s ahead on the circle.
+            let lead = 0.3;
+            let phase = |t: f64| 2.0 * std::f64::consts::PI * ((t - start).clamp(0.0, end - start)) / period;
+            let on_circle = |t: f64| targets[1].position + Vector3::new(radius * (phase(t).cos() - 1.0), radius * phase(t).sin(), 0.0);
+            if t >= start - lead && t <= end + lead {
+                let goal = Pose::new(on_circle(t + lead), targets[1].orientation);
+                arms.set_target(Arm::Right, t, goal, Some(lead)).map_err(plan_err)?;
+            }
+            if t >= start && t <= end {
+                let centre = targets[1].position - Vector3::new(radius, 0.0, 0.0);
+                let d = actual[1].position - centre;
+                self.radius_error_max = self.radius_error_max.max((d.xy().norm() - radius).abs().max(d.z.abs()));
+            }
+            reference[1] = arms.reference(Arm::Right, t).map_or(targets[1], |r| r.pose);
+        }
+        let yawing = t >= self.yaw_from;
+        for k in 0..2 {
+            if yawing {
+                self.yawing[k].add(&actual[k], &reference[k]);
+            } else {
+                self.translation[k].add(&actual[k], &reference[k]);
+            }
+        }
+        if let Some(o) = self.object.as_mut() {
+            o.add(&actual[1], &velocity[1], DT);
+        }
+        Ok(())
+    }
+
+    fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
+        let worst = |e: &[HandErrors; 2]| HandErrors {
+            pos_max: e[0].pos_max.max(e[1].pos_max),
+            rot_max: e[0].rot_max.max(e[1].rot_max),
+            rot_xy_max: e[0].rot_xy_max.max(e[1].rot_xy_max),
+            pos_final: e[0].pos_final.max(e[1].pos_final),
+            rot_final: e[0].rot_final.max(e[1].rot_final),
+        };
+        let tr = worst(&self.translation);
+        tr.report(m);
+        m.insert("ee_rot_error_xy_max_rad".into(), Metric::Number(tr.rot_xy_max));
+        if self.yaw_from.is_finite() {
+            let y = worst(&self.yawing);
+            m.insert("ee_pos_error_yaw_max_m".into(), Metric::Number(y.pos_max));
+            m.insert("ee_rot_error_yaw_max_rad".into(), Metric::Number(y.rot_max));
+            m.insert("ee_pos_error_final_m".into(), Metric::Number(y.pos_final));
+            m.insert("ee_rot_error_final_rad".into(), Metric::Number(y.rot_final));
+        }
+        if let Some(o) = &self.object {
+            o.report(m, if self.shape == HoldShape::CupCircle { "cup" } else { "glass" });
+        }
+        if self.circle.is_some() {
+            m.insert("circle_radius_error_max_m".into(), Metric::Number(self.radius_error_max));
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// box-pick (5.5.3)
+
+pub(super) fn box_pick_specs() -> Vec<Spec> {
+    vec![
+        Spec::real("box_kg", 2.0, 0.0, 10.0, "kg", "mass of the box"),
+        Spec::real("clearance_m", 0.03, 0.0, 0.2, "m", "gap between each hand and the box at the start"),
+        Spec::real("squeeze_m", 0.07, 0.0, 0.2, "m", "how far inside the box's width the separation target goes (the hands' 800 N/m in series with the sides)"),
+        Spec::real("contact_stiffness", 3000.0, 100.0, 1e5, "N/m", "stiffness of the box's sides"),
+        Spec::real("mu", 0.6, 0.05, 2.0, "", "friction coefficient hand-box"),
+        Spec::real("lift_m", 0.15, 0.0, 0.4, "m", "lift height of the object frame"),
+        Spec::real("lift_s", 3.0, 0.5, 30.0, "s", "duration of the lift"),
+        Spec::real("torque_feedback", 0.5, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
+        Spec::real("duration_s", 14.0, 1.0, 600.0, "s", "simulated time"),
+    ]
+}
+
+/// The box between the hands: its sides push each hand out with `k (w - s)` along the
+/// object's y axis when the hands' separation `s` is below the width `w`; it is lifted with
+/// the hands (a payload split between them) once friction can carry it, `2 mu f_n >= m g`.
+struct BoxPick {
+    truth: Truth,
+    mass: f64,
+    clearance: f64,
+    squeeze: f64,
+    stiffness: f64,
+    mu: f64,
+    lift: f64,
+    lift_s: f64,
+    frame: Option<ObjectFrame>,
+    width: f64,
+    start_z: f64,
+    grasped: bool,
+    dropped: bool,
+    squeeze_max: f64,
+    squeeze_min_lifted: f64,
+    squeeze_estimated: f64,
+    lift_achieved: f64,
+    errors: [HandErrors; 2],
+}
+
+const SQUEEZE_AT: f64 = 2.0;
+const GRASP_AT: f64 = 4.0;
+const LIFT_AT: f64 = 4.5;
+
+pub(super) fn box_pick(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    let q = hands_forward(0.0, 1.8, 0.15);
+    let model = Model::from_urdf_str(Variant::SevenDof.urdf()).map_err(StackError::from)?;
+    let configs = [Some(task_config(&model, Arm::Left, 2, &q)?), Some(task_config(&model, Arm::Right, 2, &q)?)];
+    // The box is weighed from both hands' wrenches (eq. 4.21) for the COM-lean.
+    let (sim, stack) = robot(p, &q, false, configs, PayloadSensing::HandWrench, WrenchSource::FloatingBase)?;
+    let script = BoxPick {
+        truth: Truth::new(&sim)?,
+        mass: p.real("box_kg"),
+        clearance: p.real("clearance_m"),
+        squeeze: p.real("squeeze_m"),
+        stiffness: p.real("contact_stiffness"),
+        mu: p.real("mu"),
+        lift: p.real("lift_m"),
+        lift_s: p.real("lift_s"),
+        frame: None,
+        width: 0.0,
+        start_z: 0.0,
+        grasped: false,
+        dropped: false,
+        squeeze_max: 0.0,
+        squeeze_min_lifted: f64::INFINITY,
+        squeeze_estimated: 0.0,
+        lift_achieved: 0.0,
+        errors: [HandErrors::default(); 2],
+    };
+    Ok((Setup { sim, stack, duration: p.real("duration_s"), steady_from: p.real("duration_s") }, Box::new(script)))
+}
+
+impl Script for BoxPick {
+    fn tick(&mut self, t: f64, sim: &mut Sim, stack: &mut BallbotStack) -> Result<(), ScenarioError> {
+        hold_hands_from(stack, t, 0.05)?;
+        let actual = self.truth.poses(sim);
+        let arms = ts(stack)?;
+        if t < 1.0 {
+            return Ok(());
+        }
+        let frame = match self.frame {
+            Some(f) => f,
+            None => {
+                // The object frame of the hands as they are; the box fills the gap but the
+                // clearance on each side.
+                let (l, r) = (arms.reference(Arm::Left, t).map_or(actual[0], |x| x.pose), arms.reference(Arm::Right, t).map_or(actual[1], |x| x.pose));
+                let f = ObjectFrame::from_hands(&l, &r);
+                self.width = f.separation - 2.0 * self.clearance;
+                self.start_z = f.pose.position.z;
+                self.frame = Some(f);
+                let (hl, hr) = f.hands();
+                arms.set_target(Arm::Left, t, hl, Some(0.5)).map_err(plan_err)?;
+                arms.set_target(Arm::Right, t, hr, Some(0.5)).map_err(plan_err)?;
+                f
+            }
+        };
+        let plan = |arms: &mut TaskSpaceArms, f: ObjectFrame, d: f64| -> Result<(), ScenarioError> {
+            let (hl, hr) = f.hands();
+            arms.set_target(Arm::Left, t, hl, Some(d)).map_err(plan_err)?;
+            arms.set_target(Arm::Right, t, hr, Some(d)).map_err(plan_err)
+        };
+        if (t - SQUEEZE_AT).abs() < 0.5 * DT {
+            let f = ObjectFrame { separation: self.width - self.squeeze, ..frame };
+            self.frame = Some(f);
+            plan(arms, f, 1.5)?;
+        }
+        if (t - LIFT_AT).abs() < 0.5 * DT && self.grasped {
+            let mut f = self.frame.unwrap_or(frame);
+            f.pose.position.z += self.lift;
+            self.frame = Some(f);
+            plan(arms, f, self.lift_s)?;
+        }
+        // The box's sides on the hands.
+        let y = frame.pose.orientation * Vector3::y();
+        let separation = (actual[0].position - actual[1].position).dot(&y);
+        let normal = (self.stiffness * (self.width - separation)).max(0.0);
+        if normal > 0.0 {
+            let f = y * normal;
+            sim.push("ee_left", [f.x, f.y, f.z, 0.0, 0.0, 0.0], DT)?;
+            sim.push("ee_right", [-f.x, -f.y, -f.z, 0.0, 0.0, 0.0], DT)?;
+        }
+        self.squeeze_max = self.squeeze_max.max(normal);
+        let carried = 2.0 * self.mu * normal >= self.mass * 9.81;
+        if !self.grasped && t >= GRASP_AT && carried && self.mass > 0.0 {
+            sim.add_payload(Attachment::BothHands, Payload::point(self.mass))?;
+            self.grasped = true;
+        }
+        if self.grasped && !self.dropped {
+            self.squeeze_min_lifted = self.squeeze_min_lifted.min(normal);
+            if !carried {
+                sim.remove_payload(Attachment::BothHands)?;
+                self.dropped = true;
+            }
+            let mid = 0.5 * (actual[0].position + actual[1].position);
+            self.lift_achieved = mid.z - self.start_z;
+            // The squeeze as the left hand's wrench estimate feels it (the box pushes it +y).
+            self.squeeze_estimated = arms.wrench(Arm::Left).fixed_rows::<3>(0).dot(&y);
+        }
+        for (k, arm) in Arm::BOTH.iter().enumerate() {
+            if let Some(r) = arms.reference(*arm, t) {
+                self.errors[k].add(&actual[k], &r.pose);
+            }
+        }
+        Ok(())
+    }
+
+    fn finish(&self, rec: &Recorder, m: &mut Metrics) {
+        let end = rec.channel("t").and_then(|t| t.last().copied()).unwrap_or(0.0);
+        m.insert("mass_estimate_kg".into(), Metric::Number(super::metrics::mean_between(rec, "payload_est_kg", end - 1.0, end)));
+        let e = HandErrors {
+            pos_max: self.errors[0].pos_max.max(self.errors[1].pos_max),
+            rot_max: self.errors[0].rot_max.max(self.errors[1].rot_max),
+            rot_xy_max: 0.0,
+            pos_final: self.errors[0].pos_final.max(self.errors[1].pos_final),
+            rot_final: self.errors[0].rot_final.max(self.errors[1].rot_final),
+        };
+        e.report(m);
+        m.insert("box_width_m".into(), Metric::Number(self.width));
+        m.insert("box_lift_m".into(), Metric::Number(self.lift_achieved));
+        m.insert("box_held".into(), Metric::Flag(self.grasped && !self.dropped));
+        m.insert("squeeze_force_max_n".into(), Metric::Number(self.squeeze_max));
+        m.insert("squeeze_force_min_lifted_n".into(), Metric::Number(if self.squeeze_min_lifted.is_finite() { self.squeeze_min_lifted } else { 0.0 }));
+        m.insert("squeeze_force_estimated_n".into(), Metric::Number(self.squeeze_estimated));
+        m.insert("mass_true_kg".into(), Metric::Number(self.mass));
+    }
+}

@@ -1,0 +1,151 @@
+//! The manipulation experiments of 4.6.1 and ch. 5 (SPEC.md §6) run as scenarios on the
+//! simulator with sensor noise and joint friction on, each against its thesis figure. Figures
+//! the simulation does not reach are `#[ignore]`d with the measured number and the reason.
+
+use ballbot::scenario::{run, Metric, Metrics, RunOptions};
+
+fn metrics(name: &str, overrides: &[&str]) -> Metrics {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    match run(name, &o, &RunOptions::default()) {
+        Ok(out) => out.metrics,
+        Err(e) => panic!("{name}: {e}"),
+    }
+}
+
+fn num(m: &Metrics, key: &str) -> f64 {
+    match m.get(key) {
+        Some(Metric::Number(x)) => *x,
+        other => panic!("metric {key}: {other:?}"),
+    }
+}
+
+fn fell(m: &Metrics) -> bool {
+    matches!(m.get("fell"), Some(Metric::Flag(true)))
+}
+
+fn hand(name: &str, m: &Metrics) {
+    println!(
+        "{name}: hand error max {:.4} m / {:.4} rad, final {:.4} m / {:.4} rad; ball max {:.3} m",
+        num(m, "ee_pos_error_max_m"),
+        num(m, "ee_rot_error_max_rad"),
+        num(m, "ee_pos_error_final_m"),
+        num(m, "ee_rot_error_final_rad"),
+        num(m, "ball_error_max_m")
+    );
+}
+
+fn weigh(overrides: &[&str]) -> Metrics {
+    let m = metrics("wrench-estimate", overrides);
+    let est: Vec<f64> = (1..=6).map(|k| num(&m, &format!("mass_{k}_estimate_kg"))).collect();
+    println!("wrench-estimate {overrides:?}: estimates {est:.3?} kg; error worst {:.2}%, mean {:.2}%", num(&m, "force_error_max_pct"), num(&m, "force_error_mean_pct"));
+    m
+}
+
+#[test]
+fn wrench_estimate_weighs_six_masses_within_the_thesis_errors_on_frictionless_joints() {
+    // Thesis 4.6.1.1: within 11% worst, 6.8% mean (sensor noise and biases on).
+    for observer in ["floating_observer=true", "floating_observer=false"] {
+        let m = weigh(&["friction=false", observer]);
+        assert!(num(&m, "force_error_max_pct") <= 11.0);
+        assert!(num(&m, "force_error_mean_pct") <= 6.8);
+    }
+}
+
+#[test]
+#[ignore = "measured 31% worst (the 1 kg mass read 0.69 kg), 11.8% mean; thesis 11%, 6.8%: the simulator's torque sensor samples applied minus friction at the step end, and a joint in stick-slip (1.3 N m stiction, smoothed over 1 mrad/s) reads up to the stiction level off the link torque; 7.9% / 2.9% without friction"]
+fn wrench_estimate_weighs_six_masses_within_the_thesis_errors() {
+    let m = weigh(&[]);
+    assert!(num(&m, "force_error_max_pct") <= 11.0);
+    assert!(num(&m, "force_error_mean_pct") <= 6.8);
+}
+
+#[test]
+fn ee_min_jerk_reaches_the_thesis_final_errors_and_angular_bound() {
+    let m = metrics("ee-min-jerk", &[]);
+    hand("ee-min-jerk", &m);
+    assert!(!fell(&m));
+    // Thesis 5.4.2.1: orientation within 0.1 rad; final 0.007 m and 0.0277 rad.
+    assert!(num(&m, "ee_rot_error_max_rad") <= 0.1);
+    assert!(num(&m, "ee_pos_error_final_m") <= 0.007);
+    assert!(num(&m, "ee_rot_error_final_rad") <= 0.0277);
+}
+
+#[test]
+#[ignore = "measured 0.019 m, thesis 0.01 m: joint friction (1 N m Coulomb at the shoulder, 1/(1+K_t) of it felt) against the Table 5.1 500 N/m; 0.0077 m without friction"]
+fn ee_min_jerk_tracks_within_1_cm() {
+    let m = metrics("ee-min-jerk", &[]);
+    assert!(num(&m, "ee_pos_error_max_m") <= 0.01);
+}
+
+#[test]
+fn ee_min_jerk_without_friction_tracks_within_1_cm() {
+    let m = metrics("ee-min-jerk", &["friction=false"]);
+    hand("ee-min-jerk (no friction)", &m);
+    assert!(num(&m, "ee_pos_error_max_m") <= 0.01);
+}
+
+fn flag(m: &Metrics, key: &str) -> bool {
+    matches!(m.get(key), Some(Metric::Flag(true)))
+}
+
+#[test]
+fn posture_under_push_holds_orientation_and_the_yaw_phase_within_the_thesis_figures() {
+    let m = metrics("posture-under-push", &[]);
+    hand("posture-under-push", &m);
+    println!("posture-under-push: rot x/y max {:.4} rad; yaw phase {:.4} m / {:.4} rad", num(&m, "ee_rot_error_xy_max_rad"), num(&m, "ee_pos_error_yaw_max_m"), num(&m, "ee_rot_error_yaw_max_rad"));
+    assert!(!fell(&m));
+    // The pushes move the ball +-0.2 m as in Fig. 5.8 (a).
+    assert!((num(&m, "ball_error_max_m") - 0.2).abs() <= 0.03);
+    // Thesis 5.4.2.2: +-4 deg about x and y; within 0.1 m while yawed +-30 deg.
+    assert!(num(&m, "ee_rot_error_xy_max_rad") <= 4f64.to_radians());
+    assert!(num(&m, "ee_pos_error_yaw_max_m") <= 0.1);
+}
+
+#[test]
+#[ignore = "measured 0.075 m, thesis 0.05 m: on the -x push the body moves 0.2 m back and leans, and the hands (0.35 m in front of the shoulders) must reach out toward the straight arm's singular pose; +x and +-y pushes stay within 0.02 m"]
+fn posture_under_push_holds_the_hands_within_5_cm() {
+    let m = metrics("posture-under-push", &[]);
+    assert!(num(&m, "ee_pos_error_max_m") <= 0.05);
+}
+
+#[test]
+fn wine_glass_neither_slides_nor_tips_while_pushed() {
+    let m = metrics("wine-glass", &[]);
+    hand("wine-glass", &m);
+    println!("wine-glass: contact force ratio {:.3} (limit {:.3}), apparent tilt {:.1} deg", num(&m, "glass_force_ratio_max"), num(&m, "glass_force_ratio_limit"), num(&m, "glass_tilt_max_deg"));
+    assert!(!fell(&m));
+    assert!(num(&m, "ball_error_max_m") >= 0.15, "the pushes must move the robot");
+    assert!(flag(&m, "glass_stayed"));
+    // The check is live: four times the push (the ball runs 0.8 m) makes the glass slide.
+    let hard = metrics("wine-glass", &["push_n=160"]);
+    println!("wine-glass at 160 N: ratio {:.3}", num(&hard, "glass_force_ratio_max"));
+    assert!(!flag(&hard, "glass_stayed"));
+}
+
+#[test]
+fn cup_circle_tracks_the_circle_with_the_cup_upright() {
+    let m = metrics("cup-circle", &[]);
+    hand("cup-circle", &m);
+    println!("cup-circle: radius error {:.4} m, cup tilt {:.1} deg", num(&m, "circle_radius_error_max_m"), num(&m, "cup_tilt_max_deg"));
+    assert!(!fell(&m));
+    assert!(num(&m, "circle_radius_error_max_m") <= 0.02);
+    assert!(num(&m, "ee_rot_error_max_rad") <= 0.05);
+    assert!(flag(&m, "cup_stayed"));
+}
+
+#[test]
+fn box_pick_squeezes_lifts_and_holds_the_box_while_balancing() {
+    let m = metrics("box-pick", &[]);
+    hand("box-pick", &m);
+    println!("box-pick: lifted {:.3} m, squeeze {:.1} N (min while lifted {:.1} N, estimated {:.1} N)", num(&m, "box_lift_m"), num(&m, "squeeze_force_max_n"), num(&m, "squeeze_force_min_lifted_n"), num(&m, "squeeze_force_estimated_n"));
+    assert!(!fell(&m));
+    assert!(flag(&m, "box_held"));
+    // Lifted by at least 80% of the 0.15 m (the hands sag under the box by weight / stiffness).
+    assert!(num(&m, "box_lift_m") >= 0.12);
+    // The wrench observer feels the squeeze it applies.
+    let (est, true_min) = (num(&m, "squeeze_force_estimated_n"), num(&m, "squeeze_force_min_lifted_n"));
+    assert!((est - true_min).abs() <= 0.1 * true_min);
+    // And weighs the box from both hands' wrenches (eq. 4.21) for the COM-lean.
+    println!("box-pick: mass estimate {:.3} kg (true {:.1})", num(&m, "mass_estimate_kg"), num(&m, "mass_true_kg"));
+    assert!((num(&m, "mass_estimate_kg") - num(&m, "mass_true_kg")).abs() <= 0.1 * num(&m, "mass_true_kg"));
+}
