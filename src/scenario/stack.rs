@@ -146,7 +146,7 @@ impl BallbotStack {
         let odometry = BallOdometry::new(OdometryConfig::from_params(&params, config.design.dt, config.design.velocity_filter_tau))?;
         let sites = match config.payload {
             PayloadSensing::ForearmTorque => Arm::BOTH.map(|arm| forearm_midpoint(&model, arm).map(|(frame, offset)| Site { frame, offset })),
-            PayloadSensing::None | PayloadSensing::TwoDofTorque => [model.frame("ee_left"), model.frame("ee_right")].map(|f| f.map(|frame| Site { frame, offset: Vector3::zeros() })),
+            PayloadSensing::None | PayloadSensing::TwoDofTorque | PayloadSensing::HandWrench => [model.frame("ee_left"), model.frame("ee_right")].map(|f| f.map(|frame| Site { frame, offset: Vector3::zeros() })),
         };
         let [left, right] = sites;
         let sites = [left?, right?];
