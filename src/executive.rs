@@ -3,7 +3,7 @@
 //! supervises, and writes the commands, in that fixed order (ros2_control's read -> update ->
 //! write). Time comes from a clock the executive is given; in simulation it is the tick count.
 
-use ballbot_io::{ActuatorCommand, SensorFrame, Transport, TransportError};
+use ballbot_io::{ActuatorCommand, LinkStats, SensorFrame, Transport, TransportError};
 use thiserror::Error;
 
 /// The controllers the executive schedules. Each call is one pure step: no clocks, I/O or
@@ -15,6 +15,16 @@ pub trait ControlStack {
     fn balance(&mut self, t: f64, command: &mut ActuatorCommand);
     /// The arms at the arm rate: writes `arm` (held between arm ticks).
     fn arms(&mut self, t: f64, command: &mut ActuatorCommand);
+}
+
+/// The supervise stage of a tick ([`Executive::step_supervised`]): judges each sensor frame
+/// before the controllers see it and each command before it is written.
+pub trait Supervise {
+    /// Judge this tick's frame (`None`: none arrived within the deadline) and the link's
+    /// counters; `true` lets the controllers run on the frame, `false` reuses the last command.
+    fn admit(&mut self, tick: u64, frame: Option<&SensorFrame>, link: &LinkStats) -> bool;
+    /// Judge the command (`fresh`: computed this tick) and replace what the mode forbids.
+    fn supervise(&mut self, tick: u64, frame: &SensorFrame, command: &mut ActuatorCommand, fresh: bool);
 }
 
 /// Schedule of the executive.
@@ -51,6 +61,8 @@ pub struct Tick {
     pub index: u64,
     pub t: f64,
     pub arms_ran: bool,
+    /// The controllers ran on a fresh frame (a supervised tick may reuse the last command).
+    pub fresh: bool,
     pub frame: SensorFrame,
     pub command: ActuatorCommand,
 }
@@ -61,6 +73,8 @@ pub struct Executive<T: Transport, C: ControlStack> {
     schedule: Schedule,
     tick: u64,
     command: ActuatorCommand,
+    /// Last frame the controllers ran on (a supervised tick without a usable frame reuses it).
+    last_frame: SensorFrame,
 }
 
 impl<T: Transport, C: ControlStack> Executive<T, C> {
@@ -73,7 +87,7 @@ impl<T: Transport, C: ControlStack> Executive<T, C> {
                 reason: format!("transport period {} s differs from the base period {} s", transport.period(), schedule.period),
             });
         }
-        Ok(Executive { transport, stack, schedule, tick: 0, command: ActuatorCommand::default() })
+        Ok(Executive { transport, stack, schedule, tick: 0, command: ActuatorCommand::default(), last_frame: SensorFrame::default() })
     }
 
     pub fn transport(&self) -> &T {
@@ -113,7 +127,39 @@ impl<T: Transport, C: ControlStack> Executive<T, C> {
         }
         self.command.seq = self.tick;
         self.transport.write(&self.command)?;
-        let tick = Tick { index: self.tick, t, arms_ran, frame, command: self.command };
+        let tick = Tick { index: self.tick, t, arms_ran, fresh: true, frame, command: self.command };
+        self.tick += 1;
+        Ok(tick)
+    }
+
+    /// One supervised base tick: read -> admit -> estimate -> balance -> (arms) -> supervise ->
+    /// write. A lost or unusable frame skips the controllers and the last command goes out
+    /// again (as the supervisor leaves it); only transport failures other than a timeout end it.
+    pub fn step_supervised<S: Supervise>(&mut self, supervisor: &mut S) -> Result<Tick, ExecError> {
+        let t = self.time();
+        let read = match self.transport.read() {
+            Ok(frame) => Some(frame),
+            Err(TransportError::Timeout) => None,
+            Err(e) => return Err(e.into()),
+        };
+        let link = self.transport.link();
+        let fresh = supervisor.admit(self.tick, read.as_ref(), &link);
+        let mut arms_ran = false;
+        if let (true, Some(frame)) = (fresh, read) {
+            self.last_frame = frame;
+            self.stack.estimate(&frame, t);
+            self.stack.balance(t, &mut self.command);
+            arms_ran = self.tick % self.schedule.arm_divider == 0;
+            if arms_ran {
+                self.stack.arms(t, &mut self.command);
+            }
+        }
+        let fresh = fresh && read.is_some();
+        let frame = read.filter(|_| fresh).unwrap_or(self.last_frame);
+        supervisor.supervise(self.tick, &frame, &mut self.command, fresh);
+        self.command.seq = self.tick;
+        self.transport.write(&self.command)?;
+        let tick = Tick { index: self.tick, t, arms_ran, fresh, frame, command: self.command };
         self.tick += 1;
         Ok(tick)
     }

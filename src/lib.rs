@@ -2,6 +2,8 @@
 //! state machine, configuration, and the command-line front ends (`ballbot`, `ballbotd`).
 
 pub mod cli;
+pub mod config;
 
 pub mod executive;
 pub mod scenario;
+pub mod supervisor;

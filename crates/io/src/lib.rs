@@ -7,7 +7,7 @@ mod messages;
 mod sim_transport;
 
 pub use mcap_log::{Channel, LogError, McapLog};
-pub use messages::{ActuatorCommand, SensorFrame, MAX_ARM};
+pub use messages::{ActuatorCommand, LegCommand, SensorFrame, MAX_ARM};
 pub use sim_transport::SimTransport;
 
 use thiserror::Error;
@@ -34,4 +34,23 @@ pub trait Transport {
     fn write(&mut self, command: &ActuatorCommand) -> Result<(), TransportError>;
     /// Control period the transport is driven at (s).
     fn period(&self) -> f64;
+    /// Counters of the link since it opened (an in-process link loses nothing).
+    fn link(&self) -> LinkStats {
+        LinkStats::default()
+    }
+}
+
+/// Cumulative frame counters of a transport's link to the drivers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LinkStats {
+    /// Sensor frames accepted.
+    pub received: u64,
+    /// Reads that found no frame within the deadline.
+    pub lost: u64,
+    /// Frames rejected: bad length, version or CRC.
+    pub corrupt: u64,
+    /// Frames rejected: sequence number not newer than the last accepted one.
+    pub replayed: u64,
+    /// Frames rejected: from an address that is not a configured driver.
+    pub foreign: u64,
 }

@@ -38,6 +38,21 @@ pub struct ActuatorCommand {
     pub yaw: f64,
     /// Arm joint torques (N m), left arm first.
     pub arm: [f64; MAX_ARM],
+    /// What the legs do (4.6.1: statically stable on the legs).
+    pub legs: LegCommand,
+}
+
+/// Leg command of one control period.
+#[repr(u32)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LegCommand {
+    /// Leave the legs as they are.
+    #[default]
+    Keep = 0,
+    /// Put the legs down: the robot stands statically stable.
+    Deploy = 1,
+    /// Lift the legs: the robot must balance.
+    Retract = 2,
 }
 
 impl ActuatorCommand {

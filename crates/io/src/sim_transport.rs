@@ -3,7 +3,7 @@
 
 use ballbot_sim::{Sim, SimError, MAX_NU};
 
-use crate::messages::{ActuatorCommand, SensorFrame, MAX_ARM};
+use crate::messages::{ActuatorCommand, LegCommand, SensorFrame, MAX_ARM};
 use crate::{Transport, TransportError};
 
 pub struct SimTransport {
@@ -68,6 +68,11 @@ impl Transport for SimTransport {
         let nu = self.sim.nu();
         let n_arm = nu.saturating_sub(3);
         command.write_inputs(n_arm, &mut self.inputs[..nu]);
+        match command.legs {
+            LegCommand::Deploy if !self.sim.state().legs_deployed => self.sim.deploy_legs(),
+            LegCommand::Retract if self.sim.state().legs_deployed => self.sim.retract_legs(),
+            _ => {}
+        }
         for _ in 0..self.steps_per_period {
             self.sim.step(&self.inputs[..nu]).map_err(to_transport_error)?;
         }

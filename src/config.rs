@@ -1,0 +1,312 @@
+//! Configuration of `ballbotd` (SPEC.md §4 executive, §9): TOML, every key documented in
+//! `deploy/ballbotd.toml` (which is also the embedded default). Unknown keys and bad values
+//! are errors that name the key.
+
+use std::net::SocketAddr;
+use std::path::Path;
+
+use serde::Deserialize;
+use thiserror::Error;
+
+/// The documented default configuration, embedded: the daemon runs on it without `--config`.
+pub const DEFAULT_TOML: &str = include_str!("../deploy/ballbotd.toml");
+
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ConfigError {
+    #[error("cannot read config {path}: {reason}")]
+    Read { path: String, reason: String },
+    /// TOML syntax, an unknown key or a value of the wrong type (the message names the key).
+    #[error("config: {0}")]
+    Parse(String),
+    #[error("config key `{key}` = {value}: {reason}")]
+    Invalid { key: &'static str, value: String, reason: &'static str },
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub control: ControlConfig,
+    pub realtime: RealtimeConfig,
+    pub supervisor: SupervisorConfig,
+    pub sim: SimSection,
+    pub transport: TransportConfig,
+    pub log: LogConfig,
+    pub status: StatusConfig,
+}
+
+/// The base tick of the executive.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlConfig {
+    /// Base rate (Hz): 500 (2.3.2).
+    pub rate_hz: f64,
+    /// The arm loop runs every `arm_divider` base ticks.
+    pub arm_divider: u64,
+    /// Request balancing as soon as the daemon is up (otherwise it waits on its legs).
+    pub balance_on_start: bool,
+}
+
+/// Real-time mode of the executive.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeConfig {
+    /// SCHED_FIFO priority of the control thread (1..=99); 0 keeps normal scheduling.
+    pub priority: u32,
+    /// mlockall(MCL_CURRENT | MCL_FUTURE) before the loop starts.
+    pub lock_memory: bool,
+    /// CPUs the control thread is pinned to (empty: no pinning).
+    pub cpus: Vec<usize>,
+}
+
+/// Thresholds of the supervisor's fault reactions.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SupervisorConfig {
+    /// Consecutive lost sensor frames before safe stop (libfranka stops after 20).
+    pub max_lost_frames: u32,
+    /// Tilt beyond which the supervisor stops safely (deg).
+    pub lean_limit_deg: f64,
+    /// Tilt beyond which the supervisor cuts the torques (e-stop, deg).
+    pub estop_lean_deg: f64,
+    /// IMU range: |lean| beyond this reading is out of range (deg).
+    pub imu_lean_range_deg: f64,
+    /// IMU range: |rate| beyond this is out of range (rad/s).
+    pub imu_rate_range: f64,
+    /// The IMU is stuck when this many consecutive readings are bit-identical.
+    pub imu_stuck_ticks: u32,
+    /// Consecutive ticks of a saturated drive or yaw torque before safe stop.
+    pub saturation_ticks: u32,
+    /// Consecutive overrun ticks before safe stop.
+    pub overrun_streak: u32,
+    /// Time on the balance controller with the legs up before the mode is `balancing` (s).
+    pub transition_s: f64,
+    /// Time a safe stop holds station before the legs go down (s).
+    pub hold_s: f64,
+}
+
+/// The built-in simulator (`--sim`, or `transport.kind = "sim"`).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimSection {
+    /// "7dof" or "2dof".
+    pub variant: String,
+    pub seed: u64,
+    /// Sensor noise, bias and quantisation.
+    pub noise: bool,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TransportKind {
+    Sim,
+    Udp,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TransportConfig {
+    pub kind: TransportKind,
+    pub udp: UdpConfig,
+}
+
+/// UDP to the motor drivers (crates/io/PROTOCOL.md).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UdpConfig {
+    /// Local address the daemon binds.
+    pub bind: SocketAddr,
+    /// How long a read waits for a sensor frame (ms).
+    pub timeout_ms: f64,
+    /// The drivers: only these peers are accepted.
+    pub drivers: Vec<DriverEndpoint>,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriverEndpoint {
+    pub name: String,
+    pub address: SocketAddr,
+}
+
+/// The MCAP log of every tick.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LogConfig {
+    /// Uncompressed chunk size (KiB): SIGKILL loses at most one chunk.
+    pub chunk_kib: u64,
+    /// Ticks the queue between the control thread and the writer holds.
+    pub queue_ticks: usize,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StatusConfig {
+    /// Period of the one-line status on stderr (s); 0 switches it off.
+    pub period_s: f64,
+}
+
+impl Config {
+    /// Parse and validate.
+    pub fn from_toml(text: &str) -> Result<Config, ConfigError> {
+        let c: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string().trim_end().to_owned()))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    pub fn from_file(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read { path: path.display().to_string(), reason: e.to_string() })?;
+        Config::from_toml(&text)
+    }
+
+    /// The embedded default (`deploy/ballbotd.toml`).
+    pub fn embedded() -> Result<Config, ConfigError> {
+        Config::from_toml(DEFAULT_TOML)
+    }
+
+    /// Control period (s).
+    pub fn period(&self) -> f64 {
+        1.0 / self.control.rate_hz
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        let invalid = |key: &'static str, value: &dyn std::fmt::Display, reason: &'static str| Err(ConfigError::Invalid { key, value: value.to_string(), reason });
+        let c = &self.control;
+        if !(c.rate_hz.is_finite() && (10.0..=10_000.0).contains(&c.rate_hz)) {
+            return invalid("control.rate_hz", &c.rate_hz, "must be in [10, 10000] Hz");
+        }
+        if !(1..=100).contains(&c.arm_divider) {
+            return invalid("control.arm_divider", &c.arm_divider, "must be in [1, 100]");
+        }
+        let r = &self.realtime;
+        if r.priority > 99 {
+            return invalid("realtime.priority", &r.priority, "SCHED_FIFO priorities are 1..=99 (0: normal scheduling)");
+        }
+        if let Some(cpu) = r.cpus.iter().find(|&&c| c >= libc::CPU_SETSIZE as usize) {
+            return invalid("realtime.cpus", cpu, "CPU index beyond CPU_SETSIZE");
+        }
+        let s = &self.supervisor;
+        if s.max_lost_frames == 0 {
+            return invalid("supervisor.max_lost_frames", &s.max_lost_frames, "must be at least 1");
+        }
+        let angle = |key, v: f64| if v.is_finite() && v > 0.0 && v < 90.0 { Ok(()) } else { invalid(key, &v, "must be in (0, 90) deg") };
+        angle("supervisor.lean_limit_deg", s.lean_limit_deg)?;
+        angle("supervisor.estop_lean_deg", s.estop_lean_deg)?;
+        angle("supervisor.imu_lean_range_deg", s.imu_lean_range_deg)?;
+        if s.estop_lean_deg < s.lean_limit_deg {
+            return invalid("supervisor.estop_lean_deg", &s.estop_lean_deg, "must not be below supervisor.lean_limit_deg");
+        }
+        if !(s.imu_rate_range.is_finite() && s.imu_rate_range > 0.0) {
+            return invalid("supervisor.imu_rate_range", &s.imu_rate_range, "must be positive (rad/s)");
+        }
+        if s.imu_stuck_ticks < 2 {
+            return invalid("supervisor.imu_stuck_ticks", &s.imu_stuck_ticks, "must be at least 2");
+        }
+        if s.saturation_ticks == 0 {
+            return invalid("supervisor.saturation_ticks", &s.saturation_ticks, "must be at least 1");
+        }
+        if s.overrun_streak == 0 {
+            return invalid("supervisor.overrun_streak", &s.overrun_streak, "must be at least 1");
+        }
+        if !(s.transition_s.is_finite() && (0.0..=60.0).contains(&s.transition_s)) {
+            return invalid("supervisor.transition_s", &s.transition_s, "must be in [0, 60] s");
+        }
+        if !(s.hold_s.is_finite() && (0.0..=60.0).contains(&s.hold_s)) {
+            return invalid("supervisor.hold_s", &s.hold_s, "must be in [0, 60] s");
+        }
+        if ballbot_sim::Variant::parse(&self.sim.variant).is_none() {
+            return invalid("sim.variant", &self.sim.variant, "must be \"7dof\" or \"2dof\"");
+        }
+        let u = &self.transport.udp;
+        if !(u.timeout_ms.is_finite() && u.timeout_ms > 0.0 && u.timeout_ms <= 1000.0) {
+            return invalid("transport.udp.timeout_ms", &u.timeout_ms, "must be in (0, 1000] ms");
+        }
+        if self.transport.kind == TransportKind::Udp && u.drivers.is_empty() {
+            return invalid("transport.udp.drivers", &"[]", "the udp transport needs at least one driver");
+        }
+        if !(1..=65_536).contains(&self.log.chunk_kib) {
+            return invalid("log.chunk_kib", &self.log.chunk_kib, "must be in [1, 65536] KiB");
+        }
+        if !(16..=1 << 20).contains(&self.log.queue_ticks) {
+            return invalid("log.queue_ticks", &self.log.queue_ticks, "must be in [16, 1048576]");
+        }
+        if !(self.status.period_s.is_finite() && self.status.period_s >= 0.0) {
+            return invalid("status.period_s", &self.status.period_s, "must be 0 (off) or positive");
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn with(key_line: &str, replacement: &str) -> String {
+        let mut found = false;
+        let out = DEFAULT_TOML
+            .lines()
+            .map(|l| {
+                if !found && l.starts_with(key_line) {
+                    found = true;
+                    replacement.to_owned()
+                } else {
+                    l.to_owned()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+        assert!(found, "default config has no line starting with {key_line}");
+        out
+    }
+
+    #[test]
+    fn the_embedded_default_parses() {
+        let c = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.control.rate_hz, 500.0);
+        assert_eq!(c.supervisor.max_lost_frames, 20);
+        assert_eq!(c.transport.kind, TransportKind::Sim);
+        assert!((c.period() - 0.002).abs() < 1e-15);
+    }
+
+    #[test]
+    fn an_unknown_key_is_an_error_naming_it() {
+        let text = with("max_lost_frames", "max_lost_frames = 20\nmax_lost_framez = 3");
+        let e = Config::from_toml(&text).unwrap_err().to_string();
+        assert!(e.contains("max_lost_framez"), "{e}");
+    }
+
+    #[test]
+    fn a_wrong_type_names_the_key() {
+        let e = Config::from_toml(&with("rate_hz", "rate_hz = \"fast\"")).unwrap_err().to_string();
+        assert!(e.contains("rate_hz"), "{e}");
+    }
+
+    #[test]
+    fn bad_values_name_the_key() {
+        let cases = [
+            ("rate_hz", "rate_hz = 0.0", "control.rate_hz"),
+            ("priority", "priority = 120", "realtime.priority"),
+            ("max_lost_frames", "max_lost_frames = 0", "supervisor.max_lost_frames"),
+            ("estop_lean_deg", "estop_lean_deg = 1.0", "supervisor.estop_lean_deg"),
+            ("lean_limit_deg", "lean_limit_deg = nan", "supervisor.lean_limit_deg"),
+            ("variant", "variant = \"3dof\"", "sim.variant"),
+            ("timeout_ms", "timeout_ms = -1.0", "transport.udp.timeout_ms"),
+            ("kind", "kind = \"udp\"\n", "transport.udp.drivers"),
+            ("queue_ticks", "queue_ticks = 2", "log.queue_ticks"),
+        ];
+        for (line, replacement, key) in cases {
+            let text = with(line, replacement);
+            let text = if key == "transport.udp.drivers" { text.replace("[[transport.udp.drivers]]\nname = \"base\"\naddress = \"127.0.0.1:47100\"", "drivers = []") } else { text };
+            match Config::from_toml(&text) {
+                Err(ConfigError::Invalid { key: k, .. }) => assert_eq!(k, key, "{replacement}"),
+                other => panic!("{replacement}: expected an invalid {key}, got {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn a_missing_key_is_named() {
+        let text = with("hold_s", "");
+        let e = Config::from_toml(&text).unwrap_err().to_string();
+        assert!(e.contains("hold_s"), "{e}");
+    }
+}

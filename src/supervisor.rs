@@ -1,0 +1,551 @@
+//! The supervisor: one state machine (on legs -> transition -> balancing -> safe stop ->
+//! e-stop) that owns every fault reaction of the daemon (SPEC.md §4 executive, §9). It runs
+//! inside the executive's tick ([`Supervise`]): it judges each sensor frame before the
+//! controllers see it and each command before the transport sends it. No allocation, no
+//! panics: the events of a tick go into a fixed buffer the daemon drains into the log.
+
+use ballbot_io::{ActuatorCommand, LegCommand, LinkStats, SensorFrame, MAX_ARM};
+
+use crate::config::SupervisorConfig;
+use crate::executive::Supervise;
+
+/// Operating mode.
+#[repr(u8)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// Statically stable on the deployed legs (4.6.1): drive and yaw torques off, arms active.
+    OnLegs = 0,
+    /// Legs lifting, the balance controller running; becomes `Balancing` after `transition_s`.
+    Transition = 1,
+    Balancing = 2,
+    /// Holding station on the balance controller (references frozen), then the legs go down;
+    /// latched until a reset.
+    SafeStop = 3,
+    /// Every torque cut, legs down; latched until a reset.
+    EStop = 4,
+}
+
+impl Mode {
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::OnLegs => "on-legs",
+            Mode::Transition => "transition",
+            Mode::Balancing => "balancing",
+            Mode::SafeStop => "safe-stop",
+            Mode::EStop => "e-stop",
+        }
+    }
+}
+
+/// What went wrong.
+#[repr(u8)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fault {
+    /// A sensor frame missed its deadline: the last command is reused.
+    FrameLost = 0,
+    /// `max_lost_frames` consecutive frames lost (or unusable): the drivers are silent.
+    DriverSilence = 1,
+    /// Frames rejected by the transport (length, version, CRC): counted, never acted on.
+    CorruptFrame = 2,
+    /// Frames whose sequence number is not newer than the last: counted, never acted on.
+    ReplayedFrame = 3,
+    /// Frames from an address that is no configured driver: counted, never acted on.
+    ForeignFrame = 4,
+    /// A non-finite IMU or encoder reading: the frame is not acted on (counts as lost).
+    ImuNonFinite = 5,
+    /// IMU reading beyond its physical range: the frame is not acted on (counts as lost).
+    ImuOutOfRange = 6,
+    /// `imu_stuck_ticks` bit-identical IMU readings.
+    ImuStuck = 7,
+    /// Drive or yaw torque at its limit for `saturation_ticks`.
+    TorqueSaturation = 8,
+    /// Tilt beyond `lean_limit_deg`.
+    LeanLimit = 9,
+    /// Tilt beyond `estop_lean_deg`.
+    LeanEStop = 10,
+    /// `overrun_streak` consecutive ticks past their deadline.
+    OverrunStreak = 11,
+    /// An operator command was rejected.
+    BadCommand = 12,
+    /// The controllers produced a non-finite torque.
+    ControllerNonFinite = 13,
+}
+
+impl Fault {
+    pub fn name(self) -> &'static str {
+        match self {
+            Fault::FrameLost => "frame-lost",
+            Fault::DriverSilence => "driver-silence",
+            Fault::CorruptFrame => "corrupt-frame",
+            Fault::ReplayedFrame => "replayed-frame",
+            Fault::ForeignFrame => "foreign-frame",
+            Fault::ImuNonFinite => "imu-non-finite",
+            Fault::ImuOutOfRange => "imu-out-of-range",
+            Fault::ImuStuck => "imu-stuck",
+            Fault::TorqueSaturation => "torque-saturation",
+            Fault::LeanLimit => "lean-limit",
+            Fault::LeanEStop => "lean-estop",
+            Fault::OverrunStreak => "overrun-streak",
+            Fault::BadCommand => "bad-command",
+            Fault::ControllerNonFinite => "controller-non-finite",
+        }
+    }
+}
+
+/// What a supervisor event says.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EventKind {
+    /// A fault, with how many occurrences this tick.
+    Fault { fault: Fault, count: u32 },
+    /// The mode changed, and why.
+    Mode { from: Mode, to: Mode, cause: Cause },
+}
+
+/// Why the mode changed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cause {
+    Request(Request),
+    Fault(Fault),
+    /// `transition_s` elapsed with the legs up.
+    TransitionDone,
+    /// `hold_s` elapsed: the legs go down.
+    HoldDone,
+}
+
+/// One supervisor event.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Event {
+    pub tick: u64,
+    pub kind: EventKind,
+}
+
+/// Operator requests.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Request {
+    /// Lift the legs and balance (from on-legs).
+    Balance,
+    /// Hold station, then legs down (SIGTERM, an operator stop).
+    Stop,
+    /// Cut every torque now.
+    EStop,
+    /// Leave a latched safe stop or e-stop for on-legs (legs must be down).
+    Reset,
+}
+
+/// Torque limits the supervisor judges saturation against.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Limits {
+    /// Drive torque limit per axis (N m).
+    pub drive: f64,
+    /// Yaw torque limit (N m).
+    pub yaw: f64,
+}
+
+/// Events one tick can hold; more are counted in [`Supervisor::events_dropped`].
+pub const MAX_EVENTS: usize = 8;
+
+/// Counters of every fault since start.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FaultCounts {
+    pub lost: u64,
+    pub corrupt: u64,
+    pub replayed: u64,
+    pub foreign: u64,
+    pub imu_invalid: u64,
+    pub saturated_ticks: u64,
+    pub overruns: u64,
+    pub bad_commands: u64,
+}
+
+pub struct Supervisor {
+    config: SupervisorConfig,
+    limits: Limits,
+    period: f64,
+    mode: Mode,
+    /// Tick the mode was entered.
+    since: u64,
+    /// Safe stop: legs down (true) or still holding station.
+    legs_phase: bool,
+    link: LinkStats,
+    loss_run: u32,
+    stuck_run: u32,
+    last_imu: Option<[u64; 5]>,
+    saturation_run: u32,
+    overrun_run: u32,
+    overrun_pending: bool,
+    counts: FaultCounts,
+    events: [Event; MAX_EVENTS],
+    n_events: usize,
+    events_dropped: u64,
+    tick: u64,
+}
+
+impl Supervisor {
+    /// Starts on the legs.
+    pub fn new(config: SupervisorConfig, limits: Limits, period: f64) -> Supervisor {
+        let blank = Event { tick: 0, kind: EventKind::Fault { fault: Fault::FrameLost, count: 0 } };
+        Supervisor {
+            config,
+            limits,
+            period,
+            mode: Mode::OnLegs,
+            since: 0,
+            legs_phase: true,
+            link: LinkStats::default(),
+            loss_run: 0,
+            stuck_run: 0,
+            last_imu: None,
+            saturation_run: 0,
+            overrun_run: 0,
+            overrun_pending: false,
+            counts: FaultCounts::default(),
+            events: [blank; MAX_EVENTS],
+            n_events: 0,
+            events_dropped: 0,
+            tick: 0,
+        }
+    }
+
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+    /// In safe stop, whether the legs phase has begun.
+    pub fn legs_phase(&self) -> bool {
+        self.legs_phase
+    }
+    pub fn counts(&self) -> &FaultCounts {
+        &self.counts
+    }
+    /// The events since the last [`Supervisor::clear_events`].
+    pub fn events(&self) -> &[Event] {
+        self.events.get(..self.n_events).unwrap_or(&[])
+    }
+    /// Forget the events (the daemon logs them after every tick, then clears).
+    pub fn clear_events(&mut self) {
+        self.n_events = 0;
+    }
+    pub fn events_dropped(&self) -> u64 {
+        self.events_dropped
+    }
+    /// Current run of consecutive lost or unusable frames.
+    pub fn loss_run(&self) -> u32 {
+        self.loss_run
+    }
+
+    /// Stopped with the legs down (where SIGTERM may exit).
+    pub fn at_rest(&self, frame: &SensorFrame) -> bool {
+        frame.legs_deployed != 0 && matches!(self.mode, Mode::OnLegs | Mode::SafeStop | Mode::EStop)
+    }
+
+    /// The next tick ends past its deadline (the real-time clock reports it before the tick).
+    pub fn note_overrun(&mut self, overran: bool) {
+        self.overrun_pending = overran;
+    }
+
+    /// An operator request; `Err` names why it is refused in this mode (also an event).
+    pub fn request(&mut self, r: Request) -> Result<(), &'static str> {
+        let refused = match (r, self.mode) {
+            (Request::EStop, Mode::EStop) => None,
+            (Request::EStop, _) => {
+                self.enter(Mode::EStop, Cause::Request(r));
+                None
+            }
+            (Request::Stop, Mode::Transition | Mode::Balancing) => {
+                self.enter(Mode::SafeStop, Cause::Request(r));
+                None
+            }
+            (Request::Stop, _) => None,
+            (Request::Balance, Mode::OnLegs) => {
+                self.enter(Mode::Transition, Cause::Request(r));
+                None
+            }
+            (Request::Balance, Mode::Transition | Mode::Balancing) => None,
+            (Request::Balance, _) => Some("balance refused: a safe stop or e-stop is latched (reset first)"),
+            (Request::Reset, Mode::SafeStop | Mode::EStop) if self.legs_phase => {
+                self.enter(Mode::OnLegs, Cause::Request(r));
+                None
+            }
+            (Request::Reset, Mode::SafeStop | Mode::EStop) => Some("reset refused: the legs are not down yet"),
+            (Request::Reset, _) => Some("reset refused: nothing is latched"),
+        };
+        match refused {
+            None => Ok(()),
+            Some(reason) => {
+                self.reject_command();
+                Err(reason)
+            }
+        }
+    }
+
+    /// An operator command was refused at the edge (bad target, refused request): counted.
+    pub fn reject_command(&mut self) {
+        self.counts.bad_commands += 1;
+        self.fault(Fault::BadCommand, 1);
+    }
+
+    fn push(&mut self, kind: EventKind) {
+        match self.events.get_mut(self.n_events) {
+            Some(slot) => {
+                *slot = Event { tick: self.tick, kind };
+                self.n_events += 1;
+            }
+            None => self.events_dropped += 1,
+        }
+    }
+
+    fn fault(&mut self, fault: Fault, count: u32) {
+        if count > 0 {
+            self.push(EventKind::Fault { fault, count });
+        }
+    }
+
+    fn enter(&mut self, to: Mode, cause: Cause) {
+        if to == self.mode {
+            return;
+        }
+        let from = self.mode;
+        self.mode = to;
+        self.since = self.tick;
+        // A safe stop holds station unless the sensors it would balance on are gone.
+        self.legs_phase = match (to, cause) {
+            (Mode::SafeStop, Cause::Fault(Fault::DriverSilence | Fault::ImuStuck)) => true,
+            (Mode::SafeStop, _) => from != Mode::Transition && from != Mode::Balancing,
+            _ => true,
+        };
+        self.saturation_run = 0;
+        self.push(EventKind::Mode { from, to, cause });
+    }
+
+    /// A fault whose reaction is a safe stop (or nothing more if already stopping).
+    fn safe_stop(&mut self, fault: Fault) {
+        self.fault(fault, 1);
+        if matches!(self.mode, Mode::Transition | Mode::Balancing) {
+            self.enter(Mode::SafeStop, Cause::Fault(fault));
+        } else if self.mode == Mode::SafeStop && !self.legs_phase && matches!(fault, Fault::DriverSilence | Fault::ImuStuck) {
+            self.legs_phase = true;
+        }
+    }
+
+    fn elapsed(&self) -> f64 {
+        self.tick.saturating_sub(self.since) as f64 * self.period
+    }
+
+    fn judge_frame(&mut self, frame: &SensorFrame) -> bool {
+        let imu = [frame.lean[0], frame.lean[1], frame.rate[0], frame.rate[1], frame.rate[2]];
+        let finite = imu.iter().all(|x| x.is_finite())
+            && frame.yaw.is_finite()
+            && frame.ball_angle.iter().all(|x| x.is_finite())
+            && frame.arm_position.iter().chain(frame.arm_torque.iter()).chain(frame.arm_position_incremental.iter()).all(|x| x.is_finite());
+        if !finite {
+            self.counts.imu_invalid += 1;
+            self.fault(Fault::ImuNonFinite, 1);
+            return false;
+        }
+        let lean_range = self.config.imu_lean_range_deg.to_radians();
+        let in_range = frame.lean.iter().all(|x| x.abs() <= lean_range) && frame.rate.iter().all(|x| x.abs() <= self.config.imu_rate_range);
+        if !in_range {
+            self.counts.imu_invalid += 1;
+            self.fault(Fault::ImuOutOfRange, 1);
+            return false;
+        }
+        let bits = imu.map(f64::to_bits);
+        self.stuck_run = if self.last_imu == Some(bits) { self.stuck_run.saturating_add(1) } else { 0 };
+        self.last_imu = Some(bits);
+        true
+    }
+}
+
+fn tilt(lean: &[f64; 2]) -> f64 {
+    (lean[0].cos() * lean[1].cos()).clamp(-1.0, 1.0).acos()
+}
+
+fn delta(now: u64, before: u64) -> u32 {
+    u32::try_from(now.saturating_sub(before)).unwrap_or(u32::MAX)
+}
+
+impl Supervise for Supervisor {
+    fn admit(&mut self, tick: u64, frame: Option<&SensorFrame>, link: &LinkStats) -> bool {
+        self.tick = tick;
+        let corrupt = delta(link.corrupt, self.link.corrupt);
+        let replayed = delta(link.replayed, self.link.replayed);
+        let foreign = delta(link.foreign, self.link.foreign);
+        self.link = *link;
+        self.counts.corrupt += u64::from(corrupt);
+        self.counts.replayed += u64::from(replayed);
+        self.counts.foreign += u64::from(foreign);
+        self.fault(Fault::CorruptFrame, corrupt);
+        self.fault(Fault::ReplayedFrame, replayed);
+        self.fault(Fault::ForeignFrame, foreign);
+
+        if self.overrun_pending {
+            self.counts.overruns += 1;
+            self.overrun_run = self.overrun_run.saturating_add(1);
+        } else {
+            self.overrun_run = 0;
+        }
+        if self.overrun_run == self.config.overrun_streak {
+            self.safe_stop(Fault::OverrunStreak);
+        }
+
+        let usable = match frame {
+            None => {
+                self.counts.lost += 1;
+                self.fault(Fault::FrameLost, 1);
+                false
+            }
+            Some(f) => self.judge_frame(f),
+        };
+        self.loss_run = if usable { 0 } else { self.loss_run.saturating_add(1) };
+        if self.loss_run == self.config.max_lost_frames {
+            self.safe_stop(Fault::DriverSilence);
+        }
+        let Some(f) = frame.filter(|_| usable) else { return false };
+        if self.stuck_run.saturating_add(1) == self.config.imu_stuck_ticks {
+            self.safe_stop(Fault::ImuStuck);
+        }
+        let tilt = tilt(&f.lean);
+        if tilt > self.config.estop_lean_deg.to_radians() && self.mode != Mode::EStop && f.legs_deployed == 0 {
+            self.fault(Fault::LeanEStop, 1);
+            self.enter(Mode::EStop, Cause::Fault(Fault::LeanEStop));
+        } else if tilt > self.config.lean_limit_deg.to_radians() && matches!(self.mode, Mode::Transition | Mode::Balancing) {
+            self.safe_stop(Fault::LeanLimit);
+        }
+        match self.mode {
+            Mode::Transition if f.legs_deployed == 0 && self.elapsed() >= self.config.transition_s => self.enter(Mode::Balancing, Cause::TransitionDone),
+            Mode::SafeStop if !self.legs_phase && self.elapsed() >= self.config.hold_s => {
+                self.legs_phase = true;
+                self.push(EventKind::Mode { from: Mode::SafeStop, to: Mode::SafeStop, cause: Cause::HoldDone });
+            }
+            _ => {}
+        }
+        true
+    }
+
+    fn supervise(&mut self, _tick: u64, _frame: &SensorFrame, command: &mut ActuatorCommand, fresh: bool) {
+        if fresh && !command.is_finite() {
+            self.fault(Fault::ControllerNonFinite, 1);
+            self.enter(Mode::EStop, Cause::Fault(Fault::ControllerNonFinite));
+        }
+        if fresh && matches!(self.mode, Mode::Transition | Mode::Balancing) {
+            let saturated = command.drive.iter().any(|d| d.abs() >= 0.999 * self.limits.drive) || command.yaw.abs() >= 0.999 * self.limits.yaw;
+            if saturated {
+                self.counts.saturated_ticks += 1;
+                self.saturation_run = self.saturation_run.saturating_add(1);
+            } else {
+                self.saturation_run = 0;
+            }
+            if self.saturation_run == self.config.saturation_ticks {
+                self.safe_stop(Fault::TorqueSaturation);
+            }
+        }
+        match self.mode {
+            Mode::OnLegs => {
+                command.drive = [0.0; 2];
+                command.yaw = 0.0;
+                command.legs = LegCommand::Deploy;
+            }
+            Mode::Transition | Mode::Balancing => command.legs = LegCommand::Retract,
+            Mode::SafeStop if !self.legs_phase => command.legs = LegCommand::Keep,
+            Mode::SafeStop => {
+                command.drive = [0.0; 2];
+                command.yaw = 0.0;
+                command.legs = LegCommand::Deploy;
+            }
+            Mode::EStop => {
+                command.drive = [0.0; 2];
+                command.yaw = 0.0;
+                command.arm = [0.0; MAX_ARM];
+                command.legs = LegCommand::Deploy;
+            }
+        }
+        // Whatever the controllers produced, what leaves is finite.
+        if !command.is_finite() {
+            *command = ActuatorCommand { legs: LegCommand::Deploy, ..ActuatorCommand::default() };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+
+    fn supervisor() -> Supervisor {
+        let c = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
+        Supervisor::new(c.supervisor, Limits { drive: 90.0, yaw: 40.0 }, 0.002)
+    }
+
+    fn frame(k: u64, legs: bool) -> SensorFrame {
+        let x = 1e-4 * (k as f64 * 0.7).sin();
+        SensorFrame { seq: k, lean: [x, -x], rate: [x, x, -x], legs_deployed: u32::from(legs), ..SensorFrame::default() }
+    }
+
+    fn tick(s: &mut Supervisor, k: u64, f: Option<&SensorFrame>, cmd: &mut ActuatorCommand) -> bool {
+        let ok = s.admit(k, f, &LinkStats::default());
+        let fr = f.copied().unwrap_or_default();
+        s.supervise(k, &fr, cmd, ok);
+        ok
+    }
+
+    #[test]
+    fn requests_walk_the_modes() {
+        let mut s = supervisor();
+        let mut c = ActuatorCommand { drive: [5.0, 5.0], ..ActuatorCommand::default() };
+        tick(&mut s, 0, Some(&frame(0, true)), &mut c);
+        assert_eq!((s.mode(), c.drive, c.legs), (Mode::OnLegs, [0.0; 2], LegCommand::Deploy));
+        assert!(s.request(Request::Reset).is_err());
+        assert_eq!(s.counts().bad_commands, 1);
+        s.request(Request::Balance).unwrap_or_else(|e| panic!("{e}"));
+        for k in 1..=600 {
+            let mut c = ActuatorCommand { drive: [5.0, 5.0], ..ActuatorCommand::default() };
+            tick(&mut s, k, Some(&frame(k, false)), &mut c);
+            assert_eq!(c.legs, LegCommand::Retract);
+            assert_eq!(c.drive, [5.0, 5.0]);
+        }
+        assert_eq!(s.mode(), Mode::Balancing);
+        s.request(Request::Stop).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((s.mode(), s.legs_phase()), (Mode::SafeStop, false));
+        assert!(s.request(Request::Balance).is_err());
+        for k in 601..=1200 {
+            let mut c = ActuatorCommand { drive: [5.0, 5.0], ..ActuatorCommand::default() };
+            tick(&mut s, k, Some(&frame(k, false)), &mut c);
+        }
+        assert!(s.legs_phase());
+        s.request(Request::Reset).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(s.mode(), Mode::OnLegs);
+    }
+
+    #[test]
+    fn a_loss_run_of_the_configured_length_stops_and_shorter_ones_do_not() {
+        let mut s = supervisor();
+        s.request(Request::Balance).unwrap_or_else(|e| panic!("{e}"));
+        let mut c = ActuatorCommand::default();
+        let mut k = 0;
+        for _ in 0..1001 {
+            let lost = k % 40 >= 21;
+            let f = frame(k, false);
+            tick(&mut s, k, if lost { None } else { Some(&f) }, &mut c);
+            k += 1;
+        }
+        assert_eq!(s.mode(), Mode::Balancing);
+        for _ in 0..19 {
+            tick(&mut s, k, None, &mut c);
+            k += 1;
+        }
+        assert_eq!(s.mode(), Mode::Balancing);
+        tick(&mut s, k, None, &mut c);
+        assert_eq!((s.mode(), s.legs_phase()), (Mode::SafeStop, true));
+        assert_eq!(c.legs, LegCommand::Deploy);
+    }
+
+    #[test]
+    fn a_non_finite_command_never_leaves() {
+        let mut s = supervisor();
+        s.request(Request::Balance).unwrap_or_else(|e| panic!("{e}"));
+        let mut c = ActuatorCommand { drive: [f64::NAN, 0.0], ..ActuatorCommand::default() };
+        tick(&mut s, 0, Some(&frame(0, false)), &mut c);
+        assert_eq!(s.mode(), Mode::EStop);
+        assert!(c.is_finite());
+        assert_eq!(c.drive, [0.0; 2]);
+    }
+}
