@@ -63,6 +63,9 @@ pub struct Tick {
     pub arms_ran: bool,
     /// The controllers ran on a fresh frame (a supervised tick may reuse the last command).
     pub fresh: bool,
+    /// A frame arrived (`frame` is it, even if the supervisor refused it); otherwise `frame`
+    /// is the last one the controllers ran on.
+    pub received: bool,
     pub frame: SensorFrame,
     pub command: ActuatorCommand,
 }
@@ -127,7 +130,7 @@ impl<T: Transport, C: ControlStack> Executive<T, C> {
         }
         self.command.seq = self.tick;
         self.transport.write(&self.command)?;
-        let tick = Tick { index: self.tick, t, arms_ran, fresh: true, frame, command: self.command };
+        let tick = Tick { index: self.tick, t, arms_ran, fresh: true, received: true, frame, command: self.command };
         self.tick += 1;
         Ok(tick)
     }
@@ -154,12 +157,13 @@ impl<T: Transport, C: ControlStack> Executive<T, C> {
                 self.stack.arms(t, &mut self.command);
             }
         }
-        let fresh = fresh && read.is_some();
-        let frame = read.filter(|_| fresh).unwrap_or(self.last_frame);
-        supervisor.supervise(self.tick, &frame, &mut self.command, fresh);
+        let received = read.is_some();
+        let fresh = fresh && received;
+        supervisor.supervise(self.tick, &self.last_frame, &mut self.command, fresh);
         self.command.seq = self.tick;
         self.transport.write(&self.command)?;
-        let tick = Tick { index: self.tick, t, arms_ran, fresh, frame, command: self.command };
+        let frame = read.unwrap_or(self.last_frame);
+        let tick = Tick { index: self.tick, t, arms_ran, fresh, received, frame, command: self.command };
         self.tick += 1;
         Ok(tick)
     }

@@ -1,0 +1,219 @@
+//! One daemon tick, the same for the robot, the paced simulator and a replay: operator inputs
+//! -> supervised executive tick (BallbotStack) -> hold station on a safe stop -> one
+//! fixed-size [`Record`] for the log.
+
+use ballbot_io::{ActuatorCommand, LinkStats, SensorFrame, Transport};
+use ballbot_sim::{ActuatorConfig, Plant, Variant};
+
+use crate::config::Config;
+use crate::executive::{ExecError, Executive, Schedule};
+use crate::scenario::stack::{BallbotStack, StackConfig, StackError};
+use crate::supervisor::{Event, EventKind, Fault, Limits, Mode, Request, Supervisor, MAX_EVENTS};
+
+/// A station target for the ball and the yaw (an operator command).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Target {
+    /// Ball position (m).
+    pub ball: [f64; 2],
+    /// Yaw (rad).
+    pub yaw: f64,
+}
+
+/// Farthest a target may lie from the origin (m): the flat station-keeping range.
+pub const MAX_TARGET_DISTANCE: f64 = 5.0;
+
+/// Why an operator command was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum CommandError {
+    #[error("target.{field} is not finite")]
+    NonFinite { field: &'static str },
+    #[error("target.ball is farther than 5 m from the origin")]
+    OutOfRange,
+    #[error("targets are accepted only while balancing")]
+    NotBalancing,
+    #[error("{0}")]
+    Refused(&'static str),
+}
+
+/// Inputs of one tick from outside the control path (logged: a replay feeds them again).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TickInputs {
+    /// The tick before this one ended past its deadline.
+    pub overrun: bool,
+    pub request: Option<Request>,
+    pub target: Option<Target>,
+}
+
+/// Everything one tick did, fixed-size (it crosses the lock-free queue to the log writer).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Record {
+    pub tick: u64,
+    pub t: f64,
+    pub received: bool,
+    pub fresh: bool,
+    pub arms_ran: bool,
+    pub inputs: TickInputs,
+    /// Outcome of the operator's request or target this tick.
+    pub input_result: Option<CommandError>,
+    pub mode: Mode,
+    pub legs_phase: bool,
+    pub frame: SensorFrame,
+    pub command: ActuatorCommand,
+    pub link: LinkStats,
+    pub loss_run: u32,
+    /// Estimates: ball position (eq. 5.2), its reference, commanded lean, COM-lean, payload.
+    pub ball: [f64; 2],
+    pub ball_ref: [f64; 2],
+    pub lean_command: [f64; 2],
+    pub com_lean: [f64; 2],
+    pub payload_kg: f64,
+    /// Timing: wake-up lateness after the deadline and the tick's own duration (ns).
+    pub late_ns: u64,
+    pub compute_ns: u64,
+    pub events: [Option<Event>; MAX_EVENTS],
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CoreError {
+    #[error("controllers: {0}")]
+    Stack(#[from] StackError),
+    #[error("executive: {0}")]
+    Exec(#[from] ExecError),
+    #[error("robot model: {0}")]
+    Plant(String),
+}
+
+pub struct Core<T: Transport> {
+    exec: Executive<T, BallbotStack>,
+    supervisor: Supervisor,
+    ball_radius: f64,
+}
+
+/// The robot variant of a validated config.
+pub fn variant(config: &Config) -> Variant {
+    Variant::parse(&config.sim.variant).unwrap_or(Variant::SevenDof)
+}
+
+impl<T: Transport> Core<T> {
+    pub fn new(config: &Config, transport: T) -> Result<Core<T>, CoreError> {
+        let variant = variant(config);
+        let plant = Plant::new(variant).map_err(|e| CoreError::Plant(e.to_string()))?;
+        let act = ActuatorConfig::from_plant(&plant);
+        let limits = Limits { drive: act.drive.torque_limit, yaw: act.yaw.torque_limit };
+        let mut sc = StackConfig::new(variant);
+        sc.design.dt = config.period();
+        let stack = BallbotStack::new(sc)?;
+        let schedule = Schedule { period: config.period(), arm_divider: config.control.arm_divider };
+        let exec = Executive::new(transport, stack, schedule)?;
+        let supervisor = Supervisor::new(config.supervisor.clone(), limits, config.period());
+        Ok(Core { exec, supervisor, ball_radius: plant.ball_radius() })
+    }
+
+    pub fn supervisor(&self) -> &Supervisor {
+        &self.supervisor
+    }
+    pub fn transport(&self) -> &T {
+        self.exec.transport()
+    }
+    pub fn transport_mut(&mut self) -> &mut T {
+        self.exec.transport_mut()
+    }
+    pub fn stack(&self) -> &BallbotStack {
+        self.exec.stack()
+    }
+
+    /// A new station target (validated; refused ones are counted by the supervisor).
+    fn set_target(&mut self, target: &Target) -> Result<(), CommandError> {
+        let check = || {
+            if !(target.ball.iter().all(|x| x.is_finite())) {
+                return Err(CommandError::NonFinite { field: "ball" });
+            }
+            if !target.yaw.is_finite() {
+                return Err(CommandError::NonFinite { field: "yaw" });
+            }
+            if target.ball[0].hypot(target.ball[1]) > MAX_TARGET_DISTANCE {
+                return Err(CommandError::OutOfRange);
+            }
+            if self.supervisor.mode() != Mode::Balancing {
+                return Err(CommandError::NotBalancing);
+            }
+            Ok(())
+        };
+        check()?;
+        let r = self.exec.stack_mut().references_mut();
+        r.ball = target.ball;
+        r.ball_vel = [0.0; 2];
+        r.yaw = target.yaw;
+        r.yaw_rate = 0.0;
+        Ok(())
+    }
+
+    /// One tick. Only transport failures other than lost frames end the loop.
+    pub fn tick(&mut self, inputs: &TickInputs) -> Result<Record, CoreError> {
+        let mut input_result = None;
+        if let Some(r) = inputs.request {
+            if let Err(reason) = self.supervisor.request(r) {
+                input_result = Some(CommandError::Refused(reason));
+            }
+        }
+        if let Some(target) = &inputs.target {
+            if let Err(e) = self.set_target(target) {
+                self.supervisor.reject_command();
+                input_result = Some(e);
+            }
+        }
+        self.supervisor.note_overrun(inputs.overrun);
+        let tick = self.exec.step_supervised(&mut self.supervisor)?;
+        let entered_stop = self.supervisor.events().iter().any(|e| matches!(e.kind, EventKind::Mode { to: Mode::SafeStop, from, .. } if from != Mode::SafeStop));
+        if entered_stop {
+            // Hold station: the references freeze where they are, at rest.
+            let r = self.exec.stack_mut().references_mut();
+            r.ball_vel = [0.0; 2];
+            r.yaw_rate = 0.0;
+        }
+        let mut events = [None; MAX_EVENTS];
+        for (slot, e) in events.iter_mut().zip(self.supervisor.events()) {
+            *slot = Some(*e);
+        }
+        self.supervisor.clear_events();
+        let f = &self.exec.stack().references().ball;
+        let frame = &tick.frame;
+        let ball = [self.ball_radius * (frame.ball_angle[0] + frame.lean[0]), self.ball_radius * (frame.ball_angle[1] + frame.lean[1])];
+        let stack = self.exec.stack();
+        Ok(Record {
+            tick: tick.index,
+            t: tick.t,
+            received: tick.received,
+            fresh: tick.fresh,
+            arms_ran: tick.arms_ran,
+            inputs: *inputs,
+            input_result,
+            mode: self.supervisor.mode(),
+            legs_phase: self.supervisor.legs_phase(),
+            frame: tick.frame,
+            command: tick.command,
+            link: self.exec.transport().link(),
+            loss_run: self.supervisor.loss_run(),
+            ball,
+            ball_ref: *f,
+            lean_command: stack.lean_command(),
+            com_lean: stack.com_lean(),
+            payload_kg: stack.payload_estimate(),
+            late_ns: 0,
+            compute_ns: 0,
+            events,
+        })
+    }
+}
+
+impl Record {
+    /// Ball error from the reference (m).
+    pub fn ball_error(&self) -> f64 {
+        (self.ball[0] - self.ball_ref[0]).hypot(self.ball[1] - self.ball_ref[1])
+    }
+
+    /// This tick raised `fault`.
+    pub fn has_fault(&self, fault: Fault) -> bool {
+        self.events.iter().flatten().any(|e| matches!(e.kind, EventKind::Fault { fault: f, .. } if f == fault))
+    }
+}
