@@ -1,5 +1,107 @@
-//! `ballbotd`: the controller daemon (lands with the daemon issue).
-fn main() {
-    eprintln!("ballbotd: the daemon is not built yet; see `ballbot model info`");
-    std::process::exit(2);
+//! `ballbotd`: the controller daemon (SPEC.md §7). With no `--config` it runs the embedded
+//! default (deploy/ballbotd.toml) on the built-in simulator, paced at 500 Hz real time.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use ballbot::config::{Config, TransportKind, DEFAULT_TOML};
+use ballbot::daemon::notify::Notifier;
+use ballbot::daemon::rt::{apply_realtime, MonotonicClock};
+use ballbot::daemon::run::{run, DaemonError, LoopOptions};
+use ballbot::daemon::{log, sim_core};
+use clap::Parser;
+
+/// The CMU ballbot controller daemon.
+#[derive(Debug, Parser)]
+#[command(name = "ballbotd", version, about)]
+struct Args {
+    /// TOML config (default: the embedded deploy/ballbotd.toml).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Run on the built-in simulator whatever the config's transport says.
+    #[arg(long)]
+    sim: bool,
+    /// Seconds to run before stopping safely (default: until SIGTERM).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// MCAP log of every tick.
+    #[arg(long)]
+    log: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match daemon(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("ballbotd: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn daemon(args: &Args) -> Result<(), DaemonError> {
+    let text = match &args.config {
+        Some(p) => std::fs::read_to_string(p).map_err(|e| DaemonError::Setup(format!("cannot read config {}: {e}", p.display())))?,
+        None => DEFAULT_TOML.to_owned(),
+    };
+    let mut config = Config::from_toml(&text)?;
+    if args.sim {
+        config.transport.kind = TransportKind::Sim;
+    }
+    if let Some(d) = args.duration {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(DaemonError::Setup(format!("--duration {d} must be a positive number of seconds")));
+        }
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register(signal, Arc::clone(&stop)).map_err(|e| DaemonError::Setup(format!("signal handler: {e}")))?;
+    }
+    let grant = apply_realtime(&config.realtime);
+    for refusal in &grant.refusals {
+        eprintln!("ballbotd: {refusal}");
+    }
+    let notifier = Notifier::from_env();
+    let mut status = std::io::stderr();
+    let (mut sink, writer) = match &args.log {
+        Some(path) => {
+            let (s, w) = log::start(path, &text, config.log.chunk_kib, config.log.queue_ticks)?;
+            (Some(s), Some(w))
+        }
+        None => (None, None),
+    };
+    let summary = match config.transport.kind {
+        TransportKind::Sim => {
+            let mut core = sim_core(&config)?;
+            let mut clock = MonotonicClock::start();
+            eprintln!("ballbotd: {} simulator at {} Hz (real time)", config.sim.variant, config.control.rate_hz);
+            let o = LoopOptions { duration: args.duration, pace: true, stop: &stop, notifier: notifier.as_ref(), status: Some(&mut status) };
+            run(&mut core, &config, &mut clock, sink.as_mut(), o)?
+        }
+        TransportKind::Udp => return Err(DaemonError::Setup("the udp transport is not available in this build".into())),
+    };
+    let logged = match (writer, sink) {
+        (Some(w), Some(s)) => Some(w.finish(s)?),
+        _ => None,
+    };
+    let j = &summary.jitter;
+    eprintln!(
+        "ballbotd: stopped in {} after {} ticks (legs down: {}); jitter mean {:.1} us p99 {:.0} us max {:.0} us; overruns {}; lost frames {}; log {}",
+        summary.mode.name(),
+        summary.ticks,
+        summary.at_rest,
+        j.mean_us,
+        j.p99_us,
+        j.max_us,
+        j.overruns,
+        summary.counts.lost,
+        match logged {
+            Some(l) => format!("{} ticks, {} messages, {} dropped", l.ticks, l.messages, summary.log_dropped),
+            None => "off".into(),
+        }
+    );
+    Ok(())
 }

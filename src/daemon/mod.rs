@@ -2,4 +2,28 @@
 //! over a transport, paced by a clock, logging every tick off the control thread.
 
 pub mod core;
+pub mod log;
+pub mod notify;
 pub mod rt;
+pub mod run;
+
+use ballbot_io::SimTransport;
+use ballbot_sim::{Sim, SimConfig};
+
+use crate::config::Config;
+use self::core::{variant, Core, CoreError};
+
+/// The built-in simulator as the config describes it, standing on its legs.
+pub fn sim_transport(config: &Config) -> Result<SimTransport, CoreError> {
+    let mut sc = SimConfig::new(variant(config));
+    sc.seed = config.sim.seed;
+    sc.sensors.noise = config.sim.noise;
+    let mut sim = Sim::new(sc).map_err(|e| CoreError::Plant(e.to_string()))?;
+    sim.deploy_legs();
+    SimTransport::new(sim, config.period()).map_err(|e| CoreError::Plant(e.to_string()))
+}
+
+/// The core on the built-in simulator.
+pub fn sim_core(config: &Config) -> Result<Core<SimTransport>, CoreError> {
+    Core::new(config, sim_transport(config)?)
+}

@@ -1,0 +1,218 @@
+//! The MCAP log of every tick, written off the control thread: the control thread pushes a
+//! fixed-size [`Record`] into a preallocated lock-free SPSC ring (rtrb: no allocation, no
+//! lock, never blocks; a full ring counts a drop), and a writer thread encodes JSON messages
+//! into a zstd-chunked, indexed MCAP file (readable by Foxglove and the Python `mcap`
+//! package). Channels: /config (once), /sensors, /command, /estimates, /supervisor, /timing
+//! every tick; /inputs and /events when there are some.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use serde_json::json;
+use thiserror::Error;
+
+use super::core::Record;
+use crate::supervisor::{Cause, EventKind, Request};
+
+#[derive(Debug, Error)]
+pub enum LogError {
+    #[error("cannot create log {path}: {reason}")]
+    Create { path: String, reason: String },
+    #[error("log {path}: {reason}")]
+    Write { path: String, reason: String },
+    #[error("the log writer thread panicked")]
+    Panicked,
+}
+
+/// The control thread's end: pushing never allocates or blocks.
+pub struct LogSink {
+    producer: rtrb::Producer<Record>,
+    dropped: u64,
+}
+
+impl LogSink {
+    /// Queue one tick's record; `false` (and a drop counted) when the ring is full.
+    pub fn push(&mut self, record: &Record) -> bool {
+        match self.producer.push(*record) {
+            Ok(()) => true,
+            Err(_) => {
+                self.dropped += 1;
+                false
+            }
+        }
+    }
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+}
+
+/// What the writer wrote.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LogSummary {
+    pub ticks: u64,
+    pub messages: u64,
+}
+
+/// The writer thread; [`LogWriter::finish`] waits for it to drain the ring and close the file.
+pub struct LogWriter {
+    handle: JoinHandle<Result<LogSummary, LogError>>,
+}
+
+impl LogWriter {
+    /// Drop the sink first (the writer stops once the ring is empty and abandoned).
+    pub fn finish(self, sink: LogSink) -> Result<LogSummary, LogError> {
+        drop(sink);
+        self.handle.join().map_err(|_| LogError::Panicked)?
+    }
+}
+
+/// Open `path` and start the writer; `config` (TOML) goes to /config for replays.
+pub fn start(path: &Path, config: &str, chunk_kib: u64, queue_ticks: usize) -> Result<(LogSink, LogWriter), LogError> {
+    let create = |reason: String| LogError::Create { path: path.display().to_string(), reason };
+    let file = File::create(path).map_err(|e| create(e.to_string()))?;
+    let writer = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .chunk_size(Some(chunk_kib * 1024))
+        .profile("")
+        .library("ballbotd")
+        .create(file)
+        .map_err(|e| create(e.to_string()))?;
+    let mut log = Mcap::new(writer, path.to_path_buf())?;
+    log.write_config(config)?;
+    let (producer, consumer) = rtrb::RingBuffer::new(queue_ticks);
+    let handle = std::thread::Builder::new().name("ballbotd-log".into()).spawn(move || log.run(consumer)).map_err(|e| create(e.to_string()))?;
+    Ok((LogSink { producer, dropped: 0 }, LogWriter { handle }))
+}
+
+const CHANNELS: [(&str, &str); 8] = [
+    ("/config", "ballbot.Config"),
+    ("/sensors", "ballbot.Sensors"),
+    ("/command", "ballbot.Command"),
+    ("/estimates", "ballbot.Estimates"),
+    ("/supervisor", "ballbot.Supervisor"),
+    ("/timing", "ballbot.Timing"),
+    ("/inputs", "ballbot.Inputs"),
+    ("/events", "ballbot.Events"),
+];
+
+struct Mcap {
+    writer: mcap::Writer<File>,
+    path: PathBuf,
+    channels: [u16; 8],
+    sequence: u32,
+    summary: LogSummary,
+}
+
+impl Mcap {
+    fn new(mut writer: mcap::Writer<File>, path: PathBuf) -> Result<Mcap, LogError> {
+        let mut channels = [0u16; 8];
+        for (slot, (topic, schema)) in channels.iter_mut().zip(CHANNELS) {
+            let err = |e: mcap::McapError| LogError::Create { path: path.display().to_string(), reason: e.to_string() };
+            let s = writer.add_schema(schema, "jsonschema", br#"{"type":"object"}"#).map_err(err)?;
+            *slot = writer.add_channel(s, topic, "json", &BTreeMap::new()).map_err(err)?;
+        }
+        Ok(Mcap { writer, path, channels, sequence: 0, summary: LogSummary::default() })
+    }
+
+    fn message(&mut self, channel: usize, t: f64, value: &serde_json::Value) -> Result<(), LogError> {
+        let ns = (t.max(0.0) * 1e9).round() as u64;
+        self.sequence = self.sequence.wrapping_add(1);
+        let header = mcap::records::MessageHeader { channel_id: self.channels.get(channel).copied().unwrap_or(0), sequence: self.sequence, log_time: ns, publish_time: ns };
+        let bytes = value.to_string();
+        self.writer.write_to_known_channel(&header, bytes.as_bytes()).map_err(|e| LogError::Write { path: self.path.display().to_string(), reason: e.to_string() })?;
+        self.summary.messages += 1;
+        Ok(())
+    }
+
+    fn write_config(&mut self, config: &str) -> Result<(), LogError> {
+        self.message(0, 0.0, &json!({ "toml": config }))
+    }
+
+    fn record(&mut self, r: &Record) -> Result<(), LogError> {
+        let f = &r.frame;
+        let n = (f.n_arm as usize).min(f.arm_position.len());
+        let arm = |a: &[f64]| a.get(..n).unwrap_or(&[]).to_vec();
+        self.message(1, r.t, &json!({
+            "tick": r.tick, "received": r.received, "fresh": r.fresh,
+            "t": f.t, "seq": f.seq, "lean": f.lean, "yaw": f.yaw, "rate": f.rate, "ball_angle": f.ball_angle,
+            "n_arm": f.n_arm, "legs_deployed": f.legs_deployed,
+            "arm_position": arm(&f.arm_position), "arm_position_incremental": arm(&f.arm_position_incremental), "arm_torque": arm(&f.arm_torque),
+        }))?;
+        let c = &r.command;
+        self.message(2, r.t, &json!({ "tick": r.tick, "seq": c.seq, "drive": c.drive, "yaw": c.yaw, "arm": arm(&c.arm), "legs": c.legs as u32 }))?;
+        self.message(3, r.t, &json!({
+            "tick": r.tick, "ball": r.ball, "ball_ref": r.ball_ref, "ball_error": r.ball_error(),
+            "lean_command": r.lean_command, "com_lean": r.com_lean, "payload_kg": r.payload_kg,
+        }))?;
+        let l = &r.link;
+        self.message(4, r.t, &json!({
+            "tick": r.tick, "mode": r.mode.name(), "legs_phase": r.legs_phase, "loss_run": r.loss_run,
+            "link": { "received": l.received, "lost": l.lost, "corrupt": l.corrupt, "replayed": l.replayed, "foreign": l.foreign },
+        }))?;
+        self.message(5, r.t, &json!({ "tick": r.tick, "late_ns": r.late_ns, "compute_ns": r.compute_ns, "overrun": r.inputs.overrun, "arms_ran": r.arms_ran }))?;
+        let i = &r.inputs;
+        if i.request.is_some() || i.target.is_some() || i.overrun {
+            let request = i.request.map(request_name);
+            let target = i.target.map(|t| json!({ "ball": t.ball, "yaw": t.yaw }));
+            let result = r.input_result.map(|e| e.to_string());
+            self.message(6, r.t, &json!({ "tick": r.tick, "overrun": i.overrun, "request": request, "target": target, "refused": result }))?;
+        }
+        let events: Vec<serde_json::Value> = r
+            .events
+            .iter()
+            .flatten()
+            .map(|e| match e.kind {
+                EventKind::Fault { fault, count } => json!({ "fault": fault.name(), "count": count }),
+                EventKind::Mode { from, to, cause } => json!({ "from": from.name(), "to": to.name(), "cause": cause_name(cause) }),
+            })
+            .collect();
+        if !events.is_empty() {
+            self.message(7, r.t, &json!({ "tick": r.tick, "events": events }))?;
+        }
+        self.summary.ticks += 1;
+        Ok(())
+    }
+
+    fn run(mut self, mut consumer: rtrb::Consumer<Record>) -> Result<LogSummary, LogError> {
+        loop {
+            let mut any = false;
+            while let Ok(r) = consumer.pop() {
+                self.record(&r)?;
+                any = true;
+            }
+            if consumer.is_abandoned() && consumer.is_empty() {
+                break;
+            }
+            if !any {
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        }
+        self.writer.finish().map_err(|e| LogError::Write { path: self.path.display().to_string(), reason: e.to_string() })?;
+        Ok(self.summary)
+    }
+}
+
+pub fn request_name(r: Request) -> &'static str {
+    match r {
+        Request::Balance => "balance",
+        Request::Stop => "stop",
+        Request::EStop => "estop",
+        Request::Reset => "reset",
+    }
+}
+
+pub fn parse_request(s: &str) -> Option<Request> {
+    [Request::Balance, Request::Stop, Request::EStop, Request::Reset].into_iter().find(|r| request_name(*r) == s)
+}
+
+fn cause_name(c: Cause) -> String {
+    match c {
+        Cause::Request(r) => format!("request:{}", request_name(r)),
+        Cause::Fault(f) => format!("fault:{}", f.name()),
+        Cause::TransitionDone => "transition-done".into(),
+        Cause::HoldDone => "hold-done".into(),
+    }
+}

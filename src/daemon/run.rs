@@ -1,0 +1,160 @@
+//! The daemon's loop: absolute deadlines on a clock, one [`Core`] tick each, the record to
+//! the log queue, a status line every `status.period_s`, the systemd watchdog, and a safe
+//! stop (hold station, then legs) on SIGTERM or at the end of `--duration`.
+
+use std::io::Write;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use ballbot_io::Transport;
+use thiserror::Error;
+
+use super::core::{Core, CoreError, TickInputs};
+use super::log::{LogError, LogSink};
+use super::notify::Notifier;
+use super::rt::{Clock, JitterStats, JitterSummary};
+use crate::config::Config;
+use crate::supervisor::{FaultCounts, Mode, Request};
+
+#[derive(Debug, Error)]
+pub enum DaemonError {
+    #[error(transparent)]
+    Core(#[from] CoreError),
+    #[error(transparent)]
+    Log(#[from] LogError),
+    #[error("config: {0}")]
+    Config(#[from] crate::config::ConfigError),
+    #[error("{0}")]
+    Setup(String),
+}
+
+/// How the loop runs.
+pub struct LoopOptions<'a> {
+    /// Simulated or wall-clock seconds to run before stopping safely (`None`: until SIGTERM).
+    pub duration: Option<f64>,
+    /// Sleep to absolute deadlines (false: the transport sets the pace, e.g. UDP drivers).
+    pub pace: bool,
+    /// Set by SIGTERM / SIGINT.
+    pub stop: &'a AtomicBool,
+    pub notifier: Option<&'a Notifier>,
+    /// Status lines go here (stderr for the daemon).
+    pub status: Option<&'a mut dyn Write>,
+}
+
+/// What a run did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Summary {
+    pub ticks: u64,
+    pub mode: Mode,
+    /// The stop ended with the legs down.
+    pub at_rest: bool,
+    pub jitter: JitterSummary,
+    pub counts: FaultCounts,
+    pub log_dropped: u64,
+    pub watchdog_pings: u64,
+}
+
+/// Time the loop waits for the legs after a stop before it gives up waiting (s).
+const STOP_GRACE_S: f64 = 5.0;
+
+pub fn run<T: Transport, C: Clock>(core: &mut Core<T>, config: &Config, clock: &mut C, mut sink: Option<&mut LogSink>, mut opts: LoopOptions<'_>) -> Result<Summary, DaemonError> {
+    let period = config.period();
+    let period_ns = (period * 1e9).round() as u64;
+    let max_ticks = opts.duration.map(|d| (d / period).round() as u64);
+    let status_ticks = if config.status.period_s > 0.0 { ((config.status.period_s / period).round() as u64).max(1) } else { u64::MAX };
+    let watchdog_ticks = opts.notifier.and_then(|n| n.watchdog_usec()).map(|us| ((us as f64 * 1e-6 / 2.0 / period).floor() as u64).max(1));
+    let grace_ticks = ((config.supervisor.hold_s + STOP_GRACE_S) / period).round() as u64;
+    let mut jitter = JitterStats::default();
+    let mut window = JitterStats::default();
+    let mut deadline = clock.now_ns();
+    let mut last_woke = deadline;
+    let mut window_start = deadline;
+    let mut overran = false;
+    let mut stop_at: Option<u64> = None;
+    let mut pings = 0u64;
+    let mut tick = 0u64;
+    let mut at_rest = false;
+    if let Some(n) = opts.notifier {
+        n.notify("READY=1");
+    }
+    loop {
+        if opts.pace {
+            clock.sleep_until(deadline);
+        }
+        let woke = clock.now_ns();
+        let late = if opts.pace { woke.saturating_sub(deadline) } else { woke.saturating_sub(last_woke).abs_diff(period_ns) };
+        last_woke = woke;
+        let mut inputs = TickInputs { overrun: overran, ..TickInputs::default() };
+        if tick == 0 && config.control.balance_on_start {
+            inputs.request = Some(Request::Balance);
+        }
+        if stop_at.is_none() && (opts.stop.load(Ordering::Relaxed) || max_ticks.is_some_and(|m| tick >= m)) {
+            stop_at = Some(tick);
+            inputs.request = Some(Request::Stop);
+            if let Some(n) = opts.notifier {
+                n.notify("STOPPING=1");
+            }
+        }
+        let mut record = core.tick(&inputs)?;
+        let end = clock.now_ns();
+        deadline = deadline.saturating_add(period_ns);
+        if !opts.pace {
+            deadline = end;
+        }
+        overran = opts.pace && end > deadline;
+        record.late_ns = late;
+        record.compute_ns = end.saturating_sub(woke);
+        jitter.record(late, overran);
+        window.record(late, overran);
+        if let Some(s) = sink.as_deref_mut() {
+            s.push(&record);
+        }
+        tick += 1;
+        if let (Some(n), Some(every)) = (opts.notifier, watchdog_ticks) {
+            if tick % every == 0 && n.notify("WATCHDOG=1") {
+                pings += 1;
+            }
+        }
+        if tick % status_ticks == 0 {
+            if let Some(out) = opts.status.as_deref_mut() {
+                let w = window.summary();
+                let elapsed = end.saturating_sub(window_start) as f64 * 1e-9;
+                let rate = if elapsed > 0.0 { w.ticks as f64 / elapsed } else { 0.0 };
+                let c = core.supervisor().counts();
+                let _ = writeln!(
+                    out,
+                    "ballbotd t={:7.2} s mode={:<10} rate={:6.1} Hz jitter mean={:6.1} us p99={:5.0} us max={:6.0} us overruns={} ball_error={:.3} m lost={} rejected={}",
+                    record.t + period,
+                    record.mode.name(),
+                    rate,
+                    w.mean_us,
+                    w.p99_us,
+                    w.max_us,
+                    jitter.summary().overruns,
+                    record.ball_error(),
+                    c.lost,
+                    c.corrupt + c.replayed + c.foreign,
+                );
+            }
+            window.reset();
+            window_start = end;
+        }
+        if let Some(k) = stop_at {
+            if core.supervisor().at_rest(&record.frame) {
+                at_rest = true;
+                break;
+            }
+            if tick.saturating_sub(k) > grace_ticks {
+                break;
+            }
+        }
+    }
+    Ok(Summary {
+        ticks: tick,
+        mode: core.supervisor().mode(),
+        at_rest,
+        jitter: jitter.summary(),
+        counts: *core.supervisor().counts(),
+        log_dropped: sink.map_or(0, |s| s.dropped()),
+        watchdog_pings: pings,
+    })
+}
