@@ -1,0 +1,270 @@
+//! `ballbotd` end to end on the built-in simulator, as a process: SIGTERM stops safely with
+//! a complete log, SIGKILL leaves a readable one, sd_notify READY and the watchdog cadence,
+//! and the systemd unit verifies.
+
+use std::io::{BufRead, BufReader};
+use std::os::unix::net::UnixDatagram;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::{channel, Receiver};
+use std::time::{Duration, Instant};
+
+use ballbot::config::DEFAULT_TOML;
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ballbotd-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+    dir
+}
+
+/// The default config with the overrun reaction relaxed: these tests share a loaded 2-core
+/// machine, where a streak of late ticks is the machine's doing, not the daemon's.
+fn config(dir: &Path, extra: &[(&str, &str)]) -> PathBuf {
+    let mut text = DEFAULT_TOML.replace("overrun_streak = 10", "overrun_streak = 1000000").replace("period_s = 1.0", "period_s = 0.5");
+    for (from, to) in extra {
+        assert!(text.contains(from), "{from}");
+        text = text.replace(from, to);
+    }
+    let path = dir.join("ballbotd.toml");
+    std::fs::write(&path, text).unwrap_or_else(|e| panic!("{e}"));
+    path
+}
+
+struct Daemon {
+    child: Child,
+    lines: Receiver<(Instant, String)>,
+    seen: Vec<String>,
+}
+
+fn spawn(config: &Path, args: &[&str], env: &[(&str, &str)]) -> Daemon {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_ballbotd"));
+    cmd.arg("--config").arg(config).args(args).stderr(Stdio::piped()).stdout(Stdio::null());
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    let mut child = cmd.spawn().unwrap_or_else(|e| panic!("{e}"));
+    let stderr = child.stderr.take().unwrap_or_else(|| panic!("no stderr"));
+    let (tx, lines) = channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if tx.send((Instant::now(), line)).is_err() {
+                break;
+            }
+        }
+    });
+    Daemon { child, lines, seen: Vec::new() }
+}
+
+impl Daemon {
+    /// Wait (at most `timeout`) for a line containing `text`.
+    fn wait_for(&mut self, text: &str, timeout: Duration) -> String {
+        let end = Instant::now() + timeout;
+        while let Some(left) = end.checked_duration_since(Instant::now()) {
+            match self.lines.recv_timeout(left) {
+                Ok((_, line)) => {
+                    self.seen.push(line.clone());
+                    if line.contains(text) {
+                        return line;
+                    }
+                }
+                Err(_) => break,
+            }
+        }
+        panic!("no line with `{text}` within {timeout:?}; saw:\n{}", self.seen.join("\n"));
+    }
+
+    fn signal(&self, signal: libc::c_int) {
+        // SAFETY: our own child's pid.
+        let r = unsafe { libc::kill(self.child.id() as libc::pid_t, signal) };
+        assert_eq!(r, 0);
+    }
+
+    fn wait_exit(&mut self, timeout: Duration) -> std::process::ExitStatus {
+        let end = Instant::now() + timeout;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap_or_else(|e| panic!("{e}")) {
+                for (_, line) in self.lines.try_iter() {
+                    self.seen.push(line);
+                }
+                return status;
+            }
+            if Instant::now() > end {
+                let _ = self.child.kill();
+                panic!("ballbotd did not exit within {timeout:?}; saw:\n{}", self.seen.join("\n"));
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+/// Ticks in a finished line `... after N ticks ...`.
+fn ticks_run(line: &str) -> u64 {
+    line.split(" after ").nth(1).and_then(|s| s.split(' ').next()).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("no tick count in `{line}`"))
+}
+
+/// `/sensors` ticks readable from a (possibly truncated) MCAP file, and the uncompressed bytes
+/// of every message read.
+fn logged_ticks(path: &Path) -> (Vec<u64>, u64) {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
+    let mut ticks = Vec::new();
+    let mut total = 0u64;
+    let stream = mcap::MessageStream::new(&bytes).unwrap_or_else(|e| panic!("{e}"));
+    for m in stream {
+        let Ok(m) = m else { break };
+        total += m.data.len() as u64;
+        if m.channel.topic == "/sensors" {
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_else(|e| panic!("{e}"));
+            ticks.push(v["tick"].as_u64().unwrap_or_else(|| panic!("no tick")));
+        }
+    }
+    (ticks, total)
+}
+
+#[test]
+fn sigterm_holds_station_then_legs_and_leaves_a_complete_log() {
+    let dir = scratch("sigterm");
+    let cfg = config(&dir, &[]);
+    let log = dir.join("run.mcap");
+    let mut d = spawn(&cfg, &["--log", log.to_str().unwrap_or_default()], &[]);
+    d.wait_for("mode=balancing", Duration::from_secs(20));
+    d.signal(libc::SIGTERM);
+    let status = d.wait_exit(Duration::from_secs(20));
+    assert!(status.success(), "{status:?}\n{}", d.seen.join("\n"));
+    let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_else(|| panic!("no summary:\n{}", d.seen.join("\n")));
+    assert!(last.contains("stopped in safe-stop") && last.contains("legs down: true"), "{last}");
+    let n = ticks_run(&last);
+    let (ticks, _) = logged_ticks(&log);
+    assert_eq!(ticks.len() as u64, n, "ticks logged == ticks run");
+    assert!(ticks.iter().enumerate().all(|(i, &t)| t == i as u64));
+    assert!(last.contains(&format!("log {n} ticks")) && last.contains(" 0 dropped"), "{last}");
+
+    // The log says what happened: balancing, then the stop's safe stop and its legs.
+    let bytes = std::fs::read(&log).unwrap_or_else(|e| panic!("{e}"));
+    let events: Vec<String> = mcap::MessageStream::new(&bytes)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .filter_map(Result::ok)
+        .filter(|m| m.channel.topic == "/events")
+        .map(|m| String::from_utf8_lossy(&m.data).into_owned())
+        .collect();
+    let all = events.join("\n");
+    for cause in ["request:balance", "transition-done", "request:stop", "hold-done"] {
+        assert!(all.contains(cause), "{cause} missing in\n{all}");
+    }
+
+    // The Python `mcap` package reads it, summary and statistics included (when installed;
+    // CI installs it).
+    let script = format!(
+        "from mcap.reader import make_reader\nr = make_reader(open({:?}, 'rb'))\ns = r.get_summary()\nn = sum(1 for _, c, _ in r.iter_messages() if c.topic == '/sensors')\nprint(n, s.statistics.message_count, len(s.chunk_indexes))",
+        log.display().to_string()
+    );
+    match Command::new("python3").args(["-c", &script]).output() {
+        Ok(out) if out.status.success() => {
+            let text = String::from_utf8_lossy(&out.stdout);
+            let fields: Vec<u64> = text.split_whitespace().filter_map(|s| s.parse().ok()).collect();
+            assert_eq!(fields.first(), Some(&n), "{text}");
+            assert!(fields.get(2).is_some_and(|&c| c > 1), "chunked: {text}");
+        }
+        Ok(out) if std::env::var_os("CI").is_none() => eprintln!("python mcap reader not run: {}", String::from_utf8_lossy(&out.stderr)),
+        other => panic!("python mcap reader: {other:?}"),
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn sigkill_leaves_a_log_that_reads_up_to_its_last_chunk() {
+    let dir = scratch("sigkill");
+    let cfg = config(&dir, &[("chunk_kib = 64", "chunk_kib = 32")]);
+    let log = dir.join("run.mcap");
+    let mut d = spawn(&cfg, &["--log", log.to_str().unwrap_or_default()], &[]);
+    d.wait_for("mode=balancing", Duration::from_secs(20));
+    let line = d.wait_for("ballbotd t=", Duration::from_secs(5));
+    // Give the writer a moment beyond the status line, then kill without warning.
+    std::thread::sleep(Duration::from_millis(100));
+    d.signal(libc::SIGKILL);
+    d.wait_exit(Duration::from_secs(10));
+    let t: f64 = line.split("t=").nth(1).and_then(|s| s.split_whitespace().next()).and_then(|s| s.parse().ok()).unwrap_or_else(|| panic!("{line}"));
+    let ticks_by_status = (t * 500.0).round() as u64;
+    let (ticks, bytes) = logged_ticks(&log);
+    assert!(!ticks.is_empty());
+    assert!(ticks.iter().enumerate().all(|(i, &k)| k == i as u64), "contiguous from tick 0");
+    let per_tick = bytes as f64 / ticks.len() as f64;
+    let ticks_per_chunk = (32.0 * 1024.0 / per_tick).ceil() as u64;
+    let lost = ticks_by_status.saturating_sub(ticks.len() as u64);
+    assert!(lost <= ticks_per_chunk, "{} ticks read, {ticks_by_status} run by the last status line, a chunk holds {ticks_per_chunk}", ticks.len());
+    println!("SIGKILL: {} ticks readable, {ticks_by_status} run at the last status line, chunk = {ticks_per_chunk} ticks", ticks.len());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn ready_and_the_watchdog_cadence_reach_our_notify_socket() {
+    let dir = scratch("notify");
+    let cfg = config(&dir, &[]);
+    let socket_path = dir.join("notify.sock");
+    let socket = UnixDatagram::bind(&socket_path).unwrap_or_else(|e| panic!("{e}"));
+    socket.set_read_timeout(Some(Duration::from_millis(200))).unwrap_or_else(|e| panic!("{e}"));
+    let sock = socket_path.to_str().unwrap_or_default();
+    // 200 ms watchdog: WATCHDOG=1 every 100 ms.
+    let mut d = spawn(&cfg, &["--duration", "3"], &[("NOTIFY_SOCKET", sock), ("WATCHDOG_USEC", "200000")]);
+    let mut got: Vec<(Instant, String)> = Vec::new();
+    let start = Instant::now();
+    let mut buf = [0u8; 256];
+    while start.elapsed() < Duration::from_secs(25) {
+        match socket.recv(&mut buf) {
+            Ok(n) => {
+                let msg = String::from_utf8_lossy(buf.get(..n).unwrap_or(&[])).into_owned();
+                let done = msg == "STOPPING=1";
+                got.push((Instant::now(), msg));
+                if done {
+                    break;
+                }
+            }
+            Err(_) if d.child.try_wait().ok().flatten().is_some() => break,
+            Err(_) => {}
+        }
+    }
+    let status = d.wait_exit(Duration::from_secs(20));
+    assert!(status.success());
+    assert_eq!(got.first().map(|g| g.1.as_str()), Some("READY=1"));
+    assert_eq!(got.last().map(|g| g.1.as_str()), Some("STOPPING=1"));
+    let pings: Vec<Instant> = got.iter().filter(|g| g.1 == "WATCHDOG=1").map(|g| g.0).collect();
+    // 3 s at one ping per 50 ticks (100 ms): 30 (exact in ticks; the wall clock may stretch).
+    assert_eq!(pings.len(), 30, "{got:?}");
+    let gaps: Vec<f64> = pings.windows(2).map(|w| (w[1] - w[0]).as_secs_f64()).collect();
+    let max_gap = gaps.iter().copied().fold(0.0, f64::max);
+    let mean_gap = gaps.iter().sum::<f64>() / gaps.len() as f64;
+    assert!((0.08..0.14).contains(&mean_gap), "mean gap {mean_gap} s");
+    assert!(max_gap < 0.2, "a gap of {max_gap} s would trip a 200 ms watchdog");
+    println!("watchdog: {} pings, mean gap {:.1} ms, max {:.1} ms", pings.len(), mean_gap * 1e3, max_gap * 1e3);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_systemd_unit_verifies_where_systemd_analyze_exists() {
+    let Ok(out) = Command::new("systemd-analyze").arg("--version").output() else {
+        eprintln!("systemd-analyze not installed: unit not verified");
+        return;
+    };
+    assert!(out.status.success());
+    let dir = scratch("unit");
+    let unit = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/ballbotd.service")).unwrap_or_else(|e| panic!("{e}"));
+    for key in ["Type=notify", "WatchdogSec=", "Restart=on-failure", "User=ballbot", "NoNewPrivileges=yes", "ProtectSystem=strict", "AmbientCapabilities=CAP_SYS_NICE", "CapabilityBoundingSet=CAP_SYS_NICE"] {
+        assert!(unit.lines().any(|l| l.starts_with(key)), "{key}");
+    }
+    let unit = unit.replace("/usr/local/bin/ballbotd", env!("CARGO_BIN_EXE_ballbotd"));
+    let path = dir.join("ballbotd.service");
+    std::fs::write(&path, unit).unwrap_or_else(|e| panic!("{e}"));
+    let out = Command::new("systemd-analyze").arg("verify").arg(&path).output().unwrap_or_else(|e| panic!("{e}"));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_bad_config_names_the_key_and_fails() {
+    let dir = scratch("badcfg");
+    let cfg = config(&dir, &[("max_lost_frames = 20", "max_lost_frames = 20\nmax_lost_frame = 3")]);
+    let out = Command::new(env!("CARGO_BIN_EXE_ballbotd")).arg("--config").arg(&cfg).output().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("max_lost_frame"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
