@@ -268,3 +268,42 @@ fn a_bad_config_names_the_key_and_fails() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("max_lost_frame"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn replay_reproduces_the_log_bit_for_bit_and_spots_a_tampered_command() {
+    let dir = scratch("replay");
+    let cfg = config(&dir, &[]);
+    let log = dir.join("run.mcap");
+    let mut d = spawn(&cfg, &["--duration", "2", "--log", log.to_str().unwrap_or_default()], &[]);
+    assert!(d.wait_exit(Duration::from_secs(30)).success());
+    let r = ballbot::daemon::replay::replay(&log).unwrap_or_else(|e| panic!("{e}"));
+    assert!(r.ticks > 1500);
+    assert_eq!((r.differing, r.mode_differences), (0, 0), "{r:?}");
+    let out = Command::new(env!("CARGO_BIN_EXE_ballbot")).arg("replay").arg(&log).output().unwrap_or_else(|e| panic!("{e}"));
+    assert!(out.status.success() && String::from_utf8_lossy(&out.stdout).contains("identical"));
+
+    // The same log with one command nudged by 1e-9 N m at tick 1000.
+    let bytes = std::fs::read(&log).unwrap_or_else(|e| panic!("{e}"));
+    let tampered = dir.join("tampered.mcap");
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&tampered).unwrap_or_else(|e| panic!("{e}")))).unwrap_or_else(|e| panic!("{e}"));
+    for m in mcap::MessageStream::new(&bytes).unwrap_or_else(|e| panic!("{e}")) {
+        let mut m = m.unwrap_or_else(|e| panic!("{e}"));
+        if m.channel.topic == "/command" {
+            let mut v: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_else(|e| panic!("{e}"));
+            if v["tick"] == 1000 {
+                let d0 = v["drive"][0].as_f64().unwrap_or(0.0);
+                v["drive"][0] = serde_json::json!(d0 + 1e-9);
+                m.data = std::borrow::Cow::Owned(v.to_string().into_bytes());
+            }
+        }
+        w.write(&m).unwrap_or_else(|e| panic!("{e}"));
+    }
+    w.finish().unwrap_or_else(|e| panic!("{e}"));
+    drop(w);
+    let r = ballbot::daemon::replay::replay(&tampered).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((r.differing, r.first_difference), (1, Some(1000)), "{r:?}");
+    assert!(r.max_difference > 0.0 && r.max_difference < 1e-8);
+    let out = Command::new(env!("CARGO_BIN_EXE_ballbot")).arg("replay").arg(&tampered).output().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.status.code(), Some(3));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -35,6 +35,11 @@ pub enum Command {
         #[command(subcommand)]
         action: ScenarioCommand,
     },
+    /// Re-run the controllers on a ballbotd MCAP log's sensor data and report differences.
+    Replay {
+        /// The log (`ballbotd --log F.mcap`).
+        file: PathBuf,
+    },
     /// Print the balancing gains designed from the linearised model and the closed-loop poles.
     Gains {
         /// Robot variant: 7dof or 2dof.
@@ -107,6 +112,30 @@ pub fn run(cli: &Cli, out: &mut dyn Write, err: &mut dyn Write) -> u8 {
         },
         Command::Scenario { action } => scenario_command(action, out, err),
         Command::Gains { variant } => gains(variant, out, err),
+        Command::Replay { file } => replay(file, out, err),
+    }
+}
+
+/// Exit code of a replay whose commands differ from the log.
+pub const EXIT_REPLAY_DIFFERS: u8 = 3;
+
+fn replay(file: &std::path::Path, out: &mut dyn Write, err: &mut dyn Write) -> u8 {
+    match crate::daemon::replay::replay(file) {
+        Ok(r) => {
+            let _ = writeln!(out, "replayed {} ticks of {}", r.ticks, file.display());
+            if r.differing == 0 && r.mode_differences == 0 {
+                let _ = writeln!(out, "identical: every command bit for bit, every supervisor mode");
+                EXIT_OK
+            } else {
+                let first = r.first_difference.map_or("-".to_owned(), |k| k.to_string());
+                let _ = writeln!(out, "DIFFERENT: {} ticks' commands (first at tick {first}, largest {:.3e} N m), {} ticks' modes", r.differing, r.max_difference, r.mode_differences);
+                EXIT_REPLAY_DIFFERS
+            }
+        }
+        Err(e) => {
+            let _ = writeln!(err, "error: {e}");
+            EXIT_BAD_INPUT
+        }
     }
 }
 

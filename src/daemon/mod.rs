@@ -4,6 +4,7 @@
 pub mod core;
 pub mod log;
 pub mod notify;
+pub mod replay;
 pub mod rt;
 pub mod run;
 
