@@ -307,3 +307,161 @@ fn replay_reproduces_the_log_bit_for_bit_and_spots_a_tampered_command() {
     assert_eq!(out.status.code(), Some(3));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+// ---- over UDP, with ballbot-fakedriver on loopback ----
+
+fn free_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).map(|a| a.port()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+struct Link {
+    daemon: String,
+    driver: String,
+}
+
+fn udp_config(dir: &Path) -> (PathBuf, Link) {
+    let link = Link { daemon: format!("127.0.0.1:{}", free_port()), driver: format!("127.0.0.1:{}", free_port()) };
+    let cfg = config(
+        dir,
+        &[
+            ("kind = \"sim\"", "kind = \"udp\""),
+            ("bind = \"127.0.0.1:47000\"", &format!("bind = \"{}\"", link.daemon)),
+            ("address = \"127.0.0.1:47100\"", &format!("address = \"{}\"", link.driver)),
+        ],
+    );
+    (cfg, link)
+}
+
+fn fakedriver(link: &Link, args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_ballbot-fakedriver"))
+        .args(["--bind", &link.driver, "--daemon", &link.daemon])
+        .args(args)
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Stop the fake driver (SIGTERM) and take its summary.
+fn driver_output(child: Child) -> String {
+    // SAFETY: our own child's pid.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+    let out = child.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// A count in `text` after `label ` (e.g. "lost frames 12").
+fn count(text: &str, label: &str) -> u64 {
+    text.split(label).nth(1).and_then(|s| s.split(|c: char| !c.is_ascii_digit()).find(|x| !x.is_empty())).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("no `{label}` in {text}"))
+}
+
+/// The /events and /sensors of a log: mode-change causes (with tick), and max tilt (deg).
+fn log_story(path: &Path) -> (Vec<(u64, String)>, f64, Vec<(u64, bool, u64)>) {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
+    let mut causes = Vec::new();
+    let mut tilt = 0.0f64;
+    let mut wall = std::collections::HashMap::new();
+    let mut received = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap_or_else(|e| panic!("{e}")).filter_map(Result::ok) {
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_else(|e| panic!("{e}"));
+        let tick = v["tick"].as_u64().unwrap_or(0);
+        match m.channel.topic.as_str() {
+            "/events" => {
+                for e in v["events"].as_array().into_iter().flatten() {
+                    if let Some(c) = e["cause"].as_str() {
+                        causes.push((tick, c.to_owned()));
+                    }
+                }
+            }
+            "/sensors" => {
+                let (a, b) = (v["lean"][0].as_f64().unwrap_or(0.0), v["lean"][1].as_f64().unwrap_or(0.0));
+                tilt = tilt.max((a.cos() * b.cos()).acos().to_degrees());
+                received.push((tick, v["received"].as_bool().unwrap_or(false), 0));
+            }
+            "/timing" => {
+                wall.insert(tick, v["wall_ns"].as_u64().unwrap_or(0));
+            }
+            _ => {}
+        }
+    }
+    for r in &mut received {
+        r.2 = wall.get(&r.0).copied().unwrap_or(0);
+    }
+    (causes, tilt, received)
+}
+
+#[test]
+fn over_udp_with_five_percent_frame_loss_the_robot_keeps_its_balance_for_ten_seconds() {
+    let dir = scratch("udp-loss");
+    let (cfg, link) = udp_config(&dir);
+    let log = dir.join("run.mcap");
+    let driver = fakedriver(&link, &["--loss", "0.05", "--seed", "3", "--duration", "60"]);
+    let mut d = spawn(&cfg, &["--duration", "10", "--log", log.to_str().unwrap_or_default()], &[]);
+    let status = d.wait_exit(Duration::from_secs(40));
+    assert!(status.success(), "{}", d.seen.join("\n"));
+    let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_default();
+    assert!(last.contains("stopped in safe-stop") && last.contains("legs down: true"), "{last}");
+    let ticks = ticks_run(&last);
+    let lost = count(&last, "lost frames ");
+    assert!(ticks >= 5500, "{last}");
+    let share = lost as f64 / ticks as f64;
+    assert!((0.02..0.12).contains(&share), "{lost} lost of {ticks}");
+    let (causes, tilt, _) = log_story(&log);
+    let names: Vec<&str> = causes.iter().map(|c| c.1.as_str()).collect();
+    assert_eq!(names, ["request:balance", "transition-done", "request:stop", "hold-done"], "no fault stopped it");
+    assert!(tilt < 3.0, "max tilt {tilt} deg");
+    // Replayed through the controllers, the UDP run is bit-identical too.
+    let r = ballbot::daemon::replay::replay(&log).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((r.ticks, r.differing, r.mode_differences), (ticks, 0, 0));
+    println!("UDP 5% loss: {ticks} ticks, {lost} lost ({:.1}%), max tilt {tilt:.2} deg", share * 100.0);
+    let _ = driver_output(driver);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_200_ms_driver_blackout_ends_in_a_safe_stop() {
+    let dir = scratch("udp-blackout");
+    let (cfg, link) = udp_config(&dir);
+    let log = dir.join("run.mcap");
+    let driver = fakedriver(&link, &["--blackout-at", "3.5", "--blackout-ms", "200", "--duration", "60"]);
+    let mut d = spawn(&cfg, &["--duration", "6", "--log", log.to_str().unwrap_or_default()], &[]);
+    assert!(d.wait_exit(Duration::from_secs(40)).success(), "{}", d.seen.join("\n"));
+    let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_default();
+    assert!(last.contains("legs down: true"), "{last}");
+    let (causes, _, received) = log_story(&log);
+    let stop = causes.iter().find(|c| c.1 == "fault:driver-silence").unwrap_or_else(|| panic!("no driver-silence stop: {causes:?}"));
+    assert!(causes.iter().any(|c| c.1 == "transition-done" && c.0 < stop.0));
+    // The run of lost ticks that ended in the stop: exactly max_lost_frames long.
+    let run: Vec<_> = received.iter().filter(|r| r.0 <= stop.0).rev().take_while(|r| !r.1).collect();
+    assert_eq!(run.len(), 20, "lost run before the stop");
+    let first_lost = run.last().map(|r| r.2).unwrap_or(0);
+    let stop_wall = received.iter().find(|r| r.0 == stop.0).map(|r| r.2).unwrap_or(0);
+    let last_frame_wall = received.iter().filter(|r| r.0 < stop.0 && r.1).map(|r| r.2).max().unwrap_or(0);
+    let react_ms = (stop_wall - last_frame_wall) as f64 * 1e-6;
+    assert!(react_ms < 200.0, "reacted {react_ms} ms after the last frame, within the blackout");
+    println!("FAULT | driver blackout 200 ms over UDP | safe stop, legs down | {react_ms:.1} ms after the last frame ({} lost ticks from {:.1} ms)", run.len(), (stop_wall - first_lost) as f64 * 1e-6);
+    let out = driver_output(driver);
+    assert!(count(&out, "watchdog ") > 0, "the driver's own watchdog held the legs during the blackout: {out}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn forged_replayed_and_corrupt_frames_are_counted_and_ignored() {
+    let dir = scratch("udp-forged");
+    let (cfg, link) = udp_config(&dir);
+    let log = dir.join("run.mcap");
+    let driver = fakedriver(&link, &["--forge-from", "2.0", "--forge-until", "3.0", "--forge-every", "10", "--duration", "60"]);
+    let mut d = spawn(&cfg, &["--duration", "4", "--log", log.to_str().unwrap_or_default()], &[]);
+    assert!(d.wait_exit(Duration::from_secs(40)).success(), "{}", d.seen.join("\n"));
+    let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_default();
+    let out = driver_output(driver);
+    for (daemon_label, driver_label) in [("foreign ", "forged "), ("replayed ", "replayed "), ("corrupt ", "corrupt ")] {
+        let sent = count(out.split("injected").nth(1).unwrap_or_default(), driver_label);
+        assert_eq!(sent, 50, "{out}");
+        assert_eq!(count(last.split("rejected").nth(1).unwrap_or_default(), daemon_label), sent, "{last}\n{out}");
+    }
+    let (causes, tilt, _) = log_story(&log);
+    assert!(causes.iter().all(|c| !c.1.starts_with("fault:")), "{causes:?}");
+    assert!(tilt < 3.0);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,16 +1,20 @@
 //! `ballbotd`: the controller daemon (SPEC.md §7). With no `--config` it runs the embedded
 //! default (deploy/ballbotd.toml) on the built-in simulator, paced at 500 Hz real time.
 
+use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 use ballbot::config::{Config, TransportKind, DEFAULT_TOML};
 use ballbot::daemon::notify::Notifier;
 use ballbot::daemon::rt::{apply_realtime, MonotonicClock};
 use ballbot::daemon::run::{run, DaemonError, LoopOptions};
+use ballbot::daemon::core::Core;
 use ballbot::daemon::{log, sim_core};
+use ballbot_io::{Transport, UdpTransport};
 use clap::Parser;
 
 /// The CMU ballbot controller daemon.
@@ -30,6 +34,9 @@ struct Args {
     #[arg(long)]
     log: Option<PathBuf>,
 }
+
+/// How long the daemon waits for the drivers' first frame.
+const DRIVER_WAIT: Duration = Duration::from_secs(10);
 
 fn main() -> ExitCode {
     let args = Args::parse();
@@ -81,7 +88,23 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
             let o = LoopOptions { duration: args.duration, pace: true, stop: &stop, notifier: notifier.as_ref(), status: Some(&mut status) };
             run(&mut core, &config, &mut clock, sink.as_mut(), o)?
         }
-        TransportKind::Udp => return Err(DaemonError::Setup("the udp transport is not available in this build".into())),
+        TransportKind::Udp => {
+            let u = &config.transport.udp;
+            let drivers: Vec<SocketAddr> = u.drivers.iter().map(|d| d.address).collect();
+            let mut udp = UdpTransport::new(u.bind, &drivers, Duration::from_secs_f64(u.timeout_ms * 1e-3), config.period()).map_err(|e| DaemonError::Setup(e.to_string()))?;
+            eprintln!("ballbotd: waiting for the drivers {drivers:?} on {}", u.bind);
+            let start = Instant::now();
+            while udp.read().is_err() {
+                if start.elapsed() > DRIVER_WAIT || stop.load(Ordering::Relaxed) {
+                    return Err(DaemonError::Setup(format!("no sensor frame from the drivers within {DRIVER_WAIT:?}")));
+                }
+            }
+            let mut core = Core::new(&config, udp)?;
+            let mut clock = MonotonicClock::start();
+            eprintln!("ballbotd: drivers up; the drivers set the pace");
+            let o = LoopOptions { duration: args.duration, pace: false, stop: &stop, notifier: notifier.as_ref(), status: Some(&mut status) };
+            run(&mut core, &config, &mut clock, sink.as_mut(), o)?
+        }
     };
     let logged = match (writer, sink) {
         (Some(w), Some(s)) => Some(w.finish(s)?),
@@ -89,7 +112,7 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
     };
     let j = &summary.jitter;
     eprintln!(
-        "ballbotd: stopped in {} after {} ticks (legs down: {}); jitter mean {:.1} us p99 {:.0} us max {:.0} us; overruns {}; lost frames {}; log {}",
+        "ballbotd: stopped in {} after {} ticks (legs down: {}); jitter mean {:.1} us p99 {:.0} us max {:.0} us; overruns {}; lost frames {}; rejected corrupt {} replayed {} foreign {}; log {}",
         summary.mode.name(),
         summary.ticks,
         summary.at_rest,
@@ -98,6 +121,9 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
         j.max_us,
         j.overruns,
         summary.counts.lost,
+        summary.counts.corrupt,
+        summary.counts.replayed,
+        summary.counts.foreign,
         match logged {
             Some(l) => format!("{} ticks, {} messages, {} dropped", l.ticks, l.messages, summary.log_dropped),
             None => "off".into(),

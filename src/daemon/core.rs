@@ -67,7 +67,9 @@ pub struct Record {
     pub lean_command: [f64; 2],
     pub com_lean: [f64; 2],
     pub payload_kg: f64,
-    /// Timing: wake-up lateness after the deadline and the tick's own duration (ns).
+    /// Timing: the loop clock at wake-up, the lateness after the deadline (paced) or the
+    /// period's deviation (driver-paced), and the tick's own duration (ns).
+    pub wall_ns: u64,
     pub late_ns: u64,
     pub compute_ns: u64,
     pub events: [Option<Event>; MAX_EVENTS],
@@ -199,6 +201,7 @@ impl<T: Transport> Core<T> {
             lean_command: stack.lean_command(),
             com_lean: stack.com_lean(),
             payload_kg: stack.payload_estimate(),
+            wall_ns: 0,
             late_ns: 0,
             compute_ns: 0,
             events,

@@ -152,7 +152,7 @@ impl Mcap {
             "tick": r.tick, "mode": r.mode.name(), "legs_phase": r.legs_phase, "loss_run": r.loss_run,
             "link": { "received": l.received, "lost": l.lost, "corrupt": l.corrupt, "replayed": l.replayed, "foreign": l.foreign },
         }))?;
-        self.message(5, r.t, &json!({ "tick": r.tick, "late_ns": r.late_ns, "compute_ns": r.compute_ns, "overrun": r.inputs.overrun, "arms_ran": r.arms_ran }))?;
+        self.message(5, r.t, &json!({ "tick": r.tick, "wall_ns": r.wall_ns, "late_ns": r.late_ns, "compute_ns": r.compute_ns, "overrun": r.inputs.overrun, "arms_ran": r.arms_ran }))?;
         let i = &r.inputs;
         if i.request.is_some() || i.target.is_some() || i.overrun {
             let request = i.request.map(request_name);

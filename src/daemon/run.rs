@@ -101,6 +101,7 @@ pub fn run<T: Transport, C: Clock>(core: &mut Core<T>, config: &Config, clock: &
             deadline = end;
         }
         overran = opts.pace && end > deadline;
+        record.wall_ns = woke;
         record.late_ns = late;
         record.compute_ns = end.saturating_sub(woke);
         jitter.record(late, overran);
