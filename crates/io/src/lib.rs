@@ -5,6 +5,7 @@
 mod mcap_log;
 mod messages;
 mod sim_transport;
+pub mod services;
 pub mod udp;
 
 pub use mcap_log::{Channel, LogError, McapLog};

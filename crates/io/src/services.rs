@@ -1,0 +1,227 @@
+//! The daemon's iceoryx2 services (zero-copy shared memory, no broker), their `#[repr(C)]`
+//! payloads and the one place that opens them, so that the daemon, the Python client and the
+//! benches agree on every attribute:
+//! - `ballbot/state` (publish-subscribe): the robot state every tick.
+//! - `ballbot/command` (request-response): targets and mode requests, each answered with
+//!   accepted or a reason.
+//! - `ballbot/events` (publish-subscribe): supervisor faults and mode changes.
+
+use iceoryx2::node::Node;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{publish_subscribe, request_response};
+use iceoryx2::service::Service;
+
+pub const STATE_SERVICE: &str = "ballbot/state";
+pub const COMMAND_SERVICE: &str = "ballbot/command";
+pub const EVENTS_SERVICE: &str = "ballbot/events";
+
+/// Subscribers, clients and nodes a service admits.
+pub const MAX_CLIENTS: usize = 16;
+/// Events a late subscriber still gets.
+pub const EVENT_HISTORY: usize = 16;
+
+/// The robot state of one tick.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("ballbot::State")]
+pub struct StateMsg {
+    pub tick: u64,
+    /// Controller time (s).
+    pub t: f64,
+    /// Supervisor mode: 0 on legs, 1 transition, 2 balancing, 3 safe stop, 4 e-stop.
+    pub mode: u32,
+    pub legs_deployed: u32,
+    /// IMU lean x, y (rad), yaw (rad), rates (rad/s).
+    pub lean: [f64; 2],
+    pub yaw: f64,
+    pub rate: [f64; 3],
+    /// Estimated ball position, its reference (m), and the error between them.
+    pub ball: [f64; 2],
+    pub ball_ref: [f64; 2],
+    pub ball_error: f64,
+    /// Commanded lean (rad), COM-lean (rad), payload estimate (kg).
+    pub lean_command: [f64; 2],
+    pub com_lean: [f64; 2],
+    pub payload_kg: f64,
+    pub n_arm: u32,
+    pub reserved: u32,
+    pub arm_position: [f64; 14],
+    pub arm_torque: [f64; 14],
+    /// The command sent this tick (N m).
+    pub drive: [f64; 2],
+    pub yaw_torque: f64,
+    pub arm_command: [f64; 14],
+    /// Timing (ns) and link counters.
+    pub late_ns: u64,
+    pub compute_ns: u64,
+    pub lost: u64,
+    pub rejected: u64,
+}
+
+/// Kinds of [`CommandRequest`].
+pub mod command_kind {
+    /// A station target: `ball`, `yaw`.
+    pub const TARGET: u32 = 0;
+    pub const BALANCE: u32 = 1;
+    pub const STOP: u32 = 2;
+    pub const ESTOP: u32 = 3;
+    pub const RESET: u32 = 4;
+}
+
+/// A request on `ballbot/command`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("ballbot::CommandRequest")]
+pub struct CommandRequest {
+    pub id: u64,
+    pub kind: u32,
+    pub reserved: u32,
+    pub ball: [f64; 2],
+    pub yaw: f64,
+}
+
+/// Bytes of text a reply or an event carries.
+pub const TEXT_LEN: usize = 96;
+
+/// The answer to one [`CommandRequest`].
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("ballbot::CommandReply")]
+pub struct CommandReply {
+    pub id: u64,
+    pub accepted: u32,
+    pub reason_len: u32,
+    pub reason: [u8; TEXT_LEN],
+}
+
+fn text(s: &str) -> ([u8; TEXT_LEN], u32) {
+    let mut out = [0u8; TEXT_LEN];
+    let mut n = s.len().min(TEXT_LEN);
+    while !s.is_char_boundary(n) {
+        n -= 1;
+    }
+    out[..n].copy_from_slice(&s.as_bytes()[..n]);
+    (out, n as u32)
+}
+
+fn read_text(b: &[u8; TEXT_LEN], len: u32) -> &str {
+    let n = (len as usize).min(TEXT_LEN);
+    std::str::from_utf8(&b[..n]).unwrap_or("")
+}
+
+impl CommandReply {
+    pub fn new(id: u64, result: Result<(), &str>) -> CommandReply {
+        let (reason, reason_len) = text(result.err().unwrap_or(""));
+        CommandReply { id, accepted: u32::from(result.is_ok()), reason_len, reason }
+    }
+    pub fn reason(&self) -> &str {
+        read_text(&self.reason, self.reason_len)
+    }
+}
+
+/// A supervisor event: a fault or a mode change, as text (`fault:imu-stuck x1`,
+/// `balancing -> safe-stop (fault:driver-silence)`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("ballbot::Event")]
+pub struct EventMsg {
+    pub tick: u64,
+    pub t: f64,
+    /// 0 fault, 1 mode change.
+    pub kind: u32,
+    pub text_len: u32,
+    pub text: [u8; TEXT_LEN],
+}
+
+impl EventMsg {
+    pub fn new(tick: u64, t: f64, kind: u32, s: &str) -> EventMsg {
+        let (text, text_len) = text(s);
+        EventMsg { tick, t, kind, text_len, text }
+    }
+    pub fn text(&self) -> &str {
+        read_text(&self.text, self.text_len)
+    }
+}
+
+/// Why a service could not be opened.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("iceoryx2 service {service}: {reason}")]
+pub struct ServiceError {
+    pub service: &'static str,
+    pub reason: String,
+}
+
+fn name(service: &'static str) -> Result<ServiceName, ServiceError> {
+    ServiceName::new(service).map_err(|e| ServiceError { service, reason: format!("{e:?}") })
+}
+
+/// `ballbot/state`: the newest sample only (a slow reader skips, never blocks the daemon).
+pub fn state_service<S: Service>(node: &Node<S>) -> Result<publish_subscribe::PortFactory<S, StateMsg, ()>, ServiceError> {
+    node.service_builder(&name(STATE_SERVICE)?)
+        .publish_subscribe::<StateMsg>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(1)
+        .history_size(1)
+        .max_publishers(1)
+        .max_subscribers(MAX_CLIENTS)
+        .max_nodes(MAX_CLIENTS + 1)
+        .open_or_create()
+        .map_err(|e| ServiceError { service: STATE_SERVICE, reason: format!("{e:?}") })
+}
+
+/// `ballbot/events`.
+pub fn events_service<S: Service>(node: &Node<S>) -> Result<publish_subscribe::PortFactory<S, EventMsg, ()>, ServiceError> {
+    node.service_builder(&name(EVENTS_SERVICE)?)
+        .publish_subscribe::<EventMsg>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(EVENT_HISTORY)
+        .history_size(EVENT_HISTORY)
+        .max_publishers(1)
+        .max_subscribers(MAX_CLIENTS)
+        .max_nodes(MAX_CLIENTS + 1)
+        .open_or_create()
+        .map_err(|e| ServiceError { service: EVENTS_SERVICE, reason: format!("{e:?}") })
+}
+
+/// `ballbot/command`.
+pub fn command_service<S: Service>(node: &Node<S>) -> Result<request_response::PortFactory<S, CommandRequest, (), CommandReply, ()>, ServiceError> {
+    node.service_builder(&name(COMMAND_SERVICE)?)
+        .request_response::<CommandRequest, CommandReply>()
+        .max_servers(1)
+        .max_clients(MAX_CLIENTS)
+        .max_nodes(MAX_CLIENTS + 1)
+        .max_active_requests_per_client(4)
+        .open_or_create()
+        .map_err(|e| ServiceError { service: COMMAND_SERVICE, reason: format!("{e:?}") })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn texts_are_cut_at_a_character_boundary() {
+        let long = "é".repeat(100);
+        let r = CommandReply::new(3, Err(&long));
+        assert_eq!(r.accepted, 0);
+        assert_eq!(r.reason(), "é".repeat(48));
+        assert_eq!(CommandReply::new(4, Ok(())).reason(), "");
+        assert_eq!(EventMsg::new(1, 0.5, 1, "on-legs -> transition").text(), "on-legs -> transition");
+    }
+
+    #[test]
+    fn state_goes_from_publisher_to_subscriber() {
+        let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap_or_else(|e| panic!("{e:?}"));
+        let unique = format!("ballbot/test-{}", std::process::id());
+        let service = node
+            .service_builder(&unique.as_str().try_into().unwrap_or_else(|e| panic!("{e:?}")))
+            .publish_subscribe::<StateMsg>()
+            .open_or_create()
+            .unwrap_or_else(|e| panic!("{e:?}"));
+        let publisher = service.publisher_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
+        let subscriber = service.subscriber_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
+        publisher.send_copy(StateMsg { tick: 7, ball_error: 0.25, ..StateMsg::default() }).unwrap_or_else(|e| panic!("{e:?}"));
+        let got = subscriber.receive().unwrap_or_else(|e| panic!("{e:?}")).map(|s| *s);
+        assert_eq!(got.map(|s| (s.tick, s.ball_error)), Some((7, 0.25)));
+    }
+}
