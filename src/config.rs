@@ -32,6 +32,15 @@ pub struct Config {
     pub transport: TransportConfig,
     pub log: LogConfig,
     pub status: StatusConfig,
+    pub services: ServicesConfig,
+}
+
+/// The iceoryx2 services (`{prefix}/state`, `{prefix}/command`, `{prefix}/events`).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServicesConfig {
+    pub enabled: bool,
+    pub prefix: String,
 }
 
 /// The base tick of the executive.
@@ -229,6 +238,10 @@ impl Config {
         if !(16..=1 << 20).contains(&self.log.queue_ticks) {
             return invalid("log.queue_ticks", &self.log.queue_ticks, "must be in [16, 1048576]");
         }
+        let p = &self.services.prefix;
+        if p.is_empty() || p.len() > 64 || !p.chars().all(|c| c.is_ascii_alphanumeric() || "_-/".contains(c)) {
+            return invalid("services.prefix", p, "must be 1-64 characters of a-z, A-Z, 0-9, _, - and /");
+        }
         if !(self.status.period_s.is_finite() && self.status.period_s >= 0.0) {
             return invalid("status.period_s", &self.status.period_s, "must be 0 (off) or positive");
         }
@@ -292,6 +305,7 @@ mod tests {
             ("timeout_ms", "timeout_ms = -1.0", "transport.udp.timeout_ms"),
             ("kind", "kind = \"udp\"\n", "transport.udp.drivers"),
             ("queue_ticks", "queue_ticks = 2", "log.queue_ticks"),
+            ("prefix", "prefix = \"a b\"", "services.prefix"),
         ];
         for (line, replacement, key) in cases {
             let text = with(line, replacement);

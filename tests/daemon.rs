@@ -21,7 +21,8 @@ fn scratch(name: &str) -> PathBuf {
 /// The default config with the overrun reaction relaxed: these tests share a loaded 2-core
 /// machine, where a streak of late ticks is the machine's doing, not the daemon's.
 fn config(dir: &Path, extra: &[(&str, &str)]) -> PathBuf {
-    let mut text = DEFAULT_TOML.replace("overrun_streak = 10", "overrun_streak = 1000000").replace("period_s = 1.0", "period_s = 0.5");
+    let prefix = format!("prefix = \"ballbot-test/{}\"", dir.file_name().and_then(|n| n.to_str()).unwrap_or("x"));
+    let mut text = DEFAULT_TOML.replace("overrun_streak = 10", "overrun_streak = 1000000").replace("period_s = 1.0", "period_s = 0.5").replace("prefix = \"ballbot\"", &prefix);
     for (from, to) in extra {
         assert!(text.contains(from), "{from}");
         text = text.replace(from, to);

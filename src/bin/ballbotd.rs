@@ -12,6 +12,7 @@ use ballbot::config::{Config, TransportKind, DEFAULT_TOML};
 use ballbot::daemon::notify::Notifier;
 use ballbot::daemon::rt::{apply_realtime, MonotonicClock};
 use ballbot::daemon::run::{run, DaemonError, LoopOptions};
+use ballbot::daemon::bridge::Bridge;
 use ballbot::daemon::core::Core;
 use ballbot::daemon::{log, sim_core};
 use ballbot_io::{Transport, UdpTransport};
@@ -72,6 +73,17 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
         eprintln!("ballbotd: {refusal}");
     }
     let notifier = Notifier::from_env();
+    let mut services = if config.services.enabled {
+        match Bridge::start(&config.services.prefix) {
+            Ok(b) => Some(b),
+            Err(e) => {
+                eprintln!("ballbotd: iceoryx2 services unavailable ({e}): running without them");
+                None
+            }
+        }
+    } else {
+        None
+    };
     let mut status = std::io::stderr();
     let (mut sink, writer) = match &args.log {
         Some(path) => {
@@ -85,7 +97,7 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
             let mut core = sim_core(&config)?;
             let mut clock = MonotonicClock::start();
             eprintln!("ballbotd: {} simulator at {} Hz (real time)", config.sim.variant, config.control.rate_hz);
-            let o = LoopOptions { duration: args.duration, pace: true, stop: &stop, notifier: notifier.as_ref(), status: Some(&mut status) };
+            let o = LoopOptions { duration: args.duration, pace: true, stop: &stop, notifier: notifier.as_ref(), status: Some(&mut status), services: services.as_mut() };
             run(&mut core, &config, &mut clock, sink.as_mut(), o)?
         }
         TransportKind::Udp => {
@@ -102,7 +114,7 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
             let mut core = Core::new(&config, udp)?;
             let mut clock = MonotonicClock::start();
             eprintln!("ballbotd: drivers up; the drivers set the pace");
-            let o = LoopOptions { duration: args.duration, pace: false, stop: &stop, notifier: notifier.as_ref(), status: Some(&mut status) };
+            let o = LoopOptions { duration: args.duration, pace: false, stop: &stop, notifier: notifier.as_ref(), status: Some(&mut status), services: services.as_mut() };
             run(&mut core, &config, &mut clock, sink.as_mut(), o)?
         }
     };

@@ -8,6 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use ballbot_io::Transport;
 use thiserror::Error;
 
+use super::bridge::Bridge;
 use super::core::{Core, CoreError, TickInputs};
 use super::log::{LogError, LogSink};
 use super::notify::Notifier;
@@ -38,6 +39,8 @@ pub struct LoopOptions<'a> {
     pub notifier: Option<&'a Notifier>,
     /// Status lines go here (stderr for the daemon).
     pub status: Option<&'a mut dyn Write>,
+    /// The iceoryx2 services (state out, commands in).
+    pub services: Option<&'a mut Bridge>,
 }
 
 /// What a run did.
@@ -94,6 +97,14 @@ pub fn run<T: Transport, C: Clock>(core: &mut Core<T>, config: &Config, clock: &
                 n.notify("STOPPING=1");
             }
         }
+        let mut incoming = None;
+        if inputs.request.is_none() {
+            if let Some(c) = opts.services.as_deref_mut().and_then(Bridge::next_command) {
+                inputs.request = c.request;
+                inputs.target = c.target;
+                incoming = Some(c.id);
+            }
+        }
         let mut record = core.tick(&inputs)?;
         let end = clock.now_ns();
         deadline = deadline.saturating_add(period_ns);
@@ -108,6 +119,12 @@ pub fn run<T: Transport, C: Clock>(core: &mut Core<T>, config: &Config, clock: &
         window.record(late, overran);
         if let Some(s) = sink.as_deref_mut() {
             s.push(&record);
+        }
+        if let Some(b) = opts.services.as_deref_mut() {
+            if let Some(id) = incoming {
+                b.reply(id, record.input_result);
+            }
+            b.publish(&record);
         }
         tick += 1;
         if let (Some(n), Some(every)) = (opts.notifier, watchdog_ticks) {

@@ -27,6 +27,7 @@ TypeError); NaN inputs propagate to the outputs unchecked.
 
 from ._native import (
     CMU_BALLBOT_2DOF_URDF,
+    Client,
     CMU_BALLBOT_7DOF_URDF,
     FallenError,
     Model,
@@ -42,6 +43,7 @@ from ._native import (
 
 __all__ = [
     "CMU_BALLBOT_2DOF_URDF",
+    "Client",
     "CMU_BALLBOT_7DOF_URDF",
     "FallenError",
     "Model",

@@ -366,3 +366,25 @@ class Sim:
     def schedule_remove_payload(self, t: float, where: _Where) -> None: ...
     def schedule_deploy_legs(self, t: float) -> None: ...
     def schedule_retract_legs(self, t: float) -> None: ...
+
+class Client:
+    """A running ``ballbotd`` over iceoryx2 (same machine, same user): ``{prefix}/state``,
+    ``{prefix}/command``, ``{prefix}/events``. Raises ``ConnectionError`` when they cannot be
+    opened. Not shareable across threads."""
+    def __init__(self, prefix: str = "ballbot") -> None: ...
+    def state(self) -> Optional[Dict[str, object]]:
+        """The newest state (``tick``, ``t``, ``mode``, ``ball``, ``ball_ref``, ``ball_error``,
+        ``lean``, ``arm_position``, ... as float64 arrays), or None before the first."""
+    def send(
+        self,
+        ball: Optional[tuple[float, float]] = None,
+        yaw: float = 0.0,
+        request: Optional[str] = None,
+        timeout: float = 2.0,
+    ) -> tuple[bool, str]:
+        """A station target (``ball``, ``yaw``) or ``request`` ("balance", "stop", "estop",
+        "reset"); returns ``(accepted, reason)``. TimeoutError without an answer."""
+    def events(self) -> List[Dict[str, object]]:
+        """Supervisor events since the last call: ``{tick, t, kind, text}``."""
+    @property
+    def node_id(self) -> str: ...

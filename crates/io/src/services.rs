@@ -11,9 +11,12 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{publish_subscribe, request_response};
 use iceoryx2::service::Service;
 
-pub const STATE_SERVICE: &str = "ballbot/state";
-pub const COMMAND_SERVICE: &str = "ballbot/command";
-pub const EVENTS_SERVICE: &str = "ballbot/events";
+/// Default prefix: the services are `ballbot/state`, `ballbot/command`, `ballbot/events`
+/// (another prefix lets several daemons share a machine, e.g. in tests).
+pub const DEFAULT_PREFIX: &str = "ballbot";
+pub const STATE_SERVICE: &str = "state";
+pub const COMMAND_SERVICE: &str = "command";
+pub const EVENTS_SERVICE: &str = "events";
 
 /// Subscribers, clients and nodes a service admits.
 pub const MAX_CLIENTS: usize = 16;
@@ -147,17 +150,22 @@ impl EventMsg {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("iceoryx2 service {service}: {reason}")]
 pub struct ServiceError {
-    pub service: &'static str,
+    pub service: String,
     pub reason: String,
 }
 
-fn name(service: &'static str) -> Result<ServiceName, ServiceError> {
-    ServiceName::new(service).map_err(|e| ServiceError { service, reason: format!("{e:?}") })
+fn name(prefix: &str, service: &str) -> Result<ServiceName, ServiceError> {
+    let full = format!("{prefix}/{service}");
+    ServiceName::new(&full).map_err(|e| ServiceError { service: full.clone(), reason: format!("{e:?}") })
 }
 
-/// `ballbot/state`: the newest sample only (a slow reader skips, never blocks the daemon).
-pub fn state_service<S: Service>(node: &Node<S>) -> Result<publish_subscribe::PortFactory<S, StateMsg, ()>, ServiceError> {
-    node.service_builder(&name(STATE_SERVICE)?)
+fn failed(prefix: &str, service: &str, e: impl std::fmt::Debug) -> ServiceError {
+    ServiceError { service: format!("{prefix}/{service}"), reason: format!("{e:?}") }
+}
+
+/// `{prefix}/state`: the newest sample only (a slow reader skips, never blocks the daemon).
+pub fn state_service<S: Service>(node: &Node<S>, prefix: &str) -> Result<publish_subscribe::PortFactory<S, StateMsg, ()>, ServiceError> {
+    node.service_builder(&name(prefix, STATE_SERVICE)?)
         .publish_subscribe::<StateMsg>()
         .enable_safe_overflow(true)
         .subscriber_max_buffer_size(1)
@@ -166,12 +174,12 @@ pub fn state_service<S: Service>(node: &Node<S>) -> Result<publish_subscribe::Po
         .max_subscribers(MAX_CLIENTS)
         .max_nodes(MAX_CLIENTS + 1)
         .open_or_create()
-        .map_err(|e| ServiceError { service: STATE_SERVICE, reason: format!("{e:?}") })
+        .map_err(|e| failed(prefix, STATE_SERVICE, e))
 }
 
-/// `ballbot/events`.
-pub fn events_service<S: Service>(node: &Node<S>) -> Result<publish_subscribe::PortFactory<S, EventMsg, ()>, ServiceError> {
-    node.service_builder(&name(EVENTS_SERVICE)?)
+/// `{prefix}/events`.
+pub fn events_service<S: Service>(node: &Node<S>, prefix: &str) -> Result<publish_subscribe::PortFactory<S, EventMsg, ()>, ServiceError> {
+    node.service_builder(&name(prefix, EVENTS_SERVICE)?)
         .publish_subscribe::<EventMsg>()
         .enable_safe_overflow(true)
         .subscriber_max_buffer_size(EVENT_HISTORY)
@@ -180,19 +188,19 @@ pub fn events_service<S: Service>(node: &Node<S>) -> Result<publish_subscribe::P
         .max_subscribers(MAX_CLIENTS)
         .max_nodes(MAX_CLIENTS + 1)
         .open_or_create()
-        .map_err(|e| ServiceError { service: EVENTS_SERVICE, reason: format!("{e:?}") })
+        .map_err(|e| failed(prefix, EVENTS_SERVICE, e))
 }
 
-/// `ballbot/command`.
-pub fn command_service<S: Service>(node: &Node<S>) -> Result<request_response::PortFactory<S, CommandRequest, (), CommandReply, ()>, ServiceError> {
-    node.service_builder(&name(COMMAND_SERVICE)?)
+/// `{prefix}/command`.
+pub fn command_service<S: Service>(node: &Node<S>, prefix: &str) -> Result<request_response::PortFactory<S, CommandRequest, (), CommandReply, ()>, ServiceError> {
+    node.service_builder(&name(prefix, COMMAND_SERVICE)?)
         .request_response::<CommandRequest, CommandReply>()
         .max_servers(1)
         .max_clients(MAX_CLIENTS)
         .max_nodes(MAX_CLIENTS + 1)
         .max_active_requests_per_client(4)
         .open_or_create()
-        .map_err(|e| ServiceError { service: COMMAND_SERVICE, reason: format!("{e:?}") })
+        .map_err(|e| failed(prefix, COMMAND_SERVICE, e))
 }
 
 #[cfg(test)]

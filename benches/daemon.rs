@@ -1,0 +1,148 @@
+//! Daemon benches (SPEC.md §8): state publish-to-receive over iceoryx2, the logging cost on
+//! the control thread per tick, the whole supervised tick, and the jitter of the real-time
+//! clock's absolute-deadline sleeps on this machine. Percentiles that criterion does not
+//! report are measured in the same binary and printed.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use ballbot::config::{Config, DEFAULT_TOML};
+use ballbot::daemon::core::TickInputs;
+use ballbot::daemon::rt::{Clock, JitterStats, MonotonicClock};
+use ballbot::daemon::{log, sim_core};
+use ballbot::supervisor::Request;
+use ballbot_io::services::{state_service, StateMsg};
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use iceoryx2::prelude::*;
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    sorted.get(((sorted.len() as f64 - 1.0) * p).round() as usize).copied().unwrap_or(f64::NAN)
+}
+
+/// Publisher on this thread, a busy-polling subscriber on another, 20k samples at 1 kHz.
+fn iceoryx2_latency() {
+    set_log_level(LogLevel::Error);
+    let prefix = format!("ballbot-bench/{}", std::process::id());
+    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc_threadsafe::Service>().unwrap_or_else(|e| panic!("{e:?}"));
+    let service = state_service(&node, &prefix).unwrap_or_else(|e| panic!("{e}"));
+    let publisher = service.publisher_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
+    let subscriber = service.subscriber_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
+    let origin = Instant::now();
+    let done = Arc::new(AtomicBool::new(false));
+    let d2 = Arc::clone(&done);
+    let reader = std::thread::spawn(move || {
+        let mut lat = Vec::with_capacity(20_000);
+        while !d2.load(Ordering::Relaxed) {
+            while let Ok(Some(s)) = subscriber.receive() {
+                lat.push((origin.elapsed().as_nanos() as u64).saturating_sub(s.late_ns) as f64 * 1e-3);
+            }
+        }
+        lat
+    });
+    std::thread::sleep(Duration::from_millis(50));
+    for k in 0..20_000u64 {
+        let sent = origin.elapsed().as_nanos() as u64;
+        let _ = publisher.send_copy(StateMsg { tick: k, late_ns: sent, ..StateMsg::default() });
+        let next = origin + Duration::from_micros(1000 * (k + 1));
+        while Instant::now() < next {
+            std::hint::spin_loop();
+        }
+    }
+    std::thread::sleep(Duration::from_millis(20));
+    done.store(true, Ordering::Relaxed);
+    let mut lat = reader.join().unwrap_or_default();
+    lat.sort_by(f64::total_cmp);
+    println!(
+        "iceoryx2 ballbot/state publish->receive ({} samples, busy-poll subscriber thread): p50 {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.1} us",
+        lat.len(),
+        percentile(&lat, 0.5),
+        percentile(&lat, 0.99),
+        percentile(&lat, 0.999),
+        lat.last().copied().unwrap_or(f64::NAN)
+    );
+}
+
+/// 3 s of 500 Hz absolute-deadline sleeps: wake-up lateness.
+fn rt_jitter() {
+    let mut clock = MonotonicClock::start();
+    let mut j = JitterStats::default();
+    let mut lates = Vec::with_capacity(1500);
+    for k in 1..=1500u64 {
+        let deadline = k * 2_000_000;
+        clock.sleep_until(deadline);
+        let late = clock.now_ns().saturating_sub(deadline);
+        j.record(late, false);
+        lates.push(late as f64 * 1e-3);
+    }
+    lates.sort_by(f64::total_cmp);
+    let s = j.summary();
+    println!(
+        "real-time clock, 500 Hz absolute-deadline sleeps for 3 s (normal scheduling): lateness mean {:.1} us, p50 {:.1} us, p99 {:.1} us, max {:.1} us",
+        s.mean_us,
+        percentile(&lates, 0.5),
+        percentile(&lates, 0.99),
+        s.max_us
+    );
+}
+
+fn benches(c: &mut Criterion) {
+    iceoryx2_latency();
+    rt_jitter();
+
+    let config = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
+    let mut core = sim_core(&config).unwrap_or_else(|e| panic!("{e}"));
+    let mut record = core.tick(&TickInputs { request: Some(Request::Balance), ..TickInputs::default() }).unwrap_or_else(|e| panic!("{e}"));
+    for _ in 0..600 {
+        record = core.tick(&TickInputs::default()).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let dir = std::env::temp_dir().join(format!("ballbot-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+    let (mut sink, writer) = log::start(&dir.join("bench.mcap"), DEFAULT_TOML, 64, 8192).unwrap_or_else(|e| panic!("{e}"));
+    // With the real MCAP writer thread, at the real 500 Hz pace for 2 s: each push timed.
+    let mut push_us = Vec::with_capacity(1000);
+    for _ in 0..1000 {
+        let start = Instant::now();
+        black_box(sink.push(black_box(&record)));
+        push_us.push(start.elapsed().as_secs_f64() * 1e6);
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    push_us.sort_by(f64::total_cmp);
+    println!(
+        "log push with the MCAP writer running, 1000 ticks at 500 Hz: p50 {:.3} us, p99 {:.3} us, max {:.3} us ({} bytes a record, {} dropped)",
+        percentile(&push_us, 0.5),
+        percentile(&push_us, 0.99),
+        push_us.last().copied().unwrap_or(f64::NAN),
+        std::mem::size_of_val(&record),
+        sink.dropped()
+    );
+    // The push itself (what LogSink::push does: one rtrb push of the record), with a consumer
+    // thread draining the ring as fast as it can.
+    let (mut producer, mut consumer) = rtrb::RingBuffer::new(8192);
+    let stop = Arc::new(AtomicBool::new(false));
+    let s2 = Arc::clone(&stop);
+    let drain = std::thread::spawn(move || {
+        while !s2.load(Ordering::Relaxed) {
+            while consumer.pop().is_ok() {}
+            std::hint::spin_loop();
+        }
+    });
+    c.bench_function("log: one record into the SPSC ring (control-thread cost per tick)", |b| {
+        b.iter(|| {
+            while producer.push(black_box(record)).is_err() {
+                std::hint::spin_loop();
+            }
+        })
+    });
+    stop.store(true, Ordering::Relaxed);
+    let _ = drain.join();
+    c.bench_function("supervised tick: executive + BallbotStack + supervisor + simulator", |b| {
+        b.iter(|| black_box(core.tick(&TickInputs::default()).map(|r| r.tick)))
+    });
+    let summary = writer.finish(sink).unwrap_or_else(|e| panic!("{e}"));
+    println!("log writer wrote {} ticks", summary.ticks);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+criterion_group!(daemon, benches);
+criterion_main!(daemon);

@@ -1,0 +1,145 @@
+//! `ballbot.Client`: a running `ballbotd` over iceoryx2 (shared memory, same user, no
+//! broker). `state()` reads the newest `ballbot/state` sample, `send(...)` a target or a
+//! mode request on `ballbot/command` and waits for the answer, `events()` drains
+//! `ballbot/events`. A client that dies is cleaned up by the daemon; it never slows the loop.
+
+use std::time::{Duration, Instant};
+
+use ballbot_io::services::{command_kind, command_service, events_service, state_service, CommandReply, CommandRequest, EventMsg, StateMsg, DEFAULT_PREFIX};
+use iceoryx2::port::client::Client as RrClient;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use numpy::PyArray1;
+use pyo3::exceptions::{PyConnectionError, PyTimeoutError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+const MODES: [&str; 5] = ["on-legs", "transition", "balancing", "safe-stop", "e-stop"];
+
+/// A connection to a running ``ballbotd`` (same machine, same user).
+///
+/// ``Client(prefix="ballbot")`` opens ``{prefix}/state``, ``{prefix}/command`` and
+/// ``{prefix}/events``; it raises ``ConnectionError`` when they cannot be opened.
+#[pyclass(name = "Client", module = "ballbot", unsendable)]
+pub struct PyClient {
+    node: Node<ipc::Service>,
+    state: Subscriber<ipc::Service, StateMsg, ()>,
+    events: Subscriber<ipc::Service, EventMsg, ()>,
+    command: RrClient<ipc::Service, CommandRequest, (), CommandReply, ()>,
+    next_id: u64,
+}
+
+fn connection(e: impl std::fmt::Display) -> PyErr {
+    PyConnectionError::new_err(e.to_string())
+}
+
+#[pymethods]
+impl PyClient {
+    #[new]
+    #[pyo3(signature = (prefix = DEFAULT_PREFIX))]
+    fn new(prefix: &str) -> PyResult<PyClient> {
+        set_log_level(LogLevel::Error);
+        let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().map_err(|e| connection(format!("iceoryx2 node: {e:?}")))?;
+        let state = state_service(&node, prefix).map_err(connection)?.subscriber_builder().create().map_err(|e| connection(format!("{prefix}/state: {e:?}")))?;
+        let events = events_service(&node, prefix).map_err(connection)?.subscriber_builder().create().map_err(|e| connection(format!("{prefix}/events: {e:?}")))?;
+        let command = command_service(&node, prefix).map_err(connection)?.client_builder().create().map_err(|e| connection(format!("{prefix}/command: {e:?}")))?;
+        Ok(PyClient { node, state, events, command, next_id: 0 })
+    }
+
+    /// The newest state as a dict (``tick``, ``t``, ``mode``, ``ball``, ``ball_ref``,
+    /// ``ball_error``, ``lean``, ``yaw``, ``rate``, ``arm_position``, ``arm_torque``, ``drive``,
+    /// ``yaw_torque``, ``arm_command``, ``payload_kg``, ``late_ns``, ``compute_ns``, ``lost``,
+    /// ``rejected``; arrays as numpy float64), or ``None`` when nothing arrived yet.
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let mut newest = None;
+        while let Some(s) = self.state.receive().map_err(|e| connection(format!("{e:?}")))? {
+            newest = Some(*s);
+        }
+        let Some(s) = newest else { return Ok(None) };
+        let d = PyDict::new(py);
+        let n = (s.n_arm as usize).min(14);
+        let arr = |v: &[f64]| PyArray1::from_slice(py, v);
+        d.set_item("tick", s.tick)?;
+        d.set_item("t", s.t)?;
+        d.set_item("mode", MODES.get(s.mode as usize).copied().unwrap_or("unknown"))?;
+        d.set_item("legs_deployed", s.legs_deployed != 0)?;
+        d.set_item("lean", arr(&s.lean))?;
+        d.set_item("yaw", s.yaw)?;
+        d.set_item("rate", arr(&s.rate))?;
+        d.set_item("ball", arr(&s.ball))?;
+        d.set_item("ball_ref", arr(&s.ball_ref))?;
+        d.set_item("ball_error", s.ball_error)?;
+        d.set_item("lean_command", arr(&s.lean_command))?;
+        d.set_item("com_lean", arr(&s.com_lean))?;
+        d.set_item("payload_kg", s.payload_kg)?;
+        d.set_item("arm_position", arr(&s.arm_position[..n]))?;
+        d.set_item("arm_torque", arr(&s.arm_torque[..n]))?;
+        d.set_item("drive", arr(&s.drive))?;
+        d.set_item("yaw_torque", s.yaw_torque)?;
+        d.set_item("arm_command", arr(&s.arm_command[..n]))?;
+        d.set_item("late_ns", s.late_ns)?;
+        d.set_item("compute_ns", s.compute_ns)?;
+        d.set_item("lost", s.lost)?;
+        d.set_item("rejected", s.rejected)?;
+        Ok(Some(d))
+    }
+
+    /// Send a station target (``ball=(x, y)`` in m, ``yaw`` in rad) or a mode request
+    /// (``request="balance" | "stop" | "estop" | "reset"``) and wait for the daemon's answer:
+    /// ``(accepted, reason)``. Raises ``TimeoutError`` when no answer comes within ``timeout``
+    /// seconds, ``ValueError`` for an unknown request.
+    #[pyo3(signature = (ball = None, yaw = 0.0, request = None, timeout = 2.0))]
+    fn send(&mut self, py: Python<'_>, ball: Option<(f64, f64)>, yaw: f64, request: Option<&str>, timeout: f64) -> PyResult<(bool, String)> {
+        let kind = match (request, ball) {
+            (Some("balance"), None) => command_kind::BALANCE,
+            (Some("stop"), None) => command_kind::STOP,
+            (Some("estop"), None) => command_kind::ESTOP,
+            (Some("reset"), None) => command_kind::RESET,
+            (None, Some(_)) => command_kind::TARGET,
+            (Some(r), None) => return Err(PyValueError::new_err(format!("unknown request {r:?}: balance, stop, estop or reset"))),
+            _ => return Err(PyValueError::new_err("give either ball=(x, y) [and yaw] or request=...")),
+        };
+        self.next_id += 1;
+        let (x, y) = ball.unwrap_or((0.0, 0.0));
+        let req = CommandRequest { id: self.next_id, kind, reserved: 0, ball: [x, y], yaw };
+        let pending = self.command.send_copy(req).map_err(|e| connection(format!("{e:?}")))?;
+        let end = Instant::now() + Duration::from_secs_f64(timeout.max(0.0));
+        loop {
+            if let Some(reply) = pending.receive().map_err(|e| connection(format!("{e:?}")))? {
+                if reply.id == req.id {
+                    return Ok((reply.accepted != 0, reply.reason().to_owned()));
+                }
+            }
+            if Instant::now() > end {
+                return Err(PyTimeoutError::new_err(format!("no answer from ballbotd within {timeout} s")));
+            }
+            py.check_signals()?;
+            py.detach(|| std::thread::sleep(Duration::from_micros(200)));
+        }
+    }
+
+    /// Supervisor events since the last call: a list of dicts ``{tick, t, kind, text}``
+    /// (``kind`` "fault" or "mode").
+    fn events<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        let mut out = Vec::new();
+        while let Some(e) = self.events.receive().map_err(|e| connection(format!("{e:?}")))? {
+            let d = PyDict::new(py);
+            d.set_item("tick", e.tick)?;
+            d.set_item("t", e.t)?;
+            d.set_item("kind", if e.kind == 0 { "fault" } else { "mode" })?;
+            d.set_item("text", e.text())?;
+            out.push(d);
+        }
+        Ok(out)
+    }
+
+    /// The iceoryx2 node's name (for diagnostics).
+    #[getter]
+    fn node_id(&self) -> String {
+        format!("{:?}", self.node.id())
+    }
+}
+
+pub(crate) fn add_to_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyClient>()
+}

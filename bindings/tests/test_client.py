@@ -1,0 +1,136 @@
+"""ballbot.Client against a running ballbotd on the built-in simulator (iceoryx2): state,
+commands answered with accepted or a reason, events, and a client killed mid-run that changes
+nothing in the loop. Needs target/release/ballbotd (built by `cargo test --release`, which
+scripts/test.sh runs first)."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import ballbot
+
+ROOT = Path(__file__).resolve().parents[2]
+DAEMON = ROOT / "target" / "release" / "ballbotd"
+
+if not DAEMON.exists():
+    if os.environ.get("CI"):
+        raise RuntimeError(f"{DAEMON} missing: scripts/test.sh builds it before pytest")
+    pytest.skip(f"{DAEMON} not built (cargo build --release --bin ballbotd)", allow_module_level=True)
+
+
+def _config(tmp_path, prefix):
+    text = (ROOT / "deploy" / "ballbotd.toml").read_text()
+    # A loaded test machine makes late ticks: that is not the daemon's fault here.
+    text = text.replace("overrun_streak = 10", "overrun_streak = 1000000")
+    text = text.replace('prefix = "ballbot"', f'prefix = "{prefix}"')
+    path = tmp_path / "ballbotd.toml"
+    path.write_text(text)
+    return path
+
+
+def _connect(prefix, daemon, timeout=30.0):
+    end = time.monotonic() + timeout
+    while True:
+        try:
+            c = ballbot.Client(prefix)
+            if c.state() is not None or time.monotonic() > end:
+                return c
+        except ConnectionError:
+            if time.monotonic() > end:
+                raise
+        assert daemon.poll() is None, daemon.stderr.read()
+        time.sleep(0.05)
+
+
+def _wait_state(client, predicate, timeout=20.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        s = client.state()
+        if s is not None and predicate(s):
+            return s
+        time.sleep(0.01)
+    raise AssertionError(f"state never satisfied the condition; last {client.state()}")
+
+
+KILLED_CLIENT = """
+import sys, time, ballbot
+c = ballbot.Client(sys.argv[1])
+print("connected", flush=True)
+while True:
+    c.state()
+    c.send(request="balance", timeout=1.0)  # a no-op while balancing
+    time.sleep(0.001)
+"""
+
+
+def test_a_client_reads_state_commands_and_a_killed_client_changes_nothing(tmp_path):
+    prefix = f"ballbot-pytest/{os.getpid()}"
+    log = tmp_path / "run.mcap"
+    daemon = subprocess.Popen(
+        [str(DAEMON), "--config", str(_config(tmp_path, prefix)), "--sim", "--duration", "8", "--log", str(log)],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        client = _connect(prefix, daemon)
+        s = _wait_state(client, lambda s: s["mode"] == "balancing")
+        assert s["arm_position"].shape == (14,) and s["ball"].dtype.name == "float64"
+        assert s["ball_error"] < 0.05
+
+        # A target is accepted and becomes the reference; bad ones come back with a reason.
+        assert client.send(ball=(0.1, 0.0)) == (True, "")
+        s = _wait_state(client, lambda s: abs(s["ball_ref"][0] - 0.1) < 1e-12)
+        ok, reason = client.send(ball=(float("nan"), 0.0))
+        assert not ok and "not finite" in reason
+        ok, reason = client.send(ball=(9.0, 0.0))
+        assert not ok and "5 m" in reason
+        ok, reason = client.send(request="reset")
+        assert not ok and "nothing is latched" in reason
+        with pytest.raises(ValueError):
+            client.send(request="dance")
+        texts = [e["text"] for e in client.events()]
+        assert any("transition -> balancing" in t for t in texts), texts
+        assert any("bad-command" in t for t in texts), texts
+
+        # A second client, busy reading and commanding, killed without warning.
+        victim = subprocess.Popen([sys.executable, "-c", KILLED_CLIENT, prefix], stdout=subprocess.PIPE, text=True)
+        assert victim.stdout.readline().strip() == "connected"
+        time.sleep(0.5)
+        victim.send_signal(signal.SIGKILL)
+        victim.wait(timeout=10)
+        before = client.state()["tick"]
+        time.sleep(1.0)
+        after = _wait_state(client, lambda s: s["tick"] > before)
+        assert after["tick"] - before > 250, (before, after["tick"])
+        assert after["mode"] == "balancing"
+        # A new client after the dead one: the daemon cleaned up, the services still open.
+        again = ballbot.Client(prefix)
+        assert _wait_state(again, lambda s: s["tick"] > after["tick"])["mode"] == "balancing"
+
+        assert daemon.wait(timeout=30) == 0
+    finally:
+        if daemon.poll() is None:
+            daemon.kill()
+    err = daemon.stderr.read()
+    assert "stopped in safe-stop" in err and "legs down: true" in err, err
+
+    # The log: every tick in order, and only the requested mode changes (no fault reaction
+    # came from the clients, dead or alive).
+    mcap = pytest.importorskip("mcap.reader") if not os.environ.get("CI") else __import__("mcap.reader").reader
+    import json
+
+    ticks, causes = [], []
+    with open(log, "rb") as f:
+        for _, channel, message in mcap.make_reader(f).iter_messages(topics=["/sensors", "/events"]):
+            m = json.loads(message.data)
+            if channel.topic == "/sensors":
+                ticks.append(m["tick"])
+            else:
+                causes += [e["cause"] for e in m["events"] if "cause" in e]
+    assert ticks == list(range(len(ticks)))
+    assert causes == ["request:balance", "transition-done", "request:stop", "hold-done"], causes

@@ -1,0 +1,218 @@
+//! The daemon's side of the iceoryx2 services (`{prefix}/state`, `/command`, `/events`), on a
+//! thread of its own: the control thread only touches three preallocated lock-free SPSC
+//! rings (records out, commands in, replies out), so no client, slow or dead, can delay a
+//! tick. The bridge thread publishes every tick's state and events, takes requests (one per
+//! tick reaches the loop), answers each with accepted or the reason, and cleans up the
+//! resources of dead client processes.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use ballbot_io::services::{command_kind, command_service, events_service, state_service, CommandReply, EventMsg, StateMsg};
+use iceoryx2::prelude::*;
+
+use super::core::{CommandError, Record, Target};
+use super::log::request_name;
+use crate::supervisor::{Cause, EventKind, Request};
+
+/// An operator command for the loop.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Incoming {
+    /// The bridge's own number for the pending request.
+    pub id: u64,
+    pub request: Option<Request>,
+    pub target: Option<Target>,
+}
+
+/// The control thread's end.
+pub struct Bridge {
+    records: rtrb::Producer<Record>,
+    commands: rtrb::Consumer<Incoming>,
+    replies: rtrb::Producer<(u64, Option<CommandError>)>,
+    stop: Arc<AtomicBool>,
+    handle: Option<JoinHandle<()>>,
+    dropped: u64,
+}
+
+/// How often dead clients' resources are looked for.
+const CLEANUP_PERIOD: Duration = Duration::from_secs(1);
+
+impl Bridge {
+    /// Start the bridge thread; `Err` names what failed (the daemon says it once, runs on).
+    pub fn start(prefix: &str) -> Result<Bridge, String> {
+        let (records, rx_records) = rtrb::RingBuffer::new(1024);
+        let (tx_commands, commands) = rtrb::RingBuffer::new(64);
+        let (replies, rx_replies) = rtrb::RingBuffer::new(64);
+        let stop = Arc::new(AtomicBool::new(false));
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let prefix = prefix.to_owned();
+        let stop2 = Arc::clone(&stop);
+        let handle = std::thread::Builder::new()
+            .name("ballbotd-services".into())
+            .spawn(move || serve(&prefix, rx_records, tx_commands, rx_replies, &stop2, &ready_tx))
+            .map_err(|e| e.to_string())?;
+        match ready_rx.recv() {
+            Ok(Ok(())) => Ok(Bridge { records, commands, replies, stop, handle: Some(handle), dropped: 0 }),
+            Ok(Err(e)) => {
+                let _ = handle.join();
+                Err(e)
+            }
+            Err(_) => Err("the services thread ended before it was ready".into()),
+        }
+    }
+
+    /// Publish one tick (non-blocking; a full ring counts a drop).
+    pub fn publish(&mut self, r: &Record) {
+        if self.records.push(*r).is_err() {
+            self.dropped += 1;
+        }
+    }
+    /// The next operator command, if any.
+    pub fn next_command(&mut self) -> Option<Incoming> {
+        self.commands.pop().ok()
+    }
+    /// Answer the command `id`.
+    pub fn reply(&mut self, id: u64, result: Option<CommandError>) {
+        let _ = self.replies.push((id, result));
+    }
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+}
+
+impl Drop for Bridge {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn state(r: &Record) -> StateMsg {
+    let f = &r.frame;
+    StateMsg {
+        tick: r.tick,
+        t: r.t,
+        mode: r.mode as u32,
+        legs_deployed: f.legs_deployed,
+        lean: f.lean,
+        yaw: f.yaw,
+        rate: f.rate,
+        ball: r.ball,
+        ball_ref: r.ball_ref,
+        ball_error: r.ball_error(),
+        lean_command: r.lean_command,
+        com_lean: r.com_lean,
+        payload_kg: r.payload_kg,
+        n_arm: f.n_arm,
+        reserved: 0,
+        arm_position: f.arm_position,
+        arm_torque: f.arm_torque,
+        drive: r.command.drive,
+        yaw_torque: r.command.yaw,
+        arm_command: r.command.arm,
+        late_ns: r.late_ns,
+        compute_ns: r.compute_ns,
+        lost: r.link.lost,
+        rejected: r.link.corrupt + r.link.replayed + r.link.foreign,
+    }
+}
+
+fn event_text(kind: &EventKind) -> (u32, String) {
+    match kind {
+        EventKind::Fault { fault, count } => (0, format!("fault:{} x{count}", fault.name())),
+        EventKind::Mode { from, to, cause } => {
+            let cause = match cause {
+                Cause::Request(r) => format!("request:{}", request_name(*r)),
+                Cause::Fault(f) => format!("fault:{}", f.name()),
+                Cause::TransitionDone => "transition-done".into(),
+                Cause::HoldDone => "hold-done".into(),
+            };
+            (1, format!("{} -> {} ({cause})", from.name(), to.name()))
+        }
+    }
+}
+
+fn serve(
+    prefix: &str,
+    mut records: rtrb::Consumer<Record>,
+    mut commands: rtrb::Producer<Incoming>,
+    mut replies: rtrb::Consumer<(u64, Option<CommandError>)>,
+    stop: &AtomicBool,
+    ready: &std::sync::mpsc::Sender<Result<(), String>>,
+) {
+    set_log_level(LogLevel::Error);
+    let setup = || -> Result<_, String> {
+        let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().map_err(|e| format!("iceoryx2 node: {e:?}"))?;
+        let publisher = state_service(&node, prefix).map_err(|e| e.to_string())?.publisher_builder().create().map_err(|e| format!("{prefix}/state publisher: {e:?}"))?;
+        let events = events_service(&node, prefix).map_err(|e| e.to_string())?.publisher_builder().create().map_err(|e| format!("{prefix}/events publisher: {e:?}"))?;
+        let server = command_service(&node, prefix).map_err(|e| e.to_string())?.server_builder().create().map_err(|e| format!("{prefix}/command server: {e:?}"))?;
+        Ok((node, publisher, events, server))
+    };
+    let (node, publisher, events, server) = match setup() {
+        Ok(s) => {
+            let _ = ready.send(Ok(()));
+            s
+        }
+        Err(e) => {
+            let _ = ready.send(Err(e));
+            return;
+        }
+    };
+    let mut pending = Vec::new();
+    let mut next_id = 0u64;
+    let mut last_cleanup = Instant::now();
+    while !stop.load(Ordering::Relaxed) {
+        let mut busy = false;
+        while let Ok(r) = records.pop() {
+            busy = true;
+            let _ = publisher.send_copy(state(&r));
+            for e in r.events.iter().flatten() {
+                let (kind, text) = event_text(&e.kind);
+                let _ = events.send_copy(EventMsg::new(e.tick, r.t, kind, &text));
+            }
+        }
+        while let Ok(Some(active)) = server.receive() {
+            busy = true;
+            let req = *active.payload();
+            let request = match req.kind {
+                command_kind::TARGET => None,
+                command_kind::BALANCE => Some(Request::Balance),
+                command_kind::STOP => Some(Request::Stop),
+                command_kind::ESTOP => Some(Request::EStop),
+                command_kind::RESET => Some(Request::Reset),
+                _ => {
+                    let _ = active.send_copy(CommandReply::new(req.id, Err("unknown command kind")));
+                    continue;
+                }
+            };
+            let target = request.is_none().then_some(Target { ball: req.ball, yaw: req.yaw });
+            next_id += 1;
+            if commands.push(Incoming { id: next_id, request, target }).is_err() {
+                let _ = active.send_copy(CommandReply::new(req.id, Err("busy: too many commands queued")));
+                continue;
+            }
+            pending.push((next_id, req.id, active));
+        }
+        while let Ok((id, result)) = replies.pop() {
+            busy = true;
+            if let Some(k) = pending.iter().position(|p| p.0 == id) {
+                let (_, client_id, active) = pending.swap_remove(k);
+                let reason = result.map(|e| e.to_string());
+                let _ = active.send_copy(CommandReply::new(client_id, reason.as_deref().map_or(Ok(()), Err)));
+            }
+        }
+        if last_cleanup.elapsed() >= CLEANUP_PERIOD {
+            last_cleanup = Instant::now();
+            // Requests of clients that went away are dropped; dead nodes' resources freed.
+            pending.retain(|p| p.2.is_connected());
+            let _ = node.try_cleanup_dead_nodes();
+        }
+        if !busy {
+            std::thread::sleep(Duration::from_micros(500));
+        }
+    }
+}
