@@ -466,3 +466,46 @@ fn forged_replayed_and_corrupt_frames_are_counted_and_ignored() {
     assert!(tilt < 3.0);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn commands_over_iceoryx2_are_answered_with_accepted_or_a_reason() {
+    use ballbot_io::services::{command_kind, command_service, state_service, CommandRequest};
+    use iceoryx2::prelude::*;
+    let dir = scratch("services");
+    let cfg = config(&dir, &[]);
+    let prefix = format!("ballbot-test/{}", dir.file_name().and_then(|n| n.to_str()).unwrap_or("x"));
+    let mut d = spawn(&cfg, &["--duration", "5"], &[]);
+    d.wait_for("mode=balancing", Duration::from_secs(20));
+    set_log_level(LogLevel::Error);
+    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap_or_else(|e| panic!("{e:?}"));
+    let state = state_service(&node, &prefix).unwrap_or_else(|e| panic!("{e}")).subscriber_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
+    let client = command_service(&node, &prefix).unwrap_or_else(|e| panic!("{e}")).client_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
+    let ask = |id: u64, kind: u32, ball: [f64; 2]| {
+        let pending = client.send_copy(CommandRequest { id, kind, reserved: 0, ball, yaw: 0.0 }).unwrap_or_else(|e| panic!("{e:?}"));
+        let end = Instant::now() + Duration::from_secs(5);
+        loop {
+            if let Some(r) = pending.receive().unwrap_or_else(|e| panic!("{e:?}")) {
+                return (r.id, r.accepted, r.reason().to_owned());
+            }
+            assert!(Instant::now() < end, "no reply");
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    };
+    assert_eq!(ask(1, command_kind::TARGET, [0.1, 0.0]), (1, 1, String::new()));
+    assert_eq!(ask(2, command_kind::TARGET, [f64::NAN, 0.0]), (2, 0, "target.ball is not finite".to_owned()));
+    assert_eq!(ask(3, command_kind::RESET, [0.0; 2]), (3, 0, "reset refused: nothing is latched".to_owned()));
+    assert_eq!(ask(4, 99, [0.0; 2]), (4, 0, "unknown command kind".to_owned()));
+    let end = Instant::now() + Duration::from_secs(5);
+    let s = loop {
+        if let Some(s) = state.receive().unwrap_or_else(|e| panic!("{e:?}")) {
+            if s.ball_ref[0] == 0.1 {
+                break *s;
+            }
+        }
+        assert!(Instant::now() < end, "the target never reached the state");
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    assert_eq!(s.mode, 2);
+    assert!(d.wait_exit(Duration::from_secs(20)).success());
+    let _ = std::fs::remove_dir_all(&dir);
+}
