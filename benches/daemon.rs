@@ -20,7 +20,8 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted.get(((sorted.len() as f64 - 1.0) * p).round() as usize).copied().unwrap_or(f64::NAN)
 }
 
-/// Publisher on this thread, a busy-polling subscriber on another, 20k samples at 1 kHz.
+/// Publisher on this thread, a busy-polling subscriber on another, 20k samples at 1 kHz
+/// (about 20 s).
 fn iceoryx2_latency() {
     set_log_level(LogLevel::Error);
     let prefix = format!("ballbot-bench/{}", std::process::id());
@@ -44,9 +45,10 @@ fn iceoryx2_latency() {
     for k in 0..20_000u64 {
         let sent = origin.elapsed().as_nanos() as u64;
         let _ = publisher.send_copy(StateMsg { tick: k, late_ns: sent, ..StateMsg::default() });
+        // Paced by sleeping, not spinning: the subscriber keeps a core on a 2-core machine.
         let next = origin + Duration::from_micros(1000 * (k + 1));
-        while Instant::now() < next {
-            std::hint::spin_loop();
+        if let Some(wait) = next.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
         }
     }
     std::thread::sleep(Duration::from_millis(20));
@@ -89,6 +91,19 @@ fn rt_jitter() {
 fn benches(c: &mut Criterion) {
     iceoryx2_latency();
     rt_jitter();
+
+    set_log_level(LogLevel::Error);
+    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap_or_else(|e| panic!("{e:?}"));
+    let prefix = format!("ballbot-bench-same/{}", std::process::id());
+    let service = state_service(&node, &prefix).unwrap_or_else(|e| panic!("{e}"));
+    let publisher = service.publisher_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
+    let subscriber = service.subscriber_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
+    c.bench_function("iceoryx2 ballbot/state: publish then receive (same thread, no scheduling)", |b| {
+        b.iter(|| {
+            let _ = publisher.send_copy(black_box(StateMsg::default()));
+            black_box(subscriber.receive().ok().flatten().map(|s| s.tick))
+        })
+    });
 
     let config = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
     let mut core = sim_core(&config).unwrap_or_else(|e| panic!("{e}"));

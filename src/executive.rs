@@ -152,7 +152,7 @@ impl<T: Transport, C: ControlStack> Executive<T, C> {
             self.last_frame = frame;
             self.stack.estimate(&frame, t);
             self.stack.balance(t, &mut self.command);
-            arms_ran = self.tick % self.schedule.arm_divider == 0;
+            arms_ran = self.tick.is_multiple_of(self.schedule.arm_divider);
             if arms_ran {
                 self.stack.arms(t, &mut self.command);
             }

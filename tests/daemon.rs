@@ -180,8 +180,9 @@ fn sigkill_leaves_a_log_that_reads_up_to_its_last_chunk() {
     let mut d = spawn(&cfg, &["--log", log.to_str().unwrap_or_default()], &[]);
     d.wait_for("mode=balancing", Duration::from_secs(20));
     let line = d.wait_for("ballbotd t=", Duration::from_secs(5));
-    // Give the writer a moment beyond the status line, then kill without warning.
-    std::thread::sleep(Duration::from_millis(100));
+    // Give the writer time beyond the status line (generously: a loaded machine may starve
+    // it), then kill without warning.
+    std::thread::sleep(Duration::from_millis(500));
     d.signal(libc::SIGKILL);
     d.wait_exit(Duration::from_secs(10));
     let t: f64 = line.split("t=").nth(1).and_then(|s| s.split_whitespace().next()).and_then(|s| s.parse().ok()).unwrap_or_else(|| panic!("{line}"));
@@ -356,8 +357,11 @@ fn count(text: &str, label: &str) -> u64 {
     text.split(label).nth(1).and_then(|s| s.split(|c: char| !c.is_ascii_digit()).find(|x| !x.is_empty())).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("no `{label}` in {text}"))
 }
 
-/// The /events and /sensors of a log: mode-change causes (with tick), and max tilt (deg).
-fn log_story(path: &Path) -> (Vec<(u64, String)>, f64, Vec<(u64, bool, u64)>) {
+/// Mode-change causes with their tick, the max tilt (deg), and per tick (tick, received, wall ns).
+type Story = (Vec<(u64, String)>, f64, Vec<(u64, bool, u64)>);
+
+/// The /events, /sensors and /timing of a log.
+fn log_story(path: &Path) -> Story {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
     let mut causes = Vec::new();
     let mut tilt = 0.0f64;

@@ -180,7 +180,7 @@ fn drive(args: &Args) -> Result<(), String> {
                 old = out;
                 old_len = n;
             }
-            if t >= from && t < args.forge_until && k % args.forge_every == 0 {
+            if t >= from && t < args.forge_until && k.is_multiple_of(args.forge_every) {
                 // A valid frame, newer than any, from a port that is not the driver's.
                 let mut forged = [0u8; MAX_DATAGRAM];
                 let fl = encode_sensors(&frame, seq + 1_000_000, 0, &mut forged);

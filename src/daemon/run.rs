@@ -128,11 +128,11 @@ pub fn run<T: Transport, C: Clock>(core: &mut Core<T>, config: &Config, clock: &
         }
         tick += 1;
         if let (Some(n), Some(every)) = (opts.notifier, watchdog_ticks) {
-            if tick % every == 0 && n.notify("WATCHDOG=1") {
+            if tick.is_multiple_of(every) && n.notify("WATCHDOG=1") {
                 pings += 1;
             }
         }
-        if tick % status_ticks == 0 {
+        if tick.is_multiple_of(status_ticks) {
             if let Some(out) = opts.status.as_deref_mut() {
                 let w = window.summary();
                 let elapsed = end.saturating_sub(window_start) as f64 * 1e-9;
@@ -175,4 +175,27 @@ pub fn run<T: Transport, C: Clock>(core: &mut Core<T>, config: &Config, clock: &
         log_dropped: sink.map_or(0, |s| s.dropped()),
         watchdog_pings: pings,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::daemon::rt::SimClock;
+    use crate::daemon::sim_core;
+
+    #[test]
+    fn the_same_loop_runs_on_simulated_time_and_stops_safely() {
+        let config = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
+        let go = || {
+            let mut core = sim_core(&config).unwrap_or_else(|e| panic!("{e}"));
+            let stop = AtomicBool::new(false);
+            let opts = LoopOptions { duration: Some(2.0), pace: true, stop: &stop, notifier: None, status: None, services: None };
+            run(&mut core, &config, &mut SimClock::default(), None, opts).unwrap_or_else(|e| panic!("{e}"))
+        };
+        let s = go();
+        // 1000 ticks, the stop's 1 s of holding station, and the tick that reads the legs down.
+        assert_eq!((s.ticks, s.mode, s.at_rest), (1501, Mode::SafeStop, true));
+        assert_eq!((s.jitter.overruns, s.jitter.max_us), (0, 0.0), "simulated time is never late");
+        assert_eq!(s, go(), "deterministic");
+    }
 }
