@@ -9,7 +9,8 @@ use std::time::{Duration, Instant};
 
 use ballbot::config::{Config, DEFAULT_TOML};
 use ballbot::daemon::core::TickInputs;
-use ballbot::daemon::rt::{Clock, JitterStats, MonotonicClock};
+use ballbot::config::RealtimeConfig;
+use ballbot::daemon::rt::{apply_realtime, Clock, JitterStats, MonotonicClock};
 use ballbot::daemon::{log, sim_core};
 use ballbot::supervisor::Request;
 use ballbot_io::services::{state_service, StateMsg};
@@ -20,9 +21,9 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted.get(((sorted.len() as f64 - 1.0) * p).round() as usize).copied().unwrap_or(f64::NAN)
 }
 
-/// Publisher on this thread, a busy-polling subscriber on another, 20k samples at 1 kHz
-/// (about 20 s).
-fn iceoryx2_latency() {
+/// Publisher on this thread, a busy-polling subscriber on another, `n` samples at 1 kHz;
+/// `realtime`: both threads SCHED_FIFO and pinned (subscriber CPU 0, publisher CPU 1).
+fn iceoryx2_latency(n: u64, realtime: bool) {
     set_log_level(LogLevel::Error);
     let prefix = format!("ballbot-bench/{}", std::process::id());
     let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc_threadsafe::Service>().unwrap_or_else(|e| panic!("{e:?}"));
@@ -33,7 +34,13 @@ fn iceoryx2_latency() {
     let done = Arc::new(AtomicBool::new(false));
     let d2 = Arc::clone(&done);
     let reader = std::thread::spawn(move || {
-        let mut lat = Vec::with_capacity(20_000);
+        if realtime {
+            let g = apply_realtime(&RealtimeConfig { priority: 70, lock_memory: false, cpus: vec![0] });
+            for r in &g.refusals {
+                println!("subscriber thread: {r}");
+            }
+        }
+        let mut lat = Vec::with_capacity(n as usize);
         while !d2.load(Ordering::Relaxed) {
             while let Ok(Some(s)) = subscriber.receive() {
                 lat.push((origin.elapsed().as_nanos() as u64).saturating_sub(s.late_ns) as f64 * 1e-3);
@@ -41,8 +48,14 @@ fn iceoryx2_latency() {
         }
         lat
     });
+    if realtime {
+        let g = apply_realtime(&RealtimeConfig { priority: 80, lock_memory: false, cpus: vec![1] });
+        for r in &g.refusals {
+            println!("publisher thread: {r}");
+        }
+    }
     std::thread::sleep(Duration::from_millis(50));
-    for k in 0..20_000u64 {
+    for k in 0..n {
         let sent = origin.elapsed().as_nanos() as u64;
         let _ = publisher.send_copy(StateMsg { tick: k, late_ns: sent, ..StateMsg::default() });
         // Paced by sleeping, not spinning: the subscriber keeps a core on a 2-core machine.
@@ -56,8 +69,9 @@ fn iceoryx2_latency() {
     let mut lat = reader.join().unwrap_or_default();
     lat.sort_by(f64::total_cmp);
     println!(
-        "iceoryx2 ballbot/state publish->receive ({} samples, busy-poll subscriber thread): p50 {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.1} us",
+        "iceoryx2 ballbot/state publish->receive ({} of {n} samples, busy-poll subscriber thread, {}): p50 {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.1} us",
         lat.len(),
+        if realtime { "both threads SCHED_FIFO, pinned" } else { "normal scheduling" },
         percentile(&lat, 0.5),
         percentile(&lat, 0.99),
         percentile(&lat, 0.999),
@@ -65,8 +79,9 @@ fn iceoryx2_latency() {
     );
 }
 
-/// 3 s of 500 Hz absolute-deadline sleeps: wake-up lateness.
-fn rt_jitter() {
+/// 3 s of 500 Hz absolute-deadline sleeps: wake-up lateness, on this thread as it is
+/// scheduled (`label`).
+fn rt_jitter(label: &str) {
     let mut clock = MonotonicClock::start();
     let mut j = JitterStats::default();
     let mut lates = Vec::with_capacity(1500);
@@ -80,7 +95,7 @@ fn rt_jitter() {
     lates.sort_by(f64::total_cmp);
     let s = j.summary();
     println!(
-        "real-time clock, 500 Hz absolute-deadline sleeps for 3 s (normal scheduling): lateness mean {:.1} us, p50 {:.1} us, p99 {:.1} us, max {:.1} us",
+        "real-time clock, 500 Hz absolute-deadline sleeps for 3 s ({label}): lateness mean {:.1} us, p50 {:.1} us, p99 {:.1} us, max {:.1} us",
         s.mean_us,
         percentile(&lates, 0.5),
         percentile(&lates, 0.99),
@@ -89,8 +104,19 @@ fn rt_jitter() {
 }
 
 fn benches(c: &mut Criterion) {
-    iceoryx2_latency();
-    rt_jitter();
+    iceoryx2_latency(20_000, false);
+    std::thread::spawn(|| iceoryx2_latency(5_000, true)).join().unwrap_or_else(|_| panic!("latency thread"));
+    rt_jitter("normal scheduling");
+    // The same on a thread with the daemon's real-time setup, where the OS grants it.
+    std::thread::spawn(|| {
+        let grant = apply_realtime(&RealtimeConfig { priority: 80, lock_memory: true, cpus: vec![1] });
+        match grant.refusals.first() {
+            None => rt_jitter("SCHED_FIFO 80, mlockall, pinned to CPU 1"),
+            Some(r) => println!("real-time setup refused ({r}): no SCHED_FIFO jitter figure"),
+        }
+    })
+    .join()
+    .unwrap_or_else(|_| panic!("jitter thread"));
 
     set_log_level(LogLevel::Error);
     let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap_or_else(|e| panic!("{e:?}"));

@@ -115,8 +115,8 @@ pub fn apply_realtime(config: &RealtimeConfig) -> RealtimeGrant {
     g
 }
 
-/// Bins of the lateness histogram (1 us wide, the last collects the rest).
-const BINS: usize = 2000;
+/// Bins of the lateness histogram (1 us wide, up to 20 ms; the last collects the rest).
+const BINS: usize = 20_000;
 
 /// Period jitter: how late each tick started after its absolute deadline. Fixed storage.
 #[derive(Clone, Debug)]
