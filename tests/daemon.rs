@@ -513,3 +513,34 @@ fn commands_over_iceoryx2_are_answered_with_accepted_or_a_reason() {
     assert!(d.wait_exit(Duration::from_secs(20)).success());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn refused_real_time_setup_is_said_once_and_the_daemon_runs_on() {
+    let dir = scratch("rt-refused");
+    let cfg = config(&dir, &[("priority = 0", "priority = 80"), ("lock_memory = false", "lock_memory = true")]);
+    let daemon = env!("CARGO_BIN_EXE_ballbotd");
+    let cfg_s = cfg.to_str().unwrap_or_default();
+    // SAFETY: plain getter.
+    let root = unsafe { libc::geteuid() } == 0;
+    let args = ["--config", cfg_s, "--duration", "1"];
+    let out = if root {
+        // Root holds CAP_SYS_NICE and CAP_IPC_LOCK: drop them as systemd would without
+        // AmbientCapabilities (RLIMIT_RTPRIO is 0 by default).
+        match Command::new("setpriv").args(["--inh-caps=-sys_nice,-ipc_lock", "--bounding-set=-sys_nice,-ipc_lock", daemon]).args(args).output() {
+            Ok(o) => o,
+            Err(e) => {
+                eprintln!("setpriv unavailable ({e}): refusal not tested as root");
+                return;
+            }
+        }
+    } else {
+        Command::new(daemon).args(args).output().unwrap_or_else(|e| panic!("{e}"))
+    };
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let fifo = err.lines().filter(|l| l.contains("SCHED_FIFO priority 80 refused")).count();
+    assert_eq!(fifo, 1, "{err}");
+    assert!(err.lines().filter(|l| l.contains("mlockall refused")).count() <= 1, "{err}");
+    assert!(err.contains("stopped in safe-stop") && err.contains("legs down: true"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
