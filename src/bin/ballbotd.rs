@@ -92,13 +92,13 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
         }
         None => (None, None),
     };
-    let summary = match config.transport.kind {
+    let mut looped = || match config.transport.kind {
         TransportKind::Sim => {
             let mut core = sim_core(&config)?;
             let mut clock = MonotonicClock::start();
             eprintln!("ballbotd: {} simulator at {} Hz (real time)", config.sim.variant, config.control.rate_hz);
             let o = LoopOptions { duration: args.duration, pace: true, stop: &stop, notifier: notifier.as_ref(), status: Some(&mut status), services: services.as_mut() };
-            run(&mut core, &config, &mut clock, sink.as_mut(), o)?
+            run(&mut core, &config, &mut clock, sink.as_mut(), o)
         }
         TransportKind::Udp => {
             let u = &config.transport.udp;
@@ -115,13 +115,16 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
             let mut clock = MonotonicClock::start();
             eprintln!("ballbotd: drivers up; the drivers set the pace");
             let o = LoopOptions { duration: args.duration, pace: false, stop: &stop, notifier: notifier.as_ref(), status: Some(&mut status), services: services.as_mut() };
-            run(&mut core, &config, &mut clock, sink.as_mut(), o)?
+            run(&mut core, &config, &mut clock, sink.as_mut(), o)
         }
     };
+    let summary = looped();
+    // The log is closed whatever ended the loop (a transport failure included).
     let logged = match (writer, sink) {
         (Some(w), Some(s)) => Some(w.finish(s)?),
         _ => None,
     };
+    let summary = summary?;
     let j = &summary.jitter;
     eprintln!(
         "ballbotd: stopped in {} after {} ticks (legs down: {}); jitter mean {:.1} us p99 {:.0} us max {:.0} us; overruns {}; lost frames {}; rejected corrupt {} replayed {} foreign {}; log {}",
