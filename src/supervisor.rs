@@ -177,7 +177,9 @@ pub struct Supervisor {
     events: [Event; MAX_EVENTS],
     n_events: usize,
     events_dropped: u64,
+    /// The tick being judged, and the next one (a request between ticks takes effect there).
     tick: u64,
+    next: u64,
 }
 
 impl Supervisor {
@@ -203,6 +205,7 @@ impl Supervisor {
             n_events: 0,
             events_dropped: 0,
             tick: 0,
+            next: 0,
         }
     }
 
@@ -244,6 +247,7 @@ impl Supervisor {
 
     /// An operator request; `Err` names why it is refused in this mode (also an event).
     pub fn request(&mut self, r: Request) -> Result<(), &'static str> {
+        self.tick = self.next;
         let refused = match (r, self.mode) {
             (Request::EStop, Mode::EStop) => None,
             (Request::EStop, _) => {
@@ -366,6 +370,7 @@ fn delta(now: u64, before: u64) -> u32 {
 impl Supervise for Supervisor {
     fn admit(&mut self, tick: u64, frame: Option<&SensorFrame>, link: &LinkStats) -> bool {
         self.tick = tick;
+        self.next = tick.saturating_add(1);
         let corrupt = delta(link.corrupt, self.link.corrupt);
         let replayed = delta(link.replayed, self.link.replayed);
         let foreign = delta(link.foreign, self.link.foreign);

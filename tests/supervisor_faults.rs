@@ -323,3 +323,23 @@ fn bad_commands_are_refused_with_a_reason_and_change_nothing() {
     assert_eq!(r.get(599).map(|x| (x.input_result, x.ball_ref)), Some((None, [0.2, 0.0])));
     row("bad command (NaN, out of range, wrong mode)", "refused with a reason, counted, loop unchanged", 0);
 }
+
+#[test]
+fn a_stop_holds_station_where_the_ball_is_then_lowers_the_legs() {
+    let mut c = core(Injection::None, (0, 0));
+    let r = run(&mut c, 1800, |k| match k {
+        600 => TickInputs { target: Some(Target { ball: [0.3, 0.0], yaw: 0.0 }), ..TickInputs::default() },
+        900 => TickInputs { request: Some(Request::Stop), ..TickInputs::default() },
+        _ => TickInputs::default(),
+    });
+    let at_stop = r.get(900).unwrap_or_else(|| panic!("no tick"));
+    assert_eq!(at_stop.mode, Mode::SafeStop);
+    assert!(at_stop.ball[0] > 0.01 && at_stop.ball[0] < 0.29, "mid-move: {:?}", at_stop.ball);
+    let held = r.get(901).map(|x| x.ball_ref).unwrap_or_default();
+    assert_eq!(held, at_stop.ball, "the reference is where the ball was");
+    let legs = reaction(&r, 900, Mode::SafeStop, Cause::HoldDone).unwrap_or_else(|| panic!("no legs"));
+    assert_eq!(legs, 1400);
+    let at_legs = r.get(legs as usize).unwrap_or_else(|| panic!("no tick"));
+    assert!((at_legs.ball[0] - held[0]).abs() < 0.05, "held within 5 cm: {:?} vs {held:?}", at_legs.ball);
+    assert_eq!(r.last().map(|x| x.frame.legs_deployed), Some(1));
+}

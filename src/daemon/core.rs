@@ -166,11 +166,17 @@ impl<T: Transport> Core<T> {
         }
         self.supervisor.note_overrun(inputs.overrun);
         let tick = self.exec.step_supervised(&mut self.supervisor)?;
+        let frame = &tick.frame;
+        let ball = [self.ball_radius * (frame.ball_angle[0] + frame.lean[0]), self.ball_radius * (frame.ball_angle[1] + frame.lean[1])];
         let entered_stop = self.supervisor.events().iter().any(|e| matches!(e.kind, EventKind::Mode { to: Mode::SafeStop, from, .. } if from != Mode::SafeStop));
         if entered_stop {
-            // Hold station: the references freeze where they are, at rest.
+            // Hold station: the ball reference becomes where the ball is (eq. 5.2), at rest.
             let r = self.exec.stack_mut().references_mut();
+            if tick.fresh {
+                r.ball = ball;
+            }
             r.ball_vel = [0.0; 2];
+            r.yaw = frame.yaw;
             r.yaw_rate = 0.0;
         }
         let mut events = [None; MAX_EVENTS];
@@ -179,8 +185,6 @@ impl<T: Transport> Core<T> {
         }
         self.supervisor.clear_events();
         let f = &self.exec.stack().references().ball;
-        let frame = &tick.frame;
-        let ball = [self.ball_radius * (frame.ball_angle[0] + frame.lean[0]), self.ball_radius * (frame.ball_angle[1] + frame.lean[1])];
         let stack = self.exec.stack();
         Ok(Record {
             tick: tick.index,

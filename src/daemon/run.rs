@@ -193,8 +193,9 @@ mod tests {
             run(&mut core, &config, &mut SimClock::default(), None, opts).unwrap_or_else(|e| panic!("{e}"))
         };
         let s = go();
-        // 1000 ticks, the stop's 1 s of holding station, and the tick that reads the legs down.
-        assert_eq!((s.ticks, s.mode, s.at_rest), (1501, Mode::SafeStop, true));
+        // 1000 ticks, the stop at tick 1000, 500 ticks (1 s) holding station, the legs commanded
+        // at tick 1500 and read down at tick 1501.
+        assert_eq!((s.ticks, s.mode, s.at_rest), (1502, Mode::SafeStop, true));
         assert_eq!((s.jitter.overruns, s.jitter.max_us), (0, 0.0), "simulated time is never late");
         assert_eq!(s, go(), "deterministic");
     }
