@@ -2,6 +2,9 @@
 //! state machine, configuration, and the command-line front ends (`ballbot`, `ballbotd`).
 
 pub mod cli;
+pub mod config;
+pub mod daemon;
 
 pub mod executive;
 pub mod scenario;
+pub mod supervisor;

@@ -10,6 +10,7 @@
 use std::borrow::Cow;
 
 mod scenario;
+mod client;
 mod sim;
 mod taskspace;
 
@@ -747,6 +748,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     sim::add_to_module(m)?;
     scenario::add_to_module(m)?;
     taskspace::add_to_module(m)?;
+    client::add_to_module(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("CMU_BALLBOT_7DOF_URDF", CMU_BALLBOT_7DOF_URDF)?;
     m.add("CMU_BALLBOT_2DOF_URDF", CMU_BALLBOT_2DOF_URDF)?;

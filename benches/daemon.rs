@@ -1,0 +1,189 @@
+//! Daemon benches (SPEC.md §8): state publish-to-receive over iceoryx2, the logging cost on
+//! the control thread per tick, the whole supervised tick, and the jitter of the real-time
+//! clock's absolute-deadline sleeps on this machine. Percentiles that criterion does not
+//! report are measured in the same binary and printed.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use ballbot::config::{Config, DEFAULT_TOML};
+use ballbot::daemon::core::TickInputs;
+use ballbot::config::RealtimeConfig;
+use ballbot::daemon::rt::{apply_realtime, Clock, JitterStats, MonotonicClock};
+use ballbot::daemon::{log, sim_core};
+use ballbot::supervisor::Request;
+use ballbot_io::services::{state_service, StateMsg};
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use iceoryx2::prelude::*;
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    sorted.get(((sorted.len() as f64 - 1.0) * p).round() as usize).copied().unwrap_or(f64::NAN)
+}
+
+/// Publisher on this thread, a busy-polling subscriber on another, `n` samples at 1 kHz;
+/// `realtime`: both threads SCHED_FIFO and pinned (subscriber CPU 0, publisher CPU 1).
+fn iceoryx2_latency(n: u64, realtime: bool) {
+    set_log_level(LogLevel::Error);
+    let prefix = format!("ballbot-bench/{}", std::process::id());
+    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc_threadsafe::Service>().unwrap_or_else(|e| panic!("{e:?}"));
+    let service = state_service(&node, &prefix).unwrap_or_else(|e| panic!("{e}"));
+    let publisher = service.publisher_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
+    let subscriber = service.subscriber_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
+    let origin = Instant::now();
+    let done = Arc::new(AtomicBool::new(false));
+    let d2 = Arc::clone(&done);
+    let reader = std::thread::spawn(move || {
+        if realtime {
+            let g = apply_realtime(&RealtimeConfig { priority: 70, lock_memory: false, cpus: vec![0] });
+            for r in &g.refusals {
+                println!("subscriber thread: {r}");
+            }
+        }
+        let mut lat = Vec::with_capacity(n as usize);
+        while !d2.load(Ordering::Relaxed) {
+            while let Ok(Some(s)) = subscriber.receive() {
+                lat.push((origin.elapsed().as_nanos() as u64).saturating_sub(s.late_ns) as f64 * 1e-3);
+            }
+        }
+        lat
+    });
+    if realtime {
+        let g = apply_realtime(&RealtimeConfig { priority: 80, lock_memory: false, cpus: vec![1] });
+        for r in &g.refusals {
+            println!("publisher thread: {r}");
+        }
+    }
+    std::thread::sleep(Duration::from_millis(50));
+    for k in 0..n {
+        let sent = origin.elapsed().as_nanos() as u64;
+        let _ = publisher.send_copy(StateMsg { tick: k, late_ns: sent, ..StateMsg::default() });
+        // Paced by sleeping, not spinning: the subscriber keeps a core on a 2-core machine.
+        let next = origin + Duration::from_micros(1000 * (k + 1));
+        if let Some(wait) = next.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+    }
+    std::thread::sleep(Duration::from_millis(20));
+    done.store(true, Ordering::Relaxed);
+    let mut lat = reader.join().unwrap_or_default();
+    lat.sort_by(f64::total_cmp);
+    println!(
+        "iceoryx2 ballbot/state publish->receive ({} of {n} samples, busy-poll subscriber thread, {}): p50 {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.1} us",
+        lat.len(),
+        if realtime { "both threads SCHED_FIFO, pinned" } else { "normal scheduling" },
+        percentile(&lat, 0.5),
+        percentile(&lat, 0.99),
+        percentile(&lat, 0.999),
+        lat.last().copied().unwrap_or(f64::NAN)
+    );
+}
+
+/// 3 s of 500 Hz absolute-deadline sleeps: wake-up lateness, on this thread as it is
+/// scheduled (`label`).
+fn rt_jitter(label: &str) {
+    let mut clock = MonotonicClock::start();
+    let mut j = JitterStats::default();
+    let mut lates = Vec::with_capacity(1500);
+    for k in 1..=1500u64 {
+        let deadline = k * 2_000_000;
+        clock.sleep_until(deadline);
+        let late = clock.now_ns().saturating_sub(deadline);
+        j.record(late, false);
+        lates.push(late as f64 * 1e-3);
+    }
+    lates.sort_by(f64::total_cmp);
+    let s = j.summary();
+    println!(
+        "real-time clock, 500 Hz absolute-deadline sleeps for 3 s ({label}): lateness mean {:.1} us, p50 {:.1} us, p99 {:.1} us, max {:.1} us",
+        s.mean_us,
+        percentile(&lates, 0.5),
+        percentile(&lates, 0.99),
+        s.max_us
+    );
+}
+
+fn benches(c: &mut Criterion) {
+    iceoryx2_latency(20_000, false);
+    std::thread::spawn(|| iceoryx2_latency(5_000, true)).join().unwrap_or_else(|_| panic!("latency thread"));
+    rt_jitter("normal scheduling");
+    // The same on a thread with the daemon's real-time setup, where the OS grants it.
+    std::thread::spawn(|| {
+        let grant = apply_realtime(&RealtimeConfig { priority: 80, lock_memory: true, cpus: vec![1] });
+        match grant.refusals.first() {
+            None => rt_jitter("SCHED_FIFO 80, mlockall, pinned to CPU 1"),
+            Some(r) => println!("real-time setup refused ({r}): no SCHED_FIFO jitter figure"),
+        }
+    })
+    .join()
+    .unwrap_or_else(|_| panic!("jitter thread"));
+
+    set_log_level(LogLevel::Error);
+    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap_or_else(|e| panic!("{e:?}"));
+    let prefix = format!("ballbot-bench-same/{}", std::process::id());
+    let service = state_service(&node, &prefix).unwrap_or_else(|e| panic!("{e}"));
+    let publisher = service.publisher_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
+    let subscriber = service.subscriber_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
+    c.bench_function("iceoryx2 ballbot/state: publish then receive (same thread, no scheduling)", |b| {
+        b.iter(|| {
+            let _ = publisher.send_copy(black_box(StateMsg::default()));
+            black_box(subscriber.receive().ok().flatten().map(|s| s.tick))
+        })
+    });
+
+    let config = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
+    let mut core = sim_core(&config).unwrap_or_else(|e| panic!("{e}"));
+    let mut record = core.tick(&TickInputs { request: Some(Request::Balance), ..TickInputs::default() }).unwrap_or_else(|e| panic!("{e}"));
+    for _ in 0..600 {
+        record = core.tick(&TickInputs::default()).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let dir = std::env::temp_dir().join(format!("ballbot-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+    let (mut sink, writer) = log::start(&dir.join("bench.mcap"), DEFAULT_TOML, 64, 8192).unwrap_or_else(|e| panic!("{e}"));
+    // With the real MCAP writer thread, at the real 500 Hz pace for 2 s: each push timed.
+    let mut push_us = Vec::with_capacity(1000);
+    for _ in 0..1000 {
+        let start = Instant::now();
+        black_box(sink.push(black_box(&record)));
+        push_us.push(start.elapsed().as_secs_f64() * 1e6);
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    push_us.sort_by(f64::total_cmp);
+    println!(
+        "log push with the MCAP writer running, 1000 ticks at 500 Hz: p50 {:.3} us, p99 {:.3} us, max {:.3} us ({} bytes a record, {} dropped)",
+        percentile(&push_us, 0.5),
+        percentile(&push_us, 0.99),
+        push_us.last().copied().unwrap_or(f64::NAN),
+        std::mem::size_of_val(&record),
+        sink.dropped()
+    );
+    // The push itself (what LogSink::push does: one rtrb push of the record), with a consumer
+    // thread draining the ring as fast as it can.
+    let (mut producer, mut consumer) = rtrb::RingBuffer::new(8192);
+    let stop = Arc::new(AtomicBool::new(false));
+    let s2 = Arc::clone(&stop);
+    let drain = std::thread::spawn(move || {
+        while !s2.load(Ordering::Relaxed) {
+            while consumer.pop().is_ok() {}
+            std::hint::spin_loop();
+        }
+    });
+    c.bench_function("log: one record into the SPSC ring (control-thread cost per tick)", |b| {
+        b.iter(|| {
+            while producer.push(black_box(record)).is_err() {
+                std::hint::spin_loop();
+            }
+        })
+    });
+    stop.store(true, Ordering::Relaxed);
+    let _ = drain.join();
+    c.bench_function("supervised tick: executive + BallbotStack + supervisor + simulator", |b| {
+        b.iter(|| black_box(core.tick(&TickInputs::default()).map(|r| r.tick)))
+    });
+    let summary = writer.finish(sink).unwrap_or_else(|e| panic!("{e}"));
+    println!("log writer wrote {} ticks", summary.ticks);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+criterion_group!(daemon, benches);
+criterion_main!(daemon);

@@ -1,0 +1,546 @@
+//! `ballbotd` end to end on the built-in simulator, as a process: SIGTERM stops safely with
+//! a complete log, SIGKILL leaves a readable one, sd_notify READY and the watchdog cadence,
+//! and the systemd unit verifies.
+
+use std::io::{BufRead, BufReader};
+use std::os::unix::net::UnixDatagram;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::{channel, Receiver};
+use std::time::{Duration, Instant};
+
+use ballbot::config::DEFAULT_TOML;
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ballbotd-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+    dir
+}
+
+/// The default config with the overrun reaction relaxed: these tests share a loaded 2-core
+/// machine, where a streak of late ticks is the machine's doing, not the daemon's.
+fn config(dir: &Path, extra: &[(&str, &str)]) -> PathBuf {
+    let prefix = format!("prefix = \"ballbot-test/{}\"", dir.file_name().and_then(|n| n.to_str()).unwrap_or("x"));
+    let mut text = DEFAULT_TOML.replace("overrun_streak = 10", "overrun_streak = 1000000").replace("period_s = 1.0", "period_s = 0.5").replace("prefix = \"ballbot\"", &prefix);
+    for (from, to) in extra {
+        assert!(text.contains(from), "{from}");
+        text = text.replace(from, to);
+    }
+    let path = dir.join("ballbotd.toml");
+    std::fs::write(&path, text).unwrap_or_else(|e| panic!("{e}"));
+    path
+}
+
+struct Daemon {
+    child: Child,
+    lines: Receiver<(Instant, String)>,
+    seen: Vec<String>,
+}
+
+fn spawn(config: &Path, args: &[&str], env: &[(&str, &str)]) -> Daemon {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_ballbotd"));
+    cmd.arg("--config").arg(config).args(args).stderr(Stdio::piped()).stdout(Stdio::null());
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    let mut child = cmd.spawn().unwrap_or_else(|e| panic!("{e}"));
+    let stderr = child.stderr.take().unwrap_or_else(|| panic!("no stderr"));
+    let (tx, lines) = channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if tx.send((Instant::now(), line)).is_err() {
+                break;
+            }
+        }
+    });
+    Daemon { child, lines, seen: Vec::new() }
+}
+
+impl Daemon {
+    /// Wait (at most `timeout`) for a line containing `text`.
+    fn wait_for(&mut self, text: &str, timeout: Duration) -> String {
+        let end = Instant::now() + timeout;
+        while let Some(left) = end.checked_duration_since(Instant::now()) {
+            match self.lines.recv_timeout(left) {
+                Ok((_, line)) => {
+                    self.seen.push(line.clone());
+                    if line.contains(text) {
+                        return line;
+                    }
+                }
+                Err(_) => break,
+            }
+        }
+        panic!("no line with `{text}` within {timeout:?}; saw:\n{}", self.seen.join("\n"));
+    }
+
+    fn signal(&self, signal: libc::c_int) {
+        // SAFETY: our own child's pid.
+        let r = unsafe { libc::kill(self.child.id() as libc::pid_t, signal) };
+        assert_eq!(r, 0);
+    }
+
+    fn wait_exit(&mut self, timeout: Duration) -> std::process::ExitStatus {
+        let end = Instant::now() + timeout;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap_or_else(|e| panic!("{e}")) {
+                for (_, line) in self.lines.try_iter() {
+                    self.seen.push(line);
+                }
+                return status;
+            }
+            if Instant::now() > end {
+                let _ = self.child.kill();
+                panic!("ballbotd did not exit within {timeout:?}; saw:\n{}", self.seen.join("\n"));
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+/// Ticks in a finished line `... after N ticks ...`.
+fn ticks_run(line: &str) -> u64 {
+    line.split(" after ").nth(1).and_then(|s| s.split(' ').next()).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("no tick count in `{line}`"))
+}
+
+/// `/sensors` ticks readable from a (possibly truncated) MCAP file, and the uncompressed bytes
+/// of every message read.
+fn logged_ticks(path: &Path) -> (Vec<u64>, u64) {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
+    let mut ticks = Vec::new();
+    let mut total = 0u64;
+    let stream = mcap::MessageStream::new(&bytes).unwrap_or_else(|e| panic!("{e}"));
+    for m in stream {
+        let Ok(m) = m else { break };
+        total += m.data.len() as u64;
+        if m.channel.topic == "/sensors" {
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_else(|e| panic!("{e}"));
+            ticks.push(v["tick"].as_u64().unwrap_or_else(|| panic!("no tick")));
+        }
+    }
+    (ticks, total)
+}
+
+#[test]
+fn sigterm_holds_station_then_legs_and_leaves_a_complete_log() {
+    let dir = scratch("sigterm");
+    let cfg = config(&dir, &[]);
+    let log = dir.join("run.mcap");
+    let mut d = spawn(&cfg, &["--log", log.to_str().unwrap_or_default()], &[]);
+    d.wait_for("mode=balancing", Duration::from_secs(20));
+    d.signal(libc::SIGTERM);
+    let status = d.wait_exit(Duration::from_secs(20));
+    assert!(status.success(), "{status:?}\n{}", d.seen.join("\n"));
+    let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_else(|| panic!("no summary:\n{}", d.seen.join("\n")));
+    assert!(last.contains("stopped in safe-stop") && last.contains("legs down: true"), "{last}");
+    let n = ticks_run(&last);
+    let (ticks, _) = logged_ticks(&log);
+    assert_eq!(ticks.len() as u64, n, "ticks logged == ticks run");
+    assert!(ticks.iter().enumerate().all(|(i, &t)| t == i as u64));
+    assert!(last.contains(&format!("log {n} ticks")) && last.contains(" 0 dropped"), "{last}");
+
+    // The log says what happened: balancing, then the stop's safe stop and its legs.
+    let bytes = std::fs::read(&log).unwrap_or_else(|e| panic!("{e}"));
+    let events: Vec<String> = mcap::MessageStream::new(&bytes)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .filter_map(Result::ok)
+        .filter(|m| m.channel.topic == "/events")
+        .map(|m| String::from_utf8_lossy(&m.data).into_owned())
+        .collect();
+    let all = events.join("\n");
+    for cause in ["request:balance", "transition-done", "request:stop", "hold-done"] {
+        assert!(all.contains(cause), "{cause} missing in\n{all}");
+    }
+
+    // The Python `mcap` package reads it, summary and statistics included (when installed;
+    // CI installs it).
+    let script = format!(
+        "from mcap.reader import make_reader\nr = make_reader(open({:?}, 'rb'))\ns = r.get_summary()\nn = sum(1 for _, c, _ in r.iter_messages() if c.topic == '/sensors')\nprint(n, s.statistics.message_count, len(s.chunk_indexes))",
+        log.display().to_string()
+    );
+    match Command::new("python3").args(["-c", &script]).output() {
+        Ok(out) if out.status.success() => {
+            let text = String::from_utf8_lossy(&out.stdout);
+            let fields: Vec<u64> = text.split_whitespace().filter_map(|s| s.parse().ok()).collect();
+            assert_eq!(fields.first(), Some(&n), "{text}");
+            assert!(fields.get(2).is_some_and(|&c| c > 1), "chunked: {text}");
+        }
+        Ok(out) if std::env::var_os("CI").is_none() => eprintln!("python mcap reader not run: {}", String::from_utf8_lossy(&out.stderr)),
+        other => panic!("python mcap reader: {other:?}"),
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn sigkill_leaves_a_log_that_reads_up_to_its_last_chunk() {
+    let dir = scratch("sigkill");
+    let cfg = config(&dir, &[("chunk_kib = 64", "chunk_kib = 32")]);
+    let log = dir.join("run.mcap");
+    let mut d = spawn(&cfg, &["--log", log.to_str().unwrap_or_default()], &[]);
+    d.wait_for("mode=balancing", Duration::from_secs(20));
+    let line = d.wait_for("ballbotd t=", Duration::from_secs(5));
+    // Give the writer time beyond the status line (generously: a loaded machine may starve
+    // it), then kill without warning.
+    std::thread::sleep(Duration::from_millis(500));
+    d.signal(libc::SIGKILL);
+    d.wait_exit(Duration::from_secs(10));
+    let t: f64 = line.split("t=").nth(1).and_then(|s| s.split_whitespace().next()).and_then(|s| s.parse().ok()).unwrap_or_else(|| panic!("{line}"));
+    let ticks_by_status = (t * 500.0).round() as u64;
+    let (ticks, bytes) = logged_ticks(&log);
+    assert!(!ticks.is_empty());
+    assert!(ticks.iter().enumerate().all(|(i, &k)| k == i as u64), "contiguous from tick 0");
+    let per_tick = bytes as f64 / ticks.len() as f64;
+    let ticks_per_chunk = (32.0 * 1024.0 / per_tick).ceil() as u64;
+    let lost = ticks_by_status.saturating_sub(ticks.len() as u64);
+    assert!(lost <= ticks_per_chunk, "{} ticks read, {ticks_by_status} run by the last status line, a chunk holds {ticks_per_chunk}", ticks.len());
+    println!("SIGKILL: {} ticks readable, {ticks_by_status} run at the last status line, chunk = {ticks_per_chunk} ticks", ticks.len());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn ready_and_the_watchdog_cadence_reach_our_notify_socket() {
+    let dir = scratch("notify");
+    let cfg = config(&dir, &[]);
+    let socket_path = dir.join("notify.sock");
+    let socket = UnixDatagram::bind(&socket_path).unwrap_or_else(|e| panic!("{e}"));
+    socket.set_read_timeout(Some(Duration::from_millis(200))).unwrap_or_else(|e| panic!("{e}"));
+    let sock = socket_path.to_str().unwrap_or_default();
+    // 200 ms watchdog: WATCHDOG=1 every 100 ms.
+    let mut d = spawn(&cfg, &["--duration", "3"], &[("NOTIFY_SOCKET", sock), ("WATCHDOG_USEC", "200000")]);
+    let mut got: Vec<(Instant, String)> = Vec::new();
+    let start = Instant::now();
+    let mut buf = [0u8; 256];
+    while start.elapsed() < Duration::from_secs(25) {
+        match socket.recv(&mut buf) {
+            Ok(n) => {
+                let msg = String::from_utf8_lossy(buf.get(..n).unwrap_or(&[])).into_owned();
+                let done = msg == "STOPPING=1";
+                got.push((Instant::now(), msg));
+                if done {
+                    break;
+                }
+            }
+            Err(_) if d.child.try_wait().ok().flatten().is_some() => break,
+            Err(_) => {}
+        }
+    }
+    let status = d.wait_exit(Duration::from_secs(20));
+    assert!(status.success());
+    assert_eq!(got.first().map(|g| g.1.as_str()), Some("READY=1"));
+    assert_eq!(got.last().map(|g| g.1.as_str()), Some("STOPPING=1"));
+    let pings: Vec<Instant> = got.iter().filter(|g| g.1 == "WATCHDOG=1").map(|g| g.0).collect();
+    // 3 s at one ping per 50 ticks (100 ms): 30 (exact in ticks; the wall clock may stretch).
+    assert_eq!(pings.len(), 30, "{got:?}");
+    let gaps: Vec<f64> = pings.windows(2).map(|w| (w[1] - w[0]).as_secs_f64()).collect();
+    let max_gap = gaps.iter().copied().fold(0.0, f64::max);
+    let mean_gap = gaps.iter().sum::<f64>() / gaps.len() as f64;
+    assert!((0.08..0.14).contains(&mean_gap), "mean gap {mean_gap} s");
+    assert!(max_gap < 0.2, "a gap of {max_gap} s would trip a 200 ms watchdog");
+    println!("watchdog: {} pings, mean gap {:.1} ms, max {:.1} ms", pings.len(), mean_gap * 1e3, max_gap * 1e3);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_systemd_unit_verifies_where_systemd_analyze_exists() {
+    let Ok(out) = Command::new("systemd-analyze").arg("--version").output() else {
+        eprintln!("systemd-analyze not installed: unit not verified");
+        return;
+    };
+    assert!(out.status.success());
+    let dir = scratch("unit");
+    let unit = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/ballbotd.service")).unwrap_or_else(|e| panic!("{e}"));
+    for key in ["Type=notify", "WatchdogSec=", "Restart=on-failure", "User=ballbot", "NoNewPrivileges=yes", "ProtectSystem=strict", "AmbientCapabilities=CAP_SYS_NICE", "CapabilityBoundingSet=CAP_SYS_NICE"] {
+        assert!(unit.lines().any(|l| l.starts_with(key)), "{key}");
+    }
+    let unit = unit.replace("/usr/local/bin/ballbotd", env!("CARGO_BIN_EXE_ballbotd"));
+    let path = dir.join("ballbotd.service");
+    std::fs::write(&path, unit).unwrap_or_else(|e| panic!("{e}"));
+    let out = Command::new("systemd-analyze").arg("verify").arg(&path).output().unwrap_or_else(|e| panic!("{e}"));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_bad_config_names_the_key_and_fails() {
+    let dir = scratch("badcfg");
+    let cfg = config(&dir, &[("max_lost_frames = 20", "max_lost_frames = 20\nmax_lost_frame = 3")]);
+    let out = Command::new(env!("CARGO_BIN_EXE_ballbotd")).arg("--config").arg(&cfg).output().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("max_lost_frame"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn replay_reproduces_the_log_bit_for_bit_and_spots_a_tampered_command() {
+    let dir = scratch("replay");
+    let cfg = config(&dir, &[]);
+    let log = dir.join("run.mcap");
+    let mut d = spawn(&cfg, &["--duration", "2", "--log", log.to_str().unwrap_or_default()], &[]);
+    assert!(d.wait_exit(Duration::from_secs(30)).success());
+    let r = ballbot::daemon::replay::replay(&log).unwrap_or_else(|e| panic!("{e}"));
+    assert!(r.ticks > 1500);
+    assert_eq!((r.differing, r.mode_differences), (0, 0), "{r:?}");
+    let out = Command::new(env!("CARGO_BIN_EXE_ballbot")).arg("replay").arg(&log).output().unwrap_or_else(|e| panic!("{e}"));
+    assert!(out.status.success() && String::from_utf8_lossy(&out.stdout).contains("identical"));
+
+    // The same log with one command nudged by 1e-9 N m at tick 1000.
+    let bytes = std::fs::read(&log).unwrap_or_else(|e| panic!("{e}"));
+    let tampered = dir.join("tampered.mcap");
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&tampered).unwrap_or_else(|e| panic!("{e}")))).unwrap_or_else(|e| panic!("{e}"));
+    for m in mcap::MessageStream::new(&bytes).unwrap_or_else(|e| panic!("{e}")) {
+        let mut m = m.unwrap_or_else(|e| panic!("{e}"));
+        if m.channel.topic == "/command" {
+            let mut v: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_else(|e| panic!("{e}"));
+            if v["tick"] == 1000 {
+                let d0 = v["drive"][0].as_f64().unwrap_or(0.0);
+                v["drive"][0] = serde_json::json!(d0 + 1e-9);
+                m.data = std::borrow::Cow::Owned(v.to_string().into_bytes());
+            }
+        }
+        w.write(&m).unwrap_or_else(|e| panic!("{e}"));
+    }
+    w.finish().unwrap_or_else(|e| panic!("{e}"));
+    drop(w);
+    let r = ballbot::daemon::replay::replay(&tampered).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((r.differing, r.first_difference), (1, Some(1000)), "{r:?}");
+    assert!(r.max_difference > 0.0 && r.max_difference < 1e-8);
+    let out = Command::new(env!("CARGO_BIN_EXE_ballbot")).arg("replay").arg(&tampered).output().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.status.code(), Some(3));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+// ---- over UDP, with ballbot-fakedriver on loopback ----
+
+fn free_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).map(|a| a.port()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+struct Link {
+    daemon: String,
+    driver: String,
+}
+
+fn udp_config(dir: &Path) -> (PathBuf, Link) {
+    let link = Link { daemon: format!("127.0.0.1:{}", free_port()), driver: format!("127.0.0.1:{}", free_port()) };
+    let cfg = config(
+        dir,
+        &[
+            ("kind = \"sim\"", "kind = \"udp\""),
+            ("bind = \"127.0.0.1:47000\"", &format!("bind = \"{}\"", link.daemon)),
+            ("address = \"127.0.0.1:47100\"", &format!("address = \"{}\"", link.driver)),
+        ],
+    );
+    (cfg, link)
+}
+
+fn fakedriver(link: &Link, args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_ballbot-fakedriver"))
+        .args(["--bind", &link.driver, "--daemon", &link.daemon])
+        .args(args)
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Stop the fake driver (SIGTERM) and take its summary.
+fn driver_output(child: Child) -> String {
+    // SAFETY: our own child's pid.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+    let out = child.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// A count in `text` after `label ` (e.g. "lost frames 12").
+fn count(text: &str, label: &str) -> u64 {
+    text.split(label).nth(1).and_then(|s| s.split(|c: char| !c.is_ascii_digit()).find(|x| !x.is_empty())).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("no `{label}` in {text}"))
+}
+
+/// Mode-change causes with their tick, the max tilt (deg), and per tick (tick, received, wall ns).
+type Story = (Vec<(u64, String)>, f64, Vec<(u64, bool, u64)>);
+
+/// The /events, /sensors and /timing of a log.
+fn log_story(path: &Path) -> Story {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
+    let mut causes = Vec::new();
+    let mut tilt = 0.0f64;
+    let mut wall = std::collections::HashMap::new();
+    let mut received = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap_or_else(|e| panic!("{e}")).filter_map(Result::ok) {
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_else(|e| panic!("{e}"));
+        let tick = v["tick"].as_u64().unwrap_or(0);
+        match m.channel.topic.as_str() {
+            "/events" => {
+                for e in v["events"].as_array().into_iter().flatten() {
+                    if let Some(c) = e["cause"].as_str() {
+                        causes.push((tick, c.to_owned()));
+                    }
+                }
+            }
+            "/sensors" => {
+                let (a, b) = (v["lean"][0].as_f64().unwrap_or(0.0), v["lean"][1].as_f64().unwrap_or(0.0));
+                tilt = tilt.max((a.cos() * b.cos()).acos().to_degrees());
+                received.push((tick, v["received"].as_bool().unwrap_or(false), 0));
+            }
+            "/timing" => {
+                wall.insert(tick, v["wall_ns"].as_u64().unwrap_or(0));
+            }
+            _ => {}
+        }
+    }
+    for r in &mut received {
+        r.2 = wall.get(&r.0).copied().unwrap_or(0);
+    }
+    (causes, tilt, received)
+}
+
+#[test]
+fn over_udp_with_five_percent_frame_loss_the_robot_keeps_its_balance_for_ten_seconds() {
+    let dir = scratch("udp-loss");
+    let (cfg, link) = udp_config(&dir);
+    let log = dir.join("run.mcap");
+    let driver = fakedriver(&link, &["--loss", "0.05", "--seed", "3", "--duration", "60"]);
+    let mut d = spawn(&cfg, &["--duration", "10", "--log", log.to_str().unwrap_or_default()], &[]);
+    let status = d.wait_exit(Duration::from_secs(40));
+    assert!(status.success(), "{}", d.seen.join("\n"));
+    let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_default();
+    assert!(last.contains("stopped in safe-stop") && last.contains("legs down: true"), "{last}");
+    let ticks = ticks_run(&last);
+    let lost = count(&last, "lost frames ");
+    assert!(ticks >= 5500, "{last}");
+    let share = lost as f64 / ticks as f64;
+    assert!((0.02..0.12).contains(&share), "{lost} lost of {ticks}");
+    let (causes, tilt, _) = log_story(&log);
+    let names: Vec<&str> = causes.iter().map(|c| c.1.as_str()).collect();
+    assert_eq!(names, ["request:balance", "transition-done", "request:stop", "hold-done"], "no fault stopped it");
+    assert!(tilt < 3.0, "max tilt {tilt} deg");
+    // Replayed through the controllers, the UDP run is bit-identical too.
+    let r = ballbot::daemon::replay::replay(&log).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((r.ticks, r.differing, r.mode_differences), (ticks, 0, 0));
+    println!("UDP 5% loss: {ticks} ticks, {lost} lost ({:.1}%), max tilt {tilt:.2} deg", share * 100.0);
+    let _ = driver_output(driver);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_200_ms_driver_blackout_ends_in_a_safe_stop() {
+    let dir = scratch("udp-blackout");
+    let (cfg, link) = udp_config(&dir);
+    let log = dir.join("run.mcap");
+    let driver = fakedriver(&link, &["--blackout-at", "3.5", "--blackout-ms", "200", "--duration", "60"]);
+    let mut d = spawn(&cfg, &["--duration", "6", "--log", log.to_str().unwrap_or_default()], &[]);
+    assert!(d.wait_exit(Duration::from_secs(40)).success(), "{}", d.seen.join("\n"));
+    let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_default();
+    assert!(last.contains("legs down: true"), "{last}");
+    let (causes, _, received) = log_story(&log);
+    let stop = causes.iter().find(|c| c.1 == "fault:driver-silence").unwrap_or_else(|| panic!("no driver-silence stop: {causes:?}"));
+    assert!(causes.iter().any(|c| c.1 == "transition-done" && c.0 < stop.0));
+    // The run of lost ticks that ended in the stop: exactly max_lost_frames long.
+    let run: Vec<_> = received.iter().filter(|r| r.0 <= stop.0).rev().take_while(|r| !r.1).collect();
+    assert_eq!(run.len(), 20, "lost run before the stop");
+    let first_lost = run.last().map(|r| r.2).unwrap_or(0);
+    let stop_wall = received.iter().find(|r| r.0 == stop.0).map(|r| r.2).unwrap_or(0);
+    let last_frame_wall = received.iter().filter(|r| r.0 < stop.0 && r.1).map(|r| r.2).max().unwrap_or(0);
+    let react_ms = (stop_wall - last_frame_wall) as f64 * 1e-6;
+    assert!(react_ms < 200.0, "reacted {react_ms} ms after the last frame, within the blackout");
+    println!("FAULT | driver blackout 200 ms over UDP | safe stop, legs down | {react_ms:.1} ms after the last frame ({} lost ticks from {:.1} ms)", run.len(), (stop_wall - first_lost) as f64 * 1e-6);
+    let out = driver_output(driver);
+    assert!(count(&out, "watchdog ") > 0, "the driver's own watchdog held the legs during the blackout: {out}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn forged_replayed_and_corrupt_frames_are_counted_and_ignored() {
+    let dir = scratch("udp-forged");
+    let (cfg, link) = udp_config(&dir);
+    let log = dir.join("run.mcap");
+    let driver = fakedriver(&link, &["--forge-from", "2.0", "--forge-until", "3.0", "--forge-every", "10", "--duration", "60"]);
+    let mut d = spawn(&cfg, &["--duration", "4", "--log", log.to_str().unwrap_or_default()], &[]);
+    assert!(d.wait_exit(Duration::from_secs(40)).success(), "{}", d.seen.join("\n"));
+    let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_default();
+    let out = driver_output(driver);
+    for (daemon_label, driver_label) in [("foreign ", "forged "), ("replayed ", "replayed "), ("corrupt ", "corrupt ")] {
+        let sent = count(out.split("injected").nth(1).unwrap_or_default(), driver_label);
+        assert_eq!(sent, 50, "{out}");
+        assert_eq!(count(last.split("rejected").nth(1).unwrap_or_default(), daemon_label), sent, "{last}\n{out}");
+    }
+    let (causes, tilt, _) = log_story(&log);
+    assert!(causes.iter().all(|c| !c.1.starts_with("fault:")), "{causes:?}");
+    assert!(tilt < 3.0);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn commands_over_iceoryx2_are_answered_with_accepted_or_a_reason() {
+    use ballbot_io::services::{command_kind, command_service, state_service, CommandRequest};
+    use iceoryx2::prelude::*;
+    let dir = scratch("services");
+    let cfg = config(&dir, &[]);
+    let prefix = format!("ballbot-test/{}", dir.file_name().and_then(|n| n.to_str()).unwrap_or("x"));
+    let mut d = spawn(&cfg, &["--duration", "5"], &[]);
+    d.wait_for("mode=balancing", Duration::from_secs(20));
+    set_log_level(LogLevel::Error);
+    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap_or_else(|e| panic!("{e:?}"));
+    let state = state_service(&node, &prefix).unwrap_or_else(|e| panic!("{e}")).subscriber_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
+    let client = command_service(&node, &prefix).unwrap_or_else(|e| panic!("{e}")).client_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
+    let ask = |id: u64, kind: u32, ball: [f64; 2]| {
+        let pending = client.send_copy(CommandRequest { id, kind, reserved: 0, ball, yaw: 0.0 }).unwrap_or_else(|e| panic!("{e:?}"));
+        let end = Instant::now() + Duration::from_secs(5);
+        loop {
+            if let Some(r) = pending.receive().unwrap_or_else(|e| panic!("{e:?}")) {
+                return (r.id, r.accepted, r.reason().to_owned());
+            }
+            assert!(Instant::now() < end, "no reply");
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    };
+    assert_eq!(ask(1, command_kind::TARGET, [0.1, 0.0]), (1, 1, String::new()));
+    assert_eq!(ask(2, command_kind::TARGET, [f64::NAN, 0.0]), (2, 0, "target.ball is not finite".to_owned()));
+    assert_eq!(ask(3, command_kind::RESET, [0.0; 2]), (3, 0, "reset refused: nothing is latched".to_owned()));
+    assert_eq!(ask(4, 99, [0.0; 2]), (4, 0, "unknown command kind".to_owned()));
+    let end = Instant::now() + Duration::from_secs(5);
+    let s = loop {
+        if let Some(s) = state.receive().unwrap_or_else(|e| panic!("{e:?}")) {
+            if s.ball_ref[0] == 0.1 {
+                break *s;
+            }
+        }
+        assert!(Instant::now() < end, "the target never reached the state");
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    assert_eq!(s.mode, 2);
+    assert!(d.wait_exit(Duration::from_secs(20)).success());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn refused_real_time_setup_is_said_once_and_the_daemon_runs_on() {
+    let dir = scratch("rt-refused");
+    let cfg = config(&dir, &[("priority = 0", "priority = 80"), ("lock_memory = false", "lock_memory = true")]);
+    let daemon = env!("CARGO_BIN_EXE_ballbotd");
+    let cfg_s = cfg.to_str().unwrap_or_default();
+    // SAFETY: plain getter.
+    let root = unsafe { libc::geteuid() } == 0;
+    let args = ["--config", cfg_s, "--duration", "1"];
+    let out = if root {
+        // Root holds CAP_SYS_NICE and CAP_IPC_LOCK: drop them as systemd would without
+        // AmbientCapabilities (RLIMIT_RTPRIO is 0 by default).
+        match Command::new("setpriv").args(["--inh-caps=-sys_nice,-ipc_lock", "--bounding-set=-sys_nice,-ipc_lock", daemon]).args(args).output() {
+            Ok(o) => o,
+            Err(e) => {
+                eprintln!("setpriv unavailable ({e}): refusal not tested as root");
+                return;
+            }
+        }
+    } else {
+        Command::new(daemon).args(args).output().unwrap_or_else(|e| panic!("{e}"))
+    };
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let fifo = err.lines().filter(|l| l.contains("SCHED_FIFO priority 80 refused")).count();
+    assert_eq!(fifo, 1, "{err}");
+    assert!(err.lines().filter(|l| l.contains("mlockall refused")).count() <= 1, "{err}");
+    assert!(err.contains("stopped in safe-stop") && err.contains("legs down: true"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
