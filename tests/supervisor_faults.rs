@@ -316,29 +316,39 @@ fn bad_commands_are_refused_with_a_reason_and_change_nothing() {
     for (a, b) in clean.iter().zip(&r) {
         assert_eq!(a.command, b.command);
     }
-    // A target while on the legs is refused too; a good one while balancing is taken.
+    // A target while on the legs is refused too; a good one while balancing is taken, and the
+    // reference reaches it by a planned move, not a step.
     let mut c = core(Injection::None, (0, 0));
-    let r = run(&mut c, 600, |k| TickInputs { target: (k == 10 || k == 599).then_some(Target { ball: [0.2, 0.0], yaw: 0.0 }), ..TickInputs::default() });
+    let r = run(&mut c, 2600, |k| TickInputs { target: (k == 10 || k == 599).then_some(Target { ball: [0.2, 0.0], yaw: 0.0 }), ..TickInputs::default() });
     assert_eq!(r.get(10).and_then(|x| x.input_result), Some(CommandError::NotBalancing));
-    assert_eq!(r.get(599).map(|x| (x.input_result, x.ball_ref)), Some((None, [0.2, 0.0])));
+    assert_eq!(r.get(599).map(|x| x.input_result), Some(None));
+    let refs: Vec<f64> = r.iter().skip(599).map(|x| x.ball_ref[0]).collect();
+    assert!(refs.windows(2).all(|w| (w[1] - w[0]).abs() < 2e-3), "the reference moves smoothly");
+    assert_eq!(refs.last(), Some(&0.2));
     row("bad command (NaN, out of range, wrong mode)", "refused with a reason, counted, loop unchanged", 0);
 }
 
 #[test]
 fn a_stop_holds_station_where_the_ball_is_then_lowers_the_legs() {
     let mut c = core(Injection::None, (0, 0));
-    let r = run(&mut c, 1800, |k| match k {
+    let mut r = run(&mut c, 601, |k| match k {
         600 => TickInputs { target: Some(Target { ball: [0.3, 0.0], yaw: 0.0 }), ..TickInputs::default() },
-        900 => TickInputs { request: Some(Request::Stop), ..TickInputs::default() },
         _ => TickInputs::default(),
     });
-    let at_stop = r.get(900).unwrap_or_else(|| panic!("no tick"));
+    // The stop comes halfway through the planned move, at its fastest.
+    while r.last().map(|x| x.ball_ref[0]).unwrap_or_default() < 0.15 {
+        r.push(c.tick(&TickInputs::default()).unwrap_or_else(|e| panic!("{e}")));
+    }
+    let stop = r.len() as u64;
+    r.push(c.tick(&TickInputs { request: Some(Request::Stop), ..TickInputs::default() }).unwrap_or_else(|e| panic!("{e}")));
+    r.extend((0..900).map(|_| c.tick(&TickInputs::default()).unwrap_or_else(|e| panic!("{e}"))));
+    let at_stop = r.get(stop as usize).unwrap_or_else(|| panic!("no tick"));
     assert_eq!(at_stop.mode, Mode::SafeStop);
     assert!(at_stop.ball[0] > 0.01 && at_stop.ball[0] < 0.29, "mid-move: {:?}", at_stop.ball);
-    let held = r.get(901).map(|x| x.ball_ref).unwrap_or_default();
+    let held = r.get(stop as usize + 1).map(|x| x.ball_ref).unwrap_or_default();
     assert_eq!(held, at_stop.ball, "the reference is where the ball was");
-    let legs = reaction(&r, 900, Mode::SafeStop, Cause::HoldDone).unwrap_or_else(|| panic!("no legs"));
-    assert_eq!(legs, 1400);
+    let legs = reaction(&r, stop, Mode::SafeStop, Cause::HoldDone).unwrap_or_else(|| panic!("no legs"));
+    assert_eq!(legs, stop + 500);
     let at_legs = r.get(legs as usize).unwrap_or_else(|| panic!("no tick"));
     assert!((at_legs.ball[0] - held[0]).abs() < 0.05, "held within 5 cm: {:?} vs {held:?}", at_legs.ball);
     assert_eq!(r.last().map(|x| x.frame.legs_deployed), Some(1));

@@ -21,6 +21,9 @@ pub struct Target {
 
 /// Farthest a target may lie from the origin (m): the flat station-keeping range.
 pub const MAX_TARGET_DISTANCE: f64 = 5.0;
+/// Largest planned lean of a commanded ball move (rad, 2 deg): a station target is reached by
+/// a flat-planner move (3.1.5) no faster than this lean allows, not by a step of the reference.
+pub const MOVE_LEAN: f64 = 0.035;
 
 /// Why an operator command was refused.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
@@ -142,9 +145,10 @@ impl<T: Transport> Core<T> {
             Ok(())
         };
         check()?;
-        let r = self.exec.stack_mut().references_mut();
-        r.ball = target.ball;
-        r.ball_vel = [0.0; 2];
+        let t = self.exec.time();
+        let stack = self.exec.stack_mut();
+        stack.start_ball_move(t, target.ball, MOVE_LEAN).map_err(|_| CommandError::OutOfRange)?;
+        let r = stack.references_mut();
         r.yaw = target.yaw;
         r.yaw_rate = 0.0;
         Ok(())
@@ -165,13 +169,17 @@ impl<T: Transport> Core<T> {
             }
         }
         self.supervisor.note_overrun(inputs.overrun);
+        let t = self.exec.time();
+        self.exec.stack_mut().follow_ball_move(t);
         let tick = self.exec.step_supervised(&mut self.supervisor)?;
         let frame = &tick.frame;
         let ball = [self.ball_radius * (frame.ball_angle[0] + frame.lean[0]), self.ball_radius * (frame.ball_angle[1] + frame.lean[1])];
         let entered_stop = self.supervisor.events().iter().any(|e| matches!(e.kind, EventKind::Mode { to: Mode::SafeStop, from, .. } if from != Mode::SafeStop));
         if entered_stop {
             // Hold station: the ball reference becomes where the ball is (eq. 5.2), at rest.
-            let r = self.exec.stack_mut().references_mut();
+            let stack = self.exec.stack_mut();
+            stack.cancel_ball_move();
+            let r = stack.references_mut();
             if tick.fresh {
                 r.ball = ball;
             }

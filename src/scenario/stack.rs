@@ -264,6 +264,34 @@ impl BallbotStack {
         Ok(())
     }
 
+    /// Replace any ball move by a flat-planner move (3.1.5) from the current reference to
+    /// `goal`, starting at `t`, as fast as a planned lean of at most `max_lean` (rad) allows;
+    /// `follow_ball_move` then advances it every tick.
+    pub fn start_ball_move(&mut self, t: f64, goal: [f64; 2], max_lean: f64) -> Result<(), StackError> {
+        let params = [self.params.x, self.params.y];
+        let duration = FlatPlan::duration_for_lean(&params, self.refs.ball, goal, max_lean)?;
+        self.plan = if duration > 0.0 { Some(FlatPlan::rest_to_rest(params, self.refs.ball, goal, duration, t)?) } else { None };
+        Ok(())
+    }
+
+    /// Advance the ball move, if any, to time `t`.
+    pub fn follow_ball_move(&mut self, t: f64) {
+        if let Some(plan) = &self.plan {
+            let p = plan.sample(t);
+            self.refs.ball = p.position;
+            self.refs.ball_vel = p.velocity;
+            self.plan_point.lean = p.lean;
+            self.plan_point.lean_rate = p.lean_rate;
+            self.plan_point.drive_torque = p.drive_torque;
+        }
+    }
+
+    /// Drop the ball move and its lean feed-forward: the references stay where they are.
+    pub fn cancel_ball_move(&mut self) {
+        self.plan = None;
+        self.plan_point = BalanceReference::default();
+    }
+
     /// Static payload mass from the arm joint torques: the torque sensors read the model's
     /// gravity torque plus `-m J^T g` of the load at the sites (split evenly).
     fn estimate_payload(&mut self, frame: &SensorFrame) -> Result<(), StackError> {
