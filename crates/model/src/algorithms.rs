@@ -23,7 +23,7 @@ impl Model {
 
     /// World twists `o_v`, joint-subspace columns `o_s` and their derivatives `o_ds`, and the
     /// bias accelerations `o_a` (spatial, at zero joint acceleration).
-    fn world_velocities(&self, data: &mut Data, q: &[f64], v: &[f64]) {
+    pub(crate) fn world_velocities(&self, data: &mut Data, q: &[f64], v: &[f64]) {
         self.reference_kinematics(data, q);
         data.o_v[0] = Motion::ZERO;
         data.o_a[0] = Motion::ZERO;

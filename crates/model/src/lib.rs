@@ -9,6 +9,7 @@
 //! links and joints. Results agree with Pinocchio to 1e-9 relative (tests/pinocchio.rs).
 
 mod algorithms;
+mod centroidal_derivatives;
 pub mod ballbot;
 mod data;
 mod error;

@@ -1,0 +1,522 @@
+//! Sequential quadratic programming for least-squares NLPs (the transcription of 6.3.1):
+//! minimise `1/2 |r(x)|^2` subject to `c(x) = 0` and linear inequalities `G x <= h`.
+//!
+//! Each iteration linearises about `x`, takes the Gauss-Newton Hessian `J_r^T J_r` (plus a
+//! small Levenberg term), solves the QP with clarabel, and walks the step with a backtracking
+//! line search on the l1 merit `f + nu (|c|_1 + |max(0, G x - h)|_1)`. The sparsity patterns
+//! are fixed, so clarabel is set up once per solver and later QPs reuse its symbolic
+//! factorisation through the update calls. Convergence is reported as KKT residuals; a solve
+//! that stops short is an error, never a silent result.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+
+use crate::error::PlanError;
+
+/// Fixed sparsity of a problem: entries `(row, col)` of the residual and equality Jacobians
+/// in the order `evaluate` writes their values, and the constant linear inequalities.
+#[derive(Clone, Debug, Default)]
+pub struct Structure {
+    pub n: usize,
+    pub n_residual: usize,
+    pub residual_pattern: Vec<(usize, usize)>,
+    pub n_equality: usize,
+    pub equality_pattern: Vec<(usize, usize)>,
+    /// Linear inequalities `G x <= h` as triplets.
+    pub inequality: Vec<(usize, usize, f64)>,
+    pub inequality_rhs: Vec<f64>,
+}
+
+/// Values at one point, in the patterns' order.
+#[derive(Clone, Debug, Default)]
+pub struct Evaluation {
+    pub residual: Vec<f64>,
+    pub residual_jacobian: Vec<f64>,
+    pub equality: Vec<f64>,
+    pub equality_jacobian: Vec<f64>,
+}
+
+impl Evaluation {
+    pub fn new(s: &Structure) -> Evaluation {
+        Evaluation {
+            residual: vec![0.0; s.n_residual],
+            residual_jacobian: vec![0.0; s.residual_pattern.len()],
+            equality: vec![0.0; s.n_equality],
+            equality_jacobian: vec![0.0; s.equality_pattern.len()],
+        }
+    }
+    /// The cost `1/2 |r|^2`.
+    pub fn cost(&self) -> f64 {
+        0.5 * self.residual.iter().map(|r| r * r).sum::<f64>()
+    }
+}
+
+/// A least-squares NLP with fixed sparsity.
+pub trait Problem {
+    fn structure(&self) -> &Structure;
+    /// Residuals, equalities and their Jacobians at `x`.
+    fn evaluate(&mut self, x: &[f64], out: &mut Evaluation) -> Result<(), PlanError>;
+}
+
+/// Stopping rules and the line search.
+#[derive(Clone, Copy, Debug)]
+pub struct SqpSettings {
+    pub max_iterations: usize,
+    /// KKT stationarity tolerance, relative to `max(1, |grad f|_inf)`.
+    pub tol_stationarity: f64,
+    /// Largest equality or bound violation accepted.
+    pub tol_feasibility: f64,
+    /// Armijo constant and backtracking factor of the line search.
+    pub armijo: f64,
+    pub backtrack: f64,
+    pub min_step: f64,
+    /// Levenberg term added to the Gauss-Newton Hessian.
+    pub levenberg: f64,
+    /// Stop after this many iterations even if not converged and report them as converged
+    /// (the real-time iteration of the MPC: 1). `None` for a full solve.
+    pub real_time_iterations: Option<usize>,
+}
+
+impl Default for SqpSettings {
+    fn default() -> Self {
+        SqpSettings {
+            max_iterations: 60,
+            tol_stationarity: 1e-4,
+            tol_feasibility: 1e-6,
+            armijo: 1e-4,
+            backtrack: 0.5,
+            min_step: 1e-6,
+            levenberg: 1e-6,
+            real_time_iterations: None,
+        }
+    }
+}
+
+/// One SQP iteration, as printed by the progress callback.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Iteration {
+    pub iteration: usize,
+    pub cost: f64,
+    pub merit: f64,
+    /// KKT residuals at the iterate: stationarity of the Lagrangian (with the last QP's
+    /// multipliers), largest constraint violation, largest complementarity product.
+    pub stationarity: f64,
+    pub violation: f64,
+    pub complementarity: f64,
+    /// Step length taken and the infinity norm of the full step.
+    pub step: f64,
+    pub step_norm: f64,
+    pub qp_iterations: u32,
+}
+
+/// Where the time of a solve went (s).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Profile {
+    /// Residuals, constraints and their analytic Jacobians (the model's derivatives).
+    pub derivatives_s: f64,
+    /// Assembling the QP (Gauss-Newton Hessian, gradient, bounds).
+    pub assembly_s: f64,
+    /// clarabel setup and solves.
+    pub qp_s: f64,
+    /// Merit evaluations of the line search.
+    pub line_search_s: f64,
+    pub total_s: f64,
+}
+
+/// The outcome of a converged solve.
+#[derive(Clone, Debug, Default)]
+pub struct Report {
+    pub x: Vec<f64>,
+    pub iterations: usize,
+    pub converged: bool,
+    pub last: Iteration,
+    pub history: Vec<Iteration>,
+    pub profile: Profile,
+    /// Multipliers of the equalities from the last QP.
+    pub equality_multipliers: Vec<f64>,
+}
+
+/// Where each triplet lands in a CSC matrix built from a pattern.
+#[derive(Clone, Debug)]
+struct Csc {
+    matrix: CscMatrix<f64>,
+}
+
+fn csc_from(rows: usize, cols: usize, entries: &[(usize, usize)]) -> (Csc, Vec<usize>) {
+    let mut order: BTreeMap<(usize, usize), usize> = BTreeMap::new();
+    for &(r, c) in entries {
+        order.entry((c, r)).or_insert(0);
+    }
+    let mut colptr = vec![0usize; cols + 1];
+    let mut rowval = Vec::with_capacity(order.len());
+    for (i, ((c, r), slot)) in order.iter_mut().enumerate() {
+        *slot = i;
+        colptr[c + 1] += 1;
+        rowval.push(*r);
+    }
+    for c in 0..cols {
+        colptr[c + 1] += colptr[c];
+    }
+    let map = entries.iter().map(|&(r, c)| order[&(c, r)]).collect();
+    let nnz = rowval.len();
+    (Csc { matrix: CscMatrix::new(rows, cols, colptr, rowval, vec![0.0; nnz]) }, map)
+}
+
+/// The SQP solver of one problem structure: the QP's sparsity, the Gauss-Newton product
+/// plan and the clarabel workspace, built once and reused by every solve.
+pub struct Sqp {
+    pub settings: SqpSettings,
+    structure: Structure,
+    /// Upper triangle of `J_r^T J_r + levenberg I`.
+    p: Csc,
+    /// For each residual row, its entries (index into the residual values, column).
+    rows: Vec<Vec<(usize, usize)>>,
+    /// For each row, the P slots of the products of its entry pairs (a <= b in column).
+    pair_slots: Vec<Vec<usize>>,
+    diag_slots: Vec<usize>,
+    a: Csc,
+    eq_map: Vec<usize>,
+    solver: Option<DefaultSolver<f64>>,
+    g: Vec<f64>,
+    b: Vec<f64>,
+}
+
+impl Sqp {
+    pub fn new(structure: Structure, settings: SqpSettings) -> Sqp {
+        let n = structure.n;
+        let mut rows: Vec<Vec<(usize, usize)>> = vec![Vec::new(); structure.n_residual];
+        for (i, &(r, c)) in structure.residual_pattern.iter().enumerate() {
+            rows[r].push((i, c));
+        }
+        let mut p_entries: Vec<(usize, usize)> = (0..n).map(|i| (i, i)).collect();
+        for row in &rows {
+            for &(_, ca) in row {
+                for &(_, cb) in row {
+                    if ca <= cb {
+                        p_entries.push((ca, cb));
+                    }
+                }
+            }
+        }
+        let (p, p_map) = csc_from(n, n, &p_entries);
+        let diag_slots = p_map[..n].to_vec();
+        let mut next = n;
+        let mut pair_slots = Vec::with_capacity(rows.len());
+        for row in &rows {
+            let mut slots = Vec::new();
+            for &(_, ca) in row {
+                for &(_, cb) in row {
+                    if ca <= cb {
+                        slots.push(p_map[next]);
+                        next += 1;
+                    }
+                }
+            }
+            pair_slots.push(slots);
+        }
+        let m_eq = structure.n_equality;
+        let m_in = structure.inequality_rhs.len();
+        let mut a_entries = structure.equality_pattern.clone();
+        a_entries.extend(structure.inequality.iter().map(|&(r, c, _)| (r + m_eq, c)));
+        let (a, a_map) = csc_from(m_eq + m_in, n, &a_entries);
+        let eq_map = a_map[..structure.equality_pattern.len()].to_vec();
+        let ineq_map = a_map[structure.equality_pattern.len()..].to_vec();
+        let mut a = a;
+        for (k, &(_, _, v)) in structure.inequality.iter().enumerate() {
+            a.matrix.nzval[ineq_map[k]] += v;
+        }
+        Sqp { settings, structure, p, rows, pair_slots, diag_slots, a, eq_map, solver: None, g: vec![0.0; n], b: vec![0.0; m_eq + m_in] }
+    }
+
+    pub fn structure(&self) -> &Structure {
+        &self.structure
+    }
+
+    /// Non-zeros of the QP's Hessian (upper triangle) and constraint matrix.
+    pub fn qp_nonzeros(&self) -> (usize, usize) {
+        (self.p.matrix.nzval.len(), self.a.matrix.nzval.len())
+    }
+
+    fn settings_qp() -> DefaultSettings<f64> {
+        DefaultSettingsBuilder::default()
+            .verbose(false)
+            .presolve_enable(false)
+            .input_sparse_dropzeros(false)
+            .max_iter(100)
+            .build()
+            .unwrap_or_default()
+    }
+
+    /// Largest violation of the equalities and the linear inequalities, and the l1 sum.
+    fn violation(&self, x: &[f64], e: &Evaluation) -> (f64, f64) {
+        let mut gx = vec![0.0; self.structure.inequality_rhs.len()];
+        for &(r, c, v) in &self.structure.inequality {
+            gx[r] += v * x[c];
+        }
+        let mut inf: f64 = 0.0;
+        let mut l1 = 0.0;
+        for c in &e.equality {
+            inf = inf.max(c.abs());
+            l1 += c.abs();
+        }
+        for (g, h) in gx.iter().zip(&self.structure.inequality_rhs) {
+            let v = (g - h).max(0.0);
+            inf = inf.max(v);
+            l1 += v;
+        }
+        (inf, l1)
+    }
+
+    /// Solve from `x0`, calling `progress` after every iteration.
+    pub fn solve<P: Problem + ?Sized>(&mut self, problem: &mut P, x0: &[f64], progress: &mut dyn FnMut(&Iteration)) -> Result<Report, PlanError> {
+        let start = Instant::now();
+        let n = self.structure.n;
+        if x0.len() != n {
+            return Err(PlanError::Dimension { what: "initial guess", expected: n, got: x0.len() });
+        }
+        let m_eq = self.structure.n_equality;
+        let m_in = self.structure.inequality_rhs.len();
+        let mut x = x0.to_vec();
+        let mut eval = Evaluation::new(&self.structure);
+        let mut trial = Evaluation::new(&self.structure);
+        let mut profile = Profile::default();
+        let mut history = Vec::new();
+        let mut nu: f64 = 1.0;
+        let mut multipliers = vec![0.0; m_eq + m_in];
+        let mut have_multipliers = false;
+        let t = Instant::now();
+        problem.evaluate(&x, &mut eval)?;
+        profile.derivatives_s += t.elapsed().as_secs_f64();
+        let mut xt = vec![0.0; n];
+        for iteration in 0..self.settings.max_iterations {
+            // Gradient and Gauss-Newton Hessian.
+            let t = Instant::now();
+            self.g.iter_mut().for_each(|g| *g = 0.0);
+            for (i, &(r, c)) in self.structure.residual_pattern.iter().enumerate() {
+                self.g[c] += eval.residual_jacobian[i] * eval.residual[r];
+            }
+            let pv = &mut self.p.matrix.nzval;
+            pv.iter_mut().for_each(|v| *v = 0.0);
+            for &s in &self.diag_slots {
+                pv[s] += self.settings.levenberg;
+            }
+            for (row, slots) in self.rows.iter().zip(&self.pair_slots) {
+                let mut k = 0;
+                for &(ia, ca) in row {
+                    let ja = eval.residual_jacobian[ia];
+                    for &(ib, cb) in row {
+                        if ca <= cb {
+                            pv[slots[k]] += ja * eval.residual_jacobian[ib];
+                            k += 1;
+                        }
+                    }
+                }
+            }
+            let av = &mut self.a.matrix.nzval;
+            for &slot in &self.eq_map {
+                av[slot] = 0.0;
+            }
+            for (k, &slot) in self.eq_map.iter().enumerate() {
+                av[slot] += eval.equality_jacobian[k];
+            }
+            for (i, c) in eval.equality.iter().enumerate() {
+                self.b[i] = -c;
+            }
+            let mut gx = vec![0.0; m_in];
+            for &(r, c, v) in &self.structure.inequality {
+                gx[r] += v * x[c];
+            }
+            for i in 0..m_in {
+                self.b[m_eq + i] = self.structure.inequality_rhs[i] - gx[i];
+            }
+            // KKT residuals at x with the last multipliers.
+            let (violation, l1) = self.violation(&x, &eval);
+            let gnorm = self.g.iter().fold(0.0f64, |a, g| a.max(g.abs()));
+            let (stationarity, complementarity) = if have_multipliers {
+                let mut s = self.g.clone();
+                for (k, &(r, c)) in self.structure.equality_pattern.iter().enumerate() {
+                    s[c] += eval.equality_jacobian[k] * multipliers[r];
+                }
+                for &(r, c, v) in &self.structure.inequality {
+                    s[c] += v * multipliers[m_eq + r];
+                }
+                let comp = (0..m_in).map(|i| (multipliers[m_eq + i] * self.b[m_eq + i]).abs()).fold(0.0, f64::max);
+                (s.iter().fold(0.0f64, |a, v| a.max(v.abs())), comp)
+            } else {
+                (f64::INFINITY, f64::INFINITY)
+            };
+            profile.assembly_s += t.elapsed().as_secs_f64();
+            let cost = eval.cost();
+            let converged = have_multipliers
+                && violation <= self.settings.tol_feasibility
+                && stationarity <= self.settings.tol_stationarity * gnorm.max(1.0)
+                && complementarity <= self.settings.tol_stationarity * gnorm.max(1.0);
+            if converged || self.settings.real_time_iterations.is_some_and(|k| iteration >= k) {
+                let last = Iteration { iteration, cost, merit: cost + nu * l1, stationarity, violation, complementarity, step: 0.0, step_norm: 0.0, qp_iterations: 0 };
+                history.push(last);
+                progress(&last);
+                profile.total_s = start.elapsed().as_secs_f64();
+                return Ok(Report { x, iterations: iteration, converged, last, history, profile, equality_multipliers: multipliers[..m_eq].to_vec() });
+            }
+            // The QP.
+            let t = Instant::now();
+            let (d, z, qp_iterations) = self.solve_qp()?;
+            profile.qp_s += t.elapsed().as_secs_f64();
+            multipliers.copy_from_slice(&z);
+            have_multipliers = true;
+            // Line search on the l1 merit.
+            let t = Instant::now();
+            let zmax = z.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            if nu < 1.1 * zmax {
+                nu = 2.0 * zmax;
+            }
+            let merit0 = cost + nu * l1;
+            let slope = self.g.iter().zip(&d).map(|(g, d)| g * d).sum::<f64>() - nu * l1;
+            let step_norm = d.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let mut alpha = 1.0;
+            let mut accepted = false;
+            let mut evals = 0.0;
+            while alpha >= self.settings.min_step {
+                for i in 0..n {
+                    xt[i] = x[i] + alpha * d[i];
+                }
+                let te = Instant::now();
+                problem.evaluate(&xt, &mut trial)?;
+                evals += te.elapsed().as_secs_f64();
+                let (_, l1t) = self.violation(&xt, &trial);
+                let merit = trial.cost() + nu * l1t;
+                if merit <= merit0 + self.settings.armijo * alpha * slope.min(0.0) || step_norm < 1e-12 {
+                    accepted = true;
+                    break;
+                }
+                alpha *= self.settings.backtrack;
+            }
+            profile.derivatives_s += evals;
+            profile.line_search_s += t.elapsed().as_secs_f64() - evals;
+            if !accepted {
+                return Err(PlanError::LineSearch { iteration, merit: merit0, slope, violation });
+            }
+            std::mem::swap(&mut x, &mut xt);
+            std::mem::swap(&mut eval, &mut trial);
+            let it = Iteration { iteration, cost, merit: merit0, stationarity, violation, complementarity, step: alpha, step_norm, qp_iterations };
+            history.push(it);
+            progress(&it);
+        }
+        let last = history.last().copied().unwrap_or_default();
+        Err(PlanError::NotConverged { iterations: self.settings.max_iterations, stationarity: last.stationarity, violation: last.violation })
+    }
+
+    /// One QP: `min 1/2 d'Pd + g'd  s.t.  J_c d = -c,  G d <= h - G x`.
+    fn solve_qp(&mut self) -> Result<(Vec<f64>, Vec<f64>, u32), PlanError> {
+        let m_eq = self.structure.n_equality;
+        let m_in = self.structure.inequality_rhs.len();
+        match self.solver.as_mut() {
+            Some(s) => {
+                s.update_P(&self.p.matrix.nzval).map_err(|e| PlanError::Qp { reason: format!("update P: {e}") })?;
+                s.update_q(&self.g).map_err(|e| PlanError::Qp { reason: format!("update q: {e}") })?;
+                s.update_A(&self.a.matrix.nzval).map_err(|e| PlanError::Qp { reason: format!("update A: {e}") })?;
+                s.update_b(&self.b).map_err(|e| PlanError::Qp { reason: format!("update b: {e}") })?;
+            }
+            None => {
+                let mut cones = Vec::with_capacity(2);
+                if m_eq > 0 {
+                    cones.push(SupportedConeT::ZeroConeT(m_eq));
+                }
+                if m_in > 0 {
+                    cones.push(SupportedConeT::NonnegativeConeT(m_in));
+                }
+                let s = DefaultSolver::new(&self.p.matrix, &self.g, &self.a.matrix, &self.b, &cones, Self::settings_qp()).map_err(|e| PlanError::Qp { reason: e.to_string() })?;
+                self.solver = Some(s);
+            }
+        }
+        let s = self.solver.as_mut().ok_or(PlanError::Qp { reason: "no solver".into() })?;
+        s.solve();
+        let sol = &s.solution;
+        match sol.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => Ok((sol.x.clone(), sol.z.clone(), sol.iterations)),
+            status => Err(PlanError::Qp { reason: format!("QP status {status:?} after {} iterations", sol.iterations) }),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// min 1/2 |x - p|^2 on the unit circle, with x_0 <= bound: a closed-form solution.
+    struct Circle {
+        s: Structure,
+        p: [f64; 2],
+    }
+
+    impl Circle {
+        fn new(p: [f64; 2], bound: f64) -> Circle {
+            let s = Structure {
+                n: 2,
+                n_residual: 2,
+                residual_pattern: vec![(0, 0), (1, 1)],
+                n_equality: 1,
+                equality_pattern: vec![(0, 0), (0, 1)],
+                inequality: vec![(0, 0, 1.0)],
+                inequality_rhs: vec![bound],
+            };
+            Circle { s, p }
+        }
+    }
+
+    impl Problem for Circle {
+        fn structure(&self) -> &Structure {
+            &self.s
+        }
+        fn evaluate(&mut self, x: &[f64], out: &mut Evaluation) -> Result<(), PlanError> {
+            out.residual[0] = x[0] - self.p[0];
+            out.residual[1] = x[1] - self.p[1];
+            out.residual_jacobian.copy_from_slice(&[1.0, 1.0]);
+            out.equality[0] = x[0] * x[0] + x[1] * x[1] - 1.0;
+            out.equality_jacobian.copy_from_slice(&[2.0 * x[0], 2.0 * x[1]]);
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn projects_onto_the_circle() {
+        let mut prob = Circle::new([1.0, 2.0], 10.0);
+        let mut sqp = Sqp::new(prob.s.clone(), SqpSettings { tol_stationarity: 1e-8, tol_feasibility: 1e-10, ..SqpSettings::default() });
+        let mut its = 0;
+        let r = sqp.solve(&mut prob, &[1.0, 0.0], &mut |_| its += 1).unwrap();
+        let e = 5f64.sqrt();
+        assert!(r.converged);
+        assert!((r.x[0] - 1.0 / e).abs() < 1e-7 && (r.x[1] - 2.0 / e).abs() < 1e-7, "{:?}", r.x);
+        assert!(r.last.violation < 1e-10 && r.last.stationarity < 1e-7);
+        assert_eq!(its, r.history.len());
+    }
+
+    #[test]
+    fn active_bound_is_respected() {
+        // Target far right, bound x_0 <= 0.5: the solution is (0.5, sqrt(0.75)).
+        let mut prob = Circle::new([3.0, 1.0], 0.5);
+        let mut sqp = Sqp::new(prob.s.clone(), SqpSettings { tol_stationarity: 1e-8, tol_feasibility: 1e-10, ..SqpSettings::default() });
+        let r = sqp.solve(&mut prob, &[0.0, 1.0], &mut |_| {}).unwrap();
+        assert!((r.x[0] - 0.5).abs() < 1e-7 && (r.x[1] - 0.75f64.sqrt()).abs() < 1e-7, "{:?}", r.x);
+        assert!(r.last.complementarity < 1e-6);
+    }
+
+    #[test]
+    fn iteration_limit_is_an_error() {
+        let mut prob = Circle::new([1.0, 2.0], 10.0);
+        let mut sqp = Sqp::new(prob.s.clone(), SqpSettings { max_iterations: 1, ..SqpSettings::default() });
+        assert!(matches!(sqp.solve(&mut prob, &[1.0, 0.0], &mut |_| {}), Err(PlanError::NotConverged { iterations: 1, .. })));
+    }
+
+    #[test]
+    fn infeasible_qp_is_an_error() {
+        // Bound x_0 <= -2 leaves no point of the circle: the linearised QP becomes infeasible
+        // or the line search cannot reduce the merit.
+        let mut prob = Circle::new([1.0, 2.0], -2.0);
+        let mut sqp = Sqp::new(prob.s.clone(), SqpSettings::default());
+        assert!(sqp.solve(&mut prob, &[1.0, 0.0], &mut |_| {}).is_err());
+    }
+}
