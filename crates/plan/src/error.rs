@@ -24,6 +24,8 @@ pub enum PlanError {
     InitialOutsideLimits { coordinate: String, value: f64, lower: f64, upper: f64 },
     #[error("`{what}` has length {got}, expected {expected}")]
     Dimension { what: &'static str, expected: usize, got: usize },
+    #[error("task file: {reason}")]
+    Parse { reason: String },
     #[error("unknown frame `{name}`")]
     UnknownFrame { name: String },
     #[error("model: {0}")]

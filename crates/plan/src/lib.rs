@@ -1,7 +1,18 @@
 //! Whole-body centroidal trajectory optimisation and MPC (thesis ch. 6), solved by SQP with
 //! clarabel for the QP subproblems and analytic derivatives from `ballbot-model`.
+//!
+//! - [`task`]: the task (cost 6.8 weights, targets, payloads, limits), validated up front;
+//! - [`nlp`]: the transcription of 6.3.1 on the configurations alone (the collocation
+//!   equalities eliminate velocities, accelerations, momentum, contact force and COM);
+//! - [`sqp`]: Gauss-Newton SQP, clarabel QPs, l1 merit line search, KKT report;
+//! - [`planner`]: the offline plan.
 
 mod error;
+pub mod nlp;
+pub mod planner;
 pub mod sqp;
+pub mod task;
 
 pub use error::PlanError;
+pub use planner::{model_with_payloads, KnotState, Plan, Planner};
+pub use task::{EeTarget, Limits, Targets, Task, Weights};

@@ -67,6 +67,9 @@ pub struct SqpSettings {
     pub max_iterations: usize,
     /// KKT stationarity tolerance, relative to `max(1, |grad f|_inf)`.
     pub tol_stationarity: f64,
+    /// Converged also when the QP predicts a cost decrease below this, relative to
+    /// `1 + cost`, at a feasible iterate (the Gauss-Newton tail is linear).
+    pub tol_decrease: f64,
     /// Largest equality or bound violation accepted.
     pub tol_feasibility: f64,
     /// Armijo constant and backtracking factor of the line search.
@@ -84,8 +87,9 @@ impl Default for SqpSettings {
     fn default() -> Self {
         SqpSettings {
             max_iterations: 60,
-            tol_stationarity: 1e-4,
+            tol_stationarity: 1e-6,
             tol_feasibility: 1e-6,
+            tol_decrease: 1e-7,
             armijo: 1e-4,
             backtrack: 0.5,
             min_step: 1e-6,
@@ -109,6 +113,8 @@ pub struct Iteration {
     /// Step length taken and the infinity norm of the full step.
     pub step: f64,
     pub step_norm: f64,
+    /// Cost decrease the last QP predicted.
+    pub predicted_decrease: f64,
     pub qp_iterations: u32,
 }
 
@@ -291,6 +297,8 @@ impl Sqp {
         problem.evaluate(&x, &mut eval)?;
         profile.derivatives_s += t.elapsed().as_secs_f64();
         let mut xt = vec![0.0; n];
+        let mut levenberg = self.settings.levenberg;
+        let mut predicted = f64::INFINITY;
         for iteration in 0..self.settings.max_iterations {
             // Gradient and Gauss-Newton Hessian.
             let t = Instant::now();
@@ -301,7 +309,7 @@ impl Sqp {
             let pv = &mut self.p.matrix.nzval;
             pv.iter_mut().for_each(|v| *v = 0.0);
             for &s in &self.diag_slots {
-                pv[s] += self.settings.levenberg;
+                pv[s] += levenberg;
             }
             for (row, slots) in self.rows.iter().zip(&self.pair_slots) {
                 let mut k = 0;
@@ -350,12 +358,11 @@ impl Sqp {
             };
             profile.assembly_s += t.elapsed().as_secs_f64();
             let cost = eval.cost();
-            let converged = have_multipliers
-                && violation <= self.settings.tol_feasibility
-                && stationarity <= self.settings.tol_stationarity * gnorm.max(1.0)
-                && complementarity <= self.settings.tol_stationarity * gnorm.max(1.0);
+            let kkt = stationarity <= self.settings.tol_stationarity * gnorm.max(1.0) && complementarity <= self.settings.tol_stationarity * gnorm.max(1.0);
+            let flat = predicted.abs() < self.settings.tol_decrease * (1.0 + cost);
+            let converged = have_multipliers && violation <= self.settings.tol_feasibility && (kkt || flat);
             if converged || self.settings.real_time_iterations.is_some_and(|k| iteration >= k) {
-                let last = Iteration { iteration, cost, merit: cost + nu * l1, stationarity, violation, complementarity, step: 0.0, step_norm: 0.0, qp_iterations: 0 };
+                let last = Iteration { iteration, cost, merit: cost + nu * l1, stationarity, violation, complementarity, step: 0.0, step_norm: 0.0, predicted_decrease: predicted, qp_iterations: 0 };
                 history.push(last);
                 progress(&last);
                 profile.total_s = start.elapsed().as_secs_f64();
@@ -363,7 +370,8 @@ impl Sqp {
             }
             // The QP.
             let t = Instant::now();
-            let (d, z, qp_iterations) = self.solve_qp()?;
+            let (d, z, qp_iterations, qp_objective) = self.solve_qp()?;
+            predicted = -qp_objective;
             profile.qp_s += t.elapsed().as_secs_f64();
             multipliers.copy_from_slice(&z);
             have_multipliers = true;
@@ -379,9 +387,11 @@ impl Sqp {
             let mut alpha = 1.0;
             let mut accepted = false;
             let mut evals = 0.0;
+            let mut step = d.clone();
+            let mut corrected = false;
             while alpha >= self.settings.min_step {
                 for i in 0..n {
-                    xt[i] = x[i] + alpha * d[i];
+                    xt[i] = x[i] + alpha * step[i];
                 }
                 let te = Instant::now();
                 problem.evaluate(&xt, &mut trial)?;
@@ -392,8 +402,30 @@ impl Sqp {
                     accepted = true;
                     break;
                 }
+                if alpha == 1.0 && !corrected {
+                    // Second-order correction against the Maratos effect: the same QP with
+                    // the equalities' curvature along d, J d' = -(c(x + d) - J d).
+                    corrected = true;
+                    for (i, c) in trial.equality.iter().enumerate() {
+                        self.b[i] = -c;
+                    }
+                    for (k, &(r, c)) in self.structure.equality_pattern.iter().enumerate() {
+                        self.b[r] += eval.equality_jacobian[k] * d[c];
+                    }
+                    let tq = Instant::now();
+                    let soc = self.solve_qp();
+                    let spent = tq.elapsed().as_secs_f64();
+                    profile.qp_s += spent;
+                    evals += spent;
+                    if let Ok((dc, _, _, _)) = soc {
+                        step = dc;
+                        continue;
+                    }
+                }
+                step.copy_from_slice(&d);
                 alpha *= self.settings.backtrack;
             }
+            levenberg = if alpha >= 1.0 { (levenberg * 0.1).max(self.settings.levenberg) } else if alpha < 0.3 { (levenberg * 10.0).min(1e6) } else { levenberg };
             profile.derivatives_s += evals;
             profile.line_search_s += t.elapsed().as_secs_f64() - evals;
             if !accepted {
@@ -401,7 +433,7 @@ impl Sqp {
             }
             std::mem::swap(&mut x, &mut xt);
             std::mem::swap(&mut eval, &mut trial);
-            let it = Iteration { iteration, cost, merit: merit0, stationarity, violation, complementarity, step: alpha, step_norm, qp_iterations };
+            let it = Iteration { iteration, cost, merit: merit0, stationarity, violation, complementarity, step: alpha, step_norm, predicted_decrease: predicted, qp_iterations };
             history.push(it);
             progress(&it);
         }
@@ -410,7 +442,7 @@ impl Sqp {
     }
 
     /// One QP: `min 1/2 d'Pd + g'd  s.t.  J_c d = -c,  G d <= h - G x`.
-    fn solve_qp(&mut self) -> Result<(Vec<f64>, Vec<f64>, u32), PlanError> {
+    fn solve_qp(&mut self) -> Result<(Vec<f64>, Vec<f64>, u32, f64), PlanError> {
         let m_eq = self.structure.n_equality;
         let m_in = self.structure.inequality_rhs.len();
         match self.solver.as_mut() {
@@ -436,7 +468,7 @@ impl Sqp {
         s.solve();
         let sol = &s.solution;
         match sol.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => Ok((sol.x.clone(), sol.z.clone(), sol.iterations)),
+            SolverStatus::Solved | SolverStatus::AlmostSolved => Ok((sol.x.clone(), sol.z.clone(), sol.iterations, sol.obj_val)),
             status => Err(PlanError::Qp { reason: format!("QP status {status:?} after {} iterations", sol.iterations) }),
         }
     }
@@ -484,7 +516,7 @@ mod tests {
     #[test]
     fn projects_onto_the_circle() {
         let mut prob = Circle::new([1.0, 2.0], 10.0);
-        let mut sqp = Sqp::new(prob.s.clone(), SqpSettings { tol_stationarity: 1e-8, tol_feasibility: 1e-10, ..SqpSettings::default() });
+        let mut sqp = Sqp::new(prob.s.clone(), SqpSettings { tol_stationarity: 1e-8, tol_feasibility: 1e-10, tol_decrease: 0.0, ..SqpSettings::default() });
         let mut its = 0;
         let r = sqp.solve(&mut prob, &[1.0, 0.0], &mut |_| its += 1).unwrap();
         let e = 5f64.sqrt();
@@ -498,7 +530,7 @@ mod tests {
     fn active_bound_is_respected() {
         // Target far right, bound x_0 <= 0.5: the solution is (0.5, sqrt(0.75)).
         let mut prob = Circle::new([3.0, 1.0], 0.5);
-        let mut sqp = Sqp::new(prob.s.clone(), SqpSettings { tol_stationarity: 1e-8, tol_feasibility: 1e-10, ..SqpSettings::default() });
+        let mut sqp = Sqp::new(prob.s.clone(), SqpSettings { tol_stationarity: 1e-8, tol_feasibility: 1e-10, tol_decrease: 0.0, ..SqpSettings::default() });
         let r = sqp.solve(&mut prob, &[0.0, 1.0], &mut |_| {}).unwrap();
         assert!((r.x[0] - 0.5).abs() < 1e-7 && (r.x[1] - 0.75f64.sqrt()).abs() < 1e-7, "{:?}", r.x);
         assert!(r.last.complementarity < 1e-6);

@@ -1,0 +1,524 @@
+//! The transcription of the NLP 6.3.1 at N knots, with the equalities that define variables
+//! eliminated so that only the configurations `q[1..N]` remain:
+//!
+//! - backward Euler 6.12-6.13: `v[k] = (q[k] - q[k-1]) / dt`, `a[k] = (v[k] - v[k-1]) / dt`;
+//! - momentum 6.11: `h[k] = A(q[k]) v[k]`; 6.14: `h-dot[k] = (h[k] - h[k-1]) / dt`;
+//! - COM 6.17: `r[k] = com(q[k])`; 6.9 (with the erratum of 6.6): the ball-floor contact
+//!   force `F[k] = l-dot[k] - m g`; 6.16 with `r-dot = l / m` is then 6.9 itself;
+//! - 6.10 about the COM leaves two equalities per knot, the horizontal components of
+//!   `k-dot = (c - r) x F` (the contact at `c = [P_S, 0]` transmits no horizontal moment;
+//!   its vertical moment, which stops the ball spinning on the floor, is free).
+//!
+//! The trapezoidal COM rule 6.15 is not imposed: with 6.17 and the backward-Euler `q` it
+//! would force `r-dot[k] = r-dot[k-1]` to first order, i.e. a COM that cannot accelerate.
+//! Every knot's variables depend on `q[k-2..k]` only, so the QP stays block-banded.
+
+use ballbot_model::ballbot::{BALL_X, BALL_Y};
+use ballbot_model::{Data, FrameId, Model};
+use nalgebra::{DMatrix, Matrix3, Rotation3, Vector3, Vector6};
+
+use crate::error::PlanError;
+use crate::sqp::{Evaluation, Problem, Structure};
+use crate::task::Task;
+
+/// Which knots a term reaches back to, and how it is written into the pattern.
+struct Emit<'a> {
+    /// Pattern mode: collect `(row, col)`; value mode: write values in order.
+    pattern: Option<&'a mut Vec<(usize, usize)>>,
+    values: &'a mut [f64],
+    next: usize,
+}
+
+impl Emit<'_> {
+    fn put(&mut self, row: usize, col: usize, value: f64) {
+        match self.pattern.as_deref_mut() {
+            Some(p) => p.push((row, col)),
+            None => {
+                if let Some(slot) = self.values.get_mut(self.next) {
+                    *slot = value;
+                }
+            }
+        }
+        self.next += 1;
+    }
+}
+
+/// Kinematic and centroidal quantities of one knot.
+#[derive(Clone, Debug)]
+pub struct Knot {
+    pub q: Vec<f64>,
+    pub v: Vec<f64>,
+    pub h: Vector6<f64>,
+    /// `dh/dq` at fixed v, and `A(q)`.
+    pub dh_dq: DMatrix<f64>,
+    pub a: DMatrix<f64>,
+    pub com: Vector3<f64>,
+    pub com_jacobian: DMatrix<f64>,
+    /// End-effector position, rotation and Jacobian per hand.
+    pub ee_p: [Vector3<f64>; 2],
+    pub ee_r: [Matrix3<f64>; 2],
+    pub ee_j: [DMatrix<f64>; 2],
+}
+
+impl Knot {
+    fn new(nv: usize) -> Knot {
+        Knot {
+            q: vec![0.0; nv],
+            v: vec![0.0; nv],
+            h: Vector6::zeros(),
+            dh_dq: DMatrix::zeros(6, nv),
+            a: DMatrix::zeros(6, nv),
+            com: Vector3::zeros(),
+            com_jacobian: DMatrix::zeros(3, nv),
+            ee_p: [Vector3::zeros(); 2],
+            ee_r: [Matrix3::identity(); 2],
+            ee_j: [DMatrix::zeros(6, nv), DMatrix::zeros(6, nv)],
+        }
+    }
+}
+
+/// Rotation vector of `r` and the inverse of the left Jacobian of SO(3) at it.
+fn log_and_jacobian(r: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
+    let e = Rotation3::from_matrix_unchecked(*r).scaled_axis();
+    let th = e.norm();
+    let ex = ballbot_model::spatial::skew(&e);
+    let c = if th < 1e-5 { 1.0 / 12.0 } else { 1.0 / (th * th) - (1.0 + th.cos()) / (2.0 * th * th.sin()) };
+    (e, Matrix3::identity() - ex * 0.5 + ex * ex * c)
+}
+
+/// The whole-body NLP: its data, weights, targets and the per-knot cache.
+pub struct WholeBody {
+    pub model: Model,
+    data: Data,
+    pub n: usize,
+    pub dt: f64,
+    nv: usize,
+    mass: f64,
+    gravity: Vector3<f64>,
+    ee_frames: [FrameId; 2],
+    /// Columns of the configuration each hand depends on (its chain).
+    ee_cols: [Vec<usize>; 2],
+    sqrt_ee_p: [[f64; 3]; 2],
+    sqrt_ee_o: [[f64; 3]; 2],
+    ee_target_p: [Vector3<f64>; 2],
+    ee_target_r: [Matrix3<f64>; 2],
+    sqrt_base: [f64; 2],
+    base_target: [f64; 2],
+    sqrt_com: [f64; 2],
+    sqrt_hdot: [f64; 6],
+    sqrt_acc: Vec<f64>,
+    /// Offline-plan tracking of the MPC: weight and per-knot reference configurations.
+    sqrt_track: f64,
+    pub track: Vec<Vec<f64>>,
+    terminal: bool,
+    /// Knot 0 (fixed, 6.21) and the virtual knot -1 with `v[0] = (q[0] - q[-1]) / dt`.
+    pub q0: Vec<f64>,
+    pub v0: Vec<f64>,
+    h0: Vector6<f64>,
+    pub knots: Vec<Knot>,
+    structure: Structure,
+}
+
+/// Equality rows are scaled to metres (balance) and m/s (momentum) for conditioning.
+const BALANCE_ROWS: usize = 2;
+
+impl WholeBody {
+    /// The NLP of `task` on `model` (payloads already attached), validated.
+    pub fn new(model: Model, task: &Task) -> Result<WholeBody, PlanError> {
+        WholeBody::with_tracking(model, task, 0.0)
+    }
+
+    /// The same with a term tracking reference configurations at weight `track` (the MPC's
+    /// anchor to the offline plan, set by `set_tracking`).
+    pub fn with_tracking(model: Model, task: &Task, track: f64) -> Result<WholeBody, PlanError> {
+        task.validate(&model)?;
+        let nv = model.nv();
+        let n = task.horizon;
+        let mut data = Data::new(&model);
+        let ee_frames = [model.frame("ee_left")?, model.frame("ee_right")?];
+        let probe: Vec<f64> = (0..nv).map(|i| 0.1 + 0.05 * i as f64).collect();
+        let mut ee_cols: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
+        for (i, f) in ee_frames.iter().enumerate() {
+            let j = model.frame_jacobian(&mut data, &probe, *f)?;
+            ee_cols[i] = (0..nv).filter(|&c| (0..6).any(|r| j[(r, c)] != 0.0)).collect();
+        }
+        let w = &task.weights;
+        let sq = |x: f64| x.sqrt();
+        let mut ee_target_p = [Vector3::zeros(); 2];
+        let mut ee_target_r = [Matrix3::identity(); 2];
+        for i in 0..2 {
+            if let Some(t) = &task.targets.ee[i] {
+                ee_target_p[i] = Vector3::from(t.position);
+                if let Some(r) = t.orientation_rpy {
+                    ee_target_r[i] = ballbot_model::spatial::rpy(r[0], r[1], r[2]);
+                }
+            }
+        }
+        let q0 = task.initial_q(&model);
+        let v0 = task.initial_v(&model);
+        let h0 = model.centroidal_momentum(&mut data, &q0, &v0)?;
+        let mass = model.total_mass();
+        let gravity = model.gravity();
+        let mut nlp = WholeBody {
+            data,
+            n,
+            dt: task.dt,
+            nv,
+            mass,
+            gravity,
+            ee_frames,
+            ee_cols,
+            sqrt_ee_p: w.ee_position.map(|a| a.map(sq)),
+            sqrt_ee_o: w.ee_orientation.map(|a| a.map(sq)),
+            ee_target_p,
+            ee_target_r,
+            sqrt_base: w.base.map(sq),
+            base_target: task.targets.base.unwrap_or([0.0; 2]),
+            sqrt_com: w.com.map(sq),
+            sqrt_hdot: w.momentum_rate.map(sq),
+            sqrt_acc: task.acceleration_weights(&model).iter().map(|x| x.sqrt()).collect(),
+            sqrt_track: track.max(0.0).sqrt(),
+            track: Vec::new(),
+            terminal: task.terminal_momentum,
+            q0,
+            v0,
+            h0,
+            knots: (0..n).map(|_| Knot::new(nv)).collect(),
+            structure: Structure::default(),
+            model,
+        };
+        nlp.structure = nlp.build_structure(task)?;
+        Ok(nlp)
+    }
+
+    /// Reference configurations `q_ref[k]` (k = 1..N) of the tracking term.
+    pub fn set_tracking(&mut self, refs: Vec<Vec<f64>>) {
+        self.track = refs;
+    }
+
+    /// Replace the fixed initial state (the MPC's measured state).
+    pub fn set_initial(&mut self, q0: &[f64], v0: &[f64]) -> Result<(), PlanError> {
+        self.q0.copy_from_slice(q0);
+        self.v0.copy_from_slice(v0);
+        self.h0 = self.model.centroidal_momentum(&mut self.data, q0, v0)?;
+        Ok(())
+    }
+
+    /// Replace the targets (6.8 references).
+    pub fn set_ee_target(&mut self, hand: usize, position: Vector3<f64>) {
+        if let Some(p) = self.ee_target_p.get_mut(hand) {
+            *p = position;
+        }
+    }
+
+    fn build_structure(&mut self, task: &Task) -> Result<Structure, PlanError> {
+        let nv = self.nv;
+        let n = self.n;
+        let x: Vec<f64> = (0..n).flat_map(|_| self.q0.clone()).collect();
+        self.update_knots(&x)?;
+        let mut rp = Vec::new();
+        let n_residual = self.residuals(&mut Emit { pattern: Some(&mut rp), values: &mut [], next: 0 }, &mut []);
+        let mut ep = Vec::new();
+        let n_equality = self.equalities(&mut Emit { pattern: Some(&mut ep), values: &mut [], next: 0 }, &mut []);
+        // Linear inequalities 6.18-6.20 on q[k], q[k] - q[k-1], q[k] - 2 q[k-1] + q[k-2].
+        let (lower, upper) = task.position_limits(&self.model);
+        let vmax = task.velocity_limits(&self.model);
+        let amax = task.acceleration_limits(&self.model);
+        let mut ineq = Vec::new();
+        let mut rhs = Vec::new();
+        let qm1: Vec<f64> = (0..nv).map(|j| self.q0[j] - self.v0[j] * self.dt).collect();
+        for k in 1..=n {
+            for j in 0..nv {
+                // Known knots (0 and -1) move to the right-hand side.
+                let value = |i: isize| if i == 0 { self.q0[j] } else { qm1[j] };
+                let row = |terms: &[(isize, f64)], bound: f64, ineq: &mut Vec<(usize, usize, f64)>, rhs: &mut Vec<f64>| {
+                    if !bound.is_finite() {
+                        return;
+                    }
+                    let r = rhs.len();
+                    let mut b = bound;
+                    for &(i, c) in terms {
+                        if i >= 1 {
+                            ineq.push((r, (i as usize - 1) * nv + j, c));
+                        } else {
+                            b -= c * value(i);
+                        }
+                    }
+                    rhs.push(b);
+                };
+                let k = k as isize;
+                row(&[(k, 1.0)], upper[j], &mut ineq, &mut rhs);
+                row(&[(k, -1.0)], -lower[j], &mut ineq, &mut rhs);
+                let dv = vmax[j] * self.dt;
+                row(&[(k, 1.0), (k - 1, -1.0)], dv, &mut ineq, &mut rhs);
+                row(&[(k, -1.0), (k - 1, 1.0)], dv, &mut ineq, &mut rhs);
+                let da = amax[j] * self.dt * self.dt;
+                row(&[(k, 1.0), (k - 1, -2.0), (k - 2, 1.0)], da, &mut ineq, &mut rhs);
+                row(&[(k, -1.0), (k - 1, 2.0), (k - 2, -1.0)], da, &mut ineq, &mut rhs);
+            }
+        }
+        Ok(Structure { n: n * nv, n_residual, residual_pattern: rp, n_equality, equality_pattern: ep, inequality: ineq, inequality_rhs: rhs })
+    }
+
+    /// `q[k]` for k in -1..=N (k >= 1 from `x`).
+    fn q_at<'a>(&'a self, x: &'a [f64], k: isize, j: usize) -> f64 {
+        match k {
+            k if k >= 1 => x[(k as usize - 1) * self.nv + j],
+            0 => self.q0[j],
+            _ => self.q0[j] - self.v0[j] * self.dt,
+        }
+    }
+
+    /// Kinematics and centroidal quantities of every knot at `x`.
+    fn update_knots(&mut self, x: &[f64]) -> Result<(), PlanError> {
+        let nv = self.nv;
+        for k in 1..=self.n {
+            let mut knot = std::mem::replace(&mut self.knots[k - 1], Knot::new(0));
+            for j in 0..nv {
+                knot.q[j] = self.q_at(x, k as isize, j);
+                knot.v[j] = (knot.q[j] - self.q_at(x, k as isize - 1, j)) / self.dt;
+            }
+            let m = &self.model;
+            knot.h = m.centroidal_momentum_derivatives(&mut self.data, &knot.q, &knot.v, &mut knot.dh_dq)?;
+            knot.a.copy_from(m.centroidal_momentum_matrix(&mut self.data, &knot.q)?);
+            knot.com_jacobian.copy_from(m.com_jacobian(&mut self.data, &knot.q)?);
+            knot.com = self.data.com;
+            for i in 0..2 {
+                knot.ee_j[i].copy_from(m.frame_jacobian(&mut self.data, &knot.q, self.ee_frames[i])?);
+                if let Some(p) = self.data.frame_placement(self.ee_frames[i]) {
+                    knot.ee_p[i] = p.trans;
+                    knot.ee_r[i] = p.rot;
+                }
+            }
+            self.knots[k - 1] = knot;
+        }
+        Ok(())
+    }
+
+    /// `h[k]` (k = 0..N).
+    fn h(&self, k: usize) -> Vector6<f64> {
+        if k == 0 {
+            self.h0
+        } else {
+            self.knots[k - 1].h
+        }
+    }
+
+    /// `dh[k] / dq[k - back]` for back = 0 or 1 (zero for knots before 1).
+    fn dh(&self, k: usize, back: usize, r: usize, j: usize) -> f64 {
+        if k == 0 {
+            return 0.0;
+        }
+        let kn = &self.knots[k - 1];
+        match back {
+            0 => kn.dh_dq[(r, j)] + kn.a[(r, j)] / self.dt,
+            _ => -kn.a[(r, j)] / self.dt,
+        }
+    }
+
+    /// `d h-dot[k] / d q[k - back]`, back = 0, 1, 2.
+    fn dhdot(&self, k: usize, back: usize, r: usize, j: usize) -> f64 {
+        let now = if back <= 1 { self.dh(k, back, r, j) } else { 0.0 };
+        let before = if back >= 1 && k >= 1 { self.dh(k - 1, back - 1, r, j) } else { 0.0 };
+        (now - before) / self.dt
+    }
+
+    /// Knots k - back that are decision variables, with their block column offset.
+    fn blocks(&self, k: usize, depth: usize) -> impl Iterator<Item = (usize, usize)> + '_ {
+        (0..depth).filter(move |&b| k > b).map(move |b| (b, (k - b - 1) * self.nv))
+    }
+
+    /// The residuals of the cost 6.8 (knots 1..N; knot 0 is fixed), written through `e`.
+    fn residuals(&self, e: &mut Emit, r: &mut [f64]) -> usize {
+        let nv = self.nv;
+        let dt2 = self.dt * self.dt;
+        let mut row = 0;
+        let set = |r: &mut [f64], row: usize, v: f64| {
+            if let Some(s) = r.get_mut(row) {
+                *s = v;
+            }
+        };
+        for k in 1..=self.n {
+            let kn = &self.knots[k - 1];
+            let col0 = (k - 1) * nv;
+            for i in 0..2 {
+                if self.sqrt_ee_p[i].iter().any(|&w| w > 0.0) {
+                    let err = kn.ee_p[i] - self.ee_target_p[i];
+                    for c in 0..3 {
+                        let w = self.sqrt_ee_p[i][c];
+                        set(r, row, w * err[c]);
+                        for &j in &self.ee_cols[i] {
+                            e.put(row, col0 + j, w * kn.ee_j[i][(c, j)]);
+                        }
+                        row += 1;
+                    }
+                }
+                if self.sqrt_ee_o[i].iter().any(|&w| w > 0.0) {
+                    let (err, jinv) = log_and_jacobian(&(kn.ee_r[i] * self.ee_target_r[i].transpose()));
+                    for c in 0..3 {
+                        let w = self.sqrt_ee_o[i][c];
+                        set(r, row, w * err[c]);
+                        for &j in &self.ee_cols[i] {
+                            let jw = Vector3::new(kn.ee_j[i][(3, j)], kn.ee_j[i][(4, j)], kn.ee_j[i][(5, j)]);
+                            e.put(row, col0 + j, w * (jinv.row(c) * jw)[0]);
+                        }
+                        row += 1;
+                    }
+                }
+            }
+            for (c, coord) in [BALL_X, BALL_Y].into_iter().enumerate() {
+                if self.sqrt_base[c] > 0.0 {
+                    set(r, row, self.sqrt_base[c] * (kn.q[coord] - self.base_target[c]));
+                    e.put(row, col0 + coord, self.sqrt_base[c]);
+                    row += 1;
+                }
+            }
+            for (c, coord) in [BALL_X, BALL_Y].into_iter().enumerate() {
+                if self.sqrt_com[c] > 0.0 {
+                    let w = self.sqrt_com[c];
+                    set(r, row, w * (kn.q[coord] - kn.com[c]));
+                    for j in 0..nv {
+                        let d = if j == coord { 1.0 } else { 0.0 } - kn.com_jacobian[(c, j)];
+                        e.put(row, col0 + j, w * d);
+                    }
+                    row += 1;
+                }
+            }
+            let hdot = (self.h(k) - self.h(k - 1)) / self.dt;
+            for c in 0..6 {
+                let w = self.sqrt_hdot[c] / self.mass;
+                if w > 0.0 {
+                    set(r, row, w * hdot[c]);
+                    for (b, off) in self.blocks(k, 3) {
+                        for j in 0..nv {
+                            e.put(row, off + j, w * self.dhdot(k, b, c, j));
+                        }
+                    }
+                    row += 1;
+                }
+            }
+            for j in 0..nv {
+                let w = self.sqrt_acc[j];
+                let x = |i: isize| -> f64 {
+                    if i >= 1 {
+                        self.knots[i as usize - 1].q[j]
+                    } else if i == 0 {
+                        self.q0[j]
+                    } else {
+                        self.q0[j] - self.v0[j] * self.dt
+                    }
+                };
+                let k = k as isize;
+                set(r, row, w * (x(k) - 2.0 * x(k - 1) + x(k - 2)) / dt2);
+                for (b, c) in [(0, 1.0), (1, -2.0), (2, 1.0)] {
+                    if k - b >= 1 {
+                        e.put(row, (k - b - 1) as usize * nv + j, w * c / dt2);
+                    }
+                }
+                row += 1;
+            }
+            if self.sqrt_track > 0.0 {
+                for j in 0..nv {
+                    let target = self.track.get(k - 1).and_then(|t| t.get(j)).copied().unwrap_or(kn.q[j]);
+                    set(r, row, self.sqrt_track * (kn.q[j] - target));
+                    e.put(row, col0 + j, self.sqrt_track);
+                    row += 1;
+                }
+            }
+        }
+        row
+    }
+
+    /// The equalities: balance 6.10 at every knot, the terminal momentum 6.22.
+    fn equalities(&self, e: &mut Emit, c: &mut [f64]) -> usize {
+        let nv = self.nv;
+        let mut row = 0;
+        let set = |c: &mut [f64], row: usize, v: f64| {
+            if let Some(s) = c.get_mut(row) {
+                *s = v;
+            }
+        };
+        let mg = self.mass * self.gravity.norm();
+        for k in 1..=self.n {
+            let kn = &self.knots[k - 1];
+            let hdot = (self.h(k) - self.h(k - 1)) / self.dt;
+            let ldot = Vector3::new(hdot[0], hdot[1], hdot[2]);
+            let kdot = Vector3::new(hdot[3], hdot[4], hdot[5]);
+            let f = ldot - self.gravity * self.mass;
+            let contact = Vector3::new(kn.q[BALL_X], kn.q[BALL_Y], 0.0);
+            let u = contact - kn.com;
+            let tau = u.cross(&f);
+            let fx = ballbot_model::spatial::skew(&f);
+            let ux = ballbot_model::spatial::skew(&u);
+            for axis in 0..BALANCE_ROWS {
+                set(c, row, (kdot[axis] - tau[axis]) / mg);
+                for (b, off) in self.blocks(k, 3) {
+                    for j in 0..nv {
+                        let dl = Vector3::new(self.dhdot(k, b, 0, j), self.dhdot(k, b, 1, j), self.dhdot(k, b, 2, j));
+                        // d tau = -[F]x du + [u]x dF, du = dc - dr (only at knot k).
+                        let mut dtau = ux * dl;
+                        if b == 0 {
+                            let du = Vector3::new(
+                                if j == BALL_X { 1.0 } else { 0.0 } - kn.com_jacobian[(0, j)],
+                                if j == BALL_Y { 1.0 } else { 0.0 } - kn.com_jacobian[(1, j)],
+                                -kn.com_jacobian[(2, j)],
+                            );
+                            dtau -= fx * du;
+                        }
+                        e.put(row, off + j, (self.dhdot(k, b, 3 + axis, j) - dtau[axis]) / mg);
+                    }
+                }
+                row += 1;
+            }
+        }
+        if self.terminal {
+            // 6.22, h[N] = 0 and h-dot[N] = 0 (so h[N - 1] = 0), through the sufficient linear
+            // condition v[N] = v[N - 1] = 0 (h = A(q) v): the robot at rest at the end.
+            for k in [self.n, self.n - 1] {
+                if k == 0 {
+                    continue;
+                }
+                let kn = &self.knots[k - 1];
+                for j in 0..nv {
+                    set(c, row, kn.v[j]);
+                    for (b, off) in self.blocks(k, 2) {
+                        e.put(row, off + j, if b == 0 { 1.0 / self.dt } else { -1.0 / self.dt });
+                    }
+                    row += 1;
+                }
+            }
+        }
+        row
+    }
+
+    /// Contact force at knot k (6.9).
+    pub fn contact_force(&self, k: usize) -> Vector3<f64> {
+        let hdot = (self.h(k) - self.h(k.max(1) - 1)) / self.dt;
+        Vector3::new(hdot[0], hdot[1], hdot[2]) - self.gravity * self.mass
+    }
+    /// Centroidal momentum and its rate at knot k.
+    pub fn momentum(&self, k: usize) -> (Vector6<f64>, Vector6<f64>) {
+        let hdot = if k == 0 { Vector6::zeros() } else { (self.h(k) - self.h(k - 1)) / self.dt };
+        (self.h(k), hdot)
+    }
+}
+
+impl Problem for WholeBody {
+    fn structure(&self) -> &Structure {
+        &self.structure
+    }
+
+    fn evaluate(&mut self, x: &[f64], out: &mut Evaluation) -> Result<(), PlanError> {
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return Err(PlanError::NonFinite { field: format!("iterate[{i}]") });
+        }
+        self.update_knots(x)?;
+        let mut r = std::mem::take(&mut out.residual);
+        self.residuals(&mut Emit { pattern: None, values: &mut out.residual_jacobian, next: 0 }, &mut r);
+        out.residual = r;
+        let mut c = std::mem::take(&mut out.equality);
+        self.equalities(&mut Emit { pattern: None, values: &mut out.equality_jacobian, next: 0 }, &mut c);
+        out.equality = c;
+        Ok(())
+    }
+}

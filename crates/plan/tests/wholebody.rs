@@ -1,0 +1,156 @@
+//! The whole-body NLP against finite differences, and small solves.
+
+use ballbot_model::Model;
+use ballbot_plan::nlp::WholeBody;
+use ballbot_plan::sqp::{Evaluation, Problem};
+use ballbot_plan::{EeTarget, Planner, Task};
+
+fn model() -> Model {
+    Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots/cmu_ballbot_7dof.urdf")).unwrap()
+}
+
+fn reach_task(n: usize) -> Task {
+    let mut t = Task::new(n, 0.1);
+    t.weights.ee_position[1] = [100.0; 3];
+    t.weights.ee_orientation[1] = [10.0; 3];
+    t.targets.ee[1] = Some(EeTarget { position: [0.9, -0.3, 1.2], orientation_rpy: Some([0.0, -1.2, 0.0]) });
+    t.payload_kg = [5.0, 5.0];
+    t
+}
+
+#[test]
+fn jacobians_match_finite_differences() {
+    let m = ballbot_plan::model_with_payloads(&model(), [5.0, 5.0]).unwrap();
+    let mut task = reach_task(4);
+    task.v0 = Some((0..m.nv()).map(|j| 0.05 * (j as f64).sin()).collect());
+    let mut nlp = WholeBody::new(m.clone(), &task).unwrap();
+    let s = nlp.structure().clone();
+    let x: Vec<f64> = (0..s.n).map(|i| 0.05 * ((i as f64) * 0.7).sin()).collect();
+    let mut e = Evaluation::new(&s);
+    nlp.evaluate(&x, &mut e).unwrap();
+    let mut jr = vec![vec![0.0; s.n]; s.n_residual];
+    for (k, &(r, c)) in s.residual_pattern.iter().enumerate() {
+        jr[r][c] += e.residual_jacobian[k];
+    }
+    let mut jc = vec![vec![0.0; s.n]; s.n_equality];
+    for (k, &(r, c)) in s.equality_pattern.iter().enumerate() {
+        jc[r][c] += e.equality_jacobian[k];
+    }
+    let eps = 1e-6;
+    let mut ep = Evaluation::new(&s);
+    let mut em = Evaluation::new(&s);
+    let mut worst: f64 = 0.0;
+    for c in 0..s.n {
+        let mut xp = x.clone();
+        let mut xm = x.clone();
+        xp[c] += eps;
+        xm[c] -= eps;
+        nlp.evaluate(&xp, &mut ep).unwrap();
+        nlp.evaluate(&xm, &mut em).unwrap();
+        for r in 0..s.n_residual {
+            let fd = (ep.residual[r] - em.residual[r]) / (2.0 * eps);
+            let err = (fd - jr[r][c]).abs() / (1.0 + fd.abs());
+            worst = worst.max(err);
+            assert!(err < 1e-5, "residual {r} column {c}: analytic {} fd {fd}", jr[r][c]);
+        }
+        for r in 0..s.n_equality {
+            let fd = (ep.equality[r] - em.equality[r]) / (2.0 * eps);
+            let err = (fd - jc[r][c]).abs() / (1.0 + fd.abs());
+            assert!(err < 1e-5, "equality {r} column {c}: analytic {} fd {fd}", jc[r][c]);
+        }
+    }
+    assert!(worst < 1e-5);
+}
+
+#[test]
+fn base_move_converges_and_balances() {
+    let mut task = Task::new(30, 0.1);
+    task.weights.base = [100.0; 2];
+    task.targets.base = Some([0.5, 0.3]);
+    let mut planner = Planner::new(&model(), &task).unwrap();
+    let plan = planner
+        .solve(None, &mut |it| eprintln!("it {:2} cost {:10.4e} viol {:9.2e} stat {:9.2e} step {:.3} |d| {:.2e} qp {}", it.iteration, it.cost, it.violation, it.stationarity, it.step, it.step_norm, it.qp_iterations))
+        .unwrap();
+    eprintln!("solve {:.3} s, {} iterations, profile {:?}, qp {:?}", plan.solve_s, plan.iterations, plan.profile, plan.qp_size);
+    for k in &plan.knots {
+        eprintln!("t {:.1} ball {:6.3} {:6.3} v {:6.3} lean {:6.3} {:6.3} yaw {:6.3} a_ball {:6.3} l {:7.2} k {:7.2} {:7.2} {:7.2}", k.t, k.q[0], k.q[1], k.v[0], k.q[2], k.q[3], k.q[4], k.a[0], k.h[0], k.h[3], k.h[4], k.h[5]);
+    }
+    let last = plan.knots.last().unwrap();
+    assert!((last.q[0] - 0.5).abs() < 0.05 && (last.q[1] - 0.3).abs() < 0.05, "{:?}", &last.q[..2]);
+    assert!(last.h.iter().all(|h| h.abs() < 1e-4), "{:?}", last.h);
+}
+
+#[test]
+fn reach_beyond_the_arm_converges() {
+    let task = reach_task(40);
+    let mut planner = Planner::new(&model(), &task).unwrap();
+    let plan = planner.solve(None, &mut |it| eprintln!("it {:2} cost {:10.4e} viol {:9.2e} stat {:9.2e} step {:.3} |d| {:.2e} qp {}", it.iteration, it.cost, it.violation, it.stationarity, it.step, it.step_norm, it.qp_iterations)).unwrap();
+    eprintln!("solve {:.3} s, {} iterations, profile {:?}, qp {:?}", plan.solve_s, plan.iterations, plan.profile, plan.qp_size);
+    for k in &plan.knots {
+        eprintln!("t {:.1} ball {:6.3} {:6.3} lean {:6.3} {:6.3} ee_r {:6.3} {:6.3} {:6.3} l {:7.2} k {:7.2} {:7.2} {:7.2} left {:6.3} {:6.3}", k.t, k.q[0], k.q[1], k.q[2], k.q[3], k.ee[1][0], k.ee[1][1], k.ee[1][2], k.h[0], k.h[3], k.h[4], k.h[5], k.q[5], k.q[6]);
+    }
+    let err = plan.ee_error(&task)[1];
+    assert!(err < 0.02, "final right-hand error {err}");
+    assert!(plan.last.violation < 1e-6);
+    // The target is beyond the arm: the ball moves towards it.
+    let last = plan.knots.last().unwrap();
+    assert!(last.q[0] > 0.05, "ball x {}", last.q[0]);
+    assert!(last.h.iter().all(|h| h.abs() < 1e-6));
+}
+
+#[test]
+fn bad_tasks_are_typed_errors_before_any_solve() {
+    use ballbot_plan::PlanError;
+    let m = model();
+    let err = |t: &Task| Planner::new(&m, t).err().unwrap();
+    assert_eq!(err(&reach_task(0)), PlanError::HorizonZero);
+    let mut t = reach_task(10);
+    t.targets.ee[1] = Some(EeTarget { position: [f64::NAN, 0.0, 1.0], orientation_rpy: Some([0.0; 3]) });
+    assert!(matches!(err(&t), PlanError::NonFinite { field } if field.contains("position[0]")));
+    let mut t = reach_task(10);
+    t.targets.ee[1] = Some(EeTarget { position: [5.0, 0.0, 1.0], orientation_rpy: Some([0.0; 3]) });
+    assert!(matches!(err(&t), PlanError::Unreachable { .. }));
+    let mut t = reach_task(10);
+    t.targets.ee[1] = Some(EeTarget { position: [0.5, 0.0, 3.5], orientation_rpy: Some([0.0; 3]) });
+    assert!(matches!(err(&t), PlanError::Unreachable { .. }));
+    let mut t = reach_task(10);
+    t.weights.ee_position[1] = [0.0; 3];
+    assert!(matches!(err(&t), PlanError::ContradictoryWeights { .. }));
+    let mut t = reach_task(10);
+    t.weights.base = [10.0; 2];
+    assert!(matches!(err(&t), PlanError::ContradictoryWeights { .. }));
+    let mut t = reach_task(10);
+    t.weights.com[0] = -1.0;
+    assert!(matches!(err(&t), PlanError::NegativeWeight { .. }));
+    let mut t = reach_task(10);
+    t.dt = 0.0;
+    assert!(matches!(err(&t), PlanError::InvalidTimeStep { .. }));
+    let mut t = reach_task(10);
+    t.q0 = Some(vec![0.0; 3]);
+    assert!(matches!(err(&t), PlanError::Dimension { .. }));
+    let mut t = reach_task(10);
+    let mut q0 = vec![0.0; m.nv()];
+    q0[2] = 0.3;
+    t.q0 = Some(q0);
+    assert!(matches!(err(&t), PlanError::InitialOutsideLimits { .. }));
+}
+
+#[test]
+fn task_reads_from_toml() {
+    let t = Task::from_toml(
+        r#"
+        horizon = 40
+        dt = 0.1
+        payload_kg = [5.0, 5.0]
+        [weights]
+        ee_position = [[0.0, 0.0, 0.0], [100.0, 100.0, 100.0]]
+        ee_orientation = [[0.0, 0.0, 0.0], [10.0, 10.0, 10.0]]
+        [targets.ee_right]
+        position = [0.9, -0.3, 1.2]
+        orientation_rpy = [0.0, -1.2, 0.0]
+        "#,
+    )
+    .unwrap();
+    assert_eq!(t, reach_task(40));
+    assert!(matches!(Task::from_toml("horizon = 4\ndt = 0.1\nbogus = 1"), Err(ballbot_plan::PlanError::Parse { .. })));
+}
