@@ -5,14 +5,17 @@
 //! - [`nlp`]: the transcription of 6.3.1 on the configurations alone (the collocation
 //!   equalities eliminate velocities, accelerations, momentum, contact force and COM);
 //! - [`sqp`]: Gauss-Newton SQP, clarabel QPs, l1 merit line search, KKT report;
-//! - [`planner`]: the offline plan.
+//! - [`planner`]: the offline plan;
+//! - [`mpc`]: the short-horizon MPC around it (6.3.2).
 
 mod error;
+pub mod mpc;
 pub mod nlp;
 pub mod planner;
 pub mod sqp;
 pub mod task;
 
 pub use error::PlanError;
+pub use mpc::{Mpc, MpcConfig, MpcStep};
 pub use planner::{model_with_payloads, KnotState, Plan, Planner};
 pub use task::{EeTarget, Limits, Targets, Task, Weights};

@@ -117,6 +117,16 @@ pub struct WholeBody {
     h0: Vector6<f64>,
     pub knots: Vec<Knot>,
     structure: Structure,
+    rhs_parts: Vec<RhsPart>,
+}
+
+/// One linear inequality row: its bound and its terms `(knot, coefficient)` on coordinate `j`;
+/// the terms on the fixed knots 0 and -1 move to the right-hand side.
+#[derive(Clone, Copy, Debug)]
+struct RhsPart {
+    bound: f64,
+    j: usize,
+    terms: [(isize, f64); 3],
 }
 
 /// Equality rows are scaled to metres (balance) and m/s (momentum) for conditioning.
@@ -185,6 +195,7 @@ impl WholeBody {
             h0,
             knots: (0..n).map(|_| Knot::new(nv)).collect(),
             structure: Structure::default(),
+            rhs_parts: Vec::new(),
             model,
         };
         nlp.structure = nlp.build_structure(task)?;
@@ -196,12 +207,31 @@ impl WholeBody {
         self.track = refs;
     }
 
-    /// Replace the fixed initial state (the MPC's measured state).
+    /// Replace the fixed initial state (the MPC's measured state); the limits' right-hand
+    /// sides follow (`structure().inequality_rhs`).
     pub fn set_initial(&mut self, q0: &[f64], v0: &[f64]) -> Result<(), PlanError> {
+        if q0.len() != self.nv || v0.len() != self.nv {
+            return Err(PlanError::Dimension { what: "initial state", expected: self.nv, got: q0.len().min(v0.len()) });
+        }
+        if let Some(i) = q0.iter().chain(v0).position(|x| !x.is_finite()) {
+            return Err(PlanError::NonFinite { field: format!("initial state[{i}]") });
+        }
         self.q0.copy_from_slice(q0);
         self.v0.copy_from_slice(v0);
         self.h0 = self.model.centroidal_momentum(&mut self.data, q0, v0)?;
+        self.structure.inequality_rhs = self.inequality_rhs();
         Ok(())
+    }
+
+    /// Right-hand sides of the limits 6.18-6.20 for the current initial state.
+    fn inequality_rhs(&self) -> Vec<f64> {
+        self.rhs_parts
+            .iter()
+            .map(|p| {
+                let fixed = |i: isize| if i == 0 { self.q0[p.j] } else { self.q0[p.j] - self.v0[p.j] * self.dt };
+                p.bound - p.terms.iter().filter(|(i, _)| *i < 1).map(|&(i, c)| c * fixed(i)).sum::<f64>()
+            })
+            .collect()
     }
 
     /// Replace the targets (6.8 references).
@@ -225,38 +255,34 @@ impl WholeBody {
         let vmax = task.velocity_limits(&self.model);
         let amax = task.acceleration_limits(&self.model);
         let mut ineq = Vec::new();
-        let mut rhs = Vec::new();
-        let qm1: Vec<f64> = (0..nv).map(|j| self.q0[j] - self.v0[j] * self.dt).collect();
+        let mut parts = Vec::new();
         for k in 1..=n {
             for j in 0..nv {
-                // Known knots (0 and -1) move to the right-hand side.
-                let value = |i: isize| if i == 0 { self.q0[j] } else { qm1[j] };
-                let row = |terms: &[(isize, f64)], bound: f64, ineq: &mut Vec<(usize, usize, f64)>, rhs: &mut Vec<f64>| {
+                let mut row = |terms: [(isize, f64); 3], bound: f64| {
                     if !bound.is_finite() {
                         return;
                     }
-                    let r = rhs.len();
-                    let mut b = bound;
-                    for &(i, c) in terms {
-                        if i >= 1 {
+                    let r = parts.len();
+                    for &(i, c) in &terms {
+                        if i >= 1 && c != 0.0 {
                             ineq.push((r, (i as usize - 1) * nv + j, c));
-                        } else {
-                            b -= c * value(i);
                         }
                     }
-                    rhs.push(b);
+                    parts.push(RhsPart { bound, j, terms });
                 };
                 let k = k as isize;
-                row(&[(k, 1.0)], upper[j], &mut ineq, &mut rhs);
-                row(&[(k, -1.0)], -lower[j], &mut ineq, &mut rhs);
+                row([(k, 1.0), (k, 0.0), (k, 0.0)], upper[j]);
+                row([(k, -1.0), (k, 0.0), (k, 0.0)], -lower[j]);
                 let dv = vmax[j] * self.dt;
-                row(&[(k, 1.0), (k - 1, -1.0)], dv, &mut ineq, &mut rhs);
-                row(&[(k, -1.0), (k - 1, 1.0)], dv, &mut ineq, &mut rhs);
+                row([(k, 1.0), (k - 1, -1.0), (k, 0.0)], dv);
+                row([(k, -1.0), (k - 1, 1.0), (k, 0.0)], dv);
                 let da = amax[j] * self.dt * self.dt;
-                row(&[(k, 1.0), (k - 1, -2.0), (k - 2, 1.0)], da, &mut ineq, &mut rhs);
-                row(&[(k, -1.0), (k - 1, 2.0), (k - 2, -1.0)], da, &mut ineq, &mut rhs);
+                row([(k, 1.0), (k - 1, -2.0), (k - 2, 1.0)], da);
+                row([(k, -1.0), (k - 1, 2.0), (k - 2, -1.0)], da);
             }
         }
+        self.rhs_parts = parts;
+        let rhs = self.inequality_rhs();
         Ok(Structure { n: n * nv, n_residual, residual_pattern: rp, n_equality, equality_pattern: ep, inequality: ineq, inequality_rhs: rhs })
     }
 

@@ -241,6 +241,15 @@ impl Sqp {
         &self.structure
     }
 
+    /// New right-hand sides of the linear inequalities (same rows).
+    pub fn set_inequality_rhs(&mut self, rhs: &[f64]) -> Result<(), PlanError> {
+        if rhs.len() != self.structure.inequality_rhs.len() {
+            return Err(PlanError::Dimension { what: "inequality right-hand side", expected: self.structure.inequality_rhs.len(), got: rhs.len() });
+        }
+        self.structure.inequality_rhs.copy_from_slice(rhs);
+        Ok(())
+    }
+
     /// Non-zeros of the QP's Hessian (upper triangle) and constraint matrix.
     pub fn qp_nonzeros(&self) -> (usize, usize) {
         (self.p.matrix.nzval.len(), self.a.matrix.nzval.len())
@@ -337,8 +346,8 @@ impl Sqp {
             for &(r, c, v) in &self.structure.inequality {
                 gx[r] += v * x[c];
             }
-            for i in 0..m_in {
-                self.b[m_eq + i] = self.structure.inequality_rhs[i] - gx[i];
+            for ((b, h), gx) in self.b[m_eq..].iter_mut().zip(&self.structure.inequality_rhs).zip(&gx) {
+                *b = h - gx;
             }
             // KKT residuals at x with the last multipliers.
             let (violation, l1) = self.violation(&x, &eval);
@@ -370,7 +379,8 @@ impl Sqp {
             }
             // The QP.
             let t = Instant::now();
-            let (d, z, qp_iterations, qp_objective) = self.solve_qp()?;
+            let qp = self.solve_qp();
+            let (d, z, qp_iterations, qp_objective) = qp?;
             predicted = -qp_objective;
             profile.qp_s += t.elapsed().as_secs_f64();
             multipliers.copy_from_slice(&z);

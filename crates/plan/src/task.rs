@@ -274,9 +274,6 @@ impl Task {
         if self.targets.ee.iter().all(|t| t.is_none()) && self.targets.base.is_none() {
             return Err(PlanError::ContradictoryWeights { reason: "no task: neither an end-effector nor a base target".into() });
         }
-        if w.momentum_rate.iter().any(|&x| x == 0.0) && w.acceleration_base == 0.0 {
-            return Err(PlanError::ContradictoryWeights { reason: "neither the momentum rate nor the base acceleration is penalised: the base motion is unregularised".into() });
-        }
         for (name, a) in [("left arm", w.acceleration_left_arm), ("right arm", w.acceleration_right_arm), ("base", w.acceleration_base)] {
             if a == 0.0 {
                 return Err(PlanError::ContradictoryWeights { reason: format!("zero acceleration weight on the {name}: the regularisation 6.8 keeps the problem well posed") });
@@ -294,7 +291,12 @@ impl Task {
                 return Err(PlanError::InitialOutsideLimits { coordinate: name, value: q0[j], lower: lower[j], upper: upper[j] });
             }
         }
-        self.check_reach(model, &q0)
+        // A rest-to-rest plan must reach its targets in its horizon; the MPC's short horizon
+        // (no terminal constraint) only looks ahead.
+        if self.terminal_momentum {
+            self.check_reach(model, &q0)?;
+        }
+        Ok(())
     }
 
     /// Whether the targets can be reached within the horizon at the velocity limit.

@@ -154,3 +154,35 @@ fn task_reads_from_toml() {
     assert_eq!(t, reach_task(40));
     assert!(matches!(Task::from_toml("horizon = 4\ndt = 0.1\nbogus = 1"), Err(ballbot_plan::PlanError::Parse { .. })));
 }
+
+#[test]
+fn mpc_follows_the_offline_plan_in_closed_loop_on_the_model() {
+    use ballbot_plan::{Mpc, MpcConfig};
+    let mut task = Task::new(30, 0.1);
+    task.weights.base = [100.0; 2];
+    task.targets.base = Some([0.5, 0.3]);
+    let m = model();
+    let mut planner = Planner::new(&m, &task).unwrap();
+    let plan = planner.solve(None, &mut |_| {}).unwrap();
+    let mut mpc = Mpc::new(&m, &task, &plan, MpcConfig::default()).unwrap();
+    // The plant is the plan's own model: the next state is the MPC's first knot, with a
+    // disturbance on the ball velocity at knot 5.
+    let mut q = plan.knots[0].q.clone();
+    let mut v = plan.knots[0].v.clone();
+    let mut times = Vec::new();
+    for k in 0..40 {
+        if k == 5 {
+            v[0] += 0.05;
+        }
+        let step = mpc.step(k, &q, &v);
+        assert!(step.failed.is_none(), "step {k}: {:?}", step.failed);
+        times.push(step.solve_s);
+        q = step.q[0].clone();
+        v = step.v[0].clone();
+    }
+    times.sort_by(f64::total_cmp);
+    eprintln!("MPC N=10 step: median {:.2} ms, max {:.2} ms", 1e3 * times[times.len() / 2], 1e3 * times[times.len() - 1]);
+    assert!((q[0] - 0.5).abs() < 0.03 && (q[1] - 0.3).abs() < 0.03, "{:?}", &q[..2]);
+    assert!(v.iter().all(|x| x.abs() < 0.05), "{v:?}");
+    assert!(matches!(Mpc::new(&m, &task, &plan, MpcConfig { horizon: 11, ..MpcConfig::default() }), Err(ballbot_plan::PlanError::HorizonTooLong { .. })));
+}
