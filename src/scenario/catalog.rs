@@ -31,7 +31,7 @@ impl Definition {
     }
 }
 
-pub const CATALOG: [Definition; 8] = [
+pub const CATALOG: [Definition; 13] = [
     Definition {
         name: "lift-10kg-2dof",
         thesis: "3.3.1, Fig. 3.7",
@@ -163,6 +163,46 @@ pub const CATALOG: [Definition; 8] = [
         },
         build: |p| arms_7dof(p, ArmShape::IncreasingPayload),
     },
+    Definition {
+        name: "wb-single-ee",
+        thesis: "6.4.2.1, Figs. 6.4-6.6",
+        summary: "whole-body plan: right hand to a pose beyond its reach with 5 kg in each hand (left_arm_weight: 1 swings the free arm, 1000 keeps it still)",
+        target: "plan found (thesis: Ipopt offline, tens of seconds), target reached, balance kept",
+        specs: || super::wholebody::specs(super::wholebody::Experiment::SingleEe),
+        build: |p| super::wholebody::build(super::wholebody::Experiment::SingleEe, p),
+    },
+    Definition {
+        name: "wb-dual-ee",
+        thesis: "6.4.2.2, Figs. 6.7-6.9",
+        summary: "whole-body plan: both hands to poses, Q_EE = diag(100, 100, 1000), Q_oEE = 50, Q_b = 0",
+        target: "plan found (thesis: 26 s offline), momentum back to zero, targets reached",
+        specs: || super::wholebody::specs(super::wholebody::Experiment::DualEe),
+        build: |p| super::wholebody::build(super::wholebody::Experiment::DualEe, p),
+    },
+    Definition {
+        name: "wb-base",
+        thesis: "6.4.2.3, Figs. 6.10-6.11",
+        summary: "whole-body plan: ball to [1, 1] m, Q_b = 100, Q_EE = 0",
+        target: "plan found (thesis: 21 s offline) that mostly leans and barely moves the arms",
+        specs: || super::wholebody::specs(super::wholebody::Experiment::Base),
+        build: |p| super::wholebody::build(super::wholebody::Experiment::Base, p),
+    },
+    Definition {
+        name: "wb-near-ee",
+        thesis: "6.4.3.1, Figs. 6.12-6.13",
+        summary: "whole-body plan: right hand to a point within reach, Q_EE = 150, left arm held by a high acceleration weight",
+        target: "plan found (thesis: 21 s offline); hardware error < 0.01 m in x-y, < 0.07 m in z",
+        specs: || super::wholebody::specs(super::wholebody::Experiment::NearEe),
+        build: |p| super::wholebody::build(super::wholebody::Experiment::NearEe, p),
+    },
+    Definition {
+        name: "wb-far-ee",
+        thesis: "6.4.3.2, Fig. 6.14",
+        summary: "whole-body plan: right hand to [1.54, 0.97, 1.21] m, beyond reach: the robot rolls diagonally and the arm crosses its mid-plane",
+        target: "plan found (thesis: 38 s offline), the hand settles at the target once the ball is at rest",
+        specs: || super::wholebody::specs(super::wholebody::Experiment::FarEe),
+        build: |p| super::wholebody::build(super::wholebody::Experiment::FarEe, p),
+    },
 ];
 
 /// The scenario called `name`.
@@ -188,7 +228,7 @@ fn common_specs() -> Vec<Spec> {
     ]
 }
 
-fn sim_config(p: &Params, variant: Variant) -> SimConfig {
+pub(super) fn sim_config(p: &Params, variant: Variant) -> SimConfig {
     let mut c = SimConfig::new(variant);
     c.seed = p.count("seed");
     c.sensors.noise = p.flag("noise");
@@ -196,7 +236,7 @@ fn sim_config(p: &Params, variant: Variant) -> SimConfig {
     c
 }
 
-fn stack_config(p: &Params, variant: Variant, payload: PayloadSensing) -> StackConfig {
+pub(super) fn stack_config(p: &Params, variant: Variant, payload: PayloadSensing) -> StackConfig {
     let mut c = StackConfig::new(variant);
     c.com_compensation = p.flag("com_compensation");
     c.lean_rate_feedback = p.flag("lean_rate_feedback");

@@ -11,6 +11,7 @@ pub mod plot;
 pub mod record;
 mod runner;
 pub mod stack;
+pub mod wholebody;
 
 pub use catalog::{find, Definition, CATALOG};
 pub use metrics::{Metric, Metrics};

@@ -49,6 +49,8 @@ pub enum ScenarioError {
     Exec(#[from] ExecError),
     #[error("controllers: {0}")]
     Stack(#[from] StackError),
+    #[error("plan: {0}")]
+    Plan(#[from] ballbot_plan::PlanError),
     #[error("log: {0}")]
     Log(#[from] LogError),
     #[error("plot {path}: {reason}")]

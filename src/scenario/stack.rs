@@ -239,6 +239,13 @@ impl BallbotStack {
         Ok(())
     }
 
+    /// Planned lean `phi_p` of the COM-aligned virtual ballbot and its rate (3.2.4), e.g. from
+    /// a whole-body plan; the controller adds the COM-lean `phi_m` and the feedback.
+    pub fn set_lean_feedforward(&mut self, lean: [f64; 2], lean_rate: [f64; 2]) {
+        self.plan_point.lean = lean;
+        self.plan_point.lean_rate = lean_rate;
+    }
+
     /// Static payload mass from the arm joint torques: the torque sensors read the model's
     /// gravity torque plus `-m J^T g` of the load at the sites (split evenly).
     fn estimate_payload(&mut self, frame: &SensorFrame) -> Result<(), StackError> {

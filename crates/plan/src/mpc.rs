@@ -16,6 +16,8 @@ use crate::task::Task;
 
 /// Largest MPC horizon (6.3.2).
 pub const MAX_HORIZON: usize = 10;
+/// Lean range of the MPC (rad), below the simulator's fall angle.
+pub const MPC_LEAN_RAD: f64 = 0.3;
 
 /// MPC settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -75,6 +77,9 @@ impl Mpc {
         let mut t = task.clone();
         t.horizon = config.horizon;
         t.terminal_momentum = false;
+        // The measured lean may leave the plan's range; the MPC may use the fall range.
+        t.limits.lean_rad = t.limits.lean_rad.max(MPC_LEAN_RAD);
+        t.limits.acceleration_hard = false;
         t.dt = plan.dt;
         let m = model_with_payloads(model, task.payload_kg)?;
         let nlp = WholeBody::with_tracking(m, &t, config.tracking_weight)?;

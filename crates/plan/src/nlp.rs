@@ -127,6 +127,17 @@ struct RhsPart {
     bound: f64,
     j: usize,
     terms: [(isize, f64); 3],
+    kind: Limit,
+}
+
+/// Which limit a row is; position and velocity rows widen to hold the initial state, so that
+/// a measured state beyond a limit (the MPC's) leaves the QP feasible and is steered back.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Limit {
+    Upper,
+    Lower,
+    Velocity,
+    Acceleration,
 }
 
 /// Equality rows are scaled to metres (balance) and m/s (momentum) for conditioning.
@@ -229,7 +240,13 @@ impl WholeBody {
             .iter()
             .map(|p| {
                 let fixed = |i: isize| if i == 0 { self.q0[p.j] } else { self.q0[p.j] - self.v0[p.j] * self.dt };
-                p.bound - p.terms.iter().filter(|(i, _)| *i < 1).map(|&(i, c)| c * fixed(i)).sum::<f64>()
+                let bound = match p.kind {
+                    Limit::Upper => p.bound.max(self.q0[p.j]),
+                    Limit::Lower => p.bound.max(-self.q0[p.j]),
+                    Limit::Velocity => p.bound.max(self.v0[p.j].abs() * self.dt),
+                    Limit::Acceleration => p.bound,
+                };
+                bound - p.terms.iter().filter(|(i, _)| *i < 1).map(|&(i, c)| c * fixed(i)).sum::<f64>()
             })
             .collect()
     }
@@ -258,7 +275,7 @@ impl WholeBody {
         let mut parts = Vec::new();
         for k in 1..=n {
             for j in 0..nv {
-                let mut row = |terms: [(isize, f64); 3], bound: f64| {
+                let mut row = |terms: [(isize, f64); 3], bound: f64, kind: Limit| {
                     if !bound.is_finite() {
                         return;
                     }
@@ -268,17 +285,17 @@ impl WholeBody {
                             ineq.push((r, (i as usize - 1) * nv + j, c));
                         }
                     }
-                    parts.push(RhsPart { bound, j, terms });
+                    parts.push(RhsPart { bound, j, terms, kind });
                 };
                 let k = k as isize;
-                row([(k, 1.0), (k, 0.0), (k, 0.0)], upper[j]);
-                row([(k, -1.0), (k, 0.0), (k, 0.0)], -lower[j]);
+                row([(k, 1.0), (k, 0.0), (k, 0.0)], upper[j], Limit::Upper);
+                row([(k, -1.0), (k, 0.0), (k, 0.0)], -lower[j], Limit::Lower);
                 let dv = vmax[j] * self.dt;
-                row([(k, 1.0), (k - 1, -1.0), (k, 0.0)], dv);
-                row([(k, -1.0), (k - 1, 1.0), (k, 0.0)], dv);
-                let da = amax[j] * self.dt * self.dt;
-                row([(k, 1.0), (k - 1, -2.0), (k - 2, 1.0)], da);
-                row([(k, -1.0), (k - 1, 2.0), (k - 2, -1.0)], da);
+                row([(k, 1.0), (k - 1, -1.0), (k, 0.0)], dv, Limit::Velocity);
+                row([(k, -1.0), (k - 1, 1.0), (k, 0.0)], dv, Limit::Velocity);
+                let da = if task.limits.acceleration_hard { amax[j] * self.dt * self.dt } else { f64::INFINITY };
+                row([(k, 1.0), (k - 1, -2.0), (k - 2, 1.0)], da, Limit::Acceleration);
+                row([(k, -1.0), (k - 1, 2.0), (k - 2, -1.0)], da, Limit::Acceleration);
             }
         }
         self.rhs_parts = parts;

@@ -86,7 +86,7 @@ pub struct SqpSettings {
 impl Default for SqpSettings {
     fn default() -> Self {
         SqpSettings {
-            max_iterations: 60,
+            max_iterations: 150,
             tol_stationarity: 1e-6,
             tol_feasibility: 1e-6,
             tol_decrease: 1e-7,

@@ -92,11 +92,15 @@ pub struct Limits {
     pub arm_acceleration: f64,
     /// Fraction of the URDF velocity limits the plan may use.
     pub velocity_fraction: f64,
+    /// The acceleration limits as hard constraints. The MPC keeps them in its cost only: a
+    /// measured state off the model's dynamics can need more at its first knot, and a hard
+    /// limit there would make every QP infeasible.
+    pub acceleration_hard: bool,
 }
 
 impl Default for Limits {
     fn default() -> Self {
-        Limits { lean_rad: 0.15, ball_acceleration: 2.0, lean_acceleration: 4.0, yaw_acceleration: 4.0, arm_acceleration: 8.0, velocity_fraction: 0.8 }
+        Limits { lean_rad: 0.15, ball_acceleration: 2.0, lean_acceleration: 4.0, yaw_acceleration: 4.0, arm_acceleration: 8.0, velocity_fraction: 0.8, acceleration_hard: true }
     }
 }
 

@@ -1,0 +1,318 @@
+//! The whole-body planning experiments of 6.4 as scenarios: an offline plan (6.3.1) solved
+//! before the run, then executed in the simulator through the MPC of 6.3.2, whose output feeds
+//! the balancing controller (ball references; the lean follows from the cascade and its
+//! COM-lean) and the arm joint impedance (6.23). The MPC runs in-tick every knot (0.1 s) for
+//! determinism; a failed step keeps the last valid plan and is counted as an event.
+
+use std::time::Instant;
+
+use ballbot_model::ballbot::{ARM0, NB};
+use ballbot_model::{Data, Model};
+use ballbot_plan::{EeTarget, Mpc, MpcConfig, Plan, Planner, Task};
+use ballbot_sim::{Attachment, Payload, Sim, Variant};
+use nalgebra::Vector3;
+
+use super::catalog::{sim_config, stack_config};
+use super::metrics::{Metric, Metrics};
+use super::params::{Params, Spec};
+use super::record::Recorder;
+use super::runner::{ScenarioError, Script, Setup};
+use super::stack::{BallbotStack, PayloadSensing};
+
+/// Which experiment of 6.4.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Experiment {
+    /// 6.4.2.1: right hand to a pose beyond its reach, 5 kg in each hand.
+    SingleEe,
+    /// 6.4.2.2: both hands to poses.
+    DualEe,
+    /// 6.4.2.3: ball to [1, 1] m.
+    Base,
+    /// 6.4.3.1: right hand to a point within reach.
+    NearEe,
+    /// 6.4.3.2: right hand to [1.54, 0.97, 1.21] m, beyond reach.
+    FarEe,
+}
+
+/// Parameters of the whole-body scenarios.
+pub fn specs(e: Experiment) -> Vec<Spec> {
+    let (payload, left_weight, target) = match e {
+        Experiment::SingleEe => (5.0, 1.0, [0.9, -0.3, 1.2]),
+        Experiment::DualEe => (0.0, 1.0, [0.7, -0.25, 1.1]),
+        Experiment::Base => (0.0, 1.0, [1.0, 1.0, 0.0]),
+        Experiment::NearEe => (0.0, 100.0, [0.45, -0.3, 0.95]),
+        Experiment::FarEe => (0.0, 100.0, [1.54, 0.97, 1.21]),
+    };
+    vec![
+        Spec::count("horizon", 40, 2, 200, "offline plan knots N"),
+        Spec::real("plan_dt", 0.1, 0.02, 0.5, "s", "time between knots"),
+        Spec::real("payload_kg", payload, 0.0, 10.0, "kg", "point payload in each hand"),
+        Spec::real("left_arm_weight", left_weight, 0.01, 1e6, "", "Q_qddot of the left arm (6.4.2.1: low, the free arm swings; high, it stays)"),
+        Spec::real("target_x", target[0], -5.0, 5.0, "m", "target x (hand or ball)"),
+        Spec::real("target_y", target[1], -5.0, 5.0, "m", "target y (hand or ball)"),
+        Spec::real("target_z", target[2], 0.0, 2.5, "m", "target height (hand)"),
+        Spec::flag("mpc", false, "execute through the MPC (default: the offline plan through the balancing cascade; the MPC in the loop does not yet keep balance)"),
+        Spec::count("mpc_horizon", 10, 1, 10, "MPC knots (<= 10, 6.3.2)"),
+        Spec::real("mpc_tracking", 100.0, 0.0, 1e6, "", "weight of the MPC's tracking of the offline plan"),
+        Spec::real("start_s", 0.5, 0.0, 10.0, "s", "time the plan starts"),
+        Spec::real("duration_s", 8.0, 1.0, 60.0, "s", "simulated time"),
+    ]
+}
+
+/// The task of experiment `e` (weights of 6.4; all others the identity).
+pub fn task(e: Experiment, p: &Params) -> Task {
+    let mut t = Task::new(p.count("horizon") as usize, p.real("plan_dt"));
+    let target = [p.real("target_x"), p.real("target_y"), p.real("target_z")];
+    t.payload_kg = [p.real("payload_kg"); 2];
+    t.weights.acceleration_left_arm = p.real("left_arm_weight");
+    // Hand forward, palm down: the zero-configuration hand pitched up by 1.2 rad.
+    let forward = Some([0.0, -1.2, 0.0]);
+    match e {
+        Experiment::SingleEe => {
+            t.weights.ee_position[1] = [100.0; 3];
+            t.weights.ee_orientation[1] = [10.0; 3];
+            t.targets.ee[1] = Some(EeTarget { position: target, orientation_rpy: forward });
+        }
+        Experiment::DualEe => {
+            for (i, y) in [(0, -target[1]), (1, target[1])] {
+                t.weights.ee_position[i] = [100.0, 100.0, 1000.0];
+                t.weights.ee_orientation[i] = [50.0; 3];
+                t.targets.ee[i] = Some(EeTarget { position: [target[0], y, target[2]], orientation_rpy: forward });
+            }
+        }
+        Experiment::Base => {
+            t.weights.base = [100.0; 2];
+            t.targets.base = Some([target[0], target[1]]);
+        }
+        Experiment::NearEe => {
+            t.weights.ee_position[1] = [150.0; 3];
+            t.targets.ee[1] = Some(EeTarget { position: target, orientation_rpy: None });
+        }
+        Experiment::FarEe => {
+            t.weights.ee_position[1] = [100.0; 3];
+            t.targets.ee[1] = Some(EeTarget { position: target, orientation_rpy: None });
+        }
+    }
+    t
+}
+
+/// Build the scenario: solve the offline plan, set up the simulator and the stack.
+pub fn build(e: Experiment, p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    let variant = Variant::SevenDof;
+    let mut sim = Sim::new(sim_config(p, variant))?;
+    let payload = p.real("payload_kg");
+    if payload > 0.0 {
+        sim.add_payload(Attachment::LeftHand, Payload::point(payload))?;
+        sim.add_payload(Attachment::RightHand, Payload::point(payload))?;
+    }
+    // The plan knows the payload; weighing it from the joint torques while the arms swing
+    // reads their dynamic torques as mass and makes the COM-lean oscillate.
+    let stack = BallbotStack::new(stack_config(p, variant, PayloadSensing::None))?;
+    let model = sim.plant().model().clone();
+    let task = task(e, p);
+    let mut planner = Planner::new(&model, &task)?;
+    let plan = planner.solve(None, &mut |_| {})?;
+    let mpc = if p.flag("mpc") {
+        let config = MpcConfig { horizon: p.count("mpc_horizon") as usize, tracking_weight: p.real("mpc_tracking"), iterations: 1 };
+        Some(Mpc::new(&model, &task, &plan, config)?)
+    } else {
+        None
+    };
+    let start = p.real("start_s");
+    let duration = p.real("duration_s").max(start + plan.dt * plan.knots.len() as f64);
+    let steady_from = start + plan.dt * (plan.knots.len() - 1) as f64;
+    let nv = model.nv();
+    let mut data = Data::new(&model);
+    let offline_lean = plan.knots.iter().map(|k| virtual_lean(&model, &mut data, &k.q)).collect();
+    let script = WholeBodyScript {
+        task,
+        model,
+        plan,
+        mpc,
+        start,
+        mpc_knot: None,
+        mpc_q: Vec::new(),
+        mpc_v: Vec::new(),
+        mpc_times: Vec::new(),
+        mpc_failures: 0,
+        offline_lean,
+        mpc_lean: Vec::new(),
+        data,
+        last_q: vec![0.0; nv],
+        last_v: vec![0.0; nv],
+        left_arm_max: 0.0,
+        arm_max: 0.0,
+    };
+    Ok((Setup { sim, stack, duration, steady_from }, Box::new(script)))
+}
+
+struct WholeBodyScript {
+    task: Task,
+    model: Model,
+    plan: Plan,
+    mpc: Option<Mpc>,
+    start: f64,
+    /// Offline knot of the last MPC step, and its solution (knot 0 the measured state).
+    mpc_knot: Option<usize>,
+    mpc_q: Vec<Vec<f64>>,
+    mpc_v: Vec<Vec<f64>>,
+    mpc_times: Vec<f64>,
+    mpc_failures: u32,
+    /// COM angle about the ball centre (the virtual ballbot's lean, 3.2.4) at each offline
+    /// knot and at each knot of the last MPC solution.
+    offline_lean: Vec<[f64; 2]>,
+    mpc_lean: Vec<[f64; 2]>,
+    data: Data,
+    last_q: Vec<f64>,
+    last_v: Vec<f64>,
+    left_arm_max: f64,
+    arm_max: f64,
+}
+
+/// The lean of the COM-aligned virtual ballbot at `q`: the COM's angle about the ball centre.
+fn virtual_lean(model: &Model, data: &mut Data, q: &[f64]) -> [f64; 2] {
+    let ball_height = model.joints().first().map(|j| j.placement.trans.z).unwrap_or(0.0);
+    match model.center_of_mass(data, q) {
+        Ok(c) => [(c.x - q[0]).atan2(c.z - ball_height), (c.y - q[1]).atan2(c.z - ball_height)],
+        Err(_) => [0.0; 2],
+    }
+}
+
+/// Value and rate at fractional knot `s` of a per-knot series.
+fn along(series: &[[f64; 2]], s: f64, dt: f64) -> ([f64; 2], [f64; 2]) {
+    let last = series.len().saturating_sub(1);
+    let k = (s.max(0.0).floor() as usize).min(last);
+    let (Some(a), b) = (series.get(k), series.get(k + 1)) else { return ([0.0; 2], [0.0; 2]) };
+    let b = b.unwrap_or(a);
+    let f = (s - k as f64).clamp(0.0, 1.0);
+    ([a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])], [(b[0] - a[0]) / dt, (b[1] - a[1]) / dt])
+}
+
+impl WholeBodyScript {
+    /// Offline plan at time `tp` after its start: configuration linear between knots, the
+    /// backward-Euler velocity of the interval.
+    fn offline(&self, tp: f64) -> (Vec<f64>, Vec<f64>) {
+        let knots = &self.plan.knots;
+        let last = knots.len() - 1;
+        let s = (tp / self.plan.dt).max(0.0);
+        let k = (s.floor() as usize).min(last);
+        if k >= last {
+            return (knots[last].q.clone(), vec![0.0; knots[last].q.len()]);
+        }
+        let f = s - k as f64;
+        let q = knots[k].q.iter().zip(&knots[k + 1].q).map(|(a, b)| a + f * (b - a)).collect();
+        (q, knots[k + 1].v.clone())
+    }
+
+    /// MPC solution at time `tp`: from the measured state at its step along its knots.
+    fn from_mpc(&self, tp: f64, knot: usize) -> (Vec<f64>, Vec<f64>) {
+        let s = (tp / self.plan.dt - knot as f64).max(0.0);
+        let i = (s.floor() as usize).min(self.mpc_q.len().saturating_sub(1));
+        let f = (s - i as f64).min(1.0);
+        let a = &self.mpc_q[i];
+        let b = self.mpc_q.get(i + 1).unwrap_or(a);
+        let q = a.iter().zip(b).map(|(a, b)| a + f * (b - a)).collect();
+        let v = self.mpc_v.get(i + 1).or(self.mpc_v.last()).cloned().unwrap_or_default();
+        (q, v)
+    }
+}
+
+impl Script for WholeBodyScript {
+    fn tick(&mut self, t: f64, sim: &mut Sim, stack: &mut BallbotStack) -> Result<(), ScenarioError> {
+        let s = sim.state();
+        self.last_q.copy_from_slice(s.q.as_slice());
+        self.last_v.copy_from_slice(s.v.as_slice());
+        let n_arm = s.q.len() - NB;
+        let left = (0..n_arm / 2).map(|i| s.q[ARM0 + i].abs()).fold(0.0, f64::max);
+        let arms = (0..n_arm).map(|i| s.q[ARM0 + i].abs()).fold(0.0, f64::max);
+        self.left_arm_max = self.left_arm_max.max(left);
+        self.arm_max = self.arm_max.max(arms);
+        let tp = t - self.start;
+        if tp < 0.0 {
+            return Ok(());
+        }
+        let knot = (tp / self.plan.dt + 1e-9).floor() as usize;
+        let (q, v) = match self.mpc.as_mut() {
+            Some(mpc) if knot + 1 < self.plan.knots.len() => {
+                if self.mpc_knot != Some(knot) {
+                    let t0 = Instant::now();
+                    let step = mpc.step(knot, &self.last_q, &self.last_v);
+                    self.mpc_times.push(t0.elapsed().as_secs_f64());
+                    if step.failed.is_some() {
+                        self.mpc_failures += 1;
+                    }
+                    self.mpc_q = std::iter::once(self.last_q.clone()).chain(step.q).collect();
+                    self.mpc_v = std::iter::once(self.last_v.clone()).chain(step.v).collect();
+                    let (model, data) = (&self.model, &mut self.data);
+                    self.mpc_lean = self.mpc_q.iter().map(|q| virtual_lean(model, data, q)).collect();
+                    self.mpc_knot = Some(knot);
+                }
+                let (lean, rate) = along(&self.mpc_lean, tp / self.plan.dt - knot as f64, self.plan.dt);
+                stack.set_lean_feedforward(lean, rate);
+                self.from_mpc(tp, knot)
+            }
+            _ => {
+                let (lean, rate) = along(&self.offline_lean, tp / self.plan.dt, self.plan.dt);
+                stack.set_lean_feedforward(lean, rate);
+                self.offline(tp)
+            }
+        };
+        let r = stack.references_mut();
+        r.ball = [q[0], q[1]];
+        r.ball_vel = [v[0], v[1]];
+        r.yaw = q[4];
+        r.yaw_rate = v[4];
+        for i in 0..n_arm.min(r.arm_q.len()) {
+            r.arm_q[i] = q[ARM0 + i];
+            r.arm_qd[i] = v[ARM0 + i];
+        }
+        Ok(())
+    }
+
+    fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
+        let plan = &self.plan;
+        m.insert("plan_solve_s".into(), Metric::Number(plan.solve_s));
+        m.insert("plan_iterations".into(), Metric::Number(plan.iterations as f64));
+        m.insert("plan_stationarity".into(), Metric::Number(plan.last.stationarity));
+        m.insert("plan_violation".into(), Metric::Number(plan.last.violation));
+        let mut times: Vec<f64> = self.mpc_times.clone();
+        times.sort_by(f64::total_cmp);
+        let pct = |p: f64| times.get(((times.len() as f64 - 1.0) * p).round() as usize).map(|t| 1e3 * t).unwrap_or(f64::NAN);
+        m.insert("mpc_solve_p50_ms".into(), Metric::Number(pct(0.5)));
+        m.insert("mpc_solve_p99_ms".into(), Metric::Number(pct(0.99)));
+        m.insert("mpc_steps".into(), Metric::Number(times.len() as f64));
+        m.insert("mpc_failures".into(), Metric::Number(self.mpc_failures as f64));
+        // Final target error of the simulated robot, and of the plan.
+        let mut data = Data::new(&self.model);
+        let hand_error = |q: &[f64], data: &mut Data, i: usize| -> Option<f64> {
+            let target = self.task.targets.ee[i]?;
+            let frame = self.model.frame_id(["ee_left", "ee_right"][i])?;
+            self.model.forward_kinematics(data, q).ok()?;
+            Some((data.frame_placement(frame)?.trans - Vector3::from(target.position)).norm())
+        };
+        let error = |q: &[f64], data: &mut Data| -> f64 {
+            match self.task.targets.base {
+                Some(b) => (q[0] - b[0]).hypot(q[1] - b[1]),
+                None => (0..2).filter_map(|i| hand_error(q, data, i)).fold(0.0, f64::max),
+            }
+        };
+        let final_plan = plan.knots.last().map(|k| k.q.clone()).unwrap_or_default();
+        m.insert("target_error_final_m".into(), Metric::Number(error(&self.last_q, &mut data)));
+        m.insert("plan_target_error_m".into(), Metric::Number(error(&final_plan, &mut data)));
+        let h = self.model.centroidal_momentum(&mut data, &self.last_q, &self.last_v).unwrap_or_default();
+        let mass = self.model.total_mass();
+        m.insert("final_linear_momentum_per_kg".into(), Metric::Number(Vector3::new(h[0], h[1], h[2]).norm() / mass));
+        m.insert("final_angular_momentum".into(), Metric::Number(Vector3::new(h[3], h[4], h[5]).norm()));
+        m.insert("left_arm_max_rad".into(), Metric::Number(self.left_arm_max));
+        m.insert("arm_max_rad".into(), Metric::Number(self.arm_max));
+        let n_arm = final_plan.len().saturating_sub(NB);
+        let plan_left = plan.knots.iter().flat_map(|k| k.q[ARM0..ARM0 + n_arm / 2].to_vec()).fold(0.0f64, |a, x| a.max(x.abs()));
+        let plan_lean = plan.knots.iter().map(|k| k.q[2].hypot(k.q[3])).fold(0.0f64, f64::max);
+        m.insert("plan_left_arm_max_rad".into(), Metric::Number(plan_left));
+        m.insert("plan_lean_max_deg".into(), Metric::Number(plan_lean.to_degrees()));
+        let plan_yaw = plan.knots.iter().map(|k| k.q[4].abs()).fold(0.0f64, f64::max);
+        m.insert("plan_yaw_max_deg".into(), Metric::Number(plan_yaw.to_degrees()));
+        m.insert("yaw_final_deg".into(), Metric::Number(self.last_q[4].to_degrees()));
+        m.insert("yaw_rate_final_deg_s".into(), Metric::Number(self.last_v[4].to_degrees()));
+    }
+}
