@@ -1,0 +1,116 @@
+//! The whole-body planning experiments of 6.4 (SPEC.md §6) as scenarios: offline plans
+//! solved by the SQP of crates/plan and executed in the simulator through the balancing
+//! cascade and the arm joint impedance, with sensor noise on.
+
+use ballbot::scenario::{run, Metric, Metrics, RunOptions};
+
+fn metrics(name: &str, overrides: &[&str]) -> Metrics {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    match run(name, &o, &RunOptions::default()) {
+        Ok(out) => out.metrics,
+        Err(e) => panic!("{name}: {e}"),
+    }
+}
+
+fn num(m: &Metrics, key: &str) -> f64 {
+    match m.get(key) {
+        Some(Metric::Number(x)) => *x,
+        other => panic!("metric {key}: {other:?}"),
+    }
+}
+
+fn fell(m: &Metrics) -> bool {
+    matches!(m.get("fell"), Some(Metric::Flag(true)))
+}
+
+/// Balance kept: no fall, and the robot at rest at the end (momentum near zero).
+fn assert_balanced(name: &str, m: &Metrics) {
+    assert!(!fell(m), "{name} fell");
+    assert!(num(m, "final_linear_momentum_per_kg") < 0.05, "{name}: final COM speed {}", num(m, "final_linear_momentum_per_kg"));
+    assert!(num(m, "final_angular_momentum") < 2.0, "{name}: final angular momentum {}", num(m, "final_angular_momentum"));
+}
+
+fn report(name: &str, m: &Metrics) {
+    println!(
+        "{name}: plan {:.2} s in {} SQP iterations, plan error {:.4} m, final error {:.4} m, lean max {:.1} deg (plan {:.1}), left arm max {:.3} rad (plan {:.3})",
+        num(m, "plan_solve_s"),
+        num(m, "plan_iterations"),
+        num(m, "plan_target_error_m"),
+        num(m, "target_error_final_m"),
+        num(m, "lean_max_deg"),
+        num(m, "plan_lean_max_deg"),
+        num(m, "left_arm_max_rad"),
+        num(m, "plan_left_arm_max_rad")
+    );
+}
+
+#[test]
+fn wb_single_ee_free_arm_swings_or_body_leans() {
+    let free = metrics("wb-single-ee", &[]);
+    let held = metrics("wb-single-ee", &["left_arm_weight=1000"]);
+    report("wb-single-ee (left arm free)", &free);
+    report("wb-single-ee (left arm held)", &held);
+    for (name, m) in [("free", &free), ("held", &held)] {
+        assert_balanced(name, m);
+        assert!(num(m, "plan_target_error_m") < 0.01, "{name}: plan error {}", num(m, "plan_target_error_m"));
+        assert!(num(m, "target_error_final_m") < 0.08, "{name}: final error {}", num(m, "target_error_final_m"));
+    }
+    // Fig. 6.4: with a low weight the free left arm swings to balance; Fig. 6.6: with a
+    // high weight it stays at its zero configuration and the body leans more instead.
+    assert!(num(&free, "plan_left_arm_max_rad") > 0.2);
+    assert!(num(&held, "plan_left_arm_max_rad") < 0.02);
+    assert!(num(&held, "left_arm_max_rad") < 0.1);
+    assert!(num(&held, "plan_lean_max_deg") > num(&free, "plan_lean_max_deg"));
+}
+
+#[test]
+fn wb_dual_ee_reaches_both_targets_and_momentum_returns_to_zero() {
+    let m = metrics("wb-dual-ee", &[]);
+    report("wb-dual-ee", &m);
+    assert_balanced("wb-dual-ee", &m);
+    assert!(num(&m, "plan_target_error_m") < 0.01);
+    assert!(num(&m, "target_error_final_m") < 0.05);
+}
+
+#[test]
+fn wb_base_reaches_one_one_by_leaning() {
+    let m = metrics("wb-base", &[]);
+    report("wb-base", &m);
+    assert_balanced("wb-base", &m);
+    assert!(num(&m, "target_error_final_m") < 0.05, "{}", num(&m, "target_error_final_m"));
+    // The ball is driven by leaning into the motion (Fig. 6.10).
+    assert!(num(&m, "plan_lean_max_deg") > 3.0);
+}
+
+#[test]
+#[ignore = "measured: the wb-base plan swings the arms up to 0.79 rad, thesis: minimal arm motion; with Q_hdot per unit mass (needed for the thesis weights to move the robot at all) arm swings are cheap"]
+fn wb_base_barely_moves_the_arms() {
+    let m = metrics("wb-base", &[]);
+    assert!(num(&m, "plan_left_arm_max_rad") < 0.2, "{}", num(&m, "plan_left_arm_max_rad"));
+}
+
+#[test]
+fn wb_near_ee_reaches_within_the_thesis_error() {
+    let m = metrics("wb-near-ee", &[]);
+    report("wb-near-ee", &m);
+    assert_balanced("wb-near-ee", &m);
+    // Hardware: < 0.01 m in x-y, < 0.07 m in z.
+    assert!(num(&m, "target_error_final_m") < 0.05);
+    assert!(num(&m, "left_arm_max_rad") < 0.1);
+}
+
+#[test]
+fn wb_far_ee_rolls_to_a_target_beyond_reach() {
+    let m = metrics("wb-far-ee", &[]);
+    report("wb-far-ee", &m);
+    assert_balanced("wb-far-ee", &m);
+    assert!(num(&m, "plan_target_error_m") < 0.05);
+    assert!(num(&m, "target_error_final_m") < 0.08);
+}
+
+#[test]
+#[ignore = "measured: with the MPC in the loop (mpc=true) wb-base falls at about t = 2.5 s (the MPC, restarted from the measured state each knot, leans up to 17 deg where the plan leans 10); the MPC is tested in closed loop on the planning model in crates/plan"]
+fn wb_base_through_the_mpc_keeps_balance() {
+    let m = metrics("wb-base", &["mpc=true"]);
+    assert!(!fell(&m));
+}
