@@ -3,6 +3,7 @@
 //! so that it can be unit tested without a process.
 
 pub mod model_info;
+pub mod plan;
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -34,6 +35,23 @@ pub enum Command {
     Scenario {
         #[command(subcommand)]
         action: ScenarioCommand,
+    },
+    /// Solve a whole-body plan (thesis 6.3.1) from a TOML task file.
+    Plan {
+        /// Task file (horizon, dt, weights, targets, payload_kg, limits, q0, v0).
+        task: PathBuf,
+        /// Robot variant: 7dof or 2dof.
+        #[arg(long, default_value = "7dof")]
+        variant: String,
+        /// Write the plan to an MCAP file (one message per knot).
+        #[arg(long)]
+        mcap: Option<PathBuf>,
+        /// Write a PNG of the centroidal momentum, end-effector paths, ball and lean.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// Print the summary as one line of JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Print the balancing gains designed from the linearised model and the closed-loop poles.
     Gains {
@@ -107,6 +125,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write, err: &mut dyn Write) -> u8 {
         },
         Command::Scenario { action } => scenario_command(action, out, err),
         Command::Gains { variant } => gains(variant, out, err),
+        Command::Plan { task, variant, mcap, plot, json } => plan::run(task, variant, mcap.as_deref(), plot.as_deref(), *json, out, err),
     }
 }
 
