@@ -89,7 +89,7 @@ impl Default for SqpSettings {
             max_iterations: 150,
             tol_stationarity: 1e-6,
             tol_feasibility: 1e-6,
-            tol_decrease: 1e-7,
+            tol_decrease: 1e-6,
             armijo: 1e-4,
             backtrack: 0.5,
             min_step: 1e-6,
@@ -261,6 +261,10 @@ impl Sqp {
             .presolve_enable(false)
             .input_sparse_dropzeros(false)
             .max_iter(100)
+            .tol_gap_abs(1e-7)
+            .tol_gap_rel(1e-7)
+            .tol_feas(1e-7)
+            .tol_ktratio(1e-5)
             .build()
             .unwrap_or_default()
     }
