@@ -8,6 +8,7 @@
 
 use std::borrow::Cow;
 
+mod plan;
 mod sim;
 
 use ballbot_model::{Data, FrameId, Model as RsModel, ModelError as RsModelError};
@@ -742,6 +743,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ModelError", py.get_type::<ModelError>())?;
     m.add("UnknownFrameError", unknown_frame_error_type(py)?)?;
     sim::add_to_module(m)?;
+    plan::add_to_module(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("CMU_BALLBOT_7DOF_URDF", CMU_BALLBOT_7DOF_URDF)?;
     m.add("CMU_BALLBOT_2DOF_URDF", CMU_BALLBOT_2DOF_URDF)?;

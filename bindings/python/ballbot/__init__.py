@@ -31,6 +31,7 @@ from ._native import (
     FallenError,
     Model,
     ModelError,
+    PlanError,
     Sensors,
     Sim,
     SimError,
@@ -38,6 +39,7 @@ from ._native import (
     SimUnknownFrameError,
     UnknownFrameError,
     __version__,
+    plan,
 )
 
 __all__ = [
@@ -46,6 +48,7 @@ __all__ = [
     "FallenError",
     "Model",
     "ModelError",
+    "PlanError",
     "Sensors",
     "Sim",
     "SimError",
@@ -53,4 +56,5 @@ __all__ = [
     "SimUnknownFrameError",
     "UnknownFrameError",
     "__version__",
+    "plan",
 ]

@@ -17,7 +17,7 @@ mass nor the COM.
 """
 
 from os import PathLike
-from typing import Dict, List, Optional, Union
+from typing import Callable, Dict, List, Optional, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -366,3 +366,18 @@ class Sim:
     def schedule_remove_payload(self, t: float, where: _Where) -> None: ...
     def schedule_deploy_legs(self, t: float) -> None: ...
     def schedule_retract_legs(self, t: float) -> None: ...
+
+class PlanError(ValueError):
+    """The planner rejected the task before solving (zero horizon, NaN, negative or
+    contradictory weights, an unreachable target, a bad initial state), or the SQP solve did
+    not converge."""
+
+def plan(
+    task: Union[Dict[str, object], str],
+    variant: str = "7dof",
+    progress: Optional[Callable[[Dict[str, float]], None]] = None,
+) -> Dict[str, Union[npt.NDArray[np.float64], float, int]]:
+    """Solve a whole-body plan (thesis 6.3.1) from a task dict or TOML text (the keys of a
+    ``ballbot plan`` task file). Returns per-knot arrays ``t``, ``q``, ``v``, ``a``, ``h``,
+    ``hdot`` (``[l; k]``), ``com``, ``contact_force``, ``ee_left``, ``ee_right`` and the solve's
+    ``iterations``, ``solve_s``, ``cost``, ``stationarity``, ``violation``."""
