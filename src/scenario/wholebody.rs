@@ -205,7 +205,7 @@ impl WholeBodyScript {
     }
 
     /// MPC solution at time `tp`: from the measured state at its step along its knots.
-    fn from_mpc(&self, tp: f64, knot: usize) -> (Vec<f64>, Vec<f64>) {
+    fn mpc_reference(&self, tp: f64, knot: usize) -> (Vec<f64>, Vec<f64>) {
         let s = (tp / self.plan.dt - knot as f64).max(0.0);
         let i = (s.floor() as usize).min(self.mpc_q.len().saturating_sub(1));
         let f = (s - i as f64).min(1.0);
@@ -249,7 +249,7 @@ impl Script for WholeBodyScript {
                 }
                 let (lean, rate) = along(&self.mpc_lean, tp / self.plan.dt - knot as f64, self.plan.dt);
                 stack.set_lean_feedforward(lean, rate);
-                self.from_mpc(tp, knot)
+                self.mpc_reference(tp, knot)
             }
             _ => {
                 let (lean, rate) = along(&self.offline_lean, tp / self.plan.dt, self.plan.dt);
@@ -262,10 +262,9 @@ impl Script for WholeBodyScript {
         r.ball_vel = [v[0], v[1]];
         r.yaw = q[4];
         r.yaw_rate = v[4];
-        for i in 0..n_arm.min(r.arm_q.len()) {
-            r.arm_q[i] = q[ARM0 + i];
-            r.arm_qd[i] = v[ARM0 + i];
-        }
+        let n = n_arm.min(r.arm_q.len());
+        r.arm_q[..n].copy_from_slice(&q[ARM0..ARM0 + n]);
+        r.arm_qd[..n].copy_from_slice(&v[ARM0..ARM0 + n]);
         Ok(())
     }
 

@@ -11,7 +11,7 @@ use ballbot_model::Model;
 use crate::error::PlanError;
 use crate::nlp::WholeBody;
 use crate::planner::{model_with_payloads, Plan};
-use crate::sqp::{Problem, Sqp, SqpSettings};
+use crate::sqp::{Problem, Profile, Sqp, SqpSettings};
 use crate::task::Task;
 
 /// Largest MPC horizon (6.3.2).
@@ -46,6 +46,8 @@ pub struct MpcStep {
     /// KKT residuals of the step's solution (violation of the balance equalities, stationarity).
     pub violation: f64,
     pub stationarity: f64,
+    /// Where the step's time went.
+    pub profile: Profile,
     /// The step failed and the previous solution (shifted) is returned.
     pub failed: Option<PlanError>,
 }
@@ -115,11 +117,12 @@ impl Mpc {
             self.nlp.set_tracking(refs);
             self.sqp.solve(&mut self.nlp, &guess, &mut |_| {})
         });
-        let (mut violation, mut stationarity) = (f64::NAN, f64::NAN);
+        let (mut violation, mut stationarity, mut profile) = (f64::NAN, f64::NAN, Profile::default());
         let failed = match outcome {
             Ok(report) => {
                 violation = report.last.violation;
                 stationarity = report.last.stationarity;
+                profile = report.profile;
                 self.last = Some(report.x);
                 None
             }
@@ -139,6 +142,6 @@ impl Mpc {
                 (0..nv).map(|j| (qs[k][j] - prev[j]) / self.nlp.dt).collect()
             })
             .collect();
-        MpcStep { q: qs, v: vs, solve_s: start.elapsed().as_secs_f64(), violation, stationarity, failed }
+        MpcStep { q: qs, v: vs, solve_s: start.elapsed().as_secs_f64(), violation, stationarity, profile, failed }
     }
 }

@@ -47,16 +47,16 @@ fn jacobians_match_finite_differences() {
         xm[c] -= eps;
         nlp.evaluate(&xp, &mut ep).unwrap();
         nlp.evaluate(&xm, &mut em).unwrap();
-        for r in 0..s.n_residual {
+        for (r, row) in jr.iter().enumerate() {
             let fd = (ep.residual[r] - em.residual[r]) / (2.0 * eps);
-            let err = (fd - jr[r][c]).abs() / (1.0 + fd.abs());
+            let err = (fd - row[c]).abs() / (1.0 + fd.abs());
             worst = worst.max(err);
-            assert!(err < 1e-5, "residual {r} column {c}: analytic {} fd {fd}", jr[r][c]);
+            assert!(err < 1e-5, "residual {r} column {c}: analytic {} fd {fd}", row[c]);
         }
-        for r in 0..s.n_equality {
+        for (r, row) in jc.iter().enumerate() {
             let fd = (ep.equality[r] - em.equality[r]) / (2.0 * eps);
-            let err = (fd - jc[r][c]).abs() / (1.0 + fd.abs());
-            assert!(err < 1e-5, "equality {r} column {c}: analytic {} fd {fd}", jc[r][c]);
+            let err = (fd - row[c]).abs() / (1.0 + fd.abs());
+            assert!(err < 1e-5, "equality {r} column {c}: analytic {} fd {fd}", row[c]);
         }
     }
     assert!(worst < 1e-5);
@@ -177,6 +177,10 @@ fn mpc_follows_the_offline_plan_in_closed_loop_on_the_model() {
         let step = mpc.step(k, &q, &v);
         assert!(step.failed.is_none(), "step {k}: {:?}", step.failed);
         times.push(step.solve_s);
+        if k == 20 {
+            let p = step.profile;
+            eprintln!("MPC step profile: total {:.2} ms: derivatives {:.2} ms, assembly {:.2} ms, QP {:.2} ms, line search {:.2} ms", 1e3 * step.solve_s, 1e3 * p.derivatives_s, 1e3 * p.assembly_s, 1e3 * p.qp_s, 1e3 * p.line_search_s);
+        }
         q = step.q[0].clone();
         v = step.v[0].clone();
     }
