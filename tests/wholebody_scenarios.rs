@@ -114,3 +114,11 @@ fn wb_base_through_the_mpc_keeps_balance() {
     let m = metrics("wb-base", &["mpc=true"]);
     assert!(!fell(&m));
 }
+
+#[test]
+fn wb_near_ee_is_deterministic() {
+    let o = RunOptions::default();
+    let a = run("wb-near-ee", &["duration_s=4".to_string()], &o).unwrap();
+    let b = run("wb-near-ee", &["duration_s=4".to_string()], &o).unwrap();
+    assert_eq!(a.series.data, b.series.data);
+}

@@ -11,7 +11,8 @@ use nalgebra::{Matrix3, Vector3};
 use crate::error::PlanError;
 use crate::nlp::WholeBody;
 use crate::sqp::{Iteration, Profile, Sqp, SqpSettings};
-use crate::task::Task;
+use crate::task::{arm_reach, Task};
+use ballbot_model::ballbot::{BALL_X, BALL_Y};
 
 /// The model with the task's point payloads at the hands.
 pub fn model_with_payloads(model: &Model, payload_kg: [f64; 2]) -> Result<Model, PlanError> {
@@ -77,6 +78,7 @@ impl Plan {
 pub struct Planner {
     pub nlp: WholeBody,
     pub sqp: Sqp,
+    task: Task,
 }
 
 impl Planner {
@@ -86,13 +88,46 @@ impl Planner {
         let m = model_with_payloads(model, task.payload_kg)?;
         let nlp = WholeBody::new(m, task)?;
         let sqp = Sqp::new(crate::sqp::Problem::structure(&nlp).clone(), SqpSettings::default());
-        Ok(Planner { nlp, sqp })
+        Ok(Planner { nlp, sqp, task: task.clone() })
     }
 
-    /// Initial guess: the robot standing at its initial configuration (velocity carried on).
+    /// Initial guess (the linearisation point of the first QP, the planner's only warm start
+    /// since clarabel has none): the posture held, and the ball rolled on a minimum-jerk path
+    /// over the first 70 % of the horizon to where the task needs it: the base target, or
+    /// within half an arm's reach of the farthest hand target.
     pub fn initial_guess(&self) -> Vec<f64> {
-        let nv = self.nlp.q0.len();
-        (1..=self.nlp.n).flat_map(|k| (0..nv).map(move |j| (j, k))).map(|(j, k)| self.nlp.q0[j] + self.nlp.v0[j] * self.nlp.dt * k as f64).collect()
+        let nlp = &self.nlp;
+        let nv = nlp.q0.len();
+        let start = [nlp.q0[BALL_X], nlp.q0[BALL_Y]];
+        let goal = match self.task.targets.base {
+            Some(b) => b,
+            None => {
+                let reach = 0.5 * arm_reach(&nlp.model);
+                self.task.targets.ee.iter().flatten().fold(start, |g, t| {
+                    let d = [t.position[0] - start[0], t.position[1] - start[1]];
+                    let n = d[0].hypot(d[1]);
+                    if n <= reach {
+                        g
+                    } else {
+                        [start[0] + d[0] * (1.0 - reach / n), start[1] + d[1] * (1.0 - reach / n)]
+                    }
+                })
+            }
+        };
+        let mut x = Vec::with_capacity(nlp.n * nv);
+        for k in 1..=nlp.n {
+            let s = (k as f64 / (0.7 * nlp.n as f64)).min(1.0);
+            let blend = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+            for j in 0..nv {
+                let carried = nlp.q0[j] + nlp.v0[j] * nlp.dt * k as f64;
+                x.push(match j {
+                    BALL_X => carried + blend * (goal[0] - start[0]),
+                    BALL_Y => carried + blend * (goal[1] - start[1]),
+                    _ => carried,
+                });
+            }
+        }
+        x
     }
 
     /// Solve from `guess` (or the standing guess), reporting every SQP iteration.

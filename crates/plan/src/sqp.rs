@@ -401,6 +401,7 @@ impl Sqp {
             let mut alpha = 1.0;
             let mut accepted = false;
             let mut evals = 0.0;
+            let mut soc_s = 0.0;
             let mut step = d.clone();
             let mut corrected = false;
             while alpha >= self.settings.min_step {
@@ -430,7 +431,7 @@ impl Sqp {
                     let soc = self.solve_qp();
                     let spent = tq.elapsed().as_secs_f64();
                     profile.qp_s += spent;
-                    evals += spent;
+                    soc_s += spent;
                     if let Ok((dc, _, _, _)) = soc {
                         step = dc;
                         continue;
@@ -441,7 +442,7 @@ impl Sqp {
             }
             levenberg = if alpha >= 1.0 { (levenberg * 0.1).max(self.settings.levenberg) } else if alpha < 0.3 { (levenberg * 10.0).min(1e6) } else { levenberg };
             profile.derivatives_s += evals;
-            profile.line_search_s += t.elapsed().as_secs_f64() - evals;
+            profile.line_search_s += t.elapsed().as_secs_f64() - evals - soc_s;
             if !accepted {
                 return Err(PlanError::LineSearch { iteration, merit: merit0, slope, violation });
             }

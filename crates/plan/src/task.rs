@@ -310,7 +310,7 @@ impl Task {
         // Rest to rest at the acceleration and speed limits.
         let a = self.limits.ball_acceleration;
         let travel = if ball_speed * ball_speed / a < a * t * t / 4.0 { ball_speed * (t - ball_speed / a) } else { a * t * t / 4.0 };
-        let (reach, height) = arm_reach(model);
+        let (reach, height) = reach_and_height(model);
         let lean_reach = height * self.limits.lean_rad.sin();
         if let Some(b) = self.targets.base {
             let d = (b[0] - q0[BALL_X]).hypot(b[1] - q0[BALL_Y]);
@@ -385,8 +385,13 @@ impl Task {
     }
 }
 
+/// Arm reach from the shoulder (sum of the arm's link offsets).
+pub(crate) fn arm_reach(model: &Model) -> f64 {
+    reach_and_height(model).0
+}
+
 /// Arm reach from the shoulder (sum of the arm's link offsets) and shoulder height.
-fn arm_reach(model: &Model) -> (f64, f64) {
+fn reach_and_height(model: &Model) -> (f64, f64) {
     let joints = model.joints();
     let first = joints.iter().position(|j| j.name.starts_with("right_")).unwrap_or(joints.len());
     let reach: f64 = joints.iter().skip(first + 1).filter(|j| j.name.starts_with("right_")).map(|j| j.placement.trans.norm()).sum();
