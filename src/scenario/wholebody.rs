@@ -1,8 +1,10 @@
 //! The whole-body planning experiments of 6.4 as scenarios: an offline plan (6.3.1) solved
-//! before the run, then executed in the simulator through the MPC of 6.3.2, whose output feeds
-//! the balancing controller (ball references; the lean follows from the cascade and its
-//! COM-lean) and the arm joint impedance (6.23). The MPC runs in-tick every knot (0.1 s) for
-//! determinism; a failed step keeps the last valid plan and is counted as an event.
+//! before the run, then executed in the simulator through the balancing controller (ball
+//! position and velocity references plus the planned lean of the COM-aligned virtual
+//! ballbot as feed-forward; the cascade and its COM-lean keep balance) and the arm joint
+//! impedance (6.23). With `mpc=true` the MPC of 6.3.2 runs in-tick every knot (0.1 s, for
+//! determinism) from the simulated state and its solution becomes those references; a failed
+//! step keeps the last valid plan and is counted (`mpc_failures`).
 
 use std::time::Instant;
 

@@ -251,13 +251,6 @@ impl WholeBody {
             .collect()
     }
 
-    /// Replace the targets (6.8 references).
-    pub fn set_ee_target(&mut self, hand: usize, position: Vector3<f64>) {
-        if let Some(p) = self.ee_target_p.get_mut(hand) {
-            *p = position;
-        }
-    }
-
     fn build_structure(&mut self, task: &Task) -> Result<Structure, PlanError> {
         let nv = self.nv;
         let n = self.n;
