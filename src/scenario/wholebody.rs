@@ -2,8 +2,10 @@
 //! before the run, then executed in the simulator through the balancing controller (ball
 //! position and velocity references plus the planned lean of the COM-aligned virtual
 //! ballbot as feed-forward; the cascade and its COM-lean keep balance) and the arm joint
-//! impedance (6.23). With `mpc=true` the MPC of 6.3.2 runs in-tick every knot (0.1 s, for
-//! determinism) from the simulated state and its solution becomes those references; a failed
+//! impedance (6.23). By default the MPC of 6.3.2 runs in-tick every knot (0.1 s, for
+//! determinism) and its solution becomes those references; it starts from the measured arm
+//! state and from its own predicted base state (the cascade closes the base loop; from the
+//! measured base state, `mpc_measured_base=true`, the loop does not keep balance). A failed
 //! step keeps the last valid plan and is counted (`mpc_failures`).
 
 use std::time::Instant;
@@ -53,7 +55,8 @@ pub fn specs(e: Experiment) -> Vec<Spec> {
         Spec::real("target_x", target[0], -5.0, 5.0, "m", "target x (hand or ball)"),
         Spec::real("target_y", target[1], -5.0, 5.0, "m", "target y (hand or ball)"),
         Spec::real("target_z", target[2], 0.0, 2.5, "m", "target height (hand)"),
-        Spec::flag("mpc", false, "execute through the MPC (default: the offline plan through the balancing cascade; the MPC in the loop does not yet keep balance)"),
+        Spec::flag("mpc", true, "execute through the MPC of 6.3.2 (false: the offline plan through the balancing cascade)"),
+        Spec::flag("mpc_measured_base", false, "start each MPC step from the measured ball, lean and yaw (default: the MPC's prediction, the cascade closing the base loop)"),
         Spec::count("mpc_horizon", 10, 1, 10, "MPC knots (<= 10, 6.3.2)"),
         Spec::real("mpc_tracking", 100.0, 0.0, 1e6, "", "weight of the MPC's tracking of the offline plan"),
         Spec::real("start_s", 0.5, 0.0, 10.0, "s", "time the plan starts"),
@@ -137,6 +140,7 @@ pub fn build(e: Experiment, p: &Params) -> Result<(Setup, Box<dyn Script>), Scen
         mpc_v: Vec::new(),
         mpc_times: Vec::new(),
         mpc_failures: 0,
+        measured_base: p.flag("mpc_measured_base"),
         offline_lean,
         mpc_lean: Vec::new(),
         data,
@@ -160,6 +164,8 @@ struct WholeBodyScript {
     mpc_v: Vec<Vec<f64>>,
     mpc_times: Vec<f64>,
     mpc_failures: u32,
+    /// Start each MPC step from the measured base state instead of its prediction.
+    measured_base: bool,
     /// COM angle about the ball centre (the virtual ballbot's lean, 3.2.4) at each offline
     /// knot and at each knot of the last MPC solution.
     offline_lean: Vec<[f64; 2]>,
@@ -238,13 +244,26 @@ impl Script for WholeBodyScript {
             Some(mpc) if knot + 1 < self.plan.knots.len() => {
                 if self.mpc_knot != Some(knot) {
                     let t0 = Instant::now();
-                    let step = mpc.step(knot, &self.last_q, &self.last_v);
+                    // The base state (ball, lean, yaw) and every velocity are the MPC's own
+                    // prediction: the balancing cascade closes the base loop on its references
+                    // at 500 Hz. The arm positions are measured (a measured arm velocity, held
+                    // by the acceleration cost, would persist and run the arm away).
+                    let (mut q0, mut v0) = (self.last_q.clone(), self.last_v.clone());
+                    if !self.measured_base {
+                        let (q, v) = match (self.mpc_q.get(1), self.mpc_v.get(1)) {
+                            (Some(q), Some(v)) => (q.clone(), v.clone()),
+                            _ => (self.plan.knots[knot].q.clone(), self.plan.knots[knot].v.clone()),
+                        };
+                        q0[..NB].copy_from_slice(&q[..NB]);
+                        v0.copy_from_slice(&v);
+                    }
+                    let step = mpc.step(knot, &q0, &v0);
                     self.mpc_times.push(t0.elapsed().as_secs_f64());
                     if step.failed.is_some() {
                         self.mpc_failures += 1;
                     }
-                    self.mpc_q = std::iter::once(self.last_q.clone()).chain(step.q).collect();
-                    self.mpc_v = std::iter::once(self.last_v.clone()).chain(step.v).collect();
+                    self.mpc_q = std::iter::once(q0).chain(step.q).collect();
+                    self.mpc_v = std::iter::once(v0).chain(step.v).collect();
                     let (model, data) = (&self.model, &mut self.data);
                     self.mpc_lean = self.mpc_q.iter().map(|q| virtual_lean(model, data, q)).collect();
                     self.mpc_knot = Some(knot);
