@@ -11,6 +11,7 @@ use std::borrow::Cow;
 
 mod scenario;
 mod client;
+mod plan;
 mod sim;
 mod taskspace;
 
@@ -749,6 +750,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     scenario::add_to_module(m)?;
     taskspace::add_to_module(m)?;
     client::add_to_module(m)?;
+    plan::add_to_module(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("CMU_BALLBOT_7DOF_URDF", CMU_BALLBOT_7DOF_URDF)?;
     m.add("CMU_BALLBOT_2DOF_URDF", CMU_BALLBOT_2DOF_URDF)?;

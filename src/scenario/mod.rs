@@ -13,6 +13,7 @@ mod runner;
 pub mod stack;
 pub mod taskspace;
 pub mod manipulation;
+pub mod wholebody;
 
 pub use catalog::{find, Definition, CATALOG};
 pub use metrics::{Metric, Metrics};

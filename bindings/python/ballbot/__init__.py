@@ -34,6 +34,7 @@ from ._native import (
     ModelError,
     ScenarioError,
     ResidualObserver,
+    PlanError,
     Sensors,
     Sim,
     SimError,
@@ -42,6 +43,7 @@ from ._native import (
     TaskSpaceImpedance,
     UnknownFrameError,
     __version__,
+    plan,
 )
 from . import scenario
 
@@ -54,6 +56,7 @@ __all__ = [
     "ModelError",
     "ScenarioError",
     "ResidualObserver",
+    "PlanError",
     "Sensors",
     "Sim",
     "SimError",
@@ -63,4 +66,5 @@ __all__ = [
     "UnknownFrameError",
     "__version__",
     "scenario",
+    "plan",
 ]
