@@ -28,7 +28,10 @@ STANDARD = ["fell", "duration_s", "ball_error_max_m", "ball_error_steady_m", "le
 
 
 def test_list_names_every_scenario_in_catalogue_order():
-    assert scenario.list() == SCENARIOS
+    names = scenario.list()
+    assert names[: len(SCENARIOS)] == SCENARIOS
+    assert {"wrench-estimate", "ee-min-jerk", "box-pick", "wb-single-ee", "wb-far-ee"} <= set(names)
+    assert len(set(names)) == len(names)
     assert ballbot.scenario is scenario
 
 
