@@ -3,8 +3,6 @@
 //! and the jitter statistics touch no heap once started. A counting global allocator wraps
 //! `System`, per thread so the log writer thread and other tests do not disturb it.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 
 use ballbot::config::Config;
 use ballbot::daemon::core::{Target, TickInputs};
@@ -12,40 +10,10 @@ use ballbot::daemon::rt::{Clock, JitterStats, MonotonicClock};
 use ballbot::daemon::{log, sim_core};
 use ballbot::supervisor::Request;
 
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn bump() {
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        bump();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        bump();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        bump();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: ballbot_testkit::CountingAllocator = ballbot_testkit::CountingAllocator;
 
-fn allocations() -> u64 {
-    ALLOCATIONS.with(|c| c.get())
-}
+use ballbot_testkit::allocations;
 
 #[test]
 fn the_control_thread_allocates_nothing_per_tick() {

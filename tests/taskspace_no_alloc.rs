@@ -2,8 +2,6 @@
 //! not touch the heap: a counting global allocator around 1000 ticks of the stack (estimate,
 //! balance, both arms every tick) on sensor frames recorded from a closed-loop run.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use ballbot::executive::{ControlStack, Executive, Schedule};
 use ballbot::scenario::stack::{BallbotStack, StackConfig};
@@ -13,26 +11,8 @@ use ballbot_io::{ActuatorCommand, SimTransport};
 use ballbot_model::Model;
 use ballbot_sim::{Sim, SimConfig, Variant};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: ballbot_testkit::CountingAllocator = ballbot_testkit::CountingAllocator;
 
 fn stack() -> BallbotStack {
     let model = Model::from_urdf_str(Variant::SevenDof.urdf()).unwrap();
@@ -62,13 +42,13 @@ fn the_task_space_tick_does_not_allocate() {
     }
     let stack = exec.stack_mut();
     let mut command = ActuatorCommand::default();
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = ballbot_testkit::allocations();
     for f in &frames {
         stack.estimate(f, f.t);
         stack.balance(f.t, &mut command);
         stack.arms(f.t, &mut command);
     }
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    let after = ballbot_testkit::allocations();
     assert!(command.is_finite());
     let ts = stack.task_space().unwrap();
     assert!(ts.output(Arm::Right).is_some(), "the right arm ran its task-space law");

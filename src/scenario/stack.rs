@@ -253,14 +253,7 @@ impl BallbotStack {
         if self.plan.is_none() && t >= start {
             self.plan = Some(FlatPlan::rest_to_rest([self.params.x, self.params.y], self.refs.ball, goal, duration, start)?);
         }
-        if let Some(plan) = &self.plan {
-            let p = plan.sample(t);
-            self.refs.ball = p.position;
-            self.refs.ball_vel = p.velocity;
-            self.plan_point.lean = p.lean;
-            self.plan_point.lean_rate = p.lean_rate;
-            self.plan_point.drive_torque = p.drive_torque;
-        }
+        self.follow_ball_move(t);
         Ok(())
     }
 

@@ -1,8 +1,6 @@
 //! The control-path `step`s of the arms and estimation crates do not touch the heap: a
 //! counting global allocator around a few hundred ticks of each, after construction.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use ballbot_arms::{Arm, InertiaSchedule, JointImpedance, JointImpedanceConfig, JointImpedanceInput, JointSample, JointTrajectory, SafetyConfig, Waypoint};
 use ballbot_estimation::{
@@ -12,34 +10,14 @@ use ballbot_estimation::{
 use ballbot_model::Model;
 use nalgebra::{SVector, Vector2, Vector3};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: ballbot_testkit::CountingAllocator = ballbot_testkit::CountingAllocator;
 
 const URDF_7DOF: &str = include_str!("../../../robots/cmu_ballbot_7dof.urdf");
 const URDF_2DOF: &str = include_str!("../../../robots/cmu_ballbot_2dof.urdf");
 
-fn allocations_during(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
-    f();
-    ALLOCATIONS.load(Ordering::SeqCst) - before
+fn allocations_during(f: impl FnOnce()) -> u64 {
+    ballbot_testkit::allocations_during(f).0
 }
 
 #[test]

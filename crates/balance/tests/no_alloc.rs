@@ -1,7 +1,5 @@
 //! The per-tick functions do not allocate: a counting global allocator around them.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use ballbot_balance::{
     BalanceConfig, BalanceController, BalanceDesign, BalanceInput, BalanceReference, BallOdometry, BallbotParams, ComLean, DesignSpec, FlatPlan, Hand, OdometryConfig,
@@ -9,26 +7,8 @@ use ballbot_balance::{
 };
 use ballbot_model::Model;
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: ballbot_testkit::CountingAllocator = ballbot_testkit::CountingAllocator;
 
 fn ok<T, E: std::fmt::Display>(r: Result<T, E>) -> T {
     r.unwrap_or_else(|e| panic!("{e}"))
@@ -46,7 +26,7 @@ fn control_tick_does_not_allocate() {
     let plan = ok(FlatPlan::rest_to_rest([params.x, params.y], [0.0, 0.0], [1.0, 0.5], 4.0, 0.0));
     let arms = [0.3; 14];
     let rates = [0.1; 14];
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = ballbot_testkit::allocations();
     let mut acc = 0.0;
     for k in 0..1000 {
         let t = k as f64 * 0.002;
@@ -68,7 +48,7 @@ fn control_tick_does_not_allocate() {
         });
         acc += out.drive_torque[0];
     }
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    let after = ballbot_testkit::allocations();
     assert!(acc.is_finite());
     assert_eq!(after - before, 0, "the control tick allocated {} times", after - before);
 }
