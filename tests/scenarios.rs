@@ -3,26 +3,11 @@
 //! Figures the simulation does not reach are `#[ignore]`d with the measured number and the
 //! reason; they are listed in the closing note of the balancing issue.
 
-use ballbot::scenario::{run, Metric, Metrics, RunOptions};
+use ballbot::scenario::{run, Metrics, RunOptions};
 
-fn metrics(name: &str, overrides: &[&str]) -> Metrics {
-    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    match run(name, &o, &RunOptions::default()) {
-        Ok(out) => out.metrics,
-        Err(e) => panic!("{name}: {e}"),
-    }
-}
-
-fn num(m: &Metrics, key: &str) -> f64 {
-    match m.get(key) {
-        Some(Metric::Number(x)) => *x,
-        other => panic!("metric {key}: {other:?}"),
-    }
-}
-
-fn fell(m: &Metrics) -> bool {
-    matches!(m.get("fell"), Some(Metric::Flag(true)))
-}
+#[path = "common/metrics.rs"]
+mod metrics;
+use metrics::{fell, metrics, num};
 
 /// Percentage by which COM-lean reduces the largest ball error.
 fn reduction(with: &Metrics, without: &Metrics) -> f64 {

@@ -2,26 +2,11 @@
 //! solved by the SQP of crates/plan and executed in the simulator through the balancing
 //! cascade and the arm joint impedance, with sensor noise on.
 
-use ballbot::scenario::{run, Metric, Metrics, RunOptions};
+use ballbot::scenario::{run, Metrics, RunOptions};
 
-fn metrics(name: &str, overrides: &[&str]) -> Metrics {
-    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    match run(name, &o, &RunOptions::default()) {
-        Ok(out) => out.metrics,
-        Err(e) => panic!("{name}: {e}"),
-    }
-}
-
-fn num(m: &Metrics, key: &str) -> f64 {
-    match m.get(key) {
-        Some(Metric::Number(x)) => *x,
-        other => panic!("metric {key}: {other:?}"),
-    }
-}
-
-fn fell(m: &Metrics) -> bool {
-    matches!(m.get("fell"), Some(Metric::Flag(true)))
-}
+#[path = "common/metrics.rs"]
+mod metrics;
+use metrics::{fell, metrics, num};
 
 /// Balance kept: no fall, and the robot at rest at the end (momentum near zero).
 fn assert_balanced(name: &str, m: &Metrics) {
