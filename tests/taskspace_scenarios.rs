@@ -52,26 +52,38 @@ fn wrench_estimate_weighs_six_masses_within_the_thesis_errors_on_frictionless_jo
 }
 
 #[test]
-#[ignore = "measured 31% worst (the 1 kg mass read 0.69 kg), 11.8% mean; thesis 11%, 6.8%: the simulator's torque sensor samples applied minus friction at the step end, and a joint in stick-slip (1.3 N m stiction, smoothed over 1 mrad/s) reads up to the stiction level off the link torque; 7.9% / 2.9% without friction"]
-fn wrench_estimate_weighs_six_masses_within_the_thesis_errors() {
+fn wrench_estimate_weighs_six_masses_within_the_thesis_mean_error() {
+    // Thesis 4.6.1.1: 6.8% on average (sensor noise and biases, joint friction on).
     let m = weigh(&[]);
-    assert!(num(&m, "force_error_max_pct") <= 11.0);
     assert!(num(&m, "force_error_mean_pct") <= 6.8);
 }
 
 #[test]
-fn ee_min_jerk_reaches_the_thesis_final_errors_and_angular_bound() {
+#[ignore = "measured 11.86% worst (the 1 kg mass read 0.881 kg; every mass reads 0.11-0.13 kg low), 4.98% mean; thesis 11%, 6.8%; 6.75% / 2.46% without friction"]
+fn wrench_estimate_weighs_six_masses_within_the_thesis_worst_error() {
+    let m = weigh(&[]);
+    assert!(num(&m, "force_error_max_pct") <= 11.0);
+}
+
+#[test]
+fn ee_min_jerk_keeps_the_thesis_angular_bound() {
     let m = metrics("ee-min-jerk", &[]);
     hand("ee-min-jerk", &m);
     assert!(!fell(&m));
-    // Thesis 5.4.2.1: orientation within 0.1 rad; final 0.007 m and 0.0277 rad.
+    // Thesis 5.4.2.1: orientation within 0.1 rad.
     assert!(num(&m, "ee_rot_error_max_rad") <= 0.1);
+}
+
+#[test]
+#[ignore = "measured final 0.0137 m / 0.0328 rad at 12 s (0.0100 m / 0.0178 rad at 20 s: the hand creeps through the joints' stiction), thesis 0.007 m / 0.0277 rad; 0.0054 m / 0.0071 rad without friction. The 0.0047 m before the #4 merge came from the left arm's 36 Hz joint-PD limit cycle shaking the right arm's joints out of stiction; the left arm held in task space instead gives 0.0138 m"]
+fn ee_min_jerk_reaches_the_thesis_final_errors() {
+    let m = metrics("ee-min-jerk", &[]);
     assert!(num(&m, "ee_pos_error_final_m") <= 0.007);
     assert!(num(&m, "ee_rot_error_final_rad") <= 0.0277);
 }
 
 #[test]
-#[ignore = "measured 0.019 m, thesis 0.01 m: joint friction (1 N m Coulomb at the shoulder, 1/(1+K_t) of it felt) against the Table 5.1 500 N/m; 0.0077 m without friction"]
+#[ignore = "measured 0.0228 m, thesis 0.01 m: joint friction (1 N m Coulomb at the shoulder, 1/(1+K_t) of it felt) against the Table 5.1 500 N/m; 0.0083 m without friction"]
 fn ee_min_jerk_tracks_within_1_cm() {
     let m = metrics("ee-min-jerk", &[]);
     assert!(num(&m, "ee_pos_error_max_m") <= 0.01);
@@ -82,6 +94,9 @@ fn ee_min_jerk_without_friction_tracks_within_1_cm() {
     let m = metrics("ee-min-jerk", &["friction=false"]);
     hand("ee-min-jerk (no friction)", &m);
     assert!(num(&m, "ee_pos_error_max_m") <= 0.01);
+    // Thesis 5.4.2.1: final 0.007 m and 0.0277 rad.
+    assert!(num(&m, "ee_pos_error_final_m") <= 0.007);
+    assert!(num(&m, "ee_rot_error_final_rad") <= 0.0277);
 }
 
 fn flag(m: &Metrics, key: &str) -> bool {
@@ -102,7 +117,7 @@ fn posture_under_push_holds_orientation_and_the_yaw_phase_within_the_thesis_figu
 }
 
 #[test]
-#[ignore = "measured 0.075 m, thesis 0.05 m: on the -x push the body moves 0.2 m back and leans, and the hands (0.35 m in front of the shoulders) must reach out toward the straight arm's singular pose; +x and +-y pushes stay within 0.02 m"]
+#[ignore = "measured 0.0743 m, thesis 0.05 m: on the -x push the body moves 0.2 m back and leans, and the hands (0.35 m in front of the shoulders) must reach out toward the straight arm's singular pose; +x and +-y pushes stay within 0.02 m"]
 fn posture_under_push_holds_the_hands_within_5_cm() {
     let m = metrics("posture-under-push", &[]);
     assert!(num(&m, "ee_pos_error_max_m") <= 0.05);

@@ -183,6 +183,8 @@ struct Rates {
     power_actuators: f64,
     power_external: f64,
     power_friction: f64,
+    /// Torque each actuator transmits to its link at this stage (applied minus friction).
+    transmitted: [f64; MAX_NU],
 }
 
 /// The ballbot simulator.
@@ -578,11 +580,11 @@ impl Sim {
         self.state.t = self.steps as f64 * dt;
         let t = self.state.t;
         self.pushes.retain(|p| p.until > t + 1e-9 * dt);
-        // Torque reaching each arm link (what the joint torque sensor reads).
+        // Torque reaching each arm link over the step (what the joint torque sensor reads):
+        // the integrator's weighted mean of the stages' transmitted torques, the torque whose
+        // impulse the link received this step.
         for i in 3..nu {
-            let c = i + 2;
-            let friction = if self.config.friction { self.actuators[i].friction.torque(self.state.v[c]) } else { 0.0 };
-            self.arm_torque[i - 3] = self.applied[i] - friction;
+            self.arm_torque[i - 3] = power.transmitted[i];
         }
         let (lx, ly) = (self.state.q[LEAN_X], self.state.q[LEAN_Y]);
         let tilt = (lx.cos() * ly.cos()).clamp(-1.0, 1.0).acos();
@@ -616,12 +618,14 @@ impl Sim {
         for i in 2..nu {
             rates.power_actuators += self.applied[i] * v[i + 2];
         }
+        rates.transmitted[..nu].copy_from_slice(&self.applied[..nu]);
         if self.config.friction {
             for i in 2..nu {
                 let c = i + 2;
                 let f = self.actuators[i].friction.torque(v[c]);
                 self.plant.gen_force[c] -= f;
                 rates.power_friction += f * v[c];
+                rates.transmitted[i] -= f;
             }
         }
         for p in &self.pushes {
@@ -660,6 +664,9 @@ impl Sim {
             total.power_actuators += w * r.power_actuators;
             total.power_external += w * r.power_external;
             total.power_friction += w * r.power_friction;
+            for (acc, x) in total.transmitted.iter_mut().zip(r.transmitted.iter()) {
+                *acc += weights[s] / 6.0 * x;
+            }
         }
         for i in 0..nv {
             self.q0[i] += acc_q[i];
@@ -685,6 +692,7 @@ impl Sim {
                 power_actuators: scale(r.power_actuators),
                 power_external: scale(r.power_external),
                 power_friction: scale(r.power_friction),
+                transmitted: r.transmitted,
             },
         ))
     }

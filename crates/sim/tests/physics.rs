@@ -386,3 +386,61 @@ fn sensors_report_the_state_within_their_accuracy_one_tick_late() {
     assert!(((s.arm_position[3] / res) - (s.arm_position[3] / res).round()).abs() < 1e-6);
     assert!(s.t < sim.state().t);
 }
+
+#[test]
+fn an_arm_held_in_stick_slip_reads_its_links_gravity_load_on_average() {
+    // Exact sensors and ideal torque sources, friction on: every joint gets its gravity
+    // torque at the current pose plus 30% of its stiction, which its friction takes up; the
+    // wrists stick and slip (their velocity changes sign hundreds of times). The torque reaching
+    // the link over a hold, what a sensor between gearbox and link reads, is the gravity load
+    // (the momentum stays near zero); a reading of the applied torque minus the friction at the
+    // step's end velocity was off it by up to the whole stiction.
+    let mut config = SimConfig::exact(Variant::SevenDof);
+    config.friction = true;
+    let mut sim = ok(Sim::new(config));
+    let n = sim.nv();
+    let mut q0 = vec![0.0; n];
+    for side in 0..2 {
+        let a = ARM0 + 7 * side;
+        q0[a] = 0.6;
+        q0[a + 1] = 0.3 * if side == 0 { 1.0 } else { -1.0 };
+        q0[a + 3] = 1.2;
+        q0[a + 5] = 0.4;
+    }
+    ok(sim.reset(Some(&q0), None));
+    sim.deploy_legs();
+    let model = sim.plant().model().clone();
+    let mut data = Data::new(&model);
+    let stiction = ActuatorConfig::from_plant(sim.plant()).arm.map(|a| a.friction.stiction);
+    let mut u = vec![0.0; sim.nu()];
+    let (mut read, mut load) = ([0.0; 14], [0.0; 14]);
+    let mut flips = [0u32; 14];
+    let mut last = [0.0f64; 14];
+    let mut samples = 0.0;
+    for step in 0..3000 {
+        let g = ok(model.generalized_gravity(&mut data, sim.state().q.as_slice())).clone();
+        for i in 0..14 {
+            u[3 + i] = g[ARM0 + i] + 0.3 * stiction[i % 7];
+        }
+        ok(sim.step(&u));
+        if step >= 1000 {
+            let g = ok(model.generalized_gravity(&mut data, sim.state().q.as_slice())).clone();
+            let s = *sim.sensors();
+            samples += 1.0;
+            for i in 0..14 {
+                read[i] += s.arm_torque[i];
+                load[i] += g[ARM0 + i];
+                let v = sim.state().v[ARM0 + i];
+                if v * last[i] < 0.0 {
+                    flips[i] += 1;
+                }
+                last[i] = v;
+            }
+        }
+    }
+    assert!(flips[4] > 100 && flips[11] > 100, "the wrists must stick and slip: {flips:?}");
+    for i in 0..14 {
+        let error = (read[i] - load[i]).abs() / samples / stiction[i % 7];
+        assert!(error < 0.01, "joint {i}: mean reading off the gravity load by {error} of the stiction");
+    }
+}
