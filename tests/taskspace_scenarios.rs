@@ -164,3 +164,22 @@ fn box_pick_squeezes_lifts_and_holds_the_box_while_balancing() {
     println!("box-pick: mass estimate {:.3} kg (true {:.1})", num(&m, "mass_estimate_kg"), num(&m, "mass_true_kg"));
     assert!((num(&m, "mass_estimate_kg") - num(&m, "mass_true_kg")).abs() <= 0.1 * num(&m, "mass_true_kg"));
 }
+
+#[test]
+fn dumbbell_lift_stays_well_below_the_actuator_limits_and_tracks_the_motion() {
+    let m = metrics("dumbbell-lift", &[]);
+    println!(
+        "dumbbell-lift: peak torque {:.3} of the limit (shoulder {:.1} N m, elbow {:.1} N m, wrist {:.1} N m), tracking {:.4} rad",
+        num(&m, "arm_torque_peak_ratio"),
+        num(&m, "right_shoulder_flexion_torque_peak_nm"),
+        num(&m, "right_elbow_torque_peak_nm"),
+        num(&m, "right_wrist_flexion_torque_peak_nm"),
+        num(&m, "arm_tracking_error_max_rad")
+    );
+    // Thesis 4.6.1.2: the 6.8 kg lift needs torques well below the Table 4.3 limits; the arm
+    // follows the motion (Fig. 4.21).
+    assert!(num(&m, "arm_torque_peak_ratio") <= 0.9);
+    assert!(num(&m, "arm_tracking_error_max_rad") <= 0.05);
+    // The shoulder carries the load at full extension: the lift is real.
+    assert!(num(&m, "right_shoulder_flexion_torque_peak_nm") >= 6.8 * 9.81 * 0.7);
+}

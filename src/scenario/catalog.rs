@@ -32,7 +32,7 @@ impl Definition {
     }
 }
 
-pub const CATALOG: [Definition; 14] = [
+pub const CATALOG: [Definition; 15] = [
     Definition {
         name: "lift-10kg-2dof",
         thesis: "3.3.1, Fig. 3.7",
@@ -174,6 +174,14 @@ pub const CATALOG: [Definition; 14] = [
         target: "force error <= 11% worst, 6.8% mean",
         specs: manipulation::wrench_estimate_specs,
         build: manipulation::wrench_estimate,
+    },
+    Definition {
+        name: "dumbbell-lift",
+        thesis: "4.6.1.2, Figs. 4.21-4.22",
+        summary: "on legs, the right arm in joint impedance lifts a 6.8 kg dumbbell from hanging over the turret to full extension and turns it at the shoulder",
+        target: "joint torques well below the actuator limits (Table 4.3)",
+        specs: manipulation::dumbbell_lift_specs,
+        build: manipulation::dumbbell_lift,
     },
     Definition {
         name: "ee-min-jerk",

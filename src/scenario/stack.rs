@@ -118,6 +118,12 @@ pub struct BallbotStack {
     gravity: [f64; MAX_NV],
     mass: f64,
     mass_lever: [f64; MAX_ARM],
+    /// Known loads held in the hands (kg, left and right) and the hand frames: part of the
+    /// arm model whose gravity the joint controller compensates (eq. 4.1).
+    hand_loads: [f64; 2],
+    hands: [FrameId; 2],
+    /// Gravity torques of the hand loads on the arm joints at this tick.
+    load_gravity: [f64; MAX_ARM],
     com: [f64; 2],
     com_rate: [f64; 2],
     lean_command: [f64; 2],
@@ -152,6 +158,7 @@ impl BallbotStack {
         let sites = [left?, right?];
         let name = |s: &Site| model.frames().get(s.frame).map(|f| f.name.clone()).unwrap_or_default();
         let com_lean = ComLean::with_sites(model.clone(), (&name(&sites[0]), sites[0].offset), (&name(&sites[1]), sites[1].offset))?;
+        let hands = [model.frame("ee_left")?, model.frame("ee_right")?];
         let mut kp = [0.0; MAX_ARM];
         let mut kd = [0.0; MAX_ARM];
         let mut effort = [0.0; MAX_ARM];
@@ -196,6 +203,9 @@ impl BallbotStack {
             gravity: [0.0; MAX_NV],
             mass: 0.0,
             mass_lever: [0.0; MAX_ARM],
+            hand_loads: [0.0; 2],
+            hands,
+            load_gravity: [0.0; MAX_ARM],
             com: [0.0; 2],
             com_rate: [0.0; 2],
             lean_command: [0.0; 2],
@@ -264,6 +274,36 @@ impl BallbotStack {
         Ok(())
     }
 
+    /// Known loads held in the hands (kg, left and right; a point mass at each hand frame)
+    /// that the joint controller's gravity compensation includes (eq. 4.1's `g` of the arm
+    /// model with what it holds). Rejects negative or non-finite masses.
+    pub fn set_hand_loads(&mut self, loads: [f64; 2]) -> Result<(), StackError> {
+        if loads.iter().any(|m| !m.is_finite() || *m < 0.0) {
+            return Err(StackError::Plan { reason: format!("hand loads {loads:?} kg must be finite and not negative") });
+        }
+        self.hand_loads = loads;
+        Ok(())
+    }
+
+    /// Gravity torques `-m J_p^T g` of the hand loads at the measured configuration.
+    fn update_load_gravity(&mut self) -> Result<(), StackError> {
+        self.load_gravity = [0.0; MAX_ARM];
+        let nv = self.model.nv();
+        let gvec = self.model.gravity();
+        for (frame, mass) in self.hands.iter().zip(self.hand_loads.iter()) {
+            if *mass == 0.0 {
+                continue;
+            }
+            self.model.frame_jacobian(&mut self.data, &self.q[..nv], *frame)?;
+            let jac = &self.data.jacobian;
+            for (i, g) in self.load_gravity.iter_mut().enumerate().take(self.n_arm) {
+                let c = NB + i;
+                *g -= mass * Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]).dot(&gvec);
+            }
+        }
+        Ok(())
+    }
+
     /// Static payload mass from the arm joint torques: the torque sensors read the model's
     /// gravity torque plus `-m J^T g` of the load at the sites (split evenly).
     fn estimate_payload(&mut self, frame: &SensorFrame) -> Result<(), StackError> {
@@ -321,6 +361,9 @@ impl ControlStack for BallbotStack {
         match self.model.generalized_gravity(&mut self.data, &self.q[..nv]) {
             Ok(g) => self.gravity[..nv].copy_from_slice(g.as_slice()),
             Err(_) => self.gravity = [0.0; MAX_NV],
+        }
+        if self.update_load_gravity().is_err() {
+            self.load_gravity = [0.0; MAX_ARM];
         }
         if let Some(ts) = self.task_space.as_deref_mut() {
             ts.estimate(frame, &self.q[..nv], &self.ball, &self.arm_rate[..n]);
@@ -384,7 +427,7 @@ impl ControlStack for BallbotStack {
                 let limit = 0.5 * self.effort[i];
                 self.arm_integral[i] = (self.arm_integral[i] + self.kp[i] * e * dt / ti).clamp(-limit, limit);
             }
-            let tau = g[NB + i] + self.kp[i] * e + self.kd[i] * ed + self.arm_integral[i];
+            let tau = g[NB + i] + self.load_gravity[i] + self.kp[i] * e + self.kd[i] * ed + self.arm_integral[i];
             command.arm[i] = tau.clamp(-self.effort[i], self.effort[i]);
         }
         if let Some(ts) = self.task_space.as_deref_mut() {
@@ -546,6 +589,25 @@ mod tests {
             damp = damp.max(modal(kd));
         }
         (stiff, damp)
+    }
+
+    #[test]
+    fn hand_loads_are_validated_and_weigh_on_the_arm_joints() {
+        let mut stack = BallbotStack::new(StackConfig::new(Variant::SevenDof)).unwrap_or_else(|e| panic!("{e}"));
+        assert!(stack.set_hand_loads([-1.0, 0.0]).is_err());
+        assert!(stack.set_hand_loads([0.0, f64::NAN]).is_err());
+        // The right arm straight forward: 2 kg at the hand weighs m g r on the shoulder.
+        stack.q[NB + 7] = std::f64::consts::FRAC_PI_2;
+        stack.set_hand_loads([0.0, 2.0]).unwrap_or_else(|e| panic!("{e}"));
+        stack.update_load_gravity().unwrap_or_else(|e| panic!("{e}"));
+        let nv = stack.model.nv();
+        stack.model.forward_kinematics(&mut stack.data, &stack.q[..nv]).unwrap_or_else(|e| panic!("{e}"));
+        let hand = stack.data.frame_placement(stack.hands[1]).map(|p| p.trans).unwrap_or_default();
+        let shoulder = stack.data.frame_placement(stack.model.frame("right_link1").unwrap_or_else(|e| panic!("{e}"))).map(|p| p.trans).unwrap_or_default();
+        // The shoulder flexion axis is lateral: the lever is the forward distance.
+        let lever = (hand - shoulder).x.abs();
+        assert!((stack.load_gravity[7].abs() - 2.0 * 9.81 * lever).abs() < 1e-6 * lever, "{} vs {}", stack.load_gravity[7], 2.0 * 9.81 * lever);
+        assert!(stack.load_gravity[..7].iter().all(|g| *g == 0.0));
     }
 
     #[test]
