@@ -183,3 +183,16 @@ fn dumbbell_lift_stays_well_below_the_actuator_limits_and_tracks_the_motion() {
     // The shoulder carries the load at full extension: the lift is real.
     assert!(num(&m, "right_shoulder_flexion_torque_peak_nm") >= 6.8 * 9.81 * 0.7);
 }
+
+#[test]
+fn box_pick_legs_lifts_the_box_with_both_arms_without_squashing_it() {
+    let m = metrics("box-pick-legs", &[]);
+    println!("box-pick-legs: lifted {:.3} m, squeeze max {:.1} N (min while lifted {:.1} N)", num(&m, "box_lift_m"), num(&m, "squeeze_force_max_n"), num(&m, "squeeze_force_min_lifted_n"));
+    // Thesis 4.6.1.3: both arms pick the box up (Fig. 4.23) ...
+    assert!(flag(&m, "box_held"));
+    assert!(num(&m, "box_lift_m") >= 0.8 * 0.15);
+    // ... and their compliance keeps it from being squashed: the squeeze stays under a tenth
+    // of what rigid hands closing 0.1 m inside its 3000 N/m sides would press (300 N).
+    assert!(num(&m, "squeeze_force_max_n") <= 0.1 * 3000.0 * 0.1);
+    assert!(num(&m, "squeeze_force_min_lifted_n") > 0.0);
+}

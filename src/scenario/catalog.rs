@@ -32,7 +32,7 @@ impl Definition {
     }
 }
 
-pub const CATALOG: [Definition; 15] = [
+pub const CATALOG: [Definition; 16] = [
     Definition {
         name: "lift-10kg-2dof",
         thesis: "3.3.1, Fig. 3.7",
@@ -182,6 +182,14 @@ pub const CATALOG: [Definition; 15] = [
         target: "joint torques well below the actuator limits (Table 4.3)",
         specs: manipulation::dumbbell_lift_specs,
         build: manipulation::dumbbell_lift,
+    },
+    Definition {
+        name: "box-pick-legs",
+        thesis: "4.6.1.3, Fig. 4.23",
+        summary: "on legs, the arms in joint impedance reach beside a box, then each arm's task-space admittance on its wrench estimate squeezes and lifts it",
+        target: "the box picked up with both arms, not squashed (the arms' compliance bounds the squeeze)",
+        specs: manipulation::box_pick_legs_specs,
+        build: manipulation::box_pick_legs,
     },
     Definition {
         name: "ee-min-jerk",

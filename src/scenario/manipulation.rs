@@ -4,11 +4,12 @@
 //! disturbances, and reports the hand metrics measured on the simulator's true state (as the
 //! thesis measured them with an external camera, 5.4.1).
 
-use ballbot_arms::{first_coordinate, Arm, ObjectFrame, Pose, TaskSpaceConfig};
+use ballbot_arms::admittance::{Admittance, AdmittanceConfig};
+use ballbot_arms::{first_coordinate, Arm, ObjectFrame, Pose, PoseSample, PoseSpline, TaskSpaceConfig};
 use ballbot_model::ballbot::MAX_NV;
 use ballbot_model::{Data, FrameId, Model};
 use ballbot_sim::{Attachment, Payload, Sim, Variant};
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3, Vector6};
 
 use super::catalog::{sim_config, stack_config};
 use super::metrics::{Metric, Metrics};
@@ -876,5 +877,261 @@ impl Script for DumbbellLift {
         }
         m.insert("arm_tracking_error_max_rad".into(), Metric::Number(self.tracking_max));
         m.insert("mass_true_kg".into(), Metric::Number(self.mass));
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// box-pick-legs (4.6.1.3)
+
+pub(super) fn box_pick_legs_specs() -> Vec<Spec> {
+    vec![
+        Spec::real("box_kg", 0.5, 0.0, 5.0, "kg", "mass of the (empty) box"),
+        Spec::real("clearance_m", 0.03, 0.0, 0.2, "m", "gap between each hand and the box when the admittance takes over"),
+        Spec::real("squeeze_m", 0.1, 0.0, 0.2, "m", "how far inside the box's width the separation target goes (the admittance and the joint stiffness in series with the sides)"),
+        Spec::real("contact_stiffness", 3000.0, 100.0, 1e5, "N/m", "stiffness of the box's sides"),
+        Spec::real("mu", 0.6, 0.05, 2.0, "", "friction coefficient hand-box"),
+        Spec::real("lift_m", 0.15, 0.0, 0.4, "m", "lift height of the object frame"),
+        Spec::real("lift_s", 3.0, 0.5, 30.0, "s", "duration of the lift"),
+        Spec::real("admittance_stiffness", 300.0, 10.0, 5000.0, "N/m", "translational stiffness K_s of the admittance (eq. 4.6); rotation: a tenth, N m/rad"),
+        Spec::real("admittance_mass", 2.0, 0.1, 50.0, "kg", "reference inertia M_d of the admittance (eq. 4.6); critically damped"),
+        Spec::real("duration_s", 14.0, 1.0, 600.0, "s", "simulated time"),
+    ]
+}
+
+/// Phases of box-pick-legs (s): joint impedance to the pre-grasp pose, admittance from
+/// `ADMIT_AT`, squeeze, grasp, lift.
+const APPROACH_S: f64 = 3.0;
+const ADMIT_AT: f64 = 4.0;
+const LEGS_SQUEEZE_AT: f64 = 4.5;
+const LEGS_GRASP_AT: f64 = 6.5;
+const LEGS_LIFT_AT: f64 = 7.0;
+
+/// One arm's admittance and the desired pose it follows.
+struct AdmittanceArm {
+    admittance: Admittance,
+    desired: PoseSpline,
+}
+
+/// On legs the arms, in joint impedance (4.4.1), move the hands beside the box; the task-space
+/// admittance of each arm (4.4.2, eq. 4.6), driven by the hand wrench estimate (4.4.3),
+/// then integrates their joint references to squeeze the box in the object frame (5.5.3) and
+/// lift it (Fig. 4.23).
+struct BoxPickLegs {
+    plan: super::stack::ArmPlan,
+    model: Model,
+    data: Data,
+    frames: [FrameId; 2],
+    config: AdmittanceConfig,
+    arms: Option<[AdmittanceArm; 2]>,
+    truth: Truth,
+    contact: BoxContact,
+    frame: Option<ObjectFrame>,
+    clearance: f64,
+    squeeze: f64,
+    lift: f64,
+    lift_s: f64,
+    start_z: f64,
+    lift_achieved: f64,
+    ticks: u64,
+}
+
+/// The box between the hands: its sides push each hand out with `k (w - s)` along the
+/// object's y axis when the hands' separation `s` is below the width `w`; it is lifted with
+/// the hands (a payload split between them) once friction can carry it, `2 mu f_n >= m g`.
+struct BoxContact {
+    mass: f64,
+    stiffness: f64,
+    mu: f64,
+    width: f64,
+    grasped: bool,
+    dropped: bool,
+    squeeze_max: f64,
+    squeeze_min_lifted: f64,
+}
+
+impl BoxContact {
+    /// Push the hands with the box's sides; grasp (from `grasp_at`) or drop it. Returns the
+    /// normal force (N).
+    fn step(&mut self, t: f64, grasp_at: f64, sim: &mut Sim, hands: &[Pose; 2], frame: &ObjectFrame) -> Result<f64, ScenarioError> {
+        let y = frame.pose.orientation * Vector3::y();
+        let separation = (hands[0].position - hands[1].position).dot(&y);
+        let normal = (self.stiffness * (self.width - separation)).max(0.0);
+        if normal > 0.0 {
+            let f = y * normal;
+            sim.push("ee_left", [f.x, f.y, f.z, 0.0, 0.0, 0.0], DT)?;
+            sim.push("ee_right", [-f.x, -f.y, -f.z, 0.0, 0.0, 0.0], DT)?;
+        }
+        self.squeeze_max = self.squeeze_max.max(normal);
+        let carried = 2.0 * self.mu * normal >= self.mass * 9.81;
+        if !self.grasped && t >= grasp_at && carried && self.mass > 0.0 {
+            sim.add_payload(Attachment::BothHands, Payload::point(self.mass))?;
+            self.grasped = true;
+        }
+        if self.grasped && !self.dropped {
+            self.squeeze_min_lifted = self.squeeze_min_lifted.min(normal);
+            if !carried {
+                sim.remove_payload(Attachment::BothHands)?;
+                self.dropped = true;
+            }
+        }
+        Ok(normal)
+    }
+
+    fn held(&self) -> bool {
+        self.grasped && !self.dropped
+    }
+}
+
+pub(super) fn box_pick_legs(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    let variant = Variant::SevenDof;
+    let mut sim = Sim::new(sim_config(p, variant))?;
+    sim.deploy_legs();
+    let mut stack = BallbotStack::new(stack_config(p, variant, PayloadSensing::None))?;
+    // The wrench observers of both arms (4.4.3; the arms stay in joint mode).
+    let model = Model::from_urdf_str(variant.urdf()).map_err(StackError::from)?;
+    let mut c = TaskSpaceArmsConfig::new(DT);
+    c.wrench_source = WrenchSource::FixedBase;
+    stack.set_task_space(TaskSpaceArms::new(model.clone(), c)?);
+    // From hanging to the hands beside the box (joint impedance, 4.4.1).
+    let pregrasp = hands_forward(0.0, 1.8, 0.15);
+    let pose = |side: usize| -> [f64; 7] { std::array::from_fn(|i| pregrasp[5 + 7 * side + i]) };
+    let mut plan = super::stack::ArmPlan::new(variant);
+    plan.arms_to(0.5, &pose(0), &pose(1), APPROACH_S)?;
+    stack.initialise_arms(&plan.sample(0.0).0);
+    let (k, m) = (p.real("admittance_stiffness"), p.real("admittance_mass"));
+    let stiffness = Vector6::new(k, k, k, 0.1 * k, 0.1 * k, 0.1 * k);
+    let inertia = Vector6::new(m, m, m, 0.02 * m, 0.02 * m, 0.02 * m);
+    let config = AdmittanceConfig {
+        inertia,
+        damping: stiffness.zip_map(&inertia, |k, m| 2.0 * (k * m).sqrt()),
+        stiffness,
+        dt: 2.0 * DT,
+        pseudo_inverse_damping: 1e-2,
+        drift_gain: 20.0,
+        max_joint_rate: 1.5,
+    };
+    let frames = [model.frame("ee_left").map_err(StackError::from)?, model.frame("ee_right").map_err(StackError::from)?];
+    let script = BoxPickLegs {
+        plan,
+        data: Data::new(&model),
+        model,
+        frames,
+        config,
+        arms: None,
+        truth: Truth::new(&sim)?,
+        contact: BoxContact {
+            mass: p.real("box_kg"),
+            stiffness: p.real("contact_stiffness"),
+            mu: p.real("mu"),
+            width: 0.0,
+            grasped: false,
+            dropped: false,
+            squeeze_max: 0.0,
+            squeeze_min_lifted: f64::INFINITY,
+        },
+        frame: None,
+        clearance: p.real("clearance_m"),
+        squeeze: p.real("squeeze_m"),
+        lift: p.real("lift_m"),
+        lift_s: p.real("lift_s"),
+        start_z: 0.0,
+        lift_achieved: 0.0,
+        ticks: 0,
+    };
+    Ok((Setup { sim, stack, duration: p.real("duration_s"), steady_from: p.real("duration_s") }, Box::new(script)))
+}
+
+impl BoxPickLegs {
+    /// Fixed-base Jacobian (arm columns) and hand pose of each arm at joint references `q_ref`.
+    fn kinematics(&mut self, q_ref: &[f64; 14]) -> Result<[(nalgebra::SMatrix<f64, 6, 7>, Pose); 2], ScenarioError> {
+        let mut q = [0.0; MAX_NV];
+        for (dst, src) in q.iter_mut().skip(5).zip(q_ref.iter()) {
+            *dst = *src;
+        }
+        let mut out = [(nalgebra::SMatrix::<f64, 6, 7>::zeros(), Pose::new(Vector3::zeros(), UnitQuaternion::identity())); 2];
+        for (k, arm) in Arm::BOTH.iter().enumerate() {
+            let a = first_coordinate(*arm);
+            let j = self.model.frame_jacobian(&mut self.data, &q, self.frames[k]).map_err(StackError::from)?;
+            out[k].0 = nalgebra::SMatrix::<f64, 6, 7>::from_fn(|r, c| j[(r, a + c)]);
+            out[k].1 = self.data.frame_placement(self.frames[k]).map_or(out[k].1, |p| Pose::from_rotation(&p.rot, p.trans));
+        }
+        Ok(out)
+    }
+}
+
+impl Script for BoxPickLegs {
+    fn tick(&mut self, t: f64, sim: &mut Sim, stack: &mut BallbotStack) -> Result<(), ScenarioError> {
+        self.ticks += 1;
+        let actual = self.truth.poses(sim);
+        if t < ADMIT_AT {
+            let (q, qd) = self.plan.sample(t);
+            let r = stack.references_mut();
+            r.arm_q = q;
+            r.arm_qd = qd;
+            return Ok(());
+        }
+        let q_ref = stack.references().arm_q;
+        if self.arms.is_none() {
+            // The admittance takes over at the joint references; the object frame of the
+            // hands there; the box fills the gap but the clearance on each side.
+            let kin = self.kinematics(&q_ref)?;
+            let frame = ObjectFrame::from_hands(&kin[0].1, &kin[1].1);
+            self.contact.width = frame.separation - 2.0 * self.clearance;
+            self.start_z = frame.pose.position.z;
+            self.frame = Some(frame);
+            let make = |k: usize| -> Result<AdmittanceArm, ScenarioError> {
+                let q = nalgebra::SVector::<f64, 7>::from_fn(|i, _| q_ref[7 * k + i]);
+                Ok(AdmittanceArm { admittance: Admittance::new(self.config, q, kin[k].1).map_err(plan_err)?, desired: PoseSpline::hold(t, kin[k].1) })
+            };
+            self.arms = Some([make(0)?, make(1)?]);
+        }
+        let frame = self.frame.unwrap_or_else(|| ObjectFrame::from_hands(&actual[0], &actual[1]));
+        let mut replan = None;
+        if (t - LEGS_SQUEEZE_AT).abs() < 0.5 * DT {
+            replan = Some((ObjectFrame { separation: self.contact.width - self.squeeze, ..frame }, 1.5));
+        }
+        if (t - LEGS_LIFT_AT).abs() < 0.5 * DT && self.contact.held() {
+            let mut f = frame;
+            f.pose.position.z += self.lift;
+            replan = Some((f, self.lift_s));
+        }
+        if let (Some((f, d)), Some(arms)) = (replan, self.arms.as_mut()) {
+            self.frame = Some(f);
+            let (hl, hr) = f.hands();
+            for (a, goal) in arms.iter_mut().zip([hl, hr]) {
+                let from: PoseSample = a.desired.sample(t);
+                a.desired = PoseSpline::plan(t, &from, goal, d).map_err(plan_err)?;
+            }
+        }
+        // The arm loop (250 Hz): each arm's admittance on its hand wrench estimate.
+        if self.ticks % 2 == 0 {
+            let kin = self.kinematics(&q_ref)?;
+            let wrench = stack.task_space().map_or([Vector6::zeros(); 2], |ts| [ts.wrench(Arm::Left), ts.wrench(Arm::Right)]);
+            if let Some(arms) = self.arms.as_mut() {
+                let r = stack.references_mut();
+                for (k, a) in arms.iter_mut().enumerate() {
+                    let out = a.admittance.step(&a.desired.sample(t), &wrench[k], &Vector6::zeros(), &kin[k].0, &kin[k].1);
+                    for i in 0..7 {
+                        r.arm_q[7 * k + i] = out.q_ref[i];
+                        r.arm_qd[7 * k + i] = out.qd_ref[i];
+                    }
+                }
+            }
+        }
+        let frame = self.frame.unwrap_or(frame);
+        self.contact.step(t, LEGS_GRASP_AT, sim, &actual, &frame)?;
+        if self.contact.held() {
+            self.lift_achieved = 0.5 * (actual[0].position.z + actual[1].position.z) - self.start_z;
+        }
+        Ok(())
+    }
+
+    fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
+        m.insert("box_width_m".into(), Metric::Number(self.contact.width));
+        m.insert("box_lift_m".into(), Metric::Number(self.lift_achieved));
+        m.insert("box_held".into(), Metric::Flag(self.contact.held()));
+        m.insert("squeeze_force_max_n".into(), Metric::Number(self.contact.squeeze_max));
+        m.insert("squeeze_force_min_lifted_n".into(), Metric::Number(if self.contact.squeeze_min_lifted.is_finite() { self.contact.squeeze_min_lifted } else { 0.0 }));
+        m.insert("mass_true_kg".into(), Metric::Number(self.contact.mass));
     }
 }
