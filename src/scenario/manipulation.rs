@@ -632,25 +632,16 @@ pub(super) fn box_pick_specs() -> Vec<Spec> {
     ]
 }
 
-/// The box between the hands: its sides push each hand out with `k (w - s)` along the
-/// object's y axis when the hands' separation `s` is below the width `w`; it is lifted with
-/// the hands (a payload split between them) once friction can carry it, `2 mu f_n >= m g`.
+/// Both hands squeeze the box in the object frame and lift it while balancing.
 struct BoxPick {
     truth: Truth,
-    mass: f64,
+    contact: BoxContact,
     clearance: f64,
     squeeze: f64,
-    stiffness: f64,
-    mu: f64,
     lift: f64,
     lift_s: f64,
     frame: Option<ObjectFrame>,
-    width: f64,
     start_z: f64,
-    grasped: bool,
-    dropped: bool,
-    squeeze_max: f64,
-    squeeze_min_lifted: f64,
     squeeze_estimated: f64,
     lift_achieved: f64,
     errors: [HandErrors; 2],
@@ -668,20 +659,13 @@ pub(super) fn box_pick(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioE
     let (sim, stack) = robot(p, &q, false, configs, PayloadSensing::HandWrench, WrenchSource::FloatingBase)?;
     let script = BoxPick {
         truth: Truth::new(&sim)?,
-        mass: p.real("box_kg"),
+        contact: BoxContact::new(p),
         clearance: p.real("clearance_m"),
         squeeze: p.real("squeeze_m"),
-        stiffness: p.real("contact_stiffness"),
-        mu: p.real("mu"),
         lift: p.real("lift_m"),
         lift_s: p.real("lift_s"),
         frame: None,
-        width: 0.0,
         start_z: 0.0,
-        grasped: false,
-        dropped: false,
-        squeeze_max: 0.0,
-        squeeze_min_lifted: f64::INFINITY,
         squeeze_estimated: 0.0,
         lift_achieved: 0.0,
         errors: [HandErrors::default(); 2],
@@ -704,7 +688,7 @@ impl Script for BoxPick {
                 // clearance on each side.
                 let (l, r) = (arms.reference(Arm::Left, t).map_or(actual[0], |x| x.pose), arms.reference(Arm::Right, t).map_or(actual[1], |x| x.pose));
                 let f = ObjectFrame::from_hands(&l, &r);
-                self.width = f.separation - 2.0 * self.clearance;
+                self.contact.width = f.separation - 2.0 * self.clearance;
                 self.start_z = f.pose.position.z;
                 self.frame = Some(f);
                 let (hl, hr) = f.hands();
@@ -719,37 +703,20 @@ impl Script for BoxPick {
             arms.set_target(Arm::Right, t, hr, Some(d)).map_err(plan_err)
         };
         if (t - SQUEEZE_AT).abs() < 0.5 * DT {
-            let f = ObjectFrame { separation: self.width - self.squeeze, ..frame };
+            let f = ObjectFrame { separation: self.contact.width - self.squeeze, ..frame };
             self.frame = Some(f);
             plan(arms, f, 1.5)?;
         }
-        if (t - LIFT_AT).abs() < 0.5 * DT && self.grasped {
+        if (t - LIFT_AT).abs() < 0.5 * DT && self.contact.held() {
             let mut f = self.frame.unwrap_or(frame);
             f.pose.position.z += self.lift;
             self.frame = Some(f);
             plan(arms, f, self.lift_s)?;
         }
         // The box's sides on the hands.
-        let y = frame.pose.orientation * Vector3::y();
-        let separation = (actual[0].position - actual[1].position).dot(&y);
-        let normal = (self.stiffness * (self.width - separation)).max(0.0);
-        if normal > 0.0 {
-            let f = y * normal;
-            sim.push("ee_left", [f.x, f.y, f.z, 0.0, 0.0, 0.0], DT)?;
-            sim.push("ee_right", [-f.x, -f.y, -f.z, 0.0, 0.0, 0.0], DT)?;
-        }
-        self.squeeze_max = self.squeeze_max.max(normal);
-        let carried = 2.0 * self.mu * normal >= self.mass * 9.81;
-        if !self.grasped && t >= GRASP_AT && carried && self.mass > 0.0 {
-            sim.add_payload(Attachment::BothHands, Payload::point(self.mass))?;
-            self.grasped = true;
-        }
-        if self.grasped && !self.dropped {
-            self.squeeze_min_lifted = self.squeeze_min_lifted.min(normal);
-            if !carried {
-                sim.remove_payload(Attachment::BothHands)?;
-                self.dropped = true;
-            }
+        self.contact.step(t, GRASP_AT, sim, &actual, &frame)?;
+        if self.contact.held() {
+            let y = frame.pose.orientation * Vector3::y();
             let mid = 0.5 * (actual[0].position + actual[1].position);
             self.lift_achieved = mid.z - self.start_z;
             // The squeeze as the left hand's wrench estimate feels it (the box pushes it +y).
@@ -774,13 +741,9 @@ impl Script for BoxPick {
             rot_final: self.errors[0].rot_final.max(self.errors[1].rot_final),
         };
         e.report(m);
-        m.insert("box_width_m".into(), Metric::Number(self.width));
         m.insert("box_lift_m".into(), Metric::Number(self.lift_achieved));
-        m.insert("box_held".into(), Metric::Flag(self.grasped && !self.dropped));
-        m.insert("squeeze_force_max_n".into(), Metric::Number(self.squeeze_max));
-        m.insert("squeeze_force_min_lifted_n".into(), Metric::Number(if self.squeeze_min_lifted.is_finite() { self.squeeze_min_lifted } else { 0.0 }));
+        self.contact.report(m);
         m.insert("squeeze_force_estimated_n".into(), Metric::Number(self.squeeze_estimated));
-        m.insert("mass_true_kg".into(), Metric::Number(self.mass));
     }
 }
 
@@ -950,6 +913,20 @@ struct BoxContact {
 }
 
 impl BoxContact {
+    /// The box of the scenario's parameters (`box_kg`, `contact_stiffness`, `mu`); its width is
+    /// set when the hands are placed.
+    fn new(p: &Params) -> BoxContact {
+        BoxContact { mass: p.real("box_kg"), stiffness: p.real("contact_stiffness"), mu: p.real("mu"), width: 0.0, grasped: false, dropped: false, squeeze_max: 0.0, squeeze_min_lifted: f64::INFINITY }
+    }
+
+    fn report(&self, m: &mut Metrics) {
+        m.insert("box_width_m".into(), Metric::Number(self.width));
+        m.insert("box_held".into(), Metric::Flag(self.held()));
+        m.insert("squeeze_force_max_n".into(), Metric::Number(self.squeeze_max));
+        m.insert("squeeze_force_min_lifted_n".into(), Metric::Number(if self.squeeze_min_lifted.is_finite() { self.squeeze_min_lifted } else { 0.0 }));
+        m.insert("mass_true_kg".into(), Metric::Number(self.mass));
+    }
+
     /// Push the hands with the box's sides; grasp (from `grasp_at`) or drop it. Returns the
     /// normal force (N).
     fn step(&mut self, t: f64, grasp_at: f64, sim: &mut Sim, hands: &[Pose; 2], frame: &ObjectFrame) -> Result<f64, ScenarioError> {
@@ -1019,16 +996,7 @@ pub(super) fn box_pick_legs(p: &Params) -> Result<(Setup, Box<dyn Script>), Scen
         config,
         arms: None,
         truth: Truth::new(&sim)?,
-        contact: BoxContact {
-            mass: p.real("box_kg"),
-            stiffness: p.real("contact_stiffness"),
-            mu: p.real("mu"),
-            width: 0.0,
-            grasped: false,
-            dropped: false,
-            squeeze_max: 0.0,
-            squeeze_min_lifted: f64::INFINITY,
-        },
+        contact: BoxContact::new(p),
         frame: None,
         clearance: p.real("clearance_m"),
         squeeze: p.real("squeeze_m"),
@@ -1127,11 +1095,7 @@ impl Script for BoxPickLegs {
     }
 
     fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
-        m.insert("box_width_m".into(), Metric::Number(self.contact.width));
         m.insert("box_lift_m".into(), Metric::Number(self.lift_achieved));
-        m.insert("box_held".into(), Metric::Flag(self.contact.held()));
-        m.insert("squeeze_force_max_n".into(), Metric::Number(self.contact.squeeze_max));
-        m.insert("squeeze_force_min_lifted_n".into(), Metric::Number(if self.contact.squeeze_min_lifted.is_finite() { self.contact.squeeze_min_lifted } else { 0.0 }));
-        m.insert("mass_true_kg".into(), Metric::Number(self.contact.mass));
+        self.contact.report(m);
     }
 }
