@@ -1072,16 +1072,18 @@ impl Script for BoxPickLegs {
             }
         }
         // The arm loop (250 Hz): each arm's admittance on its hand wrench estimate.
-        if self.ticks % 2 == 0 {
+        if self.ticks.is_multiple_of(2) {
             let kin = self.kinematics(&q_ref)?;
             let wrench = stack.task_space().map_or([Vector6::zeros(); 2], |ts| [ts.wrench(Arm::Left), ts.wrench(Arm::Right)]);
             if let Some(arms) = self.arms.as_mut() {
                 let r = stack.references_mut();
                 for (k, a) in arms.iter_mut().enumerate() {
                     let out = a.admittance.step(&a.desired.sample(t), &wrench[k], &Vector6::zeros(), &kin[k].0, &kin[k].1);
-                    for i in 0..7 {
-                        r.arm_q[7 * k + i] = out.q_ref[i];
-                        r.arm_qd[7 * k + i] = out.qd_ref[i];
+                    for (dst, src) in r.arm_q.iter_mut().skip(7 * k).zip(out.q_ref.iter()) {
+                        *dst = *src;
+                    }
+                    for (dst, src) in r.arm_qd.iter_mut().skip(7 * k).zip(out.qd_ref.iter()) {
+                        *dst = *src;
                     }
                 }
             }
