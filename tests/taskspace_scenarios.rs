@@ -196,3 +196,20 @@ fn box_pick_legs_lifts_the_box_with_both_arms_without_squashing_it() {
     assert!(num(&m, "squeeze_force_max_n") <= 0.1 * 3000.0 * 0.1);
     assert!(num(&m, "squeeze_force_min_lifted_n") > 0.0);
 }
+
+#[test]
+fn the_hand_error_series_is_recorded_for_the_plot_and_matches_the_metric() {
+    let out = match run("ee-min-jerk", &[], &RunOptions::default()) {
+        Ok(out) => out,
+        Err(e) => panic!("{e}"),
+    };
+    let series = out.series.channel("hand_err_right").unwrap_or_else(|| panic!("no hand_err_right channel"));
+    let max = series.iter().copied().fold(0.0, f64::max);
+    assert_eq!(max, num(&out.metrics, "ee_pos_error_max_m"));
+    // Balancing-only scenarios have no hand channels.
+    let plain = match run("single-arm-extension", &["duration_s=2".to_string()], &RunOptions::default()) {
+        Ok(out) => out,
+        Err(e) => panic!("{e}"),
+    };
+    assert!(plain.series.channel("hand_err_right").is_none());
+}

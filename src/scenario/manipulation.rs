@@ -313,6 +313,10 @@ impl Script for EeMinJerk {
         Ok(())
     }
 
+    fn hand_errors(&self) -> Option<[f64; 2]> {
+        Some([0.0, self.errors.pos_final])
+    }
+
     fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
         let mut e = self.errors;
         e.pos_final = self.final_errors.pos_final;
@@ -588,6 +592,12 @@ impl Script for HoldScript {
         Ok(())
     }
 
+    fn hand_errors(&self) -> Option<[f64; 2]> {
+        // The phase that is measuring now holds the last errors.
+        let phase = if self.yawing[0].pos_max > 0.0 { &self.yawing } else { &self.translation };
+        Some([phase[0].pos_final, phase[1].pos_final])
+    }
+
     fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
         let worst = |e: &[HandErrors; 2]| HandErrors {
             pos_max: e[0].pos_max.max(e[1].pos_max),
@@ -728,6 +738,10 @@ impl Script for BoxPick {
             }
         }
         Ok(())
+    }
+
+    fn hand_errors(&self) -> Option<[f64; 2]> {
+        Some([self.errors[0].pos_final, self.errors[1].pos_final])
     }
 
     fn finish(&self, rec: &Recorder, m: &mut Metrics) {

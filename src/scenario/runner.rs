@@ -70,7 +70,16 @@ pub trait Script {
     fn tick(&mut self, t: f64, sim: &mut Sim, stack: &mut BallbotStack) -> Result<(), ScenarioError>;
     /// Scenario-specific metrics, once the run is over.
     fn finish(&self, _rec: &Recorder, _metrics: &mut Metrics) {}
+    /// The hands' position errors against their references this tick (left, right; m),
+    /// recorded as `hand_err_left`, `hand_err_right` and drawn in the plot; `None`: the
+    /// scenario has no hand references.
+    fn hand_errors(&self) -> Option<[f64; 2]> {
+        None
+    }
 }
+
+/// Recorder channels of the hand errors (scripts with [`Script::hand_errors`]).
+const HAND_CHANNELS: [&str; 2] = ["hand_err_left", "hand_err_right"];
 
 /// Run the scenario `name` with `key=value` overrides.
 pub fn run(name: &str, overrides: &[String], options: &RunOptions) -> Result<Outcome, ScenarioError> {
@@ -107,6 +116,10 @@ fn execute(def: &Definition, params: &Params, setup: Setup, script: &mut dyn Scr
     }
     for j in &joint_names {
         names.push(format!("q_{j}_ref"));
+    }
+    let hand_column = script.hand_errors().map(|_| names.len());
+    if hand_column.is_some() {
+        names.extend(HAND_CHANNELS.iter().map(|s| s.to_string()));
     }
     let mut rec = Recorder::new(&names.iter().map(|s| s.as_str()).collect::<Vec<_>>());
     let mut log = match &options.mcap {
@@ -155,6 +168,11 @@ fn execute(def: &Definition, params: &Params, setup: Setup, script: &mut dyn Scr
             row[16 + i] = s.q[5 + i];
             row[16 + n_arm + i] = refs.arm_q[i];
         }
+        if let (Some(c), Some(e)) = (hand_column, script.hand_errors()) {
+            for (dst, src) in row.iter_mut().skip(c).zip(e.iter()) {
+                *dst = *src;
+            }
+        }
         rec.push(&row);
         if let Some(log) = log.as_mut() {
             log.write(&tick, sim)?;
@@ -183,7 +201,7 @@ fn execute(def: &Definition, params: &Params, setup: Setup, script: &mut dyn Scr
 fn draw(def: &Definition, rec: &Recorder, joints: &[String], path: &std::path::Path) -> Result<(), ScenarioError> {
     let arm: Vec<String> = joints.iter().map(|j| format!("q_{j}")).collect();
     let arm_series: Vec<(&str, &str, f64)> = arm.iter().zip(joints).filter(|(name, _)| rec.channel(name).is_some_and(|c| c.iter().any(|v| v.abs() > 1e-3))).map(|(n, j)| (n.as_str(), j.as_str(), 180.0 / std::f64::consts::PI)).collect();
-    let panels = [
+    let mut panels = vec![
         Panel { title: "arm joint angles", y_label: "angle (deg)", series: arm_series },
         Panel {
             title: "ball position",
@@ -202,6 +220,14 @@ fn draw(def: &Definition, rec: &Recorder, joints: &[String], path: &std::path::P
         },
         Panel { title: "payload", y_label: "mass (kg)", series: vec![("payload_kg", "true", 1.0), ("payload_est_kg", "estimated", 1.0)] },
     ];
+    if rec.channel(HAND_CHANNELS[0]).is_some() {
+        let series = [("hand_err_left", "left hand"), ("hand_err_right", "right hand")]
+            .into_iter()
+            .filter(|(name, _)| rec.channel(name).is_some_and(|c| c.iter().any(|v| v.abs() > 1e-6)))
+            .map(|(name, label)| (name, label, 1.0))
+            .collect();
+        panels.insert(1, Panel { title: "hand position error (true pose against the reference)", y_label: "error (m)", series });
+    }
     let title = format!("{} ({})", def.name, def.thesis);
     plot(rec, &title, &panels, path).map_err(|reason| ScenarioError::Plot { path: path.display().to_string(), reason })
 }
