@@ -52,17 +52,11 @@ fn wrench_estimate_weighs_six_masses_within_the_thesis_errors_on_frictionless_jo
 }
 
 #[test]
-fn wrench_estimate_weighs_six_masses_within_the_thesis_mean_error() {
-    // Thesis 4.6.1.1: 6.8% on average (sensor noise and biases, joint friction on).
-    let m = weigh(&[]);
-    assert!(num(&m, "force_error_mean_pct") <= 6.8);
-}
-
-#[test]
-#[ignore = "measured 11.86% worst (the 1 kg mass read 0.881 kg; every mass reads 0.11-0.13 kg low), 4.98% mean; thesis 11%, 6.8%; 6.75% / 2.46% without friction"]
-fn wrench_estimate_weighs_six_masses_within_the_thesis_worst_error() {
+fn wrench_estimate_weighs_six_masses_within_the_thesis_errors() {
+    // Thesis 4.6.1.1: within 11% worst, 6.8% mean (sensor noise and biases, joint friction on).
     let m = weigh(&[]);
     assert!(num(&m, "force_error_max_pct") <= 11.0);
+    assert!(num(&m, "force_error_mean_pct") <= 6.8);
 }
 
 #[test]

@@ -175,7 +175,13 @@ struct WrenchEstimate {
     holds: Vec<(f64, f64, f64)>,
     next: usize,
     holding: bool,
+    /// Sum and count of the right hand's mass estimate (eq. 4.21 on its wrench, 4.13) over
+    /// the settled end of each hold.
+    weighed: Vec<(f64, f64)>,
 }
+
+/// The window at the end of each hold over which the mass is read (s): the arm has settled.
+const WEIGH_WINDOW_S: f64 = 1.5;
 
 pub(super) fn wrench_estimate(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
     let q = hands_forward(0.3, 1.4, 0.1);
@@ -199,12 +205,19 @@ pub(super) fn wrench_estimate(p: &Params) -> Result<(Setup, Box<dyn Script>), Sc
         t += hold + gap;
     }
     let duration = p.real("duration_s").max(t);
-    Ok((Setup { sim, stack, duration, steady_from: duration }, Box::new(WrenchEstimate { holds, next: 0, holding: false })))
+    Ok((Setup { sim, stack, duration, steady_from: duration }, Box::new(WrenchEstimate { weighed: vec![(0.0, 0.0); holds.len()], holds, next: 0, holding: false })))
 }
 
 impl Script for WrenchEstimate {
     fn tick(&mut self, t: f64, sim: &mut Sim, stack: &mut BallbotStack) -> Result<(), ScenarioError> {
         hold_hands_from(stack, t, 0.05)?;
+        if let (Some(&(_, end, _)), Some(w)) = (self.holds.get(self.next), self.weighed.get_mut(self.next)) {
+            if self.holding && t >= end - WEIGH_WINDOW_S {
+                // The hand that holds the mass weighs it (4.6.1.1: the right arm's estimate).
+                w.0 += ts(stack)?.hand_payload(Arm::Right);
+                w.1 += 1.0;
+            }
+        }
         if let Some(&(start, end, mass)) = self.holds.get(self.next) {
             if !self.holding && t >= start {
                 sim.add_payload(Attachment::RightHand, Payload::point(mass))?;
@@ -219,11 +232,10 @@ impl Script for WrenchEstimate {
         Ok(())
     }
 
-    fn finish(&self, rec: &Recorder, m: &mut Metrics) {
+    fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
         let mut errors = Vec::new();
-        for (k, &(_, end, mass)) in self.holds.iter().enumerate() {
-            // The estimate over the last 1.5 s of the hold (the arm has settled).
-            let est = super::metrics::mean_between(rec, "payload_est_kg", end - 1.5, end - 0.01);
+        for (k, (&(_, _, mass), &(sum, n))) in self.holds.iter().zip(self.weighed.iter()).enumerate() {
+            let est = if n > 0.0 { sum / n } else { f64::NAN };
             m.insert(format!("mass_{}_estimate_kg", k + 1), Metric::Number(est));
             m.insert(format!("mass_{}_true_kg", k + 1), Metric::Number(mass));
             errors.push(100.0 * (est - mass).abs() / mass);
