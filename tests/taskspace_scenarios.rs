@@ -69,7 +69,7 @@ fn ee_min_jerk_keeps_the_thesis_angular_bound() {
 }
 
 #[test]
-#[ignore = "measured final 0.0137 m / 0.0328 rad at 12 s (0.0100 m / 0.0178 rad at 20 s: the hand creeps through the joints' stiction), thesis 0.007 m / 0.0277 rad; 0.0054 m / 0.0071 rad without friction. The 0.0047 m before the #4 merge came from the left arm's 36 Hz joint-PD limit cycle shaking the right arm's joints out of stiction; the left arm held in task space instead gives 0.0138 m"]
+#[ignore = "measured final 0.0137 m / 0.0328 rad at 12 s (0.0100 m / 0.0178 rad at 20 s: the hand creeps through the joints' stiction), thesis 0.007 m / 0.0277 rad; 0.0054 m / 0.0071 rad without friction. the 0.0047 m before the #4 merge came with the left arm's joint PD on the diagonal inertia (0.0046 m with those gains put back), whose 36 Hz limit cycle shakes the right arm's joints out of stiction; with the left arm held still, in joint PD or in task space, 0.0137-0.0138 m"]
 fn ee_min_jerk_reaches_the_thesis_final_errors() {
     let m = metrics("ee-min-jerk", &[]);
     assert!(num(&m, "ee_pos_error_final_m") <= 0.007);
