@@ -23,6 +23,14 @@ SCENARIOS = [
     "double-arm-flexion",
     "choreography",
     "lift-increasing-payload",
+    "wrench-estimate",
+    "dumbbell-lift",
+    "box-pick-legs",
+    "ee-min-jerk",
+    "posture-under-push",
+    "wine-glass",
+    "cup-circle",
+    "box-pick",
 ]
 STANDARD = ["fell", "duration_s", "ball_error_max_m", "ball_error_steady_m", "lean_max_deg", "lean_final_deg"]
 
