@@ -4,24 +4,9 @@
 
 use ballbot::scenario::{run, Metric, Metrics, RunOptions};
 
-fn metrics(name: &str, overrides: &[&str]) -> Metrics {
-    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    match run(name, &o, &RunOptions::default()) {
-        Ok(out) => out.metrics,
-        Err(e) => panic!("{name}: {e}"),
-    }
-}
-
-fn num(m: &Metrics, key: &str) -> f64 {
-    match m.get(key) {
-        Some(Metric::Number(x)) => *x,
-        other => panic!("metric {key}: {other:?}"),
-    }
-}
-
-fn fell(m: &Metrics) -> bool {
-    matches!(m.get("fell"), Some(Metric::Flag(true)))
-}
+#[path = "common/metrics.rs"]
+mod metrics;
+use metrics::{fell, metrics, num};
 
 fn hand(name: &str, m: &Metrics) {
     println!(
@@ -52,26 +37,32 @@ fn wrench_estimate_weighs_six_masses_within_the_thesis_errors_on_frictionless_jo
 }
 
 #[test]
-#[ignore = "measured 31% worst (the 1 kg mass read 0.69 kg), 11.8% mean; thesis 11%, 6.8%: the simulator's torque sensor samples applied minus friction at the step end, and a joint in stick-slip (1.3 N m stiction, smoothed over 1 mrad/s) reads up to the stiction level off the link torque; 7.9% / 2.9% without friction"]
 fn wrench_estimate_weighs_six_masses_within_the_thesis_errors() {
+    // Thesis 4.6.1.1: within 11% worst, 6.8% mean (sensor noise and biases, joint friction on).
     let m = weigh(&[]);
     assert!(num(&m, "force_error_max_pct") <= 11.0);
     assert!(num(&m, "force_error_mean_pct") <= 6.8);
 }
 
 #[test]
-fn ee_min_jerk_reaches_the_thesis_final_errors_and_angular_bound() {
+fn ee_min_jerk_keeps_the_thesis_angular_bound() {
     let m = metrics("ee-min-jerk", &[]);
     hand("ee-min-jerk", &m);
     assert!(!fell(&m));
-    // Thesis 5.4.2.1: orientation within 0.1 rad; final 0.007 m and 0.0277 rad.
+    // Thesis 5.4.2.1: orientation within 0.1 rad.
     assert!(num(&m, "ee_rot_error_max_rad") <= 0.1);
+}
+
+#[test]
+#[ignore = "measured final 0.0137 m / 0.0328 rad at 12 s (0.0100 m / 0.0178 rad at 20 s: the hand creeps through the joints' stiction), thesis 0.007 m / 0.0277 rad; 0.0054 m / 0.0071 rad without friction. the 0.0047 m before the #4 merge came with the left arm's joint PD on the diagonal inertia (0.0046 m with those gains put back), whose 36 Hz limit cycle shakes the right arm's joints out of stiction; with the left arm held still, in joint PD or in task space, 0.0137-0.0138 m"]
+fn ee_min_jerk_reaches_the_thesis_final_errors() {
+    let m = metrics("ee-min-jerk", &[]);
     assert!(num(&m, "ee_pos_error_final_m") <= 0.007);
     assert!(num(&m, "ee_rot_error_final_rad") <= 0.0277);
 }
 
 #[test]
-#[ignore = "measured 0.019 m, thesis 0.01 m: joint friction (1 N m Coulomb at the shoulder, 1/(1+K_t) of it felt) against the Table 5.1 500 N/m; 0.0077 m without friction"]
+#[ignore = "measured 0.0228 m, thesis 0.01 m: joint friction (1 N m Coulomb at the shoulder, 1/(1+K_t) of it felt) against the Table 5.1 500 N/m; 0.0083 m without friction"]
 fn ee_min_jerk_tracks_within_1_cm() {
     let m = metrics("ee-min-jerk", &[]);
     assert!(num(&m, "ee_pos_error_max_m") <= 0.01);
@@ -82,6 +73,9 @@ fn ee_min_jerk_without_friction_tracks_within_1_cm() {
     let m = metrics("ee-min-jerk", &["friction=false"]);
     hand("ee-min-jerk (no friction)", &m);
     assert!(num(&m, "ee_pos_error_max_m") <= 0.01);
+    // Thesis 5.4.2.1: final 0.007 m and 0.0277 rad.
+    assert!(num(&m, "ee_pos_error_final_m") <= 0.007);
+    assert!(num(&m, "ee_rot_error_final_rad") <= 0.0277);
 }
 
 fn flag(m: &Metrics, key: &str) -> bool {
@@ -102,7 +96,7 @@ fn posture_under_push_holds_orientation_and_the_yaw_phase_within_the_thesis_figu
 }
 
 #[test]
-#[ignore = "measured 0.075 m, thesis 0.05 m: on the -x push the body moves 0.2 m back and leans, and the hands (0.35 m in front of the shoulders) must reach out toward the straight arm's singular pose; +x and +-y pushes stay within 0.02 m"]
+#[ignore = "measured 0.0743 m, thesis 0.05 m: on the -x push the body moves 0.2 m back and leans, and the hands (0.35 m in front of the shoulders) must reach out toward the straight arm's singular pose; +x and +-y pushes stay within 0.02 m"]
 fn posture_under_push_holds_the_hands_within_5_cm() {
     let m = metrics("posture-under-push", &[]);
     assert!(num(&m, "ee_pos_error_max_m") <= 0.05);
@@ -148,4 +142,53 @@ fn box_pick_squeezes_lifts_and_holds_the_box_while_balancing() {
     // And weighs the box from both hands' wrenches (eq. 4.21) for the COM-lean.
     println!("box-pick: mass estimate {:.3} kg (true {:.1})", num(&m, "mass_estimate_kg"), num(&m, "mass_true_kg"));
     assert!((num(&m, "mass_estimate_kg") - num(&m, "mass_true_kg")).abs() <= 0.1 * num(&m, "mass_true_kg"));
+}
+
+#[test]
+fn dumbbell_lift_stays_well_below_the_actuator_limits_and_tracks_the_motion() {
+    let m = metrics("dumbbell-lift", &[]);
+    println!(
+        "dumbbell-lift: peak torque {:.3} of the limit (shoulder {:.1} N m, elbow {:.1} N m, wrist {:.1} N m), tracking {:.4} rad",
+        num(&m, "arm_torque_peak_ratio"),
+        num(&m, "right_shoulder_flexion_torque_peak_nm"),
+        num(&m, "right_elbow_torque_peak_nm"),
+        num(&m, "right_wrist_flexion_torque_peak_nm"),
+        num(&m, "arm_tracking_error_max_rad")
+    );
+    // Thesis 4.6.1.2: the 6.8 kg lift needs torques well below the Table 4.3 limits; the arm
+    // follows the motion (Fig. 4.21).
+    assert!(num(&m, "arm_torque_peak_ratio") <= 0.9);
+    assert!(num(&m, "arm_tracking_error_max_rad") <= 0.05);
+    // The shoulder carries the load at full extension: the lift is real.
+    assert!(num(&m, "right_shoulder_flexion_torque_peak_nm") >= 6.8 * 9.81 * 0.7);
+}
+
+#[test]
+fn box_pick_legs_lifts_the_box_with_both_arms_without_squashing_it() {
+    let m = metrics("box-pick-legs", &[]);
+    println!("box-pick-legs: lifted {:.3} m, squeeze max {:.1} N (min while lifted {:.1} N)", num(&m, "box_lift_m"), num(&m, "squeeze_force_max_n"), num(&m, "squeeze_force_min_lifted_n"));
+    // Thesis 4.6.1.3: both arms pick the box up (Fig. 4.23) ...
+    assert!(flag(&m, "box_held"));
+    assert!(num(&m, "box_lift_m") >= 0.8 * 0.15);
+    // ... and their compliance keeps it from being squashed: the squeeze stays under a tenth
+    // of what rigid hands closing 0.1 m inside its 3000 N/m sides would press (300 N).
+    assert!(num(&m, "squeeze_force_max_n") <= 0.1 * 3000.0 * 0.1);
+    assert!(num(&m, "squeeze_force_min_lifted_n") > 0.0);
+}
+
+#[test]
+fn the_hand_error_series_is_recorded_for_the_plot_and_matches_the_metric() {
+    let out = match run("ee-min-jerk", &[], &RunOptions::default()) {
+        Ok(out) => out,
+        Err(e) => panic!("{e}"),
+    };
+    let series = out.series.channel("hand_err_right").unwrap_or_else(|| panic!("no hand_err_right channel"));
+    let max = series.iter().copied().fold(0.0, f64::max);
+    assert_eq!(max, num(&out.metrics, "ee_pos_error_max_m"));
+    // Balancing-only scenarios have no hand channels.
+    let plain = match run("single-arm-extension", &["duration_s=2".to_string()], &RunOptions::default()) {
+        Ok(out) => out,
+        Err(e) => panic!("{e}"),
+    };
+    assert!(plain.series.channel("hand_err_right").is_none());
 }

@@ -4,11 +4,12 @@
 //! disturbances, and reports the hand metrics measured on the simulator's true state (as the
 //! thesis measured them with an external camera, 5.4.1).
 
-use ballbot_arms::{first_coordinate, Arm, ObjectFrame, Pose, TaskSpaceConfig};
+use ballbot_arms::admittance::{Admittance, AdmittanceConfig};
+use ballbot_arms::{first_coordinate, Arm, ObjectFrame, Pose, PoseSample, PoseSpline, TaskSpaceConfig};
 use ballbot_model::ballbot::MAX_NV;
 use ballbot_model::{Data, FrameId, Model};
 use ballbot_sim::{Attachment, Payload, Sim, Variant};
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3, Vector6};
 
 use super::catalog::{sim_config, stack_config};
 use super::metrics::{Metric, Metrics};
@@ -174,7 +175,13 @@ struct WrenchEstimate {
     holds: Vec<(f64, f64, f64)>,
     next: usize,
     holding: bool,
+    /// Sum and count of the right hand's mass estimate (eq. 4.21 on its wrench, 4.13) over
+    /// the settled end of each hold.
+    weighed: Vec<(f64, f64)>,
 }
+
+/// The window at the end of each hold over which the mass is read (s): the arm has settled.
+const WEIGH_WINDOW_S: f64 = 1.5;
 
 pub(super) fn wrench_estimate(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
     let q = hands_forward(0.3, 1.4, 0.1);
@@ -198,12 +205,19 @@ pub(super) fn wrench_estimate(p: &Params) -> Result<(Setup, Box<dyn Script>), Sc
         t += hold + gap;
     }
     let duration = p.real("duration_s").max(t);
-    Ok((Setup { sim, stack, duration, steady_from: duration }, Box::new(WrenchEstimate { holds, next: 0, holding: false })))
+    Ok((Setup { sim, stack, duration, steady_from: duration }, Box::new(WrenchEstimate { weighed: vec![(0.0, 0.0); holds.len()], holds, next: 0, holding: false })))
 }
 
 impl Script for WrenchEstimate {
     fn tick(&mut self, t: f64, sim: &mut Sim, stack: &mut BallbotStack) -> Result<(), ScenarioError> {
         hold_hands_from(stack, t, 0.05)?;
+        if let (Some(&(_, end, _)), Some(w)) = (self.holds.get(self.next), self.weighed.get_mut(self.next)) {
+            if self.holding && t >= end - WEIGH_WINDOW_S {
+                // The hand that holds the mass weighs it (4.6.1.1: the right arm's estimate).
+                w.0 += ts(stack)?.hand_payload(Arm::Right);
+                w.1 += 1.0;
+            }
+        }
         if let Some(&(start, end, mass)) = self.holds.get(self.next) {
             if !self.holding && t >= start {
                 sim.add_payload(Attachment::RightHand, Payload::point(mass))?;
@@ -218,11 +232,10 @@ impl Script for WrenchEstimate {
         Ok(())
     }
 
-    fn finish(&self, rec: &Recorder, m: &mut Metrics) {
+    fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
         let mut errors = Vec::new();
-        for (k, &(_, end, mass)) in self.holds.iter().enumerate() {
-            // The estimate over the last 1.5 s of the hold (the arm has settled).
-            let est = super::metrics::mean_between(rec, "payload_est_kg", end - 1.5, end - 0.01);
+        for (k, (&(_, _, mass), &(sum, n))) in self.holds.iter().zip(self.weighed.iter()).enumerate() {
+            let est = if n > 0.0 { sum / n } else { f64::NAN };
             m.insert(format!("mass_{}_estimate_kg", k + 1), Metric::Number(est));
             m.insert(format!("mass_{}_true_kg", k + 1), Metric::Number(mass));
             errors.push(100.0 * (est - mass).abs() / mass);
@@ -310,6 +323,10 @@ impl Script for EeMinJerk {
             }
         }
         Ok(())
+    }
+
+    fn hand_errors(&self) -> Option<[f64; 2]> {
+        Some([0.0, self.errors.pos_final])
     }
 
     fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
@@ -587,6 +604,12 @@ impl Script for HoldScript {
         Ok(())
     }
 
+    fn hand_errors(&self) -> Option<[f64; 2]> {
+        // The phase that is measuring now holds the last errors.
+        let phase = if self.yawing[0].pos_max > 0.0 { &self.yawing } else { &self.translation };
+        Some([phase[0].pos_final, phase[1].pos_final])
+    }
+
     fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
         let worst = |e: &[HandErrors; 2]| HandErrors {
             pos_max: e[0].pos_max.max(e[1].pos_max),
@@ -631,25 +654,16 @@ pub(super) fn box_pick_specs() -> Vec<Spec> {
     ]
 }
 
-/// The box between the hands: its sides push each hand out with `k (w - s)` along the
-/// object's y axis when the hands' separation `s` is below the width `w`; it is lifted with
-/// the hands (a payload split between them) once friction can carry it, `2 mu f_n >= m g`.
+/// Both hands squeeze the box in the object frame and lift it while balancing.
 struct BoxPick {
     truth: Truth,
-    mass: f64,
+    contact: BoxContact,
     clearance: f64,
     squeeze: f64,
-    stiffness: f64,
-    mu: f64,
     lift: f64,
     lift_s: f64,
     frame: Option<ObjectFrame>,
-    width: f64,
     start_z: f64,
-    grasped: bool,
-    dropped: bool,
-    squeeze_max: f64,
-    squeeze_min_lifted: f64,
     squeeze_estimated: f64,
     lift_achieved: f64,
     errors: [HandErrors; 2],
@@ -667,20 +681,13 @@ pub(super) fn box_pick(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioE
     let (sim, stack) = robot(p, &q, false, configs, PayloadSensing::HandWrench, WrenchSource::FloatingBase)?;
     let script = BoxPick {
         truth: Truth::new(&sim)?,
-        mass: p.real("box_kg"),
+        contact: BoxContact::new(p),
         clearance: p.real("clearance_m"),
         squeeze: p.real("squeeze_m"),
-        stiffness: p.real("contact_stiffness"),
-        mu: p.real("mu"),
         lift: p.real("lift_m"),
         lift_s: p.real("lift_s"),
         frame: None,
-        width: 0.0,
         start_z: 0.0,
-        grasped: false,
-        dropped: false,
-        squeeze_max: 0.0,
-        squeeze_min_lifted: f64::INFINITY,
         squeeze_estimated: 0.0,
         lift_achieved: 0.0,
         errors: [HandErrors::default(); 2],
@@ -703,7 +710,7 @@ impl Script for BoxPick {
                 // clearance on each side.
                 let (l, r) = (arms.reference(Arm::Left, t).map_or(actual[0], |x| x.pose), arms.reference(Arm::Right, t).map_or(actual[1], |x| x.pose));
                 let f = ObjectFrame::from_hands(&l, &r);
-                self.width = f.separation - 2.0 * self.clearance;
+                self.contact.width = f.separation - 2.0 * self.clearance;
                 self.start_z = f.pose.position.z;
                 self.frame = Some(f);
                 let (hl, hr) = f.hands();
@@ -718,37 +725,20 @@ impl Script for BoxPick {
             arms.set_target(Arm::Right, t, hr, Some(d)).map_err(plan_err)
         };
         if (t - SQUEEZE_AT).abs() < 0.5 * DT {
-            let f = ObjectFrame { separation: self.width - self.squeeze, ..frame };
+            let f = ObjectFrame { separation: self.contact.width - self.squeeze, ..frame };
             self.frame = Some(f);
             plan(arms, f, 1.5)?;
         }
-        if (t - LIFT_AT).abs() < 0.5 * DT && self.grasped {
+        if (t - LIFT_AT).abs() < 0.5 * DT && self.contact.held() {
             let mut f = self.frame.unwrap_or(frame);
             f.pose.position.z += self.lift;
             self.frame = Some(f);
             plan(arms, f, self.lift_s)?;
         }
         // The box's sides on the hands.
-        let y = frame.pose.orientation * Vector3::y();
-        let separation = (actual[0].position - actual[1].position).dot(&y);
-        let normal = (self.stiffness * (self.width - separation)).max(0.0);
-        if normal > 0.0 {
-            let f = y * normal;
-            sim.push("ee_left", [f.x, f.y, f.z, 0.0, 0.0, 0.0], DT)?;
-            sim.push("ee_right", [-f.x, -f.y, -f.z, 0.0, 0.0, 0.0], DT)?;
-        }
-        self.squeeze_max = self.squeeze_max.max(normal);
-        let carried = 2.0 * self.mu * normal >= self.mass * 9.81;
-        if !self.grasped && t >= GRASP_AT && carried && self.mass > 0.0 {
-            sim.add_payload(Attachment::BothHands, Payload::point(self.mass))?;
-            self.grasped = true;
-        }
-        if self.grasped && !self.dropped {
-            self.squeeze_min_lifted = self.squeeze_min_lifted.min(normal);
-            if !carried {
-                sim.remove_payload(Attachment::BothHands)?;
-                self.dropped = true;
-            }
+        self.contact.step(t, GRASP_AT, sim, &actual, &frame)?;
+        if self.contact.held() {
+            let y = frame.pose.orientation * Vector3::y();
             let mid = 0.5 * (actual[0].position + actual[1].position);
             self.lift_achieved = mid.z - self.start_z;
             // The squeeze as the left hand's wrench estimate feels it (the box pushes it +y).
@@ -762,6 +752,10 @@ impl Script for BoxPick {
         Ok(())
     }
 
+    fn hand_errors(&self) -> Option<[f64; 2]> {
+        Some([self.errors[0].pos_final, self.errors[1].pos_final])
+    }
+
     fn finish(&self, rec: &Recorder, m: &mut Metrics) {
         let end = rec.channel("t").and_then(|t| t.last().copied()).unwrap_or(0.0);
         m.insert("mass_estimate_kg".into(), Metric::Number(super::metrics::mean_between(rec, "payload_est_kg", end - 1.0, end)));
@@ -773,12 +767,363 @@ impl Script for BoxPick {
             rot_final: self.errors[0].rot_final.max(self.errors[1].rot_final),
         };
         e.report(m);
-        m.insert("box_width_m".into(), Metric::Number(self.width));
         m.insert("box_lift_m".into(), Metric::Number(self.lift_achieved));
-        m.insert("box_held".into(), Metric::Flag(self.grasped && !self.dropped));
+        self.contact.report(m);
+        m.insert("squeeze_force_estimated_n".into(), Metric::Number(self.squeeze_estimated));
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// dumbbell-lift (4.6.1.2)
+
+pub(super) fn dumbbell_lift_specs() -> Vec<Spec> {
+    vec![
+        Spec::real("dumbbell_kg", 6.8, 0.0, 10.0, "kg", "mass of the dumbbell in the right hand (the 1.2 kg BH-280 hand is in the model)"),
+        Spec::real("speed_scale", 1.0, 0.2, 3.0, "", "speed of the motion (1: each move in 3-4 s)"),
+        Spec::real("duration_s", 26.0, 1.0, 600.0, "s", "simulated time"),
+    ]
+}
+
+/// Right arm joint indices (Table 4.3): shoulder flexion, elbow flexion.
+const SHOULDER: usize = 0;
+const ELBOW_FLEXION: usize = 3;
+
+/// On legs the right arm, in joint impedance (eq. 4.1), lifts a dumbbell from hanging to
+/// elbow flexion, over the turret, to full extension, and turns it about the shoulder at full
+/// extension (Figs. 4.21-4.22).
+struct DumbbellLift {
+    plan: super::stack::ArmPlan,
+    mass: f64,
+    effort: [f64; 14],
+    peak: [f64; 14],
+    tracking_max: f64,
+    end: f64,
+}
+
+pub(super) fn dumbbell_lift(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    let variant = Variant::SevenDof;
+    let mut sim = Sim::new(sim_config(p, variant))?;
+    sim.deploy_legs();
+    let mut stack = BallbotStack::new(stack_config(p, variant, PayloadSensing::None))?;
+    // The arm's model holds the dumbbell it was handed (eq. 4.1's gravity compensation).
+    let mass = p.real("dumbbell_kg");
+    stack.set_hand_loads([0.0, mass])?;
+    let k = 1.0 / p.real("speed_scale");
+    let d = f64::to_radians;
+    let right = 1;
+    let mut plan = super::stack::ArmPlan::new(variant);
+    // Zero configuration to elbow flexion.
+    plan.arm_joint(1.0, right, ELBOW_FLEXION, d(90.0), 3.0 * k)?;
+    // The mass over the turret: the upper arm raised, the forearm across above the head.
+    let mut t = 1.0 + 4.0 * k;
+    plan.arm_joint(t, right, SHOULDER, d(150.0), 4.0 * k)?;
+    t += 5.0 * k;
+    // Full extension forward.
+    let mut extended = plan.sample(f64::INFINITY).0;
+    extended[7 + SHOULDER] = d(90.0);
+    extended[7 + ELBOW_FLEXION] = 0.0;
+    let pose = |q: &[f64; 14], side: usize| -> [f64; 7] { std::array::from_fn(|i| q[7 * side + i]) };
+    plan.arms_to(t, &pose(&extended, 0), &pose(&extended, 1), 4.0 * k)?;
+    t += 5.0 * k;
+    // Shoulder rotation at full extension: down to 30 deg and back to horizontal.
+    plan.arm_joint(t, right, SHOULDER, d(30.0), 3.0 * k)?;
+    t += 3.5 * k;
+    plan.arm_joint(t, right, SHOULDER, d(90.0), 3.0 * k)?;
+    t += 3.0 * k;
+    stack.initialise_arms(&plan.sample(0.0).0);
+    let model = sim.plant().model();
+    let effort = std::array::from_fn(|i| model.joints().get(ballbot_model::ballbot::ARM0 + i).map_or(0.0, |j| j.effort));
+    let duration = p.real("duration_s").max(t + 1.0);
+    let script = DumbbellLift { plan, mass, effort, peak: [0.0; 14], tracking_max: 0.0, end: t };
+    Ok((Setup { sim, stack, duration, steady_from: duration }, Box::new(script)))
+}
+
+impl Script for DumbbellLift {
+    fn tick(&mut self, t: f64, sim: &mut Sim, stack: &mut BallbotStack) -> Result<(), ScenarioError> {
+        if t == 0.0 && self.mass > 0.0 {
+            sim.add_payload(Attachment::RightHand, Payload::point(self.mass))?;
+        }
+        let (q, qd) = self.plan.sample(t);
+        let r = stack.references_mut();
+        r.arm_q = q;
+        r.arm_qd = qd;
+        // The torques the arm's actuators apply (the commands within their limits).
+        for (peak, u) in self.peak.iter_mut().zip(sim.applied_torques().iter().skip(3)) {
+            *peak = peak.max(u.abs());
+        }
+        if t <= self.end {
+            let right = sim.state().q.as_slice().iter().skip(ballbot_model::ballbot::ARM0 + 7).zip(q.iter().skip(7));
+            self.tracking_max = right.fold(self.tracking_max, |m, (a, b)| m.max((a - b).abs()));
+        }
+        Ok(())
+    }
+
+    fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
+        let ratio = self.peak.iter().zip(self.effort.iter()).map(|(p, e)| if *e > 0.0 { p / e } else { f64::INFINITY }).fold(0.0, f64::max);
+        m.insert("arm_torque_peak_ratio".into(), Metric::Number(ratio));
+        for (k, name) in ["shoulder_flexion", "shoulder_abduction", "upper_arm_rotation", "elbow", "forearm_rotation", "wrist_flexion", "wrist_rotation"].iter().enumerate() {
+            m.insert(format!("right_{name}_torque_peak_nm"), Metric::Number(self.peak[7 + k]));
+        }
+        m.insert("arm_tracking_error_max_rad".into(), Metric::Number(self.tracking_max));
+        m.insert("mass_true_kg".into(), Metric::Number(self.mass));
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// box-pick-legs (4.6.1.3)
+
+pub(super) fn box_pick_legs_specs() -> Vec<Spec> {
+    vec![
+        Spec::real("box_kg", 0.5, 0.0, 5.0, "kg", "mass of the (empty) box"),
+        Spec::real("clearance_m", 0.03, 0.0, 0.2, "m", "gap between each hand and the box when the admittance takes over"),
+        Spec::real("squeeze_m", 0.1, 0.0, 0.2, "m", "how far inside the box's width the separation target goes (the admittance and the joint stiffness in series with the sides)"),
+        Spec::real("contact_stiffness", 3000.0, 100.0, 1e5, "N/m", "stiffness of the box's sides"),
+        Spec::real("mu", 0.6, 0.05, 2.0, "", "friction coefficient hand-box"),
+        Spec::real("lift_m", 0.15, 0.0, 0.4, "m", "lift height of the object frame"),
+        Spec::real("lift_s", 3.0, 0.5, 30.0, "s", "duration of the lift"),
+        Spec::real("admittance_stiffness", 300.0, 10.0, 5000.0, "N/m", "translational stiffness K_s of the admittance (eq. 4.6); rotation: a tenth, N m/rad"),
+        Spec::real("admittance_mass", 2.0, 0.1, 50.0, "kg", "reference inertia M_d of the admittance (eq. 4.6); critically damped"),
+        Spec::real("duration_s", 14.0, 1.0, 600.0, "s", "simulated time"),
+    ]
+}
+
+/// Phases of box-pick-legs (s): joint impedance to the pre-grasp pose, admittance from
+/// `ADMIT_AT`, squeeze, grasp, lift.
+const APPROACH_S: f64 = 3.0;
+const ADMIT_AT: f64 = 4.0;
+const LEGS_SQUEEZE_AT: f64 = 4.5;
+const LEGS_GRASP_AT: f64 = 6.5;
+const LEGS_LIFT_AT: f64 = 7.0;
+
+/// One arm's admittance and the desired pose it follows.
+struct AdmittanceArm {
+    admittance: Admittance,
+    desired: PoseSpline,
+}
+
+/// On legs the arms, in joint impedance (4.4.1), move the hands beside the box; the task-space
+/// admittance of each arm (4.4.2, eq. 4.6), driven by the hand wrench estimate (4.4.3),
+/// then integrates their joint references to squeeze the box in the object frame (5.5.3) and
+/// lift it (Fig. 4.23).
+struct BoxPickLegs {
+    plan: super::stack::ArmPlan,
+    model: Model,
+    data: Data,
+    frames: [FrameId; 2],
+    config: AdmittanceConfig,
+    arms: Option<[AdmittanceArm; 2]>,
+    truth: Truth,
+    contact: BoxContact,
+    frame: Option<ObjectFrame>,
+    clearance: f64,
+    squeeze: f64,
+    lift: f64,
+    lift_s: f64,
+    start_z: f64,
+    lift_achieved: f64,
+    ticks: u64,
+}
+
+/// The box between the hands: its sides push each hand out with `k (w - s)` along the
+/// object's y axis when the hands' separation `s` is below the width `w`; it is lifted with
+/// the hands (a payload split between them) once friction can carry it, `2 mu f_n >= m g`.
+struct BoxContact {
+    mass: f64,
+    stiffness: f64,
+    mu: f64,
+    width: f64,
+    grasped: bool,
+    dropped: bool,
+    squeeze_max: f64,
+    squeeze_min_lifted: f64,
+}
+
+impl BoxContact {
+    /// The box of the scenario's parameters (`box_kg`, `contact_stiffness`, `mu`); its width is
+    /// set when the hands are placed.
+    fn new(p: &Params) -> BoxContact {
+        BoxContact { mass: p.real("box_kg"), stiffness: p.real("contact_stiffness"), mu: p.real("mu"), width: 0.0, grasped: false, dropped: false, squeeze_max: 0.0, squeeze_min_lifted: f64::INFINITY }
+    }
+
+    fn report(&self, m: &mut Metrics) {
+        m.insert("box_width_m".into(), Metric::Number(self.width));
+        m.insert("box_held".into(), Metric::Flag(self.held()));
         m.insert("squeeze_force_max_n".into(), Metric::Number(self.squeeze_max));
         m.insert("squeeze_force_min_lifted_n".into(), Metric::Number(if self.squeeze_min_lifted.is_finite() { self.squeeze_min_lifted } else { 0.0 }));
-        m.insert("squeeze_force_estimated_n".into(), Metric::Number(self.squeeze_estimated));
         m.insert("mass_true_kg".into(), Metric::Number(self.mass));
+    }
+
+    /// Push the hands with the box's sides; grasp (from `grasp_at`) or drop it. Returns the
+    /// normal force (N).
+    fn step(&mut self, t: f64, grasp_at: f64, sim: &mut Sim, hands: &[Pose; 2], frame: &ObjectFrame) -> Result<f64, ScenarioError> {
+        let y = frame.pose.orientation * Vector3::y();
+        let separation = (hands[0].position - hands[1].position).dot(&y);
+        let normal = (self.stiffness * (self.width - separation)).max(0.0);
+        if normal > 0.0 {
+            let f = y * normal;
+            sim.push("ee_left", [f.x, f.y, f.z, 0.0, 0.0, 0.0], DT)?;
+            sim.push("ee_right", [-f.x, -f.y, -f.z, 0.0, 0.0, 0.0], DT)?;
+        }
+        self.squeeze_max = self.squeeze_max.max(normal);
+        let carried = 2.0 * self.mu * normal >= self.mass * 9.81;
+        if !self.grasped && t >= grasp_at && carried && self.mass > 0.0 {
+            sim.add_payload(Attachment::BothHands, Payload::point(self.mass))?;
+            self.grasped = true;
+        }
+        if self.grasped && !self.dropped {
+            self.squeeze_min_lifted = self.squeeze_min_lifted.min(normal);
+            if !carried {
+                sim.remove_payload(Attachment::BothHands)?;
+                self.dropped = true;
+            }
+        }
+        Ok(normal)
+    }
+
+    fn held(&self) -> bool {
+        self.grasped && !self.dropped
+    }
+}
+
+pub(super) fn box_pick_legs(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    let variant = Variant::SevenDof;
+    let mut sim = Sim::new(sim_config(p, variant))?;
+    sim.deploy_legs();
+    let mut stack = BallbotStack::new(stack_config(p, variant, PayloadSensing::None))?;
+    // The wrench observers of both arms (4.4.3; the arms stay in joint mode).
+    let model = Model::from_urdf_str(variant.urdf()).map_err(StackError::from)?;
+    let mut c = TaskSpaceArmsConfig::new(DT);
+    c.wrench_source = WrenchSource::FixedBase;
+    stack.set_task_space(TaskSpaceArms::new(model.clone(), c)?);
+    // From hanging to the hands beside the box (joint impedance, 4.4.1).
+    let pregrasp = hands_forward(0.0, 1.8, 0.15);
+    let pose = |side: usize| -> [f64; 7] { std::array::from_fn(|i| pregrasp[5 + 7 * side + i]) };
+    let mut plan = super::stack::ArmPlan::new(variant);
+    plan.arms_to(0.5, &pose(0), &pose(1), APPROACH_S)?;
+    stack.initialise_arms(&plan.sample(0.0).0);
+    let (k, m) = (p.real("admittance_stiffness"), p.real("admittance_mass"));
+    let stiffness = Vector6::new(k, k, k, 0.1 * k, 0.1 * k, 0.1 * k);
+    let inertia = Vector6::new(m, m, m, 0.02 * m, 0.02 * m, 0.02 * m);
+    let config = AdmittanceConfig {
+        inertia,
+        damping: stiffness.zip_map(&inertia, |k, m| 2.0 * (k * m).sqrt()),
+        stiffness,
+        dt: 2.0 * DT,
+        pseudo_inverse_damping: 1e-2,
+        drift_gain: 20.0,
+        max_joint_rate: 1.5,
+    };
+    let frames = [model.frame("ee_left").map_err(StackError::from)?, model.frame("ee_right").map_err(StackError::from)?];
+    let script = BoxPickLegs {
+        plan,
+        data: Data::new(&model),
+        model,
+        frames,
+        config,
+        arms: None,
+        truth: Truth::new(&sim)?,
+        contact: BoxContact::new(p),
+        frame: None,
+        clearance: p.real("clearance_m"),
+        squeeze: p.real("squeeze_m"),
+        lift: p.real("lift_m"),
+        lift_s: p.real("lift_s"),
+        start_z: 0.0,
+        lift_achieved: 0.0,
+        ticks: 0,
+    };
+    Ok((Setup { sim, stack, duration: p.real("duration_s"), steady_from: p.real("duration_s") }, Box::new(script)))
+}
+
+impl BoxPickLegs {
+    /// Fixed-base Jacobian (arm columns) and hand pose of each arm at joint references `q_ref`.
+    fn kinematics(&mut self, q_ref: &[f64; 14]) -> Result<[(nalgebra::SMatrix<f64, 6, 7>, Pose); 2], ScenarioError> {
+        let mut q = [0.0; MAX_NV];
+        for (dst, src) in q.iter_mut().skip(5).zip(q_ref.iter()) {
+            *dst = *src;
+        }
+        let mut out = [(nalgebra::SMatrix::<f64, 6, 7>::zeros(), Pose::new(Vector3::zeros(), UnitQuaternion::identity())); 2];
+        for (k, arm) in Arm::BOTH.iter().enumerate() {
+            let a = first_coordinate(*arm);
+            let j = self.model.frame_jacobian(&mut self.data, &q, self.frames[k]).map_err(StackError::from)?;
+            out[k].0 = nalgebra::SMatrix::<f64, 6, 7>::from_fn(|r, c| j[(r, a + c)]);
+            out[k].1 = self.data.frame_placement(self.frames[k]).map_or(out[k].1, |p| Pose::from_rotation(&p.rot, p.trans));
+        }
+        Ok(out)
+    }
+}
+
+impl Script for BoxPickLegs {
+    fn tick(&mut self, t: f64, sim: &mut Sim, stack: &mut BallbotStack) -> Result<(), ScenarioError> {
+        self.ticks += 1;
+        let actual = self.truth.poses(sim);
+        if t < ADMIT_AT {
+            let (q, qd) = self.plan.sample(t);
+            let r = stack.references_mut();
+            r.arm_q = q;
+            r.arm_qd = qd;
+            return Ok(());
+        }
+        let q_ref = stack.references().arm_q;
+        if self.arms.is_none() {
+            // The admittance takes over at the joint references; the object frame of the
+            // hands there; the box fills the gap but the clearance on each side.
+            let kin = self.kinematics(&q_ref)?;
+            let frame = ObjectFrame::from_hands(&kin[0].1, &kin[1].1);
+            self.contact.width = frame.separation - 2.0 * self.clearance;
+            self.start_z = frame.pose.position.z;
+            self.frame = Some(frame);
+            let make = |k: usize| -> Result<AdmittanceArm, ScenarioError> {
+                let q = nalgebra::SVector::<f64, 7>::from_fn(|i, _| q_ref[7 * k + i]);
+                Ok(AdmittanceArm { admittance: Admittance::new(self.config, q, kin[k].1).map_err(plan_err)?, desired: PoseSpline::hold(t, kin[k].1) })
+            };
+            self.arms = Some([make(0)?, make(1)?]);
+        }
+        let frame = self.frame.unwrap_or_else(|| ObjectFrame::from_hands(&actual[0], &actual[1]));
+        let mut replan = None;
+        if (t - LEGS_SQUEEZE_AT).abs() < 0.5 * DT {
+            replan = Some((ObjectFrame { separation: self.contact.width - self.squeeze, ..frame }, 1.5));
+        }
+        if (t - LEGS_LIFT_AT).abs() < 0.5 * DT && self.contact.held() {
+            let mut f = frame;
+            f.pose.position.z += self.lift;
+            replan = Some((f, self.lift_s));
+        }
+        if let (Some((f, d)), Some(arms)) = (replan, self.arms.as_mut()) {
+            self.frame = Some(f);
+            let (hl, hr) = f.hands();
+            for (a, goal) in arms.iter_mut().zip([hl, hr]) {
+                let from: PoseSample = a.desired.sample(t);
+                a.desired = PoseSpline::plan(t, &from, goal, d).map_err(plan_err)?;
+            }
+        }
+        // The arm loop (250 Hz): each arm's admittance on its hand wrench estimate.
+        if self.ticks.is_multiple_of(2) {
+            let kin = self.kinematics(&q_ref)?;
+            let wrench = stack.task_space().map_or([Vector6::zeros(); 2], |ts| [ts.wrench(Arm::Left), ts.wrench(Arm::Right)]);
+            if let Some(arms) = self.arms.as_mut() {
+                let r = stack.references_mut();
+                for (k, a) in arms.iter_mut().enumerate() {
+                    let out = a.admittance.step(&a.desired.sample(t), &wrench[k], &Vector6::zeros(), &kin[k].0, &kin[k].1);
+                    for (dst, src) in r.arm_q.iter_mut().skip(7 * k).zip(out.q_ref.iter()) {
+                        *dst = *src;
+                    }
+                    for (dst, src) in r.arm_qd.iter_mut().skip(7 * k).zip(out.qd_ref.iter()) {
+                        *dst = *src;
+                    }
+                }
+            }
+        }
+        let frame = self.frame.unwrap_or(frame);
+        self.contact.step(t, LEGS_GRASP_AT, sim, &actual, &frame)?;
+        if self.contact.held() {
+            self.lift_achieved = 0.5 * (actual[0].position.z + actual[1].position.z) - self.start_z;
+        }
+        Ok(())
+    }
+
+    fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
+        m.insert("box_lift_m".into(), Metric::Number(self.lift_achieved));
+        self.contact.report(m);
     }
 }
