@@ -485,7 +485,7 @@ fn commands_over_iceoryx2_are_answered_with_accepted_or_a_reason() {
     let state = state_service(&node, &prefix).unwrap_or_else(|e| panic!("{e}")).subscriber_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
     let client = command_service(&node, &prefix).unwrap_or_else(|e| panic!("{e}")).client_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
     let ask = |id: u64, kind: u32, ball: [f64; 2]| {
-        let pending = client.send_copy(CommandRequest { id, kind, reserved: 0, ball, yaw: 0.0 }).unwrap_or_else(|e| panic!("{e:?}"));
+        let pending = client.send_copy(CommandRequest { id, kind, reserved: 0, ball, yaw: 0.0, ..CommandRequest::default() }).unwrap_or_else(|e| panic!("{e:?}"));
         let end = Instant::now() + Duration::from_secs(5);
         loop {
             if let Some(r) = pending.receive().unwrap_or_else(|e| panic!("{e:?}")) {

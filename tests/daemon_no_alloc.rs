@@ -7,7 +7,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use ballbot::config::Config;
-use ballbot::daemon::core::{Target, TickInputs};
+use ballbot::daemon::core::{EeTarget, Target, TickInputs};
 use ballbot::daemon::rt::{Clock, JitterStats, MonotonicClock};
 use ballbot::daemon::{log, sim_core};
 use ballbot::supervisor::Request;
@@ -63,6 +63,7 @@ fn the_control_thread_allocates_nothing_per_tick() {
         r.compute_ns = clock.now_ns() - woke;
         jitter.record(r.compute_ns, false);
         assert!(sink.push(&r));
+        (r.input_result, r.task_mode)
     };
     tick(0, &TickInputs { request: Some(Request::Balance), ..TickInputs::default() });
     for k in 1..600 {
@@ -75,10 +76,19 @@ fn the_control_thread_allocates_nothing_per_tick() {
             700 => TickInputs { target: Some(Target { ball: [0.1, 0.0], yaw: 0.0 }), ..TickInputs::default() },
             800 => TickInputs { target: Some(Target { ball: [f64::NAN, 0.0], yaw: 0.0 }), ..TickInputs::default() },
             900 => TickInputs { overrun: true, ..TickInputs::default() },
+            // An end-effector target: the right arm switches to task space; a refused one.
+            1000 => TickInputs { ee: Some(EeTarget { hand: ballbot_arms::Arm::Right, position: [0.1, -0.25, 0.8], orientation: [0.0, 0.0, 0.0, 1.0], duration: 1.0 }), ..TickInputs::default() },
+            1100 => TickInputs { ee: Some(EeTarget { hand: ballbot_arms::Arm::Left, position: [0.1, 0.25, 0.8], orientation: [0.0, 0.0, 0.0, 2.0], duration: 1.0 }), ..TickInputs::default() },
             2500 => TickInputs { request: Some(Request::Stop), ..TickInputs::default() },
             _ => TickInputs::default(),
         };
-        tick(k, &inputs);
+        let (result, task_mode) = tick(k, &inputs);
+        if k == 1000 {
+            assert_eq!((result, task_mode), (None, [false, true]), "the end-effector target is accepted");
+        }
+        if k == 1100 {
+            assert!(result.is_some(), "the non-unit quaternion is refused");
+        }
     }
     let during = allocations() - before;
     assert_eq!(during, 0, "{during} allocations in 2000 control ticks");

@@ -101,7 +101,7 @@ impl PyClient {
         };
         self.next_id += 1;
         let (x, y) = ball.unwrap_or((0.0, 0.0));
-        let req = CommandRequest { id: self.next_id, kind, reserved: 0, ball: [x, y], yaw };
+        let req = CommandRequest { id: self.next_id, kind, reserved: 0, ball: [x, y], yaw, ..CommandRequest::default() };
         let pending = self.command.send_copy(req).map_err(|e| connection(format!("{e:?}")))?;
         let end = Instant::now() + Duration::from_secs_f64(timeout.max(0.0));
         loop {

@@ -10,10 +10,11 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use ballbot_io::services::{command_kind, command_service, events_service, state_service, CommandReply, EventMsg, StateMsg};
+use ballbot_arms::Arm;
+use ballbot_io::services::{command_kind, command_service, hand, events_service, state_service, CommandReply, EventMsg, StateMsg};
 use iceoryx2::prelude::*;
 
-use super::core::{CommandError, Record, Target};
+use super::core::{CommandError, EeTarget, Record, Target};
 use super::log::request_name;
 use crate::supervisor::{Cause, EventKind, Request};
 
@@ -24,6 +25,7 @@ pub struct Incoming {
     pub id: u64,
     pub request: Option<Request>,
     pub target: Option<Target>,
+    pub ee: Option<EeTarget>,
 }
 
 /// The control thread's end.
@@ -114,6 +116,8 @@ fn state(r: &Record) -> StateMsg {
         drive: r.command.drive,
         yaw_torque: r.command.yaw,
         arm_command: r.command.arm,
+        hand_pose: r.hands,
+        task_mode: r.task_mode.map(u32::from),
         late_ns: r.late_ns,
         compute_ns: r.compute_ns,
         lost: r.link.lost,
@@ -178,8 +182,21 @@ fn serve(
         while let Ok(Some(active)) = server.receive() {
             busy = true;
             let req = *active.payload();
+            let mut ee = None;
             let request = match req.kind {
                 command_kind::TARGET => None,
+                command_kind::EE_TARGET => {
+                    let hand = match req.hand {
+                        hand::LEFT => Arm::Left,
+                        hand::RIGHT => Arm::Right,
+                        _ => {
+                            let _ = active.send_copy(CommandReply::new(req.id, Err("ee.hand must be 0 (left) or 1 (right)")));
+                            continue;
+                        }
+                    };
+                    ee = Some(EeTarget { hand, position: req.position, orientation: req.orientation, duration: req.duration });
+                    None
+                }
                 command_kind::BALANCE => Some(Request::Balance),
                 command_kind::STOP => Some(Request::Stop),
                 command_kind::ESTOP => Some(Request::EStop),
@@ -189,9 +206,9 @@ fn serve(
                     continue;
                 }
             };
-            let target = request.is_none().then_some(Target { ball: req.ball, yaw: req.yaw });
+            let target = (request.is_none() && ee.is_none()).then_some(Target { ball: req.ball, yaw: req.yaw });
             next_id += 1;
-            if commands.push(Incoming { id: next_id, request, target }).is_err() {
+            if commands.push(Incoming { id: next_id, request, target, ee }).is_err() {
                 let _ = active.send_copy(CommandReply::new(req.id, Err("busy: too many commands queued")));
                 continue;
             }

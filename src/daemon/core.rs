@@ -2,12 +2,17 @@
 //! -> supervised executive tick (BallbotStack) -> hold station on a safe stop -> one
 //! fixed-size [`Record`] for the log.
 
+use ballbot_arms::{Arm, Pose, TaskSpaceConfig};
 use ballbot_io::{ActuatorCommand, LinkStats, SensorFrame, Transport};
+use ballbot_model::ballbot::MAX_NV;
+use ballbot_model::Model;
 use ballbot_sim::{ActuatorConfig, Plant, Variant};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 use crate::config::Config;
 use crate::executive::{ExecError, Executive, Schedule};
 use crate::scenario::stack::{BallbotStack, StackConfig, StackError};
+use crate::scenario::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig};
 use crate::supervisor::{Event, EventKind, Fault, Limits, Mode, Request, Supervisor, MAX_EVENTS};
 
 /// A station target for the ball and the yaw (an operator command).
@@ -18,6 +23,24 @@ pub struct Target {
     /// Yaw (rad).
     pub yaw: f64,
 }
+
+/// An end-effector target (an operator command): the hand's pose in the world, reached by a
+/// minimum-jerk move (5.4.2.1) from the hand's current reference.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EeTarget {
+    pub hand: Arm,
+    /// Position of the hand frame in the world (m).
+    pub position: [f64; 3],
+    /// Orientation of the hand frame in the world, quaternion `[x, y, z, w]`.
+    pub orientation: [f64; 4],
+    /// Duration of the move (s).
+    pub duration: f64,
+}
+
+/// Longest end-effector move (s).
+pub const MAX_EE_DURATION: f64 = 30.0;
+/// Tolerance on the norm of an end-effector orientation quaternion.
+pub const QUATERNION_TOLERANCE: f64 = 1e-6;
 
 /// Farthest a target may lie from the origin (m): the flat station-keeping range.
 pub const MAX_TARGET_DISTANCE: f64 = 5.0;
@@ -36,6 +59,16 @@ pub enum CommandError {
     NotBalancing,
     #[error("{0}")]
     Refused(&'static str),
+    #[error("ee.{field} is not finite")]
+    EeNonFinite { field: &'static str },
+    #[error("ee.orientation is not a unit quaternion (norm off 1 by more than 1e-6)")]
+    NonUnitQuaternion,
+    #[error("ee.position is out of the {hand} arm's reach from its shoulder")]
+    OutOfReach { hand: &'static str },
+    #[error("ee.duration must be in (0, 30] s")]
+    BadDuration,
+    #[error("ee.hand: the {hand} arm has no task-space controller on this robot")]
+    NoTaskSpace { hand: &'static str },
 }
 
 /// Inputs of one tick from outside the control path (logged: a replay feeds them again).
@@ -45,6 +78,7 @@ pub struct TickInputs {
     pub overrun: bool,
     pub request: Option<Request>,
     pub target: Option<Target>,
+    pub ee: Option<EeTarget>,
 }
 
 /// Everything one tick did, fixed-size (it crosses the lock-free queue to the log writer).
@@ -70,6 +104,11 @@ pub struct Record {
     pub lean_command: [f64; 2],
     pub com_lean: [f64; 2],
     pub payload_kg: f64,
+    /// Both hands' poses (left, right) from the measured configuration: position (m) and
+    /// quaternion `[x, y, z, w]`; NaN without task-space arms.
+    pub hands: [[f64; 7]; 2],
+    /// Which arms run the task-space impedance (ch. 5) rather than the joint controller.
+    pub task_mode: [bool; 2],
     /// Timing: the loop clock at wake-up, the lateness after the deadline (paced) or the
     /// period's deviation (driver-paced), and the tick's own duration (ns).
     pub wall_ns: u64,
@@ -107,7 +146,19 @@ impl<T: Transport> Core<T> {
         let limits = Limits { drive: act.drive.torque_limit, yaw: act.yaw.torque_limit };
         let mut sc = StackConfig::new(variant);
         sc.design.dt = config.period();
-        let stack = BallbotStack::new(sc)?;
+        let mut stack = BallbotStack::new(sc)?;
+        let model = Model::from_urdf_str(variant.urdf()).map_err(StackError::from)?;
+        if model.nv() == MAX_NV {
+            // Both arms get the Table 5.1 task-space impedance; they stay in joint mode until
+            // their first end-effector target, which switches them holding the measured pose.
+            let mut c = TaskSpaceArmsConfig::new(config.period());
+            for (slot, arm) in c.controllers.iter_mut().zip(Arm::BOTH) {
+                let mut t = TaskSpaceConfig::table_5_1(arm, effort(&model, arm), reach(&model, arm).map_err(StackError::from)?);
+                t.dt = config.period() * config.control.arm_divider as f64;
+                *slot = Some(t);
+            }
+            stack.set_task_space(TaskSpaceArms::new(model, c)?);
+        }
         let schedule = Schedule { period: config.period(), arm_divider: config.control.arm_divider };
         let exec = Executive::new(transport, stack, schedule)?;
         let supervisor = Supervisor::new(config.supervisor.clone(), limits, config.period());
@@ -154,6 +205,53 @@ impl<T: Transport> Core<T> {
         Ok(())
     }
 
+    /// A new end-effector target (validated; the arm's first one switches it to task space
+    /// holding its measured pose, every one re-plans from the current reference).
+    fn set_ee_target(&mut self, ee: &EeTarget) -> Result<(), CommandError> {
+        let hand = ee.hand.prefix();
+        if !ee.position.iter().all(|x| x.is_finite()) {
+            return Err(CommandError::EeNonFinite { field: "position" });
+        }
+        if !ee.orientation.iter().all(|x| x.is_finite()) {
+            return Err(CommandError::EeNonFinite { field: "orientation" });
+        }
+        if !ee.duration.is_finite() {
+            return Err(CommandError::EeNonFinite { field: "duration" });
+        }
+        let [x, y, z, w] = ee.orientation;
+        let q = Quaternion::new(w, x, y, z);
+        if (q.norm() - 1.0).abs() > QUATERNION_TOLERANCE {
+            return Err(CommandError::NonUnitQuaternion);
+        }
+        if !(ee.duration > 0.0 && ee.duration <= MAX_EE_DURATION) {
+            return Err(CommandError::BadDuration);
+        }
+        if self.supervisor.mode() != Mode::Balancing {
+            return Err(CommandError::NotBalancing);
+        }
+        let t = self.exec.time();
+        let arms = self.exec.stack_mut().task_space_mut().ok_or(CommandError::NoTaskSpace { hand })?;
+        if arms.target(ee.hand).is_none() {
+            return Err(CommandError::NoTaskSpace { hand });
+        }
+        let pose = Pose::new(Vector3::from(ee.position), UnitQuaternion::new_normalize(q));
+        let previous = arms.mode(ee.hand);
+        if previous == ArmMode::Joint {
+            arms.set_mode(ee.hand, ArmMode::Task, t).map_err(|_| CommandError::NoTaskSpace { hand })?;
+        }
+        let planned = arms.set_target(ee.hand, t, pose, Some(ee.duration));
+        if planned.is_err() && previous == ArmMode::Joint {
+            // A refused first target leaves the arm in the joint controller it was in.
+            let _ = arms.set_mode(ee.hand, ArmMode::Joint, t);
+        }
+        planned.map_err(|e| match e {
+            ballbot_arms::ArmsError::NonUnitQuaternion { .. } => CommandError::NonUnitQuaternion,
+            ballbot_arms::ArmsError::NotFinite { .. } => CommandError::EeNonFinite { field: "position" },
+            ballbot_arms::ArmsError::NotPositive { .. } => CommandError::BadDuration,
+            _ => CommandError::OutOfReach { hand },
+        })
+    }
+
     /// One tick. Only transport failures other than lost frames end the loop.
     pub fn tick(&mut self, inputs: &TickInputs) -> Result<Record, CoreError> {
         let mut input_result = None;
@@ -164,6 +262,12 @@ impl<T: Transport> Core<T> {
         }
         if let Some(target) = &inputs.target {
             if let Err(e) = self.set_target(target) {
+                self.supervisor.reject_command();
+                input_result = Some(e);
+            }
+        }
+        if let Some(ee) = &inputs.ee {
+            if let Err(e) = self.set_ee_target(ee) {
                 self.supervisor.reject_command();
                 input_result = Some(e);
             }
@@ -194,6 +298,16 @@ impl<T: Transport> Core<T> {
         self.supervisor.clear_events();
         let f = &self.exec.stack().references().ball;
         let stack = self.exec.stack();
+        let mut hands = [[f64::NAN; 7]; 2];
+        let mut task_mode = [false; 2];
+        if let Some(arms) = stack.task_space() {
+            for ((h, m), arm) in hands.iter_mut().zip(task_mode.iter_mut()).zip(Arm::BOTH) {
+                let p = arms.hand_pose(arm);
+                let o = p.orientation.coords;
+                *h = [p.position.x, p.position.y, p.position.z, o.x, o.y, o.z, o.w];
+                *m = arms.mode(arm) == ArmMode::Task;
+            }
+        }
         Ok(Record {
             tick: tick.index,
             t: tick.t,
@@ -213,6 +327,8 @@ impl<T: Transport> Core<T> {
             lean_command: stack.lean_command(),
             com_lean: stack.com_lean(),
             payload_kg: stack.payload_estimate(),
+            hands,
+            task_mode,
             wall_ns: 0,
             late_ns: 0,
             compute_ns: 0,

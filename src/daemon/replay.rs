@@ -8,7 +8,9 @@ use ballbot_io::{ActuatorCommand, LegCommand, LinkStats, SensorFrame, Transport,
 use serde_json::Value;
 use thiserror::Error;
 
-use super::core::{Core, CoreError, Target, TickInputs};
+use ballbot_arms::Arm;
+
+use super::core::{Core, CoreError, EeTarget, Target, TickInputs};
 use super::log::parse_request;
 use crate::config::{Config, ConfigError};
 
@@ -169,6 +171,15 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
                 t.inputs.request = v["request"].as_str().and_then(parse_request);
                 if v["target"].is_object() {
                     t.inputs.target = Some(Target { ball: pair(&v["target"]["ball"]), yaw: num(&v["target"]["yaw"]) });
+                }
+                let e = &v["ee"];
+                if e.is_object() {
+                    let hand = if e["hand"].as_str() == Some("left") { Arm::Left } else { Arm::Right };
+                    let mut position = [0.0; 3];
+                    let mut orientation = [0.0; 4];
+                    fill(&e["position"], &mut position);
+                    fill(&e["orientation"], &mut orientation);
+                    t.inputs.ee = Some(EeTarget { hand, position, orientation, duration: num(&e["duration"]) });
                 }
             }
             _ => {}

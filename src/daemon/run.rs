@@ -102,6 +102,7 @@ pub fn run<T: Transport, C: Clock>(core: &mut Core<T>, config: &Config, clock: &
             if let Some(c) = opts.services.as_deref_mut().and_then(Bridge::next_command) {
                 inputs.request = c.request;
                 inputs.target = c.target;
+                inputs.ee = c.ee;
                 incoming = Some(c.id);
             }
         }

@@ -54,6 +54,11 @@ pub struct StateMsg {
     pub drive: [f64; 2],
     pub yaw_torque: f64,
     pub arm_command: [f64; 14],
+    /// Hand poses (left, right) from the measured configuration, in the world: position (m)
+    /// then quaternion `[x, y, z, w]`; NaN on a robot without task-space arms.
+    pub hand_pose: [[f64; 7]; 2],
+    /// Arms in task-space control (1) or in the joint controller (0), left, right.
+    pub task_mode: [u32; 2],
     /// Timing (ns) and link counters.
     pub late_ns: u64,
     pub compute_ns: u64,
@@ -69,6 +74,14 @@ pub mod command_kind {
     pub const STOP: u32 = 2;
     pub const ESTOP: u32 = 3;
     pub const RESET: u32 = 4;
+    /// An end-effector target: `hand`, `position`, `orientation`, `duration`.
+    pub const EE_TARGET: u32 = 5;
+}
+
+/// Hands of an end-effector target ([`CommandRequest::hand`]).
+pub mod hand {
+    pub const LEFT: u32 = 0;
+    pub const RIGHT: u32 = 1;
 }
 
 /// A request on `ballbot/command`.
@@ -81,6 +94,13 @@ pub struct CommandRequest {
     pub reserved: u32,
     pub ball: [f64; 2],
     pub yaw: f64,
+    /// End-effector target ([`command_kind::EE_TARGET`]): which hand ([`hand`]), the hand's
+    /// position in the world (m), its orientation `[x, y, z, w]` and the move's duration (s).
+    pub hand: u32,
+    pub reserved2: u32,
+    pub position: [f64; 3],
+    pub orientation: [f64; 4],
+    pub duration: f64,
 }
 
 /// Bytes of text a reply or an event carries.
