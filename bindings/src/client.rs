@@ -77,6 +77,8 @@ impl PyClient {
         d.set_item("drive", arr(&s.drive))?;
         d.set_item("yaw_torque", s.yaw_torque)?;
         d.set_item("arm_command", arr(&s.arm_command[..n]))?;
+        d.set_item("hand_pose", (arr(&s.hand_pose[0]), arr(&s.hand_pose[1])))?;
+        d.set_item("task_mode", (s.task_mode[0] != 0, s.task_mode[1] != 0))?;
         d.set_item("late_ns", s.late_ns)?;
         d.set_item("compute_ns", s.compute_ns)?;
         d.set_item("lost", s.lost)?;
@@ -99,23 +101,26 @@ impl PyClient {
             (Some(r), None) => return Err(PyValueError::new_err(format!("unknown request {r:?}: balance, stop, estop or reset"))),
             _ => return Err(PyValueError::new_err("give either ball=(x, y) [and yaw] or request=...")),
         };
-        self.next_id += 1;
         let (x, y) = ball.unwrap_or((0.0, 0.0));
-        let req = CommandRequest { id: self.next_id, kind, reserved: 0, ball: [x, y], yaw, ..CommandRequest::default() };
-        let pending = self.command.send_copy(req).map_err(|e| connection(format!("{e:?}")))?;
-        let end = Instant::now() + Duration::from_secs_f64(timeout.max(0.0));
-        loop {
-            if let Some(reply) = pending.receive().map_err(|e| connection(format!("{e:?}")))? {
-                if reply.id == req.id {
-                    return Ok((reply.accepted != 0, reply.reason().to_owned()));
-                }
-            }
-            if Instant::now() > end {
-                return Err(PyTimeoutError::new_err(format!("no answer from ballbotd within {timeout} s")));
-            }
-            py.check_signals()?;
-            py.detach(|| std::thread::sleep(Duration::from_micros(200)));
-        }
+        self.request(py, CommandRequest { kind, ball: [x, y], yaw, ..CommandRequest::default() }, timeout)
+    }
+
+    /// Send an end-effector target: ``hand`` "left" or "right", ``position`` (x, y, z) of the
+    /// hand in the world (m), ``quaternion`` (x, y, z, w) of its orientation, reached in
+    /// ``duration`` s by a minimum-jerk move from the hand's current reference; the arm's first
+    /// target switches it to task-space control holding where it is. Waits for the daemon's
+    /// answer ``(accepted, reason)``. Raises ``ValueError`` for an unknown hand.
+    #[pyo3(signature = (hand, position, quaternion, duration, timeout = 2.0))]
+    fn send_ee(&mut self, py: Python<'_>, hand: &str, position: (f64, f64, f64), quaternion: (f64, f64, f64, f64), duration: f64, timeout: f64) -> PyResult<(bool, String)> {
+        let hand = match hand {
+            "left" => ballbot_io::services::hand::LEFT,
+            "right" => ballbot_io::services::hand::RIGHT,
+            h => return Err(PyValueError::new_err(format!("unknown hand {h:?}: left or right"))),
+        };
+        let (px, py_, pz) = position;
+        let (qx, qy, qz, qw) = quaternion;
+        let req = CommandRequest { kind: command_kind::EE_TARGET, hand, position: [px, py_, pz], orientation: [qx, qy, qz, qw], duration, ..CommandRequest::default() };
+        self.request(py, req, timeout)
     }
 
     /// Supervisor events since the last call: a list of dicts ``{tick, t, kind, text}``
@@ -137,6 +142,28 @@ impl PyClient {
     #[getter]
     fn node_id(&self) -> String {
         format!("{:?}", self.node.id())
+    }
+}
+
+impl PyClient {
+    /// Number `req`, send it and wait for its answer.
+    fn request(&mut self, py: Python<'_>, mut req: CommandRequest, timeout: f64) -> PyResult<(bool, String)> {
+        self.next_id += 1;
+        req.id = self.next_id;
+        let pending = self.command.send_copy(req).map_err(|e| connection(format!("{e:?}")))?;
+        let end = Instant::now() + Duration::from_secs_f64(timeout.max(0.0));
+        loop {
+            if let Some(reply) = pending.receive().map_err(|e| connection(format!("{e:?}")))? {
+                if reply.id == req.id {
+                    return Ok((reply.accepted != 0, reply.reason().to_owned()));
+                }
+            }
+            if Instant::now() > end {
+                return Err(PyTimeoutError::new_err(format!("no answer from ballbotd within {timeout} s")));
+            }
+            py.check_signals()?;
+            py.detach(|| std::thread::sleep(Duration::from_micros(200)));
+        }
     }
 }
 

@@ -134,3 +134,46 @@ def test_a_client_reads_state_commands_and_a_killed_client_changes_nothing(tmp_p
                 causes += [e["cause"] for e in m["events"] if "cause" in e]
     assert ticks == list(range(len(ticks)))
     assert causes == ["request:balance", "transition-done", "request:stop", "hold-done"], causes
+
+
+def _distance(a, b):
+    return sum((x - y) ** 2 for x, y in zip(a, b)) ** 0.5
+
+
+def test_an_end_effector_target_is_reached_and_a_bad_one_refused(tmp_path):
+    prefix = f"ballbot-pytest-ee/{os.getpid()}"
+    daemon = subprocess.Popen(
+        [str(DAEMON), "--config", str(_config(tmp_path, prefix)), "--sim", "--duration", "10", "--log", str(tmp_path / "ee.mcap")],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        client = _connect(prefix, daemon)
+        s = _wait_state(client, lambda s: s["mode"] == "balancing")
+        assert s["task_mode"] == (False, False)
+        hand = s["hand_pose"][1]
+        position, quaternion = tuple(hand[:3]), tuple(hand[3:])
+
+        # Bad inputs are refused with the field named; the arm stays in joint control.
+        ok, reason = client.send_ee("right", position, (0.0, 0.0, 0.0, 0.9), 2.0)
+        assert not ok and "ee.orientation" in reason, reason
+        ok, reason = client.send_ee("right", position, quaternion, -1.0)
+        assert not ok and "ee.duration" in reason, reason
+        with pytest.raises(ValueError):
+            client.send_ee("middle", position, quaternion, 2.0)
+        assert client.state()["task_mode"] == (False, False)
+
+        # 0.15 m forward and 0.10 m up in 1.5 s, the orientation kept.
+        goal = (position[0] + 0.15, position[1], position[2] + 0.10)
+        assert client.send_ee("right", goal, quaternion, 1.5) == (True, "")
+        start = client.state()["t"]
+        # The core test measures 8 mm left after the move on this simulator; 3 cm allows the
+        # IMU noise in the pose estimate and a loaded machine's late ticks.
+        s = _wait_state(client, lambda s: s["t"] > start + 3.0)
+        assert s["task_mode"] == (False, True)
+        assert s["mode"] == "balancing"
+        assert _distance(s["hand_pose"][1][:3], goal) < 0.03, (s["hand_pose"][1], goal)
+        assert daemon.wait(timeout=30) == 0
+    finally:
+        if daemon.poll() is None:
+            daemon.kill()

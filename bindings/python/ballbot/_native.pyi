@@ -455,7 +455,8 @@ class Client:
     def __init__(self, prefix: str = "ballbot") -> None: ...
     def state(self) -> Optional[Dict[str, object]]:
         """The newest state (``tick``, ``t``, ``mode``, ``ball``, ``ball_ref``, ``ball_error``,
-        ``lean``, ``arm_position``, ... as float64 arrays), or None before the first."""
+        ``lean``, ``arm_position``, ``hand_pose`` (left, right: x, y, z, qx, qy, qz, qw),
+        ``task_mode`` (left, right), ... as float64 arrays), or None before the first."""
     def send(
         self,
         ball: Optional[tuple[float, float]] = None,
@@ -465,6 +466,17 @@ class Client:
     ) -> tuple[bool, str]:
         """A station target (``ball``, ``yaw``) or ``request`` ("balance", "stop", "estop",
         "reset"); returns ``(accepted, reason)``. TimeoutError without an answer."""
+    def send_ee(
+        self,
+        hand: str,
+        position: tuple[float, float, float],
+        quaternion: tuple[float, float, float, float],
+        duration: float,
+        timeout: float = 2.0,
+    ) -> tuple[bool, str]:
+        """An end-effector target: ``hand`` "left" or "right", world ``position`` (m),
+        ``quaternion`` (x, y, z, w), move ``duration`` (s); returns ``(accepted, reason)``.
+        ValueError for an unknown hand, TimeoutError without an answer."""
     def events(self) -> List[Dict[str, object]]:
         """Supervisor events since the last call: ``{tick, t, kind, text}``."""
     @property
