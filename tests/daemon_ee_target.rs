@@ -100,3 +100,35 @@ fn ee_targets_are_validated_reached_and_re_planned_without_a_jump() {
     // The reference moves at most 0.3 m/s: no step on the switch or the re-target.
     assert!(worst_ref_step < 0.3 * PERIOD, "the reference stepped {worst_ref_step} m in one tick");
 }
+
+#[test]
+fn a_log_with_end_effector_targets_replays_bit_for_bit() {
+    let config = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
+    let mut core = sim_core(&config).unwrap_or_else(|e| panic!("{e}"));
+    let dir = std::env::temp_dir().join(format!("ballbotd-ee-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+    let path = dir.join("ee.mcap");
+    let (mut sink, writer) = ballbot::daemon::log::start(&path, ballbot::config::DEFAULT_TOML, 64, 4096).unwrap_or_else(|e| panic!("{e}"));
+    let mut hand = [0.0; 7];
+    for k in 0..2500u64 {
+        let inputs = match k {
+            0 => TickInputs { request: Some(Request::Balance), ..TickInputs::default() },
+            1500 => ee([hand[0] + 0.1, hand[1], hand[2] + 0.1], [hand[3], hand[4], hand[5], hand[6]], 1.0),
+            1600 => ee([hand[0], hand[1], hand[2]], [0.0, 0.0, 0.0, 3.0], 1.0),
+            _ => TickInputs::default(),
+        };
+        let r = step(&mut core, &inputs);
+        if k == 1500 {
+            assert_eq!(r.input_result, None);
+        }
+        hand = r.hands[1];
+        while !sink.push(&r) {
+            std::thread::sleep(std::time::Duration::from_micros(100));
+        }
+    }
+    writer.finish(sink).unwrap_or_else(|e| panic!("{e}"));
+    let r = ballbot::daemon::replay::replay(&path).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(r.ticks, 2500);
+    assert_eq!((r.differing, r.mode_differences), (0, 0), "{r:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
