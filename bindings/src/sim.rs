@@ -161,15 +161,35 @@ fn payload_arg(
 /// x, y (rad); ``q[4]`` yaw (rad); then the left arm joints 1..k, then the right arm joints.
 #[pyclass(name = "SimState", module = "ballbot", frozen)]
 pub struct PySimState {
+    /// Simulated time (s).
+    #[pyo3(get)]
     t: f64,
+    /// Coordinates, shape (nv,): ball x, y (m), lean x, lean y, yaw (rad), left arm, right arm.
+    #[pyo3(get)]
     q: Py<PyArray1<f64>>,
+    /// Velocities, shape (nv,), same order as ``q`` (m/s, rad/s).
+    #[pyo3(get)]
     v: Py<PyArray1<f64>>,
+    /// Ball angles relative to the body, shape (2,) (rad): what the drive encoders measure.
+    #[pyo3(get)]
     theta: Py<PyArray1<f64>>,
+    /// True once the body's tilt passed ``Sim.fall_angle`` (legs up).
+    #[pyo3(get)]
     fell: bool,
+    /// Time of the fall (s), or None.
+    #[pyo3(get)]
     fall_time: Option<f64>,
+    /// True while the legs are deployed (ball and body held still).
+    #[pyo3(get)]
     legs_deployed: bool,
+    /// Work done by the actuators since the reset (J).
+    #[pyo3(get)]
     work_actuators: f64,
+    /// Work done by pushes since the reset (J).
+    #[pyo3(get)]
     work_external: f64,
+    /// Energy dissipated by joint friction since the reset (J).
+    #[pyo3(get)]
     dissipated: f64,
 }
 
@@ -192,56 +212,6 @@ impl PySimState {
 
 #[pymethods]
 impl PySimState {
-    /// Simulated time (s).
-    #[getter]
-    fn t(&self) -> f64 {
-        self.t
-    }
-    /// Coordinates, shape (nv,): ball x, y (m), lean x, lean y, yaw (rad), left arm, right arm.
-    #[getter]
-    fn q(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
-        self.q.clone_ref(py)
-    }
-    /// Velocities, shape (nv,), same order as ``q`` (m/s, rad/s).
-    #[getter]
-    fn v(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
-        self.v.clone_ref(py)
-    }
-    /// Ball angles relative to the body, shape (2,) (rad): what the drive encoders measure.
-    #[getter]
-    fn theta(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
-        self.theta.clone_ref(py)
-    }
-    /// True once the body's tilt passed ``Sim.fall_angle`` (legs up).
-    #[getter]
-    fn fell(&self) -> bool {
-        self.fell
-    }
-    /// Time of the fall (s), or None.
-    #[getter]
-    fn fall_time(&self) -> Option<f64> {
-        self.fall_time
-    }
-    /// True while the legs are deployed (ball and body held still).
-    #[getter]
-    fn legs_deployed(&self) -> bool {
-        self.legs_deployed
-    }
-    /// Work done by the actuators since the reset (J).
-    #[getter]
-    fn work_actuators(&self) -> f64 {
-        self.work_actuators
-    }
-    /// Work done by pushes since the reset (J).
-    #[getter]
-    fn work_external(&self) -> f64 {
-        self.work_external
-    }
-    /// Energy dissipated by joint friction since the reset (J).
-    #[getter]
-    fn dissipated(&self) -> f64 {
-        self.dissipated
-    }
     fn __repr__(&self, py: Python<'_>) -> String {
         let q = self.q.bind(py);
         let lean = |i: usize| q.get_owned(i).unwrap_or(f64::NAN);
@@ -264,13 +234,29 @@ impl PySimState {
 /// Arm arrays have length ``2 * arm_dof`` (left arm first, then right).
 #[pyclass(name = "Sensors", module = "ballbot", frozen)]
 pub struct PySensors {
+    /// Time the readings were taken (s); with latency, earlier than ``Sim.state.t``.
+    #[pyo3(get)]
     t: f64,
+    /// IMU lean angles (lean x, lean y), shape (2,) (rad).
+    #[pyo3(get)]
     lean: Py<PyArray1<f64>>,
+    /// IMU yaw (rad).
+    #[pyo3(get)]
     yaw: f64,
+    /// IMU rates of lean x, lean y and yaw, shape (3,) (rad/s).
+    #[pyo3(get)]
     rate: Py<PyArray1<f64>>,
+    /// Drive encoders: ball angles relative to the body, shape (2,) (rad).
+    #[pyo3(get)]
     ball_angle: Py<PyArray1<f64>>,
+    /// Arm absolute encoders, shape (2 * arm_dof,) (rad).
+    #[pyo3(get)]
     arm_position: Py<PyArray1<f64>>,
+    /// Arm incremental (motor-side) encoders scaled to the joint, shape (2 * arm_dof,) (rad).
+    #[pyo3(get)]
     arm_position_incremental: Py<PyArray1<f64>>,
+    /// Arm joint torque sensors, shape (2 * arm_dof,) (N m).
+    #[pyo3(get)]
     arm_torque: Py<PyArray1<f64>>,
 }
 
@@ -292,46 +278,6 @@ impl PySensors {
 
 #[pymethods]
 impl PySensors {
-    /// Time the readings were taken (s); with latency, earlier than ``Sim.state.t``.
-    #[getter]
-    fn t(&self) -> f64 {
-        self.t
-    }
-    /// IMU lean angles (lean x, lean y), shape (2,) (rad).
-    #[getter]
-    fn lean(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
-        self.lean.clone_ref(py)
-    }
-    /// IMU yaw (rad).
-    #[getter]
-    fn yaw(&self) -> f64 {
-        self.yaw
-    }
-    /// IMU rates of lean x, lean y and yaw, shape (3,) (rad/s).
-    #[getter]
-    fn rate(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
-        self.rate.clone_ref(py)
-    }
-    /// Drive encoders: ball angles relative to the body, shape (2,) (rad).
-    #[getter]
-    fn ball_angle(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
-        self.ball_angle.clone_ref(py)
-    }
-    /// Arm absolute encoders, shape (2 * arm_dof,) (rad).
-    #[getter]
-    fn arm_position(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
-        self.arm_position.clone_ref(py)
-    }
-    /// Arm incremental (motor-side) encoders scaled to the joint, shape (2 * arm_dof,) (rad).
-    #[getter]
-    fn arm_position_incremental(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
-        self.arm_position_incremental.clone_ref(py)
-    }
-    /// Arm joint torque sensors, shape (2 * arm_dof,) (N m).
-    #[getter]
-    fn arm_torque(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
-        self.arm_torque.clone_ref(py)
-    }
     fn __repr__(&self, py: Python<'_>) -> String {
         let lean = self.lean.bind(py);
         format!(

@@ -162,7 +162,7 @@ pub(super) fn wrench_estimate_specs() -> Vec<Spec> {
         Spec::real("mass_step_kg", 1.0, 0.1, 2.0, "kg", "the six masses are 1..6 times this"),
         Spec::real("hold_s", 4.0, 1.0, 60.0, "s", "time each mass is held"),
         Spec::real("gap_s", 1.5, 0.5, 60.0, "s", "empty hand between masses"),
-        Spec::real("torque_feedback", 0.0, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
+        torque_feedback_spec(0.0),
         Spec::real("null_kp", 20.0, 0.0, 500.0, "N m/rad", "posture stiffness of the holding arms (eq. 5.33)"),
         Spec::real("null_kd", 2.0, 0.0, 50.0, "N m s/rad", "posture damping of the holding arms (eq. 5.33)"),
         Spec::flag("floating_observer", true, "wrench from the floating-base observer (false: the per-arm fixed-base observer of 4.4.3)"),
@@ -256,7 +256,7 @@ pub(super) fn ee_min_jerk_specs() -> Vec<Spec> {
         Spec::real("turn_deg", 90.0, 0.0, 120.0, "deg", "turn of the hand about the world y axis"),
         Spec::real("move_s", 5.5, 0.5, 30.0, "s", "duration of the minimum-jerk move (thesis: < 6 s)"),
         Spec::real("move_start_s", 2.0, 0.5, 60.0, "s", "start of the move"),
-        Spec::real("torque_feedback", 0.5, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
+        torque_feedback_spec(0.5),
         Spec::real("duration_s", 12.0, 1.0, 600.0, "s", "simulated time"),
     ]
 }
@@ -425,29 +425,41 @@ struct HoldScript {
     radius_error_max: f64,
 }
 
-pub(super) fn posture_under_push_specs() -> Vec<Spec> {
+/// The four body pushes (+-x, +-y) of posture-under-push and wine-glass (5.4.2.2, 5.5.1).
+fn push_specs() -> Vec<Spec> {
     vec![
         Spec::real("push_n", 40.0, 0.0, 1000.0, "N", "horizontal push on the body (each of four, +-x, +-y; 40 N for 1 s moves the ball 0.2 m)"),
         Spec::real("push_s", 1.0, 0.01, 10.0, "s", "duration of each push"),
         Spec::real("push_height_m", 1.0, 0.0, 1.7, "m", "height of the push above the ball centre"),
-        Spec::real("yaw_deg", 30.0, 0.0, 90.0, "deg", "body yaw of the second phase, +- (Fig. 5.8)"),
-        Spec::real("torque_feedback", 0.5, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
-        Spec::real("duration_s", 44.0, 1.0, 600.0, "s", "simulated time"),
     ]
 }
 
+/// Joint torque feedback `K_t` around the task-space command (eq. 4.1), default `default`.
+fn torque_feedback_spec(default: f64) -> Spec {
+    Spec::real("torque_feedback", default, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)")
+}
+
+pub(super) fn posture_under_push_specs() -> Vec<Spec> {
+    let mut specs = push_specs();
+    specs.extend([
+        Spec::real("yaw_deg", 30.0, 0.0, 90.0, "deg", "body yaw of the second phase, +- (Fig. 5.8)"),
+        torque_feedback_spec(0.5),
+        Spec::real("duration_s", 44.0, 1.0, 600.0, "s", "simulated time"),
+    ]);
+    specs
+}
+
 pub(super) fn wine_glass_specs() -> Vec<Spec> {
-    vec![
-        Spec::real("push_n", 40.0, 0.0, 1000.0, "N", "horizontal push on the body (each of four, +-x, +-y; 40 N for 1 s moves the ball 0.2 m)"),
-        Spec::real("push_s", 1.0, 0.01, 10.0, "s", "duration of each push"),
-        Spec::real("push_height_m", 1.0, 0.0, 1.7, "m", "height of the push above the ball centre"),
+    let mut specs = push_specs();
+    specs.extend([
         Spec::real("glass_kg", 0.3, 0.0, 2.0, "kg", "mass of the filled glass"),
         Spec::real("mu", 0.5, 0.05, 2.0, "", "friction coefficient glass-palm"),
         Spec::real("base_radius_m", 0.035, 0.005, 0.2, "m", "radius of the glass's foot"),
         Spec::real("com_height_m", 0.09, 0.01, 0.5, "m", "height of the filled glass's centre of mass above the palm"),
-        Spec::real("torque_feedback", 0.5, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
+        torque_feedback_spec(0.5),
         Spec::real("duration_s", 24.0, 1.0, 600.0, "s", "simulated time"),
-    ]
+    ]);
+    specs
 }
 
 pub(super) fn cup_circle_specs() -> Vec<Spec> {
@@ -457,7 +469,7 @@ pub(super) fn cup_circle_specs() -> Vec<Spec> {
         Spec::real("loops", 2.0, 0.5, 10.0, "", "circles"),
         Spec::real("cup_kg", 0.3, 0.0, 2.0, "kg", "mass of the cup of water"),
         Spec::real("spill_deg", 15.0, 1.0, 45.0, "deg", "tilt of the apparent gravity in the cup at which the water spills"),
-        Spec::real("torque_feedback", 0.5, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
+        torque_feedback_spec(0.5),
         Spec::real("duration_s", 24.0, 1.0, 600.0, "s", "simulated time"),
     ]
 }
@@ -649,7 +661,7 @@ pub(super) fn box_pick_specs() -> Vec<Spec> {
         Spec::real("mu", 0.6, 0.05, 2.0, "", "friction coefficient hand-box"),
         Spec::real("lift_m", 0.15, 0.0, 0.4, "m", "lift height of the object frame"),
         Spec::real("lift_s", 3.0, 0.5, 30.0, "s", "duration of the lift"),
-        Spec::real("torque_feedback", 0.5, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)"),
+        torque_feedback_spec(0.5),
         Spec::real("duration_s", 14.0, 1.0, 600.0, "s", "simulated time"),
     ]
 }

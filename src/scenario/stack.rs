@@ -440,7 +440,7 @@ impl ControlStack for BallbotStack {
         }
     }
 
-    fn arms(&mut self, _t: f64, command: &mut ActuatorCommand) {
+    fn arms(&mut self, t: f64, command: &mut ActuatorCommand) {
         let g = &self.gravity;
         // The arm loop runs every second tick.
         let dt = 2.0 * self.dt;
@@ -459,7 +459,7 @@ impl ControlStack for BallbotStack {
             command.arm[i] = tau.clamp(-self.effort[i], self.effort[i]);
         }
         if let Some(ts) = self.task_space.as_deref_mut() {
-            ts.arms(_t, command);
+            ts.arms(t, command);
         }
     }
 }

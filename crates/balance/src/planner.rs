@@ -82,13 +82,11 @@ pub struct FlatPlan {
     t0: f64,
 }
 
-/// Peak of `|s''(u)|` on [0, 1] (at the two symmetric extrema).
+/// Peak of `|s''(u)|` on [0, 1] (at the two symmetric extrema), sampled once per process:
+/// a re-plan inside a control tick reads the cached value.
 fn peak_acceleration_factor() -> f64 {
-    let mut best: f64 = 0.0;
-    for i in 0..=2000 {
-        best = best.max(smoothstep_derivative(i as f64 / 2000.0, 2).abs());
-    }
-    best
+    static PEAK: std::sync::OnceLock<f64> = std::sync::OnceLock::new();
+    *PEAK.get_or_init(|| (0..=2000).map(|i| smoothstep_derivative(i as f64 / 2000.0, 2).abs()).fold(0.0, f64::max))
 }
 
 impl FlatPlan {

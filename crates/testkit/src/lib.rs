@@ -3,7 +3,7 @@
 //! A test binary installs the counting allocator as its global allocator and measures the
 //! allocations its own thread makes over the code under test:
 //!
-//! ```ignore
+//! ```text
 //! #[global_allocator]
 //! static GLOBAL: ballbot_testkit::CountingAllocator = ballbot_testkit::CountingAllocator;
 //!
