@@ -14,64 +14,111 @@ use ballbot::daemon::rt::{apply_realtime, Clock, JitterStats, MonotonicClock};
 use ballbot::daemon::{log, sim_core};
 use ballbot::supervisor::Request;
 use ballbot_io::services::{state_service, StateMsg};
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use criterion::{black_box, criterion_group, Criterion};
 use iceoryx2::prelude::*;
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted.get(((sorted.len() as f64 - 1.0) * p).round() as usize).copied().unwrap_or(f64::NAN)
 }
 
-/// Publisher on this thread, a busy-polling subscriber on another, `n` samples at 1 kHz;
-/// `realtime`: both threads SCHED_FIFO and pinned (subscriber CPU 0, publisher CPU 1).
+/// CLOCK_MONOTONIC in ns: one clock for both processes of the latency bench.
+fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid timespec to write; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+fn sleep_until_ns(abs: u64) {
+    let ts = libc::timespec { tv_sec: (abs / 1_000_000_000) as libc::time_t, tv_nsec: (abs % 1_000_000_000) as libc::c_long };
+    // SAFETY: `ts` is a valid timespec; a null remainder is allowed with TIMER_ABSTIME.
+    while unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) } == libc::EINTR {}
+}
+
+/// Sample period of the latency bench (1 kHz, twice the control rate).
+const PERIOD_NS: u64 = 1_000_000;
+/// The subscriber wakes this long before each sample is due and polls until it arrives.
+const PREWAKE_NS: u64 = 100_000;
+/// The environment variable that turns this bench binary into the subscriber process.
+const SUBSCRIBER_ENV: &str = "BALLBOT_BENCH_STATE_SUBSCRIBER";
+
+/// The subscriber process (a client of `ballbot/state`): for each of the `n` samples due at
+/// `epoch + k * PERIOD_NS`, sleep to `PREWAKE_NS` before it, poll until a sample arrives (or
+/// the next is due), and print each received sample's publish-to-receive latency in ns, one
+/// line a sample. A sample the publisher sends late is still measured from its own stamp.
+fn state_subscriber(spec: &str) {
+    let fields: Vec<&str> = spec.split(',').collect();
+    let [prefix, n, epoch, realtime] = fields.as_slice() else { panic!("bad {SUBSCRIBER_ENV}: {spec}") };
+    let (n, epoch): (u64, u64) = (n.parse().unwrap_or(0), epoch.parse().unwrap_or(0));
+    set_log_level(LogLevel::Error);
+    if *realtime == "1" {
+        let g = apply_realtime(&RealtimeConfig { priority: 70, lock_memory: true, cpus: vec![0] });
+        for r in &g.refusals {
+            eprintln!("subscriber process: {r}");
+        }
+    }
+    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap_or_else(|e| panic!("{e:?}"));
+    let service = state_service(&node, prefix).unwrap_or_else(|e| panic!("{e}"));
+    let subscriber = service.subscriber_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
+    println!("ready");
+    let mut out = String::with_capacity(12 * n as usize);
+    let mut k = 0;
+    while k < n {
+        let due = epoch + k * PERIOD_NS;
+        sleep_until_ns(due.saturating_sub(PREWAKE_NS));
+        k += 1;
+        while monotonic_ns() < due + PERIOD_NS - PREWAKE_NS {
+            if let Ok(Some(s)) = subscriber.receive() {
+                let now = monotonic_ns();
+                out.push_str(&format!("{}\n", now.saturating_sub(s.late_ns)));
+                k = s.tick + 1;
+                break;
+            }
+        }
+    }
+    print!("{out}");
+}
+
+/// `ballbot/state` publish -> receive across two processes, as between the daemon and a
+/// client: the publisher (this thread) sends `n` samples at 1 kHz on absolute deadlines and
+/// stamps each with CLOCK_MONOTONIC just before `send_copy`; the subscriber (a child process)
+/// waits for each as a periodic client does (`state_subscriber`). `realtime`: both SCHED_FIFO
+/// and pinned to their own CPU (publisher 1, subscriber 0), memory locked, as the daemon runs.
 fn iceoryx2_latency(n: u64, realtime: bool) {
     set_log_level(LogLevel::Error);
-    let prefix = format!("ballbot-bench/{}", std::process::id());
-    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc_threadsafe::Service>().unwrap_or_else(|e| panic!("{e:?}"));
-    let service = state_service(&node, &prefix).unwrap_or_else(|e| panic!("{e}"));
-    let publisher = service.publisher_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
-    let subscriber = service.subscriber_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
-    let origin = Instant::now();
-    let done = Arc::new(AtomicBool::new(false));
-    let d2 = Arc::clone(&done);
-    let reader = std::thread::spawn(move || {
-        if realtime {
-            let g = apply_realtime(&RealtimeConfig { priority: 70, lock_memory: false, cpus: vec![0] });
-            for r in &g.refusals {
-                println!("subscriber thread: {r}");
-            }
-        }
-        let mut lat = Vec::with_capacity(n as usize);
-        while !d2.load(Ordering::Relaxed) {
-            while let Ok(Some(s)) = subscriber.receive() {
-                lat.push((origin.elapsed().as_nanos() as u64).saturating_sub(s.late_ns) as f64 * 1e-3);
-            }
-        }
-        lat
-    });
     if realtime {
-        let g = apply_realtime(&RealtimeConfig { priority: 80, lock_memory: false, cpus: vec![1] });
+        let g = apply_realtime(&RealtimeConfig { priority: 80, lock_memory: true, cpus: vec![1] });
         for r in &g.refusals {
             println!("publisher thread: {r}");
         }
     }
-    std::thread::sleep(Duration::from_millis(50));
+    let prefix = format!("ballbot-bench/{}-{}", std::process::id(), u8::from(realtime));
+    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap_or_else(|e| panic!("{e:?}"));
+    let service = state_service(&node, &prefix).unwrap_or_else(|e| panic!("{e}"));
+    let publisher = service.publisher_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
+    let epoch = monotonic_ns() + 300_000_000;
+    let exe = std::env::current_exe().unwrap_or_else(|e| panic!("{e}"));
+    let mut child = std::process::Command::new(exe)
+        .env(SUBSCRIBER_ENV, format!("{prefix},{n},{epoch},{}", u8::from(realtime)))
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("subscriber process: {e}"));
+    let stdout = child.stdout.take().unwrap_or_else(|| panic!("subscriber stdout"));
+    let reader = std::thread::spawn(move || std::io::read_to_string(stdout).unwrap_or_default());
     for k in 0..n {
-        let sent = origin.elapsed().as_nanos() as u64;
-        let _ = publisher.send_copy(StateMsg { tick: k, late_ns: sent, ..StateMsg::default() });
-        // Paced by sleeping, not spinning: the subscriber keeps a core on a 2-core machine.
-        let next = origin + Duration::from_micros(1000 * (k + 1));
-        if let Some(wait) = next.checked_duration_since(Instant::now()) {
-            std::thread::sleep(wait);
-        }
+        sleep_until_ns(epoch + k * PERIOD_NS);
+        let _ = publisher.send_copy(StateMsg { tick: k, late_ns: monotonic_ns(), ..StateMsg::default() });
     }
-    std::thread::sleep(Duration::from_millis(20));
-    done.store(true, Ordering::Relaxed);
-    let mut lat = reader.join().unwrap_or_default();
+    let _ = child.wait();
+    let text = reader.join().unwrap_or_default();
+    let ready = text.starts_with("ready");
+    let mut lat: Vec<f64> = text.lines().filter_map(|l| l.parse::<u64>().ok()).map(|ns| ns as f64 * 1e-3).collect();
     lat.sort_by(f64::total_cmp);
     println!(
-        "iceoryx2 ballbot/state publish->receive ({} of {n} samples, busy-poll subscriber thread, {}): p50 {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.1} us",
+        "iceoryx2 ballbot/state publish->receive across processes ({} of {n} samples received{}, 1 kHz, {}): p50 {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.1} us",
         lat.len(),
-        if realtime { "both threads SCHED_FIFO, pinned" } else { "normal scheduling" },
+        if ready { "" } else { ", subscriber not ready in time" },
+        if realtime { "both SCHED_FIFO, pinned, memory locked" } else { "normal scheduling" },
         percentile(&lat, 0.5),
         percentile(&lat, 0.99),
         percentile(&lat, 0.999),
@@ -104,8 +151,8 @@ fn rt_jitter(label: &str) {
 }
 
 fn benches(c: &mut Criterion) {
-    iceoryx2_latency(20_000, false);
-    std::thread::spawn(|| iceoryx2_latency(5_000, true)).join().unwrap_or_else(|_| panic!("latency thread"));
+    iceoryx2_latency(10_000, false);
+    std::thread::spawn(|| iceoryx2_latency(10_000, true)).join().unwrap_or_else(|_| panic!("latency thread"));
     rt_jitter("normal scheduling");
     // The same on a thread with the daemon's real-time setup, where the OS grants it.
     std::thread::spawn(|| {
@@ -186,4 +233,13 @@ fn benches(c: &mut Criterion) {
 }
 
 criterion_group!(daemon, benches);
-criterion_main!(daemon);
+
+fn main() {
+    match std::env::var(SUBSCRIBER_ENV) {
+        Ok(spec) => state_subscriber(&spec),
+        Err(_) => {
+            daemon();
+            Criterion::default().configure_from_args().final_summary();
+        }
+    }
+}
