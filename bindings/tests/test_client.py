@@ -136,6 +136,29 @@ def test_a_client_reads_state_commands_and_a_killed_client_changes_nothing(tmp_p
     assert causes == ["request:balance", "transition-done", "request:stop", "hold-done"], causes
 
 
+def _assert_foxglove_readable(path):
+    """What Foxglove needs to decode and plot a channel: `json` messages under a `jsonschema`
+    schema; every message of every channel valid against its channel's schema."""
+    ci = os.environ.get("CI")
+    mcap = pytest.importorskip("mcap.reader") if not ci else __import__("mcap.reader").reader
+    jsonschema = pytest.importorskip("jsonschema") if not ci else __import__("jsonschema")
+    import json
+
+    validators, counts = {}, {}
+    with open(path, "rb") as f:
+        for schema, channel, message in mcap.make_reader(f).iter_messages():
+            assert channel.message_encoding == "json" and schema.encoding == "jsonschema", channel.topic
+            if channel.id not in validators:
+                body = json.loads(schema.data)
+                jsonschema.Draft202012Validator.check_schema(body)
+                validators[channel.id] = jsonschema.Draft202012Validator(body)
+            validators[channel.id].validate(json.loads(message.data))
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    every_tick = ["/sensors", "/command", "/estimates", "/supervisor", "/timing"]
+    assert counts.get("/config") == 1 and {counts.get(t) for t in every_tick} == {counts["/sensors"]}, counts
+    assert counts.get("/inputs", 0) > 0 and counts.get("/events", 0) > 0, counts
+
+
 def _distance(a, b):
     return sum((x - y) ** 2 for x, y in zip(a, b)) ** 0.5
 
@@ -174,6 +197,7 @@ def test_an_end_effector_target_is_reached_and_a_bad_one_refused(tmp_path):
         assert s["mode"] == "balancing"
         assert _distance(s["hand_pose"][1][:3], goal) < 0.03, (s["hand_pose"][1], goal)
         assert daemon.wait(timeout=30) == 0
+        _assert_foxglove_readable(tmp_path / "ee.mcap")
     finally:
         if daemon.poll() is None:
             daemon.kill()

@@ -2,8 +2,9 @@
 //! fixed-size [`Record`] into a preallocated lock-free SPSC ring (rtrb: no allocation, no
 //! lock, never blocks; a full ring counts a drop), and a writer thread encodes JSON messages
 //! into a zstd-chunked, indexed MCAP file (readable by Foxglove and the Python `mcap`
-//! package). Channels: /config (once), /sensors, /command, /estimates, /supervisor, /timing
-//! every tick; /inputs and /events when there are some.
+//! package; each channel carries its JSON Schema, `schema`). Channels: /config (once),
+//! /sensors, /command, /estimates, /supervisor, /timing every tick; /inputs and /events when
+//! there are some.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -87,7 +88,8 @@ pub fn start(path: &Path, config: &str, chunk_kib: u64, queue_ticks: usize) -> R
     Ok((LogSink { producer, dropped: 0 }, LogWriter { handle }))
 }
 
-const CHANNELS: [(&str, &str); 8] = [
+/// The log's channels: topic and schema name (`schema::channel_schema`).
+pub(crate) const CHANNELS: [(&str, &str); 8] = [
     ("/config", "ballbot.Config"),
     ("/sensors", "ballbot.Sensors"),
     ("/command", "ballbot.Command"),
@@ -111,7 +113,8 @@ impl Mcap {
         let mut channels = [0u16; 8];
         for (slot, (topic, schema)) in channels.iter_mut().zip(CHANNELS) {
             let err = |e: mcap::McapError| LogError::Create { path: path.display().to_string(), reason: e.to_string() };
-            let s = writer.add_schema(schema, "jsonschema", br#"{"type":"object"}"#).map_err(err)?;
+            let body = super::schema::channel_schema(schema).map_or_else(String::new, |v| v.to_string());
+            let s = writer.add_schema(schema, "jsonschema", body.as_bytes()).map_err(err)?;
             *slot = writer.add_channel(s, topic, "json", &BTreeMap::new()).map_err(err)?;
         }
         Ok(Mcap { writer, path, channels, sequence: 0, summary: LogSummary::default() })
@@ -146,6 +149,7 @@ impl Mcap {
         self.message(3, r.t, &json!({
             "tick": r.tick, "ball": r.ball, "ball_ref": r.ball_ref, "ball_error": r.ball_error(),
             "lean_command": r.lean_command, "com_lean": r.com_lean, "payload_kg": r.payload_kg,
+            "hands": r.hands, "task_mode": r.task_mode,
         }))?;
         let l = &r.link;
         self.message(4, r.t, &json!({
