@@ -5,7 +5,7 @@
 
 use std::time::{Duration, Instant};
 
-use ballbot_io::services::{command_kind, command_service, events_service, state_service, CommandReply, CommandRequest, EventMsg, StateMsg, DEFAULT_PREFIX};
+use ballbot_io::services::{command_kind, command_service, event_kind, events_service, state_service, CommandReply, CommandRequest, EventMsg, StateMsg, DEFAULT_PREFIX};
 use iceoryx2::port::client::Client as RrClient;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -123,15 +123,22 @@ impl PyClient {
         self.request(py, req, timeout)
     }
 
-    /// Supervisor events since the last call: a list of dicts ``{tick, t, kind, text}``
-    /// (``kind`` "fault" or "mode").
+    /// Daemon events since the last call: a list of dicts ``{tick, t, kind, text}``
+    /// (``kind`` "fault" or "mode" from the supervisor, "clients" when the daemon freed the
+    /// resources of dead clients).
     fn events<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
         let mut out = Vec::new();
         while let Some(e) = self.events.receive().map_err(|e| connection(format!("{e:?}")))? {
             let d = PyDict::new(py);
             d.set_item("tick", e.tick)?;
             d.set_item("t", e.t)?;
-            d.set_item("kind", if e.kind == 0 { "fault" } else { "mode" })?;
+            let kind = match e.kind {
+                event_kind::FAULT => "fault",
+                event_kind::MODE => "mode",
+                event_kind::CLIENTS => "clients",
+                _ => "unknown",
+            };
+            d.set_item("kind", kind)?;
             d.set_item("text", e.text())?;
             out.push(d);
         }

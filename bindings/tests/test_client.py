@@ -104,7 +104,13 @@ def test_a_client_reads_state_commands_and_a_killed_client_changes_nothing(tmp_p
         victim.send_signal(signal.SIGKILL)
         victim.wait(timeout=10)
         before = client.state()["tick"]
-        time.sleep(1.0)
+        # The daemon finds the dead client (it looks every second) and frees its resources.
+        end, cleaned = time.monotonic() + 5.0, []
+        while not cleaned and time.monotonic() < end:
+            cleaned = [e["text"] for e in client.events() if e["kind"] == "clients"]
+            time.sleep(0.05)
+        assert cleaned and cleaned[0].startswith("clients: 1 dead cleaned up, 0 could not be"), cleaned
+        time.sleep(0.6)
         after = _wait_state(client, lambda s: s["tick"] > before)
         assert after["tick"] - before > 250, (before, after["tick"])
         assert after["mode"] == "balancing"

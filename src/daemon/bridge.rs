@@ -11,7 +11,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use ballbot_arms::Arm;
-use ballbot_io::services::{command_kind, command_service, hand, events_service, state_service, CommandReply, EventMsg, StateMsg};
+use ballbot_io::services::{command_kind, command_service, event_kind, events_service, hand, state_service, CommandReply, EventMsg, StateMsg};
 use iceoryx2::prelude::*;
 
 use super::core::{CommandError, EeTarget, Record, Target};
@@ -127,7 +127,7 @@ fn state(r: &Record) -> StateMsg {
 
 fn event_text(kind: &EventKind) -> (u32, String) {
     match kind {
-        EventKind::Fault { fault, count } => (0, format!("fault:{} x{count}", fault.name())),
+        EventKind::Fault { fault, count } => (event_kind::FAULT, format!("fault:{} x{count}", fault.name())),
         EventKind::Mode { from, to, cause } => {
             let cause = match cause {
                 Cause::Request(r) => format!("request:{}", request_name(*r)),
@@ -135,7 +135,7 @@ fn event_text(kind: &EventKind) -> (u32, String) {
                 Cause::TransitionDone => "transition-done".into(),
                 Cause::HoldDone => "hold-done".into(),
             };
-            (1, format!("{} -> {} ({cause})", from.name(), to.name()))
+            (event_kind::MODE, format!("{} -> {} ({cause})", from.name(), to.name()))
         }
     }
 }
@@ -169,10 +169,12 @@ fn serve(
     let mut pending = Vec::new();
     let mut next_id = 0u64;
     let mut last_cleanup = Instant::now();
+    let (mut tick, mut t) = (0, 0.0);
     while !stop.load(Ordering::Relaxed) {
         let mut busy = false;
         while let Ok(r) = records.pop() {
             busy = true;
+            (tick, t) = (r.tick, r.t);
             let _ = publisher.send_copy(state(&r));
             for e in r.events.iter().flatten() {
                 let (kind, text) = event_text(&e.kind);
@@ -226,7 +228,11 @@ fn serve(
             last_cleanup = Instant::now();
             // Requests of clients that went away are dropped; dead nodes' resources freed.
             pending.retain(|p| p.2.is_connected());
-            let _ = node.try_cleanup_dead_nodes();
+            let cleaned = node.try_cleanup_dead_nodes();
+            if cleaned.cleanups + cleaned.failed_cleanups > 0 {
+                let text = format!("clients: {} dead cleaned up, {} could not be", cleaned.cleanups, cleaned.failed_cleanups);
+                let _ = events.send_copy(EventMsg::new(tick, t, event_kind::CLIENTS, &text));
+            }
         }
         if !busy {
             std::thread::sleep(Duration::from_micros(500));

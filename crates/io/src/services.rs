@@ -66,6 +66,16 @@ pub struct StateMsg {
     pub rejected: u64,
 }
 
+/// Kinds of [`EventMsg`].
+pub mod event_kind {
+    /// A supervisor fault.
+    pub const FAULT: u32 = 0;
+    /// A supervisor mode change.
+    pub const MODE: u32 = 1;
+    /// Dead clients found and their resources freed.
+    pub const CLIENTS: u32 = 2;
+}
+
 /// Kinds of [`CommandRequest`].
 pub mod command_kind {
     /// A station target: `ball`, `yaw`.
@@ -150,7 +160,7 @@ impl CommandReply {
 pub struct EventMsg {
     pub tick: u64,
     pub t: f64,
-    /// 0 fault, 1 mode change.
+    /// One of [`event_kind`].
     pub kind: u32,
     pub text_len: u32,
     pub text: [u8; TEXT_LEN],
