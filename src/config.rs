@@ -33,7 +33,27 @@ pub struct Config {
     pub log: LogConfig,
     pub status: StatusConfig,
     pub services: ServicesConfig,
+    pub plan: PlanConfig,
 }
+
+/// A whole-body task of ch. 6 run once balancing: the offline plan (6.3.1) solved before the
+/// loop starts, executed through the MPC (6.3.2).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanConfig {
+    /// "" (none) or a whole-body experiment: wb-single-ee, wb-dual-ee, wb-base, wb-near-ee,
+    /// wb-far-ee (their scenario tasks, without payloads).
+    pub task: String,
+    /// Time after the mode becomes `balancing` that the plan starts (s).
+    pub start_s: f64,
+    /// The MPC on its own thread (true) or inside the tick (deterministic, for simulation).
+    pub mpc_thread: bool,
+    /// Time after its knot begins by which an MPC step must reach the control loop (ms).
+    pub mpc_deadline_ms: f64,
+}
+
+/// The whole-body tasks the daemon runs.
+pub const PLAN_TASKS: [&str; 5] = ["wb-single-ee", "wb-dual-ee", "wb-base", "wb-near-ee", "wb-far-ee"];
 
 /// The iceoryx2 services (`{prefix}/state`, `{prefix}/command`, `{prefix}/events`).
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -87,6 +107,8 @@ pub struct SupervisorConfig {
     pub saturation_ticks: u32,
     /// Consecutive overrun ticks before safe stop.
     pub overrun_streak: u32,
+    /// Consecutive late or failed MPC steps before station keeping.
+    pub mpc_fault_streak: u32,
     /// Time on the balance controller with the legs up before the mode is `balancing` (s).
     pub transition_s: f64,
     /// Time a safe stop holds station before the legs go down (s).
@@ -216,6 +238,9 @@ impl Config {
         if s.overrun_streak == 0 {
             return invalid("supervisor.overrun_streak", &s.overrun_streak, "must be at least 1");
         }
+        if s.mpc_fault_streak == 0 {
+            return invalid("supervisor.mpc_fault_streak", &s.mpc_fault_streak, "must be at least 1");
+        }
         if !(s.transition_s.is_finite() && (0.0..=60.0).contains(&s.transition_s)) {
             return invalid("supervisor.transition_s", &s.transition_s, "must be in [0, 60] s");
         }
@@ -241,6 +266,19 @@ impl Config {
         let p = &self.services.prefix;
         if p.is_empty() || p.len() > 64 || !p.chars().all(|c| c.is_ascii_alphanumeric() || "_-/".contains(c)) {
             return invalid("services.prefix", p, "must be 1-64 characters of a-z, A-Z, 0-9, _, - and /");
+        }
+        let p = &self.plan;
+        if !(p.task.is_empty() || PLAN_TASKS.contains(&p.task.as_str())) {
+            return invalid("plan.task", &p.task, "must be \"\" or one of wb-single-ee, wb-dual-ee, wb-base, wb-near-ee, wb-far-ee");
+        }
+        if !(p.start_s.is_finite() && (0.0..=600.0).contains(&p.start_s)) {
+            return invalid("plan.start_s", &p.start_s, "must be in [0, 600] s");
+        }
+        if !(p.mpc_deadline_ms.is_finite() && p.mpc_deadline_ms > 0.0 && p.mpc_deadline_ms <= 1000.0) {
+            return invalid("plan.mpc_deadline_ms", &p.mpc_deadline_ms, "must be in (0, 1000] ms");
+        }
+        if !p.task.is_empty() && self.sim.variant != "7dof" {
+            return invalid("plan.task", &p.task, "whole-body tasks need the 7dof robot");
         }
         if !(self.status.period_s.is_finite() && self.status.period_s >= 0.0) {
             return invalid("status.period_s", &self.status.period_s, "must be 0 (off) or positive");
@@ -306,6 +344,10 @@ mod tests {
             ("kind", "kind = \"udp\"\n", "transport.udp.drivers"),
             ("queue_ticks", "queue_ticks = 2", "log.queue_ticks"),
             ("prefix", "prefix = \"a b\"", "services.prefix"),
+            ("mpc_fault_streak", "mpc_fault_streak = 0", "supervisor.mpc_fault_streak"),
+            ("task", "task = \"wb-moon\"", "plan.task"),
+            ("start_s", "start_s = -1.0", "plan.start_s"),
+            ("mpc_deadline_ms", "mpc_deadline_ms = 0.0", "plan.mpc_deadline_ms"),
         ];
         for (line, replacement, key) in cases {
             let text = with(line, replacement);

@@ -23,6 +23,9 @@ pub enum Mode {
     SafeStop = 3,
     /// Every torque cut, legs down; latched until a reset.
     EStop = 4,
+    /// Balancing with the whole-body plan dropped after a streak of late or failed MPC steps
+    /// (6.3.2): the ball held where it was, the arms at their joint hold. `Balance` resumes.
+    StationKeeping = 5,
 }
 
 impl Mode {
@@ -33,6 +36,7 @@ impl Mode {
             Mode::Balancing => "balancing",
             Mode::SafeStop => "safe-stop",
             Mode::EStop => "e-stop",
+            Mode::StationKeeping => "station-keeping",
         }
     }
 }
@@ -69,6 +73,11 @@ pub enum Fault {
     BadCommand = 12,
     /// The controllers produced a non-finite torque.
     ControllerNonFinite = 13,
+    /// An MPC step was not handed to the control loop by its deadline: the last valid plan
+    /// is kept.
+    MpcDeadline = 14,
+    /// An MPC step failed to solve: the last valid plan is kept.
+    MpcFailed = 15,
 }
 
 impl Fault {
@@ -88,6 +97,8 @@ impl Fault {
             Fault::OverrunStreak => "overrun-streak",
             Fault::BadCommand => "bad-command",
             Fault::ControllerNonFinite => "controller-non-finite",
+            Fault::MpcDeadline => "mpc-deadline",
+            Fault::MpcFailed => "mpc-failed",
         }
     }
 }
@@ -132,6 +143,17 @@ pub enum Request {
     Reset,
 }
 
+/// How one MPC step went, as the control loop saw it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MpcOutcome {
+    /// A valid plan arrived by its deadline.
+    OnTime,
+    /// No plan by the deadline.
+    Late,
+    /// The step failed to solve.
+    Failed,
+}
+
 /// Torque limits the supervisor judges saturation against.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Limits {
@@ -155,6 +177,8 @@ pub struct FaultCounts {
     pub saturated_ticks: u64,
     pub overruns: u64,
     pub bad_commands: u64,
+    pub mpc_late: u64,
+    pub mpc_failed: u64,
 }
 
 pub struct Supervisor {
@@ -173,6 +197,8 @@ pub struct Supervisor {
     saturation_run: u32,
     overrun_run: u32,
     overrun_pending: bool,
+    /// Consecutive late or failed MPC steps.
+    mpc_run: u32,
     counts: FaultCounts,
     events: [Event; MAX_EVENTS],
     n_events: usize,
@@ -200,6 +226,7 @@ impl Supervisor {
             saturation_run: 0,
             overrun_run: 0,
             overrun_pending: false,
+            mpc_run: 0,
             counts: FaultCounts::default(),
             events: [blank; MAX_EVENTS],
             n_events: 0,
@@ -235,6 +262,42 @@ impl Supervisor {
         self.loss_run
     }
 
+    /// On the ball with the legs up: every mode the balance controller drives.
+    pub fn upright(&self) -> bool {
+        matches!(self.mode, Mode::Transition | Mode::Balancing | Mode::StationKeeping)
+    }
+
+    /// Current run of consecutive late or failed MPC steps.
+    pub fn mpc_run(&self) -> u32 {
+        self.mpc_run
+    }
+
+    /// How the MPC step of this knot went (the control loop reports each knot once). A late
+    /// or failed step is an event; `mpc_fault_streak` of them in a row while balancing fall
+    /// back to station keeping.
+    pub fn report_mpc(&mut self, outcome: MpcOutcome) {
+        self.tick = self.next;
+        let fault = match outcome {
+            MpcOutcome::OnTime => {
+                self.mpc_run = 0;
+                return;
+            }
+            MpcOutcome::Late => {
+                self.counts.mpc_late += 1;
+                Fault::MpcDeadline
+            }
+            MpcOutcome::Failed => {
+                self.counts.mpc_failed += 1;
+                Fault::MpcFailed
+            }
+        };
+        self.fault(fault, 1);
+        self.mpc_run = self.mpc_run.saturating_add(1);
+        if self.mpc_run >= self.config.mpc_fault_streak && self.mode == Mode::Balancing {
+            self.enter(Mode::StationKeeping, Cause::Fault(fault));
+        }
+    }
+
     /// Stopped with the legs down (where SIGTERM may exit).
     pub fn at_rest(&self, frame: &SensorFrame) -> bool {
         frame.legs_deployed != 0 && matches!(self.mode, Mode::OnLegs | Mode::SafeStop | Mode::EStop)
@@ -254,13 +317,18 @@ impl Supervisor {
                 self.enter(Mode::EStop, Cause::Request(r));
                 None
             }
-            (Request::Stop, Mode::Transition | Mode::Balancing) => {
+            (Request::Stop, Mode::Transition | Mode::Balancing | Mode::StationKeeping) => {
                 self.enter(Mode::SafeStop, Cause::Request(r));
                 None
             }
             (Request::Stop, _) => None,
             (Request::Balance, Mode::OnLegs) => {
                 self.enter(Mode::Transition, Cause::Request(r));
+                None
+            }
+            (Request::Balance, Mode::StationKeeping) => {
+                self.mpc_run = 0;
+                self.enter(Mode::Balancing, Cause::Request(r));
                 None
             }
             (Request::Balance, Mode::Transition | Mode::Balancing) => None,
@@ -313,7 +381,7 @@ impl Supervisor {
         // A safe stop holds station unless the sensors it would balance on are gone.
         self.legs_phase = match (to, cause) {
             (Mode::SafeStop, Cause::Fault(Fault::DriverSilence | Fault::ImuStuck)) => true,
-            (Mode::SafeStop, _) => from != Mode::Transition && from != Mode::Balancing,
+            (Mode::SafeStop, _) => !matches!(from, Mode::Transition | Mode::Balancing | Mode::StationKeeping),
             _ => true,
         };
         self.saturation_run = 0;
@@ -323,7 +391,7 @@ impl Supervisor {
     /// A fault whose reaction is a safe stop (or nothing more if already stopping).
     fn safe_stop(&mut self, fault: Fault) {
         self.fault(fault, 1);
-        if matches!(self.mode, Mode::Transition | Mode::Balancing) {
+        if self.upright() {
             self.enter(Mode::SafeStop, Cause::Fault(fault));
         } else if self.mode == Mode::SafeStop && !self.legs_phase && matches!(fault, Fault::DriverSilence | Fault::ImuStuck) {
             self.legs_phase = true;
@@ -412,7 +480,7 @@ impl Supervise for Supervisor {
         if tilt > self.config.estop_lean_deg.to_radians() && self.mode != Mode::EStop && f.legs_deployed == 0 {
             self.fault(Fault::LeanEStop, 1);
             self.enter(Mode::EStop, Cause::Fault(Fault::LeanEStop));
-        } else if tilt > self.config.lean_limit_deg.to_radians() && matches!(self.mode, Mode::Transition | Mode::Balancing) {
+        } else if tilt > self.config.lean_limit_deg.to_radians() && self.upright() {
             self.safe_stop(Fault::LeanLimit);
         }
         match self.mode {
@@ -431,7 +499,7 @@ impl Supervise for Supervisor {
             self.fault(Fault::ControllerNonFinite, 1);
             self.enter(Mode::EStop, Cause::Fault(Fault::ControllerNonFinite));
         }
-        if fresh && matches!(self.mode, Mode::Transition | Mode::Balancing) {
+        if fresh && self.upright() {
             let saturated = command.drive.iter().any(|d| d.abs() >= 0.999 * self.limits.drive) || command.yaw.abs() >= 0.999 * self.limits.yaw;
             if saturated {
                 self.counts.saturated_ticks += 1;
@@ -449,7 +517,7 @@ impl Supervise for Supervisor {
                 command.yaw = 0.0;
                 command.legs = LegCommand::Deploy;
             }
-            Mode::Transition | Mode::Balancing => command.legs = LegCommand::Retract,
+            Mode::Transition | Mode::Balancing | Mode::StationKeeping => command.legs = LegCommand::Retract,
             Mode::SafeStop if !self.legs_phase => command.legs = LegCommand::Keep,
             Mode::SafeStop => {
                 command.drive = [0.0; 2];
@@ -541,6 +609,37 @@ mod tests {
         tick(&mut s, k, None, &mut c);
         assert_eq!((s.mode(), s.legs_phase()), (Mode::SafeStop, true));
         assert_eq!(c.legs, LegCommand::Deploy);
+    }
+
+    #[test]
+    fn an_mpc_fault_streak_falls_back_to_station_keeping_and_an_on_time_step_resets_it() {
+        let mut s = supervisor();
+        s.request(Request::Balance).unwrap_or_else(|e| panic!("{e}"));
+        let mut c = ActuatorCommand::default();
+        for k in 0..600 {
+            tick(&mut s, k, Some(&frame(k, false)), &mut c);
+        }
+        assert_eq!(s.mode(), Mode::Balancing);
+        // Two faults, an on-time step, two more: no streak of 3.
+        for o in [MpcOutcome::Late, MpcOutcome::Failed, MpcOutcome::OnTime, MpcOutcome::Failed, MpcOutcome::Late] {
+            s.report_mpc(o);
+        }
+        assert_eq!((s.mode(), s.mpc_run()), (Mode::Balancing, 2));
+        s.report_mpc(MpcOutcome::Late);
+        assert_eq!(s.mode(), Mode::StationKeeping);
+        assert!(s.events().iter().any(|e| e.kind == EventKind::Mode { from: Mode::Balancing, to: Mode::StationKeeping, cause: Cause::Fault(Fault::MpcDeadline) }));
+        assert_eq!((s.counts().mpc_late, s.counts().mpc_failed), (3, 2));
+        // Station keeping balances: legs up, drive torques pass; a stop is a safe stop.
+        let mut c = ActuatorCommand { drive: [5.0, 5.0], ..ActuatorCommand::default() };
+        tick(&mut s, 600, Some(&frame(600, false)), &mut c);
+        assert_eq!((c.legs, c.drive), (LegCommand::Retract, [5.0, 5.0]));
+        s.request(Request::Balance).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((s.mode(), s.mpc_run()), (Mode::Balancing, 0));
+        s.report_mpc(MpcOutcome::Late);
+        s.report_mpc(MpcOutcome::Late);
+        s.report_mpc(MpcOutcome::Late);
+        s.request(Request::Stop).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((s.mode(), s.legs_phase()), (Mode::SafeStop, false));
     }
 
     #[test]

@@ -14,7 +14,7 @@ use pyo3::exceptions::{PyConnectionError, PyTimeoutError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-const MODES: [&str; 5] = ["on-legs", "transition", "balancing", "safe-stop", "e-stop"];
+const MODES: [&str; 6] = ["on-legs", "transition", "balancing", "safe-stop", "e-stop", "station-keeping"];
 
 /// A connection to a running ``ballbotd`` (same machine, same user).
 ///

@@ -15,6 +15,8 @@ use crate::scenario::stack::{BallbotStack, StackConfig, StackError};
 use crate::scenario::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig};
 use crate::supervisor::{Event, EventKind, Fault, Limits, Mode, Request, Supervisor, MAX_EVENTS};
 
+use super::wholebody::{WholeBodyError, WholeBodyRun};
+
 /// A station target for the ball and the yaw (an operator command).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Target {
@@ -69,6 +71,8 @@ pub enum CommandError {
     BadDuration,
     #[error("ee.hand: the {hand} arm has no task-space controller on this robot")]
     NoTaskSpace { hand: &'static str },
+    #[error("target refused: the whole-body plan (plan.task) drives the ball")]
+    PlanRunning,
 }
 
 /// Inputs of one tick from outside the control path (logged: a replay feeds them again).
@@ -125,12 +129,19 @@ pub enum CoreError {
     Exec(#[from] ExecError),
     #[error("robot model: {0}")]
     Plant(String),
+    #[error(transparent)]
+    WholeBody(#[from] WholeBodyError),
 }
 
 pub struct Core<T: Transport> {
     exec: Executive<T, BallbotStack>,
     supervisor: Supervisor,
     ball_radius: f64,
+    /// The whole-body task of `plan.task`, if any.
+    wholebody: Option<WholeBodyRun>,
+    /// The last admitted sensor frame and the index of the next tick.
+    last_frame: SensorFrame,
+    next_tick: u64,
 }
 
 /// The robot variant of a validated config.
@@ -148,6 +159,8 @@ impl<T: Transport> Core<T> {
         sc.design.dt = config.period();
         let mut stack = BallbotStack::new(sc)?;
         let model = Model::from_urdf_str(variant.urdf()).map_err(StackError::from)?;
+        // The offline plan is solved here, before the loop starts.
+        let wholebody = if config.plan.task.is_empty() { None } else { Some(WholeBodyRun::new(config, &model)?) };
         if model.nv() == MAX_NV {
             // Both arms get the Table 5.1 task-space impedance; they stay in joint mode until
             // their first end-effector target, which switches them holding the measured pose.
@@ -162,7 +175,7 @@ impl<T: Transport> Core<T> {
         let schedule = Schedule { period: config.period(), arm_divider: config.control.arm_divider };
         let exec = Executive::new(transport, stack, schedule)?;
         let supervisor = Supervisor::new(config.supervisor.clone(), limits, config.period());
-        Ok(Core { exec, supervisor, ball_radius: plant.ball_radius() })
+        Ok(Core { exec, supervisor, ball_radius: plant.ball_radius(), wholebody, last_frame: SensorFrame::default(), next_tick: 0 })
     }
 
     pub fn supervisor(&self) -> &Supervisor {
@@ -176,6 +189,19 @@ impl<T: Transport> Core<T> {
     }
     pub fn stack(&self) -> &BallbotStack {
         self.exec.stack()
+    }
+    /// The whole-body task of `plan.task`, if any.
+    pub fn wholebody(&self) -> Option<&WholeBodyRun> {
+        self.wholebody.as_ref()
+    }
+    /// Take the whole-body task out (to stop its MPC thread and read its step times).
+    pub fn take_wholebody(&mut self) -> Option<WholeBodyRun> {
+        self.wholebody.take()
+    }
+
+    /// Ball position from a frame (eq. 5.2).
+    fn ball_of(&self, frame: &SensorFrame) -> [f64; 2] {
+        [self.ball_radius * (frame.ball_angle[0] + frame.lean[0]), self.ball_radius * (frame.ball_angle[1] + frame.lean[1])]
     }
 
     /// A new station target (validated; refused ones are counted by the supervisor).
@@ -192,6 +218,9 @@ impl<T: Transport> Core<T> {
             }
             if self.supervisor.mode() != Mode::Balancing {
                 return Err(CommandError::NotBalancing);
+            }
+            if self.wholebody.as_ref().is_some_and(|w| matches!(w.phase(), super::wholebody::Phase::Running { .. })) {
+                return Err(CommandError::PlanRunning);
             }
             Ok(())
         };
@@ -273,11 +302,19 @@ impl<T: Transport> Core<T> {
             }
         }
         self.supervisor.note_overrun(inputs.overrun);
+        if let Some(wb) = self.wholebody.as_mut() {
+            let ball = [self.ball_radius * (self.last_frame.ball_angle[0] + self.last_frame.lean[0]), self.ball_radius * (self.last_frame.ball_angle[1] + self.last_frame.lean[1])];
+            wb.drive(self.next_tick, &self.last_frame, ball, self.exec.stack_mut(), &mut self.supervisor);
+        }
         let t = self.exec.time();
         self.exec.stack_mut().follow_ball_move(t);
         let tick = self.exec.step_supervised(&mut self.supervisor)?;
+        self.next_tick = tick.index.saturating_add(1);
+        if tick.fresh {
+            self.last_frame = tick.frame;
+        }
         let frame = &tick.frame;
-        let ball = [self.ball_radius * (frame.ball_angle[0] + frame.lean[0]), self.ball_radius * (frame.ball_angle[1] + frame.lean[1])];
+        let ball = self.ball_of(frame);
         let entered_stop = self.supervisor.events().iter().any(|e| matches!(e.kind, EventKind::Mode { to: Mode::SafeStop, from, .. } if from != Mode::SafeStop));
         if entered_stop {
             // Hold station: the ball reference becomes where the ball is (eq. 5.2), at rest.

@@ -8,6 +8,7 @@ pub mod notify;
 pub mod replay;
 pub mod rt;
 pub mod run;
+pub mod wholebody;
 
 use ballbot_io::SimTransport;
 use ballbot_sim::{Sim, SimConfig};

@@ -178,7 +178,7 @@ struct WholeBodyScript {
 }
 
 /// The lean of the COM-aligned virtual ballbot at `q`: the COM's angle about the ball centre.
-fn virtual_lean(model: &Model, data: &mut Data, q: &[f64]) -> [f64; 2] {
+pub(crate) fn virtual_lean(model: &Model, data: &mut Data, q: &[f64]) -> [f64; 2] {
     let ball_height = model.joints().first().map(|j| j.placement.trans.z).unwrap_or(0.0);
     match model.center_of_mass(data, q) {
         Ok(c) => [(c.x - q[0]).atan2(c.z - ball_height), (c.y - q[1]).atan2(c.z - ball_height)],
@@ -187,7 +187,7 @@ fn virtual_lean(model: &Model, data: &mut Data, q: &[f64]) -> [f64; 2] {
 }
 
 /// Value and rate at fractional knot `s` of a per-knot series.
-fn along(series: &[[f64; 2]], s: f64, dt: f64) -> ([f64; 2], [f64; 2]) {
+pub(crate) fn along(series: &[[f64; 2]], s: f64, dt: f64) -> ([f64; 2], [f64; 2]) {
     let last = series.len().saturating_sub(1);
     let k = (s.max(0.0).floor() as usize).min(last);
     let (Some(a), b) = (series.get(k), series.get(k + 1)) else { return ([0.0; 2], [0.0; 2]) };

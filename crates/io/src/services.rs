@@ -31,7 +31,7 @@ pub struct StateMsg {
     pub tick: u64,
     /// Controller time (s).
     pub t: f64,
-    /// Supervisor mode: 0 on legs, 1 transition, 2 balancing, 3 safe stop, 4 e-stop.
+    /// Supervisor mode: 0 on legs, 1 transition, 2 balancing, 3 safe stop, 4 e-stop, 5 station keeping.
     pub mode: u32,
     pub legs_deployed: u32,
     /// IMU lean x, y (rad), yaw (rad), rates (rad/s).
