@@ -1,0 +1,57 @@
+//! Zero-allocation proof of the daemon's control thread while a whole-body task runs with the
+//! MPC on its own thread (SPEC.md §1, §8; issue #7 item 2): every tick from the plan's start
+//! to its end (requests to the MPC thread, plans handed back through the lock-free ring, the
+//! deadline judged, references followed) touches no heap on the control thread. The counting
+//! allocator counts per thread, so the MPC thread's own allocations do not count here.
+
+use ballbot::config::Config;
+use ballbot::daemon::core::TickInputs;
+use ballbot::daemon::rt::{Clock, MonotonicClock};
+use ballbot::daemon::sim_core;
+use ballbot::daemon::wholebody::Phase;
+use ballbot::supervisor::{Mode, Request};
+
+#[global_allocator]
+static GLOBAL: ballbot_testkit::CountingAllocator = ballbot_testkit::CountingAllocator;
+
+use ballbot_testkit::allocations;
+
+#[test]
+fn the_control_thread_allocates_nothing_while_the_mpc_thread_plans() {
+    let mut config = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
+    config.plan.task = "wb-near-ee".into();
+    config.plan.mpc_thread = true;
+    config.plan.start_s = 0.2;
+    let mut core = sim_core(&config).unwrap_or_else(|e| panic!("{e}"));
+    let mut clock = MonotonicClock::start();
+    let period_ns = 2_000_000;
+    let mut deadline = clock.now_ns();
+    let mut tick = |k: u64, core: &mut ballbot::daemon::core::Core<ballbot_io::SimTransport>| {
+        clock.sleep_until(deadline);
+        deadline += period_ns;
+        let inputs = if k == 0 { TickInputs { request: Some(Request::Balance), ..TickInputs::default() } } else { TickInputs::default() };
+        core.tick(&inputs).unwrap_or_else(|e| panic!("tick {k}: {e}"))
+    };
+    // Up to balancing, before the plan starts.
+    let mut k = 0;
+    while core.wholebody().map(|w| w.phase()) == Some(Phase::Waiting) {
+        tick(k, &mut core);
+        k += 1;
+    }
+    let before = allocations();
+    let mut n = 0;
+    while matches!(core.wholebody().map(|w| w.phase()), Some(Phase::Running { .. })) && n < 3000 {
+        let r = tick(k, &mut core);
+        assert_eq!(r.mode, Mode::Balancing);
+        k += 1;
+        n += 1;
+    }
+    let during = allocations() - before;
+    let wb = core.take_wholebody().unwrap_or_else(|| panic!("no task"));
+    let counts = *wb.counts();
+    assert_eq!(wb.phase(), Phase::Done, "{counts:?}");
+    assert!(counts.used >= 30, "plans from the MPC thread were used: {counts:?}");
+    assert_eq!(during, 0, "{during} allocations in {n} control ticks with the MPC thread running");
+    let stats = wb.finish().unwrap_or_else(|| panic!("no thread"));
+    println!("{n} ticks, {counts:?}, {stats:?}");
+}
