@@ -109,11 +109,21 @@ fn offline_plan_without_the_mpc_also_reaches_and_balances() {
     assert!(num(&m, "mpc_solve_p50_ms").is_nan());
 }
 
+/// 6.3.2 feeds the MPC's output to the balancing cascade, which closes the base loop at
+/// 500 Hz: each MPC step starts from its own predicted base (ball, lean, yaw) and velocities,
+/// with the arm joints measured. That start is only sound while the cascade keeps the real
+/// base near the prediction; started from the measured base instead (the ablation
+/// `mpc_measured_base=true`) the loop loses balance on wb-base, the most dynamic task.
 #[test]
-#[ignore = "measured: started from the measured ball, lean and yaw (mpc_measured_base=true) the MPC loop falls in wb-base at about t = 2.5 s (it leans up to 17-20 deg where the plan leans 10): the centroidal model without the ball's inertia and drive does not match the simulated base closely enough for 0.1 s knots"]
-fn wb_base_through_the_mpc_from_the_measured_base_keeps_balance() {
-    let m = metrics("wb-base", &["mpc_measured_base=true"]);
+fn wb_base_mpc_starts_from_its_own_prediction_which_the_cascade_tracks() {
+    let m = metrics("wb-base", &[]);
+    println!("wb-base: measured base within {:.3} m and {:.2} deg of the MPC's predicted start", num(&m, "mpc_ball_gap_max_m"), num(&m, "mpc_lean_gap_max_deg"));
     assert!(!fell(&m));
+    assert!(num(&m, "mpc_ball_gap_max_m") < 0.1, "{}", num(&m, "mpc_ball_gap_max_m"));
+    assert!(num(&m, "mpc_lean_gap_max_deg") < 5.0, "{}", num(&m, "mpc_lean_gap_max_deg"));
+    let ablation = metrics("wb-base", &["mpc_measured_base=true"]);
+    println!("wb-base from the measured base: lean max {:.1} deg, fell {}", num(&ablation, "lean_max_deg"), fell(&ablation));
+    assert!(fell(&ablation), "from the measured base the 0.1 s centroidal model (no ball inertia or drive) does not hold the simulated base");
 }
 
 #[test]

@@ -148,6 +148,7 @@ pub fn build(e: Experiment, p: &Params) -> Result<(Setup, Box<dyn Script>), Scen
         last_v: vec![0.0; nv],
         left_arm_max: 0.0,
         arm_max: 0.0,
+        base_gap_max: [0.0; 2],
     };
     Ok((Setup { sim, stack, duration, steady_from }, Box::new(script)))
 }
@@ -175,6 +176,9 @@ struct WholeBodyScript {
     last_v: Vec<f64>,
     left_arm_max: f64,
     arm_max: f64,
+    /// Largest gap at an MPC step between the measured base and the start state the step
+    /// used: ball (m) and lean (rad).
+    base_gap_max: [f64; 2],
 }
 
 /// The lean of the COM-aligned virtual ballbot at `q`: the COM's angle about the ball centre.
@@ -257,6 +261,8 @@ impl Script for WholeBodyScript {
                         q0[..NB].copy_from_slice(&q[..NB]);
                         v0.copy_from_slice(&v);
                     }
+                    let gap = [(self.last_q[0] - q0[0]).hypot(self.last_q[1] - q0[1]), (self.last_q[2] - q0[2]).hypot(self.last_q[3] - q0[3])];
+                    self.base_gap_max = [self.base_gap_max[0].max(gap[0]), self.base_gap_max[1].max(gap[1])];
                     let step = mpc.step(knot, &q0, &v0);
                     self.mpc_times.push(t0.elapsed().as_secs_f64());
                     if step.failed.is_some() {
@@ -302,6 +308,8 @@ impl Script for WholeBodyScript {
         m.insert("mpc_solve_p99_ms".into(), Metric::Number(pct(0.99)));
         m.insert("mpc_steps".into(), Metric::Number(times.len() as f64));
         m.insert("mpc_failures".into(), Metric::Number(self.mpc_failures as f64));
+        m.insert("mpc_ball_gap_max_m".into(), Metric::Number(self.base_gap_max[0]));
+        m.insert("mpc_lean_gap_max_deg".into(), Metric::Number(self.base_gap_max[1].to_degrees()));
         // Final target error of the simulated robot, and of the plan.
         let mut data = Data::new(&self.model);
         let hand_error = |q: &[f64], data: &mut Data, i: usize| -> Option<f64> {
