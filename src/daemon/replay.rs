@@ -188,7 +188,10 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
     // Only whole ticks (a cut log may end mid-tick).
     let whole = ticks.iter().take_while(|t| t.seen == 7).count();
     ticks.truncate(whole);
-    let config = Config::from_toml(&config_text.ok_or_else(|| format("no /config message".into()))?)?;
+    let mut config = Config::from_toml(&config_text.ok_or_else(|| format("no /config message".into()))?)?;
+    // A whole-body task's MPC runs in the tick: a log made so replays bit for bit; one made
+    // with the MPC thread differs from the tick its plans arrived at.
+    config.plan.mpc_thread = false;
     let logged_commands: Vec<ActuatorCommand> = ticks.iter().map(|t| t.command).collect();
     let logged_modes: Vec<String> = ticks.iter().map(|t| t.mode.clone()).collect();
     let inputs: Vec<TickInputs> = ticks.iter().map(|t| t.inputs).collect();
