@@ -50,6 +50,20 @@ fn main() -> ExitCode {
     }
 }
 
+/// How the whole-body task went (plan.task), on stderr: the control loop's view of every MPC
+/// step and the MPC thread's step times.
+fn report_plan<T: Transport>(core: &mut Core<T>) {
+    let Some(wb) = core.take_wholebody() else { return };
+    let c = *wb.counts();
+    let plan = format!("plan {:.2} s in {} SQP iterations", wb.plan().solve_s, wb.plan().iterations);
+    let phase = wb.phase();
+    let times = match wb.finish() {
+        Some(s) => format!("MPC thread: {} steps, solve p50 {:.1} ms p99 {:.1} ms max {:.1} ms, {} failed, {} not handed over", s.steps, s.solve_p50_ms, s.solve_p99_ms, s.solve_max_ms, s.failed, s.dropped),
+        None => "MPC in the tick".into(),
+    };
+    eprintln!("ballbotd: whole-body task {phase:?}: {plan}; {} MPC steps, {} on time, {} late, {} failed, {} plans used; {times}", c.requested, c.on_time, c.late, c.failed, c.used);
+}
+
 fn daemon(args: &Args) -> Result<(), DaemonError> {
     let text = match &args.config {
         Some(p) => std::fs::read_to_string(p).map_err(|e| DaemonError::Setup(format!("cannot read config {}: {e}", p.display())))?,
@@ -98,7 +112,9 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
             let mut clock = MonotonicClock::start();
             eprintln!("ballbotd: {} simulator at {} Hz (real time)", config.sim.variant, config.control.rate_hz);
             let o = LoopOptions { duration: args.duration, pace: true, stop: &stop, notifier: notifier.as_ref(), status: Some(&mut status), services: services.as_mut() };
-            run(&mut core, &config, &mut clock, sink.as_mut(), o)
+            let summary = run(&mut core, &config, &mut clock, sink.as_mut(), o);
+            report_plan(&mut core);
+            summary
         }
         TransportKind::Udp => {
             let u = &config.transport.udp;
@@ -115,7 +131,9 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
             let mut clock = MonotonicClock::start();
             eprintln!("ballbotd: drivers up; the drivers set the pace");
             let o = LoopOptions { duration: args.duration, pace: false, stop: &stop, notifier: notifier.as_ref(), status: Some(&mut status), services: services.as_mut() };
-            run(&mut core, &config, &mut clock, sink.as_mut(), o)
+            let summary = run(&mut core, &config, &mut clock, sink.as_mut(), o);
+            report_plan(&mut core);
+            summary
         }
     };
     let summary = looped();
