@@ -76,8 +76,10 @@ fn wb_near_ee_in_tick_reaches_its_target_and_is_deterministic() {
 #[test]
 fn wb_near_ee_with_the_mpc_thread_on_the_paced_daemon_loop() {
     let mut c = config("wb-near-ee", true, 50.0);
-    // The machine is shared with builds: an overrun streak here says nothing of the MPC.
+    // The machine is shared with builds and other tests: an overrun streak or a streak of
+    // late steps here says nothing of the hand-off (both faults have tests of their own).
     c.supervisor.overrun_streak = 1_000_000;
+    c.supervisor.mpc_fault_streak = 1_000_000;
     let mut core = sim_core(&c).unwrap_or_else(|e| panic!("{e}"));
     let stop = AtomicBool::new(false);
     let opts = LoopOptions { duration: Some(6.5), pace: true, stop: &stop, notifier: None, status: None, services: None };
