@@ -541,3 +541,46 @@ fn set_references(stack: &mut BallbotStack, q: &[f64; MAX_NV], v: &[f64; MAX_NV]
         *d = *s;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::PLAN_TASKS;
+    use ballbot_sim::Variant;
+
+    #[test]
+    fn every_configurable_task_is_an_experiment_and_others_are_refused() {
+        assert!(PLAN_TASKS.iter().all(|t| experiment(t).is_some()));
+        assert!(matches!(daemon_task("wb-moon"), Err(WholeBodyError::UnknownTask(_))));
+        let t = daemon_task("wb-single-ee").unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(t.payload_kg, [0.0; 2]);
+    }
+
+    #[test]
+    fn a_step_starts_from_its_own_prediction_with_the_arms_measured_and_a_failed_one_keeps_the_last_plan() {
+        let model = Model::from_urdf_str(Variant::SevenDof.urdf()).unwrap_or_else(|e| panic!("{e}"));
+        let task = daemon_task("wb-near-ee").unwrap_or_else(|e| panic!("{e}"));
+        let plan = Planner::new(&model, &task).and_then(|mut p| p.solve(None, &mut |_| {})).unwrap_or_else(|e| panic!("{e}"));
+        let mut r = MpcRunner::new(&model, &task, &plan, MpcConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+        let arms = [0.01; MAX_ARM];
+        let s0 = r.step(&StepRequest { knot: 0, arm_q: arms });
+        assert!(!s0.failed);
+        assert_eq!(s0.len, MAX_KNOTS);
+        // The first step's base is the offline plan's; the arms are the measured ones.
+        assert_eq!(s0.q[0][..NB], plan.knots[0].q[..NB]);
+        assert_eq!(s0.q[0][ARM0..], arms[..]);
+        let s1 = r.step(&StepRequest { knot: 1, arm_q: arms });
+        assert_eq!(s1.q[0][..NB], s0.q[1][..NB], "base from the last plan's prediction");
+        assert_eq!(s1.v[0], s0.v[1], "every velocity from the prediction");
+        let mut bad = arms;
+        bad[3] = f64::NAN;
+        let s2 = r.step(&StepRequest { knot: 2, arm_q: bad });
+        assert!(s2.failed);
+        // The failed step is not a prediction: the next starts from the last valid plan's.
+        let s3 = r.step(&StepRequest { knot: 3, arm_q: arms });
+        assert!(!s3.failed);
+        assert_eq!(s3.q[0][..NB], s1.q[2][..NB]);
+        assert!(s3.solve_ns > 0);
+        assert!(s3.lean.iter().take(s3.len).all(|l| l.iter().all(|x| x.is_finite())));
+    }
+}
