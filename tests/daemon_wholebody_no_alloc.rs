@@ -42,18 +42,24 @@ fn the_control_thread_allocates_nothing_while_the_mpc_thread_plans() {
     }
     let before = allocations();
     let mut n = 0;
+    let mut hand = [f64::NAN; 3];
     while matches!(core.wholebody().map(|w| w.phase()), Some(Phase::Running { .. })) && n < 3000 {
         let r = tick(k, &mut core);
         assert_eq!(r.mode, Mode::Balancing);
+        hand = [r.hands[1][0], r.hands[1][1], r.hands[1][2]];
         k += 1;
         n += 1;
     }
     let during = allocations() - before;
+    // The right hand reached the wb-near-ee target (6.4.3.1) through the threaded MPC.
+    let target = [0.45, -0.3, 0.95];
+    let error = ((hand[0] - target[0]).powi(2) + (hand[1] - target[1]).powi(2) + (hand[2] - target[2]).powi(2)).sqrt();
     let wb = core.take_wholebody().unwrap_or_else(|| panic!("no task"));
     let counts = *wb.counts();
     assert_eq!(wb.phase(), Phase::Done, "{counts:?}");
     assert!(counts.used >= 30, "plans from the MPC thread were used: {counts:?}");
     assert_eq!(during, 0, "{during} allocations in {n} control ticks with the MPC thread running");
     let stats = wb.finish().unwrap_or_else(|| panic!("no thread"));
-    println!("{n} ticks, {counts:?}, {stats:?}");
+    println!("{n} ticks, {counts:?}, {stats:?}, right hand {error:.4} m from its target");
+    assert!(error < 0.05, "right hand at {hand:?}, {error} m from {target:?}");
 }
