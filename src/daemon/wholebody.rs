@@ -188,15 +188,18 @@ pub struct MpcThread {
 }
 
 impl MpcThread {
-    /// Start the thread; it builds its MPC first (an error is returned here).
-    pub fn start(model: &Model, task: &Task, plan: &Plan, config: MpcConfig) -> Result<MpcThread, WholeBodyError> {
+    /// Start the thread; it builds its MPC first (an error is returned here). It leaves the
+    /// real-time class and the CPUs `control_cpus` of the control thread it was spawned from.
+    pub fn start(model: &Model, task: &Task, plan: &Plan, config: MpcConfig, control_cpus: &[usize]) -> Result<MpcThread, WholeBodyError> {
         let (requests, mut inbox) = rtrb::RingBuffer::<StepRequest>::new(RING_SLOTS);
         let (mut outbox, plans) = rtrb::RingBuffer::<PlanSlice>::new(RING_SLOTS);
         let (ready_tx, ready_rx) = mpsc::sync_channel::<Result<(), PlanError>>(1);
         let (model, task, plan) = (model.clone(), task.clone(), plan.clone());
+        let control_cpus = control_cpus.to_vec();
         let handle = std::thread::Builder::new()
             .name("ballbotd-mpc".into())
             .spawn(move || {
+                leave_realtime(&control_cpus);
                 let mut runner = match MpcRunner::new(&model, &task, &plan, config) {
                     Ok(r) => {
                         let _ = ready_tx.send(Ok(()));
@@ -315,7 +318,7 @@ impl WholeBodyRun {
         let plan = planner.solve(None, &mut |_| {})?;
         let mpc = MpcConfig::default();
         let executor = if config.plan.mpc_thread {
-            Executor::Thread(MpcThread::start(model, &task, &plan, mpc)?)
+            Executor::Thread(MpcThread::start(model, &task, &plan, mpc, &config.realtime.cpus)?)
         } else {
             Executor::InTick(Box::new(MpcRunner::new(model, &task, &plan, mpc)?))
         };
@@ -494,6 +497,27 @@ impl WholeBodyRun {
     }
 }
 
+/// Normal scheduling, and every CPU but `control_cpus` (all if that leaves none), for the
+/// calling thread: a thread inherits the SCHED_FIFO class and the pinning of the control
+/// thread that spawned it, and a 10-20 ms solve at the control thread's priority on its CPU
+/// would hold the 500 Hz loop off. Lowering the class and widening the affinity to online
+/// CPUs are always permitted.
+fn leave_realtime(control_cpus: &[usize]) {
+    // SAFETY: pid 0 is the calling thread; `param` and `set` are valid plain data, and every
+    // CPU_SET index is below CPU_SETSIZE.
+    unsafe {
+        let param = libc::sched_param { sched_priority: 0 };
+        libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
+        let online = usize::try_from(libc::sysconf(libc::_SC_NPROCESSORS_ONLN)).unwrap_or(1).clamp(1, libc::CPU_SETSIZE as usize);
+        let spare = (0..online).any(|c| !control_cpus.contains(&c));
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for c in (0..online).filter(|c| !spare || !control_cpus.contains(c)) {
+            libc::CPU_SET(c, &mut set);
+        }
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
+}
+
 fn report(counts: &mut RunCounts, supervisor: &mut Supervisor, outcome: MpcOutcome) {
     match outcome {
         MpcOutcome::OnTime => counts.on_time += 1,
@@ -547,6 +571,30 @@ mod tests {
     use super::*;
     use crate::config::PLAN_TASKS;
     use ballbot_sim::Variant;
+
+    #[test]
+    fn the_mpc_thread_leaves_the_control_threads_fifo_class_and_cpu() {
+        let policy = std::thread::spawn(|| {
+            // SAFETY: the calling thread; valid plain data.
+            let fifo = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &libc::sched_param { sched_priority: 1 }) } == 0;
+            leave_realtime(&[0]);
+            // SAFETY: as above.
+            let (policy, mut set) = unsafe { (libc::sched_getscheduler(0), std::mem::zeroed::<libc::cpu_set_t>()) };
+            // SAFETY: as above.
+            let ok = unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) } == 0;
+            // SAFETY: index 0 < CPU_SETSIZE.
+            let on_0 = unsafe { libc::CPU_ISSET(0, &set) };
+            (fifo, policy, ok, on_0)
+        })
+        .join()
+        .unwrap_or_else(|_| panic!("thread"));
+        // SAFETY: a plain query.
+        let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
+        println!("SCHED_FIFO granted here: {}", policy.0);
+        assert_eq!(policy.1, libc::SCHED_OTHER);
+        assert!(policy.2);
+        assert_eq!(policy.3, online <= 1, "off the control thread's CPU 0 when another is online");
+    }
 
     #[test]
     fn every_configurable_task_is_an_experiment_and_others_are_refused() {
