@@ -211,3 +211,26 @@ fn failed_mpc_steps_keep_the_last_plan_and_fall_back_to_station_keeping() {
     assert_eq!(sup.mode(), Mode::StationKeeping);
     assert_eq!(sup.counts().mpc_failed, 3);
 }
+
+#[test]
+fn a_log_of_a_whole_body_task_with_the_mpc_in_the_tick_replays_bit_for_bit() {
+    use ballbot::daemon::log;
+    use ballbot::daemon::rt::SimClock;
+    let text = ballbot::config::DEFAULT_TOML.replace("task = \"\"", "task = \"wb-near-ee\"").replace("mpc_thread = true", "mpc_thread = false").replace("enabled = true", "enabled = false");
+    let c = Config::from_toml(&text).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((c.plan.task.as_str(), c.plan.mpc_thread), ("wb-near-ee", false));
+    let dir = std::env::temp_dir().join(format!("ballbotd-wb-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+    let path = dir.join("wb.mcap");
+    let (mut sink, writer) = log::start(&path, &text, 64, 8192).unwrap_or_else(|e| panic!("{e}"));
+    let mut core = sim_core(&c).unwrap_or_else(|e| panic!("{e}"));
+    let stop = AtomicBool::new(false);
+    let opts = LoopOptions { duration: Some(6.5), pace: true, stop: &stop, notifier: None, status: None, services: None };
+    let summary = run(&mut core, &c, &mut SimClock::default(), Some(&mut sink), opts).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(core.wholebody().map(|w| w.phase()), Some(Phase::Done));
+    writer.finish(sink).unwrap_or_else(|e| panic!("{e}"));
+    let r = ballbot::daemon::replay::replay(&path).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(r.ticks, summary.ticks);
+    assert_eq!((r.differing, r.mode_differences), (0, 0), "{r:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
