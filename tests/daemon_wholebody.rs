@@ -234,3 +234,18 @@ fn a_log_of_a_whole_body_task_with_the_mpc_in_the_tick_replays_bit_for_bit() {
     assert_eq!((r.differing, r.mode_differences), (0, 0), "{r:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_task_whose_plan_leans_beyond_the_supervisors_limit_is_refused_before_the_loop() {
+    // wb-base plans 9.8 deg of lean to roll to [1, 1] m in 4 s; the supervisor stops at 8.
+    match sim_core(&config("wb-base", false, 50.0)) {
+        Err(e) => {
+            let text = e.to_string();
+            assert!(text.contains("wb-base") && text.contains("supervisor.lean_limit_deg"), "{text}");
+        }
+        Ok(_) => panic!("wb-base accepted with an 8 deg lean limit"),
+    }
+    let mut c = config("wb-base", false, 50.0);
+    c.supervisor.lean_limit_deg = 12.0;
+    assert!(sim_core(&c).is_ok());
+}

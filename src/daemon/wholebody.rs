@@ -12,7 +12,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use ballbot_io::{SensorFrame, MAX_ARM};
-use ballbot_model::ballbot::{ARM0, BALL_X, BALL_Y, MAX_NV, NB, YAW};
+use ballbot_model::ballbot::{ARM0, BALL_X, BALL_Y, LEAN_X, LEAN_Y, MAX_NV, NB, YAW};
 use ballbot_model::{Data, Model};
 use ballbot_plan::mpc::MAX_HORIZON;
 use ballbot_plan::{Mpc, MpcConfig, Plan, PlanError, Planner, Task};
@@ -39,6 +39,8 @@ pub enum WholeBodyError {
     Plan(#[from] PlanError),
     #[error("the MPC thread: {0}")]
     Thread(String),
+    #[error("plan.task `{task}`: the plan leans {planned_deg:.1} deg, beyond supervisor.lean_limit_deg = {limit_deg} (the supervisor would stop it)")]
+    LeansTooFar { task: String, planned_deg: f64, limit_deg: f64 },
 }
 
 /// One MPC step's plan, fixed-size: it crosses the lock-free ring by value.
@@ -316,6 +318,10 @@ impl WholeBodyRun {
         let task = daemon_task(&config.plan.task)?;
         let mut planner = Planner::new(model, &task)?;
         let plan = planner.solve(None, &mut |_| {})?;
+        let planned = plan.knots.iter().map(|k| k.q[LEAN_X].hypot(k.q[LEAN_Y])).fold(0.0, f64::max).to_degrees();
+        if planned >= config.supervisor.lean_limit_deg {
+            return Err(WholeBodyError::LeansTooFar { task: config.plan.task.clone(), planned_deg: planned, limit_deg: config.supervisor.lean_limit_deg });
+        }
         let mpc = MpcConfig::default();
         let executor = if config.plan.mpc_thread {
             Executor::Thread(MpcThread::start(model, &task, &plan, mpc, &config.realtime.cpus)?)
