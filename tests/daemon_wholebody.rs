@@ -142,9 +142,8 @@ fn late_mpc_steps_fall_back_to_station_keeping() {
 
 #[test]
 fn a_late_step_below_the_streak_keeps_the_plan_and_balancing() {
-    // One late step, then on time: the supervisor records it and stays balancing. With the
-    // unpaced loop the first step (from the offline plan) is late by construction only if its
-    // deadline is one tick; here the streak is long so late steps never stop the task.
+    // Every step misses its 1-tick deadline, but the streak is longer than the run: each is
+    // an event, the supervisor stays balancing, and the plans that arrive late are used.
     let mut c = config("wb-near-ee", true, 0.001);
     c.supervisor.mpc_fault_streak = 1000;
     let mut core = sim_core(&c).unwrap_or_else(|e| panic!("{e}"));
