@@ -9,6 +9,7 @@ pub mod replay;
 pub mod rt;
 pub mod run;
 pub mod schema;
+pub mod wholebody;
 
 use ballbot_io::SimTransport;
 use ballbot_sim::{Sim, SimConfig};
