@@ -255,11 +255,17 @@ impl Sqp {
         (self.p.matrix.nzval.len(), self.a.matrix.nzval.len())
     }
 
+    /// clarabel's settings. One Ruiz equilibration pass, not the default ten: the scaling is
+    /// computed once from the first QP and reapplied to every later one, and on these QPs
+    /// (Gauss-Newton blocks of very different magnitude, constraints already scaled) the full
+    /// equilibration costs interior-point iterations (measured: MPC N = 10, 17 -> 9.4
+    /// iterations a QP; offline N = 40, 14-17 -> 8-15).
     fn settings_qp() -> DefaultSettings<f64> {
         DefaultSettingsBuilder::default()
             .verbose(false)
             .presolve_enable(false)
             .input_sparse_dropzeros(false)
+            .equilibrate_max_iter(1)
             .max_iter(100)
             .tol_gap_abs(1e-7)
             .tol_gap_rel(1e-7)
