@@ -15,7 +15,7 @@
 
 use ballbot_model::ballbot::{BALL_X, BALL_Y};
 use ballbot_model::{Data, FrameId, Model};
-use nalgebra::{DMatrix, Matrix3, Rotation3, Vector3, Vector6};
+use nalgebra::{DMatrix, Matrix3, Rotation3, SymmetricEigen, Vector3, Vector6};
 
 use crate::error::PlanError;
 use crate::sqp::{Evaluation, Problem, Structure};
@@ -84,6 +84,34 @@ fn log_and_jacobian(r: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
     let ex = ballbot_model::spatial::skew(&e);
     let c = if th < 1e-5 { 1.0 / 12.0 } else { 1.0 / (th * th) - (1.0 + th.cos()) / (2.0 * th * th.sin()) };
     (e, Matrix3::identity() - ex * 0.5 + ex * ex * c)
+}
+
+/// Hessian of the end-effector position cost `1/2 sum_c w_c^2 e_c^2` on the chain columns
+/// `cols` of `jacobian` (LOCAL_WORLD_ALIGNED `[linear; angular]`, columns in chain order, so
+/// a lower index is an ancestor): `sum_c w_c^2 (J_c J_c^T + e_c H_c)` with the position
+/// Hessian `H_ab = omega_a x J_b` for `a <= b` (zero for the prismatic ball joints).
+pub fn ee_position_hessian(jacobian: &DMatrix<f64>, cols: &[usize], w2: &[f64; 3], err: &Vector3<f64>) -> DMatrix<f64> {
+    let m = cols.len();
+    let lin = |c: usize| Vector3::new(jacobian[(0, c)], jacobian[(1, c)], jacobian[(2, c)]);
+    let ang = |c: usize| Vector3::new(jacobian[(3, c)], jacobian[(4, c)], jacobian[(5, c)]);
+    let mut h = DMatrix::zeros(m, m);
+    for (ia, &a) in cols.iter().enumerate() {
+        for (ib, &b) in cols.iter().enumerate().skip(ia) {
+            let (ja, jb) = (lin(a), lin(b));
+            let second = ang(a).cross(&jb);
+            let v: f64 = (0..3).map(|c| w2[c] * (ja[c] * jb[c] + err[c] * second[c])).sum();
+            h[(ia, ib)] = v;
+            h[(ib, ia)] = v;
+        }
+    }
+    h
+}
+
+/// The nearest positive semidefinite matrix (negative eigenvalues clipped to zero).
+fn clip_to_psd(h: DMatrix<f64>) -> DMatrix<f64> {
+    let e = SymmetricEigen::new(h);
+    let d = e.eigenvalues.map(|l| l.max(0.0));
+    &e.eigenvectors * DMatrix::from_diagonal(&d) * e.eigenvectors.transpose()
 }
 
 /// The whole-body NLP: its data, weights, targets and the per-knot cache.
@@ -260,6 +288,8 @@ impl WholeBody {
         let n_residual = self.residuals(&mut Emit { pattern: Some(&mut rp), values: &mut [], next: 0 }, &mut []);
         let mut ep = Vec::new();
         let n_equality = self.equalities(&mut Emit { pattern: Some(&mut ep), values: &mut [], next: 0 }, &mut []);
+        let mut cp = Vec::new();
+        self.curvature(&mut Emit { pattern: Some(&mut cp), values: &mut [], next: 0 });
         // Linear inequalities 6.18-6.20 on q[k], q[k] - q[k-1], q[k] - 2 q[k-1] + q[k-2].
         let (lower, upper) = task.position_limits(&self.model);
         let vmax = task.velocity_limits(&self.model);
@@ -293,7 +323,7 @@ impl WholeBody {
         }
         self.rhs_parts = parts;
         let rhs = self.inequality_rhs();
-        Ok(Structure { n: n * nv, n_residual, residual_pattern: rp, n_equality, equality_pattern: ep, inequality: ineq, inequality_rhs: rhs })
+        Ok(Structure { n: n * nv, n_residual, residual_pattern: rp, n_equality, equality_pattern: ep, inequality: ineq, inequality_rhs: rhs, curvature_pattern: cp })
     }
 
     /// `q[k]` for k in -1..=N (k >= 1 from `x`).
@@ -465,6 +495,33 @@ impl WholeBody {
         row
     }
 
+    /// Second-order terms of the end-effector position cost (6.8), whose residuals stay large
+    /// over the early knots of a far reach: per knot and hand, the term's exact Hessian
+    /// clipped to positive semidefinite, less the `J^T J` part the Gauss-Newton Hessian has.
+    /// Without them the Gauss-Newton tail converges linearly (wb-far-ee: 66 iterations).
+    fn curvature(&self, e: &mut Emit) {
+        for k in 1..=self.n {
+            let kn = &self.knots[k - 1];
+            let col0 = (k - 1) * self.nv;
+            for i in 0..2 {
+                if !self.sqrt_ee_p[i].iter().any(|&w| w > 0.0) {
+                    continue;
+                }
+                let w2 = self.sqrt_ee_p[i].map(|w| w * w);
+                let cols = &self.ee_cols[i];
+                let err = kn.ee_p[i] - self.ee_target_p[i];
+                let exact = ee_position_hessian(&kn.ee_j[i], cols, &w2, &err);
+                let gauss_newton = ee_position_hessian(&kn.ee_j[i], cols, &w2, &Vector3::zeros());
+                let correction = clip_to_psd(exact) - gauss_newton;
+                for (ia, &a) in cols.iter().enumerate() {
+                    for (ib, &b) in cols.iter().enumerate().skip(ia) {
+                        e.put(col0 + a, col0 + b, correction[(ia, ib)]);
+                    }
+                }
+            }
+        }
+    }
+
     /// The equalities: balance 6.10 at every knot, the terminal momentum 6.22.
     fn equalities(&self, e: &mut Emit, c: &mut [f64]) -> usize {
         let nv = self.nv;
@@ -555,6 +612,7 @@ impl Problem for WholeBody {
         let mut c = std::mem::take(&mut out.equality);
         self.equalities(&mut Emit { pattern: None, values: &mut out.equality_jacobian, next: 0 }, &mut c);
         out.equality = c;
+        self.curvature(&mut Emit { pattern: None, values: &mut out.curvature, next: 0 });
         Ok(())
     }
 }

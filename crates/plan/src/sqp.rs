@@ -1,12 +1,15 @@
 //! Sequential quadratic programming for least-squares NLPs (the transcription of 6.3.1):
 //! minimise `1/2 |r(x)|^2` subject to `c(x) = 0` and linear inequalities `G x <= h`.
 //!
-//! Each iteration linearises about `x`, takes the Gauss-Newton Hessian `J_r^T J_r` (plus a
-//! small Levenberg term), solves the QP with clarabel, and walks the step with a backtracking
-//! line search on the l1 merit `f + nu (|c|_1 + |max(0, G x - h)|_1)`. The sparsity patterns
-//! are fixed, so clarabel is set up once per solver and later QPs reuse its symbolic
-//! factorisation through the update calls. Convergence is reported as KKT residuals; a solve
-//! that stops short is an error, never a silent result.
+//! Each iteration linearises about `x`, takes the Gauss-Newton Hessian `J_r^T J_r` plus the
+//! second-order terms the problem supplies (and a small Levenberg term), solves the QP with
+//! clarabel, and walks the step with a backtracking line search on the l1 merit
+//! `f + nu (|c|_1 + |max(0, G x - h)|_1)`. No second-order correction: with the curvature
+//! terms it cost a second QP almost every iteration and led wb-far-ee to a worse local
+//! minimum (measured: 43 SQP and 1075 QP iterations to cost 1038.5, against 27 and 369 to
+//! 1011.8 without). The sparsity patterns are fixed, so clarabel is set up once per solver
+//! and later QPs reuse its symbolic factorisation through the update calls. Convergence is
+//! reported as KKT residuals; a solve that stops short is an error, never a silent result.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -28,6 +31,9 @@ pub struct Structure {
     /// Linear inequalities `G x <= h` as triplets.
     pub inequality: Vec<(usize, usize, f64)>,
     pub inequality_rhs: Vec<f64>,
+    /// Entries `(row, col)`, `row <= col`, of second-order terms the problem adds to the
+    /// Gauss-Newton Hessian, in the order `evaluate` writes their values (repeats add up).
+    pub curvature_pattern: Vec<(usize, usize)>,
 }
 
 /// Values at one point, in the patterns' order.
@@ -37,6 +43,9 @@ pub struct Evaluation {
     pub residual_jacobian: Vec<f64>,
     pub equality: Vec<f64>,
     pub equality_jacobian: Vec<f64>,
+    /// Second-order terms of the cost's Hessian beyond `J_r^T J_r` (the sum with it stays
+    /// positive semidefinite), in `curvature_pattern`'s order.
+    pub curvature: Vec<f64>,
 }
 
 impl Evaluation {
@@ -46,6 +55,7 @@ impl Evaluation {
             residual_jacobian: vec![0.0; s.residual_pattern.len()],
             equality: vec![0.0; s.n_equality],
             equality_jacobian: vec![0.0; s.equality_pattern.len()],
+            curvature: vec![0.0; s.curvature_pattern.len()],
         }
     }
     /// The cost `1/2 |r|^2`.
@@ -115,6 +125,7 @@ pub struct Iteration {
     pub step_norm: f64,
     /// Cost decrease the last QP predicted.
     pub predicted_decrease: f64,
+    /// Interior-point iterations of the QP.
     pub qp_iterations: u32,
 }
 
@@ -176,13 +187,14 @@ fn csc_from(rows: usize, cols: usize, entries: &[(usize, usize)]) -> (Csc, Vec<u
 pub struct Sqp {
     pub settings: SqpSettings,
     structure: Structure,
-    /// Upper triangle of `J_r^T J_r + levenberg I`.
+    /// Upper triangle of `J_r^T J_r + levenberg I` plus the problem's curvature terms.
     p: Csc,
     /// For each residual row, its entries (index into the residual values, column).
     rows: Vec<Vec<(usize, usize)>>,
     /// For each row, the P slots of the products of its entry pairs (a <= b in column).
     pair_slots: Vec<Vec<usize>>,
     diag_slots: Vec<usize>,
+    curvature_slots: Vec<usize>,
     a: Csc,
     eq_map: Vec<usize>,
     solver: Option<DefaultSolver<f64>>,
@@ -207,8 +219,11 @@ impl Sqp {
                 }
             }
         }
+        let n_gauss_newton = p_entries.len();
+        p_entries.extend(structure.curvature_pattern.iter().copied());
         let (p, p_map) = csc_from(n, n, &p_entries);
         let diag_slots = p_map[..n].to_vec();
+        let curvature_slots = p_map[n_gauss_newton..].to_vec();
         let mut next = n;
         let mut pair_slots = Vec::with_capacity(rows.len());
         for row in &rows {
@@ -234,7 +249,7 @@ impl Sqp {
         for (k, &(_, _, v)) in structure.inequality.iter().enumerate() {
             a.matrix.nzval[ineq_map[k]] += v;
         }
-        Sqp { settings, structure, p, rows, pair_slots, diag_slots, a, eq_map, solver: None, g: vec![0.0; n], b: vec![0.0; m_eq + m_in] }
+        Sqp { settings, structure, p, rows, pair_slots, diag_slots, curvature_slots, a, eq_map, solver: None, g: vec![0.0; n], b: vec![0.0; m_eq + m_in] }
     }
 
     pub fn structure(&self) -> &Structure {
@@ -330,6 +345,9 @@ impl Sqp {
             for &s in &self.diag_slots {
                 pv[s] += levenberg;
             }
+            for (&s, &v) in self.curvature_slots.iter().zip(&eval.curvature) {
+                pv[s] += v;
+            }
             for (row, slots) in self.rows.iter().zip(&self.pair_slots) {
                 let mut k = 0;
                 for &(ia, ca) in row {
@@ -407,12 +425,9 @@ impl Sqp {
             let mut alpha = 1.0;
             let mut accepted = false;
             let mut evals = 0.0;
-            let mut soc_s = 0.0;
-            let mut step = d.clone();
-            let mut corrected = false;
             while alpha >= self.settings.min_step {
                 for i in 0..n {
-                    xt[i] = x[i] + alpha * step[i];
+                    xt[i] = x[i] + alpha * d[i];
                 }
                 let te = Instant::now();
                 problem.evaluate(&xt, &mut trial)?;
@@ -423,32 +438,11 @@ impl Sqp {
                     accepted = true;
                     break;
                 }
-                if alpha == 1.0 && !corrected {
-                    // Second-order correction against the Maratos effect: the same QP with
-                    // the equalities' curvature along d, J d' = -(c(x + d) - J d).
-                    corrected = true;
-                    for (i, c) in trial.equality.iter().enumerate() {
-                        self.b[i] = -c;
-                    }
-                    for (k, &(r, c)) in self.structure.equality_pattern.iter().enumerate() {
-                        self.b[r] += eval.equality_jacobian[k] * d[c];
-                    }
-                    let tq = Instant::now();
-                    let soc = self.solve_qp();
-                    let spent = tq.elapsed().as_secs_f64();
-                    profile.qp_s += spent;
-                    soc_s += spent;
-                    if let Ok((dc, _, _, _)) = soc {
-                        step = dc;
-                        continue;
-                    }
-                }
-                step.copy_from_slice(&d);
                 alpha *= self.settings.backtrack;
             }
             levenberg = if alpha >= 1.0 { (levenberg * 0.1).max(self.settings.levenberg) } else if alpha < 0.3 { (levenberg * 10.0).min(1e6) } else { levenberg };
             profile.derivatives_s += evals;
-            profile.line_search_s += t.elapsed().as_secs_f64() - evals - soc_s;
+            profile.line_search_s += t.elapsed().as_secs_f64() - evals;
             if !accepted {
                 return Err(PlanError::LineSearch { iteration, merit: merit0, slope, violation });
             }
@@ -515,6 +509,7 @@ mod tests {
                 equality_pattern: vec![(0, 0), (0, 1)],
                 inequality: vec![(0, 0, 1.0)],
                 inequality_rhs: vec![bound],
+                curvature_pattern: Vec::new(),
             };
             Circle { s, p }
         }

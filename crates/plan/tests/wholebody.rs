@@ -190,3 +190,37 @@ fn mpc_follows_the_offline_plan_in_closed_loop_on_the_model() {
     assert!(v.iter().all(|x| x.abs() < 0.05), "{v:?}");
     assert!(matches!(Mpc::new(&m, &task, &plan, MpcConfig { horizon: 11, ..MpcConfig::default() }), Err(ballbot_plan::PlanError::HorizonTooLong { .. })));
 }
+
+#[test]
+fn end_effector_position_hessian_matches_finite_differences() {
+    use ballbot_plan::nlp::ee_position_hessian;
+    use nalgebra::Vector3;
+    let m = model();
+    let mut data = ballbot_model::Data::new(&m);
+    let frame = m.frame("ee_right").unwrap();
+    let q: Vec<f64> = (0..m.nv()).map(|i| 0.3 * ((i as f64) * 1.3).sin()).collect();
+    let target = Vector3::new(1.2, -0.4, 0.9);
+    let w2 = [100.0, 50.0, 10.0];
+    let cols: Vec<usize> = (0..m.nv()).collect();
+    // Gradient of 1/2 sum_c w_c^2 e_c^2: J_lin^T (w^2 e).
+    let gradient = |data: &mut ballbot_model::Data, q: &[f64]| -> Vec<f64> {
+        let j = m.frame_jacobian(data, q, frame).unwrap().clone();
+        let e = data.frame_placement(frame).unwrap().trans - target;
+        (0..m.nv()).map(|c| (0..3).map(|r| j[(r, c)] * w2[r] * e[r]).sum()).collect()
+    };
+    let j = m.frame_jacobian(&mut data, &q, frame).unwrap().clone();
+    let e = data.frame_placement(frame).unwrap().trans - target;
+    let h = ee_position_hessian(&j, &cols, &w2, &e);
+    let eps = 1e-6;
+    for a in 0..m.nv() {
+        let mut qp = q.clone();
+        let mut qm = q.clone();
+        qp[a] += eps;
+        qm[a] -= eps;
+        let (gp, gm) = (gradient(&mut data, &qp), gradient(&mut data, &qm));
+        for b in 0..m.nv() {
+            let fd = (gp[b] - gm[b]) / (2.0 * eps);
+            assert!((fd - h[(b, a)]).abs() < 1e-5 * (1.0 + fd.abs()), "H[{b}][{a}]: analytic {} fd {fd}", h[(b, a)]);
+        }
+    }
+}
