@@ -274,13 +274,16 @@ impl Sqp {
     /// computed once from the first QP and reapplied to every later one, and on these QPs
     /// (Gauss-Newton blocks of very different magnitude, constraints already scaled) the full
     /// equilibration costs interior-point iterations (measured: MPC N = 10, 17 -> 9.4
-    /// iterations a QP; offline N = 40, 14-17 -> 8-15).
+    /// iterations a QP; offline N = 40, 14-17 -> 8-15). No iterative refinement of the KKT
+    /// solves: the same interior-point iterations and optima on every wb task and the MPC,
+    /// 19 % fewer instructions a QP (callgrind); the termination tolerances are unchanged.
     fn settings_qp() -> DefaultSettings<f64> {
         DefaultSettingsBuilder::default()
             .verbose(false)
             .presolve_enable(false)
             .input_sparse_dropzeros(false)
             .equilibrate_max_iter(1)
+            .iterative_refinement_enable(false)
             .max_iter(100)
             .tol_gap_abs(1e-7)
             .tol_gap_rel(1e-7)
