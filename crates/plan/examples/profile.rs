@@ -72,7 +72,7 @@ fn main() {
             "{name}: {:.3} s, {} SQP iterations ({} QP iterations), cost {:.6e}, error {:.4} m: derivatives {:.3} s, assembly {:.3} s, QP {:.3} s, line search {:.3} s; QP {} variables, {} constraints, nnz P {}, A {}",
             plan.solve_s, plan.iterations, qp_its, plan.cost, plan.ee_error(&task).iter().copied().filter(|e| e.is_finite()).fold(0.0, f64::max), p.derivatives_s, p.assembly_s, p.qp_s, p.line_search_s, plan.qp_size[0], plan.qp_size[1], plan.qp_size[2], plan.qp_size[3]
         );
-        if name != "wb-base" || only.as_deref().is_some_and(|o| o != "mpc" && o != name) {
+        if name != "wb-base" || only.as_deref().is_some_and(|o| o != "mpc") {
             continue;
         }
         let mut mpc = Mpc::new(&m, &task, &plan, MpcConfig::default()).expect("the MPC");

@@ -18,6 +18,10 @@ use crate::task::Task;
 pub const MAX_HORIZON: usize = 10;
 /// Lean range of the MPC (rad), below the simulator's fall angle.
 pub const MPC_LEAN_RAD: f64 = 0.3;
+/// QP tolerance of the real-time iteration: one QP about a shifted guess needs no tighter
+/// (measured, N = 10: 9.4 interior-point iterations a step, at most 12, at clarabel's 1e-7;
+/// 8.2, at most 9, at 1e-5).
+pub const MPC_QP_TOLERANCE: f64 = 1e-5;
 
 /// MPC settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -85,7 +89,7 @@ impl Mpc {
         t.dt = plan.dt;
         let m = model_with_payloads(model, task.payload_kg)?;
         let nlp = WholeBody::with_tracking(m, &t, config.tracking_weight)?;
-        let settings = SqpSettings { real_time_iterations: Some(config.iterations), ..SqpSettings::default() };
+        let settings = SqpSettings { real_time_iterations: Some(config.iterations), qp_tolerance: MPC_QP_TOLERANCE, ..SqpSettings::default() };
         let sqp = Sqp::new(nlp.structure().clone(), settings);
         let nv = nlp.q0.len();
         Ok(Mpc { nlp, sqp, reference: plan.knots.iter().map(|k| k.q.clone()).collect(), last: None, nv })

@@ -91,6 +91,8 @@ pub struct SqpSettings {
     /// Stop after this many iterations even if not converged and report them as converged
     /// (the real-time iteration of the MPC: 1). `None` for a full solve.
     pub real_time_iterations: Option<usize>,
+    /// clarabel's duality-gap (absolute and relative) and feasibility tolerance of each QP.
+    pub qp_tolerance: f64,
 }
 
 impl Default for SqpSettings {
@@ -105,6 +107,7 @@ impl Default for SqpSettings {
             min_step: 1e-6,
             levenberg: 1e-6,
             real_time_iterations: None,
+            qp_tolerance: 1e-7,
         }
     }
 }
@@ -277,7 +280,7 @@ impl Sqp {
     /// iterations a QP; offline N = 40, 14-17 -> 8-15). No iterative refinement of the KKT
     /// solves: the same interior-point iterations and optima on every wb task and the MPC,
     /// 19 % fewer instructions a QP (callgrind); the termination tolerances are unchanged.
-    fn settings_qp() -> DefaultSettings<f64> {
+    fn settings_qp(tolerance: f64) -> DefaultSettings<f64> {
         DefaultSettingsBuilder::default()
             .verbose(false)
             .presolve_enable(false)
@@ -285,9 +288,9 @@ impl Sqp {
             .equilibrate_max_iter(1)
             .iterative_refinement_enable(false)
             .max_iter(100)
-            .tol_gap_abs(1e-7)
-            .tol_gap_rel(1e-7)
-            .tol_feas(1e-7)
+            .tol_gap_abs(tolerance)
+            .tol_gap_rel(tolerance)
+            .tol_feas(tolerance)
             .tol_ktratio(1e-5)
             .build()
             .unwrap_or_default()
@@ -478,7 +481,7 @@ impl Sqp {
                 if m_in > 0 {
                     cones.push(SupportedConeT::NonnegativeConeT(m_in));
                 }
-                let s = DefaultSolver::new(&self.p.matrix, &self.g, &self.a.matrix, &self.b, &cones, Self::settings_qp()).map_err(|e| PlanError::Qp { reason: e.to_string() })?;
+                let s = DefaultSolver::new(&self.p.matrix, &self.g, &self.a.matrix, &self.b, &cones, Self::settings_qp(self.settings.qp_tolerance)).map_err(|e| PlanError::Qp { reason: e.to_string() })?;
                 self.solver = Some(s);
             }
         }
