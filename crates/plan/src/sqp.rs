@@ -198,12 +198,24 @@ pub struct Sqp {
     pair_slots: Vec<Vec<usize>>,
     diag_slots: Vec<usize>,
     curvature_slots: Vec<usize>,
+    /// Lifted residual rows (see `LIFT_ENTRIES`), their P slots (unit diagonal) and, per
+    /// Jacobian entry of a lifted row, its index in the residual values and its slot in A.
+    lifted: Vec<usize>,
+    lift_diag_slots: Vec<usize>,
+    lift_entries: Vec<(usize, usize)>,
     a: Csc,
     eq_map: Vec<usize>,
     solver: Option<DefaultSolver<f64>>,
+    /// Gradient of the cost, and the QP's linear term (the rows that are not lifted).
     g: Vec<f64>,
+    q: Vec<f64>,
     b: Vec<f64>,
 }
+
+/// Residual rows with more Jacobian entries than this are lifted into the QP as variables
+/// `s = r + J d` with the cost `1/2 |s|^2` (the momentum-rate rows, which reach three knots):
+/// their `J^T J` would fill three-knot-wide blocks of P, as rows of A they stay sparse.
+const LIFT_ENTRIES: usize = 24;
 
 impl Sqp {
     pub fn new(structure: Structure, settings: SqpSettings) -> Sqp {
@@ -212,7 +224,11 @@ impl Sqp {
         for (i, &(r, c)) in structure.residual_pattern.iter().enumerate() {
             rows[r].push((i, c));
         }
-        let mut p_entries: Vec<(usize, usize)> = (0..n).map(|i| (i, i)).collect();
+        let lifted: Vec<usize> = (0..rows.len()).filter(|&r| rows[r].len() > LIFT_ENTRIES).collect();
+        let lifted_rows: Vec<Vec<(usize, usize)>> = lifted.iter().map(|&r| std::mem::take(&mut rows[r])).collect();
+        let m_lift = lifted.len();
+        let n_qp = n + m_lift;
+        let mut p_entries: Vec<(usize, usize)> = (0..n_qp).map(|i| (i, i)).collect();
         for row in &rows {
             for &(_, ca) in row {
                 for &(_, cb) in row {
@@ -224,10 +240,11 @@ impl Sqp {
         }
         let n_gauss_newton = p_entries.len();
         p_entries.extend(structure.curvature_pattern.iter().copied());
-        let (p, p_map) = csc_from(n, n, &p_entries);
+        let (p, p_map) = csc_from(n_qp, n_qp, &p_entries);
         let diag_slots = p_map[..n].to_vec();
+        let lift_diag_slots = p_map[n..n_qp].to_vec();
         let curvature_slots = p_map[n_gauss_newton..].to_vec();
-        let mut next = n;
+        let mut next = n_qp;
         let mut pair_slots = Vec::with_capacity(rows.len());
         for row in &rows {
             let mut slots = Vec::new();
@@ -243,16 +260,47 @@ impl Sqp {
         }
         let m_eq = structure.n_equality;
         let m_in = structure.inequality_rhs.len();
+        // Rows of A: equalities, lifted residuals `s - J d = r`, inequalities.
+        let n_eq = structure.equality_pattern.len();
         let mut a_entries = structure.equality_pattern.clone();
-        a_entries.extend(structure.inequality.iter().map(|&(r, c, _)| (r + m_eq, c)));
-        let (a, a_map) = csc_from(m_eq + m_in, n, &a_entries);
-        let eq_map = a_map[..structure.equality_pattern.len()].to_vec();
-        let ineq_map = a_map[structure.equality_pattern.len()..].to_vec();
-        let mut a = a;
-        for (k, &(_, _, v)) in structure.inequality.iter().enumerate() {
-            a.matrix.nzval[ineq_map[k]] += v;
+        let mut lift_values = Vec::new();
+        for (l, row) in lifted_rows.iter().enumerate() {
+            for &(i, c) in row {
+                a_entries.push((m_eq + l, c));
+                lift_values.push(i);
+            }
         }
-        Sqp { settings, structure, p, rows, pair_slots, diag_slots, curvature_slots, a, eq_map, solver: None, g: vec![0.0; n], b: vec![0.0; m_eq + m_in] }
+        let n_lift_entries = a_entries.len();
+        a_entries.extend((0..m_lift).map(|l| (m_eq + l, n + l)));
+        a_entries.extend(structure.inequality.iter().map(|&(r, c, _)| (r + m_eq + m_lift, c)));
+        let (a, a_map) = csc_from(m_eq + m_lift + m_in, n_qp, &a_entries);
+        let eq_map = a_map[..n_eq].to_vec();
+        let lift_entries = lift_values.into_iter().zip(a_map[n_eq..n_lift_entries].iter().copied()).collect();
+        let mut a = a;
+        for &slot in &a_map[n_lift_entries..n_lift_entries + m_lift] {
+            a.matrix.nzval[slot] += 1.0;
+        }
+        for (k, &(_, _, v)) in structure.inequality.iter().enumerate() {
+            a.matrix.nzval[a_map[n_lift_entries + m_lift + k]] += v;
+        }
+        Sqp {
+            settings,
+            structure,
+            p,
+            rows,
+            pair_slots,
+            diag_slots,
+            curvature_slots,
+            lifted,
+            lift_diag_slots,
+            lift_entries,
+            a,
+            eq_map,
+            solver: None,
+            g: vec![0.0; n],
+            q: vec![0.0; n_qp],
+            b: vec![0.0; m_eq + m_lift + m_in],
+        }
     }
 
     pub fn structure(&self) -> &Structure {
@@ -325,6 +373,7 @@ impl Sqp {
         }
         let m_eq = self.structure.n_equality;
         let m_in = self.structure.inequality_rhs.len();
+        let m_lift = self.lifted.len();
         let mut x = x0.to_vec();
         let mut eval = Evaluation::new(&self.structure);
         let mut trial = Evaluation::new(&self.structure);
@@ -351,6 +400,9 @@ impl Sqp {
             for &s in &self.diag_slots {
                 pv[s] += levenberg;
             }
+            for &s in &self.lift_diag_slots {
+                pv[s] += 1.0;
+            }
             for (&s, &v) in self.curvature_slots.iter().zip(&eval.curvature) {
                 pv[s] += v;
             }
@@ -373,14 +425,29 @@ impl Sqp {
             for (k, &slot) in self.eq_map.iter().enumerate() {
                 av[slot] += eval.equality_jacobian[k];
             }
+            // The lifted rows: `s - J d = r` in A and b, out of the QP's linear term.
+            self.q[..n].copy_from_slice(&self.g);
+            for &(i, slot) in &self.lift_entries {
+                av[slot] = 0.0;
+                let (r, c) = self.structure.residual_pattern[i];
+                self.q[c] -= eval.residual_jacobian[i] * eval.residual[r];
+            }
+            for &(i, slot) in &self.lift_entries {
+                av[slot] -= eval.residual_jacobian[i];
+            }
             for (i, c) in eval.equality.iter().enumerate() {
                 self.b[i] = -c;
+            }
+            let mut lifted_cost = 0.0;
+            for (l, &r) in self.lifted.iter().enumerate() {
+                self.b[m_eq + l] = eval.residual[r];
+                lifted_cost += 0.5 * eval.residual[r] * eval.residual[r];
             }
             let mut gx = vec![0.0; m_in];
             for &(r, c, v) in &self.structure.inequality {
                 gx[r] += v * x[c];
             }
-            for ((b, h), gx) in self.b[m_eq..].iter_mut().zip(&self.structure.inequality_rhs).zip(&gx) {
+            for ((b, h), gx) in self.b[m_eq + m_lift..].iter_mut().zip(&self.structure.inequality_rhs).zip(&gx) {
                 *b = h - gx;
             }
             // KKT residuals at x with the last multipliers.
@@ -394,7 +461,7 @@ impl Sqp {
                 for &(r, c, v) in &self.structure.inequality {
                     s[c] += v * multipliers[m_eq + r];
                 }
-                let comp = (0..m_in).map(|i| (multipliers[m_eq + i] * self.b[m_eq + i]).abs()).fold(0.0, f64::max);
+                let comp = (0..m_in).map(|i| (multipliers[m_eq + i] * self.b[m_eq + m_lift + i]).abs()).fold(0.0, f64::max);
                 (s.iter().fold(0.0f64, |a, v| a.max(v.abs())), comp)
             } else {
                 (f64::INFINITY, f64::INFINITY)
@@ -414,14 +481,17 @@ impl Sqp {
             // The QP.
             let t = Instant::now();
             let qp = self.solve_qp();
-            let (d, z, qp_iterations, qp_objective) = qp?;
-            predicted = -qp_objective;
+            let (mut d, z, qp_iterations, qp_objective) = qp?;
+            d.truncate(n);
+            predicted = lifted_cost - qp_objective;
             profile.qp_s += t.elapsed().as_secs_f64();
-            multipliers.copy_from_slice(&z);
+            for (m, z) in multipliers.iter_mut().zip(z[..m_eq].iter().chain(&z[m_eq + m_lift..])) {
+                *m = *z;
+            }
             have_multipliers = true;
             // Line search on the l1 merit.
             let t = Instant::now();
-            let zmax = z.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let zmax = multipliers.iter().fold(0.0f64, |a, v| a.max(v.abs()));
             if nu < 1.1 * zmax {
                 nu = 2.0 * zmax;
             }
@@ -462,26 +532,27 @@ impl Sqp {
         Err(PlanError::NotConverged { iterations: self.settings.max_iterations, stationarity: last.stationarity, violation: last.violation })
     }
 
-    /// One QP: `min 1/2 d'Pd + g'd  s.t.  J_c d = -c,  G d <= h - G x`.
+    /// One QP over `(d, s)`: `min 1/2 d'Pd + q'd + 1/2 |s|^2  s.t.  J_c d = -c,  s - J_l d = r_l,
+    /// G d <= h - G x` (`l` the lifted residual rows).
     fn solve_qp(&mut self) -> Result<(Vec<f64>, Vec<f64>, u32, f64), PlanError> {
-        let m_eq = self.structure.n_equality;
+        let m_zero = self.structure.n_equality + self.lifted.len();
         let m_in = self.structure.inequality_rhs.len();
         match self.solver.as_mut() {
             Some(s) => {
                 s.update_P(&self.p.matrix.nzval).map_err(|e| PlanError::Qp { reason: format!("update P: {e}") })?;
-                s.update_q(&self.g).map_err(|e| PlanError::Qp { reason: format!("update q: {e}") })?;
+                s.update_q(&self.q).map_err(|e| PlanError::Qp { reason: format!("update q: {e}") })?;
                 s.update_A(&self.a.matrix.nzval).map_err(|e| PlanError::Qp { reason: format!("update A: {e}") })?;
                 s.update_b(&self.b).map_err(|e| PlanError::Qp { reason: format!("update b: {e}") })?;
             }
             None => {
                 let mut cones = Vec::with_capacity(2);
-                if m_eq > 0 {
-                    cones.push(SupportedConeT::ZeroConeT(m_eq));
+                if m_zero > 0 {
+                    cones.push(SupportedConeT::ZeroConeT(m_zero));
                 }
                 if m_in > 0 {
                     cones.push(SupportedConeT::NonnegativeConeT(m_in));
                 }
-                let s = DefaultSolver::new(&self.p.matrix, &self.g, &self.a.matrix, &self.b, &cones, Self::settings_qp(self.settings.qp_tolerance)).map_err(|e| PlanError::Qp { reason: e.to_string() })?;
+                let s = DefaultSolver::new(&self.p.matrix, &self.q, &self.a.matrix, &self.b, &cones, Self::settings_qp(self.settings.qp_tolerance)).map_err(|e| PlanError::Qp { reason: e.to_string() })?;
                 self.solver = Some(s);
             }
         }
@@ -556,6 +627,46 @@ mod tests {
         let r = sqp.solve(&mut prob, &[0.0, 1.0], &mut |_| {}).unwrap();
         assert!((r.x[0] - 0.5).abs() < 1e-7 && (r.x[1] - 0.75f64.sqrt()).abs() < 1e-7, "{:?}", r.x);
         assert!(r.last.complementarity < 1e-6);
+    }
+
+    /// `1/2 |x - p|^2 + 1/2 (sum x - 1)^2` on 30 variables: the sum row is lifted into the QP.
+    struct DenseRow {
+        s: Structure,
+        p: Vec<f64>,
+    }
+
+    impl Problem for DenseRow {
+        fn structure(&self) -> &Structure {
+            &self.s
+        }
+        fn evaluate(&mut self, x: &[f64], out: &mut Evaluation) -> Result<(), PlanError> {
+            let n = x.len();
+            for i in 0..n {
+                out.residual[i] = x[i] - self.p[i];
+                out.residual_jacobian[i] = 1.0;
+                out.residual_jacobian[n + i] = 1.0;
+            }
+            out.residual[n] = x.iter().sum::<f64>() - 1.0;
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_lifted_dense_row_gives_the_least_squares_solution() {
+        let n = 30;
+        let mut pattern: Vec<(usize, usize)> = (0..n).map(|i| (i, i)).collect();
+        pattern.extend((0..n).map(|i| (n, i)));
+        let s = Structure { n, n_residual: n + 1, residual_pattern: pattern, inequality: vec![(0, 0, 1.0)], inequality_rhs: vec![10.0], ..Structure::default() };
+        let p: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
+        let mut prob = DenseRow { s: s.clone(), p: p.clone() };
+        let mut sqp = Sqp::new(s, SqpSettings::default());
+        assert_eq!(sqp.lifted, vec![n]);
+        let r = sqp.solve(&mut prob, &vec![0.0; n], &mut |_| {}).unwrap();
+        // Normal equations: x = p - t 1 with t = (sum p - 1) / (n + 1).
+        let t = (p.iter().sum::<f64>() - 1.0) / (n as f64 + 1.0);
+        for i in 0..n {
+            assert!((r.x[i] - (p[i] - t)).abs() < 1e-6, "x[{i}] = {} against {}", r.x[i], p[i] - t);
+        }
     }
 
     #[test]
