@@ -213,9 +213,13 @@ pub struct Sqp {
 }
 
 /// Residual rows with more Jacobian entries than this are lifted into the QP as variables
-/// `s = r + J d` with the cost `1/2 |s|^2` (the momentum-rate rows, which reach three knots):
-/// their `J^T J` would fill three-knot-wide blocks of P, as rows of A they stay sparse.
-const LIFT_ENTRIES: usize = 24;
+/// `s = r + J d` with the cost `1/2 |s|^2`: the momentum-rate rows, which reach three knots,
+/// and the COM and end-effector rows of a knot. Their `J^T J` would fill knot blocks of P;
+/// as rows of A they stay sparse. Measured (callgrind): lifting rows above 24 entries (the
+/// momentum rate only) took P from 35397 to 9297 nonzeros (N = 40) and the MPC step from 55M
+/// to 47M instructions; above 8, P 2543 nonzeros, MPC 44M, wb-far-ee 9.40G -> 8.95G,
+/// wb-dual-ee 2.75G -> 2.85G.
+const LIFT_ENTRIES: usize = 8;
 
 impl Sqp {
     pub fn new(structure: Structure, settings: SqpSettings) -> Sqp {
