@@ -1,5 +1,6 @@
-//! Offline plan (N = 40, dt = 0.1 s; thesis: 21-38 s with Ipopt) and one MPC step (N = 10;
-//! thesis: about 50 ms), on the 7-DOF ballbot with the wb-single-ee task of 6.4.2.1.
+//! Offline plan (N = 40, dt = 0.1 s; thesis: 21-38 s with Ipopt) on the 7-DOF ballbot with the
+//! tasks of wb-single-ee (6.4.2.1), wb-base (6.4.2.3) and wb-far-ee (6.4.3.2), and one MPC
+//! step (N = 10; thesis: about 50 ms) along the wb-base plan.
 
 use ballbot_model::Model;
 use ballbot_plan::{EeTarget, Mpc, MpcConfig, Planner, Task};
@@ -25,11 +26,20 @@ fn base(n: usize) -> Task {
     t
 }
 
+/// 6.4.3.2: the right hand to [1.54, 0.97, 1.21] m, beyond its reach; the left arm held.
+fn far_ee(n: usize) -> Task {
+    let mut t = Task::new(n, 0.1);
+    t.weights.acceleration_left_arm = 100.0;
+    t.weights.ee_position[1] = [100.0; 3];
+    t.targets.ee[1] = Some(EeTarget { position: [1.54, 0.97, 1.21], orientation_rpy: None });
+    t
+}
+
 fn offline(c: &mut Criterion) {
     let m = model();
     let mut g = c.benchmark_group("offline_plan_n40");
     g.sample_size(10);
-    for (name, task) in [("wb-single-ee", single_ee(40)), ("wb-base", base(40))] {
+    for (name, task) in [("wb-single-ee", single_ee(40)), ("wb-base", base(40)), ("wb-far-ee", far_ee(40))] {
         let mut planner = Planner::new(&m, &task).unwrap();
         let plan = planner.solve(None, &mut |_| {}).unwrap();
         let p = plan.profile;

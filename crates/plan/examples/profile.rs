@@ -93,13 +93,15 @@ fn main() {
             v = step.v[0].clone();
         }
         let n = times.len() as f64;
+        let first = times.first().copied().unwrap_or(f64::NAN);
         times.sort_by(f64::total_cmp);
         let pct = |p: f64| 1e3 * times[((p * (times.len() - 1) as f64).round() as usize).min(times.len() - 1)];
         println!(
-            "MPC N=10 (wb-base, 60 steps): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; mean derivatives {:.2} ms, assembly {:.2} ms, QP {:.2} ms, line search {:.2} ms",
+            "MPC N=10 (wb-base, 60 steps): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms, first (with clarabel's setup) {:.2} ms; mean derivatives {:.2} ms, assembly {:.2} ms, QP {:.2} ms, line search {:.2} ms",
             pct(0.5),
             pct(0.99),
             pct(1.0),
+            1e3 * first,
             1e3 * sum.derivatives_s / n,
             1e3 * sum.assembly_s / n,
             1e3 * sum.qp_s / n,
