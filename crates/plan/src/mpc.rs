@@ -89,7 +89,7 @@ impl Mpc {
         t.dt = plan.dt;
         let m = model_with_payloads(model, task.payload_kg)?;
         let nlp = WholeBody::with_tracking(m, &t, config.tracking_weight)?;
-        let settings = SqpSettings { real_time_iterations: Some(config.iterations), qp_tolerance: MPC_QP_TOLERANCE, ..SqpSettings::default() };
+        let settings = SqpSettings { real_time_iterations: Some(config.iterations), qp_tolerance: MPC_QP_TOLERANCE, qp_tolerance_max: MPC_QP_TOLERANCE, ..SqpSettings::default() };
         let sqp = Sqp::new(nlp.structure().clone(), settings);
         let nv = nlp.q0.len();
         Ok(Mpc { nlp, sqp, reference: plan.knots.iter().map(|k| k.q.clone()).collect(), last: None, nv })

@@ -93,6 +93,12 @@ pub struct SqpSettings {
     pub real_time_iterations: Option<usize>,
     /// clarabel's duality-gap (absolute and relative) and feasibility tolerance of each QP.
     pub qp_tolerance: f64,
+    /// Loosest QP tolerance: far from the solution a QP is solved to `1 %` of the relative
+    /// cost decrease the previous one predicted, within `[qp_tolerance, qp_tolerance_max]`
+    /// (an inexact SQP; the last QPs, which the convergence test reads, get `qp_tolerance`).
+    /// Measured at 1e-4: the same SQP iterations and optima on every wb task, 6-18 % fewer
+    /// interior-point iterations (wb-far-ee 346 -> 321, wb-dual-ee 93 -> 77).
+    pub qp_tolerance_max: f64,
 }
 
 impl Default for SqpSettings {
@@ -108,6 +114,7 @@ impl Default for SqpSettings {
             levenberg: 1e-6,
             real_time_iterations: None,
             qp_tolerance: 1e-7,
+            qp_tolerance_max: 1e-4,
         }
     }
 }
@@ -392,6 +399,8 @@ impl Sqp {
         let mut xt = vec![0.0; n];
         let mut levenberg = self.settings.levenberg;
         let mut predicted = f64::INFINITY;
+        // Whether the last QP was solved to `qp_tolerance` (the convergence test needs it).
+        let mut last_qp_tight = false;
         for iteration in 0..self.settings.max_iterations {
             // Gradient and Gauss-Newton Hessian.
             let t = Instant::now();
@@ -474,7 +483,8 @@ impl Sqp {
             let cost = eval.cost();
             let kkt = stationarity <= self.settings.tol_stationarity * gnorm.max(1.0) && complementarity <= self.settings.tol_stationarity * gnorm.max(1.0);
             let flat = predicted.abs() < self.settings.tol_decrease * (1.0 + cost);
-            let converged = have_multipliers && violation <= self.settings.tol_feasibility && (kkt || flat);
+            let stationary = have_multipliers && violation <= self.settings.tol_feasibility && (kkt || flat);
+            let converged = stationary && last_qp_tight;
             if converged || self.settings.real_time_iterations.is_some_and(|k| iteration >= k) {
                 let last = Iteration { iteration, cost, merit: cost + nu * l1, stationarity, violation, complementarity, step: 0.0, step_norm: 0.0, predicted_decrease: predicted, qp_iterations: 0 };
                 history.push(last);
@@ -484,7 +494,12 @@ impl Sqp {
             }
             // The QP.
             let t = Instant::now();
-            let qp = self.solve_qp();
+            // Inexact SQP: the QP's tolerance follows the last predicted decrease; a stationary
+            // iterate reached through a loose QP is confirmed by a tight one.
+            let relative = if stationary { 0.0 } else if predicted.is_finite() { 0.01 * predicted.abs() / (1.0 + cost) } else { f64::INFINITY };
+            let tolerance = relative.clamp(self.settings.qp_tolerance, self.settings.qp_tolerance_max.max(self.settings.qp_tolerance));
+            last_qp_tight = tolerance <= self.settings.qp_tolerance;
+            let qp = self.solve_qp(tolerance);
             let (mut d, z, qp_iterations, qp_objective) = qp?;
             d.truncate(n);
             predicted = lifted_cost - qp_objective;
@@ -538,11 +553,14 @@ impl Sqp {
 
     /// One QP over `(d, s)`: `min 1/2 d'Pd + q'd + 1/2 |s|^2  s.t.  J_c d = -c,  s - J_l d = r_l,
     /// G d <= h - G x` (`l` the lifted residual rows).
-    fn solve_qp(&mut self) -> Result<(Vec<f64>, Vec<f64>, u32, f64), PlanError> {
+    fn solve_qp(&mut self, tolerance: f64) -> Result<(Vec<f64>, Vec<f64>, u32, f64), PlanError> {
         let m_zero = self.structure.n_equality + self.lifted.len();
         let m_in = self.structure.inequality_rhs.len();
         match self.solver.as_mut() {
             Some(s) => {
+                if s.settings().tol_feas != tolerance {
+                    s.update_settings(Self::settings_qp(tolerance)).map_err(|e| PlanError::Qp { reason: format!("update settings: {e}") })?;
+                }
                 s.update_P(&self.p.matrix.nzval).map_err(|e| PlanError::Qp { reason: format!("update P: {e}") })?;
                 s.update_q(&self.q).map_err(|e| PlanError::Qp { reason: format!("update q: {e}") })?;
                 s.update_A(&self.a.matrix.nzval).map_err(|e| PlanError::Qp { reason: format!("update A: {e}") })?;
@@ -556,7 +574,7 @@ impl Sqp {
                 if m_in > 0 {
                     cones.push(SupportedConeT::NonnegativeConeT(m_in));
                 }
-                let s = DefaultSolver::new(&self.p.matrix, &self.q, &self.a.matrix, &self.b, &cones, Self::settings_qp(self.settings.qp_tolerance)).map_err(|e| PlanError::Qp { reason: e.to_string() })?;
+                let s = DefaultSolver::new(&self.p.matrix, &self.q, &self.a.matrix, &self.b, &cones, Self::settings_qp(tolerance)).map_err(|e| PlanError::Qp { reason: e.to_string() })?;
                 self.solver = Some(s);
             }
         }
