@@ -663,11 +663,10 @@ mod tests {
         }
         fn evaluate(&mut self, x: &[f64], out: &mut Evaluation) -> Result<(), PlanError> {
             let n = x.len();
-            for i in 0..n {
-                out.residual[i] = x[i] - self.p[i];
-                out.residual_jacobian[i] = 1.0;
-                out.residual_jacobian[n + i] = 1.0;
+            for ((r, x), p) in out.residual.iter_mut().zip(x).zip(&self.p) {
+                *r = x - p;
             }
+            out.residual_jacobian.iter_mut().for_each(|j| *j = 1.0);
             out.residual[n] = x.iter().sum::<f64>() - 1.0;
             Ok(())
         }
@@ -686,8 +685,8 @@ mod tests {
         let r = sqp.solve(&mut prob, &vec![0.0; n], &mut |_| {}).unwrap();
         // Normal equations: x = p - t 1 with t = (sum p - 1) / (n + 1).
         let t = (p.iter().sum::<f64>() - 1.0) / (n as f64 + 1.0);
-        for i in 0..n {
-            assert!((r.x[i] - (p[i] - t)).abs() < 1e-6, "x[{i}] = {} against {}", r.x[i], p[i] - t);
+        for (i, (x, p)) in r.x.iter().zip(&p).enumerate() {
+            assert!((x - (p - t)).abs() < 1e-6, "x[{i}] = {x} against {}", p - t);
         }
     }
 
