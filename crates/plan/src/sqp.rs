@@ -1,12 +1,15 @@
 //! Sequential quadratic programming for least-squares NLPs (the transcription of 6.3.1):
 //! minimise `1/2 |r(x)|^2` subject to `c(x) = 0` and linear inequalities `G x <= h`.
 //!
-//! Each iteration linearises about `x`, takes the Gauss-Newton Hessian `J_r^T J_r` (plus a
-//! small Levenberg term), solves the QP with clarabel, and walks the step with a backtracking
-//! line search on the l1 merit `f + nu (|c|_1 + |max(0, G x - h)|_1)`. The sparsity patterns
-//! are fixed, so clarabel is set up once per solver and later QPs reuse its symbolic
-//! factorisation through the update calls. Convergence is reported as KKT residuals; a solve
-//! that stops short is an error, never a silent result.
+//! Each iteration linearises about `x`, takes the Gauss-Newton Hessian `J_r^T J_r` plus the
+//! second-order terms the problem supplies (and a small Levenberg term), solves the QP with
+//! clarabel, and walks the step with a backtracking line search on the l1 merit
+//! `f + nu (|c|_1 + |max(0, G x - h)|_1)`. No second-order correction: with the curvature
+//! terms it cost a second QP almost every iteration and led wb-far-ee to a worse local
+//! minimum (measured: 43 SQP and 1075 QP iterations to cost 1038.5, against 27 and 369 to
+//! 1011.8 without). The sparsity patterns are fixed, so clarabel is set up once per solver
+//! and later QPs reuse its symbolic factorisation through the update calls. Convergence is
+//! reported as KKT residuals; a solve that stops short is an error, never a silent result.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -28,6 +31,9 @@ pub struct Structure {
     /// Linear inequalities `G x <= h` as triplets.
     pub inequality: Vec<(usize, usize, f64)>,
     pub inequality_rhs: Vec<f64>,
+    /// Entries `(row, col)`, `row <= col`, of second-order terms the problem adds to the
+    /// Gauss-Newton Hessian, in the order `evaluate` writes their values (repeats add up).
+    pub curvature_pattern: Vec<(usize, usize)>,
 }
 
 /// Values at one point, in the patterns' order.
@@ -37,6 +43,9 @@ pub struct Evaluation {
     pub residual_jacobian: Vec<f64>,
     pub equality: Vec<f64>,
     pub equality_jacobian: Vec<f64>,
+    /// Second-order terms of the cost's Hessian beyond `J_r^T J_r` (the sum with it stays
+    /// positive semidefinite), in `curvature_pattern`'s order.
+    pub curvature: Vec<f64>,
 }
 
 impl Evaluation {
@@ -46,6 +55,7 @@ impl Evaluation {
             residual_jacobian: vec![0.0; s.residual_pattern.len()],
             equality: vec![0.0; s.n_equality],
             equality_jacobian: vec![0.0; s.equality_pattern.len()],
+            curvature: vec![0.0; s.curvature_pattern.len()],
         }
     }
     /// The cost `1/2 |r|^2`.
@@ -81,6 +91,14 @@ pub struct SqpSettings {
     /// Stop after this many iterations even if not converged and report them as converged
     /// (the real-time iteration of the MPC: 1). `None` for a full solve.
     pub real_time_iterations: Option<usize>,
+    /// clarabel's duality-gap (absolute and relative) and feasibility tolerance of each QP.
+    pub qp_tolerance: f64,
+    /// Loosest QP tolerance: far from the solution a QP is solved to `1 %` of the relative
+    /// cost decrease the previous one predicted, within `[qp_tolerance, qp_tolerance_max]`
+    /// (an inexact SQP; the last QPs, which the convergence test reads, get `qp_tolerance`).
+    /// Measured at 1e-4: the same SQP iterations and optima on every wb task, 6-18 % fewer
+    /// interior-point iterations (wb-far-ee 346 -> 321, wb-dual-ee 93 -> 77).
+    pub qp_tolerance_max: f64,
 }
 
 impl Default for SqpSettings {
@@ -95,6 +113,8 @@ impl Default for SqpSettings {
             min_step: 1e-6,
             levenberg: 1e-6,
             real_time_iterations: None,
+            qp_tolerance: 1e-7,
+            qp_tolerance_max: 1e-4,
         }
     }
 }
@@ -115,6 +135,7 @@ pub struct Iteration {
     pub step_norm: f64,
     /// Cost decrease the last QP predicted.
     pub predicted_decrease: f64,
+    /// Interior-point iterations of the QP.
     pub qp_iterations: u32,
 }
 
@@ -176,19 +197,36 @@ fn csc_from(rows: usize, cols: usize, entries: &[(usize, usize)]) -> (Csc, Vec<u
 pub struct Sqp {
     pub settings: SqpSettings,
     structure: Structure,
-    /// Upper triangle of `J_r^T J_r + levenberg I`.
+    /// Upper triangle of `J_r^T J_r + levenberg I` plus the problem's curvature terms.
     p: Csc,
     /// For each residual row, its entries (index into the residual values, column).
     rows: Vec<Vec<(usize, usize)>>,
     /// For each row, the P slots of the products of its entry pairs (a <= b in column).
     pair_slots: Vec<Vec<usize>>,
     diag_slots: Vec<usize>,
+    curvature_slots: Vec<usize>,
+    /// Lifted residual rows (see `LIFT_ENTRIES`), their P slots (unit diagonal) and, per
+    /// Jacobian entry of a lifted row, its index in the residual values and its slot in A.
+    lifted: Vec<usize>,
+    lift_diag_slots: Vec<usize>,
+    lift_entries: Vec<(usize, usize)>,
     a: Csc,
     eq_map: Vec<usize>,
     solver: Option<DefaultSolver<f64>>,
+    /// Gradient of the cost, and the QP's linear term (the rows that are not lifted).
     g: Vec<f64>,
+    q: Vec<f64>,
     b: Vec<f64>,
 }
+
+/// Residual rows with more Jacobian entries than this are lifted into the QP as variables
+/// `s = r + J d` with the cost `1/2 |s|^2`: the momentum-rate rows, which reach three knots,
+/// and the COM and end-effector rows of a knot. Their `J^T J` would fill knot blocks of P;
+/// as rows of A they stay sparse. Measured (callgrind): lifting rows above 24 entries (the
+/// momentum rate only) took P from 35397 to 9297 nonzeros (N = 40) and the MPC step from 55M
+/// to 47M instructions; above 8, P 2543 nonzeros, MPC 44M, wb-far-ee 9.40G -> 8.95G,
+/// wb-dual-ee 2.75G -> 2.85G.
+const LIFT_ENTRIES: usize = 8;
 
 impl Sqp {
     pub fn new(structure: Structure, settings: SqpSettings) -> Sqp {
@@ -197,7 +235,11 @@ impl Sqp {
         for (i, &(r, c)) in structure.residual_pattern.iter().enumerate() {
             rows[r].push((i, c));
         }
-        let mut p_entries: Vec<(usize, usize)> = (0..n).map(|i| (i, i)).collect();
+        let lifted: Vec<usize> = (0..rows.len()).filter(|&r| rows[r].len() > LIFT_ENTRIES).collect();
+        let lifted_rows: Vec<Vec<(usize, usize)>> = lifted.iter().map(|&r| std::mem::take(&mut rows[r])).collect();
+        let m_lift = lifted.len();
+        let n_qp = n + m_lift;
+        let mut p_entries: Vec<(usize, usize)> = (0..n_qp).map(|i| (i, i)).collect();
         for row in &rows {
             for &(_, ca) in row {
                 for &(_, cb) in row {
@@ -207,9 +249,13 @@ impl Sqp {
                 }
             }
         }
-        let (p, p_map) = csc_from(n, n, &p_entries);
+        let n_gauss_newton = p_entries.len();
+        p_entries.extend(structure.curvature_pattern.iter().copied());
+        let (p, p_map) = csc_from(n_qp, n_qp, &p_entries);
         let diag_slots = p_map[..n].to_vec();
-        let mut next = n;
+        let lift_diag_slots = p_map[n..n_qp].to_vec();
+        let curvature_slots = p_map[n_gauss_newton..].to_vec();
+        let mut next = n_qp;
         let mut pair_slots = Vec::with_capacity(rows.len());
         for row in &rows {
             let mut slots = Vec::new();
@@ -225,16 +271,47 @@ impl Sqp {
         }
         let m_eq = structure.n_equality;
         let m_in = structure.inequality_rhs.len();
+        // Rows of A: equalities, lifted residuals `s - J d = r`, inequalities.
+        let n_eq = structure.equality_pattern.len();
         let mut a_entries = structure.equality_pattern.clone();
-        a_entries.extend(structure.inequality.iter().map(|&(r, c, _)| (r + m_eq, c)));
-        let (a, a_map) = csc_from(m_eq + m_in, n, &a_entries);
-        let eq_map = a_map[..structure.equality_pattern.len()].to_vec();
-        let ineq_map = a_map[structure.equality_pattern.len()..].to_vec();
-        let mut a = a;
-        for (k, &(_, _, v)) in structure.inequality.iter().enumerate() {
-            a.matrix.nzval[ineq_map[k]] += v;
+        let mut lift_values = Vec::new();
+        for (l, row) in lifted_rows.iter().enumerate() {
+            for &(i, c) in row {
+                a_entries.push((m_eq + l, c));
+                lift_values.push(i);
+            }
         }
-        Sqp { settings, structure, p, rows, pair_slots, diag_slots, a, eq_map, solver: None, g: vec![0.0; n], b: vec![0.0; m_eq + m_in] }
+        let n_lift_entries = a_entries.len();
+        a_entries.extend((0..m_lift).map(|l| (m_eq + l, n + l)));
+        a_entries.extend(structure.inequality.iter().map(|&(r, c, _)| (r + m_eq + m_lift, c)));
+        let (a, a_map) = csc_from(m_eq + m_lift + m_in, n_qp, &a_entries);
+        let eq_map = a_map[..n_eq].to_vec();
+        let lift_entries = lift_values.into_iter().zip(a_map[n_eq..n_lift_entries].iter().copied()).collect();
+        let mut a = a;
+        for &slot in &a_map[n_lift_entries..n_lift_entries + m_lift] {
+            a.matrix.nzval[slot] += 1.0;
+        }
+        for (k, &(_, _, v)) in structure.inequality.iter().enumerate() {
+            a.matrix.nzval[a_map[n_lift_entries + m_lift + k]] += v;
+        }
+        Sqp {
+            settings,
+            structure,
+            p,
+            rows,
+            pair_slots,
+            diag_slots,
+            curvature_slots,
+            lifted,
+            lift_diag_slots,
+            lift_entries,
+            a,
+            eq_map,
+            solver: None,
+            g: vec![0.0; n],
+            q: vec![0.0; n_qp],
+            b: vec![0.0; m_eq + m_lift + m_in],
+        }
     }
 
     pub fn structure(&self) -> &Structure {
@@ -255,15 +332,24 @@ impl Sqp {
         (self.p.matrix.nzval.len(), self.a.matrix.nzval.len())
     }
 
-    fn settings_qp() -> DefaultSettings<f64> {
+    /// clarabel's settings. One Ruiz equilibration pass, not the default ten: the scaling is
+    /// computed once from the first QP and reapplied to every later one, and on these QPs
+    /// (Gauss-Newton blocks of very different magnitude, constraints already scaled) the full
+    /// equilibration costs interior-point iterations (measured: MPC N = 10, 17 -> 9.4
+    /// iterations a QP; offline N = 40, 14-17 -> 8-15). No iterative refinement of the KKT
+    /// solves: the same interior-point iterations and optima on every wb task and the MPC,
+    /// 19 % fewer instructions a QP (callgrind); the termination tolerances are unchanged.
+    fn settings_qp(tolerance: f64) -> DefaultSettings<f64> {
         DefaultSettingsBuilder::default()
             .verbose(false)
             .presolve_enable(false)
             .input_sparse_dropzeros(false)
+            .equilibrate_max_iter(1)
+            .iterative_refinement_enable(false)
             .max_iter(100)
-            .tol_gap_abs(1e-7)
-            .tol_gap_rel(1e-7)
-            .tol_feas(1e-7)
+            .tol_gap_abs(tolerance)
+            .tol_gap_rel(tolerance)
+            .tol_feas(tolerance)
             .tol_ktratio(1e-5)
             .build()
             .unwrap_or_default()
@@ -298,6 +384,7 @@ impl Sqp {
         }
         let m_eq = self.structure.n_equality;
         let m_in = self.structure.inequality_rhs.len();
+        let m_lift = self.lifted.len();
         let mut x = x0.to_vec();
         let mut eval = Evaluation::new(&self.structure);
         let mut trial = Evaluation::new(&self.structure);
@@ -312,6 +399,8 @@ impl Sqp {
         let mut xt = vec![0.0; n];
         let mut levenberg = self.settings.levenberg;
         let mut predicted = f64::INFINITY;
+        // Whether the last QP was solved to `qp_tolerance` (the convergence test needs it).
+        let mut last_qp_tight = false;
         for iteration in 0..self.settings.max_iterations {
             // Gradient and Gauss-Newton Hessian.
             let t = Instant::now();
@@ -323,6 +412,12 @@ impl Sqp {
             pv.iter_mut().for_each(|v| *v = 0.0);
             for &s in &self.diag_slots {
                 pv[s] += levenberg;
+            }
+            for &s in &self.lift_diag_slots {
+                pv[s] += 1.0;
+            }
+            for (&s, &v) in self.curvature_slots.iter().zip(&eval.curvature) {
+                pv[s] += v;
             }
             for (row, slots) in self.rows.iter().zip(&self.pair_slots) {
                 let mut k = 0;
@@ -343,14 +438,29 @@ impl Sqp {
             for (k, &slot) in self.eq_map.iter().enumerate() {
                 av[slot] += eval.equality_jacobian[k];
             }
+            // The lifted rows: `s - J d = r` in A and b, out of the QP's linear term.
+            self.q[..n].copy_from_slice(&self.g);
+            for &(i, slot) in &self.lift_entries {
+                av[slot] = 0.0;
+                let (r, c) = self.structure.residual_pattern[i];
+                self.q[c] -= eval.residual_jacobian[i] * eval.residual[r];
+            }
+            for &(i, slot) in &self.lift_entries {
+                av[slot] -= eval.residual_jacobian[i];
+            }
             for (i, c) in eval.equality.iter().enumerate() {
                 self.b[i] = -c;
+            }
+            let mut lifted_cost = 0.0;
+            for (l, &r) in self.lifted.iter().enumerate() {
+                self.b[m_eq + l] = eval.residual[r];
+                lifted_cost += 0.5 * eval.residual[r] * eval.residual[r];
             }
             let mut gx = vec![0.0; m_in];
             for &(r, c, v) in &self.structure.inequality {
                 gx[r] += v * x[c];
             }
-            for ((b, h), gx) in self.b[m_eq..].iter_mut().zip(&self.structure.inequality_rhs).zip(&gx) {
+            for ((b, h), gx) in self.b[m_eq + m_lift..].iter_mut().zip(&self.structure.inequality_rhs).zip(&gx) {
                 *b = h - gx;
             }
             // KKT residuals at x with the last multipliers.
@@ -364,7 +474,7 @@ impl Sqp {
                 for &(r, c, v) in &self.structure.inequality {
                     s[c] += v * multipliers[m_eq + r];
                 }
-                let comp = (0..m_in).map(|i| (multipliers[m_eq + i] * self.b[m_eq + i]).abs()).fold(0.0, f64::max);
+                let comp = (0..m_in).map(|i| (multipliers[m_eq + i] * self.b[m_eq + m_lift + i]).abs()).fold(0.0, f64::max);
                 (s.iter().fold(0.0f64, |a, v| a.max(v.abs())), comp)
             } else {
                 (f64::INFINITY, f64::INFINITY)
@@ -373,7 +483,8 @@ impl Sqp {
             let cost = eval.cost();
             let kkt = stationarity <= self.settings.tol_stationarity * gnorm.max(1.0) && complementarity <= self.settings.tol_stationarity * gnorm.max(1.0);
             let flat = predicted.abs() < self.settings.tol_decrease * (1.0 + cost);
-            let converged = have_multipliers && violation <= self.settings.tol_feasibility && (kkt || flat);
+            let stationary = have_multipliers && violation <= self.settings.tol_feasibility && (kkt || flat);
+            let converged = stationary && last_qp_tight;
             if converged || self.settings.real_time_iterations.is_some_and(|k| iteration >= k) {
                 let last = Iteration { iteration, cost, merit: cost + nu * l1, stationarity, violation, complementarity, step: 0.0, step_norm: 0.0, predicted_decrease: predicted, qp_iterations: 0 };
                 history.push(last);
@@ -383,15 +494,23 @@ impl Sqp {
             }
             // The QP.
             let t = Instant::now();
-            let qp = self.solve_qp();
-            let (d, z, qp_iterations, qp_objective) = qp?;
-            predicted = -qp_objective;
+            // Inexact SQP: the QP's tolerance follows the last predicted decrease; a stationary
+            // iterate reached through a loose QP is confirmed by a tight one.
+            let relative = if stationary { 0.0 } else if predicted.is_finite() { 0.01 * predicted.abs() / (1.0 + cost) } else { f64::INFINITY };
+            let tolerance = relative.clamp(self.settings.qp_tolerance, self.settings.qp_tolerance_max.max(self.settings.qp_tolerance));
+            last_qp_tight = tolerance <= self.settings.qp_tolerance;
+            let qp = self.solve_qp(tolerance);
+            let (mut d, z, qp_iterations, qp_objective) = qp?;
+            d.truncate(n);
+            predicted = lifted_cost - qp_objective;
             profile.qp_s += t.elapsed().as_secs_f64();
-            multipliers.copy_from_slice(&z);
+            for (m, z) in multipliers.iter_mut().zip(z[..m_eq].iter().chain(&z[m_eq + m_lift..])) {
+                *m = *z;
+            }
             have_multipliers = true;
             // Line search on the l1 merit.
             let t = Instant::now();
-            let zmax = z.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let zmax = multipliers.iter().fold(0.0f64, |a, v| a.max(v.abs()));
             if nu < 1.1 * zmax {
                 nu = 2.0 * zmax;
             }
@@ -401,12 +520,9 @@ impl Sqp {
             let mut alpha = 1.0;
             let mut accepted = false;
             let mut evals = 0.0;
-            let mut soc_s = 0.0;
-            let mut step = d.clone();
-            let mut corrected = false;
             while alpha >= self.settings.min_step {
                 for i in 0..n {
-                    xt[i] = x[i] + alpha * step[i];
+                    xt[i] = x[i] + alpha * d[i];
                 }
                 let te = Instant::now();
                 problem.evaluate(&xt, &mut trial)?;
@@ -417,32 +533,11 @@ impl Sqp {
                     accepted = true;
                     break;
                 }
-                if alpha == 1.0 && !corrected {
-                    // Second-order correction against the Maratos effect: the same QP with
-                    // the equalities' curvature along d, J d' = -(c(x + d) - J d).
-                    corrected = true;
-                    for (i, c) in trial.equality.iter().enumerate() {
-                        self.b[i] = -c;
-                    }
-                    for (k, &(r, c)) in self.structure.equality_pattern.iter().enumerate() {
-                        self.b[r] += eval.equality_jacobian[k] * d[c];
-                    }
-                    let tq = Instant::now();
-                    let soc = self.solve_qp();
-                    let spent = tq.elapsed().as_secs_f64();
-                    profile.qp_s += spent;
-                    soc_s += spent;
-                    if let Ok((dc, _, _, _)) = soc {
-                        step = dc;
-                        continue;
-                    }
-                }
-                step.copy_from_slice(&d);
                 alpha *= self.settings.backtrack;
             }
             levenberg = if alpha >= 1.0 { (levenberg * 0.1).max(self.settings.levenberg) } else if alpha < 0.3 { (levenberg * 10.0).min(1e6) } else { levenberg };
             profile.derivatives_s += evals;
-            profile.line_search_s += t.elapsed().as_secs_f64() - evals - soc_s;
+            profile.line_search_s += t.elapsed().as_secs_f64() - evals;
             if !accepted {
                 return Err(PlanError::LineSearch { iteration, merit: merit0, slope, violation });
             }
@@ -456,26 +551,30 @@ impl Sqp {
         Err(PlanError::NotConverged { iterations: self.settings.max_iterations, stationarity: last.stationarity, violation: last.violation })
     }
 
-    /// One QP: `min 1/2 d'Pd + g'd  s.t.  J_c d = -c,  G d <= h - G x`.
-    fn solve_qp(&mut self) -> Result<(Vec<f64>, Vec<f64>, u32, f64), PlanError> {
-        let m_eq = self.structure.n_equality;
+    /// One QP over `(d, s)`: `min 1/2 d'Pd + q'd + 1/2 |s|^2  s.t.  J_c d = -c,  s - J_l d = r_l,
+    /// G d <= h - G x` (`l` the lifted residual rows).
+    fn solve_qp(&mut self, tolerance: f64) -> Result<(Vec<f64>, Vec<f64>, u32, f64), PlanError> {
+        let m_zero = self.structure.n_equality + self.lifted.len();
         let m_in = self.structure.inequality_rhs.len();
         match self.solver.as_mut() {
             Some(s) => {
+                if s.settings().tol_feas != tolerance {
+                    s.update_settings(Self::settings_qp(tolerance)).map_err(|e| PlanError::Qp { reason: format!("update settings: {e}") })?;
+                }
                 s.update_P(&self.p.matrix.nzval).map_err(|e| PlanError::Qp { reason: format!("update P: {e}") })?;
-                s.update_q(&self.g).map_err(|e| PlanError::Qp { reason: format!("update q: {e}") })?;
+                s.update_q(&self.q).map_err(|e| PlanError::Qp { reason: format!("update q: {e}") })?;
                 s.update_A(&self.a.matrix.nzval).map_err(|e| PlanError::Qp { reason: format!("update A: {e}") })?;
                 s.update_b(&self.b).map_err(|e| PlanError::Qp { reason: format!("update b: {e}") })?;
             }
             None => {
                 let mut cones = Vec::with_capacity(2);
-                if m_eq > 0 {
-                    cones.push(SupportedConeT::ZeroConeT(m_eq));
+                if m_zero > 0 {
+                    cones.push(SupportedConeT::ZeroConeT(m_zero));
                 }
                 if m_in > 0 {
                     cones.push(SupportedConeT::NonnegativeConeT(m_in));
                 }
-                let s = DefaultSolver::new(&self.p.matrix, &self.g, &self.a.matrix, &self.b, &cones, Self::settings_qp()).map_err(|e| PlanError::Qp { reason: e.to_string() })?;
+                let s = DefaultSolver::new(&self.p.matrix, &self.q, &self.a.matrix, &self.b, &cones, Self::settings_qp(tolerance)).map_err(|e| PlanError::Qp { reason: e.to_string() })?;
                 self.solver = Some(s);
             }
         }
@@ -509,6 +608,7 @@ mod tests {
                 equality_pattern: vec![(0, 0), (0, 1)],
                 inequality: vec![(0, 0, 1.0)],
                 inequality_rhs: vec![bound],
+                curvature_pattern: Vec::new(),
             };
             Circle { s, p }
         }
@@ -549,6 +649,45 @@ mod tests {
         let r = sqp.solve(&mut prob, &[0.0, 1.0], &mut |_| {}).unwrap();
         assert!((r.x[0] - 0.5).abs() < 1e-7 && (r.x[1] - 0.75f64.sqrt()).abs() < 1e-7, "{:?}", r.x);
         assert!(r.last.complementarity < 1e-6);
+    }
+
+    /// `1/2 |x - p|^2 + 1/2 (sum x - 1)^2` on 30 variables: the sum row is lifted into the QP.
+    struct DenseRow {
+        s: Structure,
+        p: Vec<f64>,
+    }
+
+    impl Problem for DenseRow {
+        fn structure(&self) -> &Structure {
+            &self.s
+        }
+        fn evaluate(&mut self, x: &[f64], out: &mut Evaluation) -> Result<(), PlanError> {
+            let n = x.len();
+            for ((r, x), p) in out.residual.iter_mut().zip(x).zip(&self.p) {
+                *r = x - p;
+            }
+            out.residual_jacobian.iter_mut().for_each(|j| *j = 1.0);
+            out.residual[n] = x.iter().sum::<f64>() - 1.0;
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_lifted_dense_row_gives_the_least_squares_solution() {
+        let n = 30;
+        let mut pattern: Vec<(usize, usize)> = (0..n).map(|i| (i, i)).collect();
+        pattern.extend((0..n).map(|i| (n, i)));
+        let s = Structure { n, n_residual: n + 1, residual_pattern: pattern, inequality: vec![(0, 0, 1.0)], inequality_rhs: vec![10.0], ..Structure::default() };
+        let p: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
+        let mut prob = DenseRow { s: s.clone(), p: p.clone() };
+        let mut sqp = Sqp::new(s, SqpSettings::default());
+        assert_eq!(sqp.lifted, vec![n]);
+        let r = sqp.solve(&mut prob, &vec![0.0; n], &mut |_| {}).unwrap();
+        // Normal equations: x = p - t 1 with t = (sum p - 1) / (n + 1).
+        let t = (p.iter().sum::<f64>() - 1.0) / (n as f64 + 1.0);
+        for (i, (x, p)) in r.x.iter().zip(&p).enumerate() {
+            assert!((x - (p - t)).abs() < 1e-6, "x[{i}] = {x} against {}", p - t);
+        }
     }
 
     #[test]
