@@ -8,7 +8,9 @@
 //! `tick/taskspace_amortised_arms_at_250_hz` is the executive's schedule (arms every second
 //! tick).
 //! Besides criterion's estimate, `tick/percentiles` prints the median, p99 and p99.9 of
-//! individually timed ticks (criterion reports no tail percentiles).
+//! individually timed ticks (criterion reports no tail percentiles), once with normal
+//! scheduling and once on a thread set up as the daemon's control thread (SCHED_FIFO 80,
+//! mlockall, pinned to CPU 1; what the OS refuses is printed).
 //!
 //! The sensor frames are recorded first from a closed-loop run on the simulator (sensor noise
 //! on, the robot balancing with both hands held), then replayed into the stack.
@@ -16,6 +18,8 @@
 use std::hint::black_box;
 use std::time::Instant;
 
+use ballbot::config::RealtimeConfig;
+use ballbot::daemon::rt::apply_realtime;
 use ballbot::executive::{ControlStack, Executive, Schedule};
 use ballbot::scenario::stack::{BallbotStack, StackConfig};
 use ballbot::scenario::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig};
@@ -91,18 +95,36 @@ fn bench_tick(c: &mut Criterion) {
             black_box(command.arm[0]);
         })
     });
-    // Tail percentiles of individually timed ticks (arms every tick).
+    // Tail percentiles of individually timed ticks (arms every tick): with normal scheduling,
+    // then as the daemon runs the tick (SCHED_FIFO 80, memory locked, pinned to CPU 1) where
+    // the OS grants it.
+    println!("tick/percentiles normal: {}", percentiles(&mut stack, &frames, &mut command));
+    let rt = RealtimeConfig { priority: 80, lock_memory: true, cpus: vec![1] };
+    let line = std::thread::scope(|s| {
+        s.spawn(|| {
+            let grant = apply_realtime(&rt);
+            let what = format!("fifo {:?}, locked {}, pinned {:?}", grant.fifo_priority, grant.memory_locked, grant.pinned);
+            format!("{} ({what}{})", percentiles(&mut stack, &frames, &mut command), grant.refusals.iter().map(|r| format!("; {r}")).collect::<String>())
+        })
+        .join()
+        .unwrap_or_else(|_| "the real-time thread panicked".into())
+    });
+    println!("tick/percentiles realtime: {line}");
+}
+
+/// Median, p99, p99.9 and max of 20 000 individually timed ticks.
+fn percentiles(stack: &mut BallbotStack, frames: &[SensorFrame], command: &mut ActuatorCommand) -> String {
     let n = 20_000;
     let mut times = Vec::with_capacity(n);
     for i in 0..n {
         let f = &frames[i % frames.len()];
         let start = Instant::now();
-        tick(&mut stack, black_box(f), f.t, &mut command);
+        tick(stack, black_box(f), f.t, command);
         times.push(start.elapsed().as_secs_f64() * 1e6);
     }
     times.sort_by(f64::total_cmp);
     let pct = |p: f64| times[((p * n as f64) as usize).min(n - 1)];
-    println!("tick/percentiles: median {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.2} us ({n} ticks)", pct(0.5), pct(0.99), pct(0.999), times[n - 1]);
+    format!("median {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.2} us ({n} ticks)", pct(0.5), pct(0.99), pct(0.999), times[n - 1])
 }
 
 criterion_group!(benches, bench_tick);

@@ -386,15 +386,21 @@ impl ControlStack for BallbotStack {
         }
         self.started = true;
         let nv = self.model.nv();
-        match self.model.generalized_gravity(&mut self.data, &self.q[..nv]) {
-            Ok(g) => self.gravity[..nv].copy_from_slice(g.as_slice()),
-            Err(_) => self.gravity = [0.0; MAX_NV],
+        // The task-space layer computes the gravity torques with the rest of its terms (equal
+        // up to rounding: they do not depend on the ball's position).
+        let shared = self.task_space.as_deref_mut().and_then(|ts| {
+            ts.estimate(frame, &self.q[..nv], &self.ball, &self.arm_rate[..n]);
+            ts.gravity().copied()
+        });
+        match shared {
+            Some(g) => self.gravity = g.into(),
+            None => match self.model.generalized_gravity(&mut self.data, &self.q[..nv]) {
+                Ok(g) => self.gravity[..nv].copy_from_slice(g.as_slice()),
+                Err(_) => self.gravity = [0.0; MAX_NV],
+            },
         }
         if self.update_load_gravity().is_err() {
             self.load_gravity = [0.0; MAX_ARM];
-        }
-        if let Some(ts) = self.task_space.as_deref_mut() {
-            ts.estimate(frame, &self.q[..nv], &self.ball, &self.arm_rate[..n]);
         }
         // The torque sensors have their first reading after the first step.
         if self.config.payload == PayloadSensing::HandWrench {

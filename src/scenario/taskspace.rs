@@ -5,7 +5,7 @@
 //! task-space impedance of each arm in task mode (eqs. 5.19-5.33). Arms in joint mode keep the
 //! joint controller of the balancing stack (eq. 4.1).
 
-use ballbot_arms::{first_coordinate, Arm, ArmsError, EndEffectorState, Pose, PoseSample, TaskSpaceConfig, TaskSpaceImpedance, TaskSpaceInput, TaskSpaceOutput};
+use ballbot_arms::{first_coordinate, Arm, ArmsError, EndEffectorState, MassFactor, Pose, PoseSample, TaskSpaceConfig, TaskSpaceImpedance, TaskSpaceInput, TaskSpaceOutput};
 use ballbot_balance::BallState;
 use ballbot_estimation::{drive_generalised_forces, payload_mass, ResidualObserver, RigidBodyTerms, WrenchEstimator};
 use ballbot_io::{ActuatorCommand, SensorFrame};
@@ -207,7 +207,7 @@ impl TaskSpaceArms {
         }
         let q = self.q;
         self.model_ok = self.terms.update(&self.model, &mut self.data, q.as_slice(), v.as_slice()).is_ok()
-            && (0..2).all(|k| self.ee[k].update(&self.model, &mut self.data, q.as_slice(), v.as_slice(), self.frames[k]).is_ok());
+            && (0..2).all(|k| self.ee[k].update_at_terms(&self.model, &mut self.data, v.as_slice(), self.frames[k]).is_ok());
         if !self.model_ok {
             return;
         }
@@ -246,6 +246,12 @@ impl TaskSpaceArms {
 
     /// Arm tick: the task-mode arms' torques into `command`.
     pub fn arms(&mut self, t: f64, command: &mut ActuatorCommand) {
+        let any_task = self.modes.iter().zip(self.controllers.iter()).any(|(m, c)| *m == ArmMode::Task && c.is_some());
+        if !(any_task && self.model_ok) {
+            return;
+        }
+        // One factor of M for both arms (eqs. 5.9, 5.32).
+        let factor = MassFactor::new(&self.terms.mass);
         for k in 0..2 {
             if self.modes[k] != ArmMode::Task || !self.model_ok {
                 continue;
@@ -263,7 +269,7 @@ impl TaskSpaceArms {
                 end_effector: &ee,
                 wrench,
             };
-            let out = ctrl.step(&input);
+            let out = ctrl.step_factored(&input, factor.as_ref());
             let kt = self.config.torque_feedback;
             let limits = ctrl.config().effort;
             for (i, (dst, src)) in command.arm.iter_mut().skip(a - NB).zip(out.torque.iter()).enumerate() {
@@ -352,6 +358,11 @@ impl TaskSpaceArms {
     /// Payload mass in both hands (kg, not below zero).
     pub fn payload_estimate(&self) -> f64 {
         (self.hand_payload(Arm::Left) + self.hand_payload(Arm::Right)).max(0.0)
+    }
+    /// Gravity torques `g(q)` at the measured configuration of this tick, if its terms were
+    /// computed.
+    pub fn gravity(&self) -> Option<&SVector<f64, MAX_NV>> {
+        self.model_ok.then_some(&self.terms.gravity)
     }
     /// The whole-model terms of this tick.
     pub fn terms(&self) -> &RigidBodyTerms {

@@ -17,6 +17,7 @@
 mod error;
 pub mod admittance;
 pub mod impedance;
+pub mod mass_factor;
 pub mod pose;
 pub mod safety;
 pub mod taskspace;
@@ -28,4 +29,5 @@ pub use safety::{SafetyCheck, SafetyConfig, SafetyOutput};
 pub use trajectory::{min_jerk_duration, JointSample, JointTrajectory, Quintic, Waypoint};
 pub use admittance::{Admittance, AdmittanceConfig, AdmittanceOutput};
 pub use pose::{orientation_error, pose_error, pose_move_duration, rotation_angle, ObjectFrame, Pose, PoseSample, PoseSpline};
+pub use mass_factor::MassFactor;
 pub use taskspace::{first_coordinate, BallIntegration, EndEffectorState, TaskLaw, TaskSpaceConfig, TaskSpaceImpedance, TaskSpaceInput, TaskSpaceOutput, TaskStatus};

@@ -35,6 +35,7 @@ use ballbot_model::{Data, FrameId, Model, ModelError};
 use nalgebra::{SMatrix, SVector, Vector2, Vector3, Vector6};
 
 use crate::error::{check_vector, positive, ArmsError};
+use crate::mass_factor::MassFactor;
 use crate::pose::{at_rest, pose_error, pose_move_duration, Pose, PoseSample, PoseSpline};
 
 /// Coordinates of the 19-DOF model (eq. 5.3).
@@ -79,6 +80,25 @@ impl EndEffectorState {
         }
         self.jacobian.copy_from(j);
         self.jdot_v = model.frame_jacobian_time_variation_v(data, q, v, frame)?;
+        self.finish(data, v, frame);
+        Ok(())
+    }
+
+    /// Fill from the terms `model.compute_all_terms(data, q, v)` left in `data` (the same values
+    /// as [`Self::update`] at `(q, v)`, without another pass of the kinematics).
+    pub fn update_at_terms(&mut self, model: &Model, data: &mut Data, v: &[f64], frame: FrameId) -> Result<(), ModelError> {
+        let j = model.frame_jacobian_at_terms(data, frame)?;
+        if j.ncols() != NV {
+            return Err(ModelError::DimensionMismatch { argument: "model nv", expected: NV, got: j.ncols() });
+        }
+        self.jacobian.copy_from(j);
+        self.jdot_v = model.frame_jacobian_time_variation_v_at_terms(data, frame)?;
+        self.finish(data, v, frame);
+        Ok(())
+    }
+
+    /// Pose and twist from the Jacobian and the frame placement in `data`.
+    fn finish(&mut self, data: &Data, v: &[f64], frame: FrameId) {
         let placement = data.frame_placement(frame).copied().unwrap_or_default();
         self.pose = Pose::from_rotation(&placement.rot, placement.trans);
         let mut twist = Vector6::zeros();
@@ -86,7 +106,6 @@ impl EndEffectorState {
             twist += self.jacobian.column(c) * vc;
         }
         self.twist = twist;
-        Ok(())
     }
 }
 
@@ -346,10 +365,17 @@ impl TaskSpaceImpedance {
 
     /// One arm tick.
     pub fn step(&mut self, input: &TaskSpaceInput) -> TaskSpaceOutput {
+        self.step_factored(input, MassFactor::new(input.mass).as_ref())
+    }
+
+    /// One arm tick with the factor of `input.mass` computed once for both arms (`None`: not
+    /// positive definite, the last safe command is held).
+    pub fn step_factored(&mut self, input: &TaskSpaceInput, factor: Option<&MassFactor>) -> TaskSpaceOutput {
         let ee = input.end_effector;
+        let all_finite = |s: &[f64]| s.iter().all(|x| x.is_finite());
         let finite = input.t.is_finite()
-            && input.mass.iter().chain(input.nonlinear.iter()).chain(input.v.iter()).chain(input.q_arm.iter()).chain(input.wrench.iter()).all(|x| x.is_finite())
-            && ee.jacobian.iter().chain(ee.jdot_v.iter()).chain(ee.twist.iter()).all(|x| x.is_finite())
+            && [input.mass.as_slice(), input.nonlinear.as_slice(), input.v.as_slice(), input.q_arm.as_slice(), input.wrench.as_slice()].into_iter().all(all_finite)
+            && [ee.jacobian.as_slice(), ee.jdot_v.as_slice(), ee.twist.as_slice()].into_iter().all(all_finite)
             && ee.pose.is_finite();
         if !(finite && self.started) {
             return self.held();
@@ -358,12 +384,12 @@ impl TaskSpaceImpedance {
         let reference = self.spline.sample(input.t);
         let e = pose_error(&ee.pose, &reference.pose);
         let ed = reference.twist - ee.twist;
-        let Some(chol) = input.mass.cholesky() else {
+        let Some(factor) = factor else {
             return self.held();
         };
         let j = &ee.jacobian;
-        let minv_jt: SMatrix<f64, NV, 6> = chol.solve(&j.transpose());
-        let lambda_inv = j * minv_jt;
+        let j_minv = factor.right_solve(j);
+        let lambda_inv = j * j_minv.transpose();
         let ja = j.fixed_columns::<ARM_DOF>(self.first);
         let floor2 = c.singular_value_floor * c.singular_value_floor;
         // The smallest singular value is above the floor iff J_a J_a^T - floor^2 I is positive
@@ -393,7 +419,7 @@ impl TaskSpaceImpedance {
         };
         self.last_force_error = Some(e_f);
         // eq. 5.9: mu = Lambda (J M^-1 h - J̇ q̇).
-        let mu = lambda * (minv_jt.transpose() * input.nonlinear - ee.jdot_v);
+        let mu = lambda * (j_minv * input.nonlinear - ee.jdot_v);
         let f_ext = if c.law == TaskLaw::Motion && !c.wrench_feedback { Vector6::zeros() } else { input.wrench };
         let force = lambda * xdd + mu - f_ext;
         // eq. 5.33 (restoring) plus h, on this arm's joints.
@@ -403,7 +429,7 @@ impl TaskSpaceImpedance {
         let mut rows = tau_null.fixed_rows_mut::<ARM_DOF>(self.first);
         rows += regulation;
         // eqs. 5.31-5.32: tau = J^T F + (I - J^T J^T#) tau_null, J^T# = Lambda J M^-1.
-        let jt_sharp_tau = lambda * (minv_jt.transpose() * tau_null);
+        let jt_sharp_tau = lambda * (j_minv * tau_null);
         let tau = j.transpose() * (force - jt_sharp_tau) + tau_null;
         let mut torque = tau.fixed_rows::<ARM_DOF>(self.first).into_owned();
         if !torque.iter().all(|x| x.is_finite()) {

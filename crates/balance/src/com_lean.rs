@@ -168,9 +168,10 @@ impl ComLean {
         if arm_rates.len() != arms.len() {
             return Err(BalanceError::DimensionMismatch { argument: "arm rates", expected: arms.len(), got: arm_rates.len() });
         }
-        let c = self.com_at([0.0, 0.0], yaw, arms)?;
+        self.load([0.0, 0.0], yaw, arms)?;
         let q = self.q.get(..self.nv).unwrap_or(&[]);
-        let j = self.model.com_jacobian(&mut self.data, q)?;
+        // One pass of the kinematics for the COM and its Jacobian.
+        let (com, j) = self.model.center_of_mass_and_jacobian(&mut self.data, q)?;
         let mut c_dot = Vector3::zeros();
         for row in 0..3 {
             let mut s = j.get((row, YAW)).copied().unwrap_or(0.0) * yaw_rate;
@@ -181,6 +182,8 @@ impl ComLean {
                 *x = s;
             }
         }
+        let centre = self.data.joint_placement(LEAN_X).map(|x| x.trans).unwrap_or_default();
+        let c = com - centre;
         let lean = equilibrium_lean_of(&c);
         Ok(ComLeanState { lean, lean_rate: equilibrium_lean_rate(&c, &c_dot), com: c })
     }

@@ -137,21 +137,23 @@ impl Default for RigidBodyTerms {
 }
 
 impl RigidBodyTerms {
-    /// Fill every term at `(q, v)` (19 entries each) with `model`'s algorithms in `data`.
+    /// Fill every term at `(q, v)` (19 entries each) with one pass of `model`'s kinematics in
+    /// `data` ([`Model::compute_all_terms`]); `data` keeps them for the frame Jacobians of the
+    /// same tick ([`Model::frame_jacobian_at_terms`]).
     pub fn update(&mut self, model: &Model, data: &mut Data, q: &[f64], v: &[f64]) -> Result<(), ModelError> {
-        let m = model.crba(data, q)?;
-        if m.nrows() != NV || m.ncols() != NV {
-            return Err(ModelError::DimensionMismatch { argument: "model nv", expected: NV, got: m.nrows() });
+        if model.nv() != NV {
+            return Err(ModelError::DimensionMismatch { argument: "model nv", expected: NV, got: model.nv() });
         }
-        self.mass.copy_from(m);
-        self.gravity.copy_from(model.generalized_gravity(data, q)?);
-        self.nonlinear.copy_from(model.nonlinear_effects(data, q, v)?);
+        model.compute_all_terms(data, q, v)?;
+        self.mass.copy_from(&data.mass_matrix);
+        self.gravity.copy_from(&data.gravity);
+        self.nonlinear.copy_from(&data.nle);
         self.v.copy_from_slice(v);
-        self.coriolis_transpose_v.copy_from(model.coriolis_transpose_v(data, q, v)?);
+        self.coriolis_transpose_v.copy_from(&data.coriolis_transpose_v);
         self.v_fixed = self.v;
         self.v_fixed.fixed_rows_mut::<NB>(0).fill(0.0);
         let v_fixed = self.v_fixed;
-        self.coriolis_transpose_v_fixed.copy_from(model.coriolis_transpose_v(data, q, v_fixed.as_slice())?);
+        self.coriolis_transpose_v_fixed.copy_from(model.coriolis_transpose_v_at_terms(data, v_fixed.as_slice())?);
         Ok(())
     }
 

@@ -13,6 +13,7 @@ use crate::spatial::{force_cross_bar_matrix, mat6_mul_motion, Force, InertiaAtOr
 impl Model {
     /// Placements of every body (`liMi`, `oMi`) for configuration `q`.
     fn kinematics(&self, data: &mut Data, q: &[f64]) {
+        data.all_terms = false;
         for (k, joint) in self.joints.iter().enumerate() {
             let b = k + 1;
             let li = self.joint_transform(joint, q[k]);
@@ -25,6 +26,11 @@ impl Model {
     /// bias accelerations `o_a` (spatial, at zero joint acceleration).
     pub(crate) fn world_velocities(&self, data: &mut Data, q: &[f64], v: &[f64]) {
         self.reference_kinematics(data, q);
+        self.world_velocities_from_placements(data, v);
+    }
+
+    /// [`Self::world_velocities`] at the placements already in `data`.
+    pub(crate) fn world_velocities_from_placements(&self, data: &mut Data, v: &[f64]) {
         data.o_v[0] = Motion::ZERO;
         data.o_a[0] = Motion::ZERO;
         for (k, joint) in self.joints.iter().enumerate() {
@@ -45,7 +51,7 @@ impl Model {
     /// mean of the body origins `p_ref`. The world-frame algorithms work in that frame: their
     /// results do not depend on it, and it keeps their lever arms short however far the robot
     /// is from the world origin (no cancellation at 1 km).
-    fn reference_kinematics(&self, data: &mut Data, q: &[f64]) {
+    pub(crate) fn reference_kinematics(&self, data: &mut Data, q: &[f64]) {
         self.kinematics(data, q);
         let mut p = Vector3::zeros();
         for b in 1..self.nbodies() {
@@ -74,8 +80,14 @@ impl Model {
     pub fn frame_jacobian<'d>(&self, data: &'d mut Data, q: &[f64], frame: FrameId) -> Result<&'d DMatrix<f64>, ModelError> {
         self.check_data(data)?;
         self.check_len("q", q)?;
-        let fr = self.check_frame(frame)?;
+        self.check_frame(frame)?;
         self.kinematics(data, q);
+        self.frame_jacobian_from_placements(data, frame)
+    }
+
+    /// [`Self::frame_jacobian`] at the placements already in `data`.
+    pub(crate) fn frame_jacobian_from_placements<'d>(&self, data: &'d mut Data, frame: FrameId) -> Result<&'d DMatrix<f64>, ModelError> {
+        let fr = self.check_frame(frame)?;
         let o_m_f = data.o_m_i[fr.body].compose(&fr.placement);
         data.o_m_f[frame] = o_m_f;
         let p = o_m_f.trans;
@@ -104,8 +116,15 @@ impl Model {
         self.check_data(data)?;
         self.check_len("q", q)?;
         self.check_len("v", v)?;
-        let fr = self.check_frame(frame)?;
+        self.check_frame(frame)?;
         self.world_velocities(data, q, v);
+        self.frame_jacobian_time_variation_from_velocities(data, frame)
+    }
+
+    /// [`Self::frame_jacobian_time_variation_v`] at the placements and world velocities already
+    /// in `data`.
+    pub(crate) fn frame_jacobian_time_variation_from_velocities(&self, data: &mut Data, frame: FrameId) -> Result<Vector6<f64>, ModelError> {
+        let fr = self.check_frame(frame)?;
         let o_m_f = data.o_m_i[fr.body].compose(&fr.placement);
         data.o_m_f[frame] = o_m_f;
         let p = o_m_f.trans - data.p_ref;
@@ -128,12 +147,21 @@ impl Model {
 
     /// RNEA with optional velocity and acceleration (None = zero), result in `data.tau`.
     fn rnea_into_tau(&self, data: &mut Data, q: &[f64], v: Option<&[f64]>, a: Option<&[f64]>) {
+        data.all_terms = false;
+        for (k, joint) in self.joints.iter().enumerate() {
+            data.li_m_i[k + 1] = self.joint_transform(joint, q[k]);
+        }
+        self.rnea_from_placements(data, v, a);
+    }
+
+    /// RNEA at the joint placements `li_m_i` already in `data`, result in `data.tau`.
+    pub(crate) fn rnea_from_placements(&self, data: &mut Data, v: Option<&[f64]>, a: Option<&[f64]>) {
         data.v[0] = Motion::ZERO;
         data.a[0] = Motion::new(-self.gravity, Vector3::zeros());
         for (k, joint) in self.joints.iter().enumerate() {
             let b = k + 1;
             let p = joint.parent;
-            let li = self.joint_transform(joint, q[k]);
+            let li = data.li_m_i[b];
             let s = &self.subspaces[b];
             let inertia = &self.inertias[b];
             let mut acc = li.act_inv_motion(&data.a[p]);
@@ -157,7 +185,6 @@ impl Model {
             };
             data.a[b] = acc;
             data.f[b] = force;
-            data.li_m_i[b] = li;
         }
         for b in (1..self.nbodies()).rev() {
             let fb = data.f[b];
@@ -196,10 +223,23 @@ impl Model {
     /// them into composites (`o_yc[b]`: the subtree of body `b`, `o_yc[0]`: the whole robot).
     fn composite_inertias(&self, data: &mut Data, q: &[f64]) {
         self.reference_kinematics(data, q);
+        self.composite_inertias_from_placements(data);
+    }
+
+    /// [`Self::composite_inertias`] at the placements already in `data`.
+    pub(crate) fn composite_inertias_from_placements(&self, data: &mut Data) {
+        self.body_inertias_from_placements(data);
         data.o_yc[0] = InertiaAtOrigin::ZERO;
         for b in 1..self.nbodies() {
             data.o_s[b] = data.o_m_r[b].act_motion(&self.subspaces[b]);
-            data.o_yc[b] = InertiaAtOrigin::from_inertia(&data.o_m_r[b].act_inertia(&self.inertias[b]));
+            data.o_yc[b] = data.o_yb[b];
+        }
+    }
+
+    /// World-frame inertias `o_yb` of the bodies at the placements already in `data`.
+    fn body_inertias_from_placements(&self, data: &mut Data) {
+        for b in 1..self.nbodies() {
+            data.o_yb[b] = InertiaAtOrigin::from_inertia(&data.o_m_r[b].act_inertia(&self.inertias[b]));
         }
     }
 
@@ -208,6 +248,12 @@ impl Model {
         self.check_data(data)?;
         self.check_len("q", q)?;
         self.composite_inertias(data, q);
+        self.crba_from_composites(data);
+        Ok(&data.mass_matrix)
+    }
+
+    /// The backward pass of CRBA over the world-frame composites `o_yc` and subspaces `o_s`.
+    pub(crate) fn crba_from_composites(&self, data: &mut Data) {
         for b in (1..self.nbodies()).rev() {
             let f = data.o_yc[b].mul_motion(&data.o_s[b]);
             data.mass_matrix[(b - 1, b - 1)] = self.armature[b - 1];
@@ -226,7 +272,6 @@ impl Model {
             let yc = data.o_yc[b];
             data.o_yc[p].add_assign(&yc);
         }
-        Ok(&data.mass_matrix)
     }
 
     /// Articulated-body algorithm: forward dynamics `a = M^-1 (tau - C v - g)`, in the
@@ -339,19 +384,28 @@ impl Model {
         self.check_len("q", q)?;
         self.check_len("v", v)?;
         self.world_velocities(data, q, v);
+        self.body_inertias_from_placements(data);
+        self.coriolis_transpose_v_from_twists(data, false);
+        Ok(&data.tau)
+    }
+
+    /// The passes of [`Self::coriolis_transpose_v`] at the body inertias `o_yb` and world
+    /// subspaces already in `data`, with the world twists in `o_v` or, if `scratch_twists`, in `v`;
+    /// result in `data.tau`.
+    pub(crate) fn coriolis_transpose_v_from_twists(&self, data: &mut Data, scratch_twists: bool) {
         data.f[0] = Force::ZERO;
         for b in 1..self.nbodies() {
-            let oi = InertiaAtOrigin::from_inertia(&data.o_m_r[b].act_inertia(&self.inertias[b]));
-            data.f[b] = oi.mul_motion(&data.o_v[b]);
+            let ov = if scratch_twists { data.v[b] } else { data.o_v[b] };
+            data.f[b] = data.o_yb[b].mul_motion(&ov);
         }
         for b in (1..self.nbodies()).rev() {
             let p = self.parents[b];
-            let w = data.o_s[b].cross(&data.o_v[p]);
+            let ovp = if scratch_twists { data.v[p] } else { data.o_v[p] };
+            let w = data.o_s[b].cross(&ovp);
             data.tau[b - 1] = -w.dot(&data.f[b]);
             let h = data.f[b];
             data.f[p] += h;
         }
-        Ok(&data.tau)
     }
 
     /// Centre of mass of the moving bodies, in the world frame.
@@ -363,7 +417,7 @@ impl Model {
         Ok(data.com)
     }
 
-    fn com_from_placements(&self, data: &Data) -> Vector3<f64> {
+    pub(crate) fn com_from_placements(&self, data: &Data) -> Vector3<f64> {
         let mut mc = Vector3::zeros();
         for b in 1..self.nbodies() {
             let i = &self.inertias[b];
@@ -419,6 +473,12 @@ impl Model {
         self.check_data(data)?;
         self.check_len("q", q)?;
         self.reference_kinematics(data, q);
+        self.com_jacobian_from_placements(data);
+        Ok(&data.com_jacobian)
+    }
+
+    /// [`Self::com_jacobian`] at the placements already in `data`.
+    pub(crate) fn com_jacobian_from_placements(&self, data: &mut Data) {
         data.sub_mass[0] = 0.0;
         data.sub_mc[0] = Vector3::zeros();
         for b in 1..self.nbodies() {
@@ -446,7 +506,6 @@ impl Model {
             data.com_jacobian[(1, b - 1)] = col.y;
             data.com_jacobian[(2, b - 1)] = col.z;
         }
-        Ok(&data.com_jacobian)
     }
 
     /// Centroidal momentum `h = A(q) v` (`[l; k]` about the COM).

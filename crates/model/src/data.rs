@@ -30,6 +30,8 @@ pub struct Data {
     /// World-frame composite inertias (CRBA, CMM), subtree masses and first moments (COM
     /// Jacobian).
     pub(crate) o_yc: Vec<crate::spatial::InertiaAtOrigin>,
+    /// World-frame inertias of the bodies alone.
+    pub(crate) o_yb: Vec<crate::spatial::InertiaAtOrigin>,
     pub(crate) sub_mass: Vec<f64>,
     pub(crate) sub_mc: Vec<Vector3<f64>>,
     /// World-frame composite inertias and Coriolis factors.
@@ -60,6 +62,11 @@ pub struct Data {
     pub ag: DMatrix<f64>,
     /// Centre of mass of the moving bodies in the world.
     pub com: Vector3<f64>,
+    /// `C(q, v)^T v` of the last [`Model::compute_all_terms`].
+    pub coriolis_transpose_v: DVector<f64>,
+    /// The placements, world twists and composites still hold the configuration and velocity
+    /// of the last [`Model::compute_all_terms`] (cleared by every other algorithm).
+    pub(crate) all_terms: bool,
 }
 
 impl Data {
@@ -81,6 +88,7 @@ impl Data {
             o_a: vec![Motion::ZERO; nb],
             o_ds: vec![Motion::ZERO; nb],
             o_yc: vec![crate::spatial::InertiaAtOrigin::ZERO; nb],
+            o_yb: vec![crate::spatial::InertiaAtOrigin::ZERO; nb],
             sub_mass: vec![0.0; nb],
             sub_mc: vec![Vector3::zeros(); nb],
             o_ycrb: vec![Matrix6::zeros(); nb],
@@ -101,6 +109,8 @@ impl Data {
             com_jacobian: DMatrix::zeros(3, nv),
             ag: DMatrix::zeros(6, nv),
             com: Vector3::zeros(),
+            coriolis_transpose_v: DVector::zeros(nv),
+            all_terms: false,
         }
     }
 

@@ -58,6 +58,8 @@ pub enum ModelError {
     UnknownFrame { name: String },
     #[error("frame index {index} is out of range (the model has {count} frames)")]
     FrameOutOfRange { index: usize, count: usize },
+    #[error("{algorithm} reads the terms of `compute_all_terms`, and another algorithm has run since (or none has run)")]
+    TermsNotComputed { algorithm: &'static str },
     #[error("the articulated inertia of joint `{joint}` is singular: the subtree it moves has no inertia along its axis")]
     SingularJointInertia { joint: String },
 }

@@ -15,6 +15,7 @@ mod data;
 mod error;
 mod model;
 pub mod spatial;
+mod terms;
 mod urdf;
 
 pub use data::Data;
