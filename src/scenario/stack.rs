@@ -386,8 +386,8 @@ impl ControlStack for BallbotStack {
         }
         self.started = true;
         let nv = self.model.nv();
-        // The task-space layer computes the gravity torques with the rest of its terms (equal
-        // up to rounding: they do not depend on the ball's position).
+        // The task-space layer computes the gravity torques with the rest of its terms (the
+        // same values: the RNEA's gravity torques do not depend on the ball's position).
         let shared = self.task_space.as_deref_mut().and_then(|ts| {
             ts.estimate(frame, &self.q[..nv], &self.ball, &self.arm_rate[..n]);
             ts.gravity().copied()
