@@ -3,6 +3,9 @@
 //! are errors that name the key.
 
 use std::net::SocketAddr;
+
+use ballbot_io::udp::{ChannelSet, DriverSpec};
+use ballbot_io::MAX_DRIVERS;
 use std::path::Path;
 
 use serde::Deserialize;
@@ -20,6 +23,11 @@ pub enum ConfigError {
     Parse(String),
     #[error("config key `{key}` = {value}: {reason}")]
     Invalid { key: &'static str, value: String, reason: &'static str },
+    /// A bad key of one `[[transport.udp.drivers]]` table (`index` counts from 0).
+    #[error("config key `transport.udp.drivers[{index}].{key}` = {value}: {reason}")]
+    Driver { index: usize, key: &'static str, value: String, reason: String },
+    #[error("config key `transport.udp.drivers`: channel `{channel}` is owned by no board")]
+    Unowned { channel: String },
 }
 
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -130,12 +138,22 @@ pub struct UdpConfig {
     pub drivers: Vec<DriverEndpoint>,
 }
 
+/// One motor-driver board (PROTOCOL.md v2).
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DriverEndpoint {
+    /// Unique name, used in the log and the status.
     pub name: String,
+    /// The board's id on the wire (0..=15), unique.
+    pub id: u8,
     pub address: SocketAddr,
+    /// The channels it owns: `base`, `left_arm`, `right_arm`, or joints by URDF name
+    /// (`left_j1` ..); every channel owned by exactly one board.
+    pub channels: Vec<String>,
 }
+
+/// The channel names a config may use, for error messages.
+const CHANNEL_NAMES: &str = "base, left_arm, right_arm, left_j1.., right_j1..";
 
 /// The MCAP log of every tick.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -175,6 +193,66 @@ impl Config {
     /// Control period (s).
     pub fn period(&self) -> f64 {
         1.0 / self.control.rate_hz
+    }
+
+    /// The driver boards of `transport.udp` as the link takes them, validated: 1 to 16 boards,
+    /// unique names, ids and addresses (none the daemon's own), known channel names for the
+    /// robot variant, every channel owned by exactly one board.
+    pub fn udp_layout(&self) -> Result<Vec<DriverSpec>, ConfigError> {
+        let u = &self.transport.udp;
+        if u.drivers.is_empty() || u.drivers.len() > MAX_DRIVERS {
+            return Err(ConfigError::Invalid { key: "transport.udp.drivers", value: format!("{} boards", u.drivers.len()), reason: "the udp transport needs 1 to 16 driver boards" });
+        }
+        let variant = ballbot_sim::Variant::parse(&self.sim.variant).unwrap_or(ballbot_sim::Variant::SevenDof);
+        let arm_dof = variant.arm_dof();
+        let bad = |index: usize, key: &'static str, value: String, reason: String| Err(ConfigError::Driver { index, key, value, reason });
+        let mut specs: Vec<DriverSpec> = Vec::with_capacity(u.drivers.len());
+        let mut owner: Vec<(ChannelSet, usize)> = Vec::new();
+        for (i, d) in u.drivers.iter().enumerate() {
+            let earlier = u.drivers.get(..i).unwrap_or(&[]);
+            if d.name.is_empty() {
+                return bad(i, "name", "\"\"".into(), "must not be empty".into());
+            }
+            if let Some(k) = earlier.iter().position(|e| e.name == d.name) {
+                return bad(i, "name", format!("{:?}", d.name), format!("already names drivers[{k}]"));
+            }
+            if usize::from(d.id) >= MAX_DRIVERS {
+                return bad(i, "id", d.id.to_string(), "must be in 0..=15".into());
+            }
+            if let Some(k) = earlier.iter().position(|e| e.id == d.id) {
+                return bad(i, "id", d.id.to_string(), format!("already the id of drivers[{k}] ({})", u.drivers.get(k).map_or("", |e| e.name.as_str())));
+            }
+            if d.address == u.bind {
+                return bad(i, "address", d.address.to_string(), "is the daemon's own transport.udp.bind".into());
+            }
+            if let Some(k) = earlier.iter().position(|e| e.address == d.address) {
+                return bad(i, "address", d.address.to_string(), format!("already the address of drivers[{k}]"));
+            }
+            if d.channels.is_empty() {
+                return bad(i, "channels", "[]".into(), "a board owns at least one channel".into());
+            }
+            let mut set = ChannelSet::EMPTY;
+            for name in &d.channels {
+                let Some(c) = ChannelSet::parse(name, arm_dof) else {
+                    return bad(i, "channels", format!("{name:?}"), format!("unknown channel for the {} robot (channels: {CHANNEL_NAMES}{arm_dof})", variant.name()));
+                };
+                if let Some((_, k)) = owner.iter().find(|(o, _)| !o.intersection(c).is_empty()) {
+                    let by = u.drivers.get(*k).map_or("", |e| e.name.as_str());
+                    return bad(i, "channels", format!("{name:?}"), format!("already owned by drivers[{k}] ({by}): every channel has exactly one board"));
+                }
+                owner.push((c, i));
+                set = set.union(c);
+            }
+            specs.push(DriverSpec { id: d.id, address: d.address, channels: set });
+        }
+        let all = ChannelSet::BASE.union(ChannelSet::joints_below(2 * arm_dof));
+        let owned = specs.iter().fold(ChannelSet::EMPTY, |a, s| a.union(s.channels));
+        if owned != all {
+            let missing = ChannelSet::from_bits(all.bits() & !owned.bits()).unwrap_or_default();
+            let name = if missing.has_base() { "base".to_owned() } else { missing.joints().next().map_or(String::new(), |j| format!("{}_j{}", if j < arm_dof { "left" } else { "right" }, j % arm_dof + 1)) };
+            return Err(ConfigError::Unowned { channel: name });
+        }
+        Ok(specs)
     }
 
     fn validate(&self) -> Result<(), ConfigError> {
@@ -229,8 +307,8 @@ impl Config {
         if !(u.timeout_ms.is_finite() && u.timeout_ms > 0.0 && u.timeout_ms <= 1000.0) {
             return invalid("transport.udp.timeout_ms", &u.timeout_ms, "must be in (0, 1000] ms");
         }
-        if self.transport.kind == TransportKind::Udp && u.drivers.is_empty() {
-            return invalid("transport.udp.drivers", &"[]", "the udp transport needs at least one driver");
+        if self.transport.kind == TransportKind::Udp {
+            self.udp_layout()?;
         }
         if !(1..=65_536).contains(&self.log.chunk_kib) {
             return invalid("log.chunk_kib", &self.log.chunk_kib, "must be in [1, 65536] KiB");
@@ -303,18 +381,85 @@ mod tests {
             ("lean_limit_deg", "lean_limit_deg = nan", "supervisor.lean_limit_deg"),
             ("variant", "variant = \"3dof\"", "sim.variant"),
             ("timeout_ms", "timeout_ms = -1.0", "transport.udp.timeout_ms"),
-            ("kind", "kind = \"udp\"\n", "transport.udp.drivers"),
             ("queue_ticks", "queue_ticks = 2", "log.queue_ticks"),
             ("prefix", "prefix = \"a b\"", "services.prefix"),
         ];
         for (line, replacement, key) in cases {
             let text = with(line, replacement);
-            let text = if key == "transport.udp.drivers" { text.replace("[[transport.udp.drivers]]\nname = \"base\"\naddress = \"127.0.0.1:47100\"", "drivers = []") } else { text };
             match Config::from_toml(&text) {
                 Err(ConfigError::Invalid { key: k, .. }) => assert_eq!(k, key, "{replacement}"),
                 other => panic!("{replacement}: expected an invalid {key}, got {other:?}"),
             }
         }
+    }
+
+    /// The default config on the UDP transport with `boards` as its driver tables.
+    fn udp_with(boards: &str) -> String {
+        let text = DEFAULT_TOML.replace("kind = \"sim\"", "kind = \"udp\"");
+        let (start, end) = (text.find("[[transport.udp.drivers]]").unwrap_or(0), text.find("[log]").unwrap_or(0));
+        format!("{}{boards}\n{}", &text[..start], &text[end..])
+    }
+
+    fn board(name: &str, id: u8, port: u16, channels: &str) -> String {
+        format!("[[transport.udp.drivers]]\nname = \"{name}\"\nid = {id}\naddress = \"127.0.0.1:{port}\"\nchannels = {channels}\n")
+    }
+
+    fn driver_error(text: &str) -> (usize, &'static str, String) {
+        match Config::from_toml(text) {
+            Err(ConfigError::Driver { index, key, reason, .. }) => (index, key, reason),
+            other => panic!("expected a driver key error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_default_layout_is_the_base_and_one_board_per_joint() {
+        let c = Config::from_toml(&DEFAULT_TOML.replace("kind = \"sim\"", "kind = \"udp\"")).unwrap_or_else(|e| panic!("{e}"));
+        let layout = c.udp_layout().unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(layout.len(), 15);
+        assert_eq!((layout[0].id, layout[0].channels), (0, ChannelSet::BASE));
+        for (k, d) in layout.iter().enumerate().skip(1) {
+            assert_eq!((usize::from(d.id), d.channels.joints().collect::<Vec<_>>()), (k, vec![k - 1]), "{}", c.transport.udp.drivers[k].name);
+        }
+        let whole_arms = udp_with(&[board("base", 0, 47100, "[\"base\"]"), board("left", 1, 47101, "[\"left_arm\"]"), board("right", 2, 47102, "[\"right_arm\"]")].concat());
+        let c = Config::from_toml(&whole_arms).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.udp_layout().map(|l| l.iter().map(|d| d.channels.n_joints()).collect::<Vec<_>>()), Ok(vec![0, 7, 7]));
+    }
+
+    #[test]
+    fn a_bad_layout_names_the_board_and_the_key() {
+        let b = |extra: &str| udp_with(&[board("base", 0, 47100, "[\"base\"]"), board("left", 1, 47101, "[\"left_arm\"]"), extra.to_owned()].concat());
+        let right = board("right", 2, 47102, "[\"right_arm\"]");
+        assert!(Config::from_toml(&b(&right)).is_ok());
+        let cases = [
+            (board("right", 2, 47102, "[\"right_arm\", \"right_j8\"]"), 2, "channels", "unknown channel"),
+            (board("right", 2, 47102, "[\"right_arm\", \"legs\"]"), 2, "channels", "unknown channel"),
+            (board("right", 2, 47102, "[\"right_arm\", \"left_j3\"]"), 2, "channels", "already owned by drivers[1] (left)"),
+            (board("right", 2, 47102, "[]"), 2, "channels", "at least one channel"),
+            (board("right", 1, 47102, "[\"right_arm\"]"), 2, "id", "already the id of drivers[1] (left)"),
+            (board("right", 16, 47102, "[\"right_arm\"]"), 2, "id", "0..=15"),
+            (board("right", 2, 47101, "[\"right_arm\"]"), 2, "address", "already the address of drivers[1]"),
+            (board("right", 2, 47000, "[\"right_arm\"]"), 2, "address", "transport.udp.bind"),
+            (board("left", 2, 47102, "[\"right_arm\"]"), 2, "name", "already names drivers[1]"),
+        ];
+        for (extra, index, key, reason) in cases {
+            let (i, k, r) = driver_error(&b(&extra));
+            assert_eq!((i, k), (index, key), "{extra}");
+            assert!(r.contains(reason), "{extra}: {r}");
+        }
+        let e = Config::from_toml(&b(&board("right", 2, 47102, "[\"right_j1\", \"right_j2\", \"right_j3\", \"right_j4\", \"right_j5\", \"right_j6\"]"))).unwrap_err();
+        assert_eq!(e, ConfigError::Unowned { channel: "right_j7".into() });
+        assert!(e.to_string().contains("transport.udp.drivers"), "{e}");
+        assert!(matches!(Config::from_toml(&b("")), Err(ConfigError::Unowned { channel }) if channel == "right_j1"));
+        let e = Config::from_toml(&udp_with("drivers = []")).unwrap_err();
+        assert!(matches!(&e, ConfigError::Invalid { key: "transport.udp.drivers", .. }), "{e}");
+        // A key the board tables do not have, e.g. v1's idea of a role, is named.
+        let e = Config::from_toml(&b(&format!("{right}role = \"arm\"\n"))).unwrap_err().to_string();
+        assert!(e.contains("role"), "{e}");
+        // The 7-DOF layout does not fit the 2-DOF robot: its third joints do not exist.
+        let two = DEFAULT_TOML.replace("kind = \"sim\"", "kind = \"udp\"").replace("variant = \"7dof\"", "variant = \"2dof\"");
+        let (i, k, r) = driver_error(&two);
+        assert_eq!((i, k), (3, "channels"), "{r}");
+        assert!(r.contains("\"left_j3\"") || r.contains("2dof"), "{r}");
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //! supervises, and writes the commands, in that fixed order (ros2_control's read -> update ->
 //! write). Time comes from a clock the executive is given; in simulation it is the tick count.
 
-use ballbot_io::{ActuatorCommand, LinkStats, SensorFrame, Transport, TransportError};
+use ballbot_io::{ActuatorCommand, DriverLinks, LinkStats, SensorFrame, Transport, TransportError};
 use thiserror::Error;
 
 /// The controllers the executive schedules. Each call is one pure step: no clocks, I/O or
@@ -21,8 +21,9 @@ pub trait ControlStack {
 /// before the controllers see it and each command before it is written.
 pub trait Supervise {
     /// Judge this tick's frame (`None`: none arrived within the deadline) and the link's
-    /// counters; `true` lets the controllers run on the frame, `false` reuses the last command.
-    fn admit(&mut self, tick: u64, frame: Option<&SensorFrame>, link: &LinkStats) -> bool;
+    /// counters, in total and per driver board; `true` lets the controllers run on the frame,
+    /// `false` reuses the last command.
+    fn admit(&mut self, tick: u64, frame: Option<&SensorFrame>, link: &LinkStats, drivers: &DriverLinks) -> bool;
     /// Judge the command (`fresh`: computed this tick) and replace what the mode forbids.
     fn supervise(&mut self, tick: u64, frame: &SensorFrame, command: &mut ActuatorCommand, fresh: bool);
 }
@@ -146,7 +147,8 @@ impl<T: Transport, C: ControlStack> Executive<T, C> {
             Err(e) => return Err(e.into()),
         };
         let link = self.transport.link();
-        let fresh = supervisor.admit(self.tick, read.as_ref(), &link);
+        let drivers = self.transport.drivers();
+        let fresh = supervisor.admit(self.tick, read.as_ref(), &link, &drivers);
         let mut arms_ran = false;
         if let (true, Some(frame)) = (fresh, read) {
             self.last_frame = frame;

@@ -4,7 +4,7 @@
 //! controllers see it and each command before the transport sends it. No allocation, no
 //! panics: the events of a tick go into a fixed buffer the daemon drains into the log.
 
-use ballbot_io::{ActuatorCommand, LegCommand, LinkStats, SensorFrame, MAX_ARM};
+use ballbot_io::{ActuatorCommand, DriverLinks, LegCommand, LinkStats, SensorFrame, MAX_ARM, MAX_DRIVERS};
 
 use crate::config::SupervisorConfig;
 use crate::executive::Supervise;
@@ -41,9 +41,12 @@ impl Mode {
 #[repr(u8)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Fault {
-    /// A sensor frame missed its deadline: the last command is reused.
+    /// Sensor frames missed their deadline (count: the boards whose frame is missing); a
+    /// board's channels keep their last values, and without the base's frame (or any frame)
+    /// the last command is reused.
     FrameLost = 0,
-    /// `max_lost_frames` consecutive frames lost (or unusable): the drivers are silent.
+    /// `max_lost_frames` consecutive frames lost (or unusable), or the base board's frames
+    /// lost: no sensors to balance on.
     DriverSilence = 1,
     /// Frames rejected by the transport (length, version, CRC): counted, never acted on.
     CorruptFrame = 2,
@@ -69,6 +72,9 @@ pub enum Fault {
     BadCommand = 12,
     /// The controllers produced a non-finite torque.
     ControllerNonFinite = 13,
+    /// `max_lost_frames` consecutive frames of one arm-joint board lost: the base still
+    /// reports, so the safe stop holds station before the legs go down.
+    JointDriverSilence = 14,
 }
 
 impl Fault {
@@ -88,6 +94,7 @@ impl Fault {
             Fault::OverrunStreak => "overrun-streak",
             Fault::BadCommand => "bad-command",
             Fault::ControllerNonFinite => "controller-non-finite",
+            Fault::JointDriverSilence => "joint-driver-silence",
         }
     }
 }
@@ -99,6 +106,8 @@ pub enum EventKind {
     Fault { fault: Fault, count: u32 },
     /// The mode changed, and why.
     Mode { from: Mode, to: Mode, cause: Cause },
+    /// A fault of one driver board (`driver`: its index in the config's list).
+    Driver { driver: u8, fault: Fault, count: u32 },
 }
 
 /// Why the mode changed.
@@ -168,6 +177,9 @@ pub struct Supervisor {
     legs_phase: bool,
     link: LinkStats,
     loss_run: u32,
+    /// Per driver board: counters at the last tick and the run of lost frames.
+    drivers: DriverLinks,
+    driver_runs: [u32; MAX_DRIVERS],
     stuck_run: u32,
     last_imu: Option<[u64; 5]>,
     saturation_run: u32,
@@ -195,6 +207,8 @@ impl Supervisor {
             legs_phase: true,
             link: LinkStats::default(),
             loss_run: 0,
+            drivers: DriverLinks::default(),
+            driver_runs: [0; MAX_DRIVERS],
             stuck_run: 0,
             last_imu: None,
             saturation_run: 0,
@@ -233,6 +247,10 @@ impl Supervisor {
     /// Current run of consecutive lost or unusable frames.
     pub fn loss_run(&self) -> u32 {
         self.loss_run
+    }
+    /// Current runs of consecutive lost frames per driver board (config order).
+    pub fn driver_runs(&self) -> &[u32] {
+        self.driver_runs.get(..self.drivers.n).unwrap_or(&[])
     }
 
     /// Stopped with the legs down (where SIGTERM may exit).
@@ -368,7 +386,7 @@ fn delta(now: u64, before: u64) -> u32 {
 }
 
 impl Supervise for Supervisor {
-    fn admit(&mut self, tick: u64, frame: Option<&SensorFrame>, link: &LinkStats) -> bool {
+    fn admit(&mut self, tick: u64, frame: Option<&SensorFrame>, link: &LinkStats, drivers: &DriverLinks) -> bool {
         self.tick = tick;
         self.next = tick.saturating_add(1);
         let corrupt = delta(link.corrupt, self.link.corrupt);
@@ -392,16 +410,52 @@ impl Supervise for Supervisor {
             self.safe_stop(Fault::OverrunStreak);
         }
 
+        // Per board (PROTOCOL.md v2): a board's missing frame is a loss of that board; its run
+        // of max_lost_frames is its silence, named in the log.
+        let mut base_silent = false;
+        // The first joint board to fall silent this tick, and how many did.
+        let mut joint_silent: Option<(u8, u32)> = None;
+        let mut boards_lost = 0u32;
+        for (i, now) in drivers.active().iter().enumerate() {
+            let lost = delta(now.lost, self.drivers.links.get(i).map_or(0, |l| l.lost));
+            boards_lost = boards_lost.saturating_add(lost);
+            let Some(run) = self.driver_runs.get_mut(i) else { break };
+            *run = if lost > 0 { run.saturating_add(1) } else { 0 };
+            if *run == self.config.max_lost_frames {
+                if i == drivers.base {
+                    base_silent = true;
+                } else {
+                    let driver = u8::try_from(i).unwrap_or(u8::MAX);
+                    joint_silent = Some(joint_silent.map_or((driver, 1), |(d, n)| (d, n.saturating_add(1))));
+                }
+            }
+        }
+        self.drivers = *drivers;
+        if base_silent {
+            // The base's silence first: no sensors to hold station on, the legs go down at once.
+            self.push(EventKind::Driver { driver: u8::try_from(drivers.base).unwrap_or(u8::MAX), fault: Fault::DriverSilence, count: 1 });
+            self.safe_stop(Fault::DriverSilence);
+        }
+        if let Some((driver, count)) = joint_silent {
+            // One event per tick names the first board (count: how many fell silent).
+            self.push(EventKind::Driver { driver, fault: Fault::JointDriverSilence, count });
+            self.safe_stop(Fault::JointDriverSilence);
+        }
         let usable = match frame {
             None => {
-                self.counts.lost += 1;
-                self.fault(Fault::FrameLost, 1);
+                // With boards, what was lost is counted per board; without, the period.
+                self.counts.lost += if drivers.n > 0 { u64::from(boards_lost) } else { 1 };
+                self.fault(Fault::FrameLost, boards_lost.max(1));
                 false
             }
-            Some(f) => self.judge_frame(f),
+            Some(f) => {
+                self.counts.lost += u64::from(boards_lost);
+                self.fault(Fault::FrameLost, boards_lost);
+                self.judge_frame(f)
+            }
         };
         self.loss_run = if usable { 0 } else { self.loss_run.saturating_add(1) };
-        if self.loss_run == self.config.max_lost_frames {
+        if self.loss_run == self.config.max_lost_frames && !base_silent {
             self.safe_stop(Fault::DriverSilence);
         }
         let Some(f) = frame.filter(|_| usable) else { return false };
@@ -486,7 +540,7 @@ mod tests {
     }
 
     fn tick(s: &mut Supervisor, k: u64, f: Option<&SensorFrame>, cmd: &mut ActuatorCommand) -> bool {
-        let ok = s.admit(k, f, &LinkStats::default());
+        let ok = s.admit(k, f, &LinkStats::default(), &DriverLinks::default());
         let fr = f.copied().unwrap_or_default();
         s.supervise(k, &fr, cmd, ok);
         ok
@@ -541,6 +595,77 @@ mod tests {
         tick(&mut s, k, None, &mut c);
         assert_eq!((s.mode(), s.legs_phase()), (Mode::SafeStop, true));
         assert_eq!(c.legs, LegCommand::Deploy);
+    }
+
+    /// Three boards (base first); `lost` says whose frame is missing this tick.
+    fn boards_tick(s: &mut Supervisor, k: u64, links: &mut DriverLinks, lost: [bool; 3]) {
+        s.clear_events();
+        for (l, gone) in links.links.iter_mut().zip(lost) {
+            if gone {
+                l.lost += 1;
+            } else {
+                l.received += 1;
+            }
+        }
+        let f = frame(k, false);
+        let f = (!lost[0]).then_some(&f);
+        s.admit(k, f, &LinkStats::default(), links);
+        s.supervise(k, &frame(k, false), &mut ActuatorCommand::default(), f.is_some());
+    }
+
+    fn balancing(s: &mut Supervisor, links: &mut DriverLinks) -> u64 {
+        s.request(Request::Balance).unwrap_or_else(|e| panic!("{e}"));
+        for k in 0..600 {
+            boards_tick(s, k, links, [false; 3]);
+        }
+        assert_eq!(s.mode(), Mode::Balancing);
+        600
+    }
+
+    fn driver_events(s: &Supervisor) -> Vec<(u8, Fault, u32)> {
+        s.events().iter().filter_map(|e| if let EventKind::Driver { driver, fault, count } = e.kind { Some((driver, fault, count)) } else { None }).collect()
+    }
+
+    #[test]
+    fn a_silent_joint_board_holds_station_then_legs_and_is_named() {
+        let mut s = supervisor();
+        let mut links = DriverLinks { n: 3, base: 0, ..DriverLinks::default() };
+        let mut k = balancing(&mut s, &mut links);
+        // Runs of 19 on either joint board, interleaved, are no silence.
+        for i in 0..180 {
+            boards_tick(&mut s, k, &mut links, [false, i % 20 != 19, i % 20 < 10]);
+            k += 1;
+        }
+        assert_eq!(s.mode(), Mode::Balancing);
+        assert_eq!(s.counts().lost, links.links[1].lost + links.links[2].lost, "counted per board");
+        for _ in 0..19 {
+            boards_tick(&mut s, k, &mut links, [false, false, true]);
+            k += 1;
+        }
+        assert_eq!((s.mode(), s.driver_runs()), (Mode::Balancing, &[0, 0, 19][..]));
+        boards_tick(&mut s, k, &mut links, [false, false, true]);
+        assert_eq!((s.mode(), s.legs_phase()), (Mode::SafeStop, false), "the base still reports: hold station");
+        assert_eq!(driver_events(&s), [(2, Fault::JointDriverSilence, 1)]);
+        assert!(s.events().iter().any(|e| e.kind == EventKind::Mode { from: Mode::Balancing, to: Mode::SafeStop, cause: Cause::Fault(Fault::JointDriverSilence) }));
+    }
+
+    #[test]
+    fn a_silent_base_board_stops_with_the_legs_down_at_once() {
+        let mut s = supervisor();
+        let mut links = DriverLinks { n: 3, base: 0, ..DriverLinks::default() };
+        let mut k = balancing(&mut s, &mut links);
+        for _ in 0..19 {
+            boards_tick(&mut s, k, &mut links, [true, true, true]);
+            k += 1;
+        }
+        assert_eq!(s.mode(), Mode::Balancing);
+        boards_tick(&mut s, k, &mut links, [true, true, true]);
+        assert_eq!((s.mode(), s.legs_phase()), (Mode::SafeStop, true));
+        assert_eq!(driver_events(&s), [(0, Fault::DriverSilence, 1), (1, Fault::JointDriverSilence, 2)], "the base and the first joint board named; events stay few");
+        let modes: Vec<_> = s.events().iter().filter(|e| matches!(e.kind, EventKind::Mode { .. })).collect();
+        assert_eq!(modes.len(), 1);
+        assert_eq!(modes[0].kind, EventKind::Mode { from: Mode::Balancing, to: Mode::SafeStop, cause: Cause::Fault(Fault::DriverSilence) });
+        assert_eq!(s.events_dropped(), 0);
     }
 
     #[test]

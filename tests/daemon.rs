@@ -316,27 +316,24 @@ fn free_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).map(|a| a.port()).unwrap_or_else(|e| panic!("{e}"))
 }
 
-struct Link {
-    daemon: String,
-    driver: String,
+/// Boards of the default layout: the base (id 0) and one per SENSO-Joint.
+const BOARDS: u16 = 15;
+
+/// The default config on the UDP transport, its daemon and its 15 boards on free ports.
+fn udp_config(dir: &Path) -> PathBuf {
+    let mut swaps = vec![("kind = \"sim\"".to_owned(), "kind = \"udp\"".to_owned()), ("bind = \"127.0.0.1:47000\"".to_owned(), format!("bind = \"127.0.0.1:{}\"", free_port()))];
+    for i in 0..BOARDS {
+        swaps.push((format!("address = \"127.0.0.1:{}\"", 47100 + i), format!("address = \"127.0.0.1:{}\"", free_port())));
+    }
+    let swaps: Vec<(&str, &str)> = swaps.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
+    config(dir, &swaps)
 }
 
-fn udp_config(dir: &Path) -> (PathBuf, Link) {
-    let link = Link { daemon: format!("127.0.0.1:{}", free_port()), driver: format!("127.0.0.1:{}", free_port()) };
-    let cfg = config(
-        dir,
-        &[
-            ("kind = \"sim\"", "kind = \"udp\""),
-            ("bind = \"127.0.0.1:47000\"", &format!("bind = \"{}\"", link.daemon)),
-            ("address = \"127.0.0.1:47100\"", &format!("address = \"{}\"", link.driver)),
-        ],
-    );
-    (cfg, link)
-}
-
-fn fakedriver(link: &Link, args: &[&str]) -> Child {
+/// The fake driver serving every board of `cfg`.
+fn fakedriver(cfg: &Path, args: &[&str]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_ballbot-fakedriver"))
-        .args(["--bind", &link.driver, "--daemon", &link.daemon])
+        .arg("--config")
+        .arg(cfg)
         .args(args)
         .stderr(Stdio::piped())
         .stdout(Stdio::null())
@@ -395,12 +392,36 @@ fn log_story(path: &Path) -> Story {
     (causes, tilt, received)
 }
 
+/// The per-board counters of the last `/supervisor` message: name -> (lost, corrupt, replayed, foreign).
+fn board_counts(path: &Path) -> Vec<(String, [u64; 4])> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
+    let last = mcap::MessageStream::new(&bytes).unwrap_or_else(|e| panic!("{e}")).filter_map(Result::ok).filter(|m| m.channel.topic == "/supervisor").last().unwrap_or_else(|| panic!("no /supervisor"));
+    let v: serde_json::Value = serde_json::from_slice(&last.data).unwrap_or_else(|e| panic!("{e}"));
+    let c = |d: &serde_json::Value, k: &str| d[k].as_u64().unwrap_or_else(|| panic!("no {k} in {d}"));
+    v["drivers"].as_array().unwrap_or_else(|| panic!("no drivers in {v}")).iter().map(|d| (d["name"].as_str().unwrap_or_default().to_owned(), [c(d, "lost"), c(d, "corrupt"), c(d, "replayed"), c(d, "foreign")])).collect()
+}
+
+/// The `/events` entries naming a driver board: (tick, fault, board).
+fn board_events(path: &Path) -> Vec<(u64, String, String)> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
+    let mut out = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap_or_else(|e| panic!("{e}")).filter_map(Result::ok).filter(|m| m.channel.topic == "/events") {
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_else(|e| panic!("{e}"));
+        for e in v["events"].as_array().into_iter().flatten() {
+            if let (Some(f), Some(d)) = (e["fault"].as_str(), e["driver"].as_str()) {
+                out.push((v["tick"].as_u64().unwrap_or(0), f.to_owned(), d.to_owned()));
+            }
+        }
+    }
+    out
+}
+
 #[test]
-fn over_udp_with_five_percent_frame_loss_the_robot_keeps_its_balance_for_ten_seconds() {
+fn over_udp_with_five_percent_frame_loss_on_every_board_the_robot_keeps_its_balance_for_ten_seconds() {
     let dir = scratch("udp-loss");
-    let (cfg, link) = udp_config(&dir);
+    let cfg = udp_config(&dir);
     let log = dir.join("run.mcap");
-    let driver = fakedriver(&link, &["--loss", "0.05", "--seed", "3", "--duration", "60"]);
+    let driver = fakedriver(&cfg, &["--loss", "0.05", "--seed", "3", "--duration", "60"]);
     let mut d = spawn(&cfg, &["--duration", "10", "--log", log.to_str().unwrap_or_default()], &[]);
     let status = d.wait_exit(Duration::from_secs(40));
     assert!(status.success(), "{}", d.seen.join("\n"));
@@ -409,8 +430,14 @@ fn over_udp_with_five_percent_frame_loss_the_robot_keeps_its_balance_for_ten_sec
     let ticks = ticks_run(&last);
     let lost = count(&last, "lost frames ");
     assert!(ticks >= 5500, "{last}");
-    let share = lost as f64 / ticks as f64;
-    assert!((0.02..0.12).contains(&share), "{lost} lost of {ticks}");
+    // Every board loses about 5% of its frames on its own (the loopback adds late ones).
+    let boards = board_counts(&log);
+    assert_eq!(boards.len(), usize::from(BOARDS));
+    for (name, [l, ..]) in &boards {
+        let share = *l as f64 / ticks as f64;
+        assert!((0.02..0.12).contains(&share), "{name}: {l} lost of {ticks}");
+    }
+    assert_eq!(boards.iter().map(|b| b.1[0]).sum::<u64>(), lost, "the total is the boards' sum");
     let (causes, tilt, _) = log_story(&log);
     let names: Vec<&str> = causes.iter().map(|c| c.1.as_str()).collect();
     assert_eq!(names, ["request:balance", "transition-done", "request:stop", "hold-done"], "no fault stopped it");
@@ -418,17 +445,18 @@ fn over_udp_with_five_percent_frame_loss_the_robot_keeps_its_balance_for_ten_sec
     // Replayed through the controllers, the UDP run is bit-identical too.
     let r = ballbot::daemon::replay::replay(&log).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!((r.ticks, r.differing, r.mode_differences), (ticks, 0, 0));
-    println!("UDP 5% loss: {ticks} ticks, {lost} lost ({:.1}%), max tilt {tilt:.2} deg", share * 100.0);
+    let share = lost as f64 / (ticks * u64::from(BOARDS)) as f64;
+    println!("UDP 5% loss on each of {BOARDS} boards: {ticks} ticks, {lost} board frames lost ({:.1}%), max tilt {tilt:.2} deg", share * 100.0);
     let _ = driver_output(driver);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
-fn a_200_ms_driver_blackout_ends_in_a_safe_stop() {
+fn a_200_ms_blackout_of_every_board_ends_in_a_safe_stop_with_the_legs_down_at_once() {
     let dir = scratch("udp-blackout");
-    let (cfg, link) = udp_config(&dir);
+    let cfg = udp_config(&dir);
     let log = dir.join("run.mcap");
-    let driver = fakedriver(&link, &["--blackout-at", "3.5", "--blackout-ms", "200", "--duration", "60"]);
+    let driver = fakedriver(&cfg, &["--blackout-at", "3.5", "--blackout-ms", "200", "--duration", "60"]);
     let mut d = spawn(&cfg, &["--duration", "6", "--log", log.to_str().unwrap_or_default()], &[]);
     assert!(d.wait_exit(Duration::from_secs(40)).success(), "{}", d.seen.join("\n"));
     let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_default();
@@ -436,35 +464,76 @@ fn a_200_ms_driver_blackout_ends_in_a_safe_stop() {
     let (causes, _, received) = log_story(&log);
     let stop = causes.iter().find(|c| c.1 == "fault:driver-silence").unwrap_or_else(|| panic!("no driver-silence stop: {causes:?}"));
     assert!(causes.iter().any(|c| c.1 == "transition-done" && c.0 < stop.0));
+    assert!(!causes.iter().any(|c| c.1 == "hold-done" && c.0 > stop.0 && c.0 < stop.0 + 400), "no station hold without the base's sensors");
     // The run of lost ticks that ended in the stop: exactly max_lost_frames long.
     let run: Vec<_> = received.iter().filter(|r| r.0 <= stop.0).rev().take_while(|r| !r.1).collect();
     assert_eq!(run.len(), 20, "lost run before the stop");
+    // The base board's silence is named, at the stop.
+    let named = board_events(&log);
+    assert!(named.iter().any(|e| e.0 == stop.0 && e.1 == "driver-silence" && e.2 == "base"), "{named:?}");
     let first_lost = run.last().map(|r| r.2).unwrap_or(0);
     let stop_wall = received.iter().find(|r| r.0 == stop.0).map(|r| r.2).unwrap_or(0);
     let last_frame_wall = received.iter().filter(|r| r.0 < stop.0 && r.1).map(|r| r.2).max().unwrap_or(0);
     let react_ms = (stop_wall - last_frame_wall) as f64 * 1e-6;
     assert!(react_ms < 200.0, "reacted {react_ms} ms after the last frame, within the blackout");
-    println!("FAULT | driver blackout 200 ms over UDP | safe stop, legs down | {react_ms:.1} ms after the last frame ({} lost ticks from {:.1} ms)", run.len(), (stop_wall - first_lost) as f64 * 1e-6);
+    println!("FAULT | blackout of all boards 200 ms over UDP | safe stop, legs down | {react_ms:.1} ms after the last frame ({} lost ticks from {:.1} ms)", run.len(), (stop_wall - first_lost) as f64 * 1e-6);
     let out = driver_output(driver);
-    assert!(count(&out, "watchdog ") > 0, "the driver's own watchdog held the legs during the blackout: {out}");
+    assert!(count(&out, "watchdog ") > 0, "the boards' own watchdogs held the legs during the blackout: {out}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
-fn forged_replayed_and_corrupt_frames_are_counted_and_ignored() {
-    let dir = scratch("udp-forged");
-    let (cfg, link) = udp_config(&dir);
+fn a_200_ms_blackout_of_the_right_elbow_board_alone_holds_station_then_lowers_the_legs() {
+    let dir = scratch("udp-board-blackout");
+    let cfg = udp_config(&dir);
     let log = dir.join("run.mcap");
-    let driver = fakedriver(&link, &["--forge-from", "2.0", "--forge-until", "3.0", "--forge-every", "10", "--duration", "60"]);
+    let driver = fakedriver(&cfg, &["--blackout-at", "3.5", "--blackout-ms", "200", "--blackout-boards", "right_j4", "--duration", "60"]);
+    let mut d = spawn(&cfg, &["--duration", "6", "--log", log.to_str().unwrap_or_default()], &[]);
+    assert!(d.wait_exit(Duration::from_secs(40)).success(), "{}", d.seen.join("\n"));
+    let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_default();
+    assert!(last.contains("stopped in safe-stop") && last.contains("legs down: true"), "{last}");
+    let (causes, _, received) = log_story(&log);
+    let stop = causes.iter().find(|c| c.1.starts_with("fault:")).unwrap_or_else(|| panic!("no fault stop: {causes:?}"));
+    assert_eq!(stop.1, "fault:joint-driver-silence", "{causes:?}");
+    // Only that board went silent: the frames kept coming, the stop holds station for hold_s.
+    let named = board_events(&log);
+    assert_eq!(named.iter().filter(|e| e.1.ends_with("silence")).map(|e| (e.0, e.2.as_str())).collect::<Vec<_>>(), [(stop.0, "right_j4")], "{named:?}");
+    assert!(received.iter().filter(|r| r.0 > stop.0.saturating_sub(100) && r.0 <= stop.0).filter(|r| !r.1).count() < 10, "the base kept reporting");
+    let hold = causes.iter().find(|c| c.1 == "hold-done" && c.0 > stop.0).unwrap_or_else(|| panic!("no hold: {causes:?}"));
+    assert_eq!(hold.0 - stop.0, 500, "hold_s = 1 s");
+    let boards = board_counts(&log);
+    let lost = |n: &str| boards.iter().find(|b| b.0 == n).map_or(0, |b| b.1[0]);
+    assert!(lost("right_j4") >= 20 && lost("right_j4") <= 130, "{boards:?}");
+    assert!(boards.iter().filter(|b| b.0 != "right_j4").all(|b| b.1[0] < 10), "{boards:?}");
+    let t_stop = stop.0 as f64 * 0.002;
+    println!("FAULT | one joint board (right_j4) blacked out 200 ms over UDP | safe stop: hold station 1 s, then legs | stop at {t_stop:.3} s, blackout from 3.5 s");
+    let _ = driver_output(driver);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn forged_replayed_corrupt_and_misaddressed_frames_are_counted_and_ignored() {
+    let dir = scratch("udp-forged");
+    let cfg = udp_config(&dir);
+    let log = dir.join("run.mcap");
+    let driver = fakedriver(&cfg, &["--forge-from", "2.0", "--forge-until", "3.0", "--forge-every", "10", "--impostor", "left_j3", "--duration", "60"]);
     let mut d = spawn(&cfg, &["--duration", "4", "--log", log.to_str().unwrap_or_default()], &[]);
     assert!(d.wait_exit(Duration::from_secs(40)).success(), "{}", d.seen.join("\n"));
     let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_default();
     let out = driver_output(driver);
-    for (daemon_label, driver_label) in [("foreign ", "forged "), ("replayed ", "replayed "), ("corrupt ", "corrupt ")] {
-        let sent = count(out.split("injected").nth(1).unwrap_or_default(), driver_label);
-        assert_eq!(sent, 50, "{out}");
-        assert_eq!(count(last.split("rejected").nth(1).unwrap_or_default(), daemon_label), sent, "{last}\n{out}");
+    let injected = |label: &str| count(out.split("injected").nth(1).unwrap_or_default(), label);
+    let rejected = |label: &str| count(last.split("rejected").nth(1).unwrap_or_default(), label);
+    for label in ["forged ", "replayed ", "corrupt ", "impostor "] {
+        assert_eq!(injected(label), 50, "{out}");
     }
+    // Foreign: the other port's frames (on no board) and left_j3's frames claiming the base's id.
+    assert_eq!(rejected("foreign "), injected("forged ") + injected("impostor "), "{last}\n{out}");
+    assert_eq!(rejected("replayed "), injected("replayed "), "{last}\n{out}");
+    assert_eq!(rejected("corrupt "), injected("corrupt "), "{last}\n{out}");
+    let boards = board_counts(&log);
+    let of = |n: &str| boards.iter().find(|b| b.0 == n).map(|b| b.1).unwrap_or_else(|| panic!("{n}"));
+    assert_eq!(of("left_j3")[3], 50, "the misaddressed frames are counted on the board they came from: {boards:?}");
+    assert_eq!(of("base")[1..], [50, 50, 0], "{boards:?}");
     let (causes, tilt, _) = log_story(&log);
     assert!(causes.iter().all(|c| !c.1.starts_with("fault:")), "{causes:?}");
     assert!(tilt < 3.0);

@@ -1,39 +1,45 @@
-//! `ballbot-fakedriver`: a motor-driver board on loopback, backed by the simulator, speaking
-//! the UDP protocol of `crates/io/PROTOCOL.md`, so that `ballbotd` can be tested end to end
-//! over real sockets. It is the clock (500 Hz, absolute deadlines): each period it applies the
-//! newest command (reusing the last when none came; after 20 missed periods it cuts the drive
-//! and deploys the legs itself), steps the simulator and sends a sensor frame. Fault
-//! injection: seeded frame loss, a blackout, and forged / replayed / corrupt frames.
+//! `ballbot-fakedriver`: the robot's motor-driver boards on loopback, backed by one simulator,
+//! speaking protocol v2 of `crates/io/PROTOCOL.md`, so that `ballbotd` can be tested end to end
+//! over real sockets. It serves every board of a `ballbotd` config from one process (one socket
+//! per board's address; `--boards` serves a subset, the others stay silent). It is the clock
+//! (500 Hz, absolute deadlines): each period each board applies the newest command for its
+//! channels (reusing the last when none came; after 20 missed periods the base board cuts the
+//! drive and deploys the legs, a joint board cuts its torque), the simulator steps, and each
+//! board sends the sensor frame of its channels. Fault injection: seeded frame loss per board,
+//! a blackout of all or some boards, forged / replayed / corrupt frames, and frames from one
+//! board's address carrying the base board's id.
 
 use std::net::{SocketAddr, UdpSocket};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
+use ballbot::config::{Config, DEFAULT_TOML};
+use ballbot::daemon::core::variant;
 use ballbot::daemon::rt::{Clock, MonotonicClock};
-use ballbot_io::udp::{decode_command, encode_sensors, MAX_DATAGRAM};
+use ballbot_io::udp::{encode_sensors, open, ChannelSet, DriverSpec, Kind, MAX_DATAGRAM};
 use ballbot_io::{ActuatorCommand, LegCommand, SimTransport, Transport, TransportError};
-use ballbot_sim::{Sim, SimConfig, Variant};
+use ballbot_sim::{Sim, SimConfig};
 use clap::Parser;
 
 #[derive(Debug, Parser)]
-#[command(name = "ballbot-fakedriver", version, about = "Simulated motor drivers on UDP (crates/io/PROTOCOL.md)")]
+#[command(name = "ballbot-fakedriver", version, about = "Simulated motor-driver boards on UDP (crates/io/PROTOCOL.md)")]
 struct Args {
-    /// Address the driver binds.
-    #[arg(long, default_value = "127.0.0.1:47100")]
-    bind: SocketAddr,
-    /// The daemon's address (the only one commands are taken from).
-    #[arg(long, default_value = "127.0.0.1:47000")]
-    daemon: SocketAddr,
-    /// Robot variant: 7dof or 2dof.
-    #[arg(long, default_value = "7dof")]
-    variant: String,
+    /// The `ballbotd` config whose `[transport.udp]` boards to serve (default: the embedded
+    /// deploy/ballbotd.toml); the daemon's address is its `transport.udp.bind`, the robot its
+    /// `sim.variant`.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Serve only these boards (by name, comma-separated; default: all).
+    #[arg(long, value_delimiter = ',')]
+    boards: Vec<String>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Control rate (Hz).
     #[arg(long, default_value_t = 500.0)]
     rate: f64,
-    /// Probability that a sensor frame is dropped (seeded by --seed).
+    /// Probability that a board's sensor frame is dropped, each board on its own (seeded).
     #[arg(long, default_value_t = 0.0)]
     loss: f64,
     /// Start of a blackout (s): no frames out, no commands in.
@@ -41,8 +47,12 @@ struct Args {
     blackout_at: Option<f64>,
     #[arg(long, default_value_t = 200.0)]
     blackout_ms: f64,
-    /// From this time (s) to --forge-until, every --forge-every periods: one forged frame from
-    /// --forge-bind, one replay of an old frame and one corrupt frame from the driver's port.
+    /// Boards the blackout hits (by name, comma-separated; default: all).
+    #[arg(long, value_delimiter = ',')]
+    blackout_boards: Vec<String>,
+    /// From this time (s) to --forge-until, every --forge-every periods: one forged base frame
+    /// from --forge-bind, one replay of an old base frame and one corrupt frame from the base
+    /// board's port, and with --impostor one base frame from that board's port.
     #[arg(long)]
     forge_from: Option<f64>,
     #[arg(long, default_value_t = 2.0)]
@@ -51,7 +61,10 @@ struct Args {
     forge_every: u64,
     #[arg(long, default_value = "127.0.0.1:0")]
     forge_bind: SocketAddr,
-    /// Periods without a command before the driver deploys the legs itself.
+    /// A board whose port sends frames claiming the base board's id (a miswired board).
+    #[arg(long)]
+    impostor: Option<String>,
+    /// Periods without a command before a board acts on its own (legs down / torque off).
     #[arg(long, default_value_t = 20)]
     max_missed: u64,
     /// Seconds to run (default: until SIGTERM).
@@ -80,27 +93,67 @@ struct Counts {
     forged: u64,
     replayed: u64,
     corrupt: u64,
+    impostor: u64,
     refused: u64,
 }
 
+/// One simulated board.
+struct Board {
+    name: String,
+    spec: DriverSpec,
+    socket: UdpSocket,
+    /// Sequence numbers: the last command taken, the last frame sent.
+    last_command: u64,
+    seq: u64,
+    missed: u64,
+    blackout: bool,
+}
+
+fn config(args: &Args) -> Result<Config, String> {
+    let text = match &args.config {
+        Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
+        None => DEFAULT_TOML.to_owned(),
+    };
+    Config::from_toml(&text).map_err(|e| e.to_string())
+}
+
 fn drive(args: &Args) -> Result<(), String> {
-    let variant = Variant::parse(&args.variant).ok_or_else(|| format!("unknown variant {}", args.variant))?;
     if !(args.rate.is_finite() && args.rate > 0.0 && (0.0..=1.0).contains(&args.loss) && args.forge_every > 0) {
         return Err("--rate must be positive, --loss in [0, 1], --forge-every >= 1".into());
     }
+    let config = config(args)?;
+    let layout = config.udp_layout().map_err(|e| e.to_string())?;
+    let daemon = config.transport.udp.bind;
+    let names: Vec<&str> = config.transport.udp.drivers.iter().map(|d| d.name.as_str()).collect();
+    for n in args.boards.iter().chain(&args.blackout_boards).chain(&args.impostor) {
+        if !names.contains(&n.as_str()) {
+            return Err(format!("no board named {n} in the config (boards: {})", names.join(", ")));
+        }
+    }
+    let mut boards = Vec::new();
+    for (spec, name) in layout.iter().zip(&names) {
+        if !args.boards.is_empty() && !args.boards.iter().any(|b| b == name) {
+            continue;
+        }
+        let socket = UdpSocket::bind(spec.address).map_err(|e| format!("bind {} for {name}: {e}", spec.address))?;
+        socket.set_nonblocking(true).map_err(|e| e.to_string())?;
+        let blackout = args.blackout_boards.is_empty() || args.blackout_boards.iter().any(|b| b == name);
+        boards.push(Board { name: (*name).to_owned(), spec: *spec, socket, last_command: 0, seq: 0, missed: 0, blackout });
+    }
+    let base = boards.iter().position(|b| b.spec.channels.has_base());
+    let impostor = args.impostor.as_ref().and_then(|n| boards.iter().position(|b| &b.name == n));
     let period = 1.0 / args.rate;
-    let mut sc = SimConfig::new(variant);
+    let mut sc = SimConfig::new(variant(&config));
     sc.seed = args.seed;
     let mut sim = Sim::new(sc).map_err(|e| e.to_string())?;
     sim.deploy_legs();
     let mut robot = SimTransport::new(sim, period).map_err(|e| e.to_string())?;
-    let socket = UdpSocket::bind(args.bind).map_err(|e| format!("bind {}: {e}", args.bind))?;
-    socket.set_nonblocking(true).map_err(|e| e.to_string())?;
     let forger = match args.forge_from {
         Some(_) => Some(UdpSocket::bind(args.forge_bind).map_err(|e| format!("bind {}: {e}", args.forge_bind))?),
         None => None,
     };
-    eprintln!("ballbot-fakedriver: {} simulator on {} for {} at {} Hz", args.variant, args.bind, args.daemon, args.rate);
+    let served: Vec<&str> = boards.iter().map(|b| b.name.as_str()).collect();
+    eprintln!("ballbot-fakedriver: {} simulator, {} boards ({}) for {daemon} at {} Hz", config.sim.variant, boards.len(), served.join(", "), args.rate);
     let period_ns = (period * 1e9).round() as u64;
     let ticks = args.duration.map(|d| (d / period).round() as u64);
     let mut clock = MonotonicClock::start();
@@ -116,9 +169,6 @@ fn drive(args: &Args) -> Result<(), String> {
     let mut old = [0u8; MAX_DATAGRAM];
     let mut old_len = 0;
     let mut command = ActuatorCommand::default();
-    let mut last_seq = 0u64;
-    let mut missed = 0u64;
-    let mut seq = 0u64;
     let mut c = Counts::default();
     let mut k = 0u64;
     let stop = Arc::new(AtomicBool::new(false));
@@ -131,32 +181,32 @@ fn drive(args: &Args) -> Result<(), String> {
         }
         clock.sleep_until(k * period_ns);
         let t = k as f64 * period;
-        let blackout = args.blackout_at.is_some_and(|b| t >= b && t < b + args.blackout_ms * 1e-3);
-        let mut fresh = false;
-        while let Ok((n, from)) = socket.recv_from(&mut buf) {
-            let decoded = decode_command(buf.get(..n).unwrap_or(&[]));
-            match decoded {
-                Ok((cmd, s)) if from == args.daemon && s > last_seq && !blackout => {
-                    command = cmd;
-                    last_seq = s;
-                    fresh = true;
+        let in_blackout = args.blackout_at.is_some_and(|b| t >= b && t < b + args.blackout_ms * 1e-3);
+        for b in &mut boards {
+            let dark = in_blackout && b.blackout;
+            let mut fresh = false;
+            while let Ok((n, from)) = b.socket.recv_from(&mut buf) {
+                match open(buf.get(..n).unwrap_or(&[]), Kind::Command) {
+                    Ok(f) if from == daemon && !dark && f.header.driver == b.spec.id && f.header.channels == b.spec.channels && f.header.seq > b.last_command => {
+                        f.command_into(&mut command);
+                        b.last_command = f.header.seq;
+                        fresh = true;
+                    }
+                    _ => c.refused += 1,
                 }
-                _ => c.refused += 1,
+            }
+            if fresh {
+                b.missed = 0;
+                c.applied += 1;
+            } else {
+                b.missed += 1;
+                c.reused += 1;
             }
         }
-        if fresh {
-            missed = 0;
-            c.applied += 1;
-        } else {
-            missed += 1;
-            c.reused += 1;
-        }
         let mut applied = command;
-        if missed >= args.max_missed {
-            // The driver's own watchdog: no daemon, no balancing.
-            applied.drive = [0.0; 2];
-            applied.yaw = 0.0;
-            applied.legs = LegCommand::Deploy;
+        for b in boards.iter().filter(|b| b.missed >= args.max_missed) {
+            // The board's own watchdog: no daemon, no balancing, no joint torque.
+            cut(&mut applied, b.spec.channels);
             c.watchdog += 1;
         }
         match robot.write(&applied) {
@@ -165,44 +215,70 @@ fn drive(args: &Args) -> Result<(), String> {
             Err(e) => break Err(e.to_string()),
         }
         let frame = robot.read().map_err(|e| e.to_string())?;
-        seq += 1;
-        let n = encode_sensors(&frame, seq, clock.now_ns(), &mut out);
-        let drop = uniform() < args.loss;
-        if blackout || drop {
-            c.dropped += 1;
-        } else {
-            let _ = socket.send_to(out.get(..n).unwrap_or(&[]), args.daemon);
-            c.sent += 1;
+        let now = clock.now_ns();
+        for b in &mut boards {
+            b.seq += 1;
+            let n = encode_sensors(b.spec.id, b.spec.channels, &frame, b.seq, now, &mut out);
+            let drop = uniform() < args.loss;
+            if (in_blackout && b.blackout) || drop {
+                c.dropped += 1;
+            } else {
+                let _ = b.socket.send_to(out.get(..n).unwrap_or(&[]), daemon);
+                c.sent += 1;
+            }
         }
-        if let (Some(from), Some(f)) = (args.forge_from, &forger) {
+        if let (Some(from), Some(base)) = (args.forge_from, base.and_then(|i| boards.get(i))) {
+            let (id, channels, seq) = (base.spec.id, base.spec.channels, base.seq);
+            let n = encode_sensors(id, channels, &frame, seq, now, &mut out);
             if old_len == 0 && t >= from {
                 // This frame, sent again later, is a replay.
                 old = out;
                 old_len = n;
             }
             if t >= from && t < args.forge_until && k.is_multiple_of(args.forge_every) {
-                // A valid frame, newer than any, from a port that is not the driver's.
+                // A valid frame, newer than any, from a port that is not the board's.
                 let mut forged = [0u8; MAX_DATAGRAM];
-                let fl = encode_sensors(&frame, seq + 1_000_000, 0, &mut forged);
-                let _ = f.send_to(forged.get(..fl).unwrap_or(&[]), args.daemon);
-                c.forged += 1;
+                let fl = encode_sensors(id, channels, &frame, seq + 1_000_000, 0, &mut forged);
+                if let Some(f) = &forger {
+                    let _ = f.send_to(forged.get(..fl).unwrap_or(&[]), daemon);
+                    c.forged += 1;
+                }
+                if let Some(b) = impostor.and_then(|i| boards.get(i)) {
+                    // A valid base frame from another board's port.
+                    let _ = b.socket.send_to(forged.get(..fl).unwrap_or(&[]), daemon);
+                    c.impostor += 1;
+                }
                 if old_len > 0 {
-                    let _ = socket.send_to(old.get(..old_len).unwrap_or(&[]), args.daemon);
+                    let _ = base.socket.send_to(old.get(..old_len).unwrap_or(&[]), daemon);
                     c.replayed += 1;
                 }
                 let mut bad = out;
-                if let Some(b) = bad.get_mut(40) {
-                    *b ^= 0x5a;
+                if let Some(x) = bad.get_mut(40) {
+                    *x ^= 0x5a;
                 }
-                let _ = socket.send_to(bad.get(..n).unwrap_or(&[]), args.daemon);
+                let _ = base.socket.send_to(bad.get(..n).unwrap_or(&[]), daemon);
                 c.corrupt += 1;
             }
         }
         k += 1;
     };
     eprintln!(
-        "ballbot-fakedriver: {k} periods; frames sent {} dropped {}; commands applied {} reused {} (watchdog {}) refused {}; injected forged {} replayed {} corrupt {}",
-        c.sent, c.dropped, c.applied, c.reused, c.watchdog, c.refused, c.forged, c.replayed, c.corrupt
+        "ballbot-fakedriver: {k} periods; frames sent {} dropped {}; commands applied {} reused {} (watchdog {}) refused {}; injected forged {} replayed {} corrupt {} impostor {}",
+        c.sent, c.dropped, c.applied, c.reused, c.watchdog, c.refused, c.forged, c.replayed, c.corrupt, c.impostor
     );
     result
+}
+
+/// A board's watchdog: the base cuts drive and yaw and deploys the legs; a joint cuts its torque.
+fn cut(c: &mut ActuatorCommand, ch: ChannelSet) {
+    if ch.has_base() {
+        c.drive = [0.0; 2];
+        c.yaw = 0.0;
+        c.legs = LegCommand::Deploy;
+    }
+    for j in ch.joints() {
+        if let Some(a) = c.arm.get_mut(j) {
+            *a = 0.0;
+        }
+    }
 }

@@ -1,7 +1,6 @@
 //! `ballbotd`: the controller daemon (SPEC.md §7). With no `--config` it runs the embedded
 //! default (deploy/ballbotd.toml) on the built-in simulator, paced at 500 Hz real time.
 
-use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -102,15 +101,19 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
         }
         TransportKind::Udp => {
             let u = &config.transport.udp;
-            let drivers: Vec<SocketAddr> = u.drivers.iter().map(|d| d.address).collect();
-            let mut udp = UdpTransport::new(u.bind, &drivers, Duration::from_secs_f64(u.timeout_ms * 1e-3), config.period()).map_err(|e| DaemonError::Setup(e.to_string()))?;
-            eprintln!("ballbotd: waiting for the drivers {drivers:?} on {}", u.bind);
+            let layout = config.udp_layout()?;
+            let n_arm = 2 * ballbot::daemon::core::variant(&config).arm_dof();
+            let mut udp = UdpTransport::new(u.bind, &layout, n_arm, Duration::from_secs_f64(u.timeout_ms * 1e-3), config.period()).map_err(|e| DaemonError::Setup(e.to_string()))?;
+            let names: Vec<&str> = u.drivers.iter().map(|d| d.name.as_str()).collect();
+            eprintln!("ballbotd: waiting for the {} driver boards ({}) on {}", layout.len(), names.join(", "), u.bind);
             let start = Instant::now();
-            while udp.read().is_err() {
+            while udp.read().is_err() || !udp.all_heard() {
                 if start.elapsed() > DRIVER_WAIT || stop.load(Ordering::Relaxed) {
-                    return Err(DaemonError::Setup(format!("no sensor frame from the drivers within {DRIVER_WAIT:?}")));
+                    let silent: Vec<&str> = udp.drivers().active().iter().zip(&names).filter(|(l, _)| l.received == 0).map(|(_, n)| *n).collect();
+                    return Err(DaemonError::Setup(format!("no sensor frame within {DRIVER_WAIT:?} from the driver boards {}", silent.join(", "))));
                 }
             }
+            udp.clear_link();
             let mut core = Core::new(&config, udp)?;
             let mut clock = MonotonicClock::start();
             eprintln!("ballbotd: drivers up; the drivers set the pace");
@@ -125,9 +128,16 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
         _ => None,
     };
     let summary = summary?;
+    let boards = match &summary.drivers {
+        Some(d) => {
+            let each: Vec<String> = d.active().iter().zip(&config.transport.udp.drivers).map(|(l, e)| format!("{} {}/{}/{}", e.name, l.lost, l.corrupt + l.replayed, l.foreign)).collect();
+            format!("; per board lost/corrupt+replayed/foreign: {}", each.join(", "))
+        }
+        None => String::new(),
+    };
     let j = &summary.jitter;
     eprintln!(
-        "ballbotd: stopped in {} after {} ticks (legs down: {}); jitter mean {:.1} us p99 {:.0} us max {:.0} us; overruns {}; lost frames {}; rejected corrupt {} replayed {} foreign {}; log {}",
+        "ballbotd: stopped in {} after {} ticks (legs down: {}); jitter mean {:.1} us p99 {:.0} us max {:.0} us; overruns {}; lost frames {}; rejected corrupt {} replayed {} foreign {}; log {}{}",
         summary.mode.name(),
         summary.ticks,
         summary.at_rest,
@@ -142,7 +152,8 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
         match logged {
             Some(l) => format!("{} ticks, {} messages, {} dropped", l.ticks, l.messages, summary.log_dropped),
             None => "off".into(),
-        }
+        },
+        boards
     );
     Ok(())
 }

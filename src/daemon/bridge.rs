@@ -122,12 +122,17 @@ fn state(r: &Record) -> StateMsg {
         compute_ns: r.compute_ns,
         lost: r.link.lost,
         rejected: r.link.corrupt + r.link.replayed + r.link.foreign,
+        n_drivers: u32::try_from(r.drivers.n).unwrap_or(0),
+        reserved3: 0,
+        driver_lost: r.drivers.links.map(|l| l.lost),
+        driver_rejected: r.drivers.links.map(|l| l.corrupt + l.replayed + l.foreign),
     }
 }
 
 fn event_text(kind: &EventKind) -> (u32, String) {
     match kind {
         EventKind::Fault { fault, count } => (0, format!("fault:{} x{count}", fault.name())),
+        EventKind::Driver { driver, fault, count } => (0, format!("fault:{} driver {driver} x{count}", fault.name())),
         EventKind::Mode { from, to, cause } => {
             let cause = match cause {
                 Cause::Request(r) => format!("request:{}", request_name(*r)),

@@ -3,7 +3,7 @@
 //! fixed-size [`Record`] for the log.
 
 use ballbot_arms::{Arm, Pose, TaskSpaceConfig};
-use ballbot_io::{ActuatorCommand, LinkStats, SensorFrame, Transport};
+use ballbot_io::{ActuatorCommand, DriverLinks, LinkStats, SensorFrame, Transport};
 use ballbot_model::ballbot::MAX_NV;
 use ballbot_model::Model;
 use ballbot_sim::{ActuatorConfig, Plant, Variant};
@@ -97,6 +97,8 @@ pub struct Record {
     pub frame: SensorFrame,
     pub command: ActuatorCommand,
     pub link: LinkStats,
+    /// The link's counters per driver board (none in simulation).
+    pub drivers: DriverLinks,
     pub loss_run: u32,
     /// Estimates: ball position (eq. 5.2), its reference, commanded lean, COM-lean, payload.
     pub ball: [f64; 2],
@@ -321,6 +323,7 @@ impl<T: Transport> Core<T> {
             frame: tick.frame,
             command: tick.command,
             link: self.exec.transport().link(),
+            drivers: self.exec.transport().drivers(),
             loss_run: self.supervisor.loss_run(),
             ball,
             ball_ref: *f,
@@ -345,6 +348,6 @@ impl Record {
 
     /// This tick raised `fault`.
     pub fn has_fault(&self, fault: Fault) -> bool {
-        self.events.iter().flatten().any(|e| matches!(e.kind, EventKind::Fault { fault: f, .. } if f == fault))
+        self.events.iter().flatten().any(|e| matches!(e.kind, EventKind::Fault { fault: f, .. } | EventKind::Driver { fault: f, .. } if f == fault))
     }
 }

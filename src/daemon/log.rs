@@ -80,7 +80,9 @@ pub fn start(path: &Path, config: &str, chunk_kib: u64, queue_ticks: usize) -> R
         .library("ballbotd")
         .create(file)
         .map_err(|e| create(e.to_string()))?;
-    let mut log = Mcap::new(writer, path.to_path_buf())?;
+    // Driver boards are logged by name (the record holds their config index).
+    let drivers = crate::config::Config::from_toml(config).map(|c| c.transport.udp.drivers.into_iter().map(|d| d.name).collect()).unwrap_or_default();
+    let mut log = Mcap::new(writer, path.to_path_buf(), drivers)?;
     log.write_config(config)?;
     let (producer, consumer) = rtrb::RingBuffer::new(queue_ticks);
     let handle = std::thread::Builder::new().name("ballbotd-log".into()).spawn(move || log.run(consumer)).map_err(|e| create(e.to_string()))?;
@@ -104,17 +106,18 @@ struct Mcap {
     channels: [u16; 8],
     sequence: u32,
     summary: LogSummary,
+    drivers: Vec<String>,
 }
 
 impl Mcap {
-    fn new(mut writer: mcap::Writer<File>, path: PathBuf) -> Result<Mcap, LogError> {
+    fn new(mut writer: mcap::Writer<File>, path: PathBuf, drivers: Vec<String>) -> Result<Mcap, LogError> {
         let mut channels = [0u16; 8];
         for (slot, (topic, schema)) in channels.iter_mut().zip(CHANNELS) {
             let err = |e: mcap::McapError| LogError::Create { path: path.display().to_string(), reason: e.to_string() };
             let s = writer.add_schema(schema, "jsonschema", br#"{"type":"object"}"#).map_err(err)?;
             *slot = writer.add_channel(s, topic, "json", &BTreeMap::new()).map_err(err)?;
         }
-        Ok(Mcap { writer, path, channels, sequence: 0, summary: LogSummary::default() })
+        Ok(Mcap { writer, path, channels, sequence: 0, summary: LogSummary::default(), drivers })
     }
 
     fn message(&mut self, channel: usize, t: f64, value: &serde_json::Value) -> Result<(), LogError> {
@@ -125,6 +128,10 @@ impl Mcap {
         self.writer.write_to_known_channel(&header, bytes.as_bytes()).map_err(|e| LogError::Write { path: self.path.display().to_string(), reason: e.to_string() })?;
         self.summary.messages += 1;
         Ok(())
+    }
+
+    fn driver_name(&self, i: usize) -> String {
+        self.drivers.get(i).cloned().unwrap_or_else(|| format!("driver{i}"))
     }
 
     fn write_config(&mut self, config: &str) -> Result<(), LogError> {
@@ -148,9 +155,17 @@ impl Mcap {
             "lean_command": r.lean_command, "com_lean": r.com_lean, "payload_kg": r.payload_kg,
         }))?;
         let l = &r.link;
+        let drivers: Vec<serde_json::Value> = r
+            .drivers
+            .active()
+            .iter()
+            .enumerate()
+            .map(|(i, l)| json!({ "name": self.driver_name(i), "received": l.received, "lost": l.lost, "corrupt": l.corrupt, "replayed": l.replayed, "foreign": l.foreign }))
+            .collect();
         self.message(4, r.t, &json!({
             "tick": r.tick, "mode": r.mode.name(), "legs_phase": r.legs_phase, "loss_run": r.loss_run,
             "link": { "received": l.received, "lost": l.lost, "corrupt": l.corrupt, "replayed": l.replayed, "foreign": l.foreign },
+            "drivers": drivers, "base_driver": r.drivers.base,
         }))?;
         self.message(5, r.t, &json!({ "tick": r.tick, "wall_ns": r.wall_ns, "late_ns": r.late_ns, "compute_ns": r.compute_ns, "overrun": r.inputs.overrun, "arms_ran": r.arms_ran }))?;
         let i = &r.inputs;
@@ -167,6 +182,7 @@ impl Mcap {
             .flatten()
             .map(|e| match e.kind {
                 EventKind::Fault { fault, count } => json!({ "fault": fault.name(), "count": count }),
+                EventKind::Driver { driver, fault, count } => json!({ "fault": fault.name(), "driver": self.driver_name(usize::from(driver)), "count": count }),
                 EventKind::Mode { from, to, cause } => json!({ "from": from.name(), "to": to.name(), "cause": cause_name(cause) }),
             })
             .collect();

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use ballbot_io::{ActuatorCommand, LegCommand, LinkStats, SensorFrame, Transport, TransportError, MAX_ARM};
+use ballbot_io::{ActuatorCommand, DriverLinks, LegCommand, LinkStats, SensorFrame, Transport, TransportError, MAX_ARM};
 use serde_json::Value;
 use thiserror::Error;
 
@@ -31,6 +31,7 @@ pub enum ReplayError {
 struct Logged {
     frame: Option<SensorFrame>,
     link: LinkStats,
+    drivers: DriverLinks,
     inputs: TickInputs,
     command: ActuatorCommand,
     mode: String,
@@ -92,6 +93,9 @@ impl Transport for ReplayTransport {
     }
     fn link(&self) -> LinkStats {
         self.ticks.get(self.k).map(|t| t.link).unwrap_or_default()
+    }
+    fn drivers(&self) -> DriverLinks {
+        self.ticks.get(self.k).map(|t| t.drivers).unwrap_or_default()
     }
 }
 
@@ -162,9 +166,17 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
             "/supervisor" => {
                 t.seen |= 4;
                 t.mode = v["mode"].as_str().unwrap_or_default().to_owned();
-                let l = &v["link"];
-                let c = |k: &str| l[k].as_u64().unwrap_or(0);
-                t.link = LinkStats { received: c("received"), lost: c("lost"), corrupt: c("corrupt"), replayed: c("replayed"), foreign: c("foreign") };
+                let stats = |l: &Value| {
+                    let c = |k: &str| l[k].as_u64().unwrap_or(0);
+                    LinkStats { received: c("received"), lost: c("lost"), corrupt: c("corrupt"), replayed: c("replayed"), foreign: c("foreign") }
+                };
+                t.link = stats(&v["link"]);
+                let boards = v["drivers"].as_array().map_or(&[][..], Vec::as_slice);
+                t.drivers.n = boards.len().min(t.drivers.links.len());
+                t.drivers.base = v["base_driver"].as_u64().unwrap_or(0) as usize;
+                for (slot, b) in t.drivers.links.iter_mut().zip(boards) {
+                    *slot = stats(b);
+                }
             }
             "/inputs" => {
                 t.inputs.overrun = v["overrun"].as_bool().unwrap_or(false);

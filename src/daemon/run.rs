@@ -5,7 +5,7 @@
 use std::io::Write;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use ballbot_io::Transport;
+use ballbot_io::{DriverLinks, Transport};
 use thiserror::Error;
 
 use super::bridge::Bridge;
@@ -54,6 +54,8 @@ pub struct Summary {
     pub counts: FaultCounts,
     pub log_dropped: u64,
     pub watchdog_pings: u64,
+    /// The link's counters per driver board (UDP only).
+    pub drivers: Option<DriverLinks>,
 }
 
 /// Time the loop waits for the legs after a stop before it gives up waiting (s).
@@ -175,6 +177,7 @@ pub fn run<T: Transport, C: Clock>(core: &mut Core<T>, config: &Config, clock: &
         counts: *core.supervisor().counts(),
         log_dropped: sink.map_or(0, |s| s.dropped()),
         watchdog_pings: pings,
+        drivers: Some(core.transport().drivers()).filter(|d| d.n > 0),
     })
 }
 

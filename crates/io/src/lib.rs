@@ -2,6 +2,7 @@
 //! (the motor drivers or the simulator, which the executive cannot tell apart), and the
 //! message types that cross it, the UDP driver protocol (`PROTOCOL.md`) and the MCAP log.
 
+mod frames;
 mod mcap_log;
 mod messages;
 mod sim_transport;
@@ -41,6 +42,30 @@ pub trait Transport {
     fn link(&self) -> LinkStats {
         LinkStats::default()
     }
+    /// The same counters per driver board (none for an in-process link).
+    fn drivers(&self) -> DriverLinks {
+        DriverLinks::default()
+    }
+}
+
+/// Driver boards one link holds (protocol v2 ids 0..16): the base and 14 joint boards fit.
+pub const MAX_DRIVERS: usize = 16;
+
+/// Per-board counters of a link to several driver boards (PROTOCOL.md v2).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct DriverLinks {
+    /// Boards in use: `links[..n]`, in config order.
+    pub n: usize,
+    /// The board owning the base channels (IMU, drive encoders, drive and yaw motors, legs).
+    pub base: usize,
+    pub links: [LinkStats; MAX_DRIVERS],
+}
+
+impl DriverLinks {
+    /// The boards' counters in config order.
+    pub fn active(&self) -> &[LinkStats] {
+        self.links.get(..self.n).unwrap_or(&[])
+    }
 }
 
 /// Cumulative frame counters of a transport's link to the drivers.
@@ -48,12 +73,13 @@ pub trait Transport {
 pub struct LinkStats {
     /// Sensor frames accepted.
     pub received: u64,
-    /// Reads that found no frame within the deadline.
+    /// Periods without the board's frame within the deadline (summed over the boards).
     pub lost: u64,
-    /// Frames rejected: bad length, version or CRC.
+    /// Frames rejected: bad length, version, channel mask or CRC.
     pub corrupt: u64,
-    /// Frames rejected: sequence number not newer than the last accepted one.
+    /// Frames rejected: sequence number not newer than the board's last accepted one.
     pub replayed: u64,
-    /// Frames rejected: from an address that is not a configured driver.
+    /// Frames rejected: from an address that is not a configured board, or from a board's
+    /// address carrying another board's id.
     pub foreign: u64,
 }

@@ -64,6 +64,12 @@ pub struct StateMsg {
     pub compute_ns: u64,
     pub lost: u64,
     pub rejected: u64,
+    /// Driver boards of the UDP link (0 in simulation), and per board in config order: frames
+    /// lost, and frames rejected (corrupt, replayed, foreign).
+    pub n_drivers: u32,
+    pub reserved3: u32,
+    pub driver_lost: [u64; crate::MAX_DRIVERS],
+    pub driver_rejected: [u64; crate::MAX_DRIVERS],
 }
 
 /// Kinds of [`CommandRequest`].

@@ -1,213 +1,17 @@
-//! UDP to the motor drivers (4.3.3), protocol v1 of `crates/io/PROTOCOL.md`: fixed-size
-//! little-endian frames with magic, version, kind, length, sequence number, timestamp and a
-//! CRC-32. The transport accepts sensor frames only from the configured driver addresses,
-//! only intact and only newer than the last accepted one; everything else is counted in
-//! [`LinkStats`] and never acted on. No allocation per frame.
+//! UDP to the motor-driver boards (4.3.3), protocol v2 of `crates/io/PROTOCOL.md`: one
+//! endpoint per board, each owning its channels ([`ChannelSet`]). Each period the transport
+//! waits (up to the timeout) for every board's sensor frame and assembles the full
+//! [`SensorFrame`]; a board whose frame is missing is a loss for that board and its last values
+//! stay in the frame. It accepts frames only from the configured addresses, carrying that
+//! address's driver id and channels, intact and newer than that board's last one; everything
+//! else is counted per board in [`LinkStats`] and never acted on. No allocation per frame.
 
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
-use crc::{Crc, CRC_32_ISO_HDLC};
-
-use crate::messages::{ActuatorCommand, LegCommand, SensorFrame, MAX_ARM};
-use crate::{LinkStats, Transport, TransportError};
-
-pub const MAGIC: [u8; 4] = *b"BBOT";
-pub const VERSION: u8 = 1;
-pub const HEADER_LEN: usize = 24;
-pub const CRC_LEN: usize = 4;
-/// Payload of a sensor frame: 9 + 3 x 14 f64 and two u32.
-pub const SENSOR_PAYLOAD: usize = 8 * (9 + 3 * MAX_ARM) + 8;
-/// Payload of a command: 3 + 14 f64, the leg command and a reserved u32.
-pub const COMMAND_PAYLOAD: usize = 8 * (3 + MAX_ARM) + 8;
-pub const SENSOR_FRAME_LEN: usize = HEADER_LEN + SENSOR_PAYLOAD + CRC_LEN;
-pub const COMMAND_FRAME_LEN: usize = HEADER_LEN + COMMAND_PAYLOAD + CRC_LEN;
-/// Largest datagram either side accepts (anything longer is corrupt).
-pub const MAX_DATAGRAM: usize = 1024;
-
-const CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
-
-/// Frame kinds.
-#[repr(u8)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Kind {
-    /// Driver -> daemon: one reading of every sensor.
-    Sensors = 1,
-    /// Daemon -> driver: the commands of one period.
-    Command = 2,
-}
-
-/// Why a datagram was refused.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
-pub enum FrameError {
-    #[error("length {got}, expected {expected}")]
-    Length { got: usize, expected: usize },
-    #[error("bad magic")]
-    Magic,
-    #[error("protocol version {0}, expected 1")]
-    Version(u8),
-    #[error("frame kind {0}")]
-    Kind(u8),
-    #[error("CRC mismatch")]
-    Crc,
-}
-
-struct Writer<'a> {
-    buf: &'a mut [u8],
-    at: usize,
-}
-
-impl Writer<'_> {
-    fn bytes(&mut self, b: &[u8]) {
-        if let Some(dst) = self.buf.get_mut(self.at..self.at + b.len()) {
-            dst.copy_from_slice(b);
-        }
-        self.at += b.len();
-    }
-    fn f64s(&mut self, v: &[f64]) {
-        for x in v {
-            self.bytes(&x.to_le_bytes());
-        }
-    }
-}
-
-struct Reader<'a> {
-    buf: &'a [u8],
-    at: usize,
-}
-
-impl Reader<'_> {
-    fn take<const N: usize>(&mut self) -> [u8; N] {
-        let mut out = [0u8; N];
-        if let Some(src) = self.buf.get(self.at..self.at + N) {
-            out.copy_from_slice(src);
-        }
-        self.at += N;
-        out
-    }
-    fn f64(&mut self) -> f64 {
-        f64::from_le_bytes(self.take())
-    }
-    fn u32(&mut self) -> u32 {
-        u32::from_le_bytes(self.take())
-    }
-    fn u64(&mut self) -> u64 {
-        u64::from_le_bytes(self.take())
-    }
-    fn f64s(&mut self, out: &mut [f64]) {
-        for x in out {
-            *x = self.f64();
-        }
-    }
-}
-
-fn header(w: &mut Writer<'_>, kind: Kind, payload: usize, seq: u64, stamp_ns: u64) {
-    w.bytes(&MAGIC);
-    w.bytes(&[VERSION, kind as u8]);
-    w.bytes(&(payload as u16).to_le_bytes());
-    w.bytes(&seq.to_le_bytes());
-    w.bytes(&stamp_ns.to_le_bytes());
-}
-
-fn seal(buf: &mut [u8], len: usize) -> usize {
-    let body = len - CRC_LEN;
-    let crc = CRC32.checksum(buf.get(..body).unwrap_or(&[]));
-    if let Some(dst) = buf.get_mut(body..len) {
-        dst.copy_from_slice(&crc.to_le_bytes());
-    }
-    len
-}
-
-/// Check the envelope of a datagram; returns (sequence, timestamp ns) and the payload reader.
-fn open(buf: &[u8], kind: Kind, expected: usize) -> Result<(u64, u64, Reader<'_>), FrameError> {
-    if buf.len() != expected {
-        return Err(FrameError::Length { got: buf.len(), expected });
-    }
-    let body = expected - CRC_LEN;
-    let mut r = Reader { buf, at: 0 };
-    if r.take::<4>() != MAGIC {
-        return Err(FrameError::Magic);
-    }
-    let [version, k] = r.take::<2>();
-    if version != VERSION {
-        return Err(FrameError::Version(version));
-    }
-    if k != kind as u8 {
-        return Err(FrameError::Kind(k));
-    }
-    let payload = u16::from_le_bytes(r.take()) as usize;
-    if payload != expected - HEADER_LEN - CRC_LEN {
-        return Err(FrameError::Length { got: payload + HEADER_LEN + CRC_LEN, expected });
-    }
-    let crc = buf.get(body..expected).and_then(|b| <[u8; 4]>::try_from(b).ok()).map(u32::from_le_bytes);
-    if crc != Some(CRC32.checksum(buf.get(..body).unwrap_or(&[]))) {
-        return Err(FrameError::Crc);
-    }
-    let seq = r.u64();
-    let stamp = r.u64();
-    Ok((seq, stamp, r))
-}
-
-/// Encode a sensor frame (driver side) into `buf`; returns the datagram length.
-pub fn encode_sensors(f: &SensorFrame, seq: u64, stamp_ns: u64, buf: &mut [u8; MAX_DATAGRAM]) -> usize {
-    let mut w = Writer { buf, at: 0 };
-    header(&mut w, Kind::Sensors, SENSOR_PAYLOAD, seq, stamp_ns);
-    w.f64s(&[f.t]);
-    w.f64s(&f.lean);
-    w.f64s(&[f.yaw]);
-    w.f64s(&f.rate);
-    w.f64s(&f.ball_angle);
-    w.bytes(&f.n_arm.to_le_bytes());
-    w.bytes(&f.legs_deployed.to_le_bytes());
-    w.f64s(&f.arm_position);
-    w.f64s(&f.arm_position_incremental);
-    w.f64s(&f.arm_torque);
-    seal(buf, SENSOR_FRAME_LEN)
-}
-
-/// Decode a sensor frame; the frame's `seq` is the datagram's sequence number.
-pub fn decode_sensors(buf: &[u8]) -> Result<(SensorFrame, u64), FrameError> {
-    let (seq, stamp, mut r) = open(buf, Kind::Sensors, SENSOR_FRAME_LEN)?;
-    let mut f = SensorFrame { seq, ..SensorFrame::default() };
-    f.t = r.f64();
-    r.f64s(&mut f.lean);
-    f.yaw = r.f64();
-    r.f64s(&mut f.rate);
-    r.f64s(&mut f.ball_angle);
-    f.n_arm = r.u32().min(MAX_ARM as u32);
-    f.legs_deployed = r.u32();
-    r.f64s(&mut f.arm_position);
-    r.f64s(&mut f.arm_position_incremental);
-    r.f64s(&mut f.arm_torque);
-    Ok((f, stamp))
-}
-
-/// Encode a command (daemon side).
-pub fn encode_command(c: &ActuatorCommand, seq: u64, stamp_ns: u64, buf: &mut [u8; MAX_DATAGRAM]) -> usize {
-    let mut w = Writer { buf, at: 0 };
-    header(&mut w, Kind::Command, COMMAND_PAYLOAD, seq, stamp_ns);
-    w.f64s(&c.drive);
-    w.f64s(&[c.yaw]);
-    w.f64s(&c.arm);
-    w.bytes(&(c.legs as u32).to_le_bytes());
-    w.bytes(&0u32.to_le_bytes());
-    seal(buf, COMMAND_FRAME_LEN)
-}
-
-/// Decode a command; returns it with its sequence number.
-pub fn decode_command(buf: &[u8]) -> Result<(ActuatorCommand, u64), FrameError> {
-    let (seq, _stamp, mut r) = open(buf, Kind::Command, COMMAND_FRAME_LEN)?;
-    let mut c = ActuatorCommand { seq, ..ActuatorCommand::default() };
-    r.f64s(&mut c.drive);
-    c.yaw = r.f64();
-    r.f64s(&mut c.arm);
-    c.legs = match r.u32() {
-        1 => LegCommand::Deploy,
-        2 => LegCommand::Retract,
-        _ => LegCommand::Keep,
-    };
-    Ok((c, seq))
-}
+pub use crate::frames::{decode_command, decode_sensors, encode_command, encode_sensors, open, ChannelSet, FrameError, Header, Kind, MAX_DATAGRAM, VERSION};
+use crate::messages::{ActuatorCommand, SensorFrame, MAX_ARM};
+use crate::{DriverLinks, LinkStats, Transport, TransportError, MAX_DRIVERS};
 
 /// Block until `socket` is readable or `timeout` passes (ppoll: nanosecond timeouts, unlike
 /// SO_RCVTIMEO's jiffies).
@@ -219,97 +23,198 @@ pub fn wait_readable(socket: &UdpSocket, timeout: Duration) {
     unsafe { libc::ppoll(&mut fd, 1, &ts, std::ptr::null()) };
 }
 
-/// Drivers one transport talks to.
-pub const MAX_DRIVERS: usize = 8;
+/// One driver board as the link knows it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DriverSpec {
+    /// The board's id (0..16), carried in every frame.
+    pub id: u8,
+    pub address: SocketAddr,
+    pub channels: ChannelSet,
+}
+
+/// Why the link could not be opened.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum UdpError {
+    #[error("cannot bind {addr}: {reason}")]
+    Bind { addr: SocketAddr, reason: String },
+    #[error("{count} drivers configured; 1 to 16")]
+    DriverCount { count: usize },
+    #[error("driver id {id} is beyond 15")]
+    IdRange { id: u8 },
+    #[error("driver id {id} is given twice")]
+    DuplicateId { id: u8 },
+    #[error("driver address {address} is given twice")]
+    DuplicateAddress { address: SocketAddr },
+    #[error("driver {id} owns no channel")]
+    NoChannels { id: u8 },
+    #[error("channel mask {mask:#x} of driver {id} is owned by another driver too")]
+    SharedChannels { id: u8, mask: u32 },
+    #[error("channel mask {mask:#x} is owned by no driver")]
+    Unowned { mask: u32 },
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Peer {
+    spec: DriverSpec,
+    last_seq: Option<u64>,
+    /// A frame arrived this period.
+    fresh: bool,
+    /// A frame arrived since the link opened.
+    heard: bool,
+    link: LinkStats,
+}
 
 /// The daemon's end of the link.
 pub struct UdpTransport {
     socket: UdpSocket,
-    drivers: [Option<SocketAddr>; MAX_DRIVERS],
+    peers: [Option<Peer>; MAX_DRIVERS],
+    n: usize,
+    /// Index of the board owning the base channels (IMU, drive encoders).
+    base: usize,
+    /// The assembled frame: every board's newest values.
+    frame: SensorFrame,
     timeout: Duration,
     period: f64,
-    last_seq: Option<u64>,
     seq: u64,
     origin: Instant,
     link: LinkStats,
     buf: [u8; MAX_DATAGRAM],
 }
 
-/// Why the link could not be opened.
-#[derive(Debug, thiserror::Error)]
-pub enum UdpError {
-    #[error("cannot bind {addr}: {reason}")]
-    Bind { addr: SocketAddr, reason: String },
-    #[error("{count} drivers configured; at most 8")]
-    TooManyDrivers { count: usize },
-    #[error("no driver configured")]
-    NoDriver,
+/// Check a layout: 1..=16 boards, distinct ids (< 16) and addresses, disjoint channel sets
+/// that cover the base and the arm joints `0..n_arm` exactly.
+pub fn check_layout(drivers: &[DriverSpec], n_arm: usize) -> Result<usize, UdpError> {
+    if drivers.is_empty() || drivers.len() > MAX_DRIVERS {
+        return Err(UdpError::DriverCount { count: drivers.len() });
+    }
+    let mut owned = ChannelSet::EMPTY;
+    for (i, d) in drivers.iter().enumerate() {
+        if usize::from(d.id) >= MAX_DRIVERS {
+            return Err(UdpError::IdRange { id: d.id });
+        }
+        let earlier = drivers.get(..i).unwrap_or(&[]);
+        if earlier.iter().any(|e| e.id == d.id) {
+            return Err(UdpError::DuplicateId { id: d.id });
+        }
+        if earlier.iter().any(|e| e.address == d.address) {
+            return Err(UdpError::DuplicateAddress { address: d.address });
+        }
+        if d.channels.is_empty() {
+            return Err(UdpError::NoChannels { id: d.id });
+        }
+        let shared = owned.intersection(d.channels);
+        if !shared.is_empty() {
+            return Err(UdpError::SharedChannels { id: d.id, mask: shared.bits() });
+        }
+        owned = owned.union(d.channels);
+    }
+    let all = ChannelSet::BASE.union(ChannelSet::joints_below(n_arm));
+    let missing = all.bits() & !owned.bits();
+    if missing != 0 {
+        return Err(UdpError::Unowned { mask: missing });
+    }
+    let extra = owned.bits() & !all.bits();
+    if extra != 0 {
+        return Err(UdpError::SharedChannels { id: drivers.iter().find(|d| d.channels.bits() & extra != 0).map_or(0, |d| d.id), mask: extra });
+    }
+    Ok(drivers.iter().position(|d| d.channels.has_base()).unwrap_or(0))
 }
 
 impl UdpTransport {
-    /// Bind `bind`; accept frames from `drivers` only; a read waits at most `timeout`.
-    pub fn new(bind: SocketAddr, drivers: &[SocketAddr], timeout: Duration, period: f64) -> Result<UdpTransport, UdpError> {
-        if drivers.len() > MAX_DRIVERS {
-            return Err(UdpError::TooManyDrivers { count: drivers.len() });
-        }
-        if drivers.is_empty() {
-            return Err(UdpError::NoDriver);
-        }
+    /// Bind `bind`; talk to `drivers` only (a valid layout for `n_arm` arm joints); a read
+    /// waits at most `timeout` for the boards' frames of a period.
+    pub fn new(bind: SocketAddr, drivers: &[DriverSpec], n_arm: usize, timeout: Duration, period: f64) -> Result<UdpTransport, UdpError> {
+        let base = check_layout(drivers, n_arm.min(MAX_ARM))?;
         let socket = UdpSocket::bind(bind).map_err(|e| UdpError::Bind { addr: bind, reason: e.to_string() })?;
         socket.set_nonblocking(true).map_err(|e| UdpError::Bind { addr: bind, reason: e.to_string() })?;
-        let mut list = [None; MAX_DRIVERS];
-        for (slot, d) in list.iter_mut().zip(drivers) {
-            *slot = Some(*d);
+        let mut peers = [None; MAX_DRIVERS];
+        for (slot, d) in peers.iter_mut().zip(drivers) {
+            *slot = Some(Peer { spec: *d, last_seq: None, fresh: false, heard: false, link: LinkStats::default() });
         }
-        Ok(UdpTransport { socket, drivers: list, timeout, period, last_seq: None, seq: 0, origin: Instant::now(), link: LinkStats::default(), buf: [0; MAX_DATAGRAM] })
+        let frame = SensorFrame { n_arm: n_arm.min(MAX_ARM) as u32, ..SensorFrame::default() };
+        Ok(UdpTransport { socket, peers, n: drivers.len(), base, frame, timeout, period, seq: 0, origin: Instant::now(), link: LinkStats::default(), buf: [0; MAX_DATAGRAM] })
     }
 
     pub fn local_addr(&self) -> Option<SocketAddr> {
         self.socket.local_addr().ok()
     }
 
-    /// Judge one datagram: `Some(frame)` when it is to be acted on.
-    fn judge(&mut self, len: usize, from: SocketAddr) -> Option<SensorFrame> {
-        if !self.drivers.contains(&Some(from)) {
+    /// Every board has sent at least one acceptable frame.
+    pub fn all_heard(&self) -> bool {
+        self.peers.iter().flatten().all(|p| p.heard)
+    }
+
+    /// Forget the counters (after the start-up wait for the boards).
+    pub fn clear_link(&mut self) {
+        self.link = LinkStats::default();
+        for p in self.peers.iter_mut().flatten() {
+            p.link = LinkStats::default();
+        }
+    }
+
+    /// Judge one datagram and apply it when acceptable.
+    fn judge(&mut self, len: usize, from: SocketAddr) {
+        let Some(peer) = self.peers.iter_mut().flatten().find(|p| p.spec.address == from) else {
             self.link.foreign += 1;
-            return None;
+            return;
+        };
+        let Ok(frame) = open(self.buf.get(..len).unwrap_or(&[]), Kind::Sensors) else {
+            peer.link.corrupt += 1;
+            self.link.corrupt += 1;
+            return;
+        };
+        let h = frame.header;
+        if h.driver != peer.spec.id {
+            // From a board's address but claiming another board: miswired or spoofed.
+            peer.link.foreign += 1;
+            self.link.foreign += 1;
+            return;
         }
-        match decode_sensors(self.buf.get(..len).unwrap_or(&[])) {
-            Err(_) => {
-                self.link.corrupt += 1;
-                None
-            }
-            Ok((f, _)) if self.last_seq.is_some_and(|last| f.seq <= last) => {
-                self.link.replayed += 1;
-                None
-            }
-            Ok((f, _)) => {
-                self.last_seq = Some(f.seq);
-                Some(f)
-            }
+        if h.channels != peer.spec.channels {
+            // The board and the config disagree on what it owns: its layout cannot be read.
+            peer.link.corrupt += 1;
+            self.link.corrupt += 1;
+            return;
         }
+        if peer.last_seq.is_some_and(|last| h.seq <= last) {
+            peer.link.replayed += 1;
+            self.link.replayed += 1;
+            return;
+        }
+        peer.last_seq = Some(h.seq);
+        peer.fresh = true;
+        peer.heard = true;
+        peer.link.received += 1;
+        self.link.received += 1;
+        frame.sensors_into(&mut self.frame);
+        if h.channels.has_base() {
+            self.frame.seq = h.seq;
+        }
+    }
+
+    fn all_fresh(&self) -> bool {
+        self.peers.iter().flatten().all(|p| p.fresh)
     }
 }
 
 impl Transport for UdpTransport {
-    /// The newest acceptable frame within the deadline.
+    /// The assembled frame once every board's frame of this period arrived, or at the
+    /// deadline with the missing boards' last values; without the base board's frame (no
+    /// fresh IMU to balance on) the period is lost as a whole.
     fn read(&mut self) -> Result<SensorFrame, TransportError> {
         let deadline = Instant::now() + self.timeout;
-        let mut got = None;
+        for p in self.peers.iter_mut().flatten() {
+            p.fresh = false;
+        }
         loop {
-            // Everything queued, newest acceptable frame kept.
             loop {
                 match self.socket.recv_from(&mut self.buf) {
-                    Ok((len, from)) => {
-                        if let Some(f) = self.judge(len, from) {
-                            got = Some(f);
-                        }
-                    }
+                    Ok((len, from)) => self.judge(len, from),
                     Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
                     Err(_) => break,
                 }
             }
-            if got.is_some() {
+            if self.all_fresh() {
                 break;
             }
             match deadline.checked_duration_since(Instant::now()) {
@@ -317,26 +222,24 @@ impl Transport for UdpTransport {
                 _ => break,
             }
         }
-        match got {
-            Some(f) => {
-                self.link.received += 1;
-                Ok(f)
-            }
-            None => {
-                self.link.lost += 1;
-                Err(TransportError::Timeout)
-            }
+        for p in self.peers.iter_mut().flatten().filter(|p| !p.fresh) {
+            p.link.lost += 1;
+            self.link.lost += 1;
+        }
+        match self.peers.get(self.base).copied().flatten() {
+            Some(base) if base.fresh => Ok(self.frame),
+            _ => Err(TransportError::Timeout),
         }
     }
 
-    /// The command to every driver (each takes its own joints).
+    /// Each board its own command frame with its channels only.
     fn write(&mut self, command: &ActuatorCommand) -> Result<(), TransportError> {
         self.seq += 1;
         let stamp = u64::try_from(self.origin.elapsed().as_nanos()).unwrap_or(u64::MAX);
-        let len = encode_command(command, self.seq, stamp, &mut self.buf);
-        for d in self.drivers.iter().flatten() {
-            // A full socket buffer drops this command: the driver reuses the last one.
-            let _ = self.socket.send_to(self.buf.get(..len).unwrap_or(&[]), d);
+        for p in self.peers.iter().flatten() {
+            let len = encode_command(p.spec.id, p.spec.channels, command, self.seq, stamp, &mut self.buf);
+            // A full socket buffer drops this command: the board reuses its last one.
+            let _ = self.socket.send_to(self.buf.get(..len).unwrap_or(&[]), p.spec.address);
         }
         Ok(())
     }
@@ -348,6 +251,16 @@ impl Transport for UdpTransport {
     fn link(&self) -> LinkStats {
         self.link
     }
+
+    fn drivers(&self) -> DriverLinks {
+        let mut d = DriverLinks { n: self.n, base: self.base, ..DriverLinks::default() };
+        for (slot, p) in d.links.iter_mut().zip(self.peers.iter()) {
+            if let Some(p) = p {
+                *slot = p.link;
+            }
+        }
+        d
+    }
 }
 
 #[cfg(test)]
@@ -358,78 +271,140 @@ mod tests {
         let mut f = SensorFrame { t: 1.25, lean: [0.01, -0.02], yaw: 0.3, rate: [0.1, 0.2, 0.3], ball_angle: [4.0, -5.0], n_arm: 14, legs_deployed: 1, ..SensorFrame::default() };
         for i in 0..MAX_ARM {
             f.arm_position[i] = i as f64 * 0.1;
-            f.arm_position_incremental[i] = i as f64 * 0.11;
             f.arm_torque[i] = -(i as f64);
         }
         f
     }
 
-    #[test]
-    fn frame_lengths_match_protocol_md() {
-        assert_eq!((SENSOR_PAYLOAD, SENSOR_FRAME_LEN, COMMAND_PAYLOAD, COMMAND_FRAME_LEN), (416, 444, 144, 172));
-        let doc = include_str!("../PROTOCOL.md");
-        assert!(doc.contains("416 for kind 1, 144 for kind 2") && doc.contains("Sensor frame: 444 bytes. Command frame: 172 bytes."));
+    fn ok<T, E: std::fmt::Display>(r: Result<T, E>) -> T {
+        r.unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    fn sock() -> (UdpSocket, SocketAddr) {
+        let s = ok(UdpSocket::bind("127.0.0.1:0"));
+        let a = ok(s.local_addr());
+        (s, a)
+    }
+
+    fn spec(id: u8, address: SocketAddr, channels: ChannelSet) -> DriverSpec {
+        DriverSpec { id, address, channels }
     }
 
     #[test]
-    fn frames_round_trip_bit_for_bit() {
-        let mut buf = [0u8; MAX_DATAGRAM];
-        let n = encode_sensors(&frame(), 42, 7, &mut buf);
-        assert_eq!(n, SENSOR_FRAME_LEN);
-        let (f, stamp) = decode_sensors(&buf[..n]).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!((f, stamp), (SensorFrame { seq: 42, ..frame() }, 7));
-        let c = ActuatorCommand { seq: 0, drive: [1.0, -2.0], yaw: 0.5, arm: [0.25; MAX_ARM], legs: LegCommand::Retract };
-        let n = encode_command(&c, 9, 0, &mut buf);
-        assert_eq!(decode_command(&buf[..n]).unwrap_or_else(|e| panic!("{e}")), (ActuatorCommand { seq: 9, ..c }, 9));
+    fn a_layout_owns_every_channel_exactly_once() {
+        let a: Vec<SocketAddr> = (0..3).map(|k| ok(format!("127.0.0.1:{}", 47200 + k).parse())).collect();
+        let left = ChannelSet::joints_below(7);
+        let right = ChannelSet::from_bits(ChannelSet::joints_below(14).bits() & !left.bits()).unwrap_or_else(|| panic!("mask"));
+        let good = [spec(0, a[0], ChannelSet::BASE), spec(1, a[1], left), spec(2, a[2], right)];
+        assert_eq!(check_layout(&good, 14), Ok(0));
+        let mut l = good;
+        l[2].id = 1;
+        assert_eq!(check_layout(&l, 14), Err(UdpError::DuplicateId { id: 1 }));
+        let mut l = good;
+        l[2].address = a[0];
+        assert_eq!(check_layout(&l, 14), Err(UdpError::DuplicateAddress { address: a[0] }));
+        let mut l = good;
+        l[2].channels = right.union(ChannelSet::BASE);
+        assert_eq!(check_layout(&l, 14), Err(UdpError::SharedChannels { id: 2, mask: 1 }));
+        assert_eq!(check_layout(&good[..2], 14), Err(UdpError::Unowned { mask: right.bits() }));
+        assert_eq!(check_layout(&good, 4), Err(UdpError::SharedChannels { id: 1, mask: ChannelSet::joints_below(14).bits() & !ChannelSet::joints_below(4).bits() }));
+        let mut l = good;
+        l[1].id = 16;
+        assert_eq!(check_layout(&l, 14), Err(UdpError::IdRange { id: 16 }));
+        assert_eq!(check_layout(&[], 14), Err(UdpError::DriverCount { count: 0 }));
     }
 
-    #[test]
-    fn every_single_bit_flip_is_caught() {
-        let mut buf = [0u8; MAX_DATAGRAM];
-        let n = encode_sensors(&frame(), 1, 0, &mut buf);
-        for bit in 0..n * 8 {
-            let mut b = buf;
-            b[bit / 8] ^= 1 << (bit % 8);
-            assert!(decode_sensors(&b[..n]).is_err(), "bit {bit}");
-        }
-        assert_eq!(decode_sensors(&buf[..n - 1]), Err(FrameError::Length { got: n - 1, expected: n }));
-        let mut b = buf;
-        b[4] = 2;
-        assert_eq!(decode_sensors(&b[..n]), Err(FrameError::Version(2)));
-        assert_eq!(decode_command(&buf[..n]).map(|_| ()), Err(FrameError::Length { got: n, expected: COMMAND_FRAME_LEN }));
+    /// A base board and one board for all arm joints, on loopback.
+    struct Bench {
+        t: UdpTransport,
+        to: SocketAddr,
+        base: UdpSocket,
+        arms: UdpSocket,
+        stranger: UdpSocket,
     }
 
-    #[test]
-    fn only_intact_newer_frames_from_a_configured_driver_are_accepted() {
-        let driver = UdpSocket::bind("127.0.0.1:0").unwrap_or_else(|e| panic!("{e}"));
-        let stranger = UdpSocket::bind("127.0.0.1:0").unwrap_or_else(|e| panic!("{e}"));
-        let daddr = driver.local_addr().unwrap_or_else(|e| panic!("{e}"));
-        let mut t = UdpTransport::new("127.0.0.1:0".parse().unwrap_or_else(|e| panic!("{e}")), &[daddr], Duration::from_millis(50), 0.002).unwrap_or_else(|e| panic!("{e}"));
+    fn bench() -> Bench {
+        let (base, ba) = sock();
+        let (arms, aa) = sock();
+        let (stranger, _) = sock();
+        let layout = [spec(0, ba, ChannelSet::BASE), spec(5, aa, ChannelSet::joints_below(14))];
+        let t = ok(UdpTransport::new(ok("127.0.0.1:0".parse()), &layout, 14, Duration::from_millis(30), 0.002));
         let to = t.local_addr().unwrap_or_else(|| panic!("no address"));
-        let mut buf = [0u8; MAX_DATAGRAM];
-        let send = |s: &UdpSocket, seq: u64, corrupt: bool| {
-            let mut b = buf;
-            let n = encode_sensors(&frame(), seq, 0, &mut b);
-            if corrupt {
-                b[30] ^= 0xff;
-            }
-            s.send_to(&b[..n], to).unwrap_or_else(|e| panic!("{e}"));
-        };
-        send(&driver, 5, false);
-        assert_eq!(t.read().map(|f| f.seq), Ok(5));
-        send(&stranger, 6, false);
-        send(&driver, 5, false);
-        send(&driver, 7, true);
-        assert_eq!(t.read(), Err(TransportError::Timeout));
-        assert_eq!(t.link(), LinkStats { received: 1, lost: 1, corrupt: 1, replayed: 1, foreign: 1 });
-        send(&driver, 8, false);
-        send(&driver, 9, false);
+        Bench { t, to, base, arms, stranger }
+    }
+
+    fn send(s: &UdpSocket, to: SocketAddr, id: u8, channels: ChannelSet, f: &SensorFrame, seq: u64, corrupt: bool) {
+        let mut b = [0u8; MAX_DATAGRAM];
+        let n = encode_sensors(id, channels, f, seq, 0, &mut b);
+        if corrupt {
+            b[40] ^= 0xff;
+        }
+        ok(s.send_to(&b[..n], to));
+    }
+
+    #[test]
+    fn the_frame_is_assembled_from_every_board_and_a_missing_board_keeps_its_last_values() {
+        let mut b = bench();
+        let arms = ChannelSet::joints_below(14);
+        send(&b.base, b.to, 0, ChannelSet::BASE, &frame(), 1, false);
+        send(&b.arms, b.to, 5, arms, &frame(), 1, false);
+        let f = ok(b.t.read());
+        assert_eq!(f, SensorFrame { seq: 1, arm_position_incremental: [0.0; MAX_ARM], ..frame() });
+        assert!(b.t.all_heard());
+        // The arm board misses a period: its values stay, its loss is its own.
+        let moved = SensorFrame { lean: [0.02, 0.0], arm_position: [9.0; MAX_ARM], ..frame() };
+        send(&b.base, b.to, 0, ChannelSet::BASE, &moved, 2, false);
+        let f = ok(b.t.read());
+        assert_eq!((f.lean, f.arm_position, f.seq), ([0.02, 0.0], frame().arm_position, 2));
+        let d = b.t.drivers();
+        assert_eq!((d.n, d.base), (2, 0));
+        assert_eq!(d.links[0], LinkStats { received: 2, ..LinkStats::default() });
+        assert_eq!(d.links[1], LinkStats { received: 1, lost: 1, ..LinkStats::default() });
+        // Without the base board the period is lost; the arm values that came are kept.
+        send(&b.arms, b.to, 5, arms, &moved, 2, false);
+        assert_eq!(b.t.read(), Err(TransportError::Timeout));
+        send(&b.base, b.to, 0, ChannelSet::BASE, &frame(), 3, false);
+        send(&b.arms, b.to, 5, arms, &moved, 3, false);
+        assert_eq!(ok(b.t.read()).arm_position, [9.0; MAX_ARM]);
+        assert_eq!(b.t.link(), LinkStats { received: 6, lost: 2, ..LinkStats::default() });
+    }
+
+    #[test]
+    fn only_intact_newer_frames_with_their_own_id_from_a_configured_board_are_accepted() {
+        let mut b = bench();
+        let arms = ChannelSet::joints_below(14);
+        send(&b.base, b.to, 0, ChannelSet::BASE, &frame(), 5, false);
+        send(&b.arms, b.to, 5, arms, &frame(), 5, false);
+        assert_eq!(ok(b.t.read()).seq, 5);
+        // Base: a stranger's copy, a replay, a corrupt one; arm board: a frame claiming to be
+        // the base, and one with the wrong channels.
+        let strange = SensorFrame { lean: [0.3, 0.3], ..frame() };
+        send(&b.stranger, b.to, 0, ChannelSet::BASE, &strange, 6, false);
+        send(&b.base, b.to, 0, ChannelSet::BASE, &strange, 5, false);
+        send(&b.base, b.to, 0, ChannelSet::BASE, &strange, 7, true);
+        send(&b.arms, b.to, 0, ChannelSet::BASE, &strange, 8, false);
+        send(&b.arms, b.to, 5, ChannelSet::joints_below(7), &strange, 9, false);
+        assert_eq!(b.t.read(), Err(TransportError::Timeout));
+        let d = b.t.drivers();
+        assert_eq!(d.links[0], LinkStats { received: 1, lost: 1, corrupt: 1, replayed: 1, foreign: 0 });
+        assert_eq!(d.links[1], LinkStats { received: 1, lost: 1, corrupt: 1, replayed: 0, foreign: 1 });
+        assert_eq!(b.t.link(), LinkStats { received: 2, lost: 2, corrupt: 2, replayed: 1, foreign: 2 }, "the stranger is foreign on no board");
+        // The newest queued frame wins; the arm board's sequence is its own.
+        send(&b.base, b.to, 0, ChannelSet::BASE, &frame(), 8, false);
+        send(&b.base, b.to, 0, ChannelSet::BASE, &strange, 9, false);
+        send(&b.arms, b.to, 5, arms, &frame(), 6, false);
         std::thread::sleep(Duration::from_millis(5));
-        assert_eq!(t.read().map(|f| f.seq), Ok(9), "the newest queued frame");
-        t.write(&ActuatorCommand::default()).unwrap_or_else(|e| panic!("{e}"));
-        driver.set_read_timeout(Some(Duration::from_secs(2))).unwrap_or_else(|e| panic!("{e}"));
-        let (n, from) = driver.recv_from(&mut buf).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(from, to);
-        assert_eq!(decode_command(&buf[..n]).map(|c| c.1), Ok(1));
+        let f = ok(b.t.read());
+        assert_eq!((f.seq, f.lean), (9, strange.lean), "the newest queued frame");
+        ok(b.t.write(&ActuatorCommand { drive: [1.0, 2.0], arm: [3.0; MAX_ARM], ..ActuatorCommand::default() }));
+        for (s, id, channels) in [(&b.base, 0, ChannelSet::BASE), (&b.arms, 5, arms)] {
+            ok(s.set_read_timeout(Some(Duration::from_secs(2))));
+            let mut buf = [0u8; MAX_DATAGRAM];
+            let (n, from) = ok(s.recv_from(&mut buf));
+            assert_eq!(from, b.to);
+            let (h, c) = ok(decode_command(&buf[..n]));
+            assert_eq!((h.driver, h.channels, h.seq), (id, channels, 1));
+            assert_eq!((c.drive, c.arm), if id == 0 { ([1.0, 2.0], [0.0; MAX_ARM]) } else { ([0.0; 2], [3.0; MAX_ARM]) });
+        }
     }
 }
