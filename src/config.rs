@@ -132,8 +132,10 @@ pub struct TransportConfig {
 pub struct UdpConfig {
     /// Local address the daemon binds.
     pub bind: SocketAddr,
-    /// How long a read waits for a sensor frame (ms).
+    /// How long a read waits for the first board's sensor frame of a period (ms).
     pub timeout_ms: f64,
+    /// From the period's first frame, how long a read waits for the other boards' (ms).
+    pub assembly_ms: f64,
     /// The drivers: only these peers are accepted.
     pub drivers: Vec<DriverEndpoint>,
 }
@@ -307,6 +309,9 @@ impl Config {
         if !(u.timeout_ms.is_finite() && u.timeout_ms > 0.0 && u.timeout_ms <= 1000.0) {
             return invalid("transport.udp.timeout_ms", &u.timeout_ms, "must be in (0, 1000] ms");
         }
+        if !(u.assembly_ms.is_finite() && u.assembly_ms > 0.0 && u.assembly_ms <= u.timeout_ms) {
+            return invalid("transport.udp.assembly_ms", &u.assembly_ms, "must be in (0, transport.udp.timeout_ms] ms");
+        }
         if self.transport.kind == TransportKind::Udp {
             self.udp_layout()?;
         }
@@ -381,6 +386,7 @@ mod tests {
             ("lean_limit_deg", "lean_limit_deg = nan", "supervisor.lean_limit_deg"),
             ("variant", "variant = \"3dof\"", "sim.variant"),
             ("timeout_ms", "timeout_ms = -1.0", "transport.udp.timeout_ms"),
+            ("assembly_ms", "assembly_ms = 4.0", "transport.udp.assembly_ms"),
             ("queue_ticks", "queue_ticks = 2", "log.queue_ticks"),
             ("prefix", "prefix = \"a b\"", "services.prefix"),
         ];

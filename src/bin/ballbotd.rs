@@ -103,7 +103,7 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
             let u = &config.transport.udp;
             let layout = config.udp_layout()?;
             let n_arm = 2 * ballbot::daemon::core::variant(&config).arm_dof();
-            let mut udp = UdpTransport::new(u.bind, &layout, n_arm, Duration::from_secs_f64(u.timeout_ms * 1e-3), config.period()).map_err(|e| DaemonError::Setup(e.to_string()))?;
+            let mut udp = UdpTransport::new(u.bind, &layout, n_arm, Duration::from_secs_f64(u.timeout_ms * 1e-3), Duration::from_secs_f64(u.assembly_ms * 1e-3), config.period()).map_err(|e| DaemonError::Setup(e.to_string()))?;
             let names: Vec<&str> = u.drivers.iter().map(|d| d.name.as_str()).collect();
             eprintln!("ballbotd: waiting for the {} driver boards ({}) on {}", layout.len(), names.join(", "), u.bind);
             let start = Instant::now();

@@ -74,6 +74,7 @@ pub struct UdpTransport {
     /// The assembled frame: every board's newest values.
     frame: SensorFrame,
     timeout: Duration,
+    assembly: Duration,
     period: f64,
     seq: u64,
     origin: Instant,
@@ -122,8 +123,11 @@ pub fn check_layout(drivers: &[DriverSpec], n_arm: usize) -> Result<usize, UdpEr
 
 impl UdpTransport {
     /// Bind `bind`; talk to `drivers` only (a valid layout for `n_arm` arm joints); a read
-    /// waits at most `timeout` for the boards' frames of a period.
-    pub fn new(bind: SocketAddr, drivers: &[DriverSpec], n_arm: usize, timeout: Duration, period: f64) -> Result<UdpTransport, UdpError> {
+    /// waits at most `timeout` for the first board's frame of a period, and from that frame
+    /// at most `assembly` for the others (the boards send at the same instant; a window
+    /// anchored on the period's first frame keeps a lost frame from pushing the loop out of
+    /// step with the boards).
+    pub fn new(bind: SocketAddr, drivers: &[DriverSpec], n_arm: usize, timeout: Duration, assembly: Duration, period: f64) -> Result<UdpTransport, UdpError> {
         let base = check_layout(drivers, n_arm.min(MAX_ARM))?;
         let socket = UdpSocket::bind(bind).map_err(|e| UdpError::Bind { addr: bind, reason: e.to_string() })?;
         socket.set_nonblocking(true).map_err(|e| UdpError::Bind { addr: bind, reason: e.to_string() })?;
@@ -132,7 +136,7 @@ impl UdpTransport {
             *slot = Some(Peer { spec: *d, last_seq: None, fresh: false, heard: false, link: LinkStats::default() });
         }
         let frame = SensorFrame { n_arm: n_arm.min(MAX_ARM) as u32, ..SensorFrame::default() };
-        Ok(UdpTransport { socket, peers, n: drivers.len(), base, frame, timeout, period, seq: 0, origin: Instant::now(), link: LinkStats::default(), buf: [0; MAX_DATAGRAM] })
+        Ok(UdpTransport { socket, peers, n: drivers.len(), base, frame, timeout, assembly: assembly.min(timeout), period, seq: 0, origin: Instant::now(), link: LinkStats::default(), buf: [0; MAX_DATAGRAM] })
     }
 
     pub fn local_addr(&self) -> Option<SocketAddr> {
@@ -202,7 +206,8 @@ impl Transport for UdpTransport {
     /// deadline with the missing boards' last values; without the base board's frame (no
     /// fresh IMU to balance on) the period is lost as a whole.
     fn read(&mut self) -> Result<SensorFrame, TransportError> {
-        let deadline = Instant::now() + self.timeout;
+        let mut deadline = Instant::now() + self.timeout;
+        let mut window = false;
         for p in self.peers.iter_mut().flatten() {
             p.fresh = false;
         }
@@ -216,6 +221,11 @@ impl Transport for UdpTransport {
             }
             if self.all_fresh() {
                 break;
+            }
+            if !window && self.peers.iter().flatten().any(|p| p.fresh) {
+                // The period's first frame is here: the others have the assembly window.
+                window = true;
+                deadline = deadline.min(Instant::now() + self.assembly);
             }
             match deadline.checked_duration_since(Instant::now()) {
                 Some(left) if !left.is_zero() => wait_readable(&self.socket, left),
@@ -328,7 +338,7 @@ mod tests {
         let (arms, aa) = sock();
         let (stranger, _) = sock();
         let layout = [spec(0, ba, ChannelSet::BASE), spec(5, aa, ChannelSet::joints_below(14))];
-        let t = ok(UdpTransport::new(ok("127.0.0.1:0".parse()), &layout, 14, Duration::from_millis(30), 0.002));
+        let t = ok(UdpTransport::new(ok("127.0.0.1:0".parse()), &layout, 14, Duration::from_millis(30), Duration::from_millis(20), 0.002));
         let to = t.local_addr().unwrap_or_else(|| panic!("no address"));
         Bench { t, to, base, arms, stranger }
     }
