@@ -401,6 +401,22 @@ fn board_counts(path: &Path) -> Vec<(String, [u64; 4])> {
     v["drivers"].as_array().unwrap_or_else(|| panic!("no drivers in {v}")).iter().map(|d| (d["name"].as_str().unwrap_or_default().to_owned(), [c(d, "lost"), c(d, "corrupt"), c(d, "replayed"), c(d, "foreign")])).collect()
 }
 
+/// The ticks at which board `name` lost a frame (its lost counter rose).
+fn board_lost_ticks(path: &Path, name: &str) -> Vec<u64> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
+    let mut last = 0;
+    let mut out = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap_or_else(|e| panic!("{e}")).filter_map(Result::ok).filter(|m| m.channel.topic == "/supervisor") {
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_else(|e| panic!("{e}"));
+        let lost = v["drivers"].as_array().into_iter().flatten().find(|d| d["name"] == name).and_then(|d| d["lost"].as_u64()).unwrap_or(0);
+        if lost > last {
+            out.push(v["tick"].as_u64().unwrap_or(0));
+        }
+        last = lost;
+    }
+    out
+}
+
 /// The `/events` entries naming a driver board: (tick, fault, board).
 fn board_events(path: &Path) -> Vec<(u64, String, String)> {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
@@ -505,8 +521,13 @@ fn a_200_ms_blackout_of_the_right_elbow_board_alone_holds_station_then_lowers_th
     let lost = |n: &str| boards.iter().find(|b| b.0 == n).map_or(0, |b| b.1[0]);
     assert!(lost("right_j4") >= 20 && lost("right_j4") <= 130, "{boards:?}");
     assert!(boards.iter().filter(|b| b.0 != "right_j4").all(|b| b.1[0] < 10), "{boards:?}");
-    let t_stop = stop.0 as f64 * 0.002;
-    println!("FAULT | one joint board (right_j4) blacked out 200 ms over UDP | safe stop: hold station 1 s, then legs | stop at {t_stop:.3} s, blackout from 3.5 s");
+    // The board's own run of lost frames, tick by tick: exactly max_lost_frames at the stop.
+    let runs = board_lost_ticks(&log, "right_j4");
+    let run: Vec<u64> = runs.iter().copied().filter(|&k| k <= stop.0).rev().enumerate().take_while(|(i, k)| *k == stop.0 - *i as u64).map(|(_, k)| k).collect();
+    assert_eq!(run.len(), 20, "right_j4's lost run before the stop");
+    let wall = |k: u64| received.iter().find(|r| r.0 == k).map_or(0, |r| r.2);
+    let react_ms = (wall(stop.0) - wall(run.last().copied().unwrap_or(stop.0))) as f64 * 1e-6 + 2.0;
+    println!("FAULT | one joint board (right_j4) blacked out 200 ms over UDP | safe stop: hold station 1 s, then legs | {react_ms:.1} ms from its first lost frame (20 lost in a row)");
     let _ = driver_output(driver);
     let _ = std::fs::remove_dir_all(&dir);
 }
