@@ -156,6 +156,7 @@ pub const MAX_EVENTS: usize = 8;
 /// Counters of every fault since start.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct FaultCounts {
+    /// Frames lost: per driver board on a link with boards (their sum), else periods.
     pub lost: u64,
     pub corrupt: u64,
     pub replayed: u64,

@@ -533,6 +533,21 @@ fn a_200_ms_blackout_of_the_right_elbow_board_alone_holds_station_then_lowers_th
 }
 
 #[test]
+fn the_daemon_does_not_start_without_every_board_and_names_the_silent_one() {
+    let dir = scratch("udp-missing-board");
+    let cfg = udp_config(&dir);
+    let served = ["base", "left_j1", "left_j2", "left_j3", "left_j4", "left_j5", "left_j6", "left_j7", "right_j1", "right_j2", "right_j3", "right_j4", "right_j5", "right_j6"].join(",");
+    let driver = fakedriver(&cfg, &["--boards", &served, "--duration", "60"]);
+    let mut d = spawn(&cfg, &["--duration", "2"], &[]);
+    let status = d.wait_exit(Duration::from_secs(30));
+    assert_eq!(status.code(), Some(1), "{}", d.seen.join("\n"));
+    let err = d.seen.iter().find(|l| l.contains("no sensor frame")).cloned().unwrap_or_else(|| panic!("{}", d.seen.join("\n")));
+    assert!(err.ends_with("from the driver boards right_j7"), "{err}");
+    let _ = driver_output(driver);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn forged_replayed_corrupt_and_misaddressed_frames_are_counted_and_ignored() {
     let dir = scratch("udp-forged");
     let cfg = udp_config(&dir);

@@ -51,6 +51,8 @@ pub enum UdpError {
     SharedChannels { id: u8, mask: u32 },
     #[error("channel mask {mask:#x} is owned by no driver")]
     Unowned { mask: u32 },
+    #[error("driver {id} owns channels {mask:#x} the robot does not have")]
+    NoSuchChannels { id: u8, mask: u32 },
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -116,7 +118,7 @@ pub fn check_layout(drivers: &[DriverSpec], n_arm: usize) -> Result<usize, UdpEr
     }
     let extra = owned.bits() & !all.bits();
     if extra != 0 {
-        return Err(UdpError::SharedChannels { id: drivers.iter().find(|d| d.channels.bits() & extra != 0).map_or(0, |d| d.id), mask: extra });
+        return Err(UdpError::NoSuchChannels { id: drivers.iter().find(|d| d.channels.bits() & extra != 0).map_or(0, |d| d.id), mask: extra });
     }
     Ok(drivers.iter().position(|d| d.channels.has_base()).unwrap_or(0))
 }
@@ -317,7 +319,7 @@ mod tests {
         l[2].channels = right.union(ChannelSet::BASE);
         assert_eq!(check_layout(&l, 14), Err(UdpError::SharedChannels { id: 2, mask: 1 }));
         assert_eq!(check_layout(&good[..2], 14), Err(UdpError::Unowned { mask: right.bits() }));
-        assert_eq!(check_layout(&good, 4), Err(UdpError::SharedChannels { id: 1, mask: ChannelSet::joints_below(14).bits() & !ChannelSet::joints_below(4).bits() }));
+        assert_eq!(check_layout(&good, 4), Err(UdpError::NoSuchChannels { id: 1, mask: ChannelSet::joints_below(14).bits() & !ChannelSet::joints_below(4).bits() }));
         let mut l = good;
         l[1].id = 16;
         assert_eq!(check_layout(&l, 14), Err(UdpError::IdRange { id: 16 }));
