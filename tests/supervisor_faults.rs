@@ -4,7 +4,7 @@
 use ballbot::config::Config;
 use ballbot::daemon::core::{CommandError, Core, Record, Target, TickInputs};
 use ballbot::supervisor::{Cause, EventKind, Fault, Mode, Request};
-use ballbot_io::{ActuatorCommand, LinkStats, SensorFrame, SimTransport, Transport, TransportError};
+use ballbot_io::{ActuatorCommand, DriverLinks, LinkStats, SensorFrame, SimTransport, Transport, TransportError};
 use ballbot_sim::{Sim, SimConfig, Variant};
 
 const PERIOD: f64 = 0.002;
@@ -28,7 +28,13 @@ enum Injection {
     Push([f64; 6], f64),
     /// The same push on both shoulders (left_link1, right_link1).
     ShoulderPush([f64; 6], f64),
+    /// Three driver boards (base, left arm, right arm): the right arm's frames are lost, its
+    /// joints keep their last readings.
+    RightArmBoardSilence,
 }
+
+/// The right arm's joints on a 7-DOF robot.
+const RIGHT_ARM: std::ops::Range<usize> = 7..14;
 
 struct Faulty {
     inner: SimTransport,
@@ -38,6 +44,7 @@ struct Faulty {
     link: LinkStats,
     frozen: Option<SensorFrame>,
     rng: u64,
+    boards: DriverLinks,
 }
 
 impl Faulty {
@@ -53,6 +60,15 @@ impl Faulty {
 impl Transport for Faulty {
     fn read(&mut self) -> Result<SensorFrame, TransportError> {
         let mut f = self.inner.read()?;
+        let silent_board = self.active() && self.injection == Injection::RightArmBoardSilence;
+        let n = self.boards.n;
+        for (i, b) in self.boards.links.iter_mut().take(n).enumerate() {
+            if silent_board && i == 2 {
+                b.lost += 1;
+            } else {
+                b.received += 1;
+            }
+        }
         if !self.active() {
             self.link.received += 1;
             return Ok(f);
@@ -88,6 +104,14 @@ impl Transport for Faulty {
                     }
                 }
             }
+            Injection::RightArmBoardSilence => {
+                let frozen = *self.frozen.get_or_insert(f);
+                for j in RIGHT_ARM {
+                    f.arm_position[j] = frozen.arm_position[j];
+                    f.arm_position_incremental[j] = frozen.arm_position_incremental[j];
+                    f.arm_torque[j] = frozen.arm_torque[j];
+                }
+            }
             Injection::None => {}
         }
         self.link.received += 1;
@@ -102,6 +126,9 @@ impl Transport for Faulty {
     }
     fn link(&self) -> LinkStats {
         self.link
+    }
+    fn drivers(&self) -> DriverLinks {
+        self.boards
     }
 }
 
@@ -118,7 +145,8 @@ fn core(injection: Injection, window: (u64, u64)) -> Core<Faulty> {
     // The robot starts standing on its legs.
     sim.deploy_legs();
     let inner = SimTransport::new(sim, PERIOD).unwrap_or_else(|e| panic!("{e}"));
-    let t = Faulty { inner, injection, window, tick: 0, link: LinkStats::default(), frozen: None, rng: 7 };
+    let boards = DriverLinks { n: if injection == Injection::RightArmBoardSilence { 3 } else { 0 }, ..DriverLinks::default() };
+    let t = Faulty { inner, injection, window, tick: 0, link: LinkStats::default(), frozen: None, rng: 7, boards };
     Core::new(&config, t).unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -198,6 +226,23 @@ fn a_five_percent_frame_loss_is_counted_and_ridden_through() {
     assert!(lost > 80 && lost < 180, "{lost} lost of 2500");
     assert!(max_tilt_deg(&r) < 2.0 && last.ball_error() < 0.05, "{}", last.ball_error());
     row("frame loss 5% (single losses)", "counted, last command reused, keeps balancing", 0);
+}
+
+#[test]
+fn a_silent_joint_board_holds_station_on_the_base_sensors_then_lowers_the_legs() {
+    let mut c = core(Injection::RightArmBoardSilence, (INJECT, INJECT + 100));
+    let r = run(&mut c, INJECT + 700, no_inputs);
+    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::JointDriverSilence)).unwrap_or_else(|| panic!("no safe stop"));
+    assert_eq!(k - INJECT, 19, "the board's 20th lost frame stops");
+    let at = r.iter().find(|x| x.tick == k).unwrap_or_else(|| panic!("no tick"));
+    assert!(at.events.iter().flatten().any(|e| e.kind == EventKind::Driver { driver: 2, fault: Fault::JointDriverSilence, count: 1 }), "the board is named");
+    assert!(r.iter().filter(|x| x.tick >= INJECT && x.tick <= k).all(|x| x.fresh), "the controllers ran on the base's frames throughout");
+    let hold = reaction(&r, k, Mode::SafeStop, Cause::HoldDone).unwrap_or_else(|| panic!("no legs"));
+    assert_eq!(hold - k, 500, "hold_s = 1 s");
+    assert_eq!(r.last().map(|x| x.frame.legs_deployed), Some(1));
+    assert!(max_tilt_deg(&r) < 2.0);
+    assert_eq!(c.supervisor().counts().lost, 100);
+    row("one joint board silent (20 frames lost in a row)", "safe stop: hold station 1 s on the base's sensors, then legs", k - INJECT + 1);
 }
 
 #[test]
