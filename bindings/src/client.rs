@@ -49,7 +49,9 @@ impl PyClient {
     /// The newest state as a dict (``tick``, ``t``, ``mode``, ``ball``, ``ball_ref``,
     /// ``ball_error``, ``lean``, ``yaw``, ``rate``, ``arm_position``, ``arm_torque``, ``drive``,
     /// ``yaw_torque``, ``arm_command``, ``payload_kg``, ``late_ns``, ``compute_ns``, ``lost``,
-    /// ``rejected``; arrays as numpy float64), or ``None`` when nothing arrived yet.
+    /// ``rejected``, and per motor-driver board in config order ``driver_lost`` and
+    /// ``driver_rejected``, lists, empty on the simulator; arrays as numpy float64), or
+    /// ``None`` when nothing arrived yet.
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
         let mut newest = None;
         while let Some(s) = self.state.receive().map_err(|e| connection(format!("{e:?}")))? {
@@ -83,6 +85,9 @@ impl PyClient {
         d.set_item("compute_ns", s.compute_ns)?;
         d.set_item("lost", s.lost)?;
         d.set_item("rejected", s.rejected)?;
+        let boards = (s.n_drivers as usize).min(s.driver_lost.len());
+        d.set_item("driver_lost", s.driver_lost.get(..boards).unwrap_or(&[]).to_vec())?;
+        d.set_item("driver_rejected", s.driver_rejected.get(..boards).unwrap_or(&[]).to_vec())?;
         Ok(Some(d))
     }
 

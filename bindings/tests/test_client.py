@@ -177,3 +177,49 @@ def test_an_end_effector_target_is_reached_and_a_bad_one_refused(tmp_path):
     finally:
         if daemon.poll() is None:
             daemon.kill()
+
+
+FAKEDRIVER = ROOT / "target" / "release" / "ballbot-fakedriver"
+
+
+def _free_port():
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.skipif(not FAKEDRIVER.exists(), reason="ballbot-fakedriver not built")
+def test_over_udp_the_state_carries_every_boards_counters(tmp_path):
+    prefix = f"ballbot-pytest/{os.getpid()}-udp"
+    path = _config(tmp_path, prefix)
+    text = path.read_text().replace('kind = "sim"', 'kind = "udp"')
+    text = text.replace('bind = "127.0.0.1:47000"', f'bind = "127.0.0.1:{_free_port()}"')
+    for i in range(15):
+        text = text.replace(f'address = "127.0.0.1:{47100 + i}"', f'address = "127.0.0.1:{_free_port()}"')
+    path.write_text(text)
+    driver = subprocess.Popen([str(FAKEDRIVER), "--config", str(path), "--loss", "0.05", "--duration", "30"], stderr=subprocess.DEVNULL)
+    daemon = subprocess.Popen([str(DAEMON), "--config", str(path), "--duration", "4"], stderr=subprocess.PIPE, text=True)
+    try:
+        client = _connect(prefix, daemon)
+        s = _wait_state(client, lambda s: s["mode"] == "balancing" and min(s["driver_lost"], default=0) > 0)
+        # 15 boards, each losing its own frames; the total is their sum.
+        assert len(s["driver_lost"]) == 15 and len(s["driver_rejected"]) == 15
+        assert s["lost"] == sum(s["driver_lost"]) and s["driver_rejected"] == [0] * 15
+        assert daemon.wait(timeout=30) == 0
+    finally:
+        for p in (daemon, driver):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+
+
+def test_on_the_simulator_there_are_no_boards(tmp_path):
+    prefix = f"ballbot-pytest/{os.getpid()}-sim"
+    daemon = subprocess.Popen([str(DAEMON), "--config", str(_config(tmp_path, prefix)), "--sim", "--duration", "1"], stderr=subprocess.PIPE, text=True)
+    try:
+        s = _wait_state(_connect(prefix, daemon), lambda s: True)
+        assert s["driver_lost"] == [] and s["driver_rejected"] == []
+    finally:
+        daemon.wait(timeout=30)

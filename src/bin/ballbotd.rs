@@ -73,7 +73,8 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
     }
     let notifier = Notifier::from_env();
     let mut services = if config.services.enabled {
-        match Bridge::start(&config.services.prefix) {
+        let boards: Vec<String> = config.transport.udp.drivers.iter().map(|d| d.name.clone()).collect();
+        match Bridge::start(&config.services.prefix, &boards) {
             Ok(b) => Some(b),
             Err(e) => {
                 eprintln!("ballbotd: iceoryx2 services unavailable ({e}): running without them");

@@ -42,18 +42,20 @@ pub struct Bridge {
 const CLEANUP_PERIOD: Duration = Duration::from_secs(1);
 
 impl Bridge {
-    /// Start the bridge thread; `Err` names what failed (the daemon says it once, runs on).
-    pub fn start(prefix: &str) -> Result<Bridge, String> {
+    /// Start the bridge thread; `drivers` names the driver boards (config order) for the
+    /// events; `Err` names what failed (the daemon says it once, runs on).
+    pub fn start(prefix: &str, drivers: &[String]) -> Result<Bridge, String> {
         let (records, rx_records) = rtrb::RingBuffer::new(1024);
         let (tx_commands, commands) = rtrb::RingBuffer::new(64);
         let (replies, rx_replies) = rtrb::RingBuffer::new(64);
         let stop = Arc::new(AtomicBool::new(false));
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let prefix = prefix.to_owned();
+        let drivers = drivers.to_vec();
         let stop2 = Arc::clone(&stop);
         let handle = std::thread::Builder::new()
             .name("ballbotd-services".into())
-            .spawn(move || serve(&prefix, rx_records, tx_commands, rx_replies, &stop2, &ready_tx))
+            .spawn(move || serve(&prefix, &drivers, rx_records, tx_commands, rx_replies, &stop2, &ready_tx))
             .map_err(|e| e.to_string())?;
         match ready_rx.recv() {
             Ok(Ok(())) => Ok(Bridge { records, commands, replies, stop, handle: Some(handle), dropped: 0 }),
@@ -129,10 +131,13 @@ fn state(r: &Record) -> StateMsg {
     }
 }
 
-fn event_text(kind: &EventKind) -> (u32, String) {
+fn event_text(kind: &EventKind, drivers: &[String]) -> (u32, String) {
     match kind {
         EventKind::Fault { fault, count } => (0, format!("fault:{} x{count}", fault.name())),
-        EventKind::Driver { driver, fault, count } => (0, format!("fault:{} driver {driver} x{count}", fault.name())),
+        EventKind::Driver { driver, fault, count } => {
+            let name = drivers.get(usize::from(*driver)).cloned().unwrap_or_else(|| format!("driver{driver}"));
+            (0, format!("fault:{} board {name} x{count}", fault.name()))
+        }
         EventKind::Mode { from, to, cause } => {
             let cause = match cause {
                 Cause::Request(r) => format!("request:{}", request_name(*r)),
@@ -147,6 +152,7 @@ fn event_text(kind: &EventKind) -> (u32, String) {
 
 fn serve(
     prefix: &str,
+    drivers: &[String],
     mut records: rtrb::Consumer<Record>,
     mut commands: rtrb::Producer<Incoming>,
     mut replies: rtrb::Consumer<(u64, Option<CommandError>)>,
@@ -180,7 +186,7 @@ fn serve(
             busy = true;
             let _ = publisher.send_copy(state(&r));
             for e in r.events.iter().flatten() {
-                let (kind, text) = event_text(&e.kind);
+                let (kind, text) = event_text(&e.kind, drivers);
                 let _ = events.send_copy(EventMsg::new(e.tick, r.t, kind, &text));
             }
         }

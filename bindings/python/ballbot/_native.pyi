@@ -456,7 +456,9 @@ class Client:
     def state(self) -> Optional[Dict[str, object]]:
         """The newest state (``tick``, ``t``, ``mode``, ``ball``, ``ball_ref``, ``ball_error``,
         ``lean``, ``arm_position``, ``hand_pose`` (left, right: x, y, z, qx, qy, qz, qw),
-        ``task_mode`` (left, right), ... as float64 arrays), or None before the first."""
+        ``task_mode`` (left, right), ... as float64 arrays; ``lost``, ``rejected`` and, per
+        motor-driver board in config order, ``driver_lost`` and ``driver_rejected`` lists,
+        empty on the simulator), or None before the first."""
     def send(
         self,
         ball: Optional[tuple[float, float]] = None,
