@@ -86,16 +86,23 @@ pub fn channel_schema(schema_name: &str) -> Option<Value> {
                 ("task_mode", json!({ "type": "array", "items": boolean(), "minItems": 2, "maxItems": 2 })),
             ],
         ),
-        "ballbot.Supervisor" => object(
-            schema_name,
-            &[
-                tick,
-                ("mode", string()),
-                ("legs_phase", boolean()),
-                ("loss_run", count()),
-                ("link", object("ballbot.LinkStats", &[("received", count()), ("lost", count()), ("corrupt", count()), ("replayed", count()), ("foreign", count())])),
-            ],
-        ),
+        "ballbot.Supervisor" => {
+            let stats = [("received", count()), ("lost", count()), ("corrupt", count()), ("replayed", count()), ("foreign", count())];
+            let mut board = vec![("name", string())];
+            board.extend(stats.iter().cloned());
+            object(
+                schema_name,
+                &[
+                    tick,
+                    ("mode", string()),
+                    ("legs_phase", boolean()),
+                    ("loss_run", count()),
+                    ("link", object("ballbot.LinkStats", &stats)),
+                    ("drivers", json!({ "type": "array", "items": object("ballbot.DriverLink", &board), "maxItems": 16 })),
+                    ("base_driver", count()),
+                ],
+            )
+        }
         "ballbot.Timing" => {
             object(schema_name, &[tick, ("wall_ns", count()), ("late_ns", count()), ("compute_ns", count()), ("overrun", boolean()), ("arms_ran", boolean())])
         }
@@ -112,8 +119,9 @@ pub fn channel_schema(schema_name: &str) -> Option<Value> {
         ),
         "ballbot.Events" => {
             let fault = object("ballbot.Fault", &[("fault", string()), ("count", count())]);
+            let driver = object("ballbot.DriverFault", &[("fault", string()), ("driver", string()), ("count", count())]);
             let mode = object("ballbot.ModeChange", &[("from", string()), ("to", string()), ("cause", string())]);
-            object(schema_name, &[tick, ("events", json!({ "type": "array", "items": { "oneOf": [fault, mode] }, "minItems": 1 }))])
+            object(schema_name, &[tick, ("events", json!({ "type": "array", "items": { "oneOf": [fault, driver, mode] }, "minItems": 1 }))])
         }
         _ => return None,
     };
