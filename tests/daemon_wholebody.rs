@@ -164,7 +164,7 @@ fn failed_mpc_steps_keep_the_last_plan_and_fall_back_to_station_keeping() {
     use ballbot::supervisor::{Limits, Supervisor};
     use ballbot::daemon::wholebody::WholeBodyRun;
     use ballbot::executive::Supervise;
-    use ballbot_io::{ActuatorCommand, LinkStats, SensorFrame};
+    use ballbot_io::{ActuatorCommand, DriverLinks, LinkStats, SensorFrame};
     use ballbot_sim::Variant;
 
     // In the tick, so that every knot's step is judged at once. A NaN arm encoder reaches the
@@ -191,7 +191,7 @@ fn failed_mpc_steps_keep_the_last_plan_and_fall_back_to_station_keeping() {
         }
         // As in the daemon's tick: the plan first, then the supervised executive tick.
         wb.drive(k, &frame, [0.0; 2], &mut stack, &mut sup);
-        let ok = sup.admit(k, Some(&SensorFrame { arm_position: [0.0; 14], ..frame }), &LinkStats::default());
+        let ok = sup.admit(k, Some(&SensorFrame { arm_position: [0.0; 14], ..frame }), &LinkStats::default(), &DriverLinks::default());
         let mut cmd = ActuatorCommand::default();
         sup.supervise(k, &frame, &mut cmd, ok);
         events.extend(sup.events().iter().copied());
