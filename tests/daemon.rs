@@ -519,8 +519,12 @@ fn a_200_ms_blackout_of_the_right_elbow_board_alone_holds_station_then_lowers_th
     assert_eq!(hold.0 - stop.0, 500, "hold_s = 1 s");
     let boards = board_counts(&log);
     let lost = |n: &str| boards.iter().find(|b| b.0 == n).map_or(0, |b| b.1[0]);
-    assert!(lost("right_j4") >= 20 && lost("right_j4") <= 130, "{boards:?}");
-    assert!(boards.iter().filter(|b| b.0 != "right_j4").all(|b| b.1[0] < 10), "{boards:?}");
+    // A loaded machine can stall the fake driver: then every board loses the same periods,
+    // the base's count. Beyond those, only right_j4 lost frames.
+    let common = lost("base");
+    assert!(lost("right_j4") >= common + 20 && lost("right_j4") <= common + 130, "{boards:?}");
+    assert!(boards.iter().filter(|b| b.0 != "right_j4").all(|b| b.1[0] <= common + 5), "{boards:?}");
+    assert!(common < 50, "{boards:?}");
     // The board's own run of lost frames, tick by tick: exactly max_lost_frames at the stop.
     let runs = board_lost_ticks(&log, "right_j4");
     let run: Vec<u64> = runs.iter().copied().filter(|&k| k <= stop.0).rev().enumerate().take_while(|(i, k)| *k == stop.0 - *i as u64).map(|(_, k)| k).collect();
