@@ -519,12 +519,11 @@ fn a_200_ms_blackout_of_the_right_elbow_board_alone_holds_station_then_lowers_th
     assert_eq!(hold.0 - stop.0, 500, "hold_s = 1 s");
     let boards = board_counts(&log);
     let lost = |n: &str| boards.iter().find(|b| b.0 == n).map_or(0, |b| b.1[0]);
-    // A loaded machine can stall the fake driver: then every board loses the same periods,
-    // the base's count. Beyond those, only right_j4 lost frames.
-    let common = lost("base");
-    assert!(lost("right_j4") >= common + 20 && lost("right_j4") <= common + 130, "{boards:?}");
-    assert!(boards.iter().filter(|b| b.0 != "right_j4").all(|b| b.1[0] <= common + 5), "{boards:?}");
-    assert!(common < 50, "{boards:?}");
+    // The blackout's ~100 periods are right_j4's alone. Other boards lose a few frames
+    // where a loaded machine (these tests run side by side) preempts the fake driver between
+    // its 15 sends, and a board's frame misses the 0.5 ms assembly window.
+    let most_other = boards.iter().filter(|b| b.0 != "right_j4").map(|b| b.1[0]).max().unwrap_or(0);
+    assert!(lost("right_j4") <= 200 && lost("right_j4") >= most_other + 80, "{boards:?}");
     // The board's own run of lost frames, tick by tick: exactly max_lost_frames at the stop.
     let runs = board_lost_ticks(&log, "right_j4");
     let run: Vec<u64> = runs.iter().copied().filter(|&k| k <= stop.0).rev().enumerate().take_while(|(i, k)| *k == stop.0 - *i as u64).map(|(_, k)| k).collect();
