@@ -37,8 +37,11 @@ fn sleep_until_ns(abs: u64) {
 
 /// Sample period of the latency bench (1 kHz, twice the control rate).
 const PERIOD_NS: u64 = 1_000_000;
-/// The subscriber wakes this long before each sample is due and polls until it arrives.
-const PREWAKE_NS: u64 = 100_000;
+/// The subscriber wakes this long before each sample is due and polls until it arrives: more
+/// than this VM's usual wake-up lateness (the jitter figure), so that it is waiting when the
+/// sample is sent; half the period, so that a SCHED_FIFO poller stays within the kernel's RT
+/// bandwidth (950 ms/s).
+const PREWAKE_NS: u64 = 500_000;
 /// The environment variable that turns this bench binary into the subscriber process.
 const SUBSCRIBER_ENV: &str = "BALLBOT_BENCH_STATE_SUBSCRIBER";
 
@@ -81,7 +84,7 @@ fn state_subscriber(spec: &str) {
 
 /// `ballbot/state` publish -> receive across two processes, as between the daemon and a
 /// client: the publisher (this thread) sends `n` samples at 1 kHz on absolute deadlines and
-/// stamps each with CLOCK_MONOTONIC just before `send_copy`; the subscriber (a child process)
+/// stamps each with CLOCK_MONOTONIC just before its `send`; the subscriber (a child process)
 /// waits for each as a periodic client does (`state_subscriber`). `realtime`: both SCHED_FIFO
 /// and pinned to their own CPU (publisher 1, subscriber 0), memory locked, as the daemon runs.
 fn iceoryx2_latency(n: u64, realtime: bool) {
@@ -105,24 +108,35 @@ fn iceoryx2_latency(n: u64, realtime: bool) {
         .unwrap_or_else(|e| panic!("subscriber process: {e}"));
     let stdout = child.stdout.take().unwrap_or_else(|| panic!("subscriber stdout"));
     let reader = std::thread::spawn(move || std::io::read_to_string(stdout).unwrap_or_default());
+    // Each sample is loaned and written before its stamp: the stamp is taken just before
+    // `send`, the publish itself (as `send_copy` would do after its own loan and copy).
+    let mut send_us = Vec::with_capacity(n as usize);
     for k in 0..n {
         sleep_until_ns(epoch + k * PERIOD_NS);
-        let _ = publisher.send_copy(StateMsg { tick: k, late_ns: monotonic_ns(), ..StateMsg::default() });
+        let Ok(sample) = publisher.loan_uninit() else { continue };
+        let mut sample = sample.write_payload(StateMsg { tick: k, ..StateMsg::default() });
+        let a = monotonic_ns();
+        sample.payload_mut().late_ns = a;
+        let _ = sample.send();
+        send_us.push((monotonic_ns() - a) as f64 * 1e-3);
     }
+    send_us.sort_by(f64::total_cmp);
     let _ = child.wait();
     let text = reader.join().unwrap_or_default();
     let ready = text.starts_with("ready");
     let mut lat: Vec<f64> = text.lines().filter_map(|l| l.parse::<u64>().ok()).map(|ns| ns as f64 * 1e-3).collect();
     lat.sort_by(f64::total_cmp);
     println!(
-        "iceoryx2 ballbot/state publish->receive across processes ({} of {n} samples received{}, 1 kHz, {}): p50 {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.1} us",
+        "iceoryx2 ballbot/state publish->receive across processes ({} of {n} samples received{}, 1 kHz, {}): p50 {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.1} us; the send itself p50 {:.2} us, p99 {:.2} us",
         lat.len(),
         if ready { "" } else { ", subscriber not ready in time" },
         if realtime { "both SCHED_FIFO, pinned, memory locked" } else { "normal scheduling" },
         percentile(&lat, 0.5),
         percentile(&lat, 0.99),
         percentile(&lat, 0.999),
-        lat.last().copied().unwrap_or(f64::NAN)
+        lat.last().copied().unwrap_or(f64::NAN),
+        percentile(&send_us, 0.5),
+        percentile(&send_us, 0.99)
     );
 }
 
