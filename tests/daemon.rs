@@ -652,3 +652,42 @@ fn refused_real_time_setup_is_said_once_and_the_daemon_runs_on() {
     assert!(err.contains("stopped in safe-stop") && err.contains("legs down: true"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Scheduling policy and real-time priority of each thread of process `pid`, by name
+/// (`/proc/PID/task/TID/stat`, fields 40 and 41).
+fn thread_policies(pid: u32) -> Vec<(String, u32, u32)> {
+    let mut out = Vec::new();
+    for task in std::fs::read_dir(format!("/proc/{pid}/task")).into_iter().flatten().flatten() {
+        let stat = std::fs::read_to_string(task.path().join("stat")).unwrap_or_default();
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else { continue };
+        let name = stat.get(open + 1..close).unwrap_or_default().to_owned();
+        let fields: Vec<&str> = stat.get(close + 2..).unwrap_or_default().split_whitespace().collect();
+        // After the name: field 3 is fields[0], so rt_priority (40) is [37], policy (41) [38].
+        let (Some(prio), Some(policy)) = (fields.get(37).and_then(|f| f.parse().ok()), fields.get(38).and_then(|f| f.parse().ok())) else { continue };
+        out.push((name, policy, prio));
+    }
+    out
+}
+
+#[test]
+fn only_the_control_thread_runs_at_the_real_time_priority() {
+    // SAFETY: plain getter.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("not root: SCHED_FIFO would be refused; thread priorities not tested");
+        return;
+    }
+    let dir = scratch("rt-threads");
+    let cfg = config(&dir, &[("priority = 0", "priority = 80"), ("cpus = []", "cpus = [1]")]);
+    let log = dir.join("run.mcap");
+    let mut d = spawn(&cfg, &["--sim", "--duration", "3", "--log", log.to_str().unwrap_or_default()], &[]);
+    d.wait_for("simulator at", Duration::from_secs(20));
+    std::thread::sleep(Duration::from_millis(500));
+    let threads = thread_policies(d.child.id());
+    assert!(d.wait_exit(Duration::from_secs(30)).success(), "{}", d.seen.join("\n"));
+    let find = |name: &str| threads.iter().find(|t| t.0 == name).map(|t| (t.1, t.2));
+    const FIFO: u32 = 1;
+    assert_eq!(find("ballbotd"), Some((FIFO, 80)), "the control thread: {threads:?}");
+    assert_eq!(find("ballbotd-servic"), Some((FIFO, 79)), "the iceoryx2 services below it: {threads:?}");
+    assert_eq!(find("ballbotd-log"), Some((0, 0)), "the log writer at normal scheduling: {threads:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -81,14 +81,10 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
     for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
         signal_hook::flag::register(signal, Arc::clone(&stop)).map_err(|e| DaemonError::Setup(format!("signal handler: {e}")))?;
     }
-    let grant = apply_realtime(&config.realtime);
-    for refusal in &grant.refusals {
-        eprintln!("ballbotd: {refusal}");
-    }
     let notifier = Notifier::from_env();
     let mut services = if config.services.enabled {
         let boards: Vec<String> = config.transport.udp.drivers.iter().map(|d| d.name.clone()).collect();
-        match Bridge::start(&config.services.prefix, &boards) {
+        match Bridge::start(&config.services.prefix, &boards, config.realtime.priority.saturating_sub(1)) {
             Ok(b) => Some(b),
             Err(e) => {
                 eprintln!("ballbotd: iceoryx2 services unavailable ({e}): running without them");
@@ -106,6 +102,13 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
         }
         None => (None, None),
     };
+    // The control thread's real-time setup, after the services and log threads started:
+    // they keep their own scheduling and CPUs (a log writer compressing a chunk at the
+    // control thread's SCHED_FIFO priority, on its CPU, would hold off its ticks).
+    let grant = apply_realtime(&config.realtime);
+    for refusal in &grant.refusals {
+        eprintln!("ballbotd: {refusal}");
+    }
     let mut looped = || match config.transport.kind {
         TransportKind::Sim => {
             let mut core = sim_core(&config)?;

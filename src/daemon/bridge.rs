@@ -16,6 +16,8 @@ use iceoryx2::prelude::*;
 
 use super::core::{CommandError, EeTarget, Record, Target};
 use super::log::request_name;
+use super::rt::apply_realtime;
+use crate::config::RealtimeConfig;
 use crate::supervisor::{Cause, EventKind, Request};
 
 /// An operator command for the loop.
@@ -44,7 +46,10 @@ const CLEANUP_PERIOD: Duration = Duration::from_secs(1);
 impl Bridge {
     /// Start the bridge thread; `drivers` names the driver boards (config order) for the
     /// events; `Err` names what failed (the daemon says it once, runs on).
-    pub fn start(prefix: &str, drivers: &[String]) -> Result<Bridge, String> {
+    /// `fifo_priority` > 0: the services thread runs SCHED_FIFO at it (below the control
+    /// thread's, so a state to publish never delays a tick), on any CPU. A refusal is the
+    /// control thread's too, which says it once.
+    pub fn start(prefix: &str, drivers: &[String], fifo_priority: u32) -> Result<Bridge, String> {
         let (records, rx_records) = rtrb::RingBuffer::new(1024);
         let (tx_commands, commands) = rtrb::RingBuffer::new(64);
         let (replies, rx_replies) = rtrb::RingBuffer::new(64);
@@ -55,7 +60,10 @@ impl Bridge {
         let stop2 = Arc::clone(&stop);
         let handle = std::thread::Builder::new()
             .name("ballbotd-services".into())
-            .spawn(move || serve(&prefix, &drivers, rx_records, tx_commands, rx_replies, &stop2, &ready_tx))
+            .spawn(move || {
+                apply_realtime(&RealtimeConfig { priority: fifo_priority, lock_memory: false, cpus: Vec::new() });
+                serve(&prefix, &drivers, rx_records, tx_commands, rx_replies, &stop2, &ready_tx)
+            })
             .map_err(|e| e.to_string())?;
         match ready_rx.recv() {
             Ok(Ok(())) => Ok(Bridge { records, commands, replies, stop, handle: Some(handle), dropped: 0 }),
