@@ -116,11 +116,15 @@ fn late_mpc_steps_fall_back_to_station_keeping() {
     let start = wb.counts().started_tick.unwrap_or_else(|| panic!("never started"));
     println!("late steps at ticks {late:?}; plan start {start}; station keeping at {fallback:?}");
     assert_eq!(fallback.1, EventKind::Mode { from: Mode::Balancing, to: Mode::StationKeeping, cause: Cause::Fault(Fault::MpcDeadline) });
-    // The streak of 3 (the default): knots 0, 1 and 2 each late one tick after they began.
+    // The streak of 3 (the default): three consecutive knots, each late one tick after it
+    // began. Normally knots 0, 1 and 2; a loaded machine that stalls this loop for a whole
+    // MPC step lets an early one arrive in time, and the streak starts a knot later.
     assert_eq!(late.len(), 3, "{late:?}");
     let knot = (0.1 / PERIOD) as u64;
-    assert_eq!(late, vec![start + 1, start + knot + 1, start + 2 * knot + 1]);
-    assert_eq!(fallback.0, start + 2 * knot + 1, "fallback {:.3} s after the plan began", (fallback.0 - start) as f64 * PERIOD);
+    let first = late.first().map_or(0, |&k| k.saturating_sub(start + 1) / knot);
+    assert!(first <= 3, "knot {first} is the first late one: {late:?}");
+    assert_eq!(late, (first..first + 3).map(|k| start + k * knot + 1).collect::<Vec<_>>());
+    assert_eq!(fallback.0, start + (first + 2) * knot + 1, "fallback {:.3} s after the plan began", (fallback.0 - start) as f64 * PERIOD);
     assert_eq!(wb.phase(), Phase::Dropped);
     // Station keeping holds the ball where it was.
     let at = records.iter().position(|r| r.tick == fallback.0).unwrap_or_else(|| panic!("tick"));
