@@ -50,7 +50,7 @@ fn nullable(schema: Value) -> Value {
 /// The schema of a log channel (the schema names of `log::CHANNELS`); `None` for an unknown one.
 pub fn channel_schema(schema_name: &str) -> Option<Value> {
     let tick = ("tick", count());
-    let schema = match schema_name {
+    let mut schema = match schema_name {
         "ballbot.Config" => object(schema_name, &[("toml", string())]),
         "ballbot.Sensors" => object(
             schema_name,
@@ -125,7 +125,6 @@ pub fn channel_schema(schema_name: &str) -> Option<Value> {
         }
         _ => return None,
     };
-    let mut schema = schema;
     if let Some(map) = schema.as_object_mut() {
         map.insert("$schema".into(), json!("https://json-schema.org/draft/2020-12/schema"));
     }

@@ -18,6 +18,7 @@ use ballbot_plan::mpc::MAX_HORIZON;
 use ballbot_plan::{Mpc, MpcConfig, Plan, PlanError, Planner, Task};
 use thiserror::Error;
 
+use super::rt::leave_realtime;
 use crate::config::Config;
 use crate::scenario::params::Params;
 use crate::scenario::stack::BallbotStack;
@@ -500,27 +501,6 @@ impl WholeBodyRun {
         r.yaw_rate = 0.0;
         r.arm_q = frame.arm_position;
         r.arm_qd = [0.0; MAX_ARM];
-    }
-}
-
-/// Normal scheduling, and every CPU but `control_cpus` (all if that leaves none), for the
-/// calling thread: a thread inherits the SCHED_FIFO class and the pinning of the control
-/// thread that spawned it, and a 10-20 ms solve at the control thread's priority on its CPU
-/// would hold the 500 Hz loop off. Lowering the class and widening the affinity to online
-/// CPUs are always permitted.
-fn leave_realtime(control_cpus: &[usize]) {
-    // SAFETY: pid 0 is the calling thread; `param` and `set` are valid plain data, and every
-    // CPU_SET index is below CPU_SETSIZE.
-    unsafe {
-        let param = libc::sched_param { sched_priority: 0 };
-        libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
-        let online = usize::try_from(libc::sysconf(libc::_SC_NPROCESSORS_ONLN)).unwrap_or(1).clamp(1, libc::CPU_SETSIZE as usize);
-        let spare = (0..online).any(|c| !control_cpus.contains(&c));
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        for c in (0..online).filter(|c| !spare || !control_cpus.contains(c)) {
-            libc::CPU_SET(c, &mut set);
-        }
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
     }
 }
 

@@ -653,16 +653,23 @@ impl Script for HoldScript {
 // box-pick (5.5.3)
 
 pub(super) fn box_pick_specs() -> Vec<Spec> {
-    vec![
+    let mut specs = vec![
         Spec::real("box_kg", 2.0, 0.0, 10.0, "kg", "mass of the box"),
         Spec::real("clearance_m", 0.03, 0.0, 0.2, "m", "gap between each hand and the box at the start"),
         Spec::real("squeeze_m", 0.07, 0.0, 0.2, "m", "how far inside the box's width the separation target goes (the hands' 800 N/m in series with the sides)"),
+    ];
+    specs.extend(box_contact_specs());
+    specs.extend([torque_feedback_spec(0.5), Spec::real("duration_s", 14.0, 1.0, 600.0, "s", "simulated time")]);
+    specs
+}
+
+/// The box's sides and the lift, shared by box-pick and box-pick-legs.
+fn box_contact_specs() -> [Spec; 4] {
+    [
         Spec::real("contact_stiffness", 3000.0, 100.0, 1e5, "N/m", "stiffness of the box's sides"),
         Spec::real("mu", 0.6, 0.05, 2.0, "", "friction coefficient hand-box"),
         Spec::real("lift_m", 0.15, 0.0, 0.4, "m", "lift height of the object frame"),
         Spec::real("lift_s", 3.0, 0.5, 30.0, "s", "duration of the lift"),
-        torque_feedback_spec(0.5),
-        Spec::real("duration_s", 14.0, 1.0, 600.0, "s", "simulated time"),
     ]
 }
 
@@ -885,18 +892,18 @@ impl Script for DumbbellLift {
 // box-pick-legs (4.6.1.3)
 
 pub(super) fn box_pick_legs_specs() -> Vec<Spec> {
-    vec![
+    let mut specs = vec![
         Spec::real("box_kg", 0.5, 0.0, 5.0, "kg", "mass of the (empty) box"),
         Spec::real("clearance_m", 0.03, 0.0, 0.2, "m", "gap between each hand and the box when the admittance takes over"),
         Spec::real("squeeze_m", 0.1, 0.0, 0.2, "m", "how far inside the box's width the separation target goes (the admittance and the joint stiffness in series with the sides)"),
-        Spec::real("contact_stiffness", 3000.0, 100.0, 1e5, "N/m", "stiffness of the box's sides"),
-        Spec::real("mu", 0.6, 0.05, 2.0, "", "friction coefficient hand-box"),
-        Spec::real("lift_m", 0.15, 0.0, 0.4, "m", "lift height of the object frame"),
-        Spec::real("lift_s", 3.0, 0.5, 30.0, "s", "duration of the lift"),
+    ];
+    specs.extend(box_contact_specs());
+    specs.extend([
         Spec::real("admittance_stiffness", 300.0, 10.0, 5000.0, "N/m", "translational stiffness K_s of the admittance (eq. 4.6); rotation: a tenth, N m/rad"),
         Spec::real("admittance_mass", 2.0, 0.1, 50.0, "kg", "reference inertia M_d of the admittance (eq. 4.6); critically damped"),
         Spec::real("duration_s", 14.0, 1.0, 600.0, "s", "simulated time"),
-    ]
+    ]);
+    specs
 }
 
 /// Phases of box-pick-legs (s): joint impedance to the pre-grasp pose, admittance from
