@@ -74,11 +74,20 @@ fn wb_base_reaches_one_one_by_leaning() {
     assert!(num(&m, "plan_lean_max_deg") > 3.0);
 }
 
+/// 6.4.2.3: "minimal arm motion is used". The cost 6.8 leaves the arm configurations free:
+/// at the thesis's weights its optimum drifts the arms up to 0.79 rad while the ball rolls,
+/// for 0.4% of the cost, and ends with them raised. wb-base therefore holds the arms with a
+/// posture weight (beyond 6.8); the ablation at zero weight is the drift.
 #[test]
-#[ignore = "measured: the wb-base plan swings the arms up to 0.79 rad, thesis: minimal arm motion; with Q_hdot per unit mass (needed for the thesis weights to move the robot at all) arm swings are cheap"]
 fn wb_base_barely_moves_the_arms() {
-    let m = metrics("wb-base", &[]);
-    assert!(num(&m, "plan_left_arm_max_rad") < 0.2, "{}", num(&m, "plan_left_arm_max_rad"));
+    let held = metrics("wb-base", &[]);
+    let free = metrics("wb-base", &["arm_posture_weight=0"]);
+    println!("wb-base: arms up to {:.3} rad (plan {:.3}); without the posture weight {:.3} rad (plan {:.3})", num(&held, "arm_max_rad"), num(&held, "plan_arm_max_rad"), num(&free, "arm_max_rad"), num(&free, "plan_arm_max_rad"));
+    assert!(num(&held, "plan_arm_max_rad") < 0.2, "{}", num(&held, "plan_arm_max_rad"));
+    assert!(num(&held, "arm_max_rad") < 0.2, "{}", num(&held, "arm_max_rad"));
+    assert!(num(&free, "plan_arm_max_rad") > 0.5, "{}", num(&free, "plan_arm_max_rad"));
+    assert_balanced("wb-base without the posture weight", &free);
+    assert!(num(&free, "target_error_final_m") < 0.05);
 }
 
 #[test]

@@ -250,7 +250,7 @@ pub const CATALOG: [Definition; 21] = [
     Definition {
         name: "wb-base",
         thesis: "6.4.2.3, Figs. 6.10-6.11",
-        summary: "whole-body plan: ball to [1, 1] m, Q_b = 100, Q_EE = 0",
+        summary: "whole-body plan: ball to [1, 1] m, Q_b = 100, Q_EE = 0, arms held by a posture weight Q_q = 1 beyond 6.8 (arm_posture_weight=0: the thesis's cost, whose optimum drifts the arms)",
         target: "plan found (thesis: 21 s offline) that mostly leans and barely moves the arms",
         specs: || super::wholebody::specs(super::wholebody::Experiment::Base),
         build: |p| super::wholebody::build(super::wholebody::Experiment::Base, p),

@@ -47,11 +47,18 @@ pub fn specs(e: Experiment) -> Vec<Spec> {
         Experiment::NearEe => (0.0, 100.0, [0.45, -0.3, 0.95]),
         Experiment::FarEe => (0.0, 100.0, [1.54, 0.97, 1.21]),
     };
+    // wb-base: the cost 6.8 leaves the arms free, and at the thesis's weights its optimum
+    // drifts them to 0.79 rad for 0.4% of the cost; a posture weight holds them (6.4.2.3).
+    let posture = if e == Experiment::Base { 1.0 } else { 0.0 };
     vec![
         Spec::count("horizon", 40, 2, 200, "offline plan knots N"),
         Spec::real("plan_dt", 0.1, 0.02, 0.5, "s", "time between knots"),
         Spec::real("payload_kg", payload, 0.0, 10.0, "kg", "point payload in each hand"),
         Spec::real("left_arm_weight", left_weight, 0.01, 1e6, "", "Q_qddot of the left arm (6.4.2.1: low, the free arm swings; high, it stays)"),
+        Spec::real("momentum_rate_weight", 1.0, 0.0, 1e6, "", "Q_hdot of the linear momentum rate, per unit mass"),
+        Spec::real("angular_momentum_rate_weight", 1.0, 0.0, 1e6, "", "Q_hdot of the angular momentum rate, per unit mass"),
+        Spec::real("com_weight", 1.0, 0.0, 1e6, "", "Q_com: ball under the COM"),
+        Spec::real("arm_posture_weight", posture, 0.0, 1e6, "", "Q_q of both arms about their initial joints (beyond 6.8; 0 is the thesis's cost)"),
         Spec::real("target_x", target[0], -5.0, 5.0, "m", "target x (hand or ball)"),
         Spec::real("target_y", target[1], -5.0, 5.0, "m", "target y (hand or ball)"),
         Spec::real("target_z", target[2], 0.0, 2.5, "m", "target height (hand)"),
@@ -70,6 +77,10 @@ pub fn task(e: Experiment, p: &Params) -> Task {
     let target = [p.real("target_x"), p.real("target_y"), p.real("target_z")];
     t.payload_kg = [p.real("payload_kg"); 2];
     t.weights.acceleration_left_arm = p.real("left_arm_weight");
+    let (linear, angular) = (p.real("momentum_rate_weight"), p.real("angular_momentum_rate_weight"));
+    t.weights.momentum_rate = [linear, linear, linear, angular, angular, angular];
+    t.weights.com = [p.real("com_weight"); 2];
+    t.weights.posture = [p.real("arm_posture_weight"); 2];
     // Hand forward, palm down: the zero-configuration hand pitched up by 1.2 rad.
     let forward = Some([0.0, -1.2, 0.0]);
     match e {
@@ -336,7 +347,9 @@ impl Script for WholeBodyScript {
         let n_arm = final_plan.len().saturating_sub(NB);
         let plan_left = plan.knots.iter().flat_map(|k| k.q[ARM0..ARM0 + n_arm / 2].to_vec()).fold(0.0f64, |a, x| a.max(x.abs()));
         let plan_lean = plan.knots.iter().map(|k| k.q[2].hypot(k.q[3])).fold(0.0f64, f64::max);
+        let plan_arms = plan.knots.iter().flat_map(|k| k.q[ARM0..].to_vec()).fold(0.0f64, |a, x| a.max(x.abs()));
         m.insert("plan_left_arm_max_rad".into(), Metric::Number(plan_left));
+        m.insert("plan_arm_max_rad".into(), Metric::Number(plan_arms));
         m.insert("plan_lean_max_deg".into(), Metric::Number(plan_lean.to_degrees()));
         let plan_yaw = plan.knots.iter().map(|k| k.q[4].abs()).fold(0.0f64, f64::max);
         m.insert("plan_yaw_max_deg".into(), Metric::Number(plan_yaw.to_degrees()));

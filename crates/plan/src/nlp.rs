@@ -137,6 +137,9 @@ pub struct WholeBody {
     sqrt_acc: Vec<f64>,
     /// Offline-plan tracking of the MPC: weight and per-knot reference configurations.
     sqrt_track: f64,
+    /// Square roots of the posture weights and the posture (the task's initial configuration).
+    sqrt_posture: Vec<f64>,
+    posture: Vec<f64>,
     pub track: Vec<Vec<f64>>,
     terminal: bool,
     /// Knot 0 (fixed, 6.21) and the virtual knot -1 with `v[0] = (q[0] - q[-1]) / dt`.
@@ -227,6 +230,8 @@ impl WholeBody {
             sqrt_hdot: w.momentum_rate.map(sq),
             sqrt_acc: task.acceleration_weights(&model).iter().map(|x| x.sqrt()).collect(),
             sqrt_track: track.max(0.0).sqrt(),
+            sqrt_posture: task.posture_weights(&model).iter().map(|x| x.sqrt()).collect(),
+            posture: q0.clone(),
             track: Vec::new(),
             terminal: task.terminal_momentum,
             q0,
@@ -394,7 +399,8 @@ impl WholeBody {
         (0..depth).filter(move |&b| k > b).map(move |b| (b, (k - b - 1) * self.nv))
     }
 
-    /// The residuals of the cost 6.8 (knots 1..N; knot 0 is fixed), written through `e`.
+    /// The residuals of the cost 6.8 and of the posture and tracking terms (knots 1..N; knot 0
+    /// is fixed), written through `e`.
     fn residuals(&self, e: &mut Emit, r: &mut [f64]) -> usize {
         let nv = self.nv;
         let dt2 = self.dt * self.dt;
@@ -482,6 +488,13 @@ impl WholeBody {
                     }
                 }
                 row += 1;
+            }
+            for ((&w, &p), j) in self.sqrt_posture.iter().zip(&self.posture).zip(0..) {
+                if w > 0.0 {
+                    set(r, row, w * (kn.q[j] - p));
+                    e.put(row, col0 + j, w);
+                    row += 1;
+                }
             }
             if self.sqrt_track > 0.0 {
                 for j in 0..nv {

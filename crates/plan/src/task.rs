@@ -26,6 +26,9 @@ pub struct Weights {
     pub acceleration_base: f64,
     pub acceleration_left_arm: f64,
     pub acceleration_right_arm: f64,
+    /// `Q_q`: each arm's joints about their initial configuration, left then right. Beyond
+    /// the cost 6.8, which leaves the arm configurations free (0, the default, is 6.8 itself).
+    pub posture: [f64; 2],
 }
 
 impl Default for Weights {
@@ -40,6 +43,7 @@ impl Default for Weights {
             acceleration_base: 1.0,
             acceleration_left_arm: 1.0,
             acceleration_right_arm: 1.0,
+            posture: [0.0; 2],
         }
     }
 }
@@ -174,6 +178,7 @@ impl Task {
                 }
             }
             out.push((format!("payload_kg[{side}]"), self.payload_kg[i]));
+            out.push((format!("weights.posture[{side}]"), w.posture[i]));
         }
         for c in 0..2 {
             out.push((format!("weights.base[{c}]"), w.base[c]));
@@ -382,6 +387,13 @@ impl Task {
         let n_arm = (model.nv() - NB) / 2;
         let w = &self.weights;
         (0..model.nv()).map(|j| if j < ARM0 { w.acceleration_base } else if j < ARM0 + n_arm { w.acceleration_left_arm } else { w.acceleration_right_arm }).collect()
+    }
+
+    /// The posture weight of every coordinate (0 on the base).
+    pub fn posture_weights(&self, model: &Model) -> Vec<f64> {
+        let n_arm = (model.nv() - NB) / 2;
+        let w = &self.weights;
+        (0..model.nv()).map(|j| if j < ARM0 { 0.0 } else if j < ARM0 + n_arm { w.posture[0] } else { w.posture[1] }).collect()
     }
 }
 

@@ -23,6 +23,7 @@ fn jacobians_match_finite_differences() {
     let m = ballbot_plan::model_with_payloads(&model(), [5.0, 5.0]).unwrap();
     let mut task = reach_task(4);
     task.v0 = Some((0..m.nv()).map(|j| 0.05 * (j as f64).sin()).collect());
+    task.weights.posture = [0.5, 2.0];
     let mut nlp = WholeBody::new(m.clone(), &task).unwrap();
     let s = nlp.structure().clone();
     let x: Vec<f64> = (0..s.n).map(|i| 0.05 * ((i as f64) * 0.7).sin()).collect();
@@ -122,6 +123,9 @@ fn bad_tasks_are_typed_errors_before_any_solve() {
     let mut t = reach_task(10);
     t.weights.com[0] = -1.0;
     assert!(matches!(err(&t), PlanError::NegativeWeight { .. }));
+    let mut t = reach_task(10);
+    t.weights.posture[1] = -0.5;
+    assert!(matches!(err(&t), PlanError::NegativeWeight { term, .. } if term == "weights.posture[right]"));
     let mut t = reach_task(10);
     t.dt = 0.0;
     assert!(matches!(err(&t), PlanError::InvalidTimeStep { .. }));
