@@ -177,7 +177,7 @@ fn failed_mpc_steps_keep_the_last_plan_and_fall_back_to_station_keeping() {
     let mut c = config("wb-near-ee", false, 50.0);
     c.supervisor.transition_s = 0.0;
     let model = ballbot_model::Model::from_urdf_str(Variant::SevenDof.urdf()).unwrap_or_else(|e| panic!("{e}"));
-    let mut wb = WholeBodyRun::new(&c, &model).unwrap_or_else(|e| panic!("{e}"));
+    let mut wb = WholeBodyRun::new(&c, &model, None).unwrap_or_else(|e| panic!("{e}"));
     let mut stack = BallbotStack::new(StackConfig::new(Variant::SevenDof)).unwrap_or_else(|e| panic!("{e}"));
     let mut sup = Supervisor::new(c.supervisor.clone(), Limits { drive: 90.0, yaw: 40.0 }, PERIOD);
     sup.request(Request::Balance).unwrap_or_else(|e| panic!("{e}"));
@@ -215,27 +215,51 @@ fn failed_mpc_steps_keep_the_last_plan_and_fall_back_to_station_keeping() {
     assert_eq!(sup.counts().mpc_failed, 3);
 }
 
-#[test]
-fn a_log_of_a_whole_body_task_with_the_mpc_in_the_tick_replays_bit_for_bit() {
+/// Run wb-near-ee on the daemon loop for 6.5 s, logged, and replay the log.
+fn logged_and_replayed(thread: bool) -> (ballbot::daemon::replay::ReplayReport, u64, Option<Phase>, u64) {
     use ballbot::daemon::log;
     use ballbot::daemon::rt::SimClock;
-    let text = ballbot::config::DEFAULT_TOML.replace("task = \"\"", "task = \"wb-near-ee\"").replace("mpc_thread = true", "mpc_thread = false").replace("enabled = true", "enabled = false");
+    let text = ballbot::config::DEFAULT_TOML.replace("task = \"\"", "task = \"wb-near-ee\"").replace("enabled = true", "enabled = false");
+    let text = if thread { text } else { text.replace("mpc_thread = true", "mpc_thread = false") };
     let c = Config::from_toml(&text).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!((c.plan.task.as_str(), c.plan.mpc_thread), ("wb-near-ee", false));
-    let dir = std::env::temp_dir().join(format!("ballbotd-wb-replay-{}", std::process::id()));
+    assert_eq!((c.plan.task.as_str(), c.plan.mpc_thread), ("wb-near-ee", thread));
+    let dir = std::env::temp_dir().join(format!("ballbotd-wb-replay-{}-{thread}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
     let path = dir.join("wb.mcap");
     let (mut sink, writer) = log::start(&path, &text, 64, 8192).unwrap_or_else(|e| panic!("{e}"));
     let mut core = sim_core(&c).unwrap_or_else(|e| panic!("{e}"));
     let stop = AtomicBool::new(false);
     let opts = LoopOptions { duration: Some(6.5), pace: true, stop: &stop, notifier: None, status: None, services: None };
-    let summary = run(&mut core, &c, &mut SimClock::default(), Some(&mut sink), opts).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(core.wholebody().map(|w| w.phase()), Some(Phase::Done));
+    // The MPC thread's plans arrive when its steps end: on the wall clock, not repeatably.
+    let summary = if thread { run(&mut core, &c, &mut MonotonicClock::start(), Some(&mut sink), opts) } else { run(&mut core, &c, &mut SimClock::default(), Some(&mut sink), opts) };
+    let summary = summary.unwrap_or_else(|e| panic!("{e}"));
+    let wb = core.take_wholebody();
+    let phase = wb.as_ref().map(|w| w.phase());
+    let received = wb.as_ref().map_or(0, |w| w.counts().on_time + w.counts().late);
+    drop(wb.map(|w| w.finish()));
     writer.finish(sink).unwrap_or_else(|e| panic!("{e}"));
     let r = ballbot::daemon::replay::replay(&path).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(r.ticks, summary.ticks);
-    assert_eq!((r.differing, r.mode_differences), (0, 0), "{r:?}");
     let _ = std::fs::remove_dir_all(&dir);
+    (r, summary.ticks, phase, received)
+}
+
+#[test]
+fn a_log_of_a_whole_body_task_with_the_mpc_in_the_tick_replays_bit_for_bit() {
+    let (r, ticks, phase, _) = logged_and_replayed(false);
+    assert_eq!(phase, Some(Phase::Done));
+    assert_eq!(r.ticks, ticks);
+    assert_eq!((r.differing, r.mode_differences), (0, 0), "{r:?}");
+}
+
+/// The MPC thread's plans arrive at ticks no run repeats; the log's /mpc channel says which
+/// tick took which plan, and the replay delivers each there.
+#[test]
+fn a_log_of_a_whole_body_task_with_the_mpc_thread_replays_bit_for_bit() {
+    let (r, ticks, phase, received) = logged_and_replayed(true);
+    println!("threaded wb-near-ee: {ticks} ticks, {received} plans handed over, phase {phase:?}; replay {r:?}");
+    assert!(received >= 10, "{received} plans");
+    assert_eq!(r.ticks, ticks);
+    assert_eq!((r.differing, r.mode_differences), (0, 0), "{r:?}");
 }
 
 #[test]

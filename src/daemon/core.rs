@@ -15,7 +15,7 @@ use crate::scenario::stack::{BallbotStack, StackConfig, StackError};
 use crate::scenario::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig};
 use crate::supervisor::{Event, EventKind, Fault, Limits, Mode, Request, Supervisor, MAX_EVENTS};
 
-use super::wholebody::{WholeBodyError, WholeBodyRun};
+use super::wholebody::{HandOff, WholeBodyError, WholeBodyRun};
 
 /// A station target for the ball and the yaw (an operator command).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -121,6 +121,8 @@ pub struct Record {
     pub late_ns: u64,
     pub compute_ns: u64,
     pub events: [Option<Event>; MAX_EVENTS],
+    /// What crossed the MPC thread's rings (whole-body tasks).
+    pub handoff: HandOff,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -153,6 +155,11 @@ pub fn variant(config: &Config) -> Variant {
 
 impl<T: Transport> Core<T> {
     pub fn new(config: &Config, transport: T) -> Result<Core<T>, CoreError> {
+        Core::replaying(config, transport, None)
+    }
+
+    /// A core whose whole-body task, if it ran the MPC thread, replays the logged `handoffs`.
+    pub fn replaying(config: &Config, transport: T, handoffs: Option<Vec<HandOff>>) -> Result<Core<T>, CoreError> {
         let variant = variant(config);
         let plant = Plant::new(variant).map_err(|e| CoreError::Plant(e.to_string()))?;
         let act = ActuatorConfig::from_plant(&plant);
@@ -162,7 +169,7 @@ impl<T: Transport> Core<T> {
         let mut stack = BallbotStack::new(sc)?;
         let model = Model::from_urdf_str(variant.urdf()).map_err(StackError::from)?;
         // The offline plan is solved here, before the loop starts.
-        let wholebody = if config.plan.task.is_empty() { None } else { Some(WholeBodyRun::new(config, &model)?) };
+        let wholebody = if config.plan.task.is_empty() { None } else { Some(WholeBodyRun::new(config, &model, handoffs)?) };
         if model.nv() == MAX_NV {
             // Both arms get the Table 5.1 task-space impedance; they stay in joint mode until
             // their first end-effector target, which switches them holding the measured pose.
@@ -373,6 +380,7 @@ impl<T: Transport> Core<T> {
             late_ns: 0,
             compute_ns: 0,
             events,
+            handoff: self.wholebody.as_ref().map(WholeBodyRun::handoff).unwrap_or_default(),
         })
     }
 }

@@ -3,8 +3,8 @@
 //! lock, never blocks; a full ring counts a drop), and a writer thread encodes JSON messages
 //! into a zstd-chunked, indexed MCAP file (readable by Foxglove and the Python `mcap`
 //! package; each channel carries its JSON Schema, `schema`). Channels: /config (once),
-//! /sensors, /command, /estimates, /supervisor, /timing every tick; /inputs and /events when
-//! there are some.
+//! /sensors, /command, /estimates, /supervisor, /timing every tick; /inputs, /events and /mpc
+//! (what crossed the MPC thread's rings, for replays) when there are some.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -91,7 +91,7 @@ pub fn start(path: &Path, config: &str, chunk_kib: u64, queue_ticks: usize) -> R
 }
 
 /// The log's channels: topic and schema name (`schema::channel_schema`).
-pub(crate) const CHANNELS: [(&str, &str); 8] = [
+pub(crate) const CHANNELS: [(&str, &str); 9] = [
     ("/config", "ballbot.Config"),
     ("/sensors", "ballbot.Sensors"),
     ("/command", "ballbot.Command"),
@@ -100,12 +100,13 @@ pub(crate) const CHANNELS: [(&str, &str); 8] = [
     ("/timing", "ballbot.Timing"),
     ("/inputs", "ballbot.Inputs"),
     ("/events", "ballbot.Events"),
+    ("/mpc", "ballbot.MpcHandOff"),
 ];
 
 struct Mcap {
     writer: mcap::Writer<File>,
     path: PathBuf,
-    channels: [u16; 8],
+    channels: [u16; 9],
     sequence: u32,
     summary: LogSummary,
     drivers: Vec<String>,
@@ -113,7 +114,7 @@ struct Mcap {
 
 impl Mcap {
     fn new(mut writer: mcap::Writer<File>, path: PathBuf, drivers: Vec<String>) -> Result<Mcap, LogError> {
-        let mut channels = [0u16; 8];
+        let mut channels = [0u16; 9];
         for (slot, (topic, schema)) in channels.iter_mut().zip(CHANNELS) {
             let err = |e: mcap::McapError| LogError::Create { path: path.display().to_string(), reason: e.to_string() };
             let body = super::schema::channel_schema(schema).map_or_else(String::new, |v| v.to_string());
@@ -192,6 +193,11 @@ impl Mcap {
             .collect();
         if !events.is_empty() {
             self.message(7, r.t, &json!({ "tick": r.tick, "events": events }))?;
+        }
+        let h = &r.handoff;
+        if !h.is_empty() {
+            let received: Vec<u32> = h.received.iter().flatten().copied().collect();
+            self.message(8, r.t, &json!({ "tick": r.tick, "requested": h.requested, "received": received }))?;
         }
         self.summary.ticks += 1;
         Ok(())

@@ -12,6 +12,7 @@ use ballbot_arms::Arm;
 
 use super::core::{Core, CoreError, EeTarget, Target, TickInputs};
 use super::log::parse_request;
+use super::wholebody::HandOff;
 use crate::config::{Config, ConfigError};
 
 #[derive(Debug, Error)]
@@ -33,6 +34,7 @@ struct Logged {
     link: LinkStats,
     drivers: DriverLinks,
     inputs: TickInputs,
+    handoff: HandOff,
     command: ActuatorCommand,
     mode: String,
     seen: u8,
@@ -194,21 +196,27 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
                     t.inputs.ee = Some(EeTarget { hand, position, orientation, duration: num(&e["duration"]) });
                 }
             }
+            "/mpc" => {
+                t.handoff.requested = v["requested"].as_bool();
+                for (slot, k) in t.handoff.received.iter_mut().zip(v["received"].as_array().map_or(&[][..], Vec::as_slice)) {
+                    *slot = k.as_u64().and_then(|k| u32::try_from(k).ok());
+                }
+            }
             _ => {}
         }
     }
     // Only whole ticks (a cut log may end mid-tick).
     let whole = ticks.iter().take_while(|t| t.seen == 7).count();
     ticks.truncate(whole);
-    let mut config = Config::from_toml(&config_text.ok_or_else(|| format("no /config message".into()))?)?;
-    // A whole-body task's MPC runs in the tick: a log made so replays bit for bit; one made
-    // with the MPC thread differs from the tick its plans arrived at.
-    config.plan.mpc_thread = false;
+    let config = Config::from_toml(&config_text.ok_or_else(|| format("no /config message".into()))?)?;
+    // A whole-body task's MPC thread is replayed in the tick: each step computed when it was
+    // requested, its plan delivered at the tick the log says it arrived.
+    let handoffs: Option<Vec<HandOff>> = config.plan.mpc_thread.then(|| ticks.iter().map(|t| t.handoff).collect());
     let logged_commands: Vec<ActuatorCommand> = ticks.iter().map(|t| t.command).collect();
     let logged_modes: Vec<String> = ticks.iter().map(|t| t.mode.clone()).collect();
     let inputs: Vec<TickInputs> = ticks.iter().map(|t| t.inputs).collect();
     let transport = ReplayTransport { ticks, k: 0, period: config.period(), commands: Vec::with_capacity(whole) };
-    let mut core = Core::new(&config, transport)?;
+    let mut core = Core::replaying(&config, transport, handoffs)?;
     let mut report = ReplayReport { ticks: whole as u64, differing: 0, first_difference: None, max_difference: 0.0, mode_differences: 0 };
     for (k, i) in inputs.iter().enumerate() {
         let r = core.tick(i)?;

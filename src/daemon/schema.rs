@@ -123,6 +123,10 @@ pub fn channel_schema(schema_name: &str) -> Option<Value> {
             let mode = object("ballbot.ModeChange", &[("from", string()), ("to", string()), ("cause", string())]);
             object(schema_name, &[tick, ("events", json!({ "type": "array", "items": { "oneOf": [fault, driver, mode] }, "minItems": 1 }))])
         }
+        "ballbot.MpcHandOff" => object(
+            schema_name,
+            &[tick, ("requested", json!({ "type": ["boolean", "null"] })), ("received", json!({ "type": "array", "items": count(), "maxItems": 4 }))],
+        ),
         _ => return None,
     };
     if let Some(map) = schema.as_object_mut() {

@@ -7,6 +7,7 @@
 //! its deadline and reports it to the supervisor, and on station keeping or a stop drops the
 //! plan and holds. Nothing on the control side allocates, locks or blocks.
 
+use std::collections::VecDeque;
 use std::sync::mpsc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -67,6 +68,29 @@ pub struct PlanSlice {
 pub struct StepRequest {
     pub knot: usize,
     pub arm_q: [f64; MAX_ARM],
+}
+
+/// What the MPC hand-off did in one tick, logged (`/mpc`) so that a replay of a run with the
+/// MPC thread delivers each plan at the tick it arrived.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct HandOff {
+    /// A step was requested this tick: whether the request ring took it.
+    pub requested: Option<bool>,
+    /// Offline knots of the plans taken from the ring this tick, in order.
+    pub received: [Option<u32>; RING_SLOTS],
+}
+
+impl HandOff {
+    /// Nothing crossed the rings this tick.
+    pub fn is_empty(&self) -> bool {
+        self.requested.is_none() && self.received.iter().all(Option::is_none)
+    }
+
+    fn note_received(&mut self, knot: usize) {
+        if let Some(slot) = self.received.iter_mut().find(|s| s.is_none()) {
+            *slot = Some(u32::try_from(knot).unwrap_or(u32::MAX));
+        }
+    }
 }
 
 /// The experiment of a `plan.task` name.
@@ -263,10 +287,34 @@ impl MpcThread {
     }
 }
 
+/// A logged run's MPC thread, replayed: each step is computed when it was requested (the
+/// thread stepped its requests in order, from nothing else), and its plan is delivered at the
+/// tick the log says it arrived.
+struct Replayed {
+    runner: MpcRunner,
+    /// The logged hand-offs, by tick.
+    handoffs: Vec<HandOff>,
+    /// Plans computed and not yet delivered, in request order.
+    computed: VecDeque<PlanSlice>,
+}
+
+impl Replayed {
+    /// The plan of `knot` delivered now; plans the ring dropped before it are skipped.
+    fn deliver(&mut self, knot: u32) -> Option<PlanSlice> {
+        while let Some(slice) = self.computed.pop_front() {
+            if u32::try_from(slice.knot).ok() == Some(knot) {
+                return Some(slice);
+            }
+        }
+        None
+    }
+}
+
 /// Where the MPC runs.
 enum Executor {
     InTick(Box<MpcRunner>),
     Thread(MpcThread),
+    Replayed(Box<Replayed>),
 }
 
 /// Where the task is.
@@ -311,11 +359,15 @@ pub struct WholeBodyRun {
     /// The knot whose plan is awaited, and the tick of its deadline.
     pending: Option<(usize, u64)>,
     counts: RunCounts,
+    /// This tick's hand-off.
+    handoff: HandOff,
 }
 
 impl WholeBodyRun {
     /// Solve the offline plan of `config.plan.task` (before the loop starts) and start its MPC.
-    pub fn new(config: &Config, model: &Model) -> Result<WholeBodyRun, WholeBodyError> {
+    /// With `replay` (the logged hand-offs of a run with the MPC thread), the thread's steps
+    /// are replayed instead.
+    pub fn new(config: &Config, model: &Model, replay: Option<Vec<HandOff>>) -> Result<WholeBodyRun, WholeBodyError> {
         let task = daemon_task(&config.plan.task)?;
         let mut planner = Planner::new(model, &task)?;
         let plan = planner.solve(None, &mut |_| {})?;
@@ -324,10 +376,10 @@ impl WholeBodyRun {
             return Err(WholeBodyError::LeansTooFar { task: config.plan.task.clone(), planned_deg: planned, limit_deg: config.supervisor.lean_limit_deg });
         }
         let mpc = MpcConfig::default();
-        let executor = if config.plan.mpc_thread {
-            Executor::Thread(MpcThread::start(model, &task, &plan, mpc, &config.realtime.cpus)?)
-        } else {
-            Executor::InTick(Box::new(MpcRunner::new(model, &task, &plan, mpc)?))
+        let executor = match (config.plan.mpc_thread, replay) {
+            (true, Some(handoffs)) => Executor::Replayed(Box::new(Replayed { runner: MpcRunner::new(model, &task, &plan, mpc)?, handoffs, computed: VecDeque::new() })),
+            (true, None) => Executor::Thread(MpcThread::start(model, &task, &plan, mpc, &config.realtime.cpus)?),
+            (false, _) => Executor::InTick(Box::new(MpcRunner::new(model, &task, &plan, mpc)?)),
         };
         let mut data = Data::new(model);
         let offline_lean = plan.knots.iter().map(|k| virtual_lean(model, &mut data, &k.q)).collect();
@@ -344,6 +396,7 @@ impl WholeBodyRun {
             requested: None,
             pending: None,
             counts: RunCounts::default(),
+            handoff: HandOff::default(),
         })
     }
 
@@ -356,6 +409,10 @@ impl WholeBodyRun {
     pub fn counts(&self) -> &RunCounts {
         &self.counts
     }
+    /// What crossed the MPC rings in the last tick.
+    pub fn handoff(&self) -> HandOff {
+        self.handoff
+    }
     /// The plan in use (the last valid MPC step).
     pub fn current(&self) -> Option<&PlanSlice> {
         self.current.as_ref()
@@ -365,13 +422,14 @@ impl WholeBodyRun {
     pub fn finish(self) -> Option<MpcStats> {
         match self.executor {
             Executor::Thread(t) => Some(t.finish()),
-            Executor::InTick(_) => None,
+            Executor::InTick(_) | Executor::Replayed(_) => None,
         }
     }
 
     /// Before the executive's tick `tick`: follow the plan (or drop it and hold), given the
     /// last admitted frame, the ball position estimated from it, and the supervisor's mode.
     pub fn drive(&mut self, tick: u64, frame: &SensorFrame, ball: [f64; 2], stack: &mut BallbotStack, supervisor: &mut Supervisor) {
+        self.handoff = HandOff::default();
         let mode = supervisor.mode();
         let start = match (self.phase, mode) {
             (Phase::Done | Phase::Dropped, _) => return,
@@ -388,15 +446,23 @@ impl WholeBodyRun {
                 return;
             }
         };
-        if let Executor::Thread(t) = &mut self.executor {
-            while let Some(slice) = t.receive() {
-                if self.pending.is_some_and(|(k, _)| k == slice.knot) {
-                    self.pending = None;
-                    let outcome = if slice.failed { MpcOutcome::Failed } else { MpcOutcome::OnTime };
-                    report(&mut self.counts, supervisor, outcome);
+        match &mut self.executor {
+            Executor::Thread(t) => {
+                while let Some(slice) = t.receive() {
+                    self.handoff.note_received(slice.knot);
+                    arrive(&mut self.pending, &mut self.current, &mut self.counts, supervisor, &slice);
                 }
-                accept(&mut self.current, &mut self.counts, &slice);
             }
+            Executor::Replayed(r) => {
+                let logged = r.handoffs.get(usize::try_from(tick).unwrap_or(usize::MAX)).map_or([None; RING_SLOTS], |h| h.received);
+                for knot in logged.into_iter().flatten() {
+                    if let Some(slice) = r.deliver(knot) {
+                        self.handoff.note_received(slice.knot);
+                        arrive(&mut self.pending, &mut self.current, &mut self.counts, supervisor, &slice);
+                    }
+                }
+            }
+            Executor::InTick(_) => {}
         }
         if self.pending.is_some_and(|(_, deadline)| tick >= deadline) {
             self.pending = None;
@@ -428,12 +494,24 @@ impl WholeBodyRun {
                     report(&mut self.counts, supervisor, outcome);
                     accept(&mut self.current, &mut self.counts, &slice);
                 }
-                Executor::Thread(t) => {
+                Executor::Thread(_) | Executor::Replayed(_) => {
                     if self.pending.take().is_some() {
                         report(&mut self.counts, supervisor, MpcOutcome::Late);
                     }
                     // A full ring leaves the request unsent: its deadline passes and reports it.
-                    let _ = t.request(req);
+                    let sent = match &mut self.executor {
+                        Executor::Thread(t) => t.request(req),
+                        Executor::Replayed(r) => {
+                            let sent = r.handoffs.get(usize::try_from(tick).unwrap_or(usize::MAX)).and_then(|h| h.requested).unwrap_or(false);
+                            if sent {
+                                let slice = r.runner.step(&req);
+                                r.computed.push_back(slice);
+                            }
+                            sent
+                        }
+                        Executor::InTick(_) => false,
+                    };
+                    self.handoff.requested = Some(sent);
                     self.pending = Some((knot, tick.saturating_add(self.deadline_ticks)));
                 }
             }
@@ -502,6 +580,16 @@ impl WholeBodyRun {
         r.arm_q = frame.arm_position;
         r.arm_qd = [0.0; MAX_ARM];
     }
+}
+
+/// A plan handed over by the MPC thread: the awaited one reports its step to the supervisor.
+fn arrive(pending: &mut Option<(usize, u64)>, current: &mut Option<PlanSlice>, counts: &mut RunCounts, supervisor: &mut Supervisor, slice: &PlanSlice) {
+    if pending.is_some_and(|(k, _)| k == slice.knot) {
+        *pending = None;
+        let outcome = if slice.failed { MpcOutcome::Failed } else { MpcOutcome::OnTime };
+        report(counts, supervisor, outcome);
+    }
+    accept(current, counts, slice);
 }
 
 fn report(counts: &mut RunCounts, supervisor: &mut Supervisor, outcome: MpcOutcome) {
