@@ -8,7 +8,7 @@ use nalgebra::{DMatrix, DVector, Matrix6, Vector3, Vector6};
 use crate::data::Data;
 use crate::error::ModelError;
 use crate::model::{FrameId, Model};
-use crate::spatial::{force_cross_bar_matrix, mat6_mul_motion, Force, InertiaAtOrigin, Motion};
+use crate::spatial::{force_cross_bar_matrix, ArticulatedInertia, Force, InertiaAtOrigin, Motion};
 
 impl Model {
     /// Placements of every body (`liMi`, `oMi`) for configuration `q`.
@@ -288,16 +288,16 @@ impl Model {
             let b = k + 1;
             let os = data.o_m_r[b].act_motion(&self.subspaces[b]);
             let ov = data.o_v[joint.parent] + os.scale(v[k]);
-            let oi = data.o_m_r[b].act_inertia(&self.inertias[b]);
+            let oi = InertiaAtOrigin::from_inertia(&data.o_m_r[b].act_inertia(&self.inertias[b]));
             data.c[b] = ov.cross(&os).scale(v[k]);
-            data.ia[b] = oi.to_matrix();
+            data.ia[b] = ArticulatedInertia::from_rigid(&oi);
             data.pa[b] = ov.cross_force(&oi.mul_motion(&ov));
             data.o_v[b] = ov;
             data.o_s[b] = os;
         }
         for b in (1..self.nbodies()).rev() {
             let s = data.o_s[b];
-            let u = mat6_mul_motion(&data.ia[b], &s);
+            let u = data.ia[b].mul_motion(&s);
             let d = s.dot(&u) + self.armature[b - 1];
             let scale = 1.0 + data.ia[b].trace();
             if d.is_nan() || d <= 1e-14 * scale {
@@ -310,10 +310,11 @@ impl Model {
             data.u_bias[b] = ub;
             let p = self.parents[b];
             if p != 0 {
-                let uv = u.to_vector();
-                let ia = data.ia[b] - uv * (uv.transpose() * d_inv);
-                let pa = data.pa[b] + mat6_mul_motion(&ia, &data.c[b]) + Force::from_vector(&(uv * (ub * d_inv)));
-                data.ia[p] += ia;
+                let mut ia = data.ia[b];
+                ia.sub_rank_one(&u, d_inv);
+                let k = ub * d_inv;
+                let pa = data.pa[b] + ia.mul_motion(&data.c[b]) + Force::new(u.lin * k, u.ang * k);
+                data.ia[p].add_assign(&ia);
                 data.pa[p] += pa;
             }
         }

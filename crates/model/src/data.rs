@@ -38,7 +38,7 @@ pub struct Data {
     pub(crate) o_ycrb: Vec<Matrix6<f64>>,
     pub(crate) o_bcrb: Vec<Matrix6<f64>>,
     /// Articulated-body quantities.
-    pub(crate) ia: Vec<Matrix6<f64>>,
+    pub(crate) ia: Vec<crate::spatial::ArticulatedInertia>,
     pub(crate) pa: Vec<Force>,
     pub(crate) u: Vec<Force>,
     pub(crate) d_inv: Vec<f64>,
@@ -93,7 +93,7 @@ impl Data {
             sub_mc: vec![Vector3::zeros(); nb],
             o_ycrb: vec![Matrix6::zeros(); nb],
             o_bcrb: vec![Matrix6::zeros(); nb],
-            ia: vec![Matrix6::zeros(); nb],
+            ia: vec![crate::spatial::ArticulatedInertia::ZERO; nb],
             pa: vec![Force::ZERO; nb],
             u: vec![Force::ZERO; nb],
             d_inv: vec![0.0; nb],

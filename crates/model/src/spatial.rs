@@ -214,7 +214,7 @@ impl Se3 {
         m
     }
     /// Inertia `I_b` (expressed in frame `b`) expressed in frame `a`.
-    #[inline]
+    #[inline(always)]
     pub fn act_inertia(&self, i: &Inertia) -> Inertia {
         Inertia {
             mass: i.mass,
@@ -368,6 +368,66 @@ impl InertiaAtOrigin {
     }
 }
 
+/// Symmetric 6x6 (articulated-body) inertia by 3x3 blocks `[[A, B], [B^T, C]]`, `A` and
+/// `C` symmetric: the ABA's rank-one downdates, products and sums on 27 entries instead of
+/// 36, with fixed-size 3x3 arithmetic.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct ArticulatedInertia {
+    pub a: Matrix3<f64>,
+    pub b: Matrix3<f64>,
+    pub c: Matrix3<f64>,
+}
+
+impl Default for ArticulatedInertia {
+    fn default() -> Self {
+        ArticulatedInertia::ZERO
+    }
+}
+
+impl ArticulatedInertia {
+    pub const ZERO: ArticulatedInertia = ArticulatedInertia { a: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), b: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), c: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) };
+
+    /// The rigid-body inertia `[[m 1, -[h]x], [[h]x, I_O]]`.
+    #[inline]
+    pub fn from_rigid(i: &InertiaAtOrigin) -> ArticulatedInertia {
+        ArticulatedInertia { a: Matrix3::from_diagonal_element(i.mass), b: -skew(&i.h), c: i.rot_o }
+    }
+    /// `I v`.
+    #[inline]
+    pub fn mul_motion(&self, v: &Motion) -> Force {
+        Force { lin: self.a * v.lin + self.b * v.ang, ang: self.b.tr_mul(&v.lin) + self.c * v.ang }
+    }
+    /// `I - u u^T / d`, with `d_inv = 1 / d` (the articulated inertia a joint passes on).
+    #[inline]
+    pub fn sub_rank_one(&mut self, u: &Force, d_inv: f64) {
+        let ul = u.lin * d_inv;
+        let ua = u.ang * d_inv;
+        self.a -= ul * u.lin.transpose();
+        self.b -= ul * u.ang.transpose();
+        self.c -= ua * u.ang.transpose();
+    }
+    #[inline]
+    pub fn add_assign(&mut self, o: &ArticulatedInertia) {
+        self.a += o.a;
+        self.b += o.b;
+        self.c += o.c;
+    }
+    #[inline]
+    pub fn trace(&self) -> f64 {
+        self.a.trace() + self.c.trace()
+    }
+    /// The full 6x6 matrix.
+    #[cfg(test)]
+    pub fn to_matrix(&self) -> Matrix6<f64> {
+        let mut out = Matrix6::zeros();
+        out.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.a);
+        out.fixed_view_mut::<3, 3>(0, 3).copy_from(&self.b);
+        out.fixed_view_mut::<3, 3>(3, 0).copy_from(&self.b.transpose());
+        out.fixed_view_mut::<3, 3>(3, 3).copy_from(&self.c);
+        out
+    }
+}
+
 /// 6x6 matrix of the motion cross product `v x .`.
 pub fn motion_cross_matrix(v: &Motion) -> Matrix6<f64> {
     let w = skew(&v.ang);
@@ -390,10 +450,6 @@ pub fn force_cross_bar_matrix(f: &Force) -> Matrix6<f64> {
     out
 }
 
-#[inline]
-pub(crate) fn mat6_mul_motion(m: &Matrix6<f64>, v: &Motion) -> Force {
-    Force::from_vector(&(m * v.to_vector()))
-}
 
 #[cfg(test)]
 mod tests {
@@ -449,6 +505,25 @@ mod tests {
         let io = InertiaAtOrigin::from_inertia(&i);
         assert!((io.to_matrix() - i.to_matrix()).norm() < 1e-14);
         assert!((io.mul_cross_matrix(&v) - i.to_matrix() * motion_cross_matrix(&v)).norm() < 1e-14);
+    }
+
+    #[test]
+    fn articulated_inertia_blocks_match_the_6x6_algebra() {
+        let i = Inertia::new(2.5, Vector3::new(0.1, -0.2, 0.3), Matrix3::new(0.3, 0.01, 0.02, 0.01, 0.2, -0.03, 0.02, -0.03, 0.25));
+        let full = i.to_matrix();
+        let mut ai = ArticulatedInertia::from_rigid(&InertiaAtOrigin::from_inertia(&i));
+        assert!((ai.to_matrix() - full).norm() < 1e-14);
+        let v = Motion::new(Vector3::new(-0.3, 0.8, 0.1), Vector3::new(0.4, 0.2, -0.9));
+        assert!((ai.mul_motion(&v).to_vector() - full * v.to_vector()).norm() < 1e-14);
+        let u = Force::new(Vector3::new(0.7, -0.2, 0.4), Vector3::new(0.1, 0.5, -0.3));
+        ai.sub_rank_one(&u, 0.8);
+        let uv = u.to_vector();
+        let down = full - uv * uv.transpose() * 0.8;
+        assert!((ai.to_matrix() - down).norm() < 1e-14);
+        let mut sum = ai;
+        sum.add_assign(&ai);
+        assert!((sum.to_matrix() - down * 2.0).norm() < 1e-14);
+        assert!((ai.trace() - down.trace()).abs() < 1e-14);
     }
 
     #[test]

@@ -1,0 +1,68 @@
+//! A fixed number of simulator steps of the bench's workload (`benches/step.rs`: the 7-DOF
+//! robot leaning, arms swinging under a joint PD on the noisy encoders, default sensors,
+//! friction and lag), for a repeatable cost per step under callgrind, which counts
+//! instructions and is not disturbed by other load on the machine:
+//!
+//! ```text
+//! cargo build -p ballbot-sim --release --example step_cost
+//! valgrind --tool=callgrind target/release/examples/step_cost rk4 20000
+//! ```
+//!
+//! Arguments: the integrator (`rk4` or `euler`) and the number of steps.
+//! With `--toggle-collect='step_cost::run'` callgrind counts only the steps (and the resets
+//! after falls, about one step per thousand): the total divided by the step count is the
+//! cost of one step.
+
+use std::hint::black_box;
+
+use ballbot_sim::plant::{ARM0, LEAN_X, LEAN_Y};
+use ballbot_sim::{Integrator, Sim, SimConfig, Variant};
+
+fn sim(integrator: Integrator) -> Sim {
+    let mut cfg = SimConfig::new(Variant::SevenDof);
+    cfg.integrator = integrator;
+    let mut sim = Sim::new(cfg).unwrap_or_else(|e| panic!("{e}"));
+    let n = sim.nv();
+    let mut q = vec![0.0; n];
+    let mut v = vec![0.0; n];
+    q[LEAN_X] = 0.05;
+    q[LEAN_Y] = -0.02;
+    for i in ARM0..n {
+        q[i] = 0.3 * ((i as f64) * 0.7).sin();
+        v[i] = 0.5 * ((i as f64) * 1.3).cos();
+    }
+    sim.reset(Some(&q), Some(&v)).unwrap_or_else(|e| panic!("{e}"));
+    sim
+}
+
+/// `steps` control ticks as the bench does them: read the sensors, a joint PD, step.
+#[inline(never)]
+fn run(sim: &mut Sim, steps: usize) -> f64 {
+    let mut u = vec![0.0; sim.nu()];
+    let mut acc = 0.0;
+    for _ in 0..steps {
+        if sim.state().fell {
+            sim.reset(None, None).unwrap_or_else(|e| panic!("{e}"));
+        }
+        let s = *sim.sensors();
+        for (x, p) in u.iter_mut().skip(3).zip(s.arm_position.iter()) {
+            *x = -20.0 * p;
+        }
+        let state = sim.step(black_box(&u)).unwrap_or_else(|e| panic!("{e}"));
+        acc += state.q[LEAN_X];
+    }
+    acc
+}
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let integrator = match args.next().as_deref() {
+        None | Some("rk4") => Integrator::Rk4,
+        Some("euler") => Integrator::SemiImplicitEuler,
+        Some(other) => panic!("unknown integrator {other} (rk4, euler)"),
+    };
+    let steps: usize = args.next().map(|s| s.parse().unwrap_or_else(|e| panic!("steps: {e}"))).unwrap_or(20_000);
+    let mut s = sim(integrator);
+    let checksum = run(&mut s, steps);
+    println!("{integrator:?}: {steps} steps (checksum {checksum:.6e})");
+}
