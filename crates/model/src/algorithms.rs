@@ -282,6 +282,29 @@ impl Model {
         self.check_len("q", q)?;
         self.check_len("v", v)?;
         self.check_len("tau", tau)?;
+        self.aba_passes(data, q, v, tau, &[])?;
+        Ok(&data.ddq)
+    }
+
+    /// [`Self::aba`] with the joints where `locked[k]` is true held at zero acceleration
+    /// (Featherstone's hybrid dynamics, RBDA ch. 9): a locked joint passes its subtree's
+    /// articulated inertia on whole, as a fixed joint would, and its torque is taken by the
+    /// lock. The free joints' accelerations solve `M_ff a_f = tau_f - (C v + g)_f` with the
+    /// full `v` (a locked joint may still be moving).
+    pub fn aba_locked<'d>(&self, data: &'d mut Data, q: &[f64], v: &[f64], tau: &[f64], locked: &[bool]) -> Result<&'d DVector<f64>, ModelError> {
+        self.check_data(data)?;
+        self.check_len("q", q)?;
+        self.check_len("v", v)?;
+        self.check_len("tau", tau)?;
+        if locked.len() != self.joints.len() {
+            return Err(ModelError::DimensionMismatch { argument: "locked", expected: self.joints.len(), got: locked.len() });
+        }
+        self.aba_passes(data, q, v, tau, locked)?;
+        Ok(&data.ddq)
+    }
+
+    /// The three passes of the ABA; `locked` is empty or one flag per joint (lengths checked).
+    fn aba_passes(&self, data: &mut Data, q: &[f64], v: &[f64], tau: &[f64], locked: &[bool]) -> Result<(), ModelError> {
         self.reference_kinematics(data, q);
         data.o_v[0] = Motion::ZERO;
         for (k, joint) in self.joints.iter().enumerate() {
@@ -296,6 +319,19 @@ impl Model {
             data.o_s[b] = os;
         }
         for b in (1..self.nbodies()).rev() {
+            let p = self.parents[b];
+            if locked.get(b - 1).copied().unwrap_or(false) {
+                data.u[b] = Force::ZERO;
+                data.d_inv[b] = 0.0;
+                data.u_bias[b] = 0.0;
+                if p != 0 {
+                    let ia = data.ia[b];
+                    let pa = data.pa[b] + ia.mul_motion(&data.c[b]);
+                    data.ia[p].add_assign(&ia);
+                    data.pa[p] += pa;
+                }
+                continue;
+            }
             let s = data.o_s[b];
             let u = data.ia[b].mul_motion(&s);
             let d = s.dot(&u) + self.armature[b - 1];
@@ -308,7 +344,6 @@ impl Model {
             data.u[b] = u;
             data.d_inv[b] = d_inv;
             data.u_bias[b] = ub;
-            let p = self.parents[b];
             if p != 0 {
                 let mut ia = data.ia[b];
                 ia.sub_rank_one(&u, d_inv);
@@ -327,7 +362,7 @@ impl Model {
             data.ddq[k] = qdd;
             data.o_a[b] = acc + data.o_s[b].scale(qdd);
         }
-        Ok(&data.ddq)
+        Ok(())
     }
 
     /// Coriolis matrix `C(q, v)` of the Christoffel symbols: `C v` is the Coriolis and

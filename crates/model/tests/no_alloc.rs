@@ -41,6 +41,8 @@ fn allocations_per_algorithm(model: &Model, frame: &str, seed: u64) -> Vec<(&'st
     check!("rnea", model.rnea(d, &q, &v, &a));
     check!("crba", model.crba(d, &q));
     check!("aba", model.aba(d, &q, &v, &tau));
+    let locked: Vec<bool> = (0..nv).map(|k| k % 3 == 1).collect();
+    check!("aba_locked", model.aba_locked(d, &q, &v, &tau, &locked));
     check!("generalized_gravity", model.generalized_gravity(d, &q));
     check!("nonlinear_effects", model.nonlinear_effects(d, &q, &v));
     check!("coriolis_matrix", model.coriolis_matrix(d, &q, &v));

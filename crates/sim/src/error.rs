@@ -23,8 +23,6 @@ pub enum SimError {
     InvalidConfig { field: &'static str, reason: String },
     #[error("at most {capacity} pushes can be active at once")]
     TooManyPushes { capacity: usize },
-    #[error("the {what} solve failed: the locked system is not positive definite")]
-    SingularSystem { what: &'static str },
     #[error("event at t = {t}: {reason}")]
     InvalidEvent { t: f64, reason: String },
 }

@@ -3,7 +3,7 @@
 //! wrenches and locked coordinates (legs). Derivation: `DERIVATION.md`.
 
 use ballbot_model::{Data, FrameId, Inertia, Model};
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::{DVector, Vector3};
 
 use crate::error::SimError;
 
@@ -63,8 +63,6 @@ pub struct Plant {
     /// Generalised force and acceleration workspaces.
     pub(crate) gen_force: DVector<f64>,
     pub(crate) qdd: DVector<f64>,
-    chol: DMatrix<f64>,
-    rhs: DVector<f64>,
 }
 
 /// The drive's state: ball-angle rates (encoder rates) and the IMBD frame axes.
@@ -117,8 +115,6 @@ impl Plant {
             any_locked: false,
             gen_force: DVector::zeros(nv),
             qdd: DVector::zeros(nv),
-            chol: DMatrix::zeros(nv, nv),
-            rhs: DVector::zeros(nv),
             model,
         })
     }
@@ -229,24 +225,16 @@ impl Plant {
     }
 
     /// Accelerations for the generalised force in `self.gen_force`; locked coordinates get
-    /// zero acceleration and the rest solve the reduced system.
+    /// zero acceleration and the rest solve the reduced system (the ABA with the locked
+    /// joints held, `Model::aba_locked`).
     pub fn accelerations(&mut self, q: &[f64], v: &[f64]) -> Result<&DVector<f64>, SimError> {
-        if !self.any_locked {
-            let qdd = self.model.aba(&mut self.data, q, v, self.gen_force.as_slice())?;
-            self.qdd.copy_from(qdd);
-            return Ok(&self.qdd);
-        }
-        let n = self.nv();
-        let nle = self.model.nonlinear_effects(&mut self.data, q, v)?;
-        for i in 0..n {
-            self.rhs[i] = self.gen_force[i] - nle[i];
-        }
-        let m = self.model.crba(&mut self.data, q)?;
-        self.chol.copy_from(m);
-        solve_free_block(&mut self.chol, &mut self.rhs, &self.locked[..n])?;
-        for i in 0..n {
-            self.qdd[i] = if self.locked[i] { 0.0 } else { self.rhs[i] };
-        }
+        let qdd = if self.any_locked {
+            let n = self.nv();
+            self.model.aba_locked(&mut self.data, q, v, self.gen_force.as_slice(), &self.locked[..n])?
+        } else {
+            self.model.aba(&mut self.data, q, v, self.gen_force.as_slice())?
+        };
+        self.qdd.copy_from(qdd);
         Ok(&self.qdd)
     }
 
@@ -263,64 +251,6 @@ impl Plant {
         let pe = -self.model.total_mass() * self.model.gravity().dot(&com);
         Ok(ke + pe)
     }
-}
-
-/// Solve `M_ff x_f = b_f` in place for the free coordinates by Cholesky on the free block.
-fn solve_free_block(m: &mut DMatrix<f64>, b: &mut DVector<f64>, locked: &[bool]) -> Result<(), SimError> {
-    let n = locked.len();
-    for j in 0..n {
-        if locked[j] {
-            continue;
-        }
-        let mut d = m[(j, j)];
-        for k in 0..j {
-            if !locked[k] {
-                d -= m[(j, k)] * m[(j, k)];
-            }
-        }
-        if !(d > 0.0) {
-            return Err(SimError::SingularSystem { what: "locked-coordinate" });
-        }
-        let d = d.sqrt();
-        m[(j, j)] = d;
-        for i in (j + 1)..n {
-            if locked[i] {
-                continue;
-            }
-            let mut s = m[(i, j)];
-            for k in 0..j {
-                if !locked[k] {
-                    s -= m[(i, k)] * m[(j, k)];
-                }
-            }
-            m[(i, j)] = s / d;
-        }
-    }
-    for i in 0..n {
-        if locked[i] {
-            continue;
-        }
-        let mut s = b[i];
-        for k in 0..i {
-            if !locked[k] {
-                s -= m[(i, k)] * b[k];
-            }
-        }
-        b[i] = s / m[(i, i)];
-    }
-    for i in (0..n).rev() {
-        if locked[i] {
-            continue;
-        }
-        let mut s = b[i];
-        for k in (i + 1)..n {
-            if !locked[k] {
-                s -= m[(k, i)] * b[k];
-            }
-        }
-        b[i] = s / m[(i, i)];
-    }
-    Ok(())
 }
 
 #[cfg(test)]
