@@ -5,10 +5,11 @@
 //!
 //! ```text
 //! cargo build -p ballbot-sim --release --example step_cost
-//! valgrind --tool=callgrind target/release/examples/step_cost rk4 20000
+//! valgrind --tool=callgrind --toggle-collect='step_cost::run' target/release/examples/step_cost rk4 20000
 //! ```
 //!
-//! Arguments: the integrator (`rk4` or `euler`) and the number of steps.
+//! Arguments: the integrator (`rk4` or `euler`), the number of steps, and `legs` to run with
+//! the legs deployed (the base locked: the ABA with locked joints).
 //! With `--toggle-collect='step_cost::run'` callgrind counts only the steps (and the resets
 //! after falls, about one step per thousand): the total divided by the step count is the
 //! cost of one step.
@@ -37,12 +38,15 @@ fn sim(integrator: Integrator) -> Sim {
 
 /// `steps` control ticks as the bench does them: read the sensors, a joint PD, step.
 #[inline(never)]
-fn run(sim: &mut Sim, steps: usize) -> f64 {
+fn run(sim: &mut Sim, steps: usize, legs: bool) -> f64 {
     let mut u = vec![0.0; sim.nu()];
     let mut acc = 0.0;
     for _ in 0..steps {
         if sim.state().fell {
             sim.reset(None, None).unwrap_or_else(|e| panic!("{e}"));
+        }
+        if legs && !sim.state().legs_deployed {
+            sim.deploy_legs();
         }
         let s = *sim.sensors();
         for (x, p) in u.iter_mut().skip(3).zip(s.arm_position.iter()) {
@@ -62,7 +66,12 @@ fn main() {
         Some(other) => panic!("unknown integrator {other} (rk4, euler)"),
     };
     let steps: usize = args.next().map(|s| s.parse().unwrap_or_else(|e| panic!("steps: {e}"))).unwrap_or(20_000);
+    let legs = match args.next().as_deref() {
+        None => false,
+        Some("legs") => true,
+        Some(other) => panic!("unknown option {other} (legs)"),
+    };
     let mut s = sim(integrator);
-    let checksum = run(&mut s, steps);
-    println!("{integrator:?}: {steps} steps (checksum {checksum:.6e})");
+    let checksum = run(&mut s, steps, legs);
+    println!("{integrator:?}, legs {legs}: {steps} steps (checksum {checksum:.6e})");
 }
