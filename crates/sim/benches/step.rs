@@ -5,8 +5,11 @@
 //!
 //! - `step/7dof_rk4`: the default configuration (RK4, noise, friction, lag, latency).
 //! - `step/7dof_semi_implicit_euler`: the same with one dynamics evaluation a step.
-//! - `step/7dof_rk4_legs_deployed`: the base locked (legs down): the locked-coordinate
-//!   solve (CRBA and a Cholesky of the free block) instead of the ABA.
+//! - `step/7dof_rk4_legs_deployed`: the base locked (legs down): the ABA with the locked
+//!   joints held (`Model::aba_locked`).
+//!
+//! Under load from other processes these figures move by tens of percent; the instruction
+//! count per step under callgrind (`examples/step_cost.rs`) is the repeatable measure.
 //! - `step/2dof_rk4`: the robot of chapter 3.
 //!
 //! The robot starts leaning with the arms swinging under a joint PD on the noisy encoders;

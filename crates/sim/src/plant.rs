@@ -229,8 +229,8 @@ impl Plant {
     /// joints held, `Model::aba_locked`).
     pub fn accelerations(&mut self, q: &[f64], v: &[f64]) -> Result<&DVector<f64>, SimError> {
         let qdd = if self.any_locked {
-            let n = self.nv();
-            self.model.aba_locked(&mut self.data, q, v, self.gen_force.as_slice(), &self.locked[..n])?
+            let locked = self.locked.get(..self.nv()).unwrap_or(&[]);
+            self.model.aba_locked(&mut self.data, q, v, self.gen_force.as_slice(), locked)?
         } else {
             self.model.aba(&mut self.data, q, v, self.gen_force.as_slice())?
         };
