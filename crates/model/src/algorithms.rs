@@ -311,10 +311,18 @@ impl Model {
             let b = k + 1;
             let os = data.o_m_r[b].act_motion(&self.subspaces[b]);
             let ov = data.o_v[joint.parent] + os.scale(v[k]);
-            let oi = InertiaAtOrigin::from_inertia(&data.o_m_r[b].act_inertia(&self.inertias[b]));
             data.c[b] = ov.cross(&os).scale(v[k]);
-            data.ia[b] = ArticulatedInertia::from_rigid(&oi);
-            data.pa[b] = ov.cross_force(&oi.mul_motion(&ov));
+            let inertia = &self.inertias[b];
+            // A massless body without rotational inertia (a link between the axes of a
+            // multi-axis joint: ball_x, lean_x, lean_y of the ballbot) adds nothing.
+            if inertia.mass == 0.0 && inertia.rot_com.iter().all(|&x| x == 0.0) {
+                data.ia[b] = ArticulatedInertia::ZERO;
+                data.pa[b] = Force::ZERO;
+            } else {
+                let oi = InertiaAtOrigin::from_inertia(&data.o_m_r[b].act_inertia(inertia));
+                data.ia[b] = ArticulatedInertia::from_rigid(&oi);
+                data.pa[b] = ov.cross_force(&oi.mul_motion(&ov));
+            }
             data.o_v[b] = ov;
             data.o_s[b] = os;
         }
