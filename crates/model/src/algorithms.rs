@@ -8,7 +8,7 @@ use nalgebra::{DMatrix, DVector, Matrix6, Vector3, Vector6};
 use crate::data::Data;
 use crate::error::ModelError;
 use crate::model::{FrameId, Model};
-use crate::spatial::{force_cross_bar_matrix, mat6_mul_motion, Force, InertiaAtOrigin, Motion};
+use crate::spatial::{force_cross_bar_matrix, ArticulatedInertia, Force, InertiaAtOrigin, Motion};
 
 impl Model {
     /// Placements of every body (`liMi`, `oMi`) for configuration `q`.
@@ -282,22 +282,66 @@ impl Model {
         self.check_len("q", q)?;
         self.check_len("v", v)?;
         self.check_len("tau", tau)?;
+        self.aba_passes(data, q, v, tau, &[])?;
+        Ok(&data.ddq)
+    }
+
+    /// [`Self::aba`] with the joints where `locked[k]` is true held at zero acceleration
+    /// (Featherstone's hybrid dynamics, RBDA ch. 9): a locked joint passes its subtree's
+    /// articulated inertia on whole, as a fixed joint would, and its torque is taken by the
+    /// lock. The free joints' accelerations solve `M_ff a_f = tau_f - (C v + g)_f` with the
+    /// full `v` (a locked joint may still be moving).
+    pub fn aba_locked<'d>(&self, data: &'d mut Data, q: &[f64], v: &[f64], tau: &[f64], locked: &[bool]) -> Result<&'d DVector<f64>, ModelError> {
+        self.check_data(data)?;
+        self.check_len("q", q)?;
+        self.check_len("v", v)?;
+        self.check_len("tau", tau)?;
+        if locked.len() != self.joints.len() {
+            return Err(ModelError::DimensionMismatch { argument: "locked", expected: self.joints.len(), got: locked.len() });
+        }
+        self.aba_passes(data, q, v, tau, locked)?;
+        Ok(&data.ddq)
+    }
+
+    /// The three passes of the ABA; `locked` is empty or one flag per joint (lengths checked).
+    fn aba_passes(&self, data: &mut Data, q: &[f64], v: &[f64], tau: &[f64], locked: &[bool]) -> Result<(), ModelError> {
         self.reference_kinematics(data, q);
         data.o_v[0] = Motion::ZERO;
         for (k, joint) in self.joints.iter().enumerate() {
             let b = k + 1;
             let os = data.o_m_r[b].act_motion(&self.subspaces[b]);
             let ov = data.o_v[joint.parent] + os.scale(v[k]);
-            let oi = data.o_m_r[b].act_inertia(&self.inertias[b]);
             data.c[b] = ov.cross(&os).scale(v[k]);
-            data.ia[b] = oi.to_matrix();
-            data.pa[b] = ov.cross_force(&oi.mul_motion(&ov));
+            let inertia = &self.inertias[b];
+            // A massless body without rotational inertia (a link between the axes of a
+            // multi-axis joint: ball_x, lean_x, lean_y of the ballbot) adds nothing.
+            if inertia.mass == 0.0 && inertia.rot_com.iter().all(|&x| x == 0.0) {
+                data.ia[b] = ArticulatedInertia::ZERO;
+                data.pa[b] = Force::ZERO;
+            } else {
+                let oi = InertiaAtOrigin::from_inertia(&data.o_m_r[b].act_inertia(inertia));
+                data.ia[b] = ArticulatedInertia::from_rigid(&oi);
+                data.pa[b] = ov.cross_force(&oi.mul_motion(&ov));
+            }
             data.o_v[b] = ov;
             data.o_s[b] = os;
         }
         for b in (1..self.nbodies()).rev() {
+            let p = self.parents[b];
+            if locked.get(b - 1).copied().unwrap_or(false) {
+                data.u[b] = Force::ZERO;
+                data.d_inv[b] = 0.0;
+                data.u_bias[b] = 0.0;
+                if p != 0 {
+                    let ia = data.ia[b];
+                    let pa = data.pa[b] + ia.mul_motion(&data.c[b]);
+                    data.ia[p].add_assign(&ia);
+                    data.pa[p] += pa;
+                }
+                continue;
+            }
             let s = data.o_s[b];
-            let u = mat6_mul_motion(&data.ia[b], &s);
+            let u = data.ia[b].mul_motion(&s);
             let d = s.dot(&u) + self.armature[b - 1];
             let scale = 1.0 + data.ia[b].trace();
             if d.is_nan() || d <= 1e-14 * scale {
@@ -308,12 +352,12 @@ impl Model {
             data.u[b] = u;
             data.d_inv[b] = d_inv;
             data.u_bias[b] = ub;
-            let p = self.parents[b];
             if p != 0 {
-                let uv = u.to_vector();
-                let ia = data.ia[b] - uv * (uv.transpose() * d_inv);
-                let pa = data.pa[b] + mat6_mul_motion(&ia, &data.c[b]) + Force::from_vector(&(uv * (ub * d_inv)));
-                data.ia[p] += ia;
+                let mut ia = data.ia[b];
+                ia.sub_rank_one(&u, d_inv);
+                let k = ub * d_inv;
+                let pa = data.pa[b] + ia.mul_motion(&data.c[b]) + Force::new(u.lin * k, u.ang * k);
+                data.ia[p].add_assign(&ia);
                 data.pa[p] += pa;
             }
         }
@@ -326,7 +370,7 @@ impl Model {
             data.ddq[k] = qdd;
             data.o_a[b] = acc + data.o_s[b].scale(qdd);
         }
-        Ok(&data.ddq)
+        Ok(())
     }
 
     /// Coriolis matrix `C(q, v)` of the Christoffel symbols: `C v` is the Coriolis and
