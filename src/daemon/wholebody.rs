@@ -150,7 +150,7 @@ impl MpcRunner {
         let mut slice = PlanSlice { knot: req.knot, len: 1, q: [[0.0; MAX_NV]; MAX_KNOTS], v: [[0.0; MAX_NV]; MAX_KNOTS], lean: [[0.0; 2]; MAX_KNOTS], failed: step.failed.is_some(), solve_ns: 0 };
         slice.q[0] = q0;
         slice.v[0] = v0;
-        for ((dq, dv), (sq, sv)) in slice.q.iter_mut().zip(slice.v.iter_mut()).skip(1).zip(step.q.iter().zip(&step.v)) {
+        for ((dq, dv), (sq, sv)) in slice.q.iter_mut().zip(slice.v.iter_mut()).skip(1).zip(step.knots()) {
             for (d, s) in dq.iter_mut().zip(sq) {
                 *d = *s;
             }

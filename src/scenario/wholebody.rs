@@ -268,8 +268,8 @@ impl Script for WholeBodyScript {
                     if step.failed.is_some() {
                         self.mpc_failures += 1;
                     }
-                    self.mpc_q = std::iter::once(q0).chain(step.q).collect();
-                    self.mpc_v = std::iter::once(v0).chain(step.v).collect();
+                    self.mpc_q = std::iter::once(q0).chain(step.knots().map(|(q, _)| q.to_vec())).collect();
+                    self.mpc_v = std::iter::once(v0).chain(step.knots().map(|(_, v)| v.to_vec())).collect();
                     let (model, data) = (&self.model, &mut self.data);
                     self.mpc_lean = self.mpc_q.iter().map(|q| virtual_lean(model, data, q)).collect();
                     self.mpc_knot = Some(knot);

@@ -72,9 +72,9 @@ fn mpc(c: &mut Criterion) {
     g.bench_function("wb-base", |b| {
         b.iter(|| {
             let knot = &plan.knots[k % 30];
-            let step = mpc.step(k % 30, &knot.q, &knot.v);
+            let solve_s = mpc.step(k % 30, &knot.q, &knot.v).solve_s;
             k += 1;
-            step
+            solve_s
         })
     });
     g.finish();

@@ -89,8 +89,8 @@ fn main() {
             sum.assembly_s += step.profile.assembly_s;
             sum.qp_s += step.profile.qp_s;
             sum.line_search_s += step.profile.line_search_s;
-            q = step.q[0].clone();
-            v = step.v[0].clone();
+            q.copy_from_slice(step.q(0).expect("a knot"));
+            v.copy_from_slice(step.v(0).expect("a knot"));
         }
         let n = times.len() as f64;
         let first = times.first().copied().unwrap_or(f64::NAN);

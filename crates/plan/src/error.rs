@@ -1,4 +1,6 @@
 //! Typed errors of the planner: bad tasks (rejected before any solve), and solves that fail.
+//! The errors a real-time MPC step can meet (a non-finite state or iterate, a failed QP, a
+//! failed line search) carry no heap data, so that a failed step allocates nothing.
 
 use thiserror::Error;
 
@@ -12,6 +14,10 @@ pub enum PlanError {
     InvalidTimeStep { dt: f64 },
     #[error("`{field}` is not a finite number")]
     NonFinite { field: String },
+    #[error("`initial state[{index}]` is not a finite number")]
+    NonFiniteInitialState { index: usize },
+    #[error("`iterate[{index}]` is not a finite number")]
+    NonFiniteIterate { index: usize },
     #[error("weight `{term}` = {value} is negative")]
     NegativeWeight { term: String, value: f64 },
     #[error("contradictory weights: {reason}")]
@@ -32,6 +38,8 @@ pub enum PlanError {
     Model(#[from] ballbot_model::ModelError),
     #[error("QP subproblem failed: {reason}")]
     Qp { reason: String },
+    #[error("QP subproblem failed: QP status {status:?} after {iterations} iterations")]
+    QpStatus { status: clarabel::solver::SolverStatus, iterations: u32 },
     #[error("line search failed at SQP iteration {iteration} (merit {merit:.6e}, slope {slope:.3e}, violation {violation:.3e})")]
     LineSearch { iteration: usize, merit: f64, slope: f64, violation: f64 },
     #[error("SQP did not converge in {iterations} iterations (stationarity {stationarity:.3e}, violation {violation:.3e})")]

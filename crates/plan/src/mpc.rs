@@ -40,11 +40,14 @@ impl Default for MpcConfig {
 }
 
 /// One MPC step's result: the planned configurations and velocities of knots 1..N (or the
-/// last valid ones) and how the step went.
+/// last valid ones) and how the step went. Its storage is sized when the MPC is built and
+/// rewritten by every step.
 #[derive(Clone, Debug)]
 pub struct MpcStep {
-    pub q: Vec<Vec<f64>>,
-    pub v: Vec<Vec<f64>>,
+    /// Knots 1..N, concatenated (`nv` values each).
+    q: Vec<f64>,
+    v: Vec<f64>,
+    nv: usize,
     /// Solve time of this step (s).
     pub solve_s: f64,
     /// KKT residuals of the step's solution (violation of the balance equalities, stationarity).
@@ -56,15 +59,68 @@ pub struct MpcStep {
     pub failed: Option<PlanError>,
 }
 
-/// The MPC.
+impl MpcStep {
+    fn new(n: usize, nv: usize) -> MpcStep {
+        MpcStep { q: vec![0.0; n * nv], v: vec![0.0; n * nv], nv, solve_s: 0.0, violation: f64::NAN, stationarity: f64::NAN, profile: Profile::default(), failed: None }
+    }
+
+    /// Number of knots (the horizon N).
+    pub fn len(&self) -> usize {
+        self.q.len().checked_div(self.nv).unwrap_or(0)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.q.is_empty()
+    }
+
+    /// Configuration of knot `k + 1` (`k` in 0..N).
+    pub fn q(&self, k: usize) -> Option<&[f64]> {
+        self.q.get(k * self.nv..(k + 1) * self.nv)
+    }
+
+    /// Backward-Euler velocity of knot `k + 1` (6.12).
+    pub fn v(&self, k: usize) -> Option<&[f64]> {
+        self.v.get(k * self.nv..(k + 1) * self.nv)
+    }
+
+    /// Configurations and velocities of knots 1..N.
+    pub fn knots(&self) -> impl Iterator<Item = (&[f64], &[f64])> {
+        let nv = self.nv.max(1);
+        self.q.chunks_exact(nv).zip(self.v.chunks_exact(nv))
+    }
+}
+
+/// The MPC. Every buffer a step needs is sized here: after the first step (which sets up
+/// clarabel's workspace) a step allocates nothing of its own.
 pub struct Mpc {
     nlp: WholeBody,
     sqp: Sqp,
     /// Offline plan configurations, knot 0..N_offline.
     reference: Vec<Vec<f64>>,
-    /// The last valid solution (knots 1..N, concatenated).
-    last: Option<Vec<f64>>,
+    /// The tracking references of the step's knots 1..N, concatenated.
+    refs: Vec<f64>,
+    /// The step's initial guess (knots 1..N).
+    guess: Vec<f64>,
+    /// The last valid solution (knots 1..N, concatenated), if there is one.
+    last: Vec<f64>,
+    has_last: bool,
+    /// The configuration the output's knot 1 follows (its velocity's backward difference):
+    /// the measured one, or on a failed step the knot before the kept plan's first.
+    origin: Vec<f64>,
+    out: MpcStep,
     nv: usize,
+}
+
+/// `x` (knots 1..N of `nv` values) shifted by one knot, the last knot held: knot k of `out`
+/// is knot `min(k + 1, N - 1)` of `x` (0-based).
+fn shift_into(x: &[f64], nv: usize, out: &mut [f64]) {
+    let n = x.len().checked_div(nv).unwrap_or(0);
+    for (k, dst) in out.chunks_exact_mut(nv.max(1)).enumerate() {
+        let i = (k + 1).min(n.saturating_sub(1));
+        if let Some(src) = x.get(i * nv..(i + 1) * nv) {
+            dst.copy_from_slice(src);
+        }
+    }
 }
 
 impl Mpc {
@@ -91,61 +147,83 @@ impl Mpc {
         let nlp = WholeBody::with_tracking(m, &t, config.tracking_weight)?;
         let settings = SqpSettings { real_time_iterations: Some(config.iterations), qp_tolerance: MPC_QP_TOLERANCE, qp_tolerance_max: MPC_QP_TOLERANCE, ..SqpSettings::default() };
         let sqp = Sqp::new(nlp.structure().clone(), settings);
-        let nv = nlp.q0.len();
-        Ok(Mpc { nlp, sqp, reference: plan.knots.iter().map(|k| k.q.clone()).collect(), last: None, nv })
+        let (n, nv) = (nlp.n, nlp.q0.len());
+        let reference: Vec<Vec<f64>> = plan.knots.iter().map(|k| k.q.clone()).collect();
+        if let Some(k) = reference.iter().position(|q| q.len() != nv) {
+            return Err(PlanError::Dimension { what: "offline plan knot", expected: nv, got: reference.get(k).map_or(0, Vec::len) });
+        }
+        Ok(Mpc { nlp, sqp, reference, refs: vec![0.0; n * nv], guess: vec![0.0; n * nv], last: vec![0.0; n * nv], has_last: false, origin: vec![0.0; nv], out: MpcStep::new(n, nv), nv })
     }
 
     pub fn horizon(&self) -> usize {
         self.nlp.n
     }
 
-    /// Offline reference at knot `k` (held at the end).
-    fn reference_at(&self, k: usize) -> &[f64] {
-        let i = k.min(self.reference.len().saturating_sub(1));
-        self.reference.get(i).map(|v| v.as_slice()).unwrap_or(&[])
-    }
-
     /// One step from the measured state `(q, v)` at offline knot `knot` (time `knot * dt`).
-    pub fn step(&mut self, knot: usize, q: &[f64], v: &[f64]) -> MpcStep {
+    pub fn step(&mut self, knot: usize, q: &[f64], v: &[f64]) -> &MpcStep {
         let start = Instant::now();
-        let n = self.nlp.n;
         let nv = self.nv;
-        let refs: Vec<Vec<f64>> = (1..=n).map(|k| self.reference_at(knot + k).to_vec()).collect();
+        // The offline reference of knots 1..N, held at the plan's end.
+        let end = self.reference.len().saturating_sub(1);
+        for (k, dst) in self.refs.chunks_exact_mut(nv.max(1)).enumerate() {
+            if let Some(src) = self.reference.get((knot + k + 1).min(end)) {
+                dst.copy_from_slice(src);
+            }
+        }
         // Warm start: the shifted last solution, else the offline plan.
-        let guess: Vec<f64> = match &self.last {
-            Some(x) => (1..=n).flat_map(|k| x[k.min(n - 1) * nv..(k.min(n - 1) + 1) * nv].to_vec()).collect(),
-            None => refs.iter().flatten().copied().collect(),
-        };
-        let outcome = self.nlp.set_initial(q, v).and_then(|_| {
-            self.sqp.set_inequality_rhs(&self.nlp.structure().inequality_rhs)?;
-            self.nlp.set_tracking(refs);
-            self.sqp.solve(&mut self.nlp, &guess, &mut |_| {})
+        if self.has_last {
+            shift_into(&self.last, nv, &mut self.guess);
+        } else {
+            self.guess.copy_from_slice(&self.refs);
+        }
+        let (nlp, sqp) = (&mut self.nlp, &mut self.sqp);
+        let outcome = nlp.set_initial(q, v).and_then(|_| {
+            sqp.set_inequality_rhs(&nlp.structure().inequality_rhs)?;
+            nlp.set_tracking(&self.refs)?;
+            sqp.solve(nlp, &self.guess, &mut |_| {})
         });
-        let (mut violation, mut stationarity, mut profile) = (f64::NAN, f64::NAN, Profile::default());
-        let failed = match outcome {
+        let out = &mut self.out;
+        (out.violation, out.stationarity, out.profile) = (f64::NAN, f64::NAN, Profile::default());
+        out.failed = match outcome {
             Ok(report) => {
-                violation = report.last.violation;
-                stationarity = report.last.stationarity;
-                profile = report.profile;
-                self.last = Some(report.x);
+                out.violation = report.last.violation;
+                out.stationarity = report.last.stationarity;
+                out.profile = report.profile;
+                self.last.copy_from_slice(self.sqp.x());
+                self.has_last = true;
+                self.origin.copy_from_slice(q);
                 None
             }
             Err(e) => {
-                // Keep the last valid plan, shifted by the step that passed.
-                if let Some(x) = self.last.take() {
-                    self.last = Some((1..=n).flat_map(|k| x[k.min(n - 1) * nv..(k.min(n - 1) + 1) * nv].to_vec()).collect());
+                // Keep the last valid plan, shifted by the step that passed; without one, the
+                // offline plan from the step's knot.
+                let end = self.reference.len().saturating_sub(1);
+                match (self.has_last, self.last.get(..nv)) {
+                    (true, Some(first)) => {
+                        self.origin.copy_from_slice(first);
+                        let n = self.last.len();
+                        self.last.copy_within(nv.min(n).., 0);
+                    }
+                    _ => {
+                        if let Some(r) = self.reference.get(knot.min(end)) {
+                            self.origin.copy_from_slice(r);
+                        }
+                    }
                 }
                 Some(e)
             }
         };
-        let x = self.last.clone().unwrap_or_else(|| guess.clone());
-        let qs: Vec<Vec<f64>> = (0..n).map(|k| x[k * nv..(k + 1) * nv].to_vec()).collect();
-        let vs: Vec<Vec<f64>> = (0..n)
-            .map(|k| {
-                let prev: &[f64] = if k == 0 { q } else { &qs[k - 1] };
-                (0..nv).map(|j| (qs[k][j] - prev[j]) / self.nlp.dt).collect()
-            })
-            .collect();
-        MpcStep { q: qs, v: vs, solve_s: start.elapsed().as_secs_f64(), violation, stationarity, profile, failed }
+        let x = if self.has_last { &self.last } else { &self.guess };
+        out.q.copy_from_slice(x);
+        let dt = self.nlp.dt;
+        let mut prev: &[f64] = &self.origin;
+        for (qk, vk) in out.q.chunks_exact(nv.max(1)).zip(out.v.chunks_exact_mut(nv.max(1))) {
+            for ((v, a), b) in vk.iter_mut().zip(qk).zip(prev) {
+                *v = (a - b) / dt;
+            }
+            prev = qk;
+        }
+        out.solve_s = start.elapsed().as_secs_f64();
+        &self.out
     }
 }

@@ -135,9 +135,10 @@ pub struct WholeBody {
     sqrt_com: [f64; 2],
     sqrt_hdot: [f64; 6],
     sqrt_acc: Vec<f64>,
-    /// Offline-plan tracking of the MPC: weight and per-knot reference configurations.
+    /// Offline-plan tracking of the MPC: weight and the reference configurations of knots
+    /// 1..N, concatenated (empty until `set_tracking`).
     sqrt_track: f64,
-    pub track: Vec<Vec<f64>>,
+    track: Vec<f64>,
     terminal: bool,
     /// Knot 0 (fixed, 6.21) and the virtual knot -1 with `v[0] = (q[0] - q[-1]) / dt`.
     pub q0: Vec<f64>,
@@ -166,6 +167,22 @@ enum Limit {
     Lower,
     Velocity,
     Acceleration,
+}
+
+/// Right-hand sides of the limits 6.18-6.20 (`parts`, one per row) for the initial state
+/// `(q0, v0)`, into `rhs`.
+fn inequality_rhs(parts: &[RhsPart], q0: &[f64], v0: &[f64], dt: f64, rhs: &mut [f64]) {
+    for (r, p) in rhs.iter_mut().zip(parts) {
+        let (Some(&q), Some(&v)) = (q0.get(p.j), v0.get(p.j)) else { continue };
+        let fixed = |i: isize| if i == 0 { q } else { q - v * dt };
+        let bound = match p.kind {
+            Limit::Upper => p.bound.max(q),
+            Limit::Lower => p.bound.max(-q),
+            Limit::Velocity => p.bound.max(v.abs() * dt),
+            Limit::Acceleration => p.bound,
+        };
+        *r = bound - p.terms.iter().filter(|(i, _)| *i < 1).map(|&(i, c)| c * fixed(i)).sum::<f64>();
+    }
 }
 
 /// Equality rows are scaled to metres (balance) and m/s (momentum) for conditioning.
@@ -227,7 +244,7 @@ impl WholeBody {
             sqrt_hdot: w.momentum_rate.map(sq),
             sqrt_acc: task.acceleration_weights(&model).iter().map(|x| x.sqrt()).collect(),
             sqrt_track: track.max(0.0).sqrt(),
-            track: Vec::new(),
+            track: Vec::with_capacity(if track > 0.0 { n * nv } else { 0 }),
             terminal: task.terminal_momentum,
             q0,
             v0,
@@ -241,9 +258,14 @@ impl WholeBody {
         Ok(nlp)
     }
 
-    /// Reference configurations `q_ref[k]` (k = 1..N) of the tracking term.
-    pub fn set_tracking(&mut self, refs: Vec<Vec<f64>>) {
-        self.track = refs;
+    /// Reference configurations `q_ref[k]` (k = 1..N, concatenated) of the tracking term.
+    pub fn set_tracking(&mut self, refs: &[f64]) -> Result<(), PlanError> {
+        if refs.len() != self.n * self.nv {
+            return Err(PlanError::Dimension { what: "tracking references", expected: self.n * self.nv, got: refs.len() });
+        }
+        self.track.clear();
+        self.track.extend_from_slice(refs);
+        Ok(())
     }
 
     /// Replace the fixed initial state (the MPC's measured state); the limits' right-hand
@@ -252,31 +274,14 @@ impl WholeBody {
         if q0.len() != self.nv || v0.len() != self.nv {
             return Err(PlanError::Dimension { what: "initial state", expected: self.nv, got: q0.len().min(v0.len()) });
         }
-        if let Some(i) = q0.iter().chain(v0).position(|x| !x.is_finite()) {
-            return Err(PlanError::NonFinite { field: format!("initial state[{i}]") });
+        if let Some(index) = q0.iter().chain(v0).position(|x| !x.is_finite()) {
+            return Err(PlanError::NonFiniteInitialState { index });
         }
         self.q0.copy_from_slice(q0);
         self.v0.copy_from_slice(v0);
         self.h0 = self.model.centroidal_momentum(&mut self.data, q0, v0)?;
-        self.structure.inequality_rhs = self.inequality_rhs();
+        inequality_rhs(&self.rhs_parts, &self.q0, &self.v0, self.dt, &mut self.structure.inequality_rhs);
         Ok(())
-    }
-
-    /// Right-hand sides of the limits 6.18-6.20 for the current initial state.
-    fn inequality_rhs(&self) -> Vec<f64> {
-        self.rhs_parts
-            .iter()
-            .map(|p| {
-                let fixed = |i: isize| if i == 0 { self.q0[p.j] } else { self.q0[p.j] - self.v0[p.j] * self.dt };
-                let bound = match p.kind {
-                    Limit::Upper => p.bound.max(self.q0[p.j]),
-                    Limit::Lower => p.bound.max(-self.q0[p.j]),
-                    Limit::Velocity => p.bound.max(self.v0[p.j].abs() * self.dt),
-                    Limit::Acceleration => p.bound,
-                };
-                bound - p.terms.iter().filter(|(i, _)| *i < 1).map(|&(i, c)| c * fixed(i)).sum::<f64>()
-            })
-            .collect()
     }
 
     fn build_structure(&mut self, task: &Task) -> Result<Structure, PlanError> {
@@ -321,8 +326,9 @@ impl WholeBody {
                 row([(k, -1.0), (k - 1, 2.0), (k - 2, -1.0)], da, Limit::Acceleration);
             }
         }
+        let mut rhs = vec![0.0; parts.len()];
+        inequality_rhs(&parts, &self.q0, &self.v0, self.dt, &mut rhs);
         self.rhs_parts = parts;
-        let rhs = self.inequality_rhs();
         Ok(Structure { n: n * nv, n_residual, residual_pattern: rp, n_equality, equality_pattern: ep, inequality: ineq, inequality_rhs: rhs, curvature_pattern: cp })
     }
 
@@ -485,7 +491,7 @@ impl WholeBody {
             }
             if self.sqrt_track > 0.0 {
                 for j in 0..nv {
-                    let target = self.track.get(k - 1).and_then(|t| t.get(j)).copied().unwrap_or(kn.q[j]);
+                    let target = self.track.get(col0 + j).copied().unwrap_or(kn.q[j]);
                     set(r, row, self.sqrt_track * (kn.q[j] - target));
                     e.put(row, col0 + j, self.sqrt_track);
                     row += 1;
@@ -602,8 +608,8 @@ impl Problem for WholeBody {
     }
 
     fn evaluate(&mut self, x: &[f64], out: &mut Evaluation) -> Result<(), PlanError> {
-        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
-            return Err(PlanError::NonFinite { field: format!("iterate[{i}]") });
+        if let Some(index) = x.iter().position(|v| !v.is_finite()) {
+            return Err(PlanError::NonFiniteIterate { index });
         }
         self.update_knots(x)?;
         let mut r = std::mem::take(&mut out.residual);

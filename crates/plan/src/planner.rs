@@ -140,11 +140,11 @@ impl Planner {
         let report = self.sqp.solve(&mut self.nlp, &x0, progress)?;
         let solve_s = start.elapsed().as_secs_f64();
         let mut eval = crate::sqp::Evaluation::new(crate::sqp::Problem::structure(&self.nlp));
-        crate::sqp::Problem::evaluate(&mut self.nlp, &report.x, &mut eval)?;
+        crate::sqp::Problem::evaluate(&mut self.nlp, self.sqp.x(), &mut eval)?;
         let s = self.sqp.structure();
         let (pnz, anz) = self.sqp.qp_nonzeros();
         let qp_size = [s.n, s.n_equality + s.inequality_rhs.len(), pnz, anz];
-        Ok(Plan { dt: self.nlp.dt, knots: self.knots(), iterations: report.iterations, last: report.last, history: report.history, profile: report.profile, solve_s, cost: eval.cost(), qp_size })
+        Ok(Plan { dt: self.nlp.dt, knots: self.knots(), iterations: report.iterations, last: report.last, history: self.sqp.history().to_vec(), profile: report.profile, solve_s, cost: eval.cost(), qp_size })
     }
 
     /// The knots of the last evaluated iterate, knot 0 included.

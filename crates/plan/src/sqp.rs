@@ -153,17 +153,33 @@ pub struct Profile {
     pub total_s: f64,
 }
 
-/// The outcome of a converged solve.
-#[derive(Clone, Debug, Default)]
+/// The outcome of a converged solve; its solution, iteration history and multipliers stay
+/// in the solver's workspace ([`Sqp::x`], [`Sqp::history`], [`Sqp::equality_multipliers`]).
+#[derive(Clone, Copy, Debug, Default)]
 pub struct Report {
-    pub x: Vec<f64>,
     pub iterations: usize,
     pub converged: bool,
     pub last: Iteration,
-    pub history: Vec<Iteration>,
     pub profile: Profile,
-    /// Multipliers of the equalities from the last QP.
-    pub equality_multipliers: Vec<f64>,
+}
+
+/// The buffers of a solve, sized at construction and reused by every solve, so that a solve
+/// allocates nothing of its own.
+#[derive(Debug, Default)]
+struct Workspace {
+    /// The iterate, the line search's trial point and the QP step.
+    x: Vec<f64>,
+    xt: Vec<f64>,
+    d: Vec<f64>,
+    eval: Evaluation,
+    trial: Evaluation,
+    /// Multipliers of the equalities and the inequalities from the last QP.
+    multipliers: Vec<f64>,
+    /// `G x` of the inequalities.
+    gx: Vec<f64>,
+    /// Gradient of the Lagrangian.
+    lagrangian: Vec<f64>,
+    history: Vec<Iteration>,
 }
 
 /// Where each triplet lands in a CSC matrix built from a pattern.
@@ -217,6 +233,7 @@ pub struct Sqp {
     g: Vec<f64>,
     q: Vec<f64>,
     b: Vec<f64>,
+    ws: Workspace,
 }
 
 /// Residual rows with more Jacobian entries than this are lifted into the QP as variables
@@ -296,7 +313,6 @@ impl Sqp {
         }
         Sqp {
             settings,
-            structure,
             p,
             rows,
             pair_slots,
@@ -311,7 +327,34 @@ impl Sqp {
             g: vec![0.0; n],
             q: vec![0.0; n_qp],
             b: vec![0.0; m_eq + m_lift + m_in],
+            ws: Workspace {
+                x: vec![0.0; n],
+                xt: vec![0.0; n],
+                d: vec![0.0; n],
+                eval: Evaluation::new(&structure),
+                trial: Evaluation::new(&structure),
+                multipliers: vec![0.0; m_eq + m_in],
+                gx: vec![0.0; m_in],
+                lagrangian: vec![0.0; n],
+                history: Vec::with_capacity(settings.max_iterations + 1),
+            },
+            structure,
         }
+    }
+
+    /// The last iterate of the last solve (its solution when it converged).
+    pub fn x(&self) -> &[f64] {
+        &self.ws.x
+    }
+
+    /// The iterations of the last solve.
+    pub fn history(&self) -> &[Iteration] {
+        &self.ws.history
+    }
+
+    /// Multipliers of the equalities from the last solve's last QP.
+    pub fn equality_multipliers(&self) -> &[f64] {
+        self.ws.multipliers.get(..self.structure.n_equality).unwrap_or(&[])
     }
 
     pub fn structure(&self) -> &Structure {
@@ -355,48 +398,38 @@ impl Sqp {
             .unwrap_or_default()
     }
 
-    /// Largest violation of the equalities and the linear inequalities, and the l1 sum.
-    fn violation(&self, x: &[f64], e: &Evaluation) -> (f64, f64) {
-        let mut gx = vec![0.0; self.structure.inequality_rhs.len()];
-        for &(r, c, v) in &self.structure.inequality {
-            gx[r] += v * x[c];
-        }
-        let mut inf: f64 = 0.0;
-        let mut l1 = 0.0;
-        for c in &e.equality {
-            inf = inf.max(c.abs());
-            l1 += c.abs();
-        }
-        for (g, h) in gx.iter().zip(&self.structure.inequality_rhs) {
-            let v = (g - h).max(0.0);
-            inf = inf.max(v);
-            l1 += v;
-        }
-        (inf, l1)
-    }
 
-    /// Solve from `x0`, calling `progress` after every iteration.
+    /// Solve from `x0`, calling `progress` after every iteration. The solution and the
+    /// iteration history stay in the workspace ([`Sqp::x`], [`Sqp::history`]); a solve
+    /// allocates nothing of its own (clarabel's first QP sets its workspace up).
     pub fn solve<P: Problem + ?Sized>(&mut self, problem: &mut P, x0: &[f64], progress: &mut dyn FnMut(&Iteration)) -> Result<Report, PlanError> {
-        let start = Instant::now();
         let n = self.structure.n;
         if x0.len() != n {
             return Err(PlanError::Dimension { what: "initial guess", expected: n, got: x0.len() });
         }
+        // The workspace moves out for the solve (an empty one holds no heap memory) and back.
+        let mut ws = std::mem::take(&mut self.ws);
+        let outcome = self.iterate(&mut ws, problem, x0, progress);
+        self.ws = ws;
+        outcome
+    }
+
+    fn iterate<P: Problem + ?Sized>(&mut self, ws: &mut Workspace, problem: &mut P, x0: &[f64], progress: &mut dyn FnMut(&Iteration)) -> Result<Report, PlanError> {
+        let start = Instant::now();
+        let n = self.structure.n;
         let m_eq = self.structure.n_equality;
-        let m_in = self.structure.inequality_rhs.len();
         let m_lift = self.lifted.len();
-        let mut x = x0.to_vec();
-        let mut eval = Evaluation::new(&self.structure);
-        let mut trial = Evaluation::new(&self.structure);
+        let Workspace { x, xt, d, eval, trial, multipliers, gx, lagrangian, history } = ws;
+        x.copy_from_slice(x0);
+        multipliers.iter_mut().for_each(|m| *m = 0.0);
+        history.clear();
+        history.reserve(self.settings.max_iterations + 1);
         let mut profile = Profile::default();
-        let mut history = Vec::new();
         let mut nu: f64 = 1.0;
-        let mut multipliers = vec![0.0; m_eq + m_in];
         let mut have_multipliers = false;
         let t = Instant::now();
-        problem.evaluate(&x, &mut eval)?;
+        problem.evaluate(x, eval)?;
         profile.derivatives_s += t.elapsed().as_secs_f64();
-        let mut xt = vec![0.0; n];
         let mut levenberg = self.settings.levenberg;
         let mut predicted = f64::INFINITY;
         // Whether the last QP was solved to `qp_tolerance` (the convergence test needs it).
@@ -448,33 +481,31 @@ impl Sqp {
             for &(i, slot) in &self.lift_entries {
                 av[slot] -= eval.residual_jacobian[i];
             }
-            for (i, c) in eval.equality.iter().enumerate() {
-                self.b[i] = -c;
+            for (b, c) in self.b.iter_mut().zip(&eval.equality) {
+                *b = -c;
             }
             let mut lifted_cost = 0.0;
-            for (l, &r) in self.lifted.iter().enumerate() {
-                self.b[m_eq + l] = eval.residual[r];
+            for (b, &r) in self.b[m_eq..].iter_mut().zip(&self.lifted) {
+                *b = eval.residual[r];
                 lifted_cost += 0.5 * eval.residual[r] * eval.residual[r];
             }
-            let mut gx = vec![0.0; m_in];
-            for &(r, c, v) in &self.structure.inequality {
-                gx[r] += v * x[c];
-            }
-            for ((b, h), gx) in self.b[m_eq + m_lift..].iter_mut().zip(&self.structure.inequality_rhs).zip(&gx) {
+            inequality_values(&self.structure, x, gx);
+            for ((b, h), gx) in self.b[m_eq + m_lift..].iter_mut().zip(&self.structure.inequality_rhs).zip(gx.iter()) {
                 *b = h - gx;
             }
             // KKT residuals at x with the last multipliers.
-            let (violation, l1) = self.violation(&x, &eval);
+            let (violation, l1) = constraint_violation(&self.structure, eval, gx);
             let gnorm = self.g.iter().fold(0.0f64, |a, g| a.max(g.abs()));
             let (stationarity, complementarity) = if have_multipliers {
-                let mut s = self.g.clone();
+                let s = &mut *lagrangian;
+                s.copy_from_slice(&self.g);
                 for (k, &(r, c)) in self.structure.equality_pattern.iter().enumerate() {
                     s[c] += eval.equality_jacobian[k] * multipliers[r];
                 }
                 for &(r, c, v) in &self.structure.inequality {
                     s[c] += v * multipliers[m_eq + r];
                 }
-                let comp = (0..m_in).map(|i| (multipliers[m_eq + i] * self.b[m_eq + m_lift + i]).abs()).fold(0.0, f64::max);
+                let comp = multipliers[m_eq..].iter().zip(&self.b[m_eq + m_lift..]).map(|(m, b)| (m * b).abs()).fold(0.0, f64::max);
                 (s.iter().fold(0.0f64, |a, v| a.max(v.abs())), comp)
             } else {
                 (f64::INFINITY, f64::INFINITY)
@@ -490,7 +521,7 @@ impl Sqp {
                 history.push(last);
                 progress(&last);
                 profile.total_s = start.elapsed().as_secs_f64();
-                return Ok(Report { x, iterations: iteration, converged, last, history, profile, equality_multipliers: multipliers[..m_eq].to_vec() });
+                return Ok(Report { iterations: iteration, converged, last, profile });
             }
             // The QP.
             let t = Instant::now();
@@ -499,14 +530,9 @@ impl Sqp {
             let relative = if stationary { 0.0 } else if predicted.is_finite() { 0.01 * predicted.abs() / (1.0 + cost) } else { f64::INFINITY };
             let tolerance = relative.clamp(self.settings.qp_tolerance, self.settings.qp_tolerance_max.max(self.settings.qp_tolerance));
             last_qp_tight = tolerance <= self.settings.qp_tolerance;
-            let qp = self.solve_qp(tolerance);
-            let (mut d, z, qp_iterations, qp_objective) = qp?;
-            d.truncate(n);
+            let (qp_iterations, qp_objective) = self.solve_qp(tolerance, d, multipliers)?;
             predicted = lifted_cost - qp_objective;
             profile.qp_s += t.elapsed().as_secs_f64();
-            for (m, z) in multipliers.iter_mut().zip(z[..m_eq].iter().chain(&z[m_eq + m_lift..])) {
-                *m = *z;
-            }
             have_multipliers = true;
             // Line search on the l1 merit.
             let t = Instant::now();
@@ -515,19 +541,20 @@ impl Sqp {
                 nu = 2.0 * zmax;
             }
             let merit0 = cost + nu * l1;
-            let slope = self.g.iter().zip(&d).map(|(g, d)| g * d).sum::<f64>() - nu * l1;
+            let slope = self.g.iter().zip(d.iter()).map(|(g, d)| g * d).sum::<f64>() - nu * l1;
             let step_norm = d.iter().fold(0.0f64, |a, v| a.max(v.abs()));
             let mut alpha = 1.0;
             let mut accepted = false;
             let mut evals = 0.0;
             while alpha >= self.settings.min_step {
-                for i in 0..n {
-                    xt[i] = x[i] + alpha * d[i];
+                for ((xt, x), d) in xt.iter_mut().zip(x.iter()).zip(d.iter()) {
+                    *xt = x + alpha * d;
                 }
                 let te = Instant::now();
-                problem.evaluate(&xt, &mut trial)?;
+                problem.evaluate(xt, trial)?;
                 evals += te.elapsed().as_secs_f64();
-                let (_, l1t) = self.violation(&xt, &trial);
+                inequality_values(&self.structure, xt, gx);
+                let (_, l1t) = constraint_violation(&self.structure, trial, gx);
                 let merit = trial.cost() + nu * l1t;
                 if merit <= merit0 + self.settings.armijo * alpha * slope.min(0.0) || step_norm < 1e-12 {
                     accepted = true;
@@ -541,8 +568,8 @@ impl Sqp {
             if !accepted {
                 return Err(PlanError::LineSearch { iteration, merit: merit0, slope, violation });
             }
-            std::mem::swap(&mut x, &mut xt);
-            std::mem::swap(&mut eval, &mut trial);
+            std::mem::swap(x, xt);
+            std::mem::swap(eval, trial);
             let it = Iteration { iteration, cost, merit: merit0, stationarity, violation, complementarity, step: alpha, step_norm, predicted_decrease: predicted, qp_iterations };
             history.push(it);
             progress(&it);
@@ -552,11 +579,14 @@ impl Sqp {
     }
 
     /// One QP over `(d, s)`: `min 1/2 d'Pd + q'd + 1/2 |s|^2  s.t.  J_c d = -c,  s - J_l d = r_l,
-    /// G d <= h - G x` (`l` the lifted residual rows).
-    fn solve_qp(&mut self, tolerance: f64) -> Result<(Vec<f64>, Vec<f64>, u32, f64), PlanError> {
-        let m_zero = self.structure.n_equality + self.lifted.len();
+    /// G d <= h - G x` (`l` the lifted residual rows). Writes the step `d` and the multipliers
+    /// of the equalities and inequalities; returns the interior-point iterations and the
+    /// QP's objective.
+    fn solve_qp(&mut self, tolerance: f64, d: &mut [f64], multipliers: &mut [f64]) -> Result<(u32, f64), PlanError> {
+        let m_eq = self.structure.n_equality;
+        let m_zero = m_eq + self.lifted.len();
         let m_in = self.structure.inequality_rhs.len();
-        match self.solver.as_mut() {
+        let s = match self.solver.as_mut() {
             Some(s) => {
                 if s.settings().tol_feas != tolerance {
                     s.update_settings(Self::settings_qp(tolerance)).map_err(|e| PlanError::Qp { reason: format!("update settings: {e}") })?;
@@ -565,6 +595,7 @@ impl Sqp {
                 s.update_q(&self.q).map_err(|e| PlanError::Qp { reason: format!("update q: {e}") })?;
                 s.update_A(&self.a.matrix.nzval).map_err(|e| PlanError::Qp { reason: format!("update A: {e}") })?;
                 s.update_b(&self.b).map_err(|e| PlanError::Qp { reason: format!("update b: {e}") })?;
+                s
             }
             None => {
                 let mut cones = Vec::with_capacity(2);
@@ -575,17 +606,52 @@ impl Sqp {
                     cones.push(SupportedConeT::NonnegativeConeT(m_in));
                 }
                 let s = DefaultSolver::new(&self.p.matrix, &self.q, &self.a.matrix, &self.b, &cones, Self::settings_qp(tolerance)).map_err(|e| PlanError::Qp { reason: e.to_string() })?;
-                self.solver = Some(s);
+                self.solver.insert(s)
             }
-        }
-        let s = self.solver.as_mut().ok_or(PlanError::Qp { reason: "no solver".into() })?;
+        };
         s.solve();
         let sol = &s.solution;
         match sol.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => Ok((sol.x.clone(), sol.z.clone(), sol.iterations, sol.obj_val)),
-            status => Err(PlanError::Qp { reason: format!("QP status {status:?} after {} iterations", sol.iterations) }),
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                for (d, x) in d.iter_mut().zip(&sol.x) {
+                    *d = *x;
+                }
+                let z = sol.z.get(..m_eq).into_iter().flatten().chain(sol.z.get(m_zero..).into_iter().flatten());
+                for (m, z) in multipliers.iter_mut().zip(z) {
+                    *m = *z;
+                }
+                Ok((sol.iterations, sol.obj_val))
+            }
+            status => Err(PlanError::QpStatus { status, iterations: sol.iterations }),
         }
     }
+}
+
+/// `G x` of the linear inequalities, into `gx`.
+fn inequality_values(structure: &Structure, x: &[f64], gx: &mut [f64]) {
+    gx.iter_mut().for_each(|g| *g = 0.0);
+    for &(r, c, v) in &structure.inequality {
+        if let (Some(g), Some(x)) = (gx.get_mut(r), x.get(c)) {
+            *g += v * x;
+        }
+    }
+}
+
+/// Largest violation of the equalities and the linear inequalities (`gx = G x`), and the l1
+/// sum.
+fn constraint_violation(structure: &Structure, e: &Evaluation, gx: &[f64]) -> (f64, f64) {
+    let mut inf: f64 = 0.0;
+    let mut l1 = 0.0;
+    for c in &e.equality {
+        inf = inf.max(c.abs());
+        l1 += c.abs();
+    }
+    for (g, h) in gx.iter().zip(&structure.inequality_rhs) {
+        let v = (g - h).max(0.0);
+        inf = inf.max(v);
+        l1 += v;
+    }
+    (inf, l1)
 }
 
 #[cfg(test)]
@@ -636,9 +702,10 @@ mod tests {
         let r = sqp.solve(&mut prob, &[1.0, 0.0], &mut |_| its += 1).unwrap();
         let e = 5f64.sqrt();
         assert!(r.converged);
-        assert!((r.x[0] - 1.0 / e).abs() < 1e-7 && (r.x[1] - 2.0 / e).abs() < 1e-7, "{:?}", r.x);
+        let x = sqp.x();
+        assert!((x[0] - 1.0 / e).abs() < 1e-7 && (x[1] - 2.0 / e).abs() < 1e-7, "{x:?}");
         assert!(r.last.violation < 1e-10 && r.last.stationarity < 1e-7);
-        assert_eq!(its, r.history.len());
+        assert_eq!(its, sqp.history().len());
     }
 
     #[test]
@@ -647,7 +714,8 @@ mod tests {
         let mut prob = Circle::new([3.0, 1.0], 0.5);
         let mut sqp = Sqp::new(prob.s.clone(), SqpSettings { tol_stationarity: 1e-8, tol_feasibility: 1e-10, tol_decrease: 0.0, ..SqpSettings::default() });
         let r = sqp.solve(&mut prob, &[0.0, 1.0], &mut |_| {}).unwrap();
-        assert!((r.x[0] - 0.5).abs() < 1e-7 && (r.x[1] - 0.75f64.sqrt()).abs() < 1e-7, "{:?}", r.x);
+        let x = sqp.x();
+        assert!((x[0] - 0.5).abs() < 1e-7 && (x[1] - 0.75f64.sqrt()).abs() < 1e-7, "{x:?}");
         assert!(r.last.complementarity < 1e-6);
     }
 
@@ -682,10 +750,10 @@ mod tests {
         let mut prob = DenseRow { s: s.clone(), p: p.clone() };
         let mut sqp = Sqp::new(s, SqpSettings::default());
         assert_eq!(sqp.lifted, vec![n]);
-        let r = sqp.solve(&mut prob, &vec![0.0; n], &mut |_| {}).unwrap();
+        sqp.solve(&mut prob, &vec![0.0; n], &mut |_| {}).unwrap();
         // Normal equations: x = p - t 1 with t = (sum p - 1) / (n + 1).
         let t = (p.iter().sum::<f64>() - 1.0) / (n as f64 + 1.0);
-        for (i, (x, p)) in r.x.iter().zip(&p).enumerate() {
+        for (i, (x, p)) in sqp.x().iter().zip(&p).enumerate() {
             assert!((x - (p - t)).abs() < 1e-6, "x[{i}] = {x} against {}", p - t);
         }
     }

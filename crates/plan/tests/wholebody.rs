@@ -181,8 +181,8 @@ fn mpc_follows_the_offline_plan_in_closed_loop_on_the_model() {
             let p = step.profile;
             eprintln!("MPC step profile: total {:.2} ms: derivatives {:.2} ms, assembly {:.2} ms, QP {:.2} ms, line search {:.2} ms", 1e3 * step.solve_s, 1e3 * p.derivatives_s, 1e3 * p.assembly_s, 1e3 * p.qp_s, 1e3 * p.line_search_s);
         }
-        q = step.q[0].clone();
-        v = step.v[0].clone();
+        q.copy_from_slice(step.q(0).unwrap());
+        v.copy_from_slice(step.v(0).unwrap());
     }
     times.sort_by(f64::total_cmp);
     eprintln!("MPC N=10 step: median {:.2} ms, max {:.2} ms", 1e3 * times[times.len() / 2], 1e3 * times[times.len() - 1]);

@@ -1,0 +1,100 @@
+//! Zero-allocation proof of the MPC step (SPEC.md §1, §8; issue #7 item 2): after the first
+//! step, which sets clarabel's workspace up, `Mpc::step` allocates nothing of its own, on a
+//! valid step and on a failed one (a NaN measured state, a typed error).
+//!
+//! clarabel 0.11 itself allocates inside every `solve`: its timers (`Timers::start_as_current`
+//! -> `SubTimersMap::start_subtimer`) rebuild the sub-timer map of the "IP iteration" timer,
+//! which `DefaultInfo::reset` drops through `Timers::reset_timer("solve")`; no setting or
+//! feature turns the timers off. That count is measured here on a QP of its own and the
+//! step's count must equal it exactly (one QP per real-time iteration): any allocation of
+//! ours would show as a difference.
+
+use ballbot_model::Model;
+use ballbot_plan::{Mpc, MpcConfig, Planner, Task};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+
+#[global_allocator]
+static GLOBAL: ballbot_testkit::CountingAllocator = ballbot_testkit::CountingAllocator;
+
+use ballbot_testkit::allocations_during as count;
+
+/// Allocations of one clarabel `solve` after the first, on a small QP with an equality and
+/// inequalities, with the MPC's settings (no presolve, no verbose output).
+fn clarabel_allocations_per_solve() -> u64 {
+    let p = CscMatrix::new(3, 3, vec![0, 1, 2, 3], vec![0, 1, 2], vec![1.0, 2.0, 3.0]);
+    let a = CscMatrix::new(4, 3, vec![0, 2, 4, 6], vec![0, 1, 0, 2, 0, 3], vec![1.0; 6]);
+    let (q, b) = (vec![1.0, -1.0, 0.5], vec![1.0, 2.0, 2.0, 2.0]);
+    let cones = [SupportedConeT::ZeroConeT(1), SupportedConeT::NonnegativeConeT(3)];
+    let settings = DefaultSettingsBuilder::default().verbose(false).presolve_enable(false).input_sparse_dropzeros(false).build().expect("settings");
+    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).expect("a QP");
+    solver.solve();
+    let counts: Vec<u64> = (0..5)
+        .map(|i| {
+            let (q, pv, av) = (vec![1.0, -1.0 - i as f64, 0.5], vec![1.0, 2.0 + i as f64, 3.0], vec![1.0; 6]);
+            let (updates, ok) = count(|| solver.update_q(&q).is_ok() && solver.update_P(&pv).is_ok() && solver.update_A(&av).is_ok() && solver.update_b(&b).is_ok());
+            assert!(ok, "updates with the same sparsity");
+            assert_eq!(updates, 0, "clarabel's update calls allocate nothing");
+            let (n, _) = count(|| solver.solve());
+            assert_eq!(solver.solution.status, SolverStatus::Solved);
+            n
+        })
+        .collect();
+    assert!(counts.windows(2).all(|w| w[0] == w[1]), "the same count every solve: {counts:?}");
+    counts[0]
+}
+
+#[test]
+fn the_counter_sees_clarabel() {
+    // Measured: one allocation (404 bytes, the timers' hash table) per solve. Should a
+    // clarabel release stop allocating, this is zero and the MPC test below demands zero.
+    assert!(clarabel_allocations_per_solve() <= 1);
+}
+
+#[test]
+fn an_mpc_step_allocates_nothing_of_its_own_along_the_wb_base_plan() {
+    let m = Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots/cmu_ballbot_7dof.urdf")).expect("the 7-DOF URDF");
+    let mut task = Task::new(40, 0.1);
+    task.weights.base = [100.0; 2];
+    task.targets.base = Some([1.0, 1.0]);
+    let plan = Planner::new(&m, &task).and_then(|mut p| p.solve(None, &mut |_| {})).expect("the wb-base plan");
+    let mut mpc = Mpc::new(&m, &task, &plan, MpcConfig::default()).expect("the MPC");
+    let clarabel = clarabel_allocations_per_solve();
+    let nv = m.nv();
+    // The plant is the plan's own model: the next state is the MPC's first knot.
+    let (mut q, mut v) = (plan.knots[0].q.clone(), plan.knots[0].v.clone());
+    let (mut next_q, mut next_v) = (q.clone(), v.clone());
+    let mut bad = q.clone();
+    let mut counts = Vec::with_capacity(32);
+    for k in 0..22 {
+        // At step 12 a NaN in the measured state: a typed error before any QP, the last
+        // plan kept (shifted).
+        bad.copy_from_slice(&q);
+        bad[7] = f64::NAN;
+        let start = if k == 12 { &bad } else { &q };
+        let (n, (failed, whole)) = count(|| {
+            let step = mpc.step(k, start, &v);
+            let whole = step.len() == 10 && step.knots().all(|(q, v)| q.len() == nv && v.len() == nv && q.iter().chain(v).all(|x| x.is_finite()));
+            if let (Some(q), Some(v)) = (step.q(0), step.v(0)) {
+                next_q.copy_from_slice(q);
+                next_v.copy_from_slice(v);
+            }
+            (step.failed.clone(), whole)
+        });
+        assert!(whole, "step {k}: ten finite knots");
+        if k == 12 {
+            assert_eq!(failed, Some(ballbot_plan::PlanError::NonFiniteInitialState { index: 7 }));
+            assert_eq!(n, 0, "a failed step allocates nothing");
+        } else {
+            assert!(failed.is_none(), "step {k}: {failed:?}");
+        }
+        q.copy_from_slice(&next_q);
+        v.copy_from_slice(&next_v);
+        counts.push(n);
+    }
+    // Step 0 sets clarabel up; every later valid step solves exactly one QP.
+    let later: Vec<u64> = counts.iter().enumerate().skip(1).filter(|&(k, _)| k != 12).map(|(_, &n)| n).collect();
+    assert!(later.iter().all(|&n| n == clarabel), "allocations per step {counts:?}, clarabel's own per solve {clarabel}");
+    println!("allocations per MPC step: {counts:?} (clarabel's own per solve: {clarabel})");
+    assert!((q[0] - 1.0).hypot(q[1] - 1.0) < 0.5, "the ball moves toward the target: {:?}", &q[..2]);
+}
