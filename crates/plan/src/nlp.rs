@@ -15,7 +15,7 @@
 
 use ballbot_model::ballbot::{BALL_X, BALL_Y};
 use ballbot_model::{Data, FrameId, Model};
-use nalgebra::{DMatrix, Matrix3, Rotation3, SymmetricEigen, Vector3, Vector6};
+use nalgebra::{DMatrix, Matrix3, Rotation3, Vector3, Vector6};
 
 use crate::error::PlanError;
 use crate::sqp::{Evaluation, Problem, Structure};
@@ -91,27 +91,105 @@ fn log_and_jacobian(r: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
 /// a lower index is an ancestor): `sum_c w_c^2 (J_c J_c^T + e_c H_c)` with the position
 /// Hessian `H_ab = omega_a x J_b` for `a <= b` (zero for the prismatic ball joints).
 pub fn ee_position_hessian(jacobian: &DMatrix<f64>, cols: &[usize], w2: &[f64; 3], err: &Vector3<f64>) -> DMatrix<f64> {
-    let m = cols.len();
-    let lin = |c: usize| Vector3::new(jacobian[(0, c)], jacobian[(1, c)], jacobian[(2, c)]);
-    let ang = |c: usize| Vector3::new(jacobian[(3, c)], jacobian[(4, c)], jacobian[(5, c)]);
-    let mut h = DMatrix::zeros(m, m);
+    let mut h = DMatrix::zeros(cols.len(), cols.len());
+    ee_position_hessian_into(jacobian, cols, w2, err, &mut h);
+    h
+}
+
+/// [`ee_position_hessian`] into `h` (`cols.len()` square), allocation-free.
+pub fn ee_position_hessian_into(jacobian: &DMatrix<f64>, cols: &[usize], w2: &[f64; 3], err: &Vector3<f64>, h: &mut DMatrix<f64>) {
+    let at = |r: usize, c: usize| jacobian.get((r, c)).copied().unwrap_or(0.0);
+    let lin = |c: usize| Vector3::new(at(0, c), at(1, c), at(2, c));
+    let ang = |c: usize| Vector3::new(at(3, c), at(4, c), at(5, c));
     for (ia, &a) in cols.iter().enumerate() {
         for (ib, &b) in cols.iter().enumerate().skip(ia) {
             let (ja, jb) = (lin(a), lin(b));
             let second = ang(a).cross(&jb);
             let v: f64 = (0..3).map(|c| w2[c] * (ja[c] * jb[c] + err[c] * second[c])).sum();
-            h[(ia, ib)] = v;
-            h[(ib, ia)] = v;
+            if let Some(x) = h.get_mut((ia, ib)) {
+                *x = v;
+            }
+            if let Some(x) = h.get_mut((ib, ia)) {
+                *x = v;
+            }
         }
     }
-    h
 }
 
-/// The nearest positive semidefinite matrix (negative eigenvalues clipped to zero).
-fn clip_to_psd(h: DMatrix<f64>) -> DMatrix<f64> {
-    let e = SymmetricEigen::new(h);
-    let d = e.eigenvalues.map(|l| l.max(0.0));
-    &e.eigenvectors * DMatrix::from_diagonal(&d) * e.eigenvectors.transpose()
+/// Sweeps of the Jacobi eigenvalue iteration at most (it converges quadratically: 5-8
+/// sweeps on the 12-column hand chains).
+const JACOBI_SWEEPS: usize = 50;
+
+/// The nearest positive semidefinite matrix to the symmetric `h` (negative eigenvalues
+/// clipped to zero), in place: `h = V max(L, 0) V^T` from the cyclic Jacobi eigenvalue
+/// iteration (Golub and Van Loan, Matrix Computations, 8.5), on the preallocated eigenvector
+/// matrix `v` and eigenvalue buffer `l` (nalgebra's `SymmetricEigen` allocates its own).
+pub fn clip_to_psd(h: &mut DMatrix<f64>, v: &mut DMatrix<f64>, l: &mut [f64]) {
+    let m = h.nrows();
+    if h.ncols() != m || v.nrows() != m || v.ncols() != m || l.len() != m {
+        return;
+    }
+    v.fill_with_identity();
+    for _ in 0..JACOBI_SWEEPS {
+        let off: f64 = (0..m).flat_map(|p| (p + 1..m).map(move |q| (p, q))).map(|(p, q)| h[(p, q)] * h[(p, q)]).sum();
+        let diagonal: f64 = (0..m).map(|p| h[(p, p)] * h[(p, p)]).sum();
+        if off <= f64::EPSILON * f64::EPSILON * diagonal || off == 0.0 {
+            break;
+        }
+        for p in 0..m {
+            for q in p + 1..m {
+                let apq = h[(p, q)];
+                if apq == 0.0 {
+                    continue;
+                }
+                // The rotation that zeroes h[p, q]: t = tan of its angle, the smaller root.
+                let theta = (h[(q, q)] - h[(p, p)]) / (2.0 * apq);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for k in 0..m {
+                    let (akp, akq) = (h[(k, p)], h[(k, q)]);
+                    h[(k, p)] = c * akp - s * akq;
+                    h[(k, q)] = s * akp + c * akq;
+                }
+                for k in 0..m {
+                    let (apk, aqk) = (h[(p, k)], h[(q, k)]);
+                    h[(p, k)] = c * apk - s * aqk;
+                    h[(q, k)] = s * apk + c * aqk;
+                }
+                for k in 0..m {
+                    let (vkp, vkq) = (v[(k, p)], v[(k, q)]);
+                    v[(k, p)] = c * vkp - s * vkq;
+                    v[(k, q)] = s * vkp + c * vkq;
+                }
+            }
+        }
+    }
+    for (k, l) in l.iter_mut().enumerate() {
+        *l = h[(k, k)].max(0.0);
+    }
+    for i in 0..m {
+        for j in i..m {
+            let x: f64 = (0..m).map(|k| v[(i, k)] * l[k] * v[(j, k)]).sum();
+            h[(i, j)] = x;
+            h[(j, i)] = x;
+        }
+    }
+}
+
+/// Buffers of one hand's curvature term, sized to its chain at construction.
+#[derive(Clone, Debug)]
+struct CurvatureWork {
+    exact: DMatrix<f64>,
+    gauss_newton: DMatrix<f64>,
+    vectors: DMatrix<f64>,
+    values: Vec<f64>,
+}
+
+impl CurvatureWork {
+    fn new(m: usize) -> CurvatureWork {
+        CurvatureWork { exact: DMatrix::zeros(m, m), gauss_newton: DMatrix::zeros(m, m), vectors: DMatrix::zeros(m, m), values: vec![0.0; m] }
+    }
 }
 
 /// The whole-body NLP: its data, weights, targets and the per-knot cache.
@@ -147,6 +225,7 @@ pub struct WholeBody {
     pub knots: Vec<Knot>,
     structure: Structure,
     rhs_parts: Vec<RhsPart>,
+    curvature_work: [CurvatureWork; 2],
 }
 
 /// One linear inequality row: its bound and its terms `(knot, coefficient)` on coordinate `j`;
@@ -233,7 +312,6 @@ impl WholeBody {
             mass,
             gravity,
             ee_frames,
-            ee_cols,
             sqrt_ee_p: w.ee_position.map(|a| a.map(sq)),
             sqrt_ee_o: w.ee_orientation.map(|a| a.map(sq)),
             ee_target_p,
@@ -252,6 +330,8 @@ impl WholeBody {
             knots: (0..n).map(|_| Knot::new(nv)).collect(),
             structure: Structure::default(),
             rhs_parts: Vec::new(),
+            curvature_work: [CurvatureWork::new(ee_cols[0].len()), CurvatureWork::new(ee_cols[1].len())],
+            ee_cols,
             model,
         };
         nlp.structure = nlp.build_structure(task)?;
@@ -294,7 +374,9 @@ impl WholeBody {
         let mut ep = Vec::new();
         let n_equality = self.equalities(&mut Emit { pattern: Some(&mut ep), values: &mut [], next: 0 }, &mut []);
         let mut cp = Vec::new();
-        self.curvature(&mut Emit { pattern: Some(&mut cp), values: &mut [], next: 0 });
+        let mut work = std::mem::replace(&mut self.curvature_work, [CurvatureWork::new(0), CurvatureWork::new(0)]);
+        self.curvature(&mut work, &mut Emit { pattern: Some(&mut cp), values: &mut [], next: 0 });
+        self.curvature_work = work;
         // Linear inequalities 6.18-6.20 on q[k], q[k] - q[k-1], q[k] - 2 q[k-1] + q[k-2].
         let (lower, upper) = task.position_limits(&self.model);
         let vmax = task.velocity_limits(&self.model);
@@ -505,23 +587,24 @@ impl WholeBody {
     /// over the early knots of a far reach: per knot and hand, the term's exact Hessian
     /// clipped to positive semidefinite, less the `J^T J` part the Gauss-Newton Hessian has.
     /// Without them the Gauss-Newton tail converges linearly (wb-far-ee: 66 iterations).
-    fn curvature(&self, e: &mut Emit) {
+    fn curvature(&self, work: &mut [CurvatureWork; 2], e: &mut Emit) {
         for k in 1..=self.n {
             let kn = &self.knots[k - 1];
             let col0 = (k - 1) * self.nv;
-            for i in 0..2 {
+            for (i, w) in work.iter_mut().enumerate() {
                 if !self.sqrt_ee_p[i].iter().any(|&w| w > 0.0) {
                     continue;
                 }
                 let w2 = self.sqrt_ee_p[i].map(|w| w * w);
                 let cols = &self.ee_cols[i];
                 let err = kn.ee_p[i] - self.ee_target_p[i];
-                let exact = ee_position_hessian(&kn.ee_j[i], cols, &w2, &err);
-                let gauss_newton = ee_position_hessian(&kn.ee_j[i], cols, &w2, &Vector3::zeros());
-                let correction = clip_to_psd(exact) - gauss_newton;
+                ee_position_hessian_into(&kn.ee_j[i], cols, &w2, &err, &mut w.exact);
+                ee_position_hessian_into(&kn.ee_j[i], cols, &w2, &Vector3::zeros(), &mut w.gauss_newton);
+                clip_to_psd(&mut w.exact, &mut w.vectors, &mut w.values);
                 for (ia, &a) in cols.iter().enumerate() {
                     for (ib, &b) in cols.iter().enumerate().skip(ia) {
-                        e.put(col0 + a, col0 + b, correction[(ia, ib)]);
+                        let correction = w.exact.get((ia, ib)).copied().unwrap_or(0.0) - w.gauss_newton.get((ia, ib)).copied().unwrap_or(0.0);
+                        e.put(col0 + a, col0 + b, correction);
                     }
                 }
             }
@@ -618,7 +701,33 @@ impl Problem for WholeBody {
         let mut c = std::mem::take(&mut out.equality);
         self.equalities(&mut Emit { pattern: None, values: &mut out.equality_jacobian, next: 0 }, &mut c);
         out.equality = c;
-        self.curvature(&mut Emit { pattern: None, values: &mut out.curvature, next: 0 });
+        // The buffers move out for the evaluation (empty ones hold no heap memory) and back.
+        let mut work = std::mem::replace(&mut self.curvature_work, [CurvatureWork::new(0), CurvatureWork::new(0)]);
+        self.curvature(&mut work, &mut Emit { pattern: None, values: &mut out.curvature, next: 0 });
+        self.curvature_work = work;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::SymmetricEigen;
+
+    /// The clipped matrix against nalgebra's eigendecomposition, on indefinite symmetric
+    /// matrices of the hand chains' size and others.
+    #[test]
+    fn jacobi_clip_to_psd_matches_the_eigendecomposition() {
+        for (m, seed) in [(1, 0.3), (2, 1.1), (5, 0.7), (12, 0.2), (12, 2.9), (19, 1.7)] {
+            let a = DMatrix::from_fn(m, m, |i, j| ((i * 7 + j * 3) as f64 * seed).sin() + if i == j { 0.3 } else { 0.0 });
+            let h = (&a + a.transpose()) * 0.5;
+            let e = SymmetricEigen::new(h.clone());
+            let expected = &e.eigenvectors * DMatrix::from_diagonal(&e.eigenvalues.map(|l| l.max(0.0))) * e.eigenvectors.transpose();
+            let (mut got, mut v, mut l) = (h.clone(), DMatrix::zeros(m, m), vec![0.0; m]);
+            clip_to_psd(&mut got, &mut v, &mut l);
+            let err = (&got - &expected).abs().max();
+            assert!(err < 1e-12 * (1.0 + h.abs().max()), "m = {m}: {err:e}");
+            assert!(SymmetricEigen::new(got).eigenvalues.iter().all(|&l| l > -1e-12), "m = {m}: not PSD");
+        }
     }
 }

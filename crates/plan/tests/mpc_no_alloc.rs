@@ -10,7 +10,7 @@
 //! ours would show as a difference.
 
 use ballbot_model::Model;
-use ballbot_plan::{Mpc, MpcConfig, Planner, Task};
+use ballbot_plan::{EeTarget, Mpc, MpcConfig, Planner, Task};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
@@ -51,15 +51,13 @@ fn the_counter_sees_clarabel() {
     assert!(clarabel_allocations_per_solve() <= 1);
 }
 
-#[test]
-fn an_mpc_step_allocates_nothing_of_its_own_along_the_wb_base_plan() {
+/// Step the MPC 22 times along the offline plan of `task` on the plan's own model (the next
+/// state is the MPC's first knot), step 12 from a NaN measured state; the allocations of each
+/// step, and the final configuration.
+fn steps_along_the_plan(task: &Task) -> (Vec<u64>, Vec<f64>) {
     let m = Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots/cmu_ballbot_7dof.urdf")).expect("the 7-DOF URDF");
-    let mut task = Task::new(40, 0.1);
-    task.weights.base = [100.0; 2];
-    task.targets.base = Some([1.0, 1.0]);
-    let plan = Planner::new(&m, &task).and_then(|mut p| p.solve(None, &mut |_| {})).expect("the wb-base plan");
-    let mut mpc = Mpc::new(&m, &task, &plan, MpcConfig::default()).expect("the MPC");
-    let clarabel = clarabel_allocations_per_solve();
+    let plan = Planner::new(&m, task).and_then(|mut p| p.solve(None, &mut |_| {})).expect("the offline plan");
+    let mut mpc = Mpc::new(&m, task, &plan, MpcConfig::default()).expect("the MPC");
     let nv = m.nv();
     // The plant is the plan's own model: the next state is the MPC's first knot.
     let (mut q, mut v) = (plan.knots[0].q.clone(), plan.knots[0].v.clone());
@@ -92,9 +90,38 @@ fn an_mpc_step_allocates_nothing_of_its_own_along_the_wb_base_plan() {
         v.copy_from_slice(&next_v);
         counts.push(n);
     }
+    (counts, q)
+}
+
+/// Step 0 sets clarabel up; every later valid step solves exactly one QP and allocates what
+/// that QP's solve allocates inside clarabel, nothing more; the failed step 12 nothing.
+fn assert_only_clarabel_allocates(counts: &[u64]) {
+    let clarabel = clarabel_allocations_per_solve();
     // Step 0 sets clarabel up; every later valid step solves exactly one QP.
     let later: Vec<u64> = counts.iter().enumerate().skip(1).filter(|&(k, _)| k != 12).map(|(_, &n)| n).collect();
     assert!(later.iter().all(|&n| n == clarabel), "allocations per step {counts:?}, clarabel's own per solve {clarabel}");
+    assert_eq!(counts.get(12), Some(&0));
     println!("allocations per MPC step: {counts:?} (clarabel's own per solve: {clarabel})");
+}
+
+#[test]
+fn an_mpc_step_allocates_nothing_of_its_own_along_the_wb_base_plan() {
+    let mut task = Task::new(40, 0.1);
+    task.weights.base = [100.0; 2];
+    task.targets.base = Some([1.0, 1.0]);
+    let (counts, q) = steps_along_the_plan(&task);
+    assert_only_clarabel_allocates(&counts);
     assert!((q[0] - 1.0).hypot(q[1] - 1.0) < 0.5, "the ball moves toward the target: {:?}", &q[..2]);
+}
+
+/// The reach of wb-near-ee (6.4.3.1), the daemon's default task: the end-effector cost and its
+/// curvature terms (the clipped Hessian of 6.8's position term) run in every evaluation.
+#[test]
+fn an_mpc_step_allocates_nothing_of_its_own_along_the_wb_near_ee_plan() {
+    let mut task = Task::new(40, 0.1);
+    task.weights.acceleration_left_arm = 100.0;
+    task.weights.ee_position[1] = [150.0; 3];
+    task.targets.ee[1] = Some(EeTarget { position: [0.45, -0.3, 0.95], orientation_rpy: None });
+    let (counts, _) = steps_along_the_plan(&task);
+    assert_only_clarabel_allocates(&counts);
 }
