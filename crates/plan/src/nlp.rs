@@ -15,7 +15,8 @@
 
 use ballbot_model::ballbot::{BALL_X, BALL_Y};
 use ballbot_model::{Data, FrameId, Model};
-use nalgebra::{DMatrix, Matrix3, Rotation3, Vector3, Vector6};
+use nalgebra::allocator::Allocator;
+use nalgebra::{ArrayStorage, Const, DMatrix, DefaultAllocator, DimDiff, DimSub, Matrix3, Rotation3, SMatrix, SymmetricEigen, Vector3, Vector6, U1};
 
 use crate::error::PlanError;
 use crate::sqp::{Evaluation, Problem, Structure};
@@ -116,63 +117,125 @@ pub fn ee_position_hessian_into(jacobian: &DMatrix<f64>, cols: &[usize], w2: &[f
     }
 }
 
-/// Sweeps of the Jacobi eigenvalue iteration at most (it converges quadratically: 5-8
+/// The nearest positive semidefinite matrix to the symmetric `h` (negative eigenvalues
+/// clipped to zero), in place and allocation-free: nalgebra's `SymmetricEigen` on a
+/// stack matrix for chains of up to 16 columns (the ballbot's hands: 12), the Jacobi
+/// iteration of [`clip_to_psd_jacobi`] beyond (on the heap `SymmetricEigen` allocates).
+pub fn clip_to_psd(h: &mut DMatrix<f64>, v: &mut DMatrix<f64>, l: &mut [f64]) {
+    macro_rules! by_size {
+        ($($n:literal)*) => {
+            match h.nrows() {
+                $($n => clip_to_psd_fixed::<$n>(h, v, l),)*
+                _ => clip_to_psd_jacobi(h, v, l),
+            }
+        };
+    }
+    by_size!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
+}
+
+/// Iterations of nalgebra's implicit symmetric QR at most before the Jacobi iteration takes
+/// over (it converges in a few per eigenvalue).
+const QR_ITERATIONS: usize = 1000;
+
+/// [`clip_to_psd`] for an `N x N` `h` through a stack copy.
+fn clip_to_psd_fixed<const N: usize>(h: &mut DMatrix<f64>, vectors: &mut DMatrix<f64>, values: &mut [f64])
+where
+    Const<N>: DimSub<U1>,
+    DefaultAllocator: Allocator<DimDiff<Const<N>, U1>>,
+{
+    if h.shape() != (N, N) {
+        return;
+    }
+    let mut columns = [[0.0; N]; N];
+    for (column, source) in columns.iter_mut().zip(h.column_iter()) {
+        for (x, y) in column.iter_mut().zip(source.iter()) {
+            *x = *y;
+        }
+    }
+    let Some(e) = SymmetricEigen::<f64, Const<N>>::try_new(SMatrix::from_array_storage(ArrayStorage(columns)), f64::EPSILON, QR_ITERATIONS) else {
+        clip_to_psd_jacobi(h, vectors, values);
+        return;
+    };
+    let l = e.eigenvalues.map(|l| l.max(0.0));
+    let v = &e.eigenvectors;
+    for i in 0..N {
+        for j in i..N {
+            let x: f64 = (0..N).map(|k| v[(i, k)] * l[k] * v[(j, k)]).sum();
+            h[(i, j)] = x;
+            h[(j, i)] = x;
+        }
+    }
+}
+
+/// Sweeps of the Jacobi eigenvalue iteration at most (it converges quadratically: a few
 /// sweeps on the 12-column hand chains).
 const JACOBI_SWEEPS: usize = 50;
 
-/// The nearest positive semidefinite matrix to the symmetric `h` (negative eigenvalues
-/// clipped to zero), in place: `h = V max(L, 0) V^T` from the cyclic Jacobi eigenvalue
-/// iteration (Golub and Van Loan, Matrix Computations, 8.5), on the preallocated eigenvector
-/// matrix `v` and eigenvalue buffer `l` (nalgebra's `SymmetricEigen` allocates its own).
-pub fn clip_to_psd(h: &mut DMatrix<f64>, v: &mut DMatrix<f64>, l: &mut [f64]) {
+/// [`clip_to_psd`] of any size, in place: `h = V max(L, 0) V^T` from the cyclic Jacobi eigenvalue
+/// iteration (Golub and Van Loan, Matrix Computations, 8.5; the update of Numerical Recipes
+/// 11.1), on the preallocated eigenvector matrix `v` and eigenvalue buffer `l` (nalgebra's
+/// `SymmetricEigen` allocates its own).
+pub fn clip_to_psd_jacobi(h: &mut DMatrix<f64>, v: &mut DMatrix<f64>, l: &mut [f64]) {
     let m = h.nrows();
     if h.ncols() != m || v.nrows() != m || v.ncols() != m || l.len() != m {
         return;
     }
     v.fill_with_identity();
-    for _ in 0..JACOBI_SWEEPS {
-        let off: f64 = (0..m).flat_map(|p| (p + 1..m).map(move |q| (p, q))).map(|(p, q)| h[(p, q)] * h[(p, q)]).sum();
-        let diagonal: f64 = (0..m).map(|p| h[(p, p)] * h[(p, p)]).sum();
-        if off <= f64::EPSILON * f64::EPSILON * diagonal || off == 0.0 {
+    // Column-major storage: entry (r, c) at r + c m.
+    let (a, vs) = (h.as_mut_slice(), v.as_mut_slice());
+    for sweep in 0..JACOBI_SWEEPS {
+        let off: f64 = (1..m).map(|c| a[c * m..c * m + c].iter().map(|x| x * x).sum::<f64>()).sum();
+        let diagonal: f64 = (0..m).map(|p| a[p + p * m] * a[p + p * m]).sum();
+        if off <= f64::EPSILON * f64::EPSILON * diagonal {
             break;
         }
         for p in 0..m {
             for q in p + 1..m {
-                let apq = h[(p, q)];
+                let apq = a[p + q * m];
+                let (app, aqq) = (a[p + p * m], a[q + q * m]);
+                // After the first sweeps an entry below the diagonal's rounding is dropped.
+                let g = 100.0 * apq.abs();
+                if sweep > 3 && app.abs() + g == app.abs() && aqq.abs() + g == aqq.abs() {
+                    a[p + q * m] = 0.0;
+                    a[q + p * m] = 0.0;
+                    continue;
+                }
                 if apq == 0.0 {
                     continue;
                 }
-                // The rotation that zeroes h[p, q]: t = tan of its angle, the smaller root.
-                let theta = (h[(q, q)] - h[(p, p)]) / (2.0 * apq);
+                // The rotation that zeroes (p, q): t the tangent of its angle, the smaller root.
+                let theta = (aqq - app) / (2.0 * apq);
                 let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
                 let c = 1.0 / (t * t + 1.0).sqrt();
                 let s = t * c;
-                for k in 0..m {
-                    let (akp, akq) = (h[(k, p)], h[(k, q)]);
-                    h[(k, p)] = c * akp - s * akq;
-                    h[(k, q)] = s * akp + c * akq;
+                a[p + p * m] = app - t * apq;
+                a[q + q * m] = aqq + t * apq;
+                a[p + q * m] = 0.0;
+                a[q + p * m] = 0.0;
+                for r in (0..m).filter(|&r| r != p && r != q) {
+                    let (arp, arq) = (a[r + p * m], a[r + q * m]);
+                    let (np, nq) = (c * arp - s * arq, s * arp + c * arq);
+                    a[r + p * m] = np;
+                    a[r + q * m] = nq;
+                    a[p + r * m] = np;
+                    a[q + r * m] = nq;
                 }
-                for k in 0..m {
-                    let (apk, aqk) = (h[(p, k)], h[(q, k)]);
-                    h[(p, k)] = c * apk - s * aqk;
-                    h[(q, k)] = s * apk + c * aqk;
-                }
-                for k in 0..m {
-                    let (vkp, vkq) = (v[(k, p)], v[(k, q)]);
-                    v[(k, p)] = c * vkp - s * vkq;
-                    v[(k, q)] = s * vkp + c * vkq;
+                for r in 0..m {
+                    let (vrp, vrq) = (vs[r + p * m], vs[r + q * m]);
+                    vs[r + p * m] = c * vrp - s * vrq;
+                    vs[r + q * m] = s * vrp + c * vrq;
                 }
             }
         }
     }
     for (k, l) in l.iter_mut().enumerate() {
-        *l = h[(k, k)].max(0.0);
+        *l = a[k + k * m].max(0.0);
     }
     for i in 0..m {
         for j in i..m {
-            let x: f64 = (0..m).map(|k| v[(i, k)] * l[k] * v[(j, k)]).sum();
-            h[(i, j)] = x;
-            h[(j, i)] = x;
+            let x: f64 = (0..m).map(|k| vs[i + k * m] * l[k] * vs[j + k * m]).sum();
+            a[i + j * m] = x;
+            a[j + i * m] = x;
         }
     }
 }
@@ -712,12 +775,11 @@ impl Problem for WholeBody {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::SymmetricEigen;
 
     /// The clipped matrix against nalgebra's eigendecomposition, on indefinite symmetric
     /// matrices of the hand chains' size and others.
     #[test]
-    fn jacobi_clip_to_psd_matches_the_eigendecomposition() {
+    fn clip_to_psd_matches_the_eigendecomposition() {
         for (m, seed) in [(1, 0.3), (2, 1.1), (5, 0.7), (12, 0.2), (12, 2.9), (19, 1.7)] {
             let a = DMatrix::from_fn(m, m, |i, j| ((i * 7 + j * 3) as f64 * seed).sin() + if i == j { 0.3 } else { 0.0 });
             let h = (&a + a.transpose()) * 0.5;
@@ -725,6 +787,10 @@ mod tests {
             let expected = &e.eigenvectors * DMatrix::from_diagonal(&e.eigenvalues.map(|l| l.max(0.0))) * e.eigenvectors.transpose();
             let (mut got, mut v, mut l) = (h.clone(), DMatrix::zeros(m, m), vec![0.0; m]);
             clip_to_psd(&mut got, &mut v, &mut l);
+            let (mut jacobi, mut v, mut l) = (h.clone(), DMatrix::zeros(m, m), vec![0.0; m]);
+            clip_to_psd_jacobi(&mut jacobi, &mut v, &mut l);
+            let err_jacobi = (&jacobi - &expected).abs().max();
+            assert!(err_jacobi < 1e-12 * (1.0 + h.abs().max()), "m = {m}, Jacobi: {err_jacobi:e}");
             let err = (&got - &expected).abs().max();
             assert!(err < 1e-12 * (1.0 + h.abs().max()), "m = {m}: {err:e}");
             assert!(SymmetricEigen::new(got).eigenvalues.iter().all(|&l| l > -1e-12), "m = {m}: not PSD");
