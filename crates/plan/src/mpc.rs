@@ -2,7 +2,9 @@
 //! momentum constraint, anchored to the offline plan by a tracking term, warm-started from
 //! the shifted offline plan and then from its own shifted last solution, and solved as a
 //! real-time iteration (one QP and its line search per step). A failed step keeps the last
-//! valid solution and says so; the caller raises the event.
+//! valid solution and says so; the caller raises the event. Every buffer of a step is sized
+//! at construction: after the first step (clarabel's setup) a step allocates nothing of its
+//! own, valid or failed (`tests/mpc_no_alloc.rs`; clarabel allocates one timer table a solve).
 
 use std::time::Instant;
 

@@ -416,7 +416,6 @@ impl Sqp {
 
     fn iterate<P: Problem + ?Sized>(&mut self, ws: &mut Workspace, problem: &mut P, x0: &[f64], progress: &mut dyn FnMut(&Iteration)) -> Result<Report, PlanError> {
         let start = Instant::now();
-        let n = self.structure.n;
         let m_eq = self.structure.n_equality;
         let m_lift = self.lifted.len();
         let Workspace { x, xt, d, eval, trial, multipliers, gx, lagrangian, history } = ws;
@@ -439,26 +438,28 @@ impl Sqp {
             let t = Instant::now();
             self.g.iter_mut().for_each(|g| *g = 0.0);
             for (i, &(r, c)) in self.structure.residual_pattern.iter().enumerate() {
-                self.g[c] += eval.residual_jacobian[i] * eval.residual[r];
+                add(&mut self.g, c, at(&eval.residual_jacobian, i) * at(&eval.residual, r));
             }
             let pv = &mut self.p.matrix.nzval;
             pv.iter_mut().for_each(|v| *v = 0.0);
             for &s in &self.diag_slots {
-                pv[s] += levenberg;
+                add(pv, s, levenberg);
             }
             for &s in &self.lift_diag_slots {
-                pv[s] += 1.0;
+                add(pv, s, 1.0);
             }
             for (&s, &v) in self.curvature_slots.iter().zip(&eval.curvature) {
-                pv[s] += v;
+                add(pv, s, v);
             }
             for (row, slots) in self.rows.iter().zip(&self.pair_slots) {
                 let mut k = 0;
                 for &(ia, ca) in row {
-                    let ja = eval.residual_jacobian[ia];
+                    let ja = at(&eval.residual_jacobian, ia);
                     for &(ib, cb) in row {
                         if ca <= cb {
-                            pv[slots[k]] += ja * eval.residual_jacobian[ib];
+                            if let Some(&slot) = slots.get(k) {
+                                add(pv, slot, ja * at(&eval.residual_jacobian, ib));
+                            }
                             k += 1;
                         }
                     }
@@ -466,31 +467,35 @@ impl Sqp {
             }
             let av = &mut self.a.matrix.nzval;
             for &slot in &self.eq_map {
-                av[slot] = 0.0;
+                set(av, slot, 0.0);
             }
-            for (k, &slot) in self.eq_map.iter().enumerate() {
-                av[slot] += eval.equality_jacobian[k];
+            for (&slot, &j) in self.eq_map.iter().zip(&eval.equality_jacobian) {
+                add(av, slot, j);
             }
             // The lifted rows: `s - J d = r` in A and b, out of the QP's linear term.
-            self.q[..n].copy_from_slice(&self.g);
-            for &(i, slot) in &self.lift_entries {
-                av[slot] = 0.0;
-                let (r, c) = self.structure.residual_pattern[i];
-                self.q[c] -= eval.residual_jacobian[i] * eval.residual[r];
+            for (q, g) in self.q.iter_mut().zip(&self.g) {
+                *q = *g;
             }
             for &(i, slot) in &self.lift_entries {
-                av[slot] -= eval.residual_jacobian[i];
+                set(av, slot, 0.0);
+                if let Some(&(r, c)) = self.structure.residual_pattern.get(i) {
+                    add(&mut self.q, c, -(at(&eval.residual_jacobian, i) * at(&eval.residual, r)));
+                }
+            }
+            for &(i, slot) in &self.lift_entries {
+                add(av, slot, -at(&eval.residual_jacobian, i));
             }
             for (b, c) in self.b.iter_mut().zip(&eval.equality) {
                 *b = -c;
             }
             let mut lifted_cost = 0.0;
-            for (b, &r) in self.b[m_eq..].iter_mut().zip(&self.lifted) {
-                *b = eval.residual[r];
-                lifted_cost += 0.5 * eval.residual[r] * eval.residual[r];
+            for (b, &r) in self.b.iter_mut().skip(m_eq).zip(&self.lifted) {
+                let r = at(&eval.residual, r);
+                *b = r;
+                lifted_cost += 0.5 * r * r;
             }
             inequality_values(&self.structure, x, gx);
-            for ((b, h), gx) in self.b[m_eq + m_lift..].iter_mut().zip(&self.structure.inequality_rhs).zip(gx.iter()) {
+            for ((b, h), gx) in self.b.iter_mut().skip(m_eq + m_lift).zip(&self.structure.inequality_rhs).zip(gx.iter()) {
                 *b = h - gx;
             }
             // KKT residuals at x with the last multipliers.
@@ -499,13 +504,13 @@ impl Sqp {
             let (stationarity, complementarity) = if have_multipliers {
                 let s = &mut *lagrangian;
                 s.copy_from_slice(&self.g);
-                for (k, &(r, c)) in self.structure.equality_pattern.iter().enumerate() {
-                    s[c] += eval.equality_jacobian[k] * multipliers[r];
+                for (&(r, c), &j) in self.structure.equality_pattern.iter().zip(&eval.equality_jacobian) {
+                    add(s, c, j * at(multipliers, r));
                 }
                 for &(r, c, v) in &self.structure.inequality {
-                    s[c] += v * multipliers[m_eq + r];
+                    add(s, c, v * at(multipliers, m_eq + r));
                 }
-                let comp = multipliers[m_eq..].iter().zip(&self.b[m_eq + m_lift..]).map(|(m, b)| (m * b).abs()).fold(0.0, f64::max);
+                let comp = multipliers.iter().skip(m_eq).zip(self.b.iter().skip(m_eq + m_lift)).map(|(m, b)| (m * b).abs()).fold(0.0, f64::max);
                 (s.iter().fold(0.0f64, |a, v| a.max(v.abs())), comp)
             } else {
                 (f64::INFINITY, f64::INFINITY)
@@ -624,6 +629,26 @@ impl Sqp {
             }
             status => Err(PlanError::QpStatus { status, iterations: sol.iterations }),
         }
+    }
+}
+
+/// `v[i]`, zero outside `v` (every index of the solve comes from maps built with the
+/// structure, so none is outside; no index can panic on the step path).
+fn at(v: &[f64], i: usize) -> f64 {
+    v.get(i).copied().unwrap_or(0.0)
+}
+
+/// `v[i] += x` (nothing outside `v`).
+fn add(v: &mut [f64], i: usize, x: f64) {
+    if let Some(s) = v.get_mut(i) {
+        *s += x;
+    }
+}
+
+/// `v[i] = x` (nothing outside `v`).
+fn set(v: &mut [f64], i: usize, x: f64) {
+    if let Some(s) = v.get_mut(i) {
+        *s = x;
     }
 }
 
