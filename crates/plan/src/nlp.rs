@@ -754,6 +754,10 @@ impl Problem for WholeBody {
     }
 
     fn evaluate(&mut self, x: &[f64], out: &mut Evaluation) -> Result<(), PlanError> {
+        // The edge of the evaluation: past it every index follows from the structure.
+        if x.len() != self.structure.n {
+            return Err(PlanError::Dimension { what: "iterate", expected: self.structure.n, got: x.len() });
+        }
         if let Some(index) = x.iter().position(|v| !v.is_finite()) {
             return Err(PlanError::NonFiniteIterate { index });
         }

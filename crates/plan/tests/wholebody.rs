@@ -27,6 +27,7 @@ fn jacobians_match_finite_differences() {
     let s = nlp.structure().clone();
     let x: Vec<f64> = (0..s.n).map(|i| 0.05 * ((i as f64) * 0.7).sin()).collect();
     let mut e = Evaluation::new(&s);
+    assert!(matches!(nlp.evaluate(&x[1..], &mut e), Err(ballbot_plan::PlanError::Dimension { what: "iterate", .. })), "a short iterate is a typed error");
     nlp.evaluate(&x, &mut e).unwrap();
     let mut jr = vec![vec![0.0; s.n]; s.n_residual];
     for (k, &(r, c)) in s.residual_pattern.iter().enumerate() {
