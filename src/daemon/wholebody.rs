@@ -213,7 +213,8 @@ impl MpcThread {
                         return MpcStats::default();
                     }
                 };
-                let mut times = Vec::new();
+                // One step per knot of the plan: the step times never grow the buffer.
+                let mut times = Vec::with_capacity(plan.knots.len());
                 let mut stats = MpcStats::default();
                 loop {
                     match inbox.pop() {
