@@ -15,7 +15,8 @@
 
 use ballbot_model::ballbot::{BALL_X, BALL_Y};
 use ballbot_model::{Data, FrameId, Model};
-use nalgebra::{DMatrix, Matrix3, Rotation3, SymmetricEigen, Vector3, Vector6};
+use nalgebra::allocator::Allocator;
+use nalgebra::{ArrayStorage, Const, DMatrix, DefaultAllocator, DimDiff, DimSub, Matrix3, Rotation3, SMatrix, SymmetricEigen, Vector3, Vector6, U1};
 
 use crate::error::PlanError;
 use crate::sqp::{Evaluation, Problem, Structure};
@@ -91,27 +92,167 @@ fn log_and_jacobian(r: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
 /// a lower index is an ancestor): `sum_c w_c^2 (J_c J_c^T + e_c H_c)` with the position
 /// Hessian `H_ab = omega_a x J_b` for `a <= b` (zero for the prismatic ball joints).
 pub fn ee_position_hessian(jacobian: &DMatrix<f64>, cols: &[usize], w2: &[f64; 3], err: &Vector3<f64>) -> DMatrix<f64> {
-    let m = cols.len();
-    let lin = |c: usize| Vector3::new(jacobian[(0, c)], jacobian[(1, c)], jacobian[(2, c)]);
-    let ang = |c: usize| Vector3::new(jacobian[(3, c)], jacobian[(4, c)], jacobian[(5, c)]);
-    let mut h = DMatrix::zeros(m, m);
+    let mut h = DMatrix::zeros(cols.len(), cols.len());
+    ee_position_hessian_into(jacobian, cols, w2, err, &mut h);
+    h
+}
+
+/// [`ee_position_hessian`] into `h` (`cols.len()` square), allocation-free.
+pub fn ee_position_hessian_into(jacobian: &DMatrix<f64>, cols: &[usize], w2: &[f64; 3], err: &Vector3<f64>, h: &mut DMatrix<f64>) {
+    let at = |r: usize, c: usize| jacobian.get((r, c)).copied().unwrap_or(0.0);
+    let lin = |c: usize| Vector3::new(at(0, c), at(1, c), at(2, c));
+    let ang = |c: usize| Vector3::new(at(3, c), at(4, c), at(5, c));
     for (ia, &a) in cols.iter().enumerate() {
         for (ib, &b) in cols.iter().enumerate().skip(ia) {
             let (ja, jb) = (lin(a), lin(b));
             let second = ang(a).cross(&jb);
             let v: f64 = (0..3).map(|c| w2[c] * (ja[c] * jb[c] + err[c] * second[c])).sum();
-            h[(ia, ib)] = v;
-            h[(ib, ia)] = v;
+            if let Some(x) = h.get_mut((ia, ib)) {
+                *x = v;
+            }
+            if let Some(x) = h.get_mut((ib, ia)) {
+                *x = v;
+            }
         }
     }
-    h
 }
 
-/// The nearest positive semidefinite matrix (negative eigenvalues clipped to zero).
-fn clip_to_psd(h: DMatrix<f64>) -> DMatrix<f64> {
-    let e = SymmetricEigen::new(h);
-    let d = e.eigenvalues.map(|l| l.max(0.0));
-    &e.eigenvectors * DMatrix::from_diagonal(&d) * e.eigenvectors.transpose()
+/// The nearest positive semidefinite matrix to the symmetric `h` (negative eigenvalues
+/// clipped to zero), in place and allocation-free: nalgebra's `SymmetricEigen` on a
+/// stack matrix for chains of up to 16 columns (the ballbot's hands: 12), the Jacobi
+/// iteration of [`clip_to_psd_jacobi`] beyond (on the heap `SymmetricEigen` allocates).
+pub fn clip_to_psd(h: &mut DMatrix<f64>, v: &mut DMatrix<f64>, l: &mut [f64]) {
+    macro_rules! by_size {
+        ($($n:literal)*) => {
+            match h.nrows() {
+                $($n => clip_to_psd_fixed::<$n>(h, v, l),)*
+                _ => clip_to_psd_jacobi(h, v, l),
+            }
+        };
+    }
+    by_size!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
+}
+
+/// Iterations of nalgebra's implicit symmetric QR at most before the Jacobi iteration takes
+/// over (it converges in a few per eigenvalue).
+const QR_ITERATIONS: usize = 1000;
+
+/// [`clip_to_psd`] for an `N x N` `h` through a stack copy.
+fn clip_to_psd_fixed<const N: usize>(h: &mut DMatrix<f64>, vectors: &mut DMatrix<f64>, values: &mut [f64])
+where
+    Const<N>: DimSub<U1>,
+    DefaultAllocator: Allocator<DimDiff<Const<N>, U1>>,
+{
+    if h.shape() != (N, N) {
+        return;
+    }
+    let mut columns = [[0.0; N]; N];
+    for (column, source) in columns.iter_mut().zip(h.column_iter()) {
+        for (x, y) in column.iter_mut().zip(source.iter()) {
+            *x = *y;
+        }
+    }
+    let Some(e) = SymmetricEigen::<f64, Const<N>>::try_new(SMatrix::from_array_storage(ArrayStorage(columns)), f64::EPSILON, QR_ITERATIONS) else {
+        clip_to_psd_jacobi(h, vectors, values);
+        return;
+    };
+    let l = e.eigenvalues.map(|l| l.max(0.0));
+    let v = &e.eigenvectors;
+    for i in 0..N {
+        for j in i..N {
+            let x: f64 = (0..N).map(|k| v[(i, k)] * l[k] * v[(j, k)]).sum();
+            h[(i, j)] = x;
+            h[(j, i)] = x;
+        }
+    }
+}
+
+/// Sweeps of the Jacobi eigenvalue iteration at most (it converges quadratically: a few
+/// sweeps on the 12-column hand chains).
+const JACOBI_SWEEPS: usize = 50;
+
+/// [`clip_to_psd`] of any size, in place: `h = V max(L, 0) V^T` from the cyclic Jacobi eigenvalue
+/// iteration (Golub and Van Loan, Matrix Computations, 8.5; the update of Numerical Recipes
+/// 11.1), on the preallocated eigenvector matrix `v` and eigenvalue buffer `l` (nalgebra's
+/// `SymmetricEigen` allocates its own).
+pub fn clip_to_psd_jacobi(h: &mut DMatrix<f64>, v: &mut DMatrix<f64>, l: &mut [f64]) {
+    let m = h.nrows();
+    if h.ncols() != m || v.nrows() != m || v.ncols() != m || l.len() != m {
+        return;
+    }
+    v.fill_with_identity();
+    // Column-major storage: entry (r, c) at r + c m.
+    let (a, vs) = (h.as_mut_slice(), v.as_mut_slice());
+    for sweep in 0..JACOBI_SWEEPS {
+        let off: f64 = (1..m).map(|c| a[c * m..c * m + c].iter().map(|x| x * x).sum::<f64>()).sum();
+        let diagonal: f64 = (0..m).map(|p| a[p + p * m] * a[p + p * m]).sum();
+        if off <= f64::EPSILON * f64::EPSILON * diagonal {
+            break;
+        }
+        for p in 0..m {
+            for q in p + 1..m {
+                let apq = a[p + q * m];
+                let (app, aqq) = (a[p + p * m], a[q + q * m]);
+                // After the first sweeps an entry below the diagonal's rounding is dropped.
+                let g = 100.0 * apq.abs();
+                if sweep > 3 && app.abs() + g == app.abs() && aqq.abs() + g == aqq.abs() {
+                    a[p + q * m] = 0.0;
+                    a[q + p * m] = 0.0;
+                    continue;
+                }
+                if apq == 0.0 {
+                    continue;
+                }
+                // The rotation that zeroes (p, q): t the tangent of its angle, the smaller root.
+                let theta = (aqq - app) / (2.0 * apq);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                a[p + p * m] = app - t * apq;
+                a[q + q * m] = aqq + t * apq;
+                a[p + q * m] = 0.0;
+                a[q + p * m] = 0.0;
+                for r in (0..m).filter(|&r| r != p && r != q) {
+                    let (arp, arq) = (a[r + p * m], a[r + q * m]);
+                    let (np, nq) = (c * arp - s * arq, s * arp + c * arq);
+                    a[r + p * m] = np;
+                    a[r + q * m] = nq;
+                    a[p + r * m] = np;
+                    a[q + r * m] = nq;
+                }
+                for r in 0..m {
+                    let (vrp, vrq) = (vs[r + p * m], vs[r + q * m]);
+                    vs[r + p * m] = c * vrp - s * vrq;
+                    vs[r + q * m] = s * vrp + c * vrq;
+                }
+            }
+        }
+    }
+    for (k, l) in l.iter_mut().enumerate() {
+        *l = a[k + k * m].max(0.0);
+    }
+    for i in 0..m {
+        for j in i..m {
+            let x: f64 = (0..m).map(|k| vs[i + k * m] * l[k] * vs[j + k * m]).sum();
+            a[i + j * m] = x;
+            a[j + i * m] = x;
+        }
+    }
+}
+
+/// Buffers of one hand's curvature term, sized to its chain at construction.
+#[derive(Clone, Debug)]
+struct CurvatureWork {
+    exact: DMatrix<f64>,
+    gauss_newton: DMatrix<f64>,
+    vectors: DMatrix<f64>,
+    values: Vec<f64>,
+}
+
+impl CurvatureWork {
+    fn new(m: usize) -> CurvatureWork {
+        CurvatureWork { exact: DMatrix::zeros(m, m), gauss_newton: DMatrix::zeros(m, m), vectors: DMatrix::zeros(m, m), values: vec![0.0; m] }
+    }
 }
 
 /// The whole-body NLP: its data, weights, targets and the per-knot cache.
@@ -135,12 +276,13 @@ pub struct WholeBody {
     sqrt_com: [f64; 2],
     sqrt_hdot: [f64; 6],
     sqrt_acc: Vec<f64>,
-    /// Offline-plan tracking of the MPC: weight and per-knot reference configurations.
+    /// Offline-plan tracking of the MPC: weight and the reference configurations of knots
+    /// 1..N, concatenated (empty until `set_tracking`).
     sqrt_track: f64,
+    track: Vec<f64>,
     /// Square roots of the posture weights and the posture (the task's initial configuration).
     sqrt_posture: Vec<f64>,
     posture: Vec<f64>,
-    pub track: Vec<Vec<f64>>,
     terminal: bool,
     /// Knot 0 (fixed, 6.21) and the virtual knot -1 with `v[0] = (q[0] - q[-1]) / dt`.
     pub q0: Vec<f64>,
@@ -149,6 +291,7 @@ pub struct WholeBody {
     pub knots: Vec<Knot>,
     structure: Structure,
     rhs_parts: Vec<RhsPart>,
+    curvature_work: [CurvatureWork; 2],
 }
 
 /// One linear inequality row: its bound and its terms `(knot, coefficient)` on coordinate `j`;
@@ -169,6 +312,22 @@ enum Limit {
     Lower,
     Velocity,
     Acceleration,
+}
+
+/// Right-hand sides of the limits 6.18-6.20 (`parts`, one per row) for the initial state
+/// `(q0, v0)`, into `rhs`.
+fn inequality_rhs(parts: &[RhsPart], q0: &[f64], v0: &[f64], dt: f64, rhs: &mut [f64]) {
+    for (r, p) in rhs.iter_mut().zip(parts) {
+        let (Some(&q), Some(&v)) = (q0.get(p.j), v0.get(p.j)) else { continue };
+        let fixed = |i: isize| if i == 0 { q } else { q - v * dt };
+        let bound = match p.kind {
+            Limit::Upper => p.bound.max(q),
+            Limit::Lower => p.bound.max(-q),
+            Limit::Velocity => p.bound.max(v.abs() * dt),
+            Limit::Acceleration => p.bound,
+        };
+        *r = bound - p.terms.iter().filter(|(i, _)| *i < 1).map(|&(i, c)| c * fixed(i)).sum::<f64>();
+    }
 }
 
 /// Equality rows are scaled to metres (balance) and m/s (momentum) for conditioning.
@@ -219,7 +378,6 @@ impl WholeBody {
             mass,
             gravity,
             ee_frames,
-            ee_cols,
             sqrt_ee_p: w.ee_position.map(|a| a.map(sq)),
             sqrt_ee_o: w.ee_orientation.map(|a| a.map(sq)),
             ee_target_p,
@@ -230,9 +388,9 @@ impl WholeBody {
             sqrt_hdot: w.momentum_rate.map(sq),
             sqrt_acc: task.acceleration_weights(&model).iter().map(|x| x.sqrt()).collect(),
             sqrt_track: track.max(0.0).sqrt(),
+            track: Vec::with_capacity(if track > 0.0 { n * nv } else { 0 }),
             sqrt_posture: task.posture_weights(&model).iter().map(|x| x.sqrt()).collect(),
             posture: q0.clone(),
-            track: Vec::new(),
             terminal: task.terminal_momentum,
             q0,
             v0,
@@ -240,15 +398,22 @@ impl WholeBody {
             knots: (0..n).map(|_| Knot::new(nv)).collect(),
             structure: Structure::default(),
             rhs_parts: Vec::new(),
+            curvature_work: [CurvatureWork::new(ee_cols[0].len()), CurvatureWork::new(ee_cols[1].len())],
+            ee_cols,
             model,
         };
         nlp.structure = nlp.build_structure(task)?;
         Ok(nlp)
     }
 
-    /// Reference configurations `q_ref[k]` (k = 1..N) of the tracking term.
-    pub fn set_tracking(&mut self, refs: Vec<Vec<f64>>) {
-        self.track = refs;
+    /// Reference configurations `q_ref[k]` (k = 1..N, concatenated) of the tracking term.
+    pub fn set_tracking(&mut self, refs: &[f64]) -> Result<(), PlanError> {
+        if refs.len() != self.n * self.nv {
+            return Err(PlanError::Dimension { what: "tracking references", expected: self.n * self.nv, got: refs.len() });
+        }
+        self.track.clear();
+        self.track.extend_from_slice(refs);
+        Ok(())
     }
 
     /// Replace the fixed initial state (the MPC's measured state); the limits' right-hand
@@ -257,31 +422,14 @@ impl WholeBody {
         if q0.len() != self.nv || v0.len() != self.nv {
             return Err(PlanError::Dimension { what: "initial state", expected: self.nv, got: q0.len().min(v0.len()) });
         }
-        if let Some(i) = q0.iter().chain(v0).position(|x| !x.is_finite()) {
-            return Err(PlanError::NonFinite { field: format!("initial state[{i}]") });
+        if let Some(index) = q0.iter().chain(v0).position(|x| !x.is_finite()) {
+            return Err(PlanError::NonFiniteInitialState { index });
         }
         self.q0.copy_from_slice(q0);
         self.v0.copy_from_slice(v0);
         self.h0 = self.model.centroidal_momentum(&mut self.data, q0, v0)?;
-        self.structure.inequality_rhs = self.inequality_rhs();
+        inequality_rhs(&self.rhs_parts, &self.q0, &self.v0, self.dt, &mut self.structure.inequality_rhs);
         Ok(())
-    }
-
-    /// Right-hand sides of the limits 6.18-6.20 for the current initial state.
-    fn inequality_rhs(&self) -> Vec<f64> {
-        self.rhs_parts
-            .iter()
-            .map(|p| {
-                let fixed = |i: isize| if i == 0 { self.q0[p.j] } else { self.q0[p.j] - self.v0[p.j] * self.dt };
-                let bound = match p.kind {
-                    Limit::Upper => p.bound.max(self.q0[p.j]),
-                    Limit::Lower => p.bound.max(-self.q0[p.j]),
-                    Limit::Velocity => p.bound.max(self.v0[p.j].abs() * self.dt),
-                    Limit::Acceleration => p.bound,
-                };
-                bound - p.terms.iter().filter(|(i, _)| *i < 1).map(|&(i, c)| c * fixed(i)).sum::<f64>()
-            })
-            .collect()
     }
 
     fn build_structure(&mut self, task: &Task) -> Result<Structure, PlanError> {
@@ -294,7 +442,9 @@ impl WholeBody {
         let mut ep = Vec::new();
         let n_equality = self.equalities(&mut Emit { pattern: Some(&mut ep), values: &mut [], next: 0 }, &mut []);
         let mut cp = Vec::new();
-        self.curvature(&mut Emit { pattern: Some(&mut cp), values: &mut [], next: 0 });
+        let mut work = std::mem::replace(&mut self.curvature_work, [CurvatureWork::new(0), CurvatureWork::new(0)]);
+        self.curvature(&mut work, &mut Emit { pattern: Some(&mut cp), values: &mut [], next: 0 });
+        self.curvature_work = work;
         // Linear inequalities 6.18-6.20 on q[k], q[k] - q[k-1], q[k] - 2 q[k-1] + q[k-2].
         let (lower, upper) = task.position_limits(&self.model);
         let vmax = task.velocity_limits(&self.model);
@@ -326,8 +476,9 @@ impl WholeBody {
                 row([(k, -1.0), (k - 1, 2.0), (k - 2, -1.0)], da, Limit::Acceleration);
             }
         }
+        let mut rhs = vec![0.0; parts.len()];
+        inequality_rhs(&parts, &self.q0, &self.v0, self.dt, &mut rhs);
         self.rhs_parts = parts;
-        let rhs = self.inequality_rhs();
         Ok(Structure { n: n * nv, n_residual, residual_pattern: rp, n_equality, equality_pattern: ep, inequality: ineq, inequality_rhs: rhs, curvature_pattern: cp })
     }
 
@@ -498,7 +649,7 @@ impl WholeBody {
             }
             if self.sqrt_track > 0.0 {
                 for j in 0..nv {
-                    let target = self.track.get(k - 1).and_then(|t| t.get(j)).copied().unwrap_or(kn.q[j]);
+                    let target = self.track.get(col0 + j).copied().unwrap_or(kn.q[j]);
                     set(r, row, self.sqrt_track * (kn.q[j] - target));
                     e.put(row, col0 + j, self.sqrt_track);
                     row += 1;
@@ -512,23 +663,24 @@ impl WholeBody {
     /// over the early knots of a far reach: per knot and hand, the term's exact Hessian
     /// clipped to positive semidefinite, less the `J^T J` part the Gauss-Newton Hessian has.
     /// Without them the Gauss-Newton tail converges linearly (wb-far-ee: 66 iterations).
-    fn curvature(&self, e: &mut Emit) {
+    fn curvature(&self, work: &mut [CurvatureWork; 2], e: &mut Emit) {
         for k in 1..=self.n {
             let kn = &self.knots[k - 1];
             let col0 = (k - 1) * self.nv;
-            for i in 0..2 {
+            for (i, w) in work.iter_mut().enumerate() {
                 if !self.sqrt_ee_p[i].iter().any(|&w| w > 0.0) {
                     continue;
                 }
                 let w2 = self.sqrt_ee_p[i].map(|w| w * w);
                 let cols = &self.ee_cols[i];
                 let err = kn.ee_p[i] - self.ee_target_p[i];
-                let exact = ee_position_hessian(&kn.ee_j[i], cols, &w2, &err);
-                let gauss_newton = ee_position_hessian(&kn.ee_j[i], cols, &w2, &Vector3::zeros());
-                let correction = clip_to_psd(exact) - gauss_newton;
+                ee_position_hessian_into(&kn.ee_j[i], cols, &w2, &err, &mut w.exact);
+                ee_position_hessian_into(&kn.ee_j[i], cols, &w2, &Vector3::zeros(), &mut w.gauss_newton);
+                clip_to_psd(&mut w.exact, &mut w.vectors, &mut w.values);
                 for (ia, &a) in cols.iter().enumerate() {
                     for (ib, &b) in cols.iter().enumerate().skip(ia) {
-                        e.put(col0 + a, col0 + b, correction[(ia, ib)]);
+                        let correction = w.exact.get((ia, ib)).copied().unwrap_or(0.0) - w.gauss_newton.get((ia, ib)).copied().unwrap_or(0.0);
+                        e.put(col0 + a, col0 + b, correction);
                     }
                 }
             }
@@ -615,8 +767,12 @@ impl Problem for WholeBody {
     }
 
     fn evaluate(&mut self, x: &[f64], out: &mut Evaluation) -> Result<(), PlanError> {
-        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
-            return Err(PlanError::NonFinite { field: format!("iterate[{i}]") });
+        // The edge of the evaluation: past it every index follows from the structure.
+        if x.len() != self.structure.n {
+            return Err(PlanError::Dimension { what: "iterate", expected: self.structure.n, got: x.len() });
+        }
+        if let Some(index) = x.iter().position(|v| !v.is_finite()) {
+            return Err(PlanError::NonFiniteIterate { index });
         }
         self.update_knots(x)?;
         let mut r = std::mem::take(&mut out.residual);
@@ -625,7 +781,36 @@ impl Problem for WholeBody {
         let mut c = std::mem::take(&mut out.equality);
         self.equalities(&mut Emit { pattern: None, values: &mut out.equality_jacobian, next: 0 }, &mut c);
         out.equality = c;
-        self.curvature(&mut Emit { pattern: None, values: &mut out.curvature, next: 0 });
+        // The buffers move out for the evaluation (empty ones hold no heap memory) and back.
+        let mut work = std::mem::replace(&mut self.curvature_work, [CurvatureWork::new(0), CurvatureWork::new(0)]);
+        self.curvature(&mut work, &mut Emit { pattern: None, values: &mut out.curvature, next: 0 });
+        self.curvature_work = work;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The clipped matrix against nalgebra's eigendecomposition, on indefinite symmetric
+    /// matrices of the hand chains' size and others.
+    #[test]
+    fn clip_to_psd_matches_the_eigendecomposition() {
+        for (m, seed) in [(1, 0.3), (2, 1.1), (5, 0.7), (12, 0.2), (12, 2.9), (19, 1.7)] {
+            let a = DMatrix::from_fn(m, m, |i, j| ((i * 7 + j * 3) as f64 * seed).sin() + if i == j { 0.3 } else { 0.0 });
+            let h = (&a + a.transpose()) * 0.5;
+            let e = SymmetricEigen::new(h.clone());
+            let expected = &e.eigenvectors * DMatrix::from_diagonal(&e.eigenvalues.map(|l| l.max(0.0))) * e.eigenvectors.transpose();
+            let (mut got, mut v, mut l) = (h.clone(), DMatrix::zeros(m, m), vec![0.0; m]);
+            clip_to_psd(&mut got, &mut v, &mut l);
+            let (mut jacobi, mut v, mut l) = (h.clone(), DMatrix::zeros(m, m), vec![0.0; m]);
+            clip_to_psd_jacobi(&mut jacobi, &mut v, &mut l);
+            let err_jacobi = (&jacobi - &expected).abs().max();
+            assert!(err_jacobi < 1e-12 * (1.0 + h.abs().max()), "m = {m}, Jacobi: {err_jacobi:e}");
+            let err = (&got - &expected).abs().max();
+            assert!(err < 1e-12 * (1.0 + h.abs().max()), "m = {m}: {err:e}");
+            assert!(SymmetricEigen::new(got).eigenvalues.iter().all(|&l| l > -1e-12), "m = {m}: not PSD");
+        }
     }
 }

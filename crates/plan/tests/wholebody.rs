@@ -28,6 +28,7 @@ fn jacobians_match_finite_differences() {
     let s = nlp.structure().clone();
     let x: Vec<f64> = (0..s.n).map(|i| 0.05 * ((i as f64) * 0.7).sin()).collect();
     let mut e = Evaluation::new(&s);
+    assert!(matches!(nlp.evaluate(&x[1..], &mut e), Err(ballbot_plan::PlanError::Dimension { what: "iterate", .. })), "a short iterate is a typed error");
     nlp.evaluate(&x, &mut e).unwrap();
     let mut jr = vec![vec![0.0; s.n]; s.n_residual];
     for (k, &(r, c)) in s.residual_pattern.iter().enumerate() {
@@ -185,8 +186,8 @@ fn mpc_follows_the_offline_plan_in_closed_loop_on_the_model() {
             let p = step.profile;
             eprintln!("MPC step profile: total {:.2} ms: derivatives {:.2} ms, assembly {:.2} ms, QP {:.2} ms, line search {:.2} ms", 1e3 * step.solve_s, 1e3 * p.derivatives_s, 1e3 * p.assembly_s, 1e3 * p.qp_s, 1e3 * p.line_search_s);
         }
-        q = step.q[0].clone();
-        v = step.v[0].clone();
+        q.copy_from_slice(step.q(0).unwrap());
+        v.copy_from_slice(step.v(0).unwrap());
     }
     times.sort_by(f64::total_cmp);
     eprintln!("MPC N=10 step: median {:.2} ms, max {:.2} ms", 1e3 * times[times.len() / 2], 1e3 * times[times.len() - 1]);
