@@ -14,27 +14,11 @@
 //! after falls, about one step per thousand): the total divided by the step count is the
 //! cost of one step.
 
-use std::hint::black_box;
+use ballbot_sim::{Integrator, Sim, Variant};
 
-use ballbot_sim::plant::{ARM0, LEAN_X, LEAN_Y};
-use ballbot_sim::{Integrator, Sim, SimConfig, Variant};
-
-fn sim(integrator: Integrator) -> Sim {
-    let mut cfg = SimConfig::new(Variant::SevenDof);
-    cfg.integrator = integrator;
-    let mut sim = Sim::new(cfg).unwrap_or_else(|e| panic!("{e}"));
-    let n = sim.nv();
-    let mut q = vec![0.0; n];
-    let mut v = vec![0.0; n];
-    q[LEAN_X] = 0.05;
-    q[LEAN_Y] = -0.02;
-    for i in ARM0..n {
-        q[i] = 0.3 * ((i as f64) * 0.7).sin();
-        v[i] = 0.5 * ((i as f64) * 1.3).cos();
-    }
-    sim.reset(Some(&q), Some(&v)).unwrap_or_else(|e| panic!("{e}"));
-    sim
-}
+#[path = "../benches/common/workload.rs"]
+mod workload;
+use workload::{sim, tick};
 
 /// `steps` control ticks as the bench does them: read the sensors, a joint PD, step.
 #[inline(never)]
@@ -42,18 +26,10 @@ fn run(sim: &mut Sim, steps: usize, legs: bool) -> f64 {
     let mut u = vec![0.0; sim.nu()];
     let mut acc = 0.0;
     for _ in 0..steps {
-        if sim.state().fell {
-            sim.reset(None, None).unwrap_or_else(|e| panic!("{e}"));
-        }
         if legs && !sim.state().legs_deployed {
             sim.deploy_legs();
         }
-        let s = *sim.sensors();
-        for (x, p) in u.iter_mut().skip(3).zip(s.arm_position.iter()) {
-            *x = -20.0 * p;
-        }
-        let state = sim.step(black_box(&u)).unwrap_or_else(|e| panic!("{e}"));
-        acc += state.q[LEAN_X];
+        acc += tick(sim, &mut u);
     }
     acc
 }
@@ -71,7 +47,7 @@ fn main() {
         Some("legs") => true,
         Some(other) => panic!("unknown option {other} (legs)"),
     };
-    let mut s = sim(integrator);
+    let mut s = sim(Variant::SevenDof, integrator);
     let checksum = run(&mut s, steps, legs);
     println!("{integrator:?}, legs {legs}: {steps} steps (checksum {checksum:.6e})");
 }
