@@ -99,6 +99,8 @@ fn wb_near_ee_reaches_within_the_thesis_error() {
     assert!(num(&m, "target_error_final_m") < 0.05);
     // The left arm is held by its acceleration weight (Fig. 6.12).
     assert!(num(&m, "plan_left_arm_max_rad") < 0.02);
+    // Within the arm's reach, "without navigating": the ball stays near its start.
+    assert!(num(&m, "ball_final_x_m").hypot(num(&m, "ball_final_y_m")) < 0.15);
 }
 
 #[test]
@@ -108,6 +110,9 @@ fn wb_far_ee_rolls_to_a_target_beyond_reach() {
     assert_balanced("wb-far-ee", &m);
     assert!(num(&m, "plan_target_error_m") < 0.05);
     assert!(num(&m, "target_error_final_m") < 0.08);
+    // Beyond reach, the robot navigates diagonally toward the target.
+    assert!(num(&m, "ball_final_x_m") > 1.0 && num(&m, "ball_final_y_m") > 0.5, "ball at {} {}", num(&m, "ball_final_x_m"), num(&m, "ball_final_y_m"));
+    println!("wb-far-ee: the planned right hand {:.3} m left of the body's mid-plane at most, {:.3} m from its axis at least; final yaw {:.1} deg", num(&m, "plan_right_hand_crossing_m"), num(&m, "plan_hand_body_distance_min_m"), num(&m, "yaw_final_deg"));
 }
 
 #[test]

@@ -353,6 +353,37 @@ impl Script for WholeBodyScript {
         m.insert("plan_lean_max_deg".into(), Metric::Number(plan_lean.to_degrees()));
         let plan_yaw = plan.knots.iter().map(|k| k.q[4].abs()).fold(0.0f64, f64::max);
         m.insert("plan_yaw_max_deg".into(), Metric::Number(plan_yaw.to_degrees()));
+        m.insert("ball_final_x_m".into(), Metric::Number(self.last_q[0]));
+        m.insert("ball_final_y_m".into(), Metric::Number(self.last_q[1]));
+        // How far the planned right hand crosses the robot's mid-plane: its offset to the
+        // left of the ball in the body's heading (6.4.3.2; negative: it stays on its side).
+        let crossing = self.model.frame_id("ee_right").map_or(f64::NAN, |frame| {
+            plan.knots
+                .iter()
+                .filter_map(|k| {
+                    self.model.forward_kinematics(&mut data, &k.q).ok()?;
+                    let d = data.frame_placement(frame)?.trans - Vector3::new(k.q[0], k.q[1], 0.0);
+                    let (sin, cos) = k.q[4].sin_cos();
+                    Some(cos * d.y - sin * d.x)
+                })
+                .fold(f64::NEG_INFINITY, f64::max)
+        });
+        m.insert("plan_right_hand_crossing_m".into(), Metric::Number(crossing));
+        // The planned hands' least distance from the body's axis (its cylinder: 0.184 m).
+        let body = self.model.frame_id("body");
+        let hands = [self.model.frame_id("ee_left"), self.model.frame_id("ee_right")];
+        let clearance = plan.knots.iter().fold(f64::INFINITY, |least, k| {
+            if self.model.forward_kinematics(&mut data, &k.q).is_err() {
+                return f64::NAN;
+            }
+            let Some(b) = body.and_then(|f| data.frame_placement(f)) else { return f64::NAN };
+            let (origin, axis) = (b.trans, b.rot.column(2).into_owned());
+            hands.iter().flatten().filter_map(|&f| data.frame_placement(f)).fold(least, |least, h| {
+                let x = h.trans - origin;
+                least.min((x - axis * x.dot(&axis)).norm())
+            })
+        });
+        m.insert("plan_hand_body_distance_min_m".into(), Metric::Number(clearance));
         m.insert("yaw_final_deg".into(), Metric::Number(self.last_q[4].to_degrees()));
         m.insert("yaw_rate_final_deg_s".into(), Metric::Number(self.last_v[4].to_degrees()));
     }
