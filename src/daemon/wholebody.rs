@@ -297,14 +297,37 @@ struct Replayed {
     handoffs: Vec<HandOff>,
     /// Plans computed and not yet delivered, in request order.
     computed: VecDeque<PlanSlice>,
+    /// The tick being delivered and how many of its logged arrivals were taken.
+    delivering: (u64, usize),
 }
 
 impl Replayed {
-    /// The plan of `knot` delivered now; plans the ring dropped before it are skipped.
-    fn deliver(&mut self, knot: u32) -> Option<PlanSlice> {
-        while let Some(slice) = self.computed.pop_front() {
-            if u32::try_from(slice.knot).ok() == Some(knot) {
-                return Some(slice);
+    fn logged(&self, tick: u64) -> HandOff {
+        usize::try_from(tick).ok().and_then(|t| self.handoffs.get(t)).copied().unwrap_or_default()
+    }
+
+    /// A request at `tick`: stepped now if the logged run's ring took it.
+    fn request(&mut self, tick: u64, req: &StepRequest) -> bool {
+        let sent = self.logged(tick).requested.unwrap_or(false);
+        if sent {
+            let slice = self.runner.step(req);
+            self.computed.push_back(slice);
+        }
+        sent
+    }
+
+    /// The next plan the logged run took at `tick`; plans its ring dropped are skipped.
+    fn next_plan(&mut self, tick: u64) -> Option<PlanSlice> {
+        if self.delivering.0 != tick {
+            self.delivering = (tick, 0);
+        }
+        let arrivals = self.logged(tick).received;
+        while let Some(&Some(knot)) = arrivals.get(self.delivering.1) {
+            self.delivering.1 += 1;
+            while let Some(slice) = self.computed.pop_front() {
+                if u32::try_from(slice.knot).ok() == Some(knot) {
+                    return Some(slice);
+                }
             }
         }
         None
@@ -316,6 +339,26 @@ enum Executor {
     InTick(Box<MpcRunner>),
     Thread(MpcThread),
     Replayed(Box<Replayed>),
+}
+
+impl Executor {
+    /// Hand a step request to the MPC thread (or the replayed one): whether it was taken.
+    fn send(&mut self, tick: u64, req: &StepRequest) -> bool {
+        match self {
+            Executor::Thread(t) => t.request(*req),
+            Executor::Replayed(r) => r.request(tick, req),
+            Executor::InTick(_) => false,
+        }
+    }
+
+    /// The next plan handed over at `tick`, if any (never blocks).
+    fn next_plan(&mut self, tick: u64) -> Option<PlanSlice> {
+        match self {
+            Executor::Thread(t) => t.receive(),
+            Executor::Replayed(r) => r.next_plan(tick),
+            Executor::InTick(_) => None,
+        }
+    }
 }
 
 /// Where the task is.
@@ -378,7 +421,7 @@ impl WholeBodyRun {
         }
         let mpc = MpcConfig::default();
         let executor = match (config.plan.mpc_thread, replay) {
-            (true, Some(handoffs)) => Executor::Replayed(Box::new(Replayed { runner: MpcRunner::new(model, &task, &plan, mpc)?, handoffs, computed: VecDeque::new() })),
+            (true, Some(handoffs)) => Executor::Replayed(Box::new(Replayed { runner: MpcRunner::new(model, &task, &plan, mpc)?, handoffs, computed: VecDeque::new(), delivering: (0, 0) })),
             (true, None) => Executor::Thread(MpcThread::start(model, &task, &plan, mpc, &config.realtime.cpus)?),
             (false, _) => Executor::InTick(Box::new(MpcRunner::new(model, &task, &plan, mpc)?)),
         };
@@ -447,23 +490,8 @@ impl WholeBodyRun {
                 return;
             }
         };
-        match &mut self.executor {
-            Executor::Thread(t) => {
-                while let Some(slice) = t.receive() {
-                    self.handoff.note_received(slice.knot);
-                    arrive(&mut self.pending, &mut self.current, &mut self.counts, supervisor, &slice);
-                }
-            }
-            Executor::Replayed(r) => {
-                let logged = r.handoffs.get(usize::try_from(tick).unwrap_or(usize::MAX)).map_or([None; RING_SLOTS], |h| h.received);
-                for knot in logged.into_iter().flatten() {
-                    if let Some(slice) = r.deliver(knot) {
-                        self.handoff.note_received(slice.knot);
-                        arrive(&mut self.pending, &mut self.current, &mut self.counts, supervisor, &slice);
-                    }
-                }
-            }
-            Executor::InTick(_) => {}
+        while let Some(slice) = self.executor.next_plan(tick) {
+            self.arrive(&slice, supervisor);
         }
         if self.pending.is_some_and(|(_, deadline)| tick >= deadline) {
             self.pending = None;
@@ -488,33 +516,18 @@ impl WholeBodyRun {
             self.requested = Some(knot);
             self.counts.requested += 1;
             let req = StepRequest { knot, arm_q: frame.arm_position };
-            match &mut self.executor {
-                Executor::InTick(runner) => {
-                    let slice = runner.step(&req);
-                    let outcome = if slice.failed { MpcOutcome::Failed } else { MpcOutcome::OnTime };
-                    report(&mut self.counts, supervisor, outcome);
-                    accept(&mut self.current, &mut self.counts, &slice);
+            if let Executor::InTick(runner) = &mut self.executor {
+                let slice = runner.step(&req);
+                let outcome = if slice.failed { MpcOutcome::Failed } else { MpcOutcome::OnTime };
+                report(&mut self.counts, supervisor, outcome);
+                accept(&mut self.current, &mut self.counts, &slice);
+            } else {
+                if self.pending.take().is_some() {
+                    report(&mut self.counts, supervisor, MpcOutcome::Late);
                 }
-                Executor::Thread(_) | Executor::Replayed(_) => {
-                    if self.pending.take().is_some() {
-                        report(&mut self.counts, supervisor, MpcOutcome::Late);
-                    }
-                    // A full ring leaves the request unsent: its deadline passes and reports it.
-                    let sent = match &mut self.executor {
-                        Executor::Thread(t) => t.request(req),
-                        Executor::Replayed(r) => {
-                            let sent = r.handoffs.get(usize::try_from(tick).unwrap_or(usize::MAX)).and_then(|h| h.requested).unwrap_or(false);
-                            if sent {
-                                let slice = r.runner.step(&req);
-                                r.computed.push_back(slice);
-                            }
-                            sent
-                        }
-                        Executor::InTick(_) => false,
-                    };
-                    self.handoff.requested = Some(sent);
-                    self.pending = Some((knot, tick.saturating_add(self.deadline_ticks)));
-                }
+                // A full ring leaves the request unsent: its deadline passes and reports it.
+                self.handoff.requested = Some(self.executor.send(tick, &req));
+                self.pending = Some((knot, tick.saturating_add(self.deadline_ticks)));
             }
             if supervisor.mode() != Mode::Balancing {
                 self.drop_plan(tick, frame, ball, stack);
@@ -522,6 +535,18 @@ impl WholeBodyRun {
             }
         }
         self.follow(stack, tp);
+    }
+
+    /// A plan handed over by the MPC thread: the awaited one reports its step to the
+    /// supervisor; a valid newer one is taken into use.
+    fn arrive(&mut self, slice: &PlanSlice, supervisor: &mut Supervisor) {
+        self.handoff.note_received(slice.knot);
+        if self.pending.is_some_and(|(k, _)| k == slice.knot) {
+            self.pending = None;
+            let outcome = if slice.failed { MpcOutcome::Failed } else { MpcOutcome::OnTime };
+            report(&mut self.counts, supervisor, outcome);
+        }
+        accept(&mut self.current, &mut self.counts, slice);
     }
 
     /// References at plan time `tp` from the current MPC plan (the offline plan before the
@@ -581,16 +606,6 @@ impl WholeBodyRun {
         r.arm_q = frame.arm_position;
         r.arm_qd = [0.0; MAX_ARM];
     }
-}
-
-/// A plan handed over by the MPC thread: the awaited one reports its step to the supervisor.
-fn arrive(pending: &mut Option<(usize, u64)>, current: &mut Option<PlanSlice>, counts: &mut RunCounts, supervisor: &mut Supervisor, slice: &PlanSlice) {
-    if pending.is_some_and(|(k, _)| k == slice.knot) {
-        *pending = None;
-        let outcome = if slice.failed { MpcOutcome::Failed } else { MpcOutcome::OnTime };
-        report(counts, supervisor, outcome);
-    }
-    accept(current, counts, slice);
 }
 
 fn report(counts: &mut RunCounts, supervisor: &mut Supervisor, outcome: MpcOutcome) {

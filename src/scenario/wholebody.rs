@@ -345,9 +345,9 @@ impl Script for WholeBodyScript {
         m.insert("left_arm_max_rad".into(), Metric::Number(self.left_arm_max));
         m.insert("arm_max_rad".into(), Metric::Number(self.arm_max));
         let n_arm = final_plan.len().saturating_sub(NB);
-        let plan_left = plan.knots.iter().flat_map(|k| k.q[ARM0..ARM0 + n_arm / 2].to_vec()).fold(0.0f64, |a, x| a.max(x.abs()));
+        let plan_left = plan.knots.iter().flat_map(|k| &k.q[ARM0..ARM0 + n_arm / 2]).fold(0.0f64, |a, x| a.max(x.abs()));
         let plan_lean = plan.knots.iter().map(|k| k.q[2].hypot(k.q[3])).fold(0.0f64, f64::max);
-        let plan_arms = plan.knots.iter().flat_map(|k| k.q[ARM0..].to_vec()).fold(0.0f64, |a, x| a.max(x.abs()));
+        let plan_arms = plan.knots.iter().flat_map(|k| &k.q[ARM0..]).fold(0.0f64, |a, x| a.max(x.abs()));
         m.insert("plan_left_arm_max_rad".into(), Metric::Number(plan_left));
         m.insert("plan_arm_max_rad".into(), Metric::Number(plan_arms));
         m.insert("plan_lean_max_deg".into(), Metric::Number(plan_lean.to_degrees()));
@@ -355,34 +355,27 @@ impl Script for WholeBodyScript {
         m.insert("plan_yaw_max_deg".into(), Metric::Number(plan_yaw.to_degrees()));
         m.insert("ball_final_x_m".into(), Metric::Number(self.last_q[0]));
         m.insert("ball_final_y_m".into(), Metric::Number(self.last_q[1]));
-        // How far the planned right hand crosses the robot's mid-plane: its offset to the
-        // left of the ball in the body's heading (6.4.3.2; negative: it stays on its side).
-        let crossing = self.model.frame_id("ee_right").map_or(f64::NAN, |frame| {
-            plan.knots
-                .iter()
-                .filter_map(|k| {
-                    self.model.forward_kinematics(&mut data, &k.q).ok()?;
-                    let d = data.frame_placement(frame)?.trans - Vector3::new(k.q[0], k.q[1], 0.0);
-                    let (sin, cos) = k.q[4].sin_cos();
-                    Some(cos * d.y - sin * d.x)
-                })
-                .fold(f64::NEG_INFINITY, f64::max)
-        });
-        m.insert("plan_right_hand_crossing_m".into(), Metric::Number(crossing));
-        // The planned hands' least distance from the body's axis (its cylinder: 0.184 m).
-        let body = self.model.frame_id("body");
-        let hands = [self.model.frame_id("ee_left"), self.model.frame_id("ee_right")];
-        let clearance = plan.knots.iter().fold(f64::INFINITY, |least, k| {
+        // Over the plan's knots, in one kinematics pass: how far the right hand crosses the
+        // robot's mid-plane (its offset to the left of the ball in the body's heading,
+        // 6.4.3.2; negative: it stays on its side), and the hands' least distance from the
+        // body's axis (its cylinder: 0.184 m).
+        let frames = [self.model.frame_id("body"), self.model.frame_id("ee_left"), self.model.frame_id("ee_right")];
+        let (mut crossing, mut clearance) = (f64::NEG_INFINITY, f64::INFINITY);
+        for k in &plan.knots {
             if self.model.forward_kinematics(&mut data, &k.q).is_err() {
-                return f64::NAN;
+                continue;
             }
-            let Some(b) = body.and_then(|f| data.frame_placement(f)) else { return f64::NAN };
-            let (origin, axis) = (b.trans, b.rot.column(2).into_owned());
-            hands.iter().flatten().filter_map(|&f| data.frame_placement(f)).fold(least, |least, h| {
-                let x = h.trans - origin;
-                least.min((x - axis * x.dot(&axis)).norm())
-            })
-        });
+            let [Some(body), Some(left), Some(right)] = frames.map(|f| f.and_then(|f| data.frame_placement(f).copied())) else { continue };
+            let axis = body.rot.column(2).into_owned();
+            for hand in [&left, &right] {
+                let x = hand.trans - body.trans;
+                clearance = clearance.min((x - axis * x.dot(&axis)).norm());
+            }
+            let d = right.trans - Vector3::new(k.q[0], k.q[1], 0.0);
+            let (sin, cos) = k.q[4].sin_cos();
+            crossing = crossing.max(cos * d.y - sin * d.x);
+        }
+        m.insert("plan_right_hand_crossing_m".into(), Metric::Number(crossing));
         m.insert("plan_hand_body_distance_min_m".into(), Metric::Number(clearance));
         m.insert("yaw_final_deg".into(), Metric::Number(self.last_q[4].to_degrees()));
         m.insert("yaw_rate_final_deg_s".into(), Metric::Number(self.last_v[4].to_degrees()));

@@ -640,9 +640,9 @@ impl WholeBody {
                 }
                 row += 1;
             }
-            for ((&w, &p), j) in self.sqrt_posture.iter().zip(&self.posture).zip(0..) {
+            for (j, ((&w, &p), &q)) in self.sqrt_posture.iter().zip(&self.posture).zip(&kn.q).enumerate() {
                 if w > 0.0 {
-                    set(r, row, w * (kn.q[j] - p));
+                    set(r, row, w * (q - p));
                     e.put(row, col0 + j, w);
                     row += 1;
                 }

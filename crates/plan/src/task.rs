@@ -384,17 +384,20 @@ impl Task {
 
     /// `Q_qddot` per coordinate.
     pub fn acceleration_weights(&self, model: &Model) -> Vec<f64> {
-        let n_arm = (model.nv() - NB) / 2;
         let w = &self.weights;
-        (0..model.nv()).map(|j| if j < ARM0 { w.acceleration_base } else if j < ARM0 + n_arm { w.acceleration_left_arm } else { w.acceleration_right_arm }).collect()
+        per_group(model, w.acceleration_base, w.acceleration_left_arm, w.acceleration_right_arm)
     }
 
     /// The posture weight of every coordinate (0 on the base).
     pub fn posture_weights(&self, model: &Model) -> Vec<f64> {
-        let n_arm = (model.nv() - NB) / 2;
-        let w = &self.weights;
-        (0..model.nv()).map(|j| if j < ARM0 { 0.0 } else if j < ARM0 + n_arm { w.posture[0] } else { w.posture[1] }).collect()
+        per_group(model, 0.0, self.weights.posture[0], self.weights.posture[1])
     }
+}
+
+/// One value per coordinate: `base` on the base's, `left` and `right` on each arm's joints.
+fn per_group(model: &Model, base: f64, left: f64, right: f64) -> Vec<f64> {
+    let n_arm = (model.nv() - NB) / 2;
+    (0..model.nv()).map(|j| if j < ARM0 { base } else if j < ARM0 + n_arm { left } else { right }).collect()
 }
 
 /// Arm reach from the shoulder (sum of the arm's link offsets).
