@@ -103,16 +103,41 @@ fn wb_near_ee_reaches_within_the_thesis_error() {
     assert!(num(&m, "ball_final_x_m").hypot(num(&m, "ball_final_y_m")) < 0.15);
 }
 
+/// 6.4.3.2: beyond reach, the robot rolls diagonally toward the target and "the right arm has
+/// to cross the mid-plane of the robot". The cost 6.8 leaves the yaw free, and without the
+/// heading weight (beyond 6.8, the ablation) the optimum turns the body instead, so that the
+/// right shoulder faces the target and the arm stays on its side.
 #[test]
-fn wb_far_ee_rolls_to_a_target_beyond_reach() {
+fn wb_far_ee_rolls_diagonally_and_the_right_arm_crosses_the_mid_plane() {
     let m = metrics("wb-far-ee", &[]);
+    let free = metrics("wb-far-ee", &["heading_weight=0"]);
     report("wb-far-ee", &m);
+    let shape = |name: &str, m: &Metrics| {
+        println!(
+            "wb-far-ee ({name}): ball ends at {:.3}, {:.3} m; yaw up to {:.1} deg; the planned right hand up to {:.3} m left of the mid-plane, the hands at least {:.3} m from the body's axis",
+            num(m, "ball_final_x_m"),
+            num(m, "ball_final_y_m"),
+            num(m, "plan_yaw_max_deg"),
+            num(m, "plan_right_hand_crossing_m"),
+            num(m, "plan_hand_body_distance_min_m")
+        )
+    };
+    shape("heading held", &m);
+    shape("heading free", &free);
     assert_balanced("wb-far-ee", &m);
     assert!(num(&m, "plan_target_error_m") < 0.05);
     assert!(num(&m, "target_error_final_m") < 0.08);
-    // Beyond reach, the robot navigates diagonally toward the target.
-    assert!(num(&m, "ball_final_x_m") > 1.0 && num(&m, "ball_final_y_m") > 0.5, "ball at {} {}", num(&m, "ball_final_x_m"), num(&m, "ball_final_y_m"));
-    println!("wb-far-ee: the planned right hand {:.3} m left of the body's mid-plane at most, {:.3} m from its axis at least; final yaw {:.1} deg", num(&m, "plan_right_hand_crossing_m"), num(&m, "plan_hand_body_distance_min_m"), num(&m, "yaw_final_deg"));
+    // Diagonally, stopping short of the target (Q_S about the start) with the hand reaching.
+    assert!(num(&m, "ball_final_x_m") > 0.6 && num(&m, "ball_final_y_m") > 0.6, "ball at {} {}", num(&m, "ball_final_x_m"), num(&m, "ball_final_y_m"));
+    // The body keeps facing forward and the right hand crosses to the left of the mid-plane,
+    // outside the body's 0.184 m cylinder.
+    assert!(num(&m, "plan_yaw_max_deg") < 20.0);
+    assert!(num(&m, "plan_right_hand_crossing_m") > 0.05, "{}", num(&m, "plan_right_hand_crossing_m"));
+    assert!(num(&m, "plan_hand_body_distance_min_m") > 0.184);
+    // The ablation reaches the target too, but by turning the body.
+    assert!(num(&free, "plan_target_error_m") < 0.05);
+    assert!(num(&free, "plan_yaw_max_deg") > 90.0, "{}", num(&free, "plan_yaw_max_deg"));
+    assert!(num(&free, "plan_right_hand_crossing_m") < 0.0);
 }
 
 #[test]

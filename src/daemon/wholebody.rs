@@ -95,14 +95,7 @@ impl HandOff {
 
 /// The experiment of a `plan.task` name.
 pub fn experiment(name: &str) -> Option<Experiment> {
-    match name {
-        "wb-single-ee" => Some(Experiment::SingleEe),
-        "wb-dual-ee" => Some(Experiment::DualEe),
-        "wb-base" => Some(Experiment::Base),
-        "wb-near-ee" => Some(Experiment::NearEe),
-        "wb-far-ee" => Some(Experiment::FarEe),
-        _ => None,
-    }
+    Experiment::ALL.into_iter().find(|e| e.name() == name)
 }
 
 /// The task of a `plan.task` name: the scenario's task, without payloads (the daemon's robot

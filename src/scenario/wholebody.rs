@@ -12,7 +12,8 @@ use std::time::Instant;
 
 use ballbot_model::ballbot::{ARM0, NB};
 use ballbot_model::{Data, Model};
-use ballbot_plan::{EeTarget, Mpc, MpcConfig, Plan, Planner, Task};
+use ballbot_plan::experiments::Setting;
+use ballbot_plan::{Mpc, MpcConfig, Plan, Planner, Task};
 use ballbot_sim::{Attachment, Payload, Sim, Variant};
 use nalgebra::Vector3;
 
@@ -23,45 +24,25 @@ use super::record::Recorder;
 use super::runner::{ScenarioError, Script, Setup};
 use super::stack::{BallbotStack, PayloadSensing};
 
-/// Which experiment of 6.4.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Experiment {
-    /// 6.4.2.1: right hand to a pose beyond its reach, 5 kg in each hand.
-    SingleEe,
-    /// 6.4.2.2: both hands to poses.
-    DualEe,
-    /// 6.4.2.3: ball to [1, 1] m.
-    Base,
-    /// 6.4.3.1: right hand to a point within reach.
-    NearEe,
-    /// 6.4.3.2: right hand to [1.54, 0.97, 1.21] m, beyond reach.
-    FarEe,
-}
+pub use ballbot_plan::experiments::Experiment;
 
-/// Parameters of the whole-body scenarios.
+/// Parameters of the whole-body scenarios, at the thesis's setting of the experiment.
 pub fn specs(e: Experiment) -> Vec<Spec> {
-    let (payload, left_weight, target) = match e {
-        Experiment::SingleEe => (5.0, 1.0, [0.9, -0.3, 1.2]),
-        Experiment::DualEe => (0.0, 1.0, [0.7, -0.25, 1.1]),
-        Experiment::Base => (0.0, 1.0, [1.0, 1.0, 0.0]),
-        Experiment::NearEe => (0.0, 100.0, [0.45, -0.3, 0.95]),
-        Experiment::FarEe => (0.0, 100.0, [1.54, 0.97, 1.21]),
-    };
-    // wb-base: the cost 6.8 leaves the arms free, and at the thesis's weights its optimum
-    // drifts them to 0.79 rad for 0.4% of the cost; a posture weight holds them (6.4.2.3).
-    let posture = if e == Experiment::Base { 1.0 } else { 0.0 };
+    let s = e.setting();
     vec![
-        Spec::count("horizon", 40, 2, 200, "offline plan knots N"),
-        Spec::real("plan_dt", 0.1, 0.02, 0.5, "s", "time between knots"),
-        Spec::real("payload_kg", payload, 0.0, 10.0, "kg", "point payload in each hand"),
-        Spec::real("left_arm_weight", left_weight, 0.01, 1e6, "", "Q_qddot of the left arm (6.4.2.1: low, the free arm swings; high, it stays)"),
-        Spec::real("momentum_rate_weight", 1.0, 0.0, 1e6, "", "Q_hdot of the linear momentum rate, per unit mass"),
-        Spec::real("angular_momentum_rate_weight", 1.0, 0.0, 1e6, "", "Q_hdot of the angular momentum rate, per unit mass"),
-        Spec::real("com_weight", 1.0, 0.0, 1e6, "", "Q_com: ball under the COM"),
-        Spec::real("arm_posture_weight", posture, 0.0, 1e6, "", "Q_q of both arms about their initial joints (beyond 6.8; 0 is the thesis's cost)"),
-        Spec::real("target_x", target[0], -5.0, 5.0, "m", "target x (hand or ball)"),
-        Spec::real("target_y", target[1], -5.0, 5.0, "m", "target y (hand or ball)"),
-        Spec::real("target_z", target[2], 0.0, 2.5, "m", "target height (hand)"),
+        Spec::count("horizon", s.horizon as u64, 2, 200, "offline plan knots N"),
+        Spec::real("plan_dt", s.dt, 0.02, 0.5, "s", "time between knots"),
+        Spec::real("payload_kg", s.payload_kg, 0.0, 10.0, "kg", "point payload in each hand"),
+        Spec::real("left_arm_weight", s.left_arm_weight, 0.01, 1e6, "", "Q_qddot of the left arm (6.4.2.1: low, the free arm swings; high, it stays)"),
+        Spec::real("momentum_rate_weight", s.momentum_rate_weight, 0.0, 1e6, "", "Q_hdot of the linear momentum rate, per unit mass"),
+        Spec::real("angular_momentum_rate_weight", s.angular_momentum_rate_weight, 0.0, 1e6, "", "Q_hdot of the angular momentum rate, per unit mass"),
+        Spec::real("com_weight", s.com_weight, 0.0, 1e6, "", "Q_com: ball under the COM"),
+        Spec::real("base_weight", s.base_weight, 0.0, 1e6, "", "Q_S of the ball about its target (wb-base) or its start (the hand tasks)"),
+        Spec::real("heading_weight", s.heading_weight, 0.0, 1e6, "", "Q_psi of the yaw about its initial heading (beyond 6.8; 0 is the thesis's cost)"),
+        Spec::real("arm_posture_weight", s.arm_posture_weight, 0.0, 1e6, "", "Q_q of both arms about their initial joints (beyond 6.8; 0 is the thesis's cost)"),
+        Spec::real("target_x", s.target[0], -5.0, 5.0, "m", "target x (hand or ball)"),
+        Spec::real("target_y", s.target[1], -5.0, 5.0, "m", "target y (hand or ball)"),
+        Spec::real("target_z", s.target[2], 0.0, 2.5, "m", "target height (hand)"),
         Spec::flag("mpc", true, "execute through the MPC of 6.3.2 (false: the offline plan through the balancing cascade)"),
         Spec::flag("mpc_measured_base", false, "start each MPC step from the measured ball, lean and yaw (default: the MPC's prediction, the cascade closing the base loop)"),
         Spec::count("mpc_horizon", 10, 1, 10, "MPC knots (<= 10, 6.3.2)"),
@@ -71,45 +52,21 @@ pub fn specs(e: Experiment) -> Vec<Spec> {
     ]
 }
 
-/// The task of experiment `e` (weights of 6.4; all others the identity).
+/// The task of experiment `e` with the scenario's parameters.
 pub fn task(e: Experiment, p: &Params) -> Task {
-    let mut t = Task::new(p.count("horizon") as usize, p.real("plan_dt"));
-    let target = [p.real("target_x"), p.real("target_y"), p.real("target_z")];
-    t.payload_kg = [p.real("payload_kg"); 2];
-    t.weights.acceleration_left_arm = p.real("left_arm_weight");
-    let (linear, angular) = (p.real("momentum_rate_weight"), p.real("angular_momentum_rate_weight"));
-    t.weights.momentum_rate = [linear, linear, linear, angular, angular, angular];
-    t.weights.com = [p.real("com_weight"); 2];
-    t.weights.posture = [p.real("arm_posture_weight"); 2];
-    // Hand forward, palm down: the zero-configuration hand pitched up by 1.2 rad.
-    let forward = Some([0.0, -1.2, 0.0]);
-    match e {
-        Experiment::SingleEe => {
-            t.weights.ee_position[1] = [100.0; 3];
-            t.weights.ee_orientation[1] = [10.0; 3];
-            t.targets.ee[1] = Some(EeTarget { position: target, orientation_rpy: forward });
-        }
-        Experiment::DualEe => {
-            for (i, y) in [(0, -target[1]), (1, target[1])] {
-                t.weights.ee_position[i] = [100.0, 100.0, 1000.0];
-                t.weights.ee_orientation[i] = [50.0; 3];
-                t.targets.ee[i] = Some(EeTarget { position: [target[0], y, target[2]], orientation_rpy: forward });
-            }
-        }
-        Experiment::Base => {
-            t.weights.base = [100.0; 2];
-            t.targets.base = Some([target[0], target[1]]);
-        }
-        Experiment::NearEe => {
-            t.weights.ee_position[1] = [150.0; 3];
-            t.targets.ee[1] = Some(EeTarget { position: target, orientation_rpy: None });
-        }
-        Experiment::FarEe => {
-            t.weights.ee_position[1] = [100.0; 3];
-            t.targets.ee[1] = Some(EeTarget { position: target, orientation_rpy: None });
-        }
-    }
-    t
+    e.task(&Setting {
+        horizon: p.count("horizon") as usize,
+        dt: p.real("plan_dt"),
+        payload_kg: p.real("payload_kg"),
+        left_arm_weight: p.real("left_arm_weight"),
+        momentum_rate_weight: p.real("momentum_rate_weight"),
+        angular_momentum_rate_weight: p.real("angular_momentum_rate_weight"),
+        com_weight: p.real("com_weight"),
+        base_weight: p.real("base_weight"),
+        heading_weight: p.real("heading_weight"),
+        arm_posture_weight: p.real("arm_posture_weight"),
+        target: [p.real("target_x"), p.real("target_y"), p.real("target_z")],
+    })
 }
 
 /// Build the scenario: solve the offline plan, set up the simulator and the stack.
@@ -329,10 +286,11 @@ impl Script for WholeBodyScript {
             self.model.forward_kinematics(data, q).ok()?;
             Some((data.frame_placement(frame)?.trans - Vector3::from(target.position)).norm())
         };
+        // The hands' targets where there are any (the ball's target then is its start).
         let error = |q: &[f64], data: &mut Data| -> f64 {
             match self.task.targets.base {
-                Some(b) => (q[0] - b[0]).hypot(q[1] - b[1]),
-                None => (0..2).filter_map(|i| hand_error(q, data, i)).fold(0.0, f64::max),
+                Some(b) if self.task.targets.ee.iter().all(Option::is_none) => (q[0] - b[0]).hypot(q[1] - b[1]),
+                _ => (0..2).filter_map(|i| hand_error(q, data, i)).fold(0.0, f64::max),
             }
         };
         let final_plan = plan.knots.last().map(|k| k.q.clone()).unwrap_or_default();

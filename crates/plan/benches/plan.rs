@@ -3,43 +3,20 @@
 //! step (N = 10; thesis: about 50 ms) along the wb-base plan.
 
 use ballbot_model::Model;
-use ballbot_plan::{EeTarget, Mpc, MpcConfig, Planner, Task};
+use ballbot_plan::experiments::Experiment;
+use ballbot_plan::{Mpc, MpcConfig, Planner};
 use criterion::{criterion_group, criterion_main, Criterion};
 
 fn model() -> Model {
     Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots/cmu_ballbot_7dof.urdf")).unwrap()
 }
 
-fn single_ee(n: usize) -> Task {
-    let mut t = Task::new(n, 0.1);
-    t.weights.ee_position[1] = [100.0; 3];
-    t.weights.ee_orientation[1] = [10.0; 3];
-    t.targets.ee[1] = Some(EeTarget { position: [0.9, -0.3, 1.2], orientation_rpy: Some([0.0, -1.2, 0.0]) });
-    t.payload_kg = [5.0, 5.0];
-    t
-}
-
-fn base(n: usize) -> Task {
-    let mut t = Task::new(n, 0.1);
-    t.weights.base = [100.0; 2];
-    t.targets.base = Some([1.0, 1.0]);
-    t
-}
-
-/// 6.4.3.2: the right hand to [1.54, 0.97, 1.21] m, beyond its reach; the left arm held.
-fn far_ee(n: usize) -> Task {
-    let mut t = Task::new(n, 0.1);
-    t.weights.acceleration_left_arm = 100.0;
-    t.weights.ee_position[1] = [100.0; 3];
-    t.targets.ee[1] = Some(EeTarget { position: [1.54, 0.97, 1.21], orientation_rpy: None });
-    t
-}
-
 fn offline(c: &mut Criterion) {
     let m = model();
     let mut g = c.benchmark_group("offline_plan_n40");
     g.sample_size(10);
-    for (name, task) in [("wb-single-ee", single_ee(40)), ("wb-base", base(40)), ("wb-far-ee", far_ee(40))] {
+    for e in [Experiment::SingleEe, Experiment::Base, Experiment::FarEe] {
+        let (name, task) = (e.name(), e.thesis_task(40));
         let mut planner = Planner::new(&m, &task).unwrap();
         let plan = planner.solve(None, &mut |_| {}).unwrap();
         let p = plan.profile;
@@ -63,7 +40,7 @@ fn offline(c: &mut Criterion) {
 
 fn mpc(c: &mut Criterion) {
     let m = model();
-    let task = base(40);
+    let task = Experiment::Base.thesis_task(40);
     let plan = Planner::new(&m, &task).unwrap().solve(None, &mut |_| {}).unwrap();
     let mut mpc = Mpc::new(&m, &task, &plan, MpcConfig::default()).unwrap();
     let mut g = c.benchmark_group("mpc_step_n10");

@@ -4,44 +4,18 @@
 //! -p ballbot-plan [task]`; stable under `valgrind --tool=callgrind`.
 
 use ballbot_model::Model;
-use ballbot_plan::{EeTarget, Mpc, MpcConfig, Planner, Task};
+use ballbot_plan::experiments::Experiment;
+use ballbot_plan::{Mpc, MpcConfig, Planner};
 
 fn model() -> Model {
     Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots/cmu_ballbot_7dof.urdf")).expect("the 7-DOF URDF")
 }
 
-/// The tasks of the wb-* scenarios (src/scenario/wholebody.rs).
-fn tasks() -> Vec<(&'static str, Task)> {
-    let forward = Some([0.0, -1.2, 0.0]);
-    let mut single = Task::new(40, 0.1);
-    single.weights.ee_position[1] = [100.0; 3];
-    single.weights.ee_orientation[1] = [10.0; 3];
-    single.targets.ee[1] = Some(EeTarget { position: [0.9, -0.3, 1.2], orientation_rpy: forward });
-    single.payload_kg = [5.0, 5.0];
-    let mut dual = Task::new(40, 0.1);
-    for (i, y) in [(0, 0.25), (1, -0.25)] {
-        dual.weights.ee_position[i] = [100.0, 100.0, 1000.0];
-        dual.weights.ee_orientation[i] = [50.0; 3];
-        dual.targets.ee[i] = Some(EeTarget { position: [0.7, y, 1.1], orientation_rpy: forward });
-    }
-    let mut base = Task::new(40, 0.1);
-    base.weights.base = [100.0; 2];
-    base.targets.base = Some([1.0, 1.0]);
-    let mut near = Task::new(40, 0.1);
-    near.weights.acceleration_left_arm = 100.0;
-    near.weights.ee_position[1] = [150.0; 3];
-    near.targets.ee[1] = Some(EeTarget { position: [0.45, -0.3, 0.95], orientation_rpy: None });
-    let mut far = Task::new(40, 0.1);
-    far.weights.acceleration_left_arm = 100.0;
-    far.weights.ee_position[1] = [100.0; 3];
-    far.targets.ee[1] = Some(EeTarget { position: [1.54, 0.97, 1.21], orientation_rpy: None });
-    vec![("wb-single-ee", single), ("wb-dual-ee", dual), ("wb-base", base), ("wb-near-ee", near), ("wb-far-ee", far)]
-}
-
 fn main() {
     let only = std::env::args().nth(1);
     let m = model();
-    for (name, task) in tasks() {
+    for e in Experiment::ALL {
+        let (name, task) = (e.name(), e.thesis_task(40));
         let wanted = match only.as_deref() {
             None => true,
             Some("mpc") => name == "wb-base",

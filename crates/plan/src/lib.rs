@@ -6,9 +6,11 @@
 //!   equalities eliminate velocities, accelerations, momentum, contact force and COM);
 //! - [`sqp`]: Gauss-Newton SQP, clarabel QPs, l1 merit line search, KKT report;
 //! - [`planner`]: the offline plan;
-//! - [`mpc`]: the short-horizon MPC around it (6.3.2).
+//! - [`mpc`]: the short-horizon MPC around it (6.3.2);
+//! - [`experiments`]: the tasks of the experiments of 6.4.
 
 mod error;
+pub mod experiments;
 pub mod mpc;
 pub mod nlp;
 pub mod planner;

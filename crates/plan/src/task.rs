@@ -29,6 +29,9 @@ pub struct Weights {
     /// `Q_q`: each arm's joints about their initial configuration, left then right. Beyond
     /// the cost 6.8, which leaves the arm configurations free (0, the default, is 6.8 itself).
     pub posture: [f64; 2],
+    /// `Q_psi`: the body's yaw about its initial heading. Beyond the cost 6.8, which leaves
+    /// the yaw free (0, the default, is 6.8 itself).
+    pub heading: f64,
 }
 
 impl Default for Weights {
@@ -44,6 +47,7 @@ impl Default for Weights {
             acceleration_left_arm: 1.0,
             acceleration_right_arm: 1.0,
             posture: [0.0; 2],
+            heading: 0.0,
         }
     }
 }
@@ -190,6 +194,7 @@ impl Task {
         for c in 0..6 {
             out.push((format!("weights.momentum_rate[{c}]"), w.momentum_rate[c]));
         }
+        out.push(("weights.heading".into(), w.heading));
         out.push(("weights.acceleration_base".into(), w.acceleration_base));
         out.push(("weights.acceleration_left_arm".into(), w.acceleration_left_arm));
         out.push(("weights.acceleration_right_arm".into(), w.acceleration_right_arm));
@@ -388,9 +393,14 @@ impl Task {
         per_group(model, w.acceleration_base, w.acceleration_left_arm, w.acceleration_right_arm)
     }
 
-    /// The posture weight of every coordinate (0 on the base).
+    /// The posture weight of every coordinate: the heading weight on the yaw, 0 on the rest
+    /// of the base.
     pub fn posture_weights(&self, model: &Model) -> Vec<f64> {
-        per_group(model, 0.0, self.weights.posture[0], self.weights.posture[1])
+        let mut w = per_group(model, 0.0, self.weights.posture[0], self.weights.posture[1]);
+        if let Some(yaw) = w.get_mut(YAW) {
+            *yaw = self.weights.heading;
+        }
+        w
     }
 }
 

@@ -24,6 +24,7 @@ fn jacobians_match_finite_differences() {
     let mut task = reach_task(4);
     task.v0 = Some((0..m.nv()).map(|j| 0.05 * (j as f64).sin()).collect());
     task.weights.posture = [0.5, 2.0];
+    task.weights.heading = 3.0;
     let mut nlp = WholeBody::new(m.clone(), &task).unwrap();
     let s = nlp.structure().clone();
     let x: Vec<f64> = (0..s.n).map(|i| 0.05 * ((i as f64) * 0.7).sin()).collect();
@@ -127,6 +128,12 @@ fn bad_tasks_are_typed_errors_before_any_solve() {
     let mut t = reach_task(10);
     t.weights.posture[1] = -0.5;
     assert!(matches!(err(&t), PlanError::NegativeWeight { term, .. } if term == "weights.posture[right]"));
+    let mut t = reach_task(10);
+    t.weights.heading = -1.0;
+    assert!(matches!(err(&t), PlanError::NegativeWeight { term, .. } if term == "weights.heading"));
+    let mut t = reach_task(10);
+    t.weights.heading = f64::NAN;
+    assert!(matches!(err(&t), PlanError::NonFinite { field } if field == "weights.heading"));
     let mut t = reach_task(10);
     t.dt = 0.0;
     assert!(matches!(err(&t), PlanError::InvalidTimeStep { .. }));
