@@ -39,6 +39,8 @@ fn wb_single_ee_free_arm_swings_or_body_leans() {
     report("wb-single-ee (left arm free)", &free);
     report("wb-single-ee (left arm held)", &held);
     for (name, m) in [("free", &free), ("held", &held)] {
+        // The plan's model carries the 5 kg in each hand once, as the simulated robot does.
+        assert!((num(m, "plan_mass_kg") - num(m, "robot_mass_kg")).abs() < 1e-9, "{name}: plan {} kg, robot {} kg", num(m, "plan_mass_kg"), num(m, "robot_mass_kg"));
         assert_balanced(name, m);
         assert!(num(m, "plan_target_error_m") < 0.01, "{name}: plan error {}", num(m, "plan_target_error_m"));
         assert!(num(m, "target_error_final_m") < 0.08, "{name}: final error {}", num(m, "target_error_final_m"));

@@ -234,7 +234,7 @@ pub const CATALOG: [Definition; 21] = [
     Definition {
         name: "wb-single-ee",
         thesis: "6.4.2.1, Figs. 6.4-6.6",
-        summary: "whole-body plan: right hand to a pose beyond its reach with 5 kg in each hand (left_arm_weight: 1 swings the free arm, 1000 keeps it still)",
+        summary: "whole-body plan: right hand to a pose beyond its reach with 5 kg in each hand, Q_S = 1 about the start (left_arm_weight: 1 swings the free arm, 1000 keeps it still)",
         target: "plan found (thesis: Ipopt offline, tens of seconds), target reached, balance kept",
         specs: || super::wholebody::specs(super::wholebody::Experiment::SingleEe),
         build: |p| super::wholebody::build(super::wholebody::Experiment::SingleEe, p),
@@ -258,7 +258,7 @@ pub const CATALOG: [Definition; 21] = [
     Definition {
         name: "wb-near-ee",
         thesis: "6.4.3.1, Figs. 6.12-6.13",
-        summary: "whole-body plan: right hand to a point within reach, Q_EE = 150, left arm held by a high acceleration weight",
+        summary: "whole-body plan: right hand to a point within reach, Q_EE = 150, Q_S = 1 about the start, left arm held by a high acceleration weight",
         target: "plan found (thesis: 21 s offline); hardware error < 0.01 m in x-y, < 0.07 m in z",
         specs: || super::wholebody::specs(super::wholebody::Experiment::NearEe),
         build: |p| super::wholebody::build(super::wholebody::Experiment::NearEe, p),
@@ -266,7 +266,7 @@ pub const CATALOG: [Definition; 21] = [
     Definition {
         name: "wb-far-ee",
         thesis: "6.4.3.2, Fig. 6.14",
-        summary: "whole-body plan: right hand to [1.54, 0.97, 1.21] m, beyond reach: the robot rolls diagonally and the arm crosses its mid-plane",
+        summary: "whole-body plan: right hand to [1.54, 0.97, 1.21] m, beyond reach: the robot rolls diagonally and the arm crosses its mid-plane, the body held facing forward by a heading weight Q_psi = 100 beyond 6.8 (heading_weight=0: the thesis's cost, whose optimum turns the body 165 deg)",
         target: "plan found (thesis: 38 s offline), the hand settles at the target once the ball is at rest",
         specs: || super::wholebody::specs(super::wholebody::Experiment::FarEe),
         build: |p| super::wholebody::build(super::wholebody::Experiment::FarEe, p),

@@ -33,7 +33,8 @@ pub enum StackError {
 /// How the payload mass is sensed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PayloadSensing {
-    /// No payload expected: the COM-lean uses the robot alone.
+    /// No payload sensed: the COM-lean uses the robot and the known hand loads
+    /// ([`BallbotStack::set_hand_loads`]).
     None,
     /// A payload split between both hands, weighed from the joint torques (3.2.3.1).
     TwoDofTorque,
@@ -304,7 +305,8 @@ impl BallbotStack {
 
     /// Known loads held in the hands (kg, left and right; a point mass at each hand frame)
     /// that the joint controller's gravity compensation includes (eq. 4.1's `g` of the arm
-    /// model with what it holds). Rejects negative or non-finite masses.
+    /// model with what it holds), and, where no payload is sensed, the COM-lean too.
+    /// Rejects negative or non-finite masses.
     pub fn set_hand_loads(&mut self, loads: [f64; 2]) -> Result<(), StackError> {
         if loads.iter().any(|m| !m.is_finite() || *m < 0.0) {
             return Err(StackError::Plan { reason: format!("hand loads {loads:?} kg must be finite and not negative") });
@@ -408,7 +410,9 @@ impl ControlStack for BallbotStack {
         } else if self.config.payload != PayloadSensing::None && frame.t > 0.1 && self.estimate_payload(frame).is_err() {
             self.mass = 0.0;
         }
-        let _ = self.com_lean.set_payloads(0.5 * self.mass, 0.5 * self.mass);
+        // Unsensed, the COM-lean counts the known hand loads; sensed, the estimate split evenly.
+        let loads = if self.config.payload == PayloadSensing::None { self.hand_loads } else { [0.5 * self.mass; 2] };
+        let _ = self.com_lean.set_payloads(loads[0], loads[1]);
         if let Ok(cl) = self.com_lean.update_with_rates(frame.yaw, &frame.arm_position[..n], frame.rate[2], &self.arm_rate[..n]) {
             self.com = cl.lean;
             self.com_rate = cl.lean_rate;

@@ -4,7 +4,9 @@
 //! Each iteration linearises about `x`, takes the Gauss-Newton Hessian `J_r^T J_r` plus the
 //! second-order terms the problem supplies (and a small Levenberg term), solves the QP with
 //! clarabel, and walks the step with a backtracking line search on the l1 merit
-//! `f + nu (|c|_1 + |max(0, G x - h)|_1)`. No second-order correction: with the curvature
+//! `f + nu (|c|_1 + |max(0, G x - h)|_1)`, nonmonotone over the last two iterates (the
+//! Maratos effect otherwise halves most full steps near the solution). No second-order
+//! correction: with the curvature
 //! terms it cost a second QP almost every iteration and led wb-far-ee to a worse local
 //! minimum (measured: 43 SQP and 1075 QP iterations to cost 1038.5, against 27 and 369 to
 //! 1011.8 without). The sparsity patterns are fixed, so clarabel is set up once per solver
@@ -71,6 +73,9 @@ pub trait Problem {
     fn evaluate(&mut self, x: &[f64], out: &mut Evaluation) -> Result<(), PlanError>;
 }
 
+/// Longest memory of the nonmonotone line search.
+pub const MAX_NONMONOTONE_MEMORY: usize = 8;
+
 /// Stopping rules and the line search.
 #[derive(Clone, Copy, Debug)]
 pub struct SqpSettings {
@@ -84,6 +89,12 @@ pub struct SqpSettings {
     pub tol_feasibility: f64,
     /// Armijo constant and backtracking factor of the line search.
     pub armijo: f64,
+    /// The Armijo test compares against the largest merit of the last this many iterates
+    /// (a nonmonotone line search, Grippo-Lampariello-Lucidi; 1 is the monotone test, at most
+    /// [`MAX_NONMONOTONE_MEMORY`]). It lets full steps through where the l1 merit rejects them
+    /// near the solution (the Maratos effect): measured at 2 against 1, wb-single-ee 62 -> 15
+    /// SQP iterations, wb-far-ee 28 -> 22, wb-near-ee 13 -> 11, wb-dual-ee 10 -> 12.
+    pub nonmonotone_memory: usize,
     pub backtrack: f64,
     pub min_step: f64,
     /// Levenberg term added to the Gauss-Newton Hessian.
@@ -109,6 +120,7 @@ impl Default for SqpSettings {
             tol_feasibility: 1e-6,
             tol_decrease: 1e-6,
             armijo: 1e-4,
+            nonmonotone_memory: 2,
             backtrack: 0.5,
             min_step: 1e-6,
             levenberg: 1e-6,
@@ -430,6 +442,9 @@ impl Sqp {
         problem.evaluate(x, eval)?;
         profile.derivatives_s += t.elapsed().as_secs_f64();
         let mut levenberg = self.settings.levenberg;
+        let memory = self.settings.nonmonotone_memory.clamp(1, MAX_NONMONOTONE_MEMORY);
+        // Cost and constraint violation of the last iterates, weighed with the current penalty.
+        let mut recent = [(f64::NEG_INFINITY, 0.0); MAX_NONMONOTONE_MEMORY];
         let mut predicted = f64::INFINITY;
         // Whether the last QP was solved to `qp_tolerance` (the convergence test needs it).
         let mut last_qp_tight = false;
@@ -546,6 +561,9 @@ impl Sqp {
                 nu = 2.0 * zmax;
             }
             let merit0 = cost + nu * l1;
+            recent.rotate_right(1);
+            recent[0] = (cost, l1);
+            let reference = recent.iter().take(memory).filter(|(c, _)| c.is_finite()).fold(merit0, |a, &(c, v)| a.max(c + nu * v));
             let slope = self.g.iter().zip(d.iter()).map(|(g, d)| g * d).sum::<f64>() - nu * l1;
             let step_norm = d.iter().fold(0.0f64, |a, v| a.max(v.abs()));
             let mut alpha = 1.0;
@@ -561,7 +579,7 @@ impl Sqp {
                 inequality_values(&self.structure, xt, gx);
                 let (_, l1t) = constraint_violation(&self.structure, trial, gx);
                 let merit = trial.cost() + nu * l1t;
-                if merit <= merit0 + self.settings.armijo * alpha * slope.min(0.0) || step_norm < 1e-12 {
+                if merit <= reference + self.settings.armijo * alpha * slope.min(0.0) || step_norm < 1e-12 {
                     accepted = true;
                     break;
                 }
