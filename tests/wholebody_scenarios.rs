@@ -129,10 +129,10 @@ fn wb_far_ee_rolls_diagonally_and_the_right_arm_crosses_the_mid_plane() {
     assert_balanced("wb-far-ee", &m);
     assert!(num(&m, "plan_target_error_m") < 0.05);
     assert!(num(&m, "target_error_final_m") < 0.08);
-    // Diagonally, stopping short of the target (Q_S about the start) with the hand reaching.
+    // Diagonally toward the target.
     assert!(num(&m, "ball_final_x_m") > 0.6 && num(&m, "ball_final_y_m") > 0.6, "ball at {} {}", num(&m, "ball_final_x_m"), num(&m, "ball_final_y_m"));
-    // The body keeps facing forward and the right hand crosses to the left of the mid-plane,
-    // outside the body's 0.184 m cylinder.
+    // The body keeps facing forward, and while the robot rolls the right hand crosses to the
+    // left of the mid-plane, outside the body's 0.184 m cylinder.
     assert!(num(&m, "plan_yaw_max_deg") < 20.0);
     assert!(num(&m, "plan_right_hand_crossing_m") > 0.05, "{}", num(&m, "plan_right_hand_crossing_m"));
     assert!(num(&m, "plan_hand_body_distance_min_m") > 0.184);
