@@ -8,7 +8,8 @@
 //! `tick/taskspace_amortised_arms_at_250_hz` is the executive's schedule (arms every second
 //! tick).
 //! Besides criterion's estimate, `tick/percentiles` prints the median, p99 and p99.9 of
-//! individually timed ticks (criterion reports no tail percentiles), once with normal
+//! individually timed ticks (criterion reports no tail percentiles), on the wall clock and in
+//! the thread's CPU time (which leaves out what the OS takes), once with normal
 //! scheduling and once on a thread set up as the daemon's control thread (SCHED_FIFO 80,
 //! mlockall, pinned to CPU 1; what the OS refuses is printed).
 //!
@@ -112,19 +113,39 @@ fn bench_tick(c: &mut Criterion) {
     println!("tick/percentiles realtime: {line}");
 }
 
-/// Median, p99, p99.9 and max of 20 000 individually timed ticks.
+/// This thread's CPU time (ns): what the tick itself spent, without the time the OS gave the
+/// CPU to something else.
+fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime writes one timespec through a valid pointer.
+    let ok = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0;
+    if ok {
+        ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    } else {
+        0
+    }
+}
+
+/// Median, p99, p99.9 and max of 20 000 individually timed ticks, on the wall clock and in
+/// the thread's CPU time.
 fn percentiles(stack: &mut BallbotStack, frames: &[SensorFrame], command: &mut ActuatorCommand) -> String {
     let n = 20_000;
-    let mut times = Vec::with_capacity(n);
+    let mut wall = Vec::with_capacity(n);
+    let mut cpu = Vec::with_capacity(n);
     for i in 0..n {
         let f = &frames[i % frames.len()];
+        let c0 = thread_cpu_ns();
         let start = Instant::now();
         tick(stack, black_box(f), f.t, command);
-        times.push(start.elapsed().as_secs_f64() * 1e6);
+        wall.push(start.elapsed().as_secs_f64() * 1e6);
+        cpu.push(thread_cpu_ns().saturating_sub(c0) as f64 * 1e-3);
     }
-    times.sort_by(f64::total_cmp);
-    let pct = |p: f64| times[((p * n as f64) as usize).min(n - 1)];
-    format!("median {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.2} us ({n} ticks)", pct(0.5), pct(0.99), pct(0.999), times[n - 1])
+    let line = |times: &mut Vec<f64>| {
+        times.sort_by(f64::total_cmp);
+        let pct = |p: f64| times[((p * n as f64) as usize).min(n - 1)];
+        format!("median {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.2} us", pct(0.5), pct(0.99), pct(0.999), times[n - 1])
+    };
+    format!("wall clock {}; thread CPU time {} ({n} ticks)", line(&mut wall), line(&mut cpu))
 }
 
 criterion_group!(benches, bench_tick);
