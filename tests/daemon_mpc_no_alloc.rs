@@ -1,8 +1,8 @@
 //! Zero-allocation proof of the daemon's MPC thread work (SPEC.md §1, §8; issue #7 item 2):
 //! after the first step, `MpcRunner::step` (start state, the MPC step, the fixed-size plan
-//! slice with each knot's virtual lean) allocates nothing of ours on the daemon's default
-//! task, wb-near-ee, valid or failed. What remains is clarabel 0.11's one timer table per QP
-//! solve (`crates/plan/tests/mpc_no_alloc.rs` measures it on a QP of its own and pins it).
+//! slice with each knot's virtual lean) allocates nothing on the daemon's default task,
+//! wb-near-ee, valid or failed, clarabel's QP solve included (its timers patched,
+//! `vendor/clarabel/PATCHED.md`).
 
 use ballbot::daemon::wholebody::{daemon_task, MpcRunner, StepRequest};
 use ballbot_io::MAX_ARM;
@@ -14,12 +14,8 @@ static GLOBAL: ballbot_testkit::CountingAllocator = ballbot_testkit::CountingAll
 
 use ballbot_testkit::allocations_during as count;
 
-/// clarabel's allocations in one QP solve after its first (measured, pinned by the plan
-/// crate's test).
-const CLARABEL_PER_SOLVE: u64 = 1;
-
 #[test]
-fn the_mpc_threads_step_allocates_only_clarabels_timer_table() {
+fn the_mpc_threads_step_allocates_nothing_after_the_first() {
     let model = Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/robots/cmu_ballbot_7dof.urdf")).unwrap_or_else(|e| panic!("{e}"));
     let task = daemon_task("wb-near-ee").unwrap_or_else(|e| panic!("{e}"));
     let plan = Planner::new(&model, &task).and_then(|mut p| p.solve(None, &mut |_| {})).unwrap_or_else(|e| panic!("{e}"));
@@ -37,7 +33,6 @@ fn the_mpc_threads_step_allocates_only_clarabels_timer_table() {
     }
     println!("allocations per MpcRunner step: {counts:?}");
     for (knot, &n) in counts.iter().enumerate().skip(1) {
-        let expected = if knot == 6 { 0 } else { CLARABEL_PER_SOLVE };
-        assert_eq!(n, expected, "knot {knot}: {counts:?}");
+        assert_eq!(n, 0, "knot {knot}: {counts:?}");
     }
 }

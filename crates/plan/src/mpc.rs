@@ -3,8 +3,8 @@
 //! the shifted offline plan and then from its own shifted last solution, and solved as a
 //! real-time iteration (one QP and its line search per step). A failed step keeps the last
 //! valid solution and says so; the caller raises the event. Every buffer of a step is sized
-//! at construction: after the first step (clarabel's setup) a step allocates nothing of its
-//! own, valid or failed (`tests/mpc_no_alloc.rs`; clarabel allocates one timer table a solve).
+//! at construction: after the first step (clarabel's setup) a step allocates nothing, valid
+//! or failed, clarabel's solve included (`tests/mpc_no_alloc.rs`, `vendor/clarabel/PATCHED.md`).
 
 use std::time::Instant;
 
@@ -93,7 +93,7 @@ impl MpcStep {
 }
 
 /// The MPC. Every buffer a step needs is sized here: after the first step (which sets up
-/// clarabel's workspace) a step allocates nothing of its own.
+/// clarabel's workspace) a step allocates nothing.
 pub struct Mpc {
     nlp: WholeBody,
     sqp: Sqp,

@@ -412,7 +412,7 @@ impl Sqp {
 
     /// Solve from `x0`, calling `progress` after every iteration. The solution and the
     /// iteration history stay in the workspace ([`Sqp::x`], [`Sqp::history`]); a solve
-    /// allocates nothing of its own (clarabel's first QP sets its workspace up).
+    /// allocates nothing (clarabel's first QP sets its workspace up).
     pub fn solve<P: Problem + ?Sized>(&mut self, problem: &mut P, x0: &[f64], progress: &mut dyn FnMut(&Iteration)) -> Result<Report, PlanError> {
         let n = self.structure.n;
         if x0.len() != n {

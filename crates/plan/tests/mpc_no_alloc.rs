@@ -1,13 +1,11 @@
 //! Zero-allocation proof of the MPC step (SPEC.md §1, §8; issue #7 item 2): after the first
-//! step, which sets clarabel's workspace up, `Mpc::step` allocates nothing of its own, on a
-//! valid step and on a failed one (a NaN measured state, a typed error).
+//! step, which sets clarabel's workspace up, `Mpc::step` allocates nothing, on a valid step
+//! and on a failed one (a NaN measured state, a typed error), clarabel's QP solve included.
 //!
-//! clarabel 0.11 itself allocates inside every `solve`: its timers (`Timers::start_as_current`
-//! -> `SubTimersMap::start_subtimer`) rebuild the sub-timer map of the "IP iteration" timer,
-//! which `DefaultInfo::reset` drops through `Timers::reset_timer("solve")`; no setting or
-//! feature turns the timers off. That count is measured here on a QP of its own and the
-//! step's count must equal it exactly (one QP per real-time iteration): any allocation of
-//! ours would show as a difference.
+//! Published clarabel 0.11.1 allocates inside every `solve`: resetting its "solve" timer
+//! dropped the nested timers' maps, which the next solve built again. The workspace uses it
+//! with that patched (`vendor/clarabel/PATCHED.md`); the first test pins the patch on a QP of
+//! its own.
 
 use ballbot_model::Model;
 use ballbot_plan::{EeTarget, Mpc, MpcConfig, Planner, Task};
@@ -45,10 +43,8 @@ fn clarabel_allocations_per_solve() -> u64 {
 }
 
 #[test]
-fn the_counter_sees_clarabel() {
-    // Measured: one allocation (404 bytes, the timers' hash table) per solve. Should a
-    // clarabel release stop allocating, this is zero and the MPC test below demands zero.
-    assert!(clarabel_allocations_per_solve() <= 1);
+fn a_clarabel_solve_after_the_first_allocates_nothing() {
+    assert_eq!(clarabel_allocations_per_solve(), 0);
 }
 
 /// Step the MPC 22 times along the offline plan of `task` on the plan's own model (the next
@@ -93,35 +89,31 @@ fn steps_along_the_plan(task: &Task) -> (Vec<u64>, Vec<f64>) {
     (counts, q)
 }
 
-/// Step 0 sets clarabel up; every later valid step solves exactly one QP and allocates what
-/// that QP's solve allocates inside clarabel, nothing more; the failed step 12 nothing.
-fn assert_only_clarabel_allocates(counts: &[u64]) {
-    let clarabel = clarabel_allocations_per_solve();
-    // Step 0 sets clarabel up; every later valid step solves exactly one QP.
-    let later: Vec<u64> = counts.iter().enumerate().skip(1).filter(|&(k, _)| k != 12).map(|(_, &n)| n).collect();
-    assert!(later.iter().all(|&n| n == clarabel), "allocations per step {counts:?}, clarabel's own per solve {clarabel}");
-    assert_eq!(counts.get(12), Some(&0));
-    println!("allocations per MPC step: {counts:?} (clarabel's own per solve: {clarabel})");
+/// Step 0 sets clarabel up; every later step, valid (one QP) or failed (step 12, none),
+/// allocates nothing.
+fn assert_no_allocation_after_the_first_step(counts: &[u64]) {
+    assert!(counts.iter().skip(1).all(|&n| n == 0), "allocations per step {counts:?}");
+    println!("allocations per MPC step: {counts:?}");
 }
 
 #[test]
-fn an_mpc_step_allocates_nothing_of_its_own_along_the_wb_base_plan() {
+fn an_mpc_step_allocates_nothing_along_the_wb_base_plan() {
     let mut task = Task::new(40, 0.1);
     task.weights.base = [100.0; 2];
     task.targets.base = Some([1.0, 1.0]);
     let (counts, q) = steps_along_the_plan(&task);
-    assert_only_clarabel_allocates(&counts);
+    assert_no_allocation_after_the_first_step(&counts);
     assert!((q[0] - 1.0).hypot(q[1] - 1.0) < 0.5, "the ball moves toward the target: {:?}", &q[..2]);
 }
 
 /// The reach of wb-near-ee (6.4.3.1), the daemon's default task: the end-effector cost and its
 /// curvature terms (the clipped Hessian of 6.8's position term) run in every evaluation.
 #[test]
-fn an_mpc_step_allocates_nothing_of_its_own_along_the_wb_near_ee_plan() {
+fn an_mpc_step_allocates_nothing_along_the_wb_near_ee_plan() {
     let mut task = Task::new(40, 0.1);
     task.weights.acceleration_left_arm = 100.0;
     task.weights.ee_position[1] = [150.0; 3];
     task.targets.ee[1] = Some(EeTarget { position: [0.45, -0.3, 0.95], orientation_rpy: None });
     let (counts, _) = steps_along_the_plan(&task);
-    assert_only_clarabel_allocates(&counts);
+    assert_no_allocation_after_the_first_step(&counts);
 }
