@@ -4,8 +4,9 @@
 //! Each iteration linearises about `x`, takes the Gauss-Newton Hessian `J_r^T J_r` plus the
 //! second-order terms the problem supplies (and a small Levenberg term), solves the QP with
 //! clarabel, and walks the step with a backtracking line search on the l1 merit
-//! `f + nu (|c|_1 + |max(0, G x - h)|_1)`, nonmonotone over the last two iterates (the
-//! Maratos effect otherwise halves most full steps near the solution). No second-order
+//! `f + nu (|c|_1 + |max(0, G x - h)|_1)`, whose full step is tested nonmonotonically
+//! against the last two iterates (the Maratos effect otherwise halves most full steps near
+//! the solution). No second-order
 //! correction: with the curvature terms it cost a second QP almost every iteration and led
 //! wb-far-ee to a worse local minimum (measured: 43 SQP and 1075 QP iterations to cost
 //! 1038.5, against 27 and 369 to 1011.8 without). The sparsity patterns are fixed, so clarabel is set up once per solver
@@ -88,11 +89,13 @@ pub struct SqpSettings {
     pub tol_feasibility: f64,
     /// Armijo constant and backtracking factor of the line search.
     pub armijo: f64,
-    /// The Armijo test compares against the largest merit of the last this many iterates
-    /// (a nonmonotone line search, Grippo-Lampariello-Lucidi; 1 is the monotone test, at most
-    /// [`MAX_NONMONOTONE_MEMORY`]). It lets full steps through where the l1 merit rejects them
-    /// near the solution (the Maratos effect): measured at 2 against 1, wb-single-ee 62 -> 15
-    /// SQP iterations, wb-far-ee 28 -> 22, wb-near-ee 13 -> 11, wb-dual-ee 10 -> 12.
+    /// The Armijo test of the full step compares against the largest merit of the last this
+    /// many iterates (nonmonotone, after Grippo-Lampariello-Lucidi; 1 is the monotone test, at
+    /// most [`MAX_NONMONOTONE_MEMORY`]); a shortened step against this iterate's merit. It lets
+    /// full steps through where the l1 merit rejects them near the solution (the Maratos
+    /// effect). Measured at 2 against 1 (SQP iterations): wb-single-ee 62 -> 15, wb-far-ee
+    /// 28 -> 22, wb-near-ee 13 -> 11, wb-dual-ee 10 -> 10, wb-base 4 -> 4; with every full
+    /// step nonmonotone, wb-far-ee at `base_weight=0 heading_weight=0` did not converge.
     pub nonmonotone_memory: usize,
     pub backtrack: f64,
     pub min_step: f64,
@@ -578,7 +581,10 @@ impl Sqp {
                 inequality_values(&self.structure, xt, gx);
                 let (_, l1t) = constraint_violation(&self.structure, trial, gx);
                 let merit = trial.cost() + nu * l1t;
-                if merit <= reference + self.settings.armijo * alpha * slope.min(0.0) || step_norm < 1e-12 {
+                // The full step against the nonmonotone reference, a shortened one against this
+                // iterate's merit.
+                let against = if alpha >= 1.0 { reference } else { merit0 };
+                if merit <= against + self.settings.armijo * alpha * slope.min(0.0) || step_norm < 1e-12 {
                     accepted = true;
                     break;
                 }
