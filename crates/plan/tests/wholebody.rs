@@ -236,3 +236,29 @@ fn end_effector_position_hessian_matches_finite_differences() {
         }
     }
 }
+
+/// Every experiment of 6.4 at the thesis's setting, and the ablations the scenarios offer,
+/// converge (a line-search change once left wb-far-ee without its Q_S and heading weights
+/// cycling for 150 iterations).
+#[test]
+fn the_experiments_and_their_ablations_converge() {
+    use ballbot_plan::experiments::{Experiment, Setting};
+    let m = model();
+    let (single, far, base) = (Experiment::SingleEe.setting(), Experiment::FarEe.setting(), Experiment::Base.setting());
+    let mut cases: Vec<(String, Experiment, Setting)> = Experiment::ALL.iter().map(|&e| (e.name().to_owned(), e, e.setting())).collect();
+    cases.extend([
+        ("wb-single-ee left_arm_weight=1000".to_owned(), Experiment::SingleEe, Setting { left_arm_weight: 1000.0, ..single }),
+        ("wb-single-ee base_weight=0".to_owned(), Experiment::SingleEe, Setting { base_weight: 0.0, ..single }),
+        ("wb-base arm_posture_weight=0".to_owned(), Experiment::Base, Setting { arm_posture_weight: 0.0, ..base }),
+        ("wb-far-ee heading_weight=0".to_owned(), Experiment::FarEe, Setting { heading_weight: 0.0, ..far }),
+        ("wb-far-ee base_weight=0".to_owned(), Experiment::FarEe, Setting { base_weight: 0.0, ..far }),
+        ("wb-far-ee base_weight=0 heading_weight=0".to_owned(), Experiment::FarEe, Setting { base_weight: 0.0, heading_weight: 0.0, ..far }),
+    ]);
+    for (name, e, setting) in &cases {
+        let plan = Planner::new(&m, &e.task(setting)).and_then(|mut p| p.solve(None, &mut |_| {}));
+        match plan {
+            Ok(p) => println!("{name}: {} SQP iterations, cost {:.4}", p.iterations, p.cost),
+            Err(err) => panic!("{name}: {err}"),
+        }
+    }
+}
