@@ -1,7 +1,8 @@
 //! Where a solve's time goes: each whole-body task of 6.4 solved offline (N = 40, dt = 0.1 s)
-//! with its iterations and profile, then the MPC (N = 10) stepped along the wb-base plan on
+//! with its iterations and profile, then the MPC (N = 10) stepped 60 times along each plan on
 //! the plan's own model, with its p50 / p99 step time. `cargo run --release --example profile
-//! -p ballbot-plan [task]`; stable under `valgrind --tool=callgrind`.
+//! -p ballbot-plan [task | mpc]` (`mpc`: wb-base alone); stable under `valgrind
+//! --tool=callgrind`.
 
 use ballbot_model::Model;
 use ballbot_plan::experiments::Experiment;
@@ -46,9 +47,6 @@ fn main() {
             "{name}: {:.3} s, {} SQP iterations ({} QP iterations), cost {:.6e}, error {:.4} m: derivatives {:.3} s, assembly {:.3} s, QP {:.3} s, line search {:.3} s; QP {} variables, {} constraints, nnz P {}, A {}",
             plan.solve_s, plan.iterations, qp_its, plan.cost, plan.ee_error(&task).iter().copied().filter(|e| e.is_finite()).fold(0.0, f64::max), p.derivatives_s, p.assembly_s, p.qp_s, p.line_search_s, plan.qp_size[0], plan.qp_size[1], plan.qp_size[2], plan.qp_size[3]
         );
-        if name != "wb-base" || only.as_deref().is_some_and(|o| o != "mpc") {
-            continue;
-        }
         let mut mpc = Mpc::new(&m, &task, &plan, MpcConfig::default()).expect("the MPC");
         let (mut q, mut v) = (plan.knots[0].q.clone(), plan.knots[0].v.clone());
         let mut times = Vec::new();
@@ -71,7 +69,7 @@ fn main() {
         times.sort_by(f64::total_cmp);
         let pct = |p: f64| 1e3 * times[((p * (times.len() - 1) as f64).round() as usize).min(times.len() - 1)];
         println!(
-            "MPC N=10 (wb-base, 60 steps): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms, first (with clarabel's setup) {:.2} ms; mean derivatives {:.2} ms, assembly {:.2} ms, QP {:.2} ms, line search {:.2} ms",
+            "  MPC N=10 along it, 60 steps: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms, first (with clarabel's setup) {:.2} ms; mean derivatives {:.2} ms, assembly {:.2} ms, QP {:.2} ms, line search {:.2} ms",
             pct(0.5),
             pct(0.99),
             pct(1.0),
