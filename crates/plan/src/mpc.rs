@@ -22,8 +22,10 @@ pub const MAX_HORIZON: usize = 10;
 pub const MPC_LEAN_RAD: f64 = 0.3;
 /// QP tolerance of the real-time iteration: one QP about a shifted guess needs no tighter
 /// (measured, N = 10: 9.4 interior-point iterations a step, at most 12, at clarabel's 1e-7;
-/// 8.2, at most 9, at 1e-5).
-pub const MPC_QP_TOLERANCE: f64 = 1e-5;
+/// 8.2, at most 9, at 1e-5; from 1e-5 to 1e-4, 60 steps along the wb-dual-ee plan take 12%
+/// fewer instructions and along wb-far-ee 9% (callgrind), and the five wb scenarios end
+/// within 1e-4 m of their 1e-5 final errors).
+pub const MPC_QP_TOLERANCE: f64 = 1e-4;
 
 /// MPC settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
