@@ -140,7 +140,7 @@ fn percentiles(stack: &mut BallbotStack, frames: &[SensorFrame], command: &mut A
         wall.push(start.elapsed().as_secs_f64() * 1e6);
         cpu.push(thread_cpu_ns().saturating_sub(c0) as f64 * 1e-3);
     }
-    let line = |times: &mut Vec<f64>| {
+    let line = |times: &mut [f64]| {
         times.sort_by(f64::total_cmp);
         let pct = |p: f64| times[((p * n as f64) as usize).min(n - 1)];
         format!("median {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.2} us", pct(0.5), pct(0.99), pct(0.999), times[n - 1])

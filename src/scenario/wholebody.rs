@@ -13,7 +13,7 @@ use std::time::Instant;
 use ballbot_model::ballbot::{ARM0, NB};
 use ballbot_model::{Data, Model};
 use ballbot_plan::experiments::Setting;
-use ballbot_plan::{model_with_payloads, Mpc, MpcConfig, Plan, Planner, Task};
+use ballbot_plan::{Mpc, MpcConfig, Plan, Planner, Task};
 use ballbot_sim::{Attachment, Payload, Sim, Variant};
 use nalgebra::Vector3;
 
@@ -73,34 +73,35 @@ pub fn task(e: Experiment, p: &Params) -> Task {
 pub fn build(e: Experiment, p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
     let variant = Variant::SevenDof;
     let mut sim = Sim::new(sim_config(p, variant))?;
+    let task = task(e, p);
     // The planner and the MPC add the task's payloads to the robot's own model; the
     // simulator's plant carries them from here on.
     let robot = sim.plant().model().clone();
-    let payload = p.real("payload_kg");
-    if payload > 0.0 {
-        sim.add_payload(Attachment::LeftHand, Payload::point(payload))?;
-        sim.add_payload(Attachment::RightHand, Payload::point(payload))?;
+    for (hand, kg) in [Attachment::LeftHand, Attachment::RightHand].into_iter().zip(task.payload_kg) {
+        if kg > 0.0 {
+            sim.add_payload(hand, Payload::point(kg))?;
+        }
     }
-    // The plan knows the payload; weighing it from the joint torques while the arms swing
-    // reads their dynamic torques as mass and makes the COM-lean oscillate.
-    // The arms run 6.23: joint PD plus the gravity of the arm and of the loads the task
-    // gives them, with no integral (on the 5 kg hands an integral's lag makes the arm and the
-    // COM-lean oscillate together at 1 Hz).
+    // The plan knows the payload (weighing it from the joint torques while the arms swing
+    // reads their dynamic torques as mass and makes the COM-lean oscillate). The arms run
+    // 6.23: joint PD plus the gravity of the arm and of the loads the task gives them, with
+    // no integral (on the 5 kg hands an integral's lag makes the arm and the COM-lean
+    // oscillate together at 1 Hz).
     let mut config = stack_config(p, variant, PayloadSensing::None);
     config.arm_integral_time = 0.0;
     let mut stack = BallbotStack::new(config)?;
-    let task = task(e, p);
     stack.set_hand_loads(task.payload_kg)?;
     let mut planner = Planner::new(&robot, &task)?;
     let plan = planner.solve(None, &mut |_| {})?;
-    let masses = [planner.nlp.model.total_mass(), sim.plant().model().total_mass()];
     let mpc = if p.flag("mpc") {
         let config = MpcConfig { horizon: p.count("mpc_horizon") as usize, tracking_weight: p.real("mpc_tracking"), iterations: 1 };
         Some(Mpc::new(&robot, &task, &plan, config)?)
     } else {
         None
     };
-    let model = model_with_payloads(&robot, task.payload_kg)?;
+    // The plan's model: the robot with the task's payloads.
+    let model = planner.nlp.model.clone();
+    let masses = [model.total_mass(), sim.plant().model().total_mass()];
     let start = p.real("start_s");
     let duration = p.real("duration_s").max(start + plan.dt * plan.knots.len() as f64);
     let steady_from = start + plan.dt * (plan.knots.len() - 1) as f64;
