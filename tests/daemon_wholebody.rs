@@ -4,6 +4,7 @@
 //! valid plan and are events; a streak of them falls back to station keeping.
 
 use std::sync::atomic::AtomicBool;
+use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
 
 use ballbot::config::Config;
 use ballbot::daemon::core::{Core, Record, TickInputs};
@@ -15,6 +16,17 @@ use ballbot::supervisor::{Cause, EventKind, Fault, Mode, Request};
 use ballbot_io::SimTransport;
 
 const PERIOD: f64 = 0.002;
+
+/// The tests on the wall clock run alone; the unpaced ones share the machine among themselves.
+static MACHINE: RwLock<()> = RwLock::new(());
+
+fn shared() -> RwLockReadGuard<'static, ()> {
+    MACHINE.read().unwrap_or_else(|e| e.into_inner())
+}
+
+fn alone() -> RwLockWriteGuard<'static, ()> {
+    MACHINE.write().unwrap_or_else(|e| e.into_inner())
+}
 
 fn config(task: &str, thread: bool, deadline_ms: f64) -> Config {
     let mut c = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
@@ -53,6 +65,7 @@ fn tilt_max_deg(records: &[Record]) -> f64 {
 
 #[test]
 fn wb_near_ee_in_tick_reaches_its_target_and_is_deterministic() {
+    let _machine = shared();
     let go = || {
         let mut core = sim_core(&config("wb-near-ee", false, 50.0)).unwrap_or_else(|e| panic!("{e}"));
         let records = ticks(&mut core, 0, 5000);
@@ -75,6 +88,7 @@ fn wb_near_ee_in_tick_reaches_its_target_and_is_deterministic() {
 
 #[test]
 fn wb_near_ee_with_the_mpc_thread_on_the_paced_daemon_loop() {
+    let _machine = alone();
     let mut c = config("wb-near-ee", true, 50.0);
     // The machine is shared with builds and other tests: an overrun streak or a streak of
     // late steps here says nothing of the hand-off (both faults have tests of their own).
@@ -103,6 +117,7 @@ fn wb_near_ee_with_the_mpc_thread_on_the_paced_daemon_loop() {
 
 #[test]
 fn late_mpc_steps_fall_back_to_station_keeping() {
+    let _machine = shared();
     // A deadline no MPC step can meet (1 tick of an unpaced loop, ~40 us).
     let c = config("wb-near-ee", true, 0.001);
     let mut core = sim_core(&c).unwrap_or_else(|e| panic!("{e}"));
@@ -146,6 +161,7 @@ fn late_mpc_steps_fall_back_to_station_keeping() {
 
 #[test]
 fn a_late_step_below_the_streak_keeps_the_plan_and_balancing() {
+    let _machine = shared();
     // Every step misses its 1-tick deadline, but the streak is longer than the run: each is
     // an event, the supervisor stays balancing, and the plans that arrive late are used.
     let mut c = config("wb-near-ee", true, 0.001);
@@ -164,6 +180,7 @@ fn a_late_step_below_the_streak_keeps_the_plan_and_balancing() {
 
 #[test]
 fn failed_mpc_steps_keep_the_last_plan_and_fall_back_to_station_keeping() {
+    let _machine = shared();
     use ballbot::scenario::stack::{BallbotStack, StackConfig};
     use ballbot::supervisor::{Limits, Supervisor};
     use ballbot::daemon::wholebody::WholeBodyRun;
@@ -220,9 +237,19 @@ fn logged_and_replayed(thread: bool) -> (ballbot::daemon::replay::ReplayReport, 
     use ballbot::daemon::log;
     use ballbot::daemon::rt::SimClock;
     let text = ballbot::config::DEFAULT_TOML.replace("task = \"\"", "task = \"wb-near-ee\"").replace("enabled = true", "enabled = false");
-    let text = if thread { text } else { text.replace("mpc_thread = true", "mpc_thread = false") };
+    // On the wall clock a loaded machine can make a streak of overruns or late steps, and
+    // the fallback to station keeping that follows is logged and replayed like any plan; this
+    // test is about the replay of handed-over plans, so the streaks are set out of reach.
+    let text = if thread {
+        text.replace("overrun_streak = 10", "overrun_streak = 1000000").replace("mpc_fault_streak = 3", "mpc_fault_streak = 1000000")
+    } else {
+        text.replace("mpc_thread = true", "mpc_thread = false")
+    };
     let c = Config::from_toml(&text).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!((c.plan.task.as_str(), c.plan.mpc_thread), ("wb-near-ee", thread));
+    if thread {
+        assert_eq!((c.supervisor.overrun_streak, c.supervisor.mpc_fault_streak), (1_000_000, 1_000_000));
+    }
     let dir = std::env::temp_dir().join(format!("ballbotd-wb-replay-{}-{thread}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
     let path = dir.join("wb.mcap");
@@ -245,6 +272,7 @@ fn logged_and_replayed(thread: bool) -> (ballbot::daemon::replay::ReplayReport, 
 
 #[test]
 fn a_log_of_a_whole_body_task_with_the_mpc_in_the_tick_replays_bit_for_bit() {
+    let _machine = shared();
     let (r, ticks, phase, _) = logged_and_replayed(false);
     assert_eq!(phase, Some(Phase::Done));
     assert_eq!(r.ticks, ticks);
@@ -255,6 +283,7 @@ fn a_log_of_a_whole_body_task_with_the_mpc_in_the_tick_replays_bit_for_bit() {
 /// tick took which plan, and the replay delivers each there.
 #[test]
 fn a_log_of_a_whole_body_task_with_the_mpc_thread_replays_bit_for_bit() {
+    let _machine = alone();
     let (r, ticks, phase, received) = logged_and_replayed(true);
     println!("threaded wb-near-ee: {ticks} ticks, {received} plans handed over, phase {phase:?}; replay {r:?}");
     assert!(received >= 10, "{received} plans");
@@ -264,6 +293,7 @@ fn a_log_of_a_whole_body_task_with_the_mpc_thread_replays_bit_for_bit() {
 
 #[test]
 fn a_task_whose_plan_leans_beyond_the_supervisors_limit_is_refused_before_the_loop() {
+    let _machine = shared();
     // wb-base plans 9.8 deg of lean to roll to [1, 1] m in 4 s; the supervisor stops at 8.
     match sim_core(&config("wb-base", false, 50.0)) {
         Err(e) => {
