@@ -49,7 +49,7 @@ fn transport_handover_2dof_tracks_the_plan_and_weighs_the_payload() {
 }
 
 #[test]
-#[ignore = "not reached: 0.079 m after a 2 s handover, 0.039 m over 5 s, 0.17 m sudden (thesis 0.02 m): a sudden release leaves the COM 5.7 cm behind the ball, which must get under it; over a ramp the lean lags its falling command by 0.3-0.7 deg, which the thesis's soft ball PD turns into centimetres; a payload-rate feed-forward closes a loop through the torque-based estimate and oscillates"]
+#[ignore = "not reached: 0.078 m after a 2 s handover, 0.039 m over 5 s (the thesis's mean hand-off time), 0.17 m sudden (thesis 0.02 m). Sudden, no controller can: the release leaves the COM 5.7 cm behind the ball, which must pass under it. Over a ramp the lean follows the falling COM-lean about an unmoved COM, which rolls the ball back unless the soft ball PD moves the COM in time: noise-free 0.107 / 0.060 / 0.037 / 0.021 / 0.011 m over 1 / 2 / 3 / 5 / 10 s; with sensor noise the IMU lean bias (up to 0.3 deg) adds a steady 1.8 cm offset the pure PD of eq. 3.4 keeps (outer_integral=0.03: 0.048 m over 2 s, 0.021 m over 5 s); a stiffer lean or ball loop does worse (inner_omega=20: 0.095 m, outer_omega=2: 0.109 m); a payload-rate feed-forward closes a loop through the torque-based estimate and oscillates"]
 fn transport_handover_2dof_ball_within_2_cm_after_the_release() {
     let on = metrics("transport-handover-2dof", &[]);
     assert!(num(&on, "ball_error_after_release_m") <= 0.02);

@@ -54,7 +54,7 @@ fn ee_min_jerk_keeps_the_thesis_angular_bound() {
 }
 
 #[test]
-#[ignore = "measured final 0.0137 m / 0.0328 rad at 12 s (0.0100 m / 0.0178 rad at 20 s: the hand creeps through the joints' stiction), thesis 0.007 m / 0.0277 rad; 0.0054 m / 0.0071 rad without friction. the 0.0047 m before the #4 merge came with the left arm's joint PD on the diagonal inertia (0.0046 m with those gains put back), whose 36 Hz limit cycle shakes the right arm's joints out of stiction; with the left arm held still, in joint PD or in task space, 0.0137-0.0138 m"]
+#[ignore = "measured final 0.0138 m / 0.0342 rad at 12 s (0.0099 m / 0.0195 rad at 20 s: the hand creeps through the joints' stiction), thesis 0.007 m / 0.0277 rad; 0.0054 m / 0.0076 rad without friction, 0.0107 m / 0.025 rad at K_t = 0.9. the 0.0047 m before the #4 merge came with the left arm's joint PD on the diagonal inertia, whose 36 Hz limit cycle shook the right arm's joints out of stiction; with the left arm held still, in joint PD or in task space, 0.0137-0.0138 m"]
 fn ee_min_jerk_reaches_the_thesis_final_errors() {
     let m = metrics("ee-min-jerk", &[]);
     assert!(num(&m, "ee_pos_error_final_m") <= 0.007);
@@ -62,7 +62,7 @@ fn ee_min_jerk_reaches_the_thesis_final_errors() {
 }
 
 #[test]
-#[ignore = "measured 0.0228 m, thesis 0.01 m: joint friction (1 N m Coulomb at the shoulder, 1/(1+K_t) of it felt) against the Table 5.1 500 N/m; 0.0083 m without friction"]
+#[ignore = "measured 0.0159 m, thesis 0.01 m: joint friction (1 N m Coulomb at the shoulder, 1/(1+K_t) of it felt) against the Table 5.1 500 N/m; 0.0079 m without friction, 0.0131 m at K_t = 0.9"]
 fn ee_min_jerk_tracks_within_1_cm() {
     let m = metrics("ee-min-jerk", &[]);
     assert!(num(&m, "ee_pos_error_max_m") <= 0.01);
@@ -96,10 +96,19 @@ fn posture_under_push_holds_orientation_and_the_yaw_phase_within_the_thesis_figu
 }
 
 #[test]
-#[ignore = "measured 0.0743 m, thesis 0.05 m: on the -x push the body moves 0.2 m back and leans, and the hands (0.35 m in front of the shoulders) must reach out toward the straight arm's singular pose; +x and +-y pushes stay within 0.02 m"]
 fn posture_under_push_holds_the_hands_within_5_cm() {
     let m = metrics("posture-under-push", &[]);
+    println!("posture-under-push: hand error max {:.4} m, targets at most {:.3} reaches from the shoulders", num(&m, "ee_pos_error_max_m"), num(&m, "ee_target_reach_max"));
+    // Thesis 5.4.2.2: within 0.05 m while the pushes move the ball +-0.2 m; the held targets
+    // stay within the arms' reach of the moving shoulders.
+    assert!(num(&m, "ee_target_reach_max") < 1.0);
     assert!(num(&m, "ee_pos_error_max_m") <= 0.05);
+    // Held 0.09 m farther forward (the objects' pose), the -x push carries the targets beyond the
+    // reach, and no control law holds a hand there.
+    let far = metrics("posture-under-push", &["shoulder_flexion_rad=0", "elbow_rad=1.8"]);
+    println!("posture-under-push, hands 0.52 m out: hand error max {:.4} m, targets at most {:.3} reaches", num(&far, "ee_pos_error_max_m"), num(&far, "ee_target_reach_max"));
+    assert!(num(&far, "ee_target_reach_max") > 1.0);
+    assert!(num(&far, "ee_pos_error_max_m") > 0.05);
 }
 
 #[test]

@@ -17,7 +17,7 @@ use super::params::{Params, Spec};
 use super::record::Recorder;
 use super::runner::{ScenarioError, Script, Setup};
 use super::stack::{BallbotStack, PayloadSensing, StackError};
-use super::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig, WrenchSource};
+use super::taskspace::{effort, reach, shoulder_frame, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig, WrenchSource};
 
 const DT: f64 = 0.002;
 
@@ -42,13 +42,21 @@ struct Truth {
     model: Model,
     data: Data,
     frames: [FrameId; 2],
+    shoulders: [FrameId; 2],
 }
 
 impl Truth {
     fn new(sim: &Sim) -> Result<Truth, ScenarioError> {
         let model = sim.plant().model().clone();
-        let frames = [model.frame("ee_left").map_err(StackError::from)?, model.frame("ee_right").map_err(StackError::from)?];
-        Ok(Truth { data: Data::new(&model), model, frames })
+        let frame = |name: &str| model.frame(name).map_err(|e| ScenarioError::from(StackError::from(e)));
+        let frames = [frame("ee_left")?, frame("ee_right")?];
+        let shoulders = [frame(shoulder_frame(Arm::Left))?, frame(shoulder_frame(Arm::Right))?];
+        Ok(Truth { data: Data::new(&model), model, frames, shoulders })
+    }
+
+    /// The shoulders' true positions at the configuration of the last `poses` call.
+    fn shoulder_positions(&self) -> [Vector3<f64>; 2] {
+        self.shoulders.map(|f| self.data.frame_placement(f).map_or(Vector3::repeat(f64::NAN), |p| p.trans))
     }
 
     fn poses(&mut self, sim: &Sim) -> [Pose; 2] {
@@ -304,6 +312,10 @@ impl Script for EeMinJerk {
             arms.set_mode(Arm::Right, ArmMode::Task, t).map_err(plan_err)?;
         }
         if !self.planned && t >= self.start {
+            // The move starts at the hand's measured pose P_0 (5.4.2.1): the arm, at rest since
+            // the start transient, holds again where stiction left it (up to 2 cm from the
+            // hold of t = 0.2 s).
+            arms.set_mode(Arm::Right, ArmMode::Task, t).map_err(plan_err)?;
             let from = arms.reference(Arm::Right, t).map_or(arms.hand_pose(Arm::Right), |r| r.pose);
             // Up and in by `distance`; the palm turned about the world y axis.
             let d = Vector3::new(-0.3, 0.2, 0.9).normalize() * self.distance;
@@ -423,6 +435,10 @@ struct HoldScript {
     object_spec: (f64, f64, f64),
     circle: Option<(f64, f64, f64)>,
     radius_error_max: f64,
+    /// Each arm's reach from its shoulder (m).
+    reach: [f64; 2],
+    /// Largest distance of a held target from its (moving) shoulder, in reaches.
+    reach_ratio_max: f64,
 }
 
 /// The four body pushes (+-x, +-y) of posture-under-push and wine-glass (5.4.2.2, 5.5.1).
@@ -431,6 +447,14 @@ fn push_specs() -> Vec<Spec> {
         Spec::real("push_n", 40.0, 0.0, 1000.0, "N", "horizontal push on the body (each of four, +-x, +-y; 40 N for 1 s moves the ball 0.2 m)"),
         Spec::real("push_s", 1.0, 0.01, 10.0, "s", "duration of each push"),
         Spec::real("push_height_m", 1.0, 0.0, 1.7, "m", "height of the push above the ball centre"),
+    ]
+}
+
+/// The held pose of both arms: shoulder flexion (J1) and elbow (J4), defaults given.
+fn hold_pose_specs(shoulder_flexion: f64, elbow: f64) -> [Spec; 2] {
+    [
+        Spec::real("shoulder_flexion_rad", shoulder_flexion, -1.5, 1.5, "rad", "both shoulders' flexion (J1) in the held pose; negative draws the elbows back"),
+        Spec::real("elbow_rad", elbow, 0.0, 2.79, "rad", "both elbows (J4) in the held pose; larger brings the hands in"),
     ]
 }
 
@@ -446,6 +470,7 @@ pub(super) fn posture_under_push_specs() -> Vec<Spec> {
         torque_feedback_spec(0.5),
         Spec::real("duration_s", 44.0, 1.0, 600.0, "s", "simulated time"),
     ]);
+    specs.extend(hold_pose_specs(POSTURE_POSE.0, POSTURE_POSE.1));
     specs
 }
 
@@ -459,11 +484,12 @@ pub(super) fn wine_glass_specs() -> Vec<Spec> {
         torque_feedback_spec(0.5),
         Spec::real("duration_s", 24.0, 1.0, 600.0, "s", "simulated time"),
     ]);
+    specs.extend(hold_pose_specs(OBJECT_POSE.0, OBJECT_POSE.1));
     specs
 }
 
 pub(super) fn cup_circle_specs() -> Vec<Spec> {
-    vec![
+    let mut specs = vec![
         Spec::real("radius_m", 0.08, 0.0, 0.2, "m", "radius of the horizontal circle"),
         Spec::real("period_s", 8.0, 1.0, 60.0, "s", "time of one circle"),
         Spec::real("loops", 2.0, 0.5, 10.0, "", "circles"),
@@ -471,13 +497,27 @@ pub(super) fn cup_circle_specs() -> Vec<Spec> {
         Spec::real("spill_deg", 15.0, 1.0, 45.0, "deg", "tilt of the apparent gravity in the cup at which the water spills"),
         torque_feedback_spec(0.5),
         Spec::real("duration_s", 24.0, 1.0, 600.0, "s", "simulated time"),
-    ]
+    ];
+    specs.extend(hold_pose_specs(OBJECT_POSE.0, OBJECT_POSE.1));
+    specs
 }
 
+/// The held pose (shoulder flexion, elbow; rad) of wine-glass and cup-circle: the hands 0.52 m
+/// in front of the shoulders and 0.23 m below, the forearms near level, the palms up. Their
+/// figures are the object's; wine-glass's -x push takes the targets 6% beyond the reach, and
+/// the glass stays.
+const OBJECT_POSE: (f64, f64) = (0.0, 1.8);
+
+/// The held pose of posture-under-push: the elbows drawn back and bent further, the hands
+/// 0.43 m in front of the shoulders and 0.19 m below. The -x push carries the shoulders back
+/// and leans them; from `OBJECT_POSE` that takes the targets 0.06 m beyond the arm's reach
+/// (`ee_target_reach_max` 1.08), from this pose they stay within it (0.96).
+const POSTURE_POSE: (f64, f64) = (-0.3, 2.2);
+
 fn hold(p: &Params, shape: HoldShape) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
-    // Hands close in front of the body (elbows well bent), so that the arms can reach out
-    // as far as a push moves the body back; the forearms level, the wrists flexed up.
-    let mut q = hands_forward(0.0, 1.8, 0.15);
+    // Hands in front of the body, elbows bent, so that the arms can reach out as a push moves
+    // the body back; the wrists flexed up.
+    let mut q = hands_forward(p.real("shoulder_flexion_rad"), p.real("elbow_rad"), 0.15);
     for arm in Arm::BOTH {
         q[first_coordinate(arm) + 2] = 0.0;
         q[first_coordinate(arm) + 5] = -0.3;
@@ -530,6 +570,8 @@ fn hold(p: &Params, shape: HoldShape) -> Result<(Setup, Box<dyn Script>), Scenar
         object_spec,
         circle,
         radius_error_max: 0.0,
+        reach: [reach(&model, Arm::Left).map_err(StackError::from)?, reach(&model, Arm::Right).map_err(StackError::from)?],
+        reach_ratio_max: 0.0,
     };
     Ok((Setup { sim, stack, duration, steady_from: duration }, Box::new(script)))
 }
@@ -582,6 +624,9 @@ impl Script for HoldScript {
                 x
             }
         };
+        for ((target, shoulder), reach) in targets.iter().zip(self.truth.shoulder_positions()).zip(self.reach) {
+            self.reach_ratio_max = self.reach_ratio_max.max((target.position - shoulder).norm() / reach);
+        }
         let mut reference = targets;
         if let Some((radius, period, loops)) = self.circle {
             let start = self.measure_from + 1.0;
@@ -632,6 +677,7 @@ impl Script for HoldScript {
         };
         let tr = worst(&self.translation);
         tr.report(m);
+        m.insert("ee_target_reach_max".into(), Metric::Number(self.reach_ratio_max));
         m.insert("ee_rot_error_xy_max_rad".into(), Metric::Number(tr.rot_xy_max));
         if self.yaw_from.is_finite() {
             let y = worst(&self.yawing);

@@ -96,7 +96,7 @@ fn arm_of(k: usize) -> Arm {
 }
 
 /// The shoulder frame of an arm (the J2 axis point, Table 4.2 "shoulder").
-fn shoulder_frame(arm: Arm) -> &'static str {
+pub(super) fn shoulder_frame(arm: Arm) -> &'static str {
     match arm {
         Arm::Left => "left_link2",
         Arm::Right => "right_link2",
