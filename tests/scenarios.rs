@@ -122,12 +122,30 @@ fn lift_increasing_payload_balances_15_and_21_kg_on_the_forearms() {
 }
 
 #[test]
-#[ignore = "not reached: 3.7 deg at 15 kg and 4.2 deg at 21 kg (thesis 4.6 / 5.3 deg); the lean is what the COM needs for the plank at our forearm midpoints (0.22 m ahead of the lean axis); the thesis gives neither the plank's position nor the pose; its figures lie between the plank at the J5 frames (3.5 deg at 15 kg) and at the wrists (5.2 deg, robots/README.md)"]
 fn lift_increasing_payload_leans_as_the_thesis_reports() {
+    // The thesis does not place the plank; `plank_at` 0.8 (of the way from elbow to wrist) is
+    // fitted to its 15 kg lean of 4.6 deg. Its 21 kg lean of 5.3 deg is then a prediction.
     let on = metrics("lift-increasing-payload", &[]);
     let max = metrics("lift-increasing-payload", &["payload_kg=21"]);
-    assert!((num(&on, "lean_steady_deg").abs() - 4.6).abs() <= 0.5);
-    assert!((num(&max, "lean_steady_deg").abs() - 5.3).abs() <= 0.5);
+    println!("lift-increasing-payload: lean {:.3} deg at 15 kg, {:.3} deg at 21 kg", num(&on, "lean_steady_deg"), num(&max, "lean_steady_deg"));
+    assert!((num(&on, "lean_steady_deg").abs() - 4.6).abs() <= 0.1);
+    assert!((num(&max, "lean_steady_deg").abs() - 5.3).abs() <= 0.2);
+    // On every seed the estimate settles, and with it the lean.
+    let mut oscillating = 0;
+    for seed in 1..=5 {
+        let s = format!("seed={seed}");
+        let m = metrics("lift-increasing-payload", &["payload_kg=21", &s]);
+        println!("  seed {seed}: lean {:.3} deg, estimate {:.2} kg, ball {:.4} m", num(&m, "lean_steady_deg"), num(&m, "mass_estimate_kg"), num(&m, "ball_error_max_m"));
+        assert!(!fell(&m) && num(&m, "ball_error_max_m") <= 0.2);
+        assert!((num(&m, "mass_estimate_kg") - 21.0).abs() <= 0.5);
+        assert!((num(&m, "lean_steady_deg").abs() - 5.3).abs() <= 0.2);
+        // The 0.15 s estimate of the other scenarios: a 1 Hz oscillation of estimate and lean.
+        let fast = metrics("lift-increasing-payload", &["payload_kg=21", &s, "mass_filter_s=0.15"]);
+        if (num(&fast, "mass_estimate_kg") - 21.0).abs() > 5.0 {
+            oscillating += 1;
+        }
+    }
+    assert!(oscillating >= 2, "{oscillating} of 5 seeds oscillate with the 0.15 s estimate");
 }
 
 #[test]

@@ -24,10 +24,15 @@ pub struct Definition {
 }
 
 impl Definition {
-    /// The parameters with their defaults.
+    /// The parameters with their defaults; a scenario's own spec of a common key replaces it.
     pub fn params(&self) -> Params {
         let mut specs = common_specs();
-        specs.extend((self.specs)());
+        for spec in (self.specs)() {
+            match specs.iter_mut().find(|s| s.key == spec.key) {
+                Some(common) => *common = spec,
+                None => specs.push(spec),
+            }
+        }
         Params::new(specs)
     }
 }
@@ -151,7 +156,7 @@ pub const CATALOG: [Definition; 21] = [
     Definition {
         name: "lift-increasing-payload",
         thesis: "4.6.2.4, Fig. 4.30",
-        summary: "weights added on a plank across both forearms (elbows at 90 deg) up to 15 kg",
+        summary: "weights added on a plank across both forearms (elbows at 90 deg, 0.8 of the way to the wrists) up to 15 kg",
         target: "up to 15 kg: ball within 0.2 m, 4.6 deg lean; 21 kg max at 5.3 deg",
         specs: || {
             vec![
@@ -159,6 +164,11 @@ pub const CATALOG: [Definition; 21] = [
                 Spec::real("step_kg", 2.5, 0.1, 30.0, "kg", "mass of each added weight"),
                 Spec::real("step_every_s", 3.0, 0.5, 60.0, "s", "time between weights"),
                 Spec::real("elbow_deg", 90.0, 0.0, 160.0, "deg", "elbow flexion holding the plank"),
+                // The thesis gives no plank position: its 15 kg lean of 4.6 deg puts the plank
+                // 0.8 of the way to the wrists. There the 0.15 s estimate of the other scenarios
+                // closes a 1 Hz loop through the COM-lean and the forearm joint torques.
+                Spec::real("plank_at", 0.8, 0.0, 1.0, "", "where the plank rests along the forearms, from the elbow (0) to the wrist (1)"),
+                Spec::real("mass_filter_s", 0.3, 0.005, 5.0, "s", "time constant of the payload mass estimate"),
                 Spec::real("move_start_s", 1.0, 0.0, 60.0, "s", "start of the forearm raise"),
                 Spec::real("move_s", 3.0, 0.5, 30.0, "s", "duration of the forearm raise"),
                 Spec::real("first_weight_after_s", 3.0, 0.0, 60.0, "s", "time after the raise at which the first weight goes on"),
@@ -491,9 +501,13 @@ const ELBOW: usize = 3;
 
 fn arms_7dof(p: &Params, shape: ArmShape) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
     let variant = Variant::SevenDof;
-    let sensing = if shape == ArmShape::IncreasingPayload { PayloadSensing::ForearmTorque } else { PayloadSensing::None };
-    let sim = Sim::new(sim_config(p, variant))?;
-    let mut stack = BallbotStack::new(stack_config(p, variant, sensing))?;
+    let (sensing, plank_at) = if shape == ArmShape::IncreasingPayload { (PayloadSensing::ForearmTorque, p.real("plank_at")) } else { (PayloadSensing::None, 0.5) };
+    let mut sim_config = sim_config(p, variant);
+    sim_config.plank_at = plank_at;
+    let sim = Sim::new(sim_config)?;
+    let mut stack_config = stack_config(p, variant, sensing);
+    stack_config.plank_at = plank_at;
+    let mut stack = BallbotStack::new(stack_config)?;
     let duration = p.real("duration_s");
     let mut plan = ArmPlan::new(variant);
     let mut weights = Vec::new();

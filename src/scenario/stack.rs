@@ -8,7 +8,7 @@ use ballbot_balance::{
     OdometryConfig, OdometryInput,
 };
 use ballbot_io::{ActuatorCommand, SensorFrame, MAX_ARM};
-use ballbot_model::ballbot::{forearm_midpoint, Arm, MAX_NV, NB};
+use ballbot_model::ballbot::{forearm_point, Arm, MAX_NV, NB};
 use ballbot_model::{Data, FrameId, Model, ModelError};
 use ballbot_sim::Variant;
 use nalgebra::Vector3;
@@ -59,6 +59,9 @@ pub struct StackConfig {
     pub arm_integral_time: f64,
     /// Time constant of the payload mass estimate (s).
     pub mass_filter_tau: f64,
+    /// Where the plank weighed by `PayloadSensing::ForearmTorque` rests, as the fraction of
+    /// the way from elbow to wrist (`SimConfig::plank_at`).
+    pub plank_at: f64,
 }
 
 impl StackConfig {
@@ -73,6 +76,7 @@ impl StackConfig {
             arm_damping_time: 0.08,
             arm_integral_time: 0.4,
             mass_filter_tau: 0.15,
+            plank_at: 0.5,
         }
     }
 }
@@ -152,7 +156,7 @@ impl BallbotStack {
         let controller = BalanceController::new(bc)?;
         let odometry = BallOdometry::new(OdometryConfig::from_params(&params, config.design.dt, config.design.velocity_filter_tau))?;
         let sites = match config.payload {
-            PayloadSensing::ForearmTorque => Arm::BOTH.map(|arm| forearm_midpoint(&model, arm).map(|(frame, offset)| Site { frame, offset })),
+            PayloadSensing::ForearmTorque => Arm::BOTH.map(|arm| forearm_point(&model, arm, config.plank_at).map(|(frame, offset)| Site { frame, offset })),
             PayloadSensing::None | PayloadSensing::TwoDofTorque | PayloadSensing::HandWrench => [model.frame("ee_left"), model.frame("ee_right")].map(|f| f.map(|frame| Site { frame, offset: Vector3::zeros() })),
         };
         let [left, right] = sites;

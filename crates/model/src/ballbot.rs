@@ -47,12 +47,15 @@ impl Arm {
     }
 }
 
-/// Where a plank carried across both forearms rests on `arm` (4.6.2.4): the forearm midpoint,
-/// halfway between the elbow (`j4`) and the wrist (`j6`) joints on a 7-DOF arm (elbow to
-/// wrist 353.5 mm, Table 4.2), on the distal forearm link `link5`; halfway along the tube
-/// (`link2` to the end effector) on a 2-DOF arm. Returned as the link's frame and the point in
-/// that frame's coordinates.
-pub fn forearm_midpoint(model: &Model, arm: Arm) -> Result<(FrameId, Vector3<f64>), ModelError> {
+/// Where a plank carried across both forearms rests on `arm` (4.6.2.4): the point `fraction`
+/// of the way from the elbow (`j4`) to the wrist (`j6`) joint on a 7-DOF arm (elbow to wrist
+/// 353.5 mm, Table 4.2), on the distal forearm link `link5`; along the tube (`link2` to the
+/// end effector) on a 2-DOF arm. 0.5 is the forearm midpoint. Returned as the link's frame and
+/// the point in that frame's coordinates.
+pub fn forearm_point(model: &Model, arm: Arm, fraction: f64) -> Result<(FrameId, Vector3<f64>), ModelError> {
+    if !(0.0..=1.0).contains(&fraction) {
+        return Err(ModelError::OutOfRange { element: format!("{} forearm point", arm.prefix()), field: "fraction (0 elbow .. 1 wrist)", value: fraction, max: 1.0 });
+    }
     let side = arm.prefix();
     let seven = model.joint_index(&format!("{side}_j5")).is_some();
     let (link, from, to) = if seven {
@@ -64,8 +67,8 @@ pub fn forearm_midpoint(model: &Model, arm: Arm) -> Result<(FrameId, Vector3<f64
     let mut data = Data::new(model);
     model.forward_kinematics(&mut data, &vec![0.0; model.nv()])?;
     let place = |f: FrameId| data.frame_placement(f).copied().ok_or(ModelError::FrameOutOfRange { index: f, count: model.frames().len() });
-    let mid = (place(from)?.trans + place(to)?.trans) * 0.5;
-    Ok((link, place(link)?.inverse().act_point(&mid)))
+    let (a, b) = (place(from)?.trans, place(to)?.trans);
+    Ok((link, place(link)?.inverse().act_point(&(a + (b - a) * fraction))))
 }
 
 #[cfg(test)]
@@ -73,23 +76,28 @@ mod tests {
     use super::*;
 
     #[test]
-    fn forearm_midpoints_of_the_shipped_robots() {
+    fn forearm_points_of_the_shipped_robots() {
         let seven = Model::from_urdf_str(include_str!("../../../robots/cmu_ballbot_7dof.urdf")).unwrap_or_else(|e| panic!("{e}"));
         let two = Model::from_urdf_str(include_str!("../../../robots/cmu_ballbot_2dof.urdf")).unwrap_or_else(|e| panic!("{e}"));
         for (model, arm_length) in [(&seven, 0.3535), (&two, 0.56)] {
             let mut data = Data::new(model);
             model.forward_kinematics(&mut data, &vec![0.0; model.nv()]).unwrap_or_else(|e| panic!("{e}"));
             for arm in Arm::BOTH {
-                let (frame, point) = forearm_midpoint(model, arm).unwrap_or_else(|e| panic!("{e}"));
-                let world = data.frame_placement(frame).map(|m| m.act_point(&point)).unwrap_or_else(|| panic!("no frame"));
                 let side = arm.prefix();
                 let (a, b) = if model.nv() == 19 { (format!("{side}_j4"), format!("{side}_j6")) } else { (format!("{side}_link2"), format!("ee_{side}")) };
                 let pa = data.frame_placement(model.frame(&a).unwrap_or_else(|e| panic!("{e}"))).map(|m| m.trans).unwrap_or_default();
                 let pb = data.frame_placement(model.frame(&b).unwrap_or_else(|e| panic!("{e}"))).map(|m| m.trans).unwrap_or_default();
-                // Equidistant from the elbow and the wrist, half the Table 4.2 length (the
-                // elbow is off-centre, so the joint origins are a little further apart).
-                assert!(((world - pa).norm() - (world - pb).norm()).abs() < 1e-12);
+                // The elbow is off-centre, so the joint origins are a little further apart than
+                // the Table 4.2 length.
                 assert!(((pb - pa).norm() - arm_length).abs() < 0.01, "{}", (pb - pa).norm());
+                for fraction in [0.0, 0.5, 0.8, 1.0] {
+                    let (frame, point) = forearm_point(model, arm, fraction).unwrap_or_else(|e| panic!("{e}"));
+                    let world = data.frame_placement(frame).map(|m| m.act_point(&point)).unwrap_or_else(|| panic!("no frame"));
+                    assert!(((world - pa).norm() - fraction * (pb - pa).norm()).abs() < 1e-12 && ((world - pa).norm() + (world - pb).norm() - (pb - pa).norm()).abs() < 1e-12);
+                }
+            }
+            for bad in [-0.1, 1.5, f64::NAN] {
+                assert!(matches!(forearm_point(model, Arm::Left, bad), Err(ModelError::OutOfRange { .. })), "{bad}");
             }
         }
     }

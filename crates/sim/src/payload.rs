@@ -1,7 +1,7 @@
 //! Payloads held by the robot (3.3, 4.6): a rigid mass with inertia in one hand, split between
 //! both hands, or a plank across both forearms (4.6.2.4).
 
-use ballbot_model::ballbot::{forearm_midpoint, Arm};
+use ballbot_model::ballbot::{forearm_point, Arm};
 use ballbot_model::{FrameId, Inertia, Model, Se3};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
@@ -15,8 +15,8 @@ pub enum Attachment {
     /// One object held by both hands; modelled as two halves, one at each end effector
     /// (the closed kinematic loop of the object is not modelled).
     BothHands,
-    /// A plank resting across both forearms; two halves at the forearm midpoints (halfway
-    /// from elbow to wrist, `ballbot_model::ballbot::forearm_midpoint`).
+    /// A plank resting across both forearms; two halves at the points `SimConfig::plank_at` of
+    /// the way from elbow to wrist (`ballbot_model::ballbot::forearm_point`).
     Forearms,
 }
 
@@ -116,14 +116,15 @@ pub(crate) struct PayloadSites {
 }
 
 impl PayloadSites {
-    pub fn new(model: &Model) -> Result<PayloadSites, SimError> {
+    /// The sites on `model`, the plank `plank_at` of the way from elbow to wrist.
+    pub fn new(model: &Model, plank_at: f64) -> Result<PayloadSites, SimError> {
         let site = |name: &str| -> Result<(usize, Se3), SimError> {
             let id: FrameId = model.frame_id(name).ok_or_else(|| SimError::UnknownFrame { name: name.to_owned() })?;
             let f = &model.frames()[id];
             Ok((f.body, f.placement))
         };
         let forearm = |arm: Arm| -> Result<(usize, Se3), SimError> {
-            let (frame, point) = forearm_midpoint(model, arm)?;
+            let (frame, point) = forearm_point(model, arm, plank_at)?;
             let f = &model.frames()[frame];
             Ok((f.body, Se3::new(f.placement.rot, f.placement.act_point(&point))))
         };

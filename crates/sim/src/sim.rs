@@ -111,6 +111,9 @@ pub struct SimConfig {
     pub actuator_lag: bool,
     /// Tilt of the body from vertical beyond which the robot has fallen (rad).
     pub fall_angle: f64,
+    /// Where a plank across the forearms (`Attachment::Forearms`) rests, as the fraction of
+    /// the way from elbow to wrist (0.5: the forearm midpoints).
+    pub plank_at: f64,
 }
 
 impl SimConfig {
@@ -125,6 +128,7 @@ impl SimConfig {
             friction: true,
             actuator_lag: true,
             fall_angle: 20f64.to_radians(),
+            plank_at: 0.5,
         }
     }
     /// No noise, no friction, no lag, no sensor latency: for exact tests.
@@ -143,6 +147,9 @@ impl SimConfig {
         }
         if !(self.fall_angle.is_finite() && self.fall_angle > 0.0) {
             return Err(SimError::InvalidConfig { field: "fall_angle", reason: format!("{} must be positive", self.fall_angle) });
+        }
+        if !(0.0..=1.0).contains(&self.plank_at) {
+            return Err(SimError::InvalidConfig { field: "plank_at", reason: format!("{} must be in [0, 1] (elbow to wrist)", self.plank_at) });
         }
         if !(self.sensors.imu_period > 0.0 && self.sensors.joint_period > 0.0) {
             return Err(SimError::InvalidConfig { field: "sensor periods", reason: "must be positive".into() });
@@ -238,7 +245,7 @@ impl Sim {
         for i in 3..nu {
             actuators[i] = ac.arm[((i - 3) % arm_dof).min(6)];
         }
-        let sites = PayloadSites::new(plant.model())?;
+        let sites = PayloadSites::new(plant.model(), config.plank_at)?;
         let sensor_model = SensorModel::new(config.sensors, config.seed, arm_dof);
         let mut sim = Sim {
             state: SimState {
