@@ -99,18 +99,62 @@ fn bench_tick(c: &mut Criterion) {
     // Tail percentiles of individually timed ticks (arms every tick): with normal scheduling,
     // then as the daemon runs the tick (SCHED_FIFO 80, memory locked, pinned to CPU 1) where
     // the OS grants it.
-    println!("tick/percentiles normal: {}", percentiles(&mut stack, &frames, &mut command));
+    // Beside each, the machine's own tail: a fixed arithmetic chain as long as the median tick,
+    // timed the same way. Its work never varies, so its tail is what the machine adds.
+    let chain = chain_length_like(&mut stack, &frames, &mut command);
+    let mut timed_tick = |i: usize| {
+        let f = &frames[i % frames.len()];
+        tick(&mut stack, black_box(f), f.t, &mut command);
+    };
+    println!("tick/percentiles normal: {}", percentiles(&mut timed_tick));
+    println!("tick/percentiles normal, fixed arithmetic chain ({chain} steps): {}", percentiles(&mut |_| fixed_chain(chain)));
     let rt = RealtimeConfig { priority: 80, lock_memory: true, cpus: vec![1] };
     let line = std::thread::scope(|s| {
         s.spawn(|| {
             let grant = apply_realtime(&rt);
             let what = format!("fifo {:?}, locked {}, pinned {:?}", grant.fifo_priority, grant.memory_locked, grant.pinned);
-            format!("{} ({what}{})", percentiles(&mut stack, &frames, &mut command), grant.refusals.iter().map(|r| format!("; {r}")).collect::<String>())
+            let refusals = grant.refusals.iter().map(|r| format!("; {r}")).collect::<String>();
+            let ticks = percentiles(&mut timed_tick);
+            let control = percentiles(&mut |_| fixed_chain(chain));
+            format!("{ticks} ({what}{refusals})\ntick/percentiles realtime, fixed arithmetic chain: {control}")
         })
         .join()
         .unwrap_or_else(|_| "the real-time thread panicked".into())
     });
     println!("tick/percentiles realtime: {line}");
+}
+
+/// A dependent chain of `n` multiply-adds: the same work every call.
+fn fixed_chain(n: u64) {
+    let mut x = black_box(1.0f64);
+    for _ in 0..n {
+        x = x.mul_add(black_box(0.999_999_9), 1e-9);
+    }
+    black_box(x);
+}
+
+/// The chain length whose time matches the median tick's.
+fn chain_length_like(stack: &mut BallbotStack, frames: &[SensorFrame], command: &mut ActuatorCommand) -> u64 {
+    let median = |f: &mut dyn FnMut()| {
+        let mut t: Vec<f64> = (0..2001)
+            .map(|_| {
+                let start = Instant::now();
+                f();
+                start.elapsed().as_secs_f64()
+            })
+            .collect();
+        t.sort_by(f64::total_cmp);
+        t[1000]
+    };
+    let mut k = 0usize;
+    let tick_s = median(&mut || {
+        let f = &frames[k % frames.len()];
+        tick(stack, black_box(f), f.t, command);
+        k += 1;
+    });
+    let probe = 10_000;
+    let chain_s = median(&mut || fixed_chain(probe));
+    ((tick_s / chain_s.max(1e-12)) * probe as f64).round().max(1.0) as u64
 }
 
 /// This thread's CPU time (ns): what the tick itself spent, without the time the OS gave the
@@ -126,17 +170,16 @@ fn thread_cpu_ns() -> u64 {
     }
 }
 
-/// Median, p99, p99.9 and max of 20 000 individually timed ticks, on the wall clock and in
-/// the thread's CPU time.
-fn percentiles(stack: &mut BallbotStack, frames: &[SensorFrame], command: &mut ActuatorCommand) -> String {
+/// Median, p99, p99.9 and max of 20 000 individually timed calls of `work` (ticks), on the
+/// wall clock and in the thread's CPU time.
+fn percentiles(work: &mut dyn FnMut(usize)) -> String {
     let n = 20_000;
     let mut wall = Vec::with_capacity(n);
     let mut cpu = Vec::with_capacity(n);
     for i in 0..n {
-        let f = &frames[i % frames.len()];
         let c0 = thread_cpu_ns();
         let start = Instant::now();
-        tick(stack, black_box(f), f.t, command);
+        work(i);
         wall.push(start.elapsed().as_secs_f64() * 1e6);
         cpu.push(thread_cpu_ns().saturating_sub(c0) as f64 * 1e-3);
     }
