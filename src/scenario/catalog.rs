@@ -501,12 +501,14 @@ const ELBOW: usize = 3;
 
 fn arms_7dof(p: &Params, shape: ArmShape) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
     let variant = Variant::SevenDof;
-    let (sensing, plank_at) = if shape == ArmShape::IncreasingPayload { (PayloadSensing::ForearmTorque, p.real("plank_at")) } else { (PayloadSensing::None, 0.5) };
-    let mut sim_config = sim_config(p, variant);
-    sim_config.plank_at = plank_at;
+    let sensing = if shape == ArmShape::IncreasingPayload { PayloadSensing::ForearmTorque } else { PayloadSensing::None };
+    let (mut sim_config, mut stack_config) = (sim_config(p, variant), stack_config(p, variant, sensing));
+    if shape == ArmShape::IncreasingPayload {
+        // The simulated plank and the site the stack weighs it at are the same.
+        sim_config.plank_at = p.real("plank_at");
+        stack_config.plank_at = p.real("plank_at");
+    }
     let sim = Sim::new(sim_config)?;
-    let mut stack_config = stack_config(p, variant, sensing);
-    stack_config.plank_at = plank_at;
     let mut stack = BallbotStack::new(stack_config)?;
     let duration = p.real("duration_s");
     let mut plan = ArmPlan::new(variant);

@@ -523,8 +523,8 @@ fn hold(p: &Params, shape: HoldShape) -> Result<(Setup, Box<dyn Script>), Scenar
         q[first_coordinate(arm) + 5] = -0.3;
     }
     let model = Model::from_urdf_str(Variant::SevenDof.urdf()).map_err(StackError::from)?;
-    let configs = [Some(task_config(&model, Arm::Left, 2, &q)?), Some(task_config(&model, Arm::Right, 2, &q)?)];
-    let (mut sim, stack) = robot(p, &q, false, configs, PayloadSensing::None, WrenchSource::FloatingBase)?;
+    let configs = [task_config(&model, Arm::Left, 2, &q)?, task_config(&model, Arm::Right, 2, &q)?];
+    let (mut sim, stack) = robot(p, &q, false, configs.map(Some), PayloadSensing::None, WrenchSource::FloatingBase)?;
     let truth = Truth::new(&sim)?;
     let duration = p.real("duration_s");
     let mut pushes = Vec::new();
@@ -570,7 +570,7 @@ fn hold(p: &Params, shape: HoldShape) -> Result<(Setup, Box<dyn Script>), Scenar
         object_spec,
         circle,
         radius_error_max: 0.0,
-        reach: [reach(&model, Arm::Left).map_err(StackError::from)?, reach(&model, Arm::Right).map_err(StackError::from)?],
+        reach: configs.map(|c| c.reach),
         reach_ratio_max: 0.0,
     };
     Ok((Setup { sim, stack, duration, steady_from: duration }, Box::new(script)))

@@ -6,11 +6,11 @@
 //! clarabel, and walks the step with a backtracking line search on the l1 merit
 //! `f + nu (|c|_1 + |max(0, G x - h)|_1)`, whose full step is tested nonmonotonically
 //! against the last two iterates (the Maratos effect otherwise halves most full steps near
-//! the solution). No second-order
-//! correction: with the curvature terms it cost a second QP almost every iteration and led
-//! wb-far-ee to a worse local minimum (measured: 43 SQP and 1075 QP iterations to cost
-//! 1038.5, against 27 and 369 to 1011.8 without). The sparsity patterns are fixed, so clarabel is set up once per solver
-//! and later QPs reuse its symbolic factorisation through the update calls. Convergence is
+//! the solution). No second-order correction: with the curvature terms it cost a second QP
+//! almost every iteration and led wb-far-ee to a worse local minimum (measured: 43 SQP and
+//! 1075 QP iterations to cost 1038.5, against 27 and 369 to 1011.8 without). The sparsity
+//! patterns are fixed, so clarabel is set up once per solver and later QPs reuse its symbolic
+//! factorisation through the update calls. Convergence is
 //! reported as KKT residuals; a solve that stops short is an error, never a silent result.
 
 use std::collections::BTreeMap;

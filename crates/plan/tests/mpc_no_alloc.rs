@@ -8,7 +8,8 @@
 //! its own.
 
 use ballbot_model::Model;
-use ballbot_plan::{EeTarget, Mpc, MpcConfig, Planner, Task};
+use ballbot_plan::experiments::Experiment;
+use ballbot_plan::{Mpc, MpcConfig, Planner, Task};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
@@ -98,10 +99,7 @@ fn assert_no_allocation_after_the_first_step(counts: &[u64]) {
 
 #[test]
 fn an_mpc_step_allocates_nothing_along_the_wb_base_plan() {
-    let mut task = Task::new(40, 0.1);
-    task.weights.base = [100.0; 2];
-    task.targets.base = Some([1.0, 1.0]);
-    let (counts, q) = steps_along_the_plan(&task);
+    let (counts, q) = steps_along_the_plan(&Experiment::Base.thesis_task(40));
     assert_no_allocation_after_the_first_step(&counts);
     assert!((q[0] - 1.0).hypot(q[1] - 1.0) < 0.5, "the ball moves toward the target: {:?}", &q[..2]);
 }
@@ -110,10 +108,6 @@ fn an_mpc_step_allocates_nothing_along_the_wb_base_plan() {
 /// curvature terms (the clipped Hessian of 6.8's position term) run in every evaluation.
 #[test]
 fn an_mpc_step_allocates_nothing_along_the_wb_near_ee_plan() {
-    let mut task = Task::new(40, 0.1);
-    task.weights.acceleration_left_arm = 100.0;
-    task.weights.ee_position[1] = [150.0; 3];
-    task.targets.ee[1] = Some(EeTarget { position: [0.45, -0.3, 0.95], orientation_rpy: None });
-    let (counts, _) = steps_along_the_plan(&task);
+    let (counts, _) = steps_along_the_plan(&Experiment::NearEe.thesis_task(40));
     assert_no_allocation_after_the_first_step(&counts);
 }
