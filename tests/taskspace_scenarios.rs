@@ -54,7 +54,7 @@ fn ee_min_jerk_keeps_the_thesis_angular_bound() {
 }
 
 #[test]
-#[ignore = "measured final 0.0138 m / 0.0342 rad at 12 s (0.0099 m / 0.0195 rad at 20 s: the hand creeps through the joints' stiction), thesis 0.007 m / 0.0277 rad; 0.0054 m / 0.0076 rad without friction, 0.0107 m / 0.025 rad at K_t = 0.9. the 0.0047 m before the #4 merge came with the left arm's joint PD on the diagonal inertia, whose 36 Hz limit cycle shook the right arm's joints out of stiction; with the left arm held still, in joint PD or in task space, 0.0137-0.0138 m"]
+#[ignore = "measured final 0.0118 m / 0.0319 rad at 12 s (0.0079 m / 0.0175 rad at 20 s: the hand creeps through the joints' stiction), thesis 0.007 m / 0.0277 rad; 0.0042 m / 0.0080 rad without friction, 0.0088 m / 0.023 rad at K_t = 0.9. the 0.0047 m before the #4 merge came with the left arm's joint PD on the diagonal inertia, whose 36 Hz limit cycle shook the right arm's joints out of stiction; with the left arm held still, in joint PD or in task space, 0.0137-0.0138 m (with the 0.3 deg lean bias of then)"]
 fn ee_min_jerk_reaches_the_thesis_final_errors() {
     let m = metrics("ee-min-jerk", &[]);
     assert!(num(&m, "ee_pos_error_final_m") <= 0.007);
@@ -62,7 +62,7 @@ fn ee_min_jerk_reaches_the_thesis_final_errors() {
 }
 
 #[test]
-#[ignore = "measured 0.0159 m, thesis 0.01 m: joint friction (1 N m Coulomb at the shoulder, 1/(1+K_t) of it felt) against the Table 5.1 500 N/m; 0.0079 m without friction, 0.0131 m at K_t = 0.9"]
+#[ignore = "measured 0.0167 m, thesis 0.01 m: joint friction (1 N m Coulomb at the shoulder, 1/(1+K_t) of it felt) against the Table 5.1 500 N/m; 0.0050 m without friction, 0.0134 m at K_t = 0.9"]
 fn ee_min_jerk_tracks_within_1_cm() {
     let m = metrics("ee-min-jerk", &[]);
     assert!(num(&m, "ee_pos_error_max_m") <= 0.01);

@@ -2,7 +2,7 @@
 //! physical parameter, gain design, payload, timing and switch an override) and builds the
 //! simulator, the control stack and the script of references and disturbances.
 
-use ballbot_sim::{Attachment, Payload, Sim, SimConfig, Variant};
+use ballbot_sim::{Attachment, Payload, SensorConfig, Sim, SimConfig, Variant};
 
 use super::manipulation;
 use super::metrics::{self, Metric, Metrics};
@@ -293,6 +293,7 @@ fn common_specs() -> Vec<Spec> {
     vec![
         Spec::count("seed", 0, 0, u64::MAX, "sensor noise seed"),
         Spec::flag("noise", true, "sensor noise, bias and quantisation"),
+        Spec::real("lean_bias_deg", SensorConfig::default().imu_lean.bias_max.to_degrees(), 0.0, 2.0, "deg", "largest constant error of the IMU lean, drawn per axis from the seed"),
         Spec::flag("com_compensation", true, "COM-lean feed-forward phi_m (the thesis's ablation switch)"),
         Spec::flag("lean_rate_feedback", true, "lean-rate feedback of eq. 4.20"),
         Spec::flag("friction", true, "joint friction in the simulator"),
@@ -311,6 +312,7 @@ pub(super) fn sim_config(p: &Params, variant: Variant) -> SimConfig {
     let mut c = SimConfig::new(variant);
     c.seed = p.count("seed");
     c.sensors.noise = p.flag("noise");
+    c.sensors.imu_lean.bias_max = p.real("lean_bias_deg").to_radians();
     c.friction = p.flag("friction");
     c
 }

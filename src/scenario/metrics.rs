@@ -29,11 +29,19 @@ pub fn standard(rec: &Recorder, fell: bool, steady_from: f64) -> Metrics {
     let max_err = (0..n).map(err).fold(0.0, f64::max);
     let steady = (0..n).filter(|&i| t[i] >= steady_from).map(err).fold(0.0, f64::max);
     let lean_max = tilt.iter().copied().fold(0.0, f64::max);
+    let cx = rec.channel("com_lean_x").unwrap_or(&[]);
+    let cy = rec.channel("com_lean_y").unwrap_or(&[]);
+    let com_lean_max = cx.iter().zip(cy).map(|(x, y)| (x.cos() * y.cos()).clamp(-1.0, 1.0).acos()).fold(0.0, f64::max);
     m.insert("fell".into(), Metric::Flag(fell));
     m.insert("duration_s".into(), Metric::Number(t.last().copied().unwrap_or(0.0)));
     m.insert("ball_error_max_m".into(), Metric::Number(max_err));
     m.insert("ball_error_steady_m".into(), Metric::Number(steady));
+    // Per axis, as the thesis's +- bounds are.
+    m.insert("ball_error_max_x_m".into(), Metric::Number(ex.iter().fold(0.0, |a, e| a.max(e.abs()))));
+    m.insert("ball_error_max_y_m".into(), Metric::Number(ey.iter().fold(0.0, |a, e| a.max(e.abs()))));
     m.insert("lean_max_deg".into(), Metric::Number(lean_max.to_degrees()));
+    // The largest lean that balance needs for the arm and payload configuration (phi_m).
+    m.insert("com_lean_max_deg".into(), Metric::Number(com_lean_max.to_degrees()));
     m.insert("lean_final_deg".into(), Metric::Number(tilt.last().copied().unwrap_or(0.0).to_degrees()));
     m
 }

@@ -100,9 +100,9 @@ pub fn run(name: &str, overrides: &[String], options: &RunOptions) -> Result<Out
     execute(def, &params, setup, script.as_mut(), options)
 }
 
-const CHANNELS: [&str; 16] = [
+const CHANNELS: [&str; 18] = [
     "t", "ball_x", "ball_y", "ball_ref_x", "ball_ref_y", "ball_err_x", "ball_err_y", "lean_x", "lean_y", "lean_cmd_x", "lean_cmd_y", "tilt", "yaw",
-    "yaw_ref", "payload_kg", "payload_est_kg",
+    "yaw_ref", "payload_kg", "payload_est_kg", "com_lean_x", "com_lean_y",
 ];
 
 fn execute(def: &Definition, params: &Params, setup: Setup, script: &mut dyn Script, options: &RunOptions) -> Result<Outcome, ScenarioError> {
@@ -166,9 +166,13 @@ fn execute(def: &Definition, params: &Params, setup: Setup, script: &mut dyn Scr
         row[13] = refs.yaw;
         row[14] = sim.payload_mass();
         row[15] = stack.payload_estimate();
+        let cl = stack.com_lean();
+        row[16] = cl[0];
+        row[17] = cl[1];
+        let arm = CHANNELS.len();
         for i in 0..n_arm {
-            row[16 + i] = s.q[5 + i];
-            row[16 + n_arm + i] = refs.arm_q[i];
+            row[arm + i] = s.q[5 + i];
+            row[arm + n_arm + i] = refs.arm_q[i];
         }
         if let (Some(c), Some(e)) = (hand_column, script.hand_errors()) {
             for (dst, src) in row.iter_mut().skip(c).zip(e.iter()) {
@@ -218,6 +222,8 @@ fn draw(def: &Definition, rec: &Recorder, joints: &[String], path: &std::path::P
                 ("lean_y", "lean y", 180.0 / std::f64::consts::PI),
                 ("lean_cmd_x", "commanded x", 180.0 / std::f64::consts::PI),
                 ("lean_cmd_y", "commanded y", 180.0 / std::f64::consts::PI),
+                ("com_lean_x", "COM-lean x", 180.0 / std::f64::consts::PI),
+                ("com_lean_y", "COM-lean y", 180.0 / std::f64::consts::PI),
             ],
         },
         Panel { title: "payload", y_label: "mass (kg)", series: vec![("payload_kg", "true", 1.0), ("payload_est_kg", "estimated", 1.0)] },

@@ -57,7 +57,8 @@ def run(
     ``mass_true_kg``, and the scenario's own, e.g. ``mass_estimate_kg``); ``"series"``
     (channel -> float64 array, one sample per 2 ms control tick: ``t``, ``ball_x``,
     ``ball_ref_x``, ``ball_err_x``, ``lean_x``, ``lean_cmd_x``, ``tilt``, ``yaw``,
-    ``payload_kg``, ``payload_est_kg``, ``q_<joint>`` and ``q_<joint>_ref``, ...);
+    ``payload_kg``, ``payload_est_kg``, ``com_lean_x`` (the COM-lean phi_m), ``q_<joint>`` and
+    ``q_<joint>_ref``, ...);
     ``"params"`` (every parameter as run, key -> text).
 
     ``mcap`` writes the MCAP log of every tick, ``plot`` the PNG; ``progress`` prints a line to

@@ -68,8 +68,11 @@ impl Default for SensorConfig {
             latency_ticks: 1,
             imu_period: 0.002,
             joint_period: 0.001,
-            // VN-100: +-0.5 deg lean accuracy (2.3.1), split into bias and noise.
-            imu_lean: ChannelSpec { bias_max: 0.3 * DEG, noise_std: 0.2 * DEG / 3.0, resolution: 0.0, range: f64::INFINITY },
+            // VN-100: +-0.5 deg lean accuracy (2.3.1). The constant part is what is left after
+            // the lean zero is calibrated: the pure ball PD holds a station error of about
+            // 0.1 m per degree of it, and the thesis keeps station within +-0.01 m at rest
+            // (3.3.1): with the noise, at most 0.08 deg.
+            imu_lean: ChannelSpec { bias_max: 0.08 * DEG, noise_std: 0.2 * DEG / 3.0, resolution: 0.0, range: f64::INFINITY },
             imu_yaw: ChannelSpec { bias_max: 0.3 * DEG, noise_std: 0.2 * DEG / 3.0, resolution: 0.0, range: f64::INFINITY },
             imu_rate: ChannelSpec { bias_max: 0.002, noise_std: 0.0015, resolution: 0.0, range: 8.7 },
             // IMBD encoders: assumed 4096 counts per ball-equivalent turn (not in the thesis).
