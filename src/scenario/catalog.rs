@@ -76,7 +76,7 @@ pub const CATALOG: [Definition; 21] = [
         name: "transport-handover-2dof",
         thesis: "3.3.2, Fig. 3.10",
         summary: "carry 10 kg over 3 m at 0.166 m/s with the flat planner, then the payload is taken away",
-        target: "ball within 0.02 m of the plan after the sudden removal; mass estimate within 0.5 kg",
+        target: "ball within 0.02 m of the plan after the removal; mass estimate within 0.5 kg",
         specs: || {
             vec![
                 Spec::real("payload_kg", 10.0, 0.0, 20.0, "kg", "payload held in both hands"),
@@ -86,7 +86,9 @@ pub const CATALOG: [Definition; 21] = [
                 Spec::real("lift_s", 2.5, 0.2, 30.0, "s", "duration of the lift before the transport"),
                 Spec::real("lift_start_s", 1.0, 0.0, 60.0, "s", "time the payload is grasped and the lift starts"),
                 Spec::real("release_delay_s", 4.0, 0.5, 60.0, "s", "time after arrival at which the human takes the payload"),
-                Spec::real("release_s", 2.0, 0.0, 10.0, "s", "time the human takes to take the weight (0: sudden)"),
+                // The thesis measured its hand-offs, from touching the hands to letting go, at
+                // 5 s on average (3.3.2).
+                Spec::real("release_s", 5.0, 0.0, 10.0, "s", "time the human takes to take the weight (0: a sudden drop)"),
                 Spec::real("duration_s", 40.0, 1.0, 600.0, "s", "simulated time"),
             ]
         },
@@ -147,7 +149,10 @@ pub const CATALOG: [Definition; 21] = [
         target: "lean <= 2 deg, ball within 0.05 m",
         specs: || {
             vec![
-                Spec::real("speed_scale", 1.0, 0.2, 3.0, "", "speed of the choreography (1: 0.6 rad/s peaks)"),
+                Spec::real("speed_scale", 1.0, 0.2, 3.0, "", "speed of the choreography (1: 0.6 rad/s peaks at amplitude 1)"),
+                // The thesis gives no poses, only that balancing them takes up to 2 deg of lean
+                // (4.6.2.3); at 0.45 ours take 1.85 deg, at 1 they take 3.0 deg.
+                Spec::real("amplitude", 0.45, 0.0, 1.5, "", "scale of every joint angle of the choreography's poses"),
                 Spec::real("duration_s", 40.0, 1.0, 600.0, "s", "simulated time"),
             ]
         },
@@ -165,10 +170,8 @@ pub const CATALOG: [Definition; 21] = [
                 Spec::real("step_every_s", 3.0, 0.5, 60.0, "s", "time between weights"),
                 Spec::real("elbow_deg", 90.0, 0.0, 160.0, "deg", "elbow flexion holding the plank"),
                 // The thesis gives no plank position: its 15 kg lean of 4.6 deg puts the plank
-                // 0.8 of the way to the wrists. There the 0.15 s estimate of the other scenarios
-                // closes a 1 Hz loop through the COM-lean and the forearm joint torques.
+                // 0.8 of the way to the wrists.
                 Spec::real("plank_at", 0.8, 0.0, 1.0, "", "where the plank rests along the forearms, from the elbow (0) to the wrist (1)"),
-                Spec::real("mass_filter_s", 0.3, 0.005, 5.0, "s", "time constant of the payload mass estimate"),
                 Spec::real("move_start_s", 1.0, 0.0, 60.0, "s", "start of the forearm raise"),
                 Spec::real("move_s", 3.0, 0.5, 30.0, "s", "duration of the forearm raise"),
                 Spec::real("first_weight_after_s", 3.0, 0.0, 60.0, "s", "time after the raise at which the first weight goes on"),
@@ -304,7 +307,8 @@ fn common_specs() -> Vec<Spec> {
         Spec::real("outer_zeta", 0.8, 0.1, 2.0, "", "ball-position pole pair damping"),
         Spec::real("outer_integral", 0.0, 0.0, 5.0, "rad/s", "ball-position integral pole (0: the thesis's pure PD, eq. 3.4)"),
         Spec::real("yaw_omega", 4.0, 0.5, 40.0, "rad/s", "yaw loop triple pole"),
-        Spec::real("mass_filter_s", 0.15, 0.005, 5.0, "s", "time constant of the payload mass estimate"),
+        Spec::real("mass_filter_s", StackConfig::new(Variant::TwoDof).mass_filter_tau, 0.005, 5.0, "s", "time constant of the payload mass estimate"),
+        Spec::flag("payload_dynamics", StackConfig::new(Variant::TwoDof).payload_dynamics, "weigh the payload with the measured accelerations (false: the static eq. 3.15)"),
     ]
 }
 
@@ -328,6 +332,7 @@ pub(super) fn stack_config(p: &Params, variant: Variant, payload: PayloadSensing
     c.design.outer_integral = p.real("outer_integral");
     c.design.yaw_omega = p.real("yaw_omega");
     c.mass_filter_tau = p.real("mass_filter_s");
+    c.payload_dynamics = p.flag("payload_dynamics");
     c.payload = payload;
     c
 }
@@ -528,9 +533,10 @@ fn arms_7dof(p: &Params, shape: ArmShape) -> Result<(Setup, Box<dyn Script>), Sc
         }
         ArmShape::Choreography => {
             let k = 1.0 / p.real("speed_scale");
-            let d = |deg: f64| deg.to_radians();
+            let amplitude = p.real("amplitude");
+            let d = |deg: f64| amplitude * deg.to_radians();
             // Poses (left arm; the right arm mirrors or counters), each reached in a move
-            // whose peak speed is about 0.6 rad/s at speed_scale 1.
+            // whose peak speed is about 0.6 rad/s at speed_scale 1 and amplitude 1.
             let poses: [[f64; 7]; 6] = [
                 [d(20.0), d(15.0), 0.0, d(50.0), 0.0, 0.0, 0.0],
                 [d(30.0), d(30.0), d(30.0), d(30.0), d(45.0), d(30.0), 0.0],

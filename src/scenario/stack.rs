@@ -62,6 +62,11 @@ pub struct StackConfig {
     /// Where the plank weighed by `PayloadSensing::ForearmTorque` rests, as the fraction of
     /// the way from elbow to wrist (`SimConfig::plank_at`).
     pub plank_at: f64,
+    /// Weigh the payload from the joint torques with the arm's and the load's accelerations
+    /// (the inverse dynamics of the measured motion) instead of the static eq. 3.15; `false`
+    /// is the static estimate, whose reading of the body's accelerations as load closes a loop
+    /// through the COM-lean.
+    pub payload_dynamics: bool,
 }
 
 impl StackConfig {
@@ -75,8 +80,9 @@ impl StackConfig {
             arm_stiffness_per_effort: 5.0,
             arm_damping_time: 0.08,
             arm_integral_time: 0.4,
-            mass_filter_tau: 0.15,
+            mass_filter_tau: 0.02,
             plank_at: 0.5,
+            payload_dynamics: true,
         }
     }
 }
@@ -123,6 +129,9 @@ pub struct BallbotStack {
     gravity: [f64; MAX_NV],
     mass: f64,
     mass_lever: [f64; MAX_ARM],
+    /// Measured generalized velocity of the last tick and the filtered acceleration.
+    velocity: [f64; MAX_NV],
+    acceleration: [f64; MAX_NV],
     /// Known loads held in the hands (kg, left and right) and the hand frames: part of the
     /// arm model whose gravity the joint controller compensates (eq. 4.1).
     hand_loads: [f64; 2],
@@ -208,6 +217,8 @@ impl BallbotStack {
             gravity: [0.0; MAX_NV],
             mass: 0.0,
             mass_lever: [0.0; MAX_ARM],
+            velocity: [0.0; MAX_NV],
+            acceleration: [0.0; MAX_NV],
             hand_loads: [0.0; 2],
             hands,
             load_gravity: [0.0; MAX_ARM],
@@ -338,30 +349,59 @@ impl BallbotStack {
         Ok(())
     }
 
-    /// Static payload mass from the arm joint torques: the torque sensors read the model's
-    /// gravity torque plus `-m J^T g` of the load at the sites (split evenly).
+    /// Payload mass from the arm joint torques: the torque sensors read the arm's inverse
+    /// dynamics plus `-m J^T (g - a)` of the load at the sites (split evenly), `a` the sites'
+    /// accelerations. Static (eq. 3.15 with the model's gravity), `a = 0` and the inverse
+    /// dynamics are the gravity torques.
     fn estimate_payload(&mut self, frame: &SensorFrame) -> Result<(), StackError> {
         let nv = self.model.nv();
+        let mut inverse_dynamics = [0.0; MAX_ARM];
+        if self.config.payload_dynamics {
+            let tau = self.model.rnea(&mut self.data, &self.q[..nv], &self.velocity[..nv], &self.acceleration[..nv])?;
+            for (i, t) in inverse_dynamics.iter_mut().enumerate().take(self.n_arm) {
+                *t = tau.get(NB + i).copied().unwrap_or(0.0);
+            }
+        } else {
+            inverse_dynamics[..self.n_arm].copy_from_slice(&self.gravity[NB..NB + self.n_arm]);
+        }
         let q = &self.q[..nv];
         let gvec = self.model.gravity();
         self.mass_lever = [0.0; MAX_ARM];
         for s in self.sites {
-            self.model.frame_jacobian(&mut self.data, q, s.frame)?;
+            let site_acceleration = if self.config.payload_dynamics {
+                // a = J a_q + Jdot v at the frame origin, carried to the site.
+                let bias = self.model.frame_jacobian_time_variation_v(&mut self.data, q, &self.velocity[..nv], s.frame)?;
+                let (a_o, alpha_bias) = (Vector3::new(bias[0], bias[1], bias[2]), Vector3::new(bias[3], bias[4], bias[5]));
+                let jac = self.model.frame_jacobian(&mut self.data, q, s.frame)?;
+                let (mut lin, mut ang, mut omega) = (a_o, alpha_bias, Vector3::zeros());
+                for c in 0..nv {
+                    let (aq, vq) = (self.acceleration[c], self.velocity[c]);
+                    lin += Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]) * aq;
+                    ang += Vector3::new(jac[(3, c)], jac[(4, c)], jac[(5, c)]) * aq;
+                    omega += Vector3::new(jac[(3, c)], jac[(4, c)], jac[(5, c)]) * vq;
+                }
+                let r = self.data.frame_placement(s.frame).map(|m| m.rot * s.offset).unwrap_or_default();
+                lin + ang.cross(&r) + omega.cross(&omega.cross(&r))
+            } else {
+                self.model.frame_jacobian(&mut self.data, q, s.frame)?;
+                Vector3::zeros()
+            };
             let r = self.data.frame_placement(s.frame).map(|m| m.rot * s.offset).unwrap_or_default();
             let jac = &self.data.jacobian;
+            let load = gvec - site_acceleration;
             for i in 0..self.n_arm {
                 let c = NB + i;
                 let lin = Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]);
                 let ang = Vector3::new(jac[(3, c)], jac[(4, c)], jac[(5, c)]);
                 // Point Jacobian of the site: v_p = v_o + w x r.
                 let jp = lin + ang.cross(&r);
-                self.mass_lever[i] += 0.5 * jp.dot(&gvec);
+                self.mass_lever[i] += 0.5 * jp.dot(&load);
             }
         }
         let mut num = 0.0;
         let mut den = 0.0;
         for i in 0..self.n_arm {
-            let residual = frame.arm_torque[i] - self.gravity[NB + i];
+            let residual = frame.arm_torque[i] - inverse_dynamics[i];
             num -= self.mass_lever[i] * residual;
             den += self.mass_lever[i] * self.mass_lever[i];
         }
@@ -372,6 +412,24 @@ impl BallbotStack {
             self.mass += a * (raw - self.mass);
         }
         Ok(())
+    }
+
+    /// The measured generalized velocity (ball from the odometry, lean and yaw rates from the
+    /// IMU, filtered arm rates) and its filtered derivative, for the payload's inverse dynamics.
+    fn update_motion(&mut self, differentiate: bool) {
+        let n = self.n_arm.min(MAX_ARM);
+        let mut v = [0.0; MAX_NV];
+        v[0] = self.ball.velocity[0];
+        v[1] = self.ball.velocity[1];
+        v[2..5].copy_from_slice(&self.rate);
+        v[NB..NB + n].copy_from_slice(&self.arm_rate[..n]);
+        if differentiate {
+            let k = self.dt / (ACCELERATION_FILTER_S + self.dt);
+            for ((a, v_new), v_old) in self.acceleration.iter_mut().zip(v).zip(self.velocity) {
+                *a += k * ((v_new - v_old) / self.dt - *a);
+            }
+        }
+        self.velocity = v;
     }
 }
 
@@ -389,6 +447,9 @@ impl ControlStack for BallbotStack {
             let raw = if self.started { (frame.arm_position_incremental[i] - self.last_inc[i]) / self.dt } else { 0.0 };
             self.arm_rate[i] += a * (raw - self.arm_rate[i]);
             self.last_inc[i] = frame.arm_position_incremental[i];
+        }
+        if self.config.payload_dynamics && matches!(self.config.payload, PayloadSensing::TwoDofTorque | PayloadSensing::ForearmTorque) {
+            self.update_motion(self.started);
         }
         self.started = true;
         let nv = self.model.nv();
@@ -481,6 +542,9 @@ impl ControlStack for BallbotStack {
 /// Bandwidth of the 7-DOF arm joint loops (Hz): a PD sampled at 250 Hz with a sample of
 /// latency and a filtered velocity keeps its phase margin up to about this.
 const ARM_BANDWIDTH_HZ: f64 = 8.0;
+
+/// Time constant of the measured accelerations the payload estimate uses (s).
+const ACCELERATION_FILTER_S: f64 = 0.02;
 
 /// Arm poses (one 7-DOF arm; both arms take it) over which the arm gains are designed: hanging,
 /// elbow at 90 deg, shoulder flexed 90 deg, both, and a multi-joint pose.
@@ -650,6 +714,68 @@ mod tests {
         let lever = (hand - shoulder).x.abs();
         assert!((stack.load_gravity[7].abs() - 2.0 * 9.81 * lever).abs() < 1e-6 * lever, "{} vs {}", stack.load_gravity[7], 2.0 * 9.81 * lever);
         assert!(stack.load_gravity[..7].iter().all(|g| *g == 0.0));
+    }
+
+    /// Position of payload site `s` at configuration `q`.
+    fn site_position(stack: &mut BallbotStack, q: &[f64], s: usize) -> Vector3<f64> {
+        let site = stack.sites[s];
+        stack.model.forward_kinematics(&mut stack.data, q).unwrap_or_else(|e| panic!("{e}"));
+        stack.data.frame_placement(site.frame).map(|m| m.trans + m.rot * site.offset).unwrap_or_else(|| panic!("site frame"))
+    }
+
+    #[test]
+    fn the_payload_is_weighed_through_the_motion_of_the_body_and_arms() {
+        // A body that leans, yaws and rolls, arms moving, all with accelerations: the torque
+        // sensors read the arms' inverse dynamics plus the load of 6 kg at the sites (the 2-DOF
+        // hands; a plank on the 7-DOF forearms), whose accelerations come here from second
+        // differences of the sites' positions.
+        for (variant, sensing) in [(Variant::TwoDof, PayloadSensing::TwoDofTorque), (Variant::SevenDof, PayloadSensing::ForearmTorque)] {
+            let mut config = StackConfig::new(variant);
+            config.payload = sensing;
+            config.plank_at = 0.8;
+            let mut stack = BallbotStack::new(config).unwrap_or_else(|e| panic!("{e}"));
+            let nv = stack.model.nv();
+            let pick = |values: [f64; 5], arm: f64, i: usize| values.get(i).copied().unwrap_or(arm * (1.0 + 0.1 * i as f64) * if i % 2 == 0 { 1.0 } else { -0.5 });
+            let q: Vec<f64> = (0..nv).map(|i| pick([0.3, -0.2, 0.05, -0.03, 0.4], 0.6, i)).collect();
+            let v: Vec<f64> = (0..nv).map(|i| pick([0.4, -0.3, 0.3, -0.2, 0.5], 0.5, i)).collect();
+            let a: Vec<f64> = (0..nv).map(|i| pick([1.5, 0.8, -2.5, 1.8, 1.0], 2.0, i)).collect();
+            stack.q[..nv].copy_from_slice(&q);
+            stack.velocity[..nv].copy_from_slice(&v);
+            stack.acceleration[..nv].copy_from_slice(&a);
+            let mass = 6.0;
+            let h = 1e-4;
+            let mut frame = SensorFrame::default();
+            let tau = stack.model.rnea(&mut stack.data, &q, &v, &a).unwrap_or_else(|e| panic!("{e}")).clone_owned();
+            frame.arm_torque[..nv - NB].copy_from_slice(&tau.as_slice()[NB..]);
+            for s in 0..2 {
+                let at = |t: f64| -> Vec<f64> { (0..nv).map(|i| q[i] + v[i] * t + 0.5 * a[i] * t * t).collect() };
+                let (before, now, after) = (site_position(&mut stack, &at(-h), s), site_position(&mut stack, &at(0.0), s), site_position(&mut stack, &at(h), s));
+                let load = stack.model.gravity() - (after - 2.0 * now + before) / (h * h);
+                // The site's point Jacobian, by central differences along each coordinate.
+                for i in 0..nv - NB {
+                    let mut dq = q.clone();
+                    dq[NB + i] += h;
+                    let plus = site_position(&mut stack, &dq, s);
+                    dq[NB + i] -= 2.0 * h;
+                    let minus = site_position(&mut stack, &dq, s);
+                    frame.arm_torque[i] -= 0.5 * mass * ((plus - minus) / (2.0 * h)).dot(&load);
+                }
+            }
+            stack.model.generalized_gravity(&mut stack.data, &q).map(|g| stack.gravity[..nv].copy_from_slice(g.as_slice())).unwrap_or_else(|e| panic!("{e}"));
+            let weigh = |stack: &mut BallbotStack| {
+                stack.mass = 0.0;
+                for _ in 0..2000 {
+                    stack.estimate_payload(&frame).unwrap_or_else(|e| panic!("{e}"));
+                }
+                stack.mass
+            };
+            let dynamic = weigh(&mut stack);
+            assert!((dynamic - mass).abs() < 1e-5 * mass, "{variant:?}: {dynamic}");
+            // The static estimate (eq. 3.15) takes the accelerations for load.
+            stack.config.payload_dynamics = false;
+            let fixed = weigh(&mut stack);
+            assert!((fixed - mass).abs() > 0.05 * mass, "{variant:?}: {fixed}");
+        }
     }
 
     #[test]
