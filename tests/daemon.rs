@@ -312,8 +312,11 @@ fn replay_reproduces_the_log_bit_for_bit_and_spots_a_tampered_command() {
 
 // ---- over UDP, with ballbot-fakedriver on loopback ----
 
-fn free_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).map(|a| a.port()).unwrap_or_else(|e| panic!("{e}"))
+/// `n` distinct free UDP ports: each socket stays bound until all are chosen, so that the OS
+/// cannot hand the same port out twice.
+fn free_ports(n: usize) -> Vec<u16> {
+    let sockets: Vec<std::net::UdpSocket> = (0..n).map(|_| std::net::UdpSocket::bind("127.0.0.1:0").unwrap_or_else(|e| panic!("{e}"))).collect();
+    sockets.iter().map(|s| s.local_addr().map(|a| a.port()).unwrap_or_else(|e| panic!("{e}"))).collect()
 }
 
 /// Boards of the default layout: the base (id 0) and one per SENSO-Joint.
@@ -321,9 +324,10 @@ const BOARDS: u16 = 15;
 
 /// The default config on the UDP transport, its daemon and its 15 boards on free ports.
 fn udp_config(dir: &Path) -> PathBuf {
-    let mut swaps = vec![("kind = \"sim\"".to_owned(), "kind = \"udp\"".to_owned()), ("bind = \"127.0.0.1:47000\"".to_owned(), format!("bind = \"127.0.0.1:{}\"", free_port()))];
-    for i in 0..BOARDS {
-        swaps.push((format!("address = \"127.0.0.1:{}\"", 47100 + i), format!("address = \"127.0.0.1:{}\"", free_port())));
+    let ports = free_ports(1 + usize::from(BOARDS));
+    let mut swaps = vec![("kind = \"sim\"".to_owned(), "kind = \"udp\"".to_owned()), ("bind = \"127.0.0.1:47000\"".to_owned(), format!("bind = \"127.0.0.1:{}\"", ports[0]))];
+    for (i, port) in (0..BOARDS).zip(&ports[1..]) {
+        swaps.push((format!("address = \"127.0.0.1:{}\"", 47100 + i), format!("address = \"127.0.0.1:{port}\"")));
     }
     let swaps: Vec<(&str, &str)> = swaps.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
     config(dir, &swaps)
