@@ -54,18 +54,30 @@ fn ee_min_jerk_keeps_the_thesis_angular_bound() {
 }
 
 #[test]
-#[ignore = "measured final 0.0118 m / 0.0319 rad at 12 s (0.0079 m / 0.0175 rad at 20 s: the hand creeps through the joints' stiction), thesis 0.007 m / 0.0277 rad; 0.0042 m / 0.0080 rad without friction, 0.0088 m / 0.023 rad at K_t = 0.9. the 0.0047 m before the #4 merge came with the left arm's joint PD on the diagonal inertia, whose 36 Hz limit cycle shook the right arm's joints out of stiction; with the left arm held still, in joint PD or in task space, 0.0137-0.0138 m (with the 0.3 deg lean bias of then)"]
 fn ee_min_jerk_reaches_the_thesis_final_errors() {
-    let m = metrics("ee-min-jerk", &[]);
-    assert!(num(&m, "ee_pos_error_final_m") <= 0.007);
-    assert!(num(&m, "ee_rot_error_final_rad") <= 0.0277);
+    // Thesis 5.4.2.1: final 0.007 m and 0.0277 rad, with the joints' friction on.
+    for seed in 0..3 {
+        let s = format!("seed={seed}");
+        let m = metrics("ee-min-jerk", &[&s]);
+        hand(&format!("ee-min-jerk seed {seed}"), &m);
+        assert!(num(&m, "ee_pos_error_final_m") <= 0.007);
+        assert!(num(&m, "ee_rot_error_final_rad") <= 0.0277);
+    }
 }
 
 #[test]
-#[ignore = "measured 0.0167 m, thesis 0.01 m: joint friction (1 N m Coulomb at the shoulder, 1/(1+K_t) of it felt) against the Table 5.1 500 N/m; 0.0050 m without friction, 0.0134 m at K_t = 0.9"]
 fn ee_min_jerk_tracks_within_1_cm() {
-    let m = metrics("ee-min-jerk", &[]);
-    assert!(num(&m, "ee_pos_error_max_m") <= 0.01);
+    // Thesis 5.4.2.1: within 0.01 m through the move, on each seed.
+    for seed in 0..3 {
+        let s = format!("seed={seed}");
+        assert!(num(&metrics("ee-min-jerk", &[&s]), "ee_pos_error_max_m") <= 0.01);
+    }
+    // Without the torque loop's integral the hand feels the joints' friction: 1 N m Coulomb at
+    // the shoulder, 1 / (1 + K_t) of it through eq. 4.1, against the Table 5.1 500 N/m.
+    let proportional = metrics("ee-min-jerk", &["torque_integral=0"]);
+    hand("ee-min-jerk, eq. 4.1 torque feedback alone", &proportional);
+    assert!(num(&proportional, "ee_pos_error_max_m") > 0.01);
+    assert!(num(&proportional, "ee_pos_error_final_m") > 0.007);
 }
 
 #[test]

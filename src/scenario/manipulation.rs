@@ -125,6 +125,7 @@ fn task_config(model: &Model, arm: Arm, table: u32, q: &[f64]) -> Result<TaskSpa
 /// task-space arms.
 fn robot(p: &Params, q: &[f64], legs: bool, configs: [Option<TaskSpaceConfig>; 2], payload: PayloadSensing, source: WrenchSource) -> Result<(Sim, BallbotStack), ScenarioError> {
     let torque_feedback = p.real("torque_feedback");
+    let torque_integral = p.real("torque_integral");
     let variant = Variant::SevenDof;
     let mut sim = Sim::new(sim_config(p, variant))?;
     sim.reset(Some(q), None)?;
@@ -141,6 +142,7 @@ fn robot(p: &Params, q: &[f64], legs: bool, configs: [Option<TaskSpaceConfig>; 2
     c.controllers = configs;
     c.wrench_source = source;
     c.torque_feedback = torque_feedback;
+    c.torque_integral = torque_integral;
     // The controller's model of the robot, without the payloads it does not know about.
     let model = Model::from_urdf_str(variant.urdf()).map_err(StackError::from)?;
     stack.set_task_space(TaskSpaceArms::new(model, c)?);
@@ -170,7 +172,7 @@ pub(super) fn wrench_estimate_specs() -> Vec<Spec> {
         Spec::real("mass_step_kg", 1.0, 0.1, 2.0, "kg", "the six masses are 1..6 times this"),
         Spec::real("hold_s", 4.0, 1.0, 60.0, "s", "time each mass is held"),
         Spec::real("gap_s", 1.5, 0.5, 60.0, "s", "empty hand between masses"),
-        torque_feedback_spec(0.0),
+        torque_feedback_spec(0.0), torque_integral_spec(),
         Spec::real("null_kp", 20.0, 0.0, 500.0, "N m/rad", "posture stiffness of the holding arms (eq. 5.33)"),
         Spec::real("null_kd", 2.0, 0.0, 50.0, "N m s/rad", "posture damping of the holding arms (eq. 5.33)"),
         Spec::flag("floating_observer", true, "wrench from the floating-base observer (false: the per-arm fixed-base observer of 4.4.3)"),
@@ -264,7 +266,7 @@ pub(super) fn ee_min_jerk_specs() -> Vec<Spec> {
         Spec::real("turn_deg", 90.0, 0.0, 120.0, "deg", "turn of the hand about the world y axis"),
         Spec::real("move_s", 5.5, 0.5, 30.0, "s", "duration of the minimum-jerk move (thesis: < 6 s)"),
         Spec::real("move_start_s", 2.0, 0.5, 60.0, "s", "start of the move"),
-        torque_feedback_spec(0.5),
+        torque_feedback_spec(0.5), torque_integral_spec(),
         Spec::real("duration_s", 12.0, 1.0, 600.0, "s", "simulated time"),
     ]
 }
@@ -463,11 +465,16 @@ fn torque_feedback_spec(default: f64) -> Spec {
     Spec::real("torque_feedback", default, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)")
 }
 
+/// Integral gain `K_i` of the joint torque loop (beyond eq. 4.1).
+fn torque_integral_spec() -> Spec {
+    Spec::real("torque_integral", TaskSpaceArmsConfig::new(DT).torque_integral, 0.0, 200.0, "1/s", "integral gain K_i of the joint torque loop, which takes the joint friction out of the link torque (0: eq. 4.1 alone)")
+}
+
 pub(super) fn posture_under_push_specs() -> Vec<Spec> {
     let mut specs = push_specs();
     specs.extend([
         Spec::real("yaw_deg", 30.0, 0.0, 90.0, "deg", "body yaw of the second phase, +- (Fig. 5.8)"),
-        torque_feedback_spec(0.5),
+        torque_feedback_spec(0.5), torque_integral_spec(),
         Spec::real("duration_s", 44.0, 1.0, 600.0, "s", "simulated time"),
     ]);
     specs.extend(hold_pose_specs(POSTURE_POSE.0, POSTURE_POSE.1));
@@ -481,7 +488,7 @@ pub(super) fn wine_glass_specs() -> Vec<Spec> {
         Spec::real("mu", 0.5, 0.05, 2.0, "", "friction coefficient glass-palm"),
         Spec::real("base_radius_m", 0.035, 0.005, 0.2, "m", "radius of the glass's foot"),
         Spec::real("com_height_m", 0.09, 0.01, 0.5, "m", "height of the filled glass's centre of mass above the palm"),
-        torque_feedback_spec(0.5),
+        torque_feedback_spec(0.5), torque_integral_spec(),
         Spec::real("duration_s", 24.0, 1.0, 600.0, "s", "simulated time"),
     ]);
     specs.extend(hold_pose_specs(OBJECT_POSE.0, OBJECT_POSE.1));
@@ -495,7 +502,7 @@ pub(super) fn cup_circle_specs() -> Vec<Spec> {
         Spec::real("loops", 2.0, 0.5, 10.0, "", "circles"),
         Spec::real("cup_kg", 0.3, 0.0, 2.0, "kg", "mass of the cup of water"),
         Spec::real("spill_deg", 15.0, 1.0, 45.0, "deg", "tilt of the apparent gravity in the cup at which the water spills"),
-        torque_feedback_spec(0.5),
+        torque_feedback_spec(0.5), torque_integral_spec(),
         Spec::real("duration_s", 24.0, 1.0, 600.0, "s", "simulated time"),
     ];
     specs.extend(hold_pose_specs(OBJECT_POSE.0, OBJECT_POSE.1));
@@ -705,7 +712,7 @@ pub(super) fn box_pick_specs() -> Vec<Spec> {
         Spec::real("squeeze_m", 0.07, 0.0, 0.2, "m", "how far inside the box's width the separation target goes (the hands' 800 N/m in series with the sides)"),
     ];
     specs.extend(box_contact_specs());
-    specs.extend([torque_feedback_spec(0.5), Spec::real("duration_s", 14.0, 1.0, 600.0, "s", "simulated time")]);
+    specs.extend([torque_feedback_spec(0.5), torque_integral_spec(), Spec::real("duration_s", 14.0, 1.0, 600.0, "s", "simulated time")]);
     specs
 }
 

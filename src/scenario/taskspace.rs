@@ -53,11 +53,17 @@ pub struct TaskSpaceArmsConfig {
     /// `tau_m = tau* + K_t (tau* - tau)`, `K_t < 1` for the sampled loop (as in
     /// `ballbot_arms::JointImpedance`); it cuts the joint friction the task feels to `1 / (1 + K_t)`.
     pub torque_feedback: f64,
+    /// Integral gain `K_i` (1/s) of the same loop, beyond eq. 4.1: `+ K_i int(tau* - tau)`
+    /// drives the torque reaching the link to the command, so the task feels no joint friction
+    /// once a joint slides (stiction becomes a short breakaway). Sampled at the arm period `T`
+    /// with one sample of delay the loop is stable for `K_i T < 2 (1 - K_t)`; the default is a
+    /// tenth of that at `K_t = 0.5`.
+    pub torque_integral: f64,
 }
 
 impl TaskSpaceArmsConfig {
     pub fn new(dt: f64) -> TaskSpaceArmsConfig {
-        TaskSpaceArmsConfig { controllers: [None, None], observer_gain: 50.0, dt, wrench_source: WrenchSource::FloatingBase, tare_at: 0.5, wrench_damping: 1e-3, torque_feedback: 0.5 }
+        TaskSpaceArmsConfig { controllers: [None, None], observer_gain: 50.0, dt, wrench_source: WrenchSource::FloatingBase, tare_at: 0.5, wrench_damping: 1e-3, torque_feedback: 0.5, torque_integral: 25.0 }
     }
 }
 
@@ -82,6 +88,7 @@ pub struct TaskSpaceArms {
     yaw_torque: f64,
     /// Measured arm joint torques of this tick.
     torque: [f64; 14],
+    torque_error_integral: [f64; 14],
     tared: bool,
     t: f64,
     model_ok: bool,
@@ -136,6 +143,12 @@ impl TaskSpaceArms {
         if !(0.0..1.0).contains(&config.torque_feedback) {
             return Err(super::stack::StackError::Plan { reason: format!("torque_feedback {} must be in [0, 1)", config.torque_feedback) });
         }
+        let arm_period = 2.0 * config.dt;
+        if !(config.torque_integral >= 0.0 && config.torque_integral * arm_period < 2.0 * (1.0 - config.torque_feedback)) {
+            return Err(super::stack::StackError::Plan {
+                reason: format!("torque_integral {} 1/s must be >= 0 and below 2 (1 - K_t) / T = {} 1/s for the sampled torque loop", config.torque_integral, 2.0 * (1.0 - config.torque_feedback) / arm_period),
+            });
+        }
         if model.nv() != MAX_NV {
             return Err(super::stack::StackError::Plan { reason: format!("task-space control needs the 19-DOF ballbot, the model has {} coordinates", model.nv()) });
         }
@@ -171,6 +184,7 @@ impl TaskSpaceArms {
             drive: [0.0; 2],
             yaw_torque: 0.0,
             torque: [0.0; 14],
+            torque_error_integral: [0.0; 14],
             tared: false,
             t: 0.0,
             model_ok: false,
@@ -270,13 +284,13 @@ impl TaskSpaceArms {
                 wrench,
             };
             let out = ctrl.step_factored(&input, factor.as_ref());
-            let kt = self.config.torque_feedback;
+            let (kt, ki, period) = (self.config.torque_feedback, self.config.torque_integral, 2.0 * self.config.dt);
             let limits = ctrl.config().effort;
-            for (i, (dst, src)) in command.arm.iter_mut().skip(a - NB).zip(out.torque.iter()).enumerate() {
+            let integrals = self.torque_error_integral.iter_mut().skip(a - NB);
+            for (i, ((dst, src), integral)) in command.arm.iter_mut().skip(a - NB).zip(out.torque.iter()).zip(integrals).enumerate() {
                 let measured = self.torque.get(a - NB + i).copied().unwrap_or(*src);
                 let limit = limits.get(i).copied().unwrap_or(0.0);
-                // eq. 4.1's torque feedback around the task-space command.
-                *dst = (src + kt * (src - measured)).clamp(-limit, limit);
+                *dst = torque_loop(*src, measured, integral, TorqueLoop { kt, ki, period, limit });
             }
             self.outputs[k] = Some(out);
         }
@@ -291,6 +305,10 @@ impl TaskSpaceArms {
                 return Err(ArmsError::UnknownName { what: "task-space controller for arm", name: arm.prefix().into() });
             };
             ctrl.start(t, pose)?;
+            let a = first_coordinate(arm) - NB;
+            for integral in self.torque_error_integral.iter_mut().skip(a).take(ARM_DOF) {
+                *integral = 0.0;
+            }
         }
         self.modes[k] = mode;
         Ok(())
@@ -355,8 +373,12 @@ impl TaskSpaceArms {
     pub fn hand_payload(&self, arm: Arm) -> f64 {
         payload_mass(&self.wrench(arm).fixed_rows::<3>(0).into_owned(), &self.model.gravity())
     }
-    /// Payload mass in both hands (kg, not below zero).
+    /// Payload mass in both hands (kg, not below zero); zero until the wrenches are tared,
+    /// before which they carry the observers' start and the unknown bias `W_0`.
     pub fn payload_estimate(&self) -> f64 {
+        if !self.tared {
+            return 0.0;
+        }
         (self.hand_payload(Arm::Left) + self.hand_payload(Arm::Right)).max(0.0)
     }
     /// Gravity torques `g(q)` at the measured configuration of this tick, if its terms were
@@ -373,5 +395,92 @@ impl TaskSpaceArms {
     }
     pub fn model(&self) -> &Model {
         &self.model
+    }
+}
+
+/// Gains and limits of one joint's torque loop around the command.
+#[derive(Clone, Copy, Debug)]
+struct TorqueLoop {
+    kt: f64,
+    ki: f64,
+    /// Sample period (s).
+    period: f64,
+    /// Effort limit (N m).
+    limit: f64,
+}
+
+/// Motor torque for the link torque command `command` given the measured link torque:
+/// eq. 4.1's torque feedback `K_t (tau* - tau)` and the integral `K_i int(tau* - tau)`, whose
+/// share is bounded to a tenth of the effort limit (room for the joint friction, not for a
+/// blocked joint) and held while the output saturates.
+fn torque_loop(command: f64, measured: f64, integral: &mut f64, g: TorqueLoop) -> f64 {
+    let e = command - measured;
+    let bound = if g.ki > 0.0 { 0.1 * g.limit / g.ki } else { 0.0 };
+    let next = (*integral + g.period * e).clamp(-bound, bound);
+    let raw = command + g.kt * e + g.ki * next;
+    let out = raw.clamp(-g.limit, g.limit);
+    if out == raw || (e > 0.0) != (raw > 0.0) {
+        *integral = next;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The link receives the motor torque less a friction `f` opposing the motion; the
+    /// sensor's reading reaches the loop one sample late.
+    fn run(ki: f64, kt: f64, steps: usize) -> Vec<f64> {
+        let g = TorqueLoop { kt, ki, period: 0.004, limit: 100.0 };
+        let (command, friction) = (10.0, 1.0);
+        let (mut integral, mut measured) = (0.0, 0.0);
+        (0..steps)
+            .map(|_| {
+                let motor = torque_loop(command, measured, &mut integral, g);
+                measured = motor - friction;
+                measured
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_integral_takes_the_friction_out_of_the_link_torque() {
+        // eq. 4.1 alone leaves f / (1 + K_t) of the friction on the link.
+        let p = run(0.0, 0.5, 500);
+        assert!((p[499] - (10.0 - 1.0 / 1.5)).abs() < 1e-9, "{}", p[499]);
+        // With the default integral the link gets the command within 1e-6 N m in 2 s.
+        let i = run(25.0, 0.5, 500);
+        assert!((i[499] - 10.0).abs() < 1e-6, "{}", i[499]);
+        // Beyond 2 (1 - K_t) / T the sampled loop diverges.
+        let unstable = run(260.0, 0.5, 500);
+        assert!(unstable[400..].iter().any(|m| (m - 10.0).abs() > 1.0));
+    }
+
+    #[test]
+    fn the_integral_is_bounded_and_held_in_saturation() {
+        let g = TorqueLoop { kt: 0.5, ki: 25.0, period: 0.004, limit: 20.0 };
+        let mut integral = 0.0;
+        // A blocked joint: the link never gets the torque; the integral stops at its bound.
+        for _ in 0..10_000 {
+            torque_loop(5.0, 0.0, &mut integral, g);
+        }
+        assert!((25.0 * integral - 2.0).abs() < 1e-12, "{integral}");
+        // Saturated output: no further winding up.
+        let mut held = 0.01;
+        assert_eq!(torque_loop(19.0, 0.0, &mut held, g), 20.0);
+        assert_eq!(held, 0.01);
+    }
+
+    #[test]
+    fn the_torque_loop_gains_are_validated() {
+        let model = Model::from_urdf_str(ballbot_sim::Variant::SevenDof.urdf()).unwrap_or_else(|e| panic!("{e}"));
+        let mut c = TaskSpaceArmsConfig::new(0.002);
+        c.torque_integral = 250.0;
+        assert!(TaskSpaceArms::new(model.clone(), c).err().map(|e| e.to_string()).unwrap_or_default().contains("torque_integral"));
+        c.torque_integral = -1.0;
+        assert!(TaskSpaceArms::new(model.clone(), c).is_err());
+        c.torque_integral = 25.0;
+        assert!(TaskSpaceArms::new(model, c).is_ok());
     }
 }
