@@ -172,7 +172,8 @@ pub(super) fn wrench_estimate_specs() -> Vec<Spec> {
         Spec::real("mass_step_kg", 1.0, 0.1, 2.0, "kg", "the six masses are 1..6 times this"),
         Spec::real("hold_s", 4.0, 1.0, 60.0, "s", "time each mass is held"),
         Spec::real("gap_s", 1.5, 0.5, 60.0, "s", "empty hand between masses"),
-        torque_feedback_spec(0.0), torque_integral_spec(),
+        torque_feedback_spec(0.0),
+        torque_integral_spec(),
         Spec::real("null_kp", 20.0, 0.0, 500.0, "N m/rad", "posture stiffness of the holding arms (eq. 5.33)"),
         Spec::real("null_kd", 2.0, 0.0, 50.0, "N m s/rad", "posture damping of the holding arms (eq. 5.33)"),
         Spec::flag("floating_observer", true, "wrench from the floating-base observer (false: the per-arm fixed-base observer of 4.4.3)"),
@@ -266,7 +267,8 @@ pub(super) fn ee_min_jerk_specs() -> Vec<Spec> {
         Spec::real("turn_deg", 90.0, 0.0, 120.0, "deg", "turn of the hand about the world y axis"),
         Spec::real("move_s", 5.5, 0.5, 30.0, "s", "duration of the minimum-jerk move (thesis: < 6 s)"),
         Spec::real("move_start_s", 2.0, 0.5, 60.0, "s", "start of the move"),
-        torque_feedback_spec(0.5), torque_integral_spec(),
+        torque_feedback_spec(0.5),
+        torque_integral_spec(),
         Spec::real("duration_s", 12.0, 1.0, 600.0, "s", "simulated time"),
     ]
 }
@@ -474,7 +476,8 @@ pub(super) fn posture_under_push_specs() -> Vec<Spec> {
     let mut specs = push_specs();
     specs.extend([
         Spec::real("yaw_deg", 30.0, 0.0, 90.0, "deg", "body yaw of the second phase, +- (Fig. 5.8)"),
-        torque_feedback_spec(0.5), torque_integral_spec(),
+        torque_feedback_spec(0.5),
+        torque_integral_spec(),
         Spec::real("duration_s", 44.0, 1.0, 600.0, "s", "simulated time"),
     ]);
     specs.extend(hold_pose_specs(POSTURE_POSE.0, POSTURE_POSE.1));
@@ -488,7 +491,8 @@ pub(super) fn wine_glass_specs() -> Vec<Spec> {
         Spec::real("mu", 0.5, 0.05, 2.0, "", "friction coefficient glass-palm"),
         Spec::real("base_radius_m", 0.035, 0.005, 0.2, "m", "radius of the glass's foot"),
         Spec::real("com_height_m", 0.09, 0.01, 0.5, "m", "height of the filled glass's centre of mass above the palm"),
-        torque_feedback_spec(0.5), torque_integral_spec(),
+        torque_feedback_spec(0.5),
+        torque_integral_spec(),
         Spec::real("duration_s", 24.0, 1.0, 600.0, "s", "simulated time"),
     ]);
     specs.extend(hold_pose_specs(OBJECT_POSE.0, OBJECT_POSE.1));
@@ -502,7 +506,8 @@ pub(super) fn cup_circle_specs() -> Vec<Spec> {
         Spec::real("loops", 2.0, 0.5, 10.0, "", "circles"),
         Spec::real("cup_kg", 0.3, 0.0, 2.0, "kg", "mass of the cup of water"),
         Spec::real("spill_deg", 15.0, 1.0, 45.0, "deg", "tilt of the apparent gravity in the cup at which the water spills"),
-        torque_feedback_spec(0.5), torque_integral_spec(),
+        torque_feedback_spec(0.5),
+        torque_integral_spec(),
         Spec::real("duration_s", 24.0, 1.0, 600.0, "s", "simulated time"),
     ];
     specs.extend(hold_pose_specs(OBJECT_POSE.0, OBJECT_POSE.1));

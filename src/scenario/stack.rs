@@ -358,36 +358,38 @@ impl BallbotStack {
         let mut inverse_dynamics = [0.0; MAX_ARM];
         if self.config.payload_dynamics {
             let tau = self.model.rnea(&mut self.data, &self.q[..nv], &self.velocity[..nv], &self.acceleration[..nv])?;
-            for (i, t) in inverse_dynamics.iter_mut().enumerate().take(self.n_arm) {
+            for (i, t) in inverse_dynamics.iter_mut().enumerate() {
                 *t = tau.get(NB + i).copied().unwrap_or(0.0);
             }
         } else {
-            inverse_dynamics[..self.n_arm].copy_from_slice(&self.gravity[NB..NB + self.n_arm]);
+            for (t, g) in inverse_dynamics.iter_mut().zip(self.gravity.iter().skip(NB)) {
+                *t = *g;
+            }
         }
         let q = &self.q[..nv];
         let gvec = self.model.gravity();
         self.mass_lever = [0.0; MAX_ARM];
         for s in self.sites {
-            let site_acceleration = if self.config.payload_dynamics {
-                // a = J a_q + Jdot v at the frame origin, carried to the site.
+            // The site's acceleration `J a_q + Jdot v`: that of the frame origin (linear and
+            // angular) and the frame's angular velocity, carried to the site below.
+            let motion = if self.config.payload_dynamics {
                 let bias = self.model.frame_jacobian_time_variation_v(&mut self.data, q, &self.velocity[..nv], s.frame)?;
-                let (a_o, alpha_bias) = (Vector3::new(bias[0], bias[1], bias[2]), Vector3::new(bias[3], bias[4], bias[5]));
                 let jac = self.model.frame_jacobian(&mut self.data, q, s.frame)?;
-                let (mut lin, mut ang, mut omega) = (a_o, alpha_bias, Vector3::zeros());
+                let (mut lin, mut ang, mut omega) = (Vector3::new(bias[0], bias[1], bias[2]), Vector3::new(bias[3], bias[4], bias[5]), Vector3::zeros());
                 for c in 0..nv {
                     let (aq, vq) = (self.acceleration[c], self.velocity[c]);
                     lin += Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]) * aq;
                     ang += Vector3::new(jac[(3, c)], jac[(4, c)], jac[(5, c)]) * aq;
                     omega += Vector3::new(jac[(3, c)], jac[(4, c)], jac[(5, c)]) * vq;
                 }
-                let r = self.data.frame_placement(s.frame).map(|m| m.rot * s.offset).unwrap_or_default();
-                lin + ang.cross(&r) + omega.cross(&omega.cross(&r))
+                Some((lin, ang, omega))
             } else {
                 self.model.frame_jacobian(&mut self.data, q, s.frame)?;
-                Vector3::zeros()
+                None
             };
             let r = self.data.frame_placement(s.frame).map(|m| m.rot * s.offset).unwrap_or_default();
             let jac = &self.data.jacobian;
+            let site_acceleration = motion.map_or(Vector3::zeros(), |(lin, ang, omega)| lin + ang.cross(&r) + omega.cross(&omega.cross(&r)));
             let load = gvec - site_acceleration;
             for i in 0..self.n_arm {
                 let c = NB + i;

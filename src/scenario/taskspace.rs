@@ -88,6 +88,7 @@ pub struct TaskSpaceArms {
     yaw_torque: f64,
     /// Measured arm joint torques of this tick.
     torque: [f64; 14],
+    /// Integral of each arm joint's torque error `tau* - tau` (N m s).
     torque_error_integral: [f64; 14],
     tared: bool,
     t: f64,
