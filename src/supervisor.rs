@@ -446,10 +446,6 @@ impl Supervisor {
     }
 }
 
-fn tilt(lean: &[f64; 2]) -> f64 {
-    (lean[0].cos() * lean[1].cos()).clamp(-1.0, 1.0).acos()
-}
-
 fn delta(now: u64, before: u64) -> u32 {
     u32::try_from(now.saturating_sub(before)).unwrap_or(u32::MAX)
 }
@@ -531,7 +527,7 @@ impl Supervise for Supervisor {
         if self.stuck_run.saturating_add(1) == self.config.imu_stuck_ticks {
             self.safe_stop(Fault::ImuStuck);
         }
-        let tilt = tilt(&f.lean);
+        let tilt = ballbot_model::ballbot::tilt(f.lean[0], f.lean[1]);
         if tilt > self.config.estop_lean_deg.to_radians() && self.mode != Mode::EStop && f.legs_deployed == 0 {
             self.fault(Fault::LeanEStop, 1);
             self.enter(Mode::EStop, Cause::Fault(Fault::LeanEStop));

@@ -24,15 +24,10 @@ pub struct Definition {
 }
 
 impl Definition {
-    /// The parameters with their defaults; a scenario's own spec of a common key replaces it.
+    /// The parameters with their defaults.
     pub fn params(&self) -> Params {
         let mut specs = common_specs();
-        for spec in (self.specs)() {
-            match specs.iter_mut().find(|s| s.key == spec.key) {
-                Some(common) => *common = spec,
-                None => specs.push(spec),
-            }
-        }
+        specs.extend((self.specs)());
         Params::new(specs)
     }
 }
@@ -293,6 +288,7 @@ pub fn find(name: &str) -> Option<&'static Definition> {
 
 /// Parameters every scenario has: noise, switches, and the design of the balancing gains.
 fn common_specs() -> Vec<Spec> {
+    let stack = StackConfig::new(Variant::TwoDof);
     vec![
         Spec::count("seed", 0, 0, u64::MAX, "sensor noise seed"),
         Spec::flag("noise", true, "sensor noise, bias and quantisation"),
@@ -307,8 +303,8 @@ fn common_specs() -> Vec<Spec> {
         Spec::real("outer_zeta", 0.8, 0.1, 2.0, "", "ball-position pole pair damping"),
         Spec::real("outer_integral", 0.0, 0.0, 5.0, "rad/s", "ball-position integral pole (0: the thesis's pure PD, eq. 3.4)"),
         Spec::real("yaw_omega", 4.0, 0.5, 40.0, "rad/s", "yaw loop triple pole"),
-        Spec::real("mass_filter_s", StackConfig::new(Variant::TwoDof).mass_filter_tau, 0.005, 5.0, "s", "time constant of the payload mass estimate"),
-        Spec::flag("payload_dynamics", StackConfig::new(Variant::TwoDof).payload_dynamics, "weigh the payload with the measured accelerations (false: the static eq. 3.15)"),
+        Spec::real("mass_filter_s", stack.mass_filter_tau, 0.005, 5.0, "s", "time constant of the payload mass estimate"),
+        Spec::flag("payload_dynamics", stack.payload_dynamics, "weigh the payload with the measured accelerations (false: the static eq. 3.15)"),
     ]
 }
 
@@ -605,6 +601,22 @@ impl Script for Arms7Dof {
             m.insert("mass_true_kg".into(), Metric::Number(final_mass));
             m.insert("mass_estimate_kg".into(), Metric::Number(metrics::mean_between(rec, "payload_est_kg", end - 1.0, end)));
             m.insert("lean_steady_deg".into(), Metric::Number(metrics::mean_between(rec, "lean_x", end - 1.0, end).to_degrees()));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_scenario_names_each_parameter_once() {
+        for def in &CATALOG {
+            let params = def.params();
+            let keys: Vec<&str> = params.specs().iter().map(|s| s.key).collect();
+            for (i, key) in keys.iter().enumerate() {
+                assert!(!keys[..i].contains(key), "{}: `{key}` twice", def.name);
+            }
         }
     }
 }

@@ -31,7 +31,7 @@ pub fn standard(rec: &Recorder, fell: bool, steady_from: f64) -> Metrics {
     let lean_max = tilt.iter().copied().fold(0.0, f64::max);
     let cx = rec.channel("com_lean_x").unwrap_or(&[]);
     let cy = rec.channel("com_lean_y").unwrap_or(&[]);
-    let com_lean_max = cx.iter().zip(cy).map(|(x, y)| (x.cos() * y.cos()).clamp(-1.0, 1.0).acos()).fold(0.0, f64::max);
+    let com_lean_max = cx.iter().zip(cy).map(|(x, y)| ballbot_model::ballbot::tilt(*x, *y)).fold(0.0, f64::max);
     m.insert("fell".into(), Metric::Flag(fell));
     m.insert("duration_s".into(), Metric::Number(t.last().copied().unwrap_or(0.0)));
     m.insert("ball_error_max_m".into(), Metric::Number(max_err));

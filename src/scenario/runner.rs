@@ -161,7 +161,7 @@ fn execute(def: &Definition, params: &Params, setup: Setup, script: &mut dyn Scr
         let lc = stack.lean_command();
         row[9] = lc[0];
         row[10] = lc[1];
-        row[11] = (s.q[2].cos() * s.q[3].cos()).clamp(-1.0, 1.0).acos();
+        row[11] = ballbot_model::ballbot::tilt(s.q[2], s.q[3]);
         row[12] = s.q[4];
         row[13] = refs.yaw;
         row[14] = sim.payload_mass();

@@ -355,26 +355,31 @@ impl BallbotStack {
     /// dynamics are the gravity torques.
     fn estimate_payload(&mut self, frame: &SensorFrame) -> Result<(), StackError> {
         let nv = self.model.nv();
+        let q = &self.q[..nv];
+        let dynamics = self.weighs_dynamically();
+        // From the terms of the measured motion (`estimate` computes them): the arms' inverse
+        // dynamics `M a + h` and, per site, its Jacobian and `Jdot v`.
         let mut inverse_dynamics = [0.0; MAX_ARM];
-        if self.config.payload_dynamics {
-            let tau = self.model.rnea(&mut self.data, &self.q[..nv], &self.velocity[..nv], &self.acceleration[..nv])?;
-            for (i, t) in inverse_dynamics.iter_mut().enumerate() {
-                *t = tau.get(NB + i).copied().unwrap_or(0.0);
+        if dynamics {
+            let (m, h) = (&self.data.mass_matrix, &self.data.nle);
+            for (i, t) in inverse_dynamics.iter_mut().enumerate().take(self.n_arm) {
+                let row = NB + i;
+                let inertial: f64 = self.acceleration.iter().take(nv).enumerate().map(|(c, a)| m.get((row, c)).copied().unwrap_or(0.0) * a).sum();
+                *t = h.get(row).copied().unwrap_or(0.0) + inertial;
             }
         } else {
             for (t, g) in inverse_dynamics.iter_mut().zip(self.gravity.iter().skip(NB)) {
                 *t = *g;
             }
         }
-        let q = &self.q[..nv];
         let gvec = self.model.gravity();
         self.mass_lever = [0.0; MAX_ARM];
         for s in self.sites {
             // The site's acceleration `J a_q + Jdot v`: that of the frame origin (linear and
             // angular) and the frame's angular velocity, carried to the site below.
-            let motion = if self.config.payload_dynamics {
-                let bias = self.model.frame_jacobian_time_variation_v(&mut self.data, q, &self.velocity[..nv], s.frame)?;
-                let jac = self.model.frame_jacobian(&mut self.data, q, s.frame)?;
+            let motion = if dynamics {
+                let bias = self.model.frame_jacobian_time_variation_v_at_terms(&mut self.data, s.frame)?;
+                let jac = self.model.frame_jacobian_at_terms(&mut self.data, s.frame)?;
                 let (mut lin, mut ang, mut omega) = (Vector3::new(bias[0], bias[1], bias[2]), Vector3::new(bias[3], bias[4], bias[5]), Vector3::zeros());
                 for c in 0..nv {
                     let (aq, vq) = (self.acceleration[c], self.velocity[c]);
@@ -416,6 +421,11 @@ impl BallbotStack {
         Ok(())
     }
 
+    /// Whether the payload is weighed from the joint torques through the measured motion.
+    fn weighs_dynamically(&self) -> bool {
+        self.config.payload_dynamics && matches!(self.config.payload, PayloadSensing::TwoDofTorque | PayloadSensing::ForearmTorque)
+    }
+
     /// The measured generalized velocity (ball from the odometry, lean and yaw rates from the
     /// IMU, filtered arm rates) and its filtered derivative, for the payload's inverse dynamics.
     fn update_motion(&mut self, differentiate: bool) {
@@ -450,7 +460,8 @@ impl ControlStack for BallbotStack {
             self.arm_rate[i] += a * (raw - self.arm_rate[i]);
             self.last_inc[i] = frame.arm_position_incremental[i];
         }
-        if self.config.payload_dynamics && matches!(self.config.payload, PayloadSensing::TwoDofTorque | PayloadSensing::ForearmTorque) {
+        let dynamic = self.weighs_dynamically();
+        if dynamic {
             self.update_motion(self.started);
         }
         self.started = true;
@@ -461,21 +472,27 @@ impl ControlStack for BallbotStack {
             ts.estimate(frame, &self.q[..nv], &self.ball, &self.arm_rate[..n]);
             ts.gravity().copied()
         });
+        // The payload's inverse dynamics read the terms of the measured motion, which carry the
+        // gravity torques too.
+        let terms = dynamic && self.model.compute_all_terms(&mut self.data, &self.q[..nv], &self.velocity[..nv]).is_ok();
         match shared {
             Some(g) => self.gravity = g.into(),
+            None if terms => self.gravity[..nv].copy_from_slice(self.data.gravity.as_slice()),
             None => match self.model.generalized_gravity(&mut self.data, &self.q[..nv]) {
                 Ok(g) => self.gravity[..nv].copy_from_slice(g.as_slice()),
                 Err(_) => self.gravity = [0.0; MAX_NV],
             },
-        }
-        if self.update_load_gravity().is_err() {
-            self.load_gravity = [0.0; MAX_ARM];
         }
         // The torque sensors have their first reading after the first step.
         if self.config.payload == PayloadSensing::HandWrench {
             self.mass = self.task_space.as_deref().map_or(0.0, |ts| ts.payload_estimate());
         } else if self.config.payload != PayloadSensing::None && frame.t > 0.1 && self.estimate_payload(frame).is_err() {
             self.mass = 0.0;
+        }
+        // After the payload estimate: these Jacobians recompute the kinematics, which clears
+        // the terms it reads.
+        if self.update_load_gravity().is_err() {
+            self.load_gravity = [0.0; MAX_ARM];
         }
         // Unsensed, the COM-lean counts the known hand loads; sensed, the estimate split evenly.
         let loads = if self.config.payload == PayloadSensing::None { self.hand_loads } else { [0.5 * self.mass; 2] };
@@ -764,6 +781,7 @@ mod tests {
                 }
             }
             stack.model.generalized_gravity(&mut stack.data, &q).map(|g| stack.gravity[..nv].copy_from_slice(g.as_slice())).unwrap_or_else(|e| panic!("{e}"));
+            stack.model.compute_all_terms(&mut stack.data, &q, &v).unwrap_or_else(|e| panic!("{e}"));
             let weigh = |stack: &mut BallbotStack| {
                 stack.mass = 0.0;
                 for _ in 0..2000 {

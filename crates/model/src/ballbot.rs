@@ -47,6 +47,12 @@ impl Arm {
     }
 }
 
+/// The body's tilt from the vertical (rad) for the leans about x and y: the angle between the
+/// body axis and the world z axis.
+pub fn tilt(lean_x: f64, lean_y: f64) -> f64 {
+    (lean_x.cos() * lean_y.cos()).clamp(-1.0, 1.0).acos()
+}
+
 /// Where a plank carried across both forearms rests on `arm` (4.6.2.4): the point `fraction`
 /// of the way from the elbow (`j4`) to the wrist (`j6`) joint on a 7-DOF arm (elbow to wrist
 /// 353.5 mm, Table 4.2), on the distal forearm link `link5`; along the tube (`link2` to the

@@ -594,7 +594,7 @@ impl Sim {
             self.arm_torque[i - 3] = power.transmitted[i];
         }
         let (lx, ly) = (self.state.q[LEAN_X], self.state.q[LEAN_Y]);
-        let tilt = (lx.cos() * ly.cos()).clamp(-1.0, 1.0).acos();
+        let tilt = ballbot_model::ballbot::tilt(lx, ly);
         if tilt > self.config.fall_angle && !self.state.legs_deployed {
             self.state.fell = true;
             self.state.fall_time = Some(t);
