@@ -158,6 +158,9 @@ pub struct UdpConfig {
     pub timeout_ms: f64,
     /// From the period's first frame, how long a read waits for the other boards' (ms).
     pub assembly_ms: f64,
+    /// The socket's receive buffer asked of the kernel (KiB): frames that come while the
+    /// daemon is held off the CPU wait there, and what does not fit is dropped unread.
+    pub receive_buffer_kib: u32,
     /// The drivers: only these peers are accepted.
     pub drivers: Vec<DriverEndpoint>,
 }
@@ -337,6 +340,9 @@ impl Config {
         if !(u.assembly_ms.is_finite() && u.assembly_ms > 0.0 && u.assembly_ms <= u.timeout_ms) {
             return invalid("transport.udp.assembly_ms", &u.assembly_ms, "must be in (0, transport.udp.timeout_ms] ms");
         }
+        if !(64..=65_536).contains(&u.receive_buffer_kib) {
+            return invalid("transport.udp.receive_buffer_kib", &u.receive_buffer_kib, "must be in [64, 65536] KiB");
+        }
         if self.transport.kind == TransportKind::Udp {
             self.udp_layout()?;
         }
@@ -425,6 +431,7 @@ mod tests {
             ("variant", "variant = \"3dof\"", "sim.variant"),
             ("timeout_ms", "timeout_ms = -1.0", "transport.udp.timeout_ms"),
             ("assembly_ms", "assembly_ms = 4.0", "transport.udp.assembly_ms"),
+            ("receive_buffer_kib", "receive_buffer_kib = 8", "transport.udp.receive_buffer_kib"),
             ("queue_ticks", "queue_ticks = 2", "log.queue_ticks"),
             ("prefix", "prefix = \"a b\"", "services.prefix"),
             ("mpc_fault_streak", "mpc_fault_streak = 0", "supervisor.mpc_fault_streak"),

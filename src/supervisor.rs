@@ -183,6 +183,9 @@ pub struct FaultCounts {
     pub corrupt: u64,
     pub replayed: u64,
     pub foreign: u64,
+    /// Datagrams the link's receive buffer dropped unread (the daemon was held off the CPU
+    /// longer than the buffer holds); the boards' frames among them are also lost frames.
+    pub overflow: u64,
     pub imu_invalid: u64,
     pub saturated_ticks: u64,
     pub overruns: u64,
@@ -457,6 +460,7 @@ impl Supervise for Supervisor {
         let corrupt = delta(link.corrupt, self.link.corrupt);
         let replayed = delta(link.replayed, self.link.replayed);
         let foreign = delta(link.foreign, self.link.foreign);
+        self.counts.overflow += u64::from(delta(link.overflow, self.link.overflow));
         self.link = *link;
         self.counts.corrupt += u64::from(corrupt);
         self.counts.replayed += u64::from(replayed);

@@ -333,6 +333,14 @@ fn udp_config(dir: &Path) -> PathBuf {
     config(dir, &swaps)
 }
 
+/// The tests that pair the daemon with the fake driver (15 boards, 7500 frames/s each way)
+/// run one pair at a time: two pairs side by side on a 2-core machine, at normal scheduling,
+/// preempt each other past the 0.5 ms assembly window, and that tests the machine.
+fn one_driver_pair_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static PAIR: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    PAIR.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 /// The fake driver serving every board of `cfg`.
 fn fakedriver(cfg: &Path, args: &[&str]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_ballbot-fakedriver"))
@@ -438,6 +446,7 @@ fn board_events(path: &Path) -> Vec<(u64, String, String)> {
 
 #[test]
 fn over_udp_with_five_percent_frame_loss_on_every_board_the_robot_keeps_its_balance_for_ten_seconds() {
+    let _pair = one_driver_pair_at_a_time();
     let dir = scratch("udp-loss");
     let cfg = udp_config(&dir);
     let log = dir.join("run.mcap");
@@ -473,6 +482,7 @@ fn over_udp_with_five_percent_frame_loss_on_every_board_the_robot_keeps_its_bala
 
 #[test]
 fn a_200_ms_blackout_of_every_board_ends_in_a_safe_stop_with_the_legs_down_at_once() {
+    let _pair = one_driver_pair_at_a_time();
     let dir = scratch("udp-blackout");
     let cfg = udp_config(&dir);
     let log = dir.join("run.mcap");
@@ -504,6 +514,7 @@ fn a_200_ms_blackout_of_every_board_ends_in_a_safe_stop_with_the_legs_down_at_on
 
 #[test]
 fn a_200_ms_blackout_of_the_right_elbow_board_alone_holds_station_then_lowers_the_legs() {
+    let _pair = one_driver_pair_at_a_time();
     let dir = scratch("udp-board-blackout");
     let cfg = udp_config(&dir);
     let log = dir.join("run.mcap");
@@ -520,14 +531,17 @@ fn a_200_ms_blackout_of_the_right_elbow_board_alone_holds_station_then_lowers_th
     assert_eq!(named.iter().filter(|e| e.1.ends_with("silence")).map(|e| (e.0, e.2.as_str())).collect::<Vec<_>>(), [(stop.0, "right_j4")], "{named:?}");
     assert!(received.iter().filter(|r| r.0 > stop.0.saturating_sub(100) && r.0 <= stop.0).filter(|r| !r.1).count() < 10, "the base kept reporting");
     let hold = causes.iter().find(|c| c.1 == "hold-done" && c.0 > stop.0).unwrap_or_else(|| panic!("no hold: {causes:?}"));
-    assert_eq!(hold.0 - stop.0, 500, "hold_s = 1 s");
+    // hold_s = 1 s: the legs go down on the first tick with the base's frame from 500 ticks on
+    // (the supervisor decides nothing on a tick without one).
+    let due = received.iter().find(|r| r.0 >= stop.0 + 500 && r.1).map(|r| r.0);
+    assert_eq!(Some(hold.0), due, "hold_s = 1 s from tick {}", stop.0);
     let boards = board_counts(&log);
     let lost = |n: &str| boards.iter().find(|b| b.0 == n).map_or(0, |b| b.1[0]);
-    // The blackout's ~100 periods are right_j4's alone. Other boards lose a few frames
-    // where a loaded machine (these tests run side by side) preempts the fake driver between
-    // its 15 sends, and a board's frame misses the 0.5 ms assembly window.
+    // The blackout's ~100 periods are right_j4's alone, beyond what every board loses where a
+    // loaded machine preempts the fake driver (a whole period, or between its 15 sends so that
+    // a board's frame misses the 0.5 ms assembly window).
     let most_other = boards.iter().filter(|b| b.0 != "right_j4").map(|b| b.1[0]).max().unwrap_or(0);
-    assert!(lost("right_j4") <= 200 && lost("right_j4") >= most_other + 80, "{boards:?}");
+    assert!((80..=200).contains(&lost("right_j4").saturating_sub(most_other)), "{boards:?}");
     // The board's own run of lost frames, tick by tick: exactly max_lost_frames at the stop.
     let runs = board_lost_ticks(&log, "right_j4");
     let run: Vec<u64> = runs.iter().copied().filter(|&k| k <= stop.0).rev().enumerate().take_while(|(i, k)| *k == stop.0 - *i as u64).map(|(_, k)| k).collect();
@@ -541,6 +555,7 @@ fn a_200_ms_blackout_of_the_right_elbow_board_alone_holds_station_then_lowers_th
 
 #[test]
 fn the_daemon_does_not_start_without_every_board_and_names_the_silent_one() {
+    let _pair = one_driver_pair_at_a_time();
     let dir = scratch("udp-missing-board");
     let cfg = udp_config(&dir);
     let served = ["base", "left_j1", "left_j2", "left_j3", "left_j4", "left_j5", "left_j6", "left_j7", "right_j1", "right_j2", "right_j3", "right_j4", "right_j5", "right_j6"].join(",");
@@ -556,6 +571,7 @@ fn the_daemon_does_not_start_without_every_board_and_names_the_silent_one() {
 
 #[test]
 fn forged_replayed_corrupt_and_misaddressed_frames_are_counted_and_ignored() {
+    let _pair = one_driver_pair_at_a_time();
     let dir = scratch("udp-forged");
     let cfg = udp_config(&dir);
     let log = dir.join("run.mcap");
@@ -569,14 +585,22 @@ fn forged_replayed_corrupt_and_misaddressed_frames_are_counted_and_ignored() {
     for label in ["forged ", "replayed ", "corrupt ", "impostor "] {
         assert_eq!(injected(label), 50, "{out}");
     }
+    assert!(d.seen.iter().any(|l| l.contains("receive buffer")), "the granted receive buffer is reported: {}", d.seen.join("\n"));
+    // A datagram the kernel dropped unread (the daemon held off the CPU longer than its receive
+    // buffer holds) is never judged: each kind may then be short, by the overflow at most in all.
+    let overflow = count(&last, "receive-buffer overflow ");
+    let judged = |rejected: u64, injected: u64| rejected <= injected && rejected + overflow >= injected;
     // Foreign: the other port's frames (on no board) and left_j3's frames claiming the base's id.
-    assert_eq!(rejected("foreign "), injected("forged ") + injected("impostor "), "{last}\n{out}");
-    assert_eq!(rejected("replayed "), injected("replayed "), "{last}\n{out}");
-    assert_eq!(rejected("corrupt "), injected("corrupt "), "{last}\n{out}");
+    let kinds = [("foreign ", injected("forged ") + injected("impostor ")), ("replayed ", injected("replayed ")), ("corrupt ", injected("corrupt "))];
+    for (label, sent) in kinds {
+        assert!(judged(rejected(label), sent), "{label}: {} of {sent}, overflow {overflow}\n{last}\n{out}", rejected(label));
+    }
+    let unjudged: u64 = kinds.iter().map(|(label, sent)| sent - rejected(label)).sum();
+    assert!(unjudged <= overflow, "{unjudged} injected frames neither rejected nor dropped unread\n{last}");
     let boards = board_counts(&log);
     let of = |n: &str| boards.iter().find(|b| b.0 == n).map(|b| b.1).unwrap_or_else(|| panic!("{n}"));
-    assert_eq!(of("left_j3")[3], 50, "the misaddressed frames are counted on the board they came from: {boards:?}");
-    assert_eq!(of("base")[1..], [50, 50, 0], "{boards:?}");
+    assert!(judged(of("left_j3")[3], 50), "the misaddressed frames are counted on the board they came from: {boards:?}");
+    assert!(judged(of("base")[1], 50) && judged(of("base")[2], 50) && of("base")[3] == 0, "{boards:?}");
     let (causes, tilt, _) = log_story(&log);
     assert!(causes.iter().all(|c| !c.1.starts_with("fault:")), "{causes:?}");
     assert!(tilt < 3.0);

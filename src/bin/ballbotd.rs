@@ -124,6 +124,15 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
             let layout = config.udp_layout()?;
             let n_arm = 2 * ballbot::daemon::core::variant(&config).arm_dof();
             let mut udp = UdpTransport::new(u.bind, &layout, n_arm, Duration::from_secs_f64(u.timeout_ms * 1e-3), Duration::from_secs_f64(u.assembly_ms * 1e-3), config.period()).map_err(|e| DaemonError::Setup(e.to_string()))?;
+            let asked = u.receive_buffer_kib as usize * 1024;
+            let granted = udp.reserve_receive_buffer(asked).map_err(|e| DaemonError::Setup(e.to_string()))?;
+            // The kernel reports twice what it honoured of the request (its bookkeeping).
+            let honoured = granted / 2 / 1024;
+            if granted < 2 * asked {
+                eprintln!("ballbotd: warning: receive buffer {honoured} KiB of the {} KiB asked (net.core.rmem_max caps it); frames that come while the daemon is held off the CPU longer than it holds are dropped", u.receive_buffer_kib);
+            } else {
+                eprintln!("ballbotd: receive buffer {honoured} KiB");
+            }
             let names: Vec<&str> = u.drivers.iter().map(|d| d.name.as_str()).collect();
             eprintln!("ballbotd: waiting for the {} driver boards ({}) on {}", layout.len(), names.join(", "), u.bind);
             let start = Instant::now();
@@ -159,7 +168,7 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
     };
     let j = &summary.jitter;
     eprintln!(
-        "ballbotd: stopped in {} after {} ticks (legs down: {}); jitter mean {:.1} us p99 {:.0} us max {:.0} us; overruns {}; lost frames {}; rejected corrupt {} replayed {} foreign {}; log {}{}",
+        "ballbotd: stopped in {} after {} ticks (legs down: {}); jitter mean {:.1} us p99 {:.0} us max {:.0} us; overruns {}; lost frames {}; rejected corrupt {} replayed {} foreign {}; receive-buffer overflow {}; log {}{}",
         summary.mode.name(),
         summary.ticks,
         summary.at_rest,
@@ -171,6 +180,7 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
         summary.counts.corrupt,
         summary.counts.replayed,
         summary.counts.foreign,
+        summary.counts.overflow,
         match logged {
             Some(l) => format!("{} ticks, {} messages, {} dropped", l.ticks, l.messages, summary.log_dropped),
             None => "off".into(),

@@ -169,7 +169,7 @@ impl Mcap {
             .collect();
         self.message(4, r.t, &json!({
             "tick": r.tick, "mode": r.mode.name(), "legs_phase": r.legs_phase, "loss_run": r.loss_run,
-            "link": { "received": l.received, "lost": l.lost, "corrupt": l.corrupt, "replayed": l.replayed, "foreign": l.foreign },
+            "link": { "received": l.received, "lost": l.lost, "corrupt": l.corrupt, "replayed": l.replayed, "foreign": l.foreign, "overflow": l.overflow },
             "drivers": drivers, "base_driver": r.drivers.base,
         }))?;
         self.message(5, r.t, &json!({ "tick": r.tick, "wall_ns": r.wall_ns, "late_ns": r.late_ns, "compute_ns": r.compute_ns, "overrun": r.inputs.overrun, "arms_ran": r.arms_ran }))?;

@@ -170,7 +170,7 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
                 t.mode = v["mode"].as_str().unwrap_or_default().to_owned();
                 let stats = |l: &Value| {
                     let c = |k: &str| l[k].as_u64().unwrap_or(0);
-                    LinkStats { received: c("received"), lost: c("lost"), corrupt: c("corrupt"), replayed: c("replayed"), foreign: c("foreign") }
+                    LinkStats { received: c("received"), lost: c("lost"), corrupt: c("corrupt"), replayed: c("replayed"), foreign: c("foreign"), overflow: c("overflow") }
                 };
                 t.link = stats(&v["link"]);
                 let boards = v["drivers"].as_array().map_or(&[][..], Vec::as_slice);

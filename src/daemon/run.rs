@@ -143,7 +143,7 @@ pub fn run<T: Transport, C: Clock>(core: &mut Core<T>, config: &Config, clock: &
                 let c = core.supervisor().counts();
                 let _ = writeln!(
                     out,
-                    "ballbotd t={:7.2} s mode={:<10} rate={:6.1} Hz jitter mean={:6.1} us p99={:5.0} us max={:6.0} us overruns={} ball_error={:.3} m lost={} rejected={}",
+                    "ballbotd t={:7.2} s mode={:<10} rate={:6.1} Hz jitter mean={:6.1} us p99={:5.0} us max={:6.0} us overruns={} ball_error={:.3} m lost={} rejected={} overflow={}",
                     record.t + period,
                     record.mode.name(),
                     rate,
@@ -154,6 +154,7 @@ pub fn run<T: Transport, C: Clock>(core: &mut Core<T>, config: &Config, clock: &
                     record.ball_error(),
                     c.lost,
                     c.corrupt + c.replayed + c.foreign,
+                    c.overflow,
                 );
             }
             window.reset();

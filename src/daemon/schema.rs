@@ -90,6 +90,8 @@ pub fn channel_schema(schema_name: &str) -> Option<Value> {
             let stats = [("received", count()), ("lost", count()), ("corrupt", count()), ("replayed", count()), ("foreign", count())];
             let mut board = vec![("name", string())];
             board.extend(stats.iter().cloned());
+            let mut link = stats.to_vec();
+            link.push(("overflow", count()));
             object(
                 schema_name,
                 &[
@@ -97,7 +99,7 @@ pub fn channel_schema(schema_name: &str) -> Option<Value> {
                     ("mode", string()),
                     ("legs_phase", boolean()),
                     ("loss_run", count()),
-                    ("link", object("ballbot.LinkStats", &stats)),
+                    ("link", object("ballbot.LinkStats", &link)),
                     ("drivers", json!({ "type": "array", "items": object("ballbot.DriverLink", &board), "maxItems": 16 })),
                     ("base_driver", count()),
                 ],

@@ -82,4 +82,7 @@ pub struct LinkStats {
     /// Frames rejected: from an address that is not a configured board, or from a board's
     /// address carrying another board's id.
     pub foreign: u64,
+    /// Datagrams the socket's receive buffer dropped before they were read (the kernel's
+    /// count, for the whole link: whose they were is not known).
+    pub overflow: u64,
 }

@@ -53,6 +53,8 @@ pub enum UdpError {
     Unowned { mask: u32 },
     #[error("driver {id} owns channels {mask:#x} the robot does not have")]
     NoSuchChannels { id: u8, mask: u32 },
+    #[error("cannot size the receive buffer to {bytes} bytes: {reason}")]
+    ReceiveBuffer { bytes: usize, reason: String },
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -81,6 +83,8 @@ pub struct UdpTransport {
     seq: u64,
     origin: Instant,
     link: LinkStats,
+    /// The socket's drop count when the counters were last cleared.
+    drops_at_clear: u32,
     buf: [u8; MAX_DATAGRAM],
 }
 
@@ -138,7 +142,7 @@ impl UdpTransport {
             *slot = Some(Peer { spec: *d, last_seq: None, fresh: false, heard: false, link: LinkStats::default() });
         }
         let frame = SensorFrame { n_arm: n_arm.min(MAX_ARM) as u32, ..SensorFrame::default() };
-        Ok(UdpTransport { socket, peers, n: drivers.len(), base, frame, timeout, assembly: assembly.min(timeout), period, seq: 0, origin: Instant::now(), link: LinkStats::default(), buf: [0; MAX_DATAGRAM] })
+        Ok(UdpTransport { socket, peers, n: drivers.len(), base, frame, timeout, assembly: assembly.min(timeout), period, seq: 0, origin: Instant::now(), link: LinkStats::default(), drops_at_clear: 0, buf: [0; MAX_DATAGRAM] })
     }
 
     pub fn local_addr(&self) -> Option<SocketAddr> {
@@ -150,8 +154,46 @@ impl UdpTransport {
         self.peers.iter().flatten().all(|p| p.heard)
     }
 
+    /// Ask for a receive buffer of `bytes` (SO_RCVBUF: the kernel caps the request at
+    /// net.core.rmem_max and doubles it for its bookkeeping) and return what it granted. The
+    /// buffer holds the frames that come while the daemon is held off the CPU; what does not
+    /// fit is dropped by the kernel and counted as `overflow`.
+    pub fn reserve_receive_buffer(&self, bytes: usize) -> Result<usize, UdpError> {
+        use std::os::fd::AsRawFd;
+        let fail = |reason: String| UdpError::ReceiveBuffer { bytes, reason };
+        let want = libc::c_int::try_from(bytes).map_err(|_| fail("beyond the largest socket buffer".into()))?;
+        let size = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
+        // SAFETY: a valid socket and a c_int option value of the size given.
+        let set = unsafe { libc::setsockopt(self.socket.as_raw_fd(), libc::SOL_SOCKET, libc::SO_RCVBUF, (&want as *const libc::c_int).cast(), size) };
+        if set != 0 {
+            return Err(fail(std::io::Error::last_os_error().to_string()));
+        }
+        let mut got: libc::c_int = 0;
+        let mut len = size;
+        // SAFETY: a valid socket and a c_int out-value with its length.
+        let read = unsafe { libc::getsockopt(self.socket.as_raw_fd(), libc::SOL_SOCKET, libc::SO_RCVBUF, (&mut got as *mut libc::c_int).cast(), &mut len) };
+        if read != 0 {
+            return Err(fail(std::io::Error::last_os_error().to_string()));
+        }
+        Ok(usize::try_from(got).unwrap_or(0))
+    }
+
+    /// The kernel's count of datagrams the socket dropped (SO_MEMINFO; a u32 that wraps).
+    fn socket_drops(&self) -> Option<u32> {
+        use std::os::fd::AsRawFd;
+        let mut info = [0u32; 9];
+        let mut len = std::mem::size_of_val(&info) as libc::socklen_t;
+        // SAFETY: a valid socket and an out-buffer of SK_MEMINFO_VARS u32 with its length.
+        let read = unsafe { libc::getsockopt(self.socket.as_raw_fd(), libc::SOL_SOCKET, libc::SO_MEMINFO, info.as_mut_ptr().cast(), &mut len) };
+        match (read, info.get(libc::SK_MEMINFO_DROPS as usize)) {
+            (0, Some(&drops)) => Some(drops),
+            _ => None,
+        }
+    }
+
     /// Forget the counters (after the start-up wait for the boards).
     pub fn clear_link(&mut self) {
+        self.drops_at_clear = self.socket_drops().unwrap_or(0);
         self.link = LinkStats::default();
         for p in self.peers.iter_mut().flatten() {
             p.link = LinkStats::default();
@@ -237,6 +279,9 @@ impl Transport for UdpTransport {
         for p in self.peers.iter_mut().flatten().filter(|p| !p.fresh) {
             p.link.lost += 1;
             self.link.lost += 1;
+        }
+        if let Some(drops) = self.socket_drops() {
+            self.link.overflow = u64::from(drops.wrapping_sub(self.drops_at_clear));
         }
         match self.peers.get(self.base).copied().flatten() {
             Some(base) if base.fresh => Ok(self.frame),
@@ -382,6 +427,31 @@ mod tests {
     }
 
     #[test]
+    fn frames_the_receive_buffer_cannot_hold_are_counted_as_overflow() {
+        let mut b = bench();
+        let cap = std::fs::read_to_string("/proc/sys/net/core/rmem_max").ok().and_then(|s| s.trim().parse::<usize>().ok()).unwrap_or_else(|| panic!("rmem_max"));
+        let want = cap.min(1 << 20);
+        assert_eq!(ok(b.t.reserve_receive_buffer(want)), 2 * want, "the kernel doubles what it grants");
+        let small = ok(b.t.reserve_receive_buffer(1));
+        assert!(small < 16 * 1024, "{small}");
+        // A stall: 200 base frames come before the daemon reads; the few that fit are judged.
+        let sent = 200;
+        for seq in 1..=sent {
+            send(&b.base, b.to, 0, ChannelSet::BASE, &frame(), seq, false);
+        }
+        send(&b.arms, b.to, 5, ChannelSet::joints_below(14), &frame(), 1, false);
+        let _ = b.t.read();
+        let l = b.t.link();
+        assert!(l.overflow > 0 && l.received < sent, "{l:?}");
+        assert_eq!(l.received + l.overflow, sent + 1, "every frame is either read or counted dropped: {l:?}");
+        b.t.clear_link();
+        send(&b.base, b.to, 0, ChannelSet::BASE, &frame(), sent + 1, false);
+        send(&b.arms, b.to, 5, ChannelSet::joints_below(14), &frame(), 2, false);
+        assert!(b.t.read().is_ok());
+        assert_eq!(b.t.link(), LinkStats { received: 2, ..LinkStats::default() }, "cleared with the others");
+    }
+
+    #[test]
     fn only_intact_newer_frames_with_their_own_id_from_a_configured_board_are_accepted() {
         let mut b = bench();
         let arms = ChannelSet::joints_below(14);
@@ -398,9 +468,9 @@ mod tests {
         send(&b.arms, b.to, 5, ChannelSet::joints_below(7), &strange, 9, false);
         assert_eq!(b.t.read(), Err(TransportError::Timeout));
         let d = b.t.drivers();
-        assert_eq!(d.links[0], LinkStats { received: 1, lost: 1, corrupt: 1, replayed: 1, foreign: 0 });
-        assert_eq!(d.links[1], LinkStats { received: 1, lost: 1, corrupt: 1, replayed: 0, foreign: 1 });
-        assert_eq!(b.t.link(), LinkStats { received: 2, lost: 2, corrupt: 2, replayed: 1, foreign: 2 }, "the stranger is foreign on no board");
+        assert_eq!(d.links[0], LinkStats { received: 1, lost: 1, corrupt: 1, replayed: 1, foreign: 0, overflow: 0 });
+        assert_eq!(d.links[1], LinkStats { received: 1, lost: 1, corrupt: 1, replayed: 0, foreign: 1, overflow: 0 });
+        assert_eq!(b.t.link(), LinkStats { received: 2, lost: 2, corrupt: 2, replayed: 1, foreign: 2, overflow: 0 }, "the stranger is foreign on no board");
         // The newest queued frame wins; the arm board's sequence is its own.
         send(&b.base, b.to, 0, ChannelSet::BASE, &frame(), 8, false);
         send(&b.base, b.to, 0, ChannelSet::BASE, &strange, 9, false);
