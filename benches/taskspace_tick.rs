@@ -101,11 +101,11 @@ fn bench_tick(c: &mut Criterion) {
     // the OS grants it.
     // Beside each, the machine's own tail: a fixed arithmetic chain as long as the median tick,
     // timed the same way. Its work never varies, so its tail is what the machine adds.
-    let chain = chain_length_like(&mut stack, &frames, &mut command);
     let mut timed_tick = |i: usize| {
         let f = &frames[i % frames.len()];
         tick(&mut stack, black_box(f), f.t, &mut command);
     };
+    let chain = chain_length_like(&mut timed_tick);
     println!("tick/percentiles normal: {}", percentiles(&mut timed_tick));
     println!("tick/percentiles normal, fixed arithmetic chain ({chain} steps): {}", percentiles(&mut |_| fixed_chain(chain)));
     let rt = RealtimeConfig { priority: 80, lock_memory: true, cpus: vec![1] };
@@ -133,27 +133,22 @@ fn fixed_chain(n: u64) {
     black_box(x);
 }
 
-/// The chain length whose time matches the median tick's.
-fn chain_length_like(stack: &mut BallbotStack, frames: &[SensorFrame], command: &mut ActuatorCommand) -> u64 {
-    let median = |f: &mut dyn FnMut()| {
+/// The chain length whose time matches the median of `tick`'s.
+fn chain_length_like(tick: &mut dyn FnMut(usize)) -> u64 {
+    let median = |f: &mut dyn FnMut(usize)| {
         let mut t: Vec<f64> = (0..2001)
-            .map(|_| {
+            .map(|i| {
                 let start = Instant::now();
-                f();
+                f(i);
                 start.elapsed().as_secs_f64()
             })
             .collect();
         t.sort_by(f64::total_cmp);
         t[1000]
     };
-    let mut k = 0usize;
-    let tick_s = median(&mut || {
-        let f = &frames[k % frames.len()];
-        tick(stack, black_box(f), f.t, command);
-        k += 1;
-    });
+    let tick_s = median(tick);
     let probe = 10_000;
-    let chain_s = median(&mut || fixed_chain(probe));
+    let chain_s = median(&mut |_| fixed_chain(probe));
     ((tick_s / chain_s.max(1e-12)) * probe as f64).round().max(1.0) as u64
 }
 

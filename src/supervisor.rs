@@ -184,7 +184,7 @@ pub struct FaultCounts {
     pub replayed: u64,
     pub foreign: u64,
     /// Datagrams the link's receive buffer dropped unread (the daemon was held off the CPU
-    /// longer than the buffer holds); the boards' frames among them are also lost frames.
+    /// longer than the buffer holds).
     pub overflow: u64,
     pub imu_invalid: u64,
     pub saturated_ticks: u64,

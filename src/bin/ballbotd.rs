@@ -125,10 +125,8 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
             let n_arm = 2 * ballbot::daemon::core::variant(&config).arm_dof();
             let mut udp = UdpTransport::new(u.bind, &layout, n_arm, Duration::from_secs_f64(u.timeout_ms * 1e-3), Duration::from_secs_f64(u.assembly_ms * 1e-3), config.period()).map_err(|e| DaemonError::Setup(e.to_string()))?;
             let asked = u.receive_buffer_kib as usize * 1024;
-            let granted = udp.reserve_receive_buffer(asked).map_err(|e| DaemonError::Setup(e.to_string()))?;
-            // The kernel reports twice what it honoured of the request (its bookkeeping).
-            let honoured = granted / 2 / 1024;
-            if granted < 2 * asked {
+            let honoured = udp.reserve_receive_buffer(asked).map_err(|e| DaemonError::Setup(e.to_string()))? / 1024;
+            if honoured < u.receive_buffer_kib as usize {
                 eprintln!("ballbotd: warning: receive buffer {honoured} KiB of the {} KiB asked (net.core.rmem_max caps it); frames that come while the daemon is held off the CPU longer than it holds are dropped", u.receive_buffer_kib);
             } else {
                 eprintln!("ballbotd: receive buffer {honoured} KiB");

@@ -343,7 +343,7 @@ impl BallbotStack {
             let jac = &self.data.jacobian;
             for (i, g) in self.load_gravity.iter_mut().enumerate().take(self.n_arm) {
                 let c = NB + i;
-                *g -= mass * Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]).dot(&gvec);
+                *g -= mass * jacobian_column(jac, c).0.dot(&gvec);
             }
         }
         Ok(())
@@ -380,12 +380,12 @@ impl BallbotStack {
             let motion = if dynamics {
                 let bias = self.model.frame_jacobian_time_variation_v_at_terms(&mut self.data, s.frame)?;
                 let jac = self.model.frame_jacobian_at_terms(&mut self.data, s.frame)?;
-                let (mut lin, mut ang, mut omega) = (Vector3::new(bias[0], bias[1], bias[2]), Vector3::new(bias[3], bias[4], bias[5]), Vector3::zeros());
-                for c in 0..nv {
-                    let (aq, vq) = (self.acceleration[c], self.velocity[c]);
-                    lin += Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]) * aq;
-                    ang += Vector3::new(jac[(3, c)], jac[(4, c)], jac[(5, c)]) * aq;
-                    omega += Vector3::new(jac[(3, c)], jac[(4, c)], jac[(5, c)]) * vq;
+                let (mut lin, mut ang, mut omega) = (bias.fixed_rows::<3>(0).into_owned(), bias.fixed_rows::<3>(3).into_owned(), Vector3::zeros());
+                for (c, (aq, vq)) in self.acceleration.iter().zip(self.velocity.iter()).enumerate().take(nv) {
+                    let (jl, ja) = jacobian_column(jac, c);
+                    lin += jl * *aq;
+                    ang += ja * *aq;
+                    omega += ja * *vq;
                 }
                 Some((lin, ang, omega))
             } else {
@@ -398,8 +398,7 @@ impl BallbotStack {
             let load = gvec - site_acceleration;
             for i in 0..self.n_arm {
                 let c = NB + i;
-                let lin = Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]);
-                let ang = Vector3::new(jac[(3, c)], jac[(4, c)], jac[(5, c)]);
+                let (lin, ang) = jacobian_column(jac, c);
                 // Point Jacobian of the site: v_p = v_o + w x r.
                 let jp = lin + ang.cross(&r);
                 self.mass_lever[i] += 0.5 * jp.dot(&load);
@@ -407,10 +406,9 @@ impl BallbotStack {
         }
         let mut num = 0.0;
         let mut den = 0.0;
-        for i in 0..self.n_arm {
-            let residual = frame.arm_torque[i] - inverse_dynamics[i];
-            num -= self.mass_lever[i] * residual;
-            den += self.mass_lever[i] * self.mass_lever[i];
+        for ((lever, torque), expected) in self.mass_lever.iter().zip(frame.arm_torque.iter()).zip(inverse_dynamics.iter()).take(self.n_arm) {
+            num -= lever * (torque - expected);
+            den += lever * lever;
         }
         // Hold the estimate where the load has almost no lever arm (arms hanging down).
         if den > 0.1 {
@@ -561,6 +559,12 @@ impl ControlStack for BallbotStack {
 /// Bandwidth of the 7-DOF arm joint loops (Hz): a PD sampled at 250 Hz with a sample of
 /// latency and a filtered velocity keeps its phase margin up to about this.
 const ARM_BANDWIDTH_HZ: f64 = 8.0;
+
+/// The linear and angular parts of column `c` of a 6 x nv frame Jacobian (zero beyond it).
+fn jacobian_column(jac: &nalgebra::DMatrix<f64>, c: usize) -> (Vector3<f64>, Vector3<f64>) {
+    let at = |r: usize| jac.get((r, c)).copied().unwrap_or(0.0);
+    (Vector3::new(at(0), at(1), at(2)), Vector3::new(at(3), at(4), at(5)))
+}
 
 /// Time constant of the measured accelerations the payload estimate uses (s).
 const ACCELERATION_FILTER_S: f64 = 0.02;

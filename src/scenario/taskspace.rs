@@ -57,7 +57,7 @@ pub struct TaskSpaceArmsConfig {
     /// drives the torque reaching the link to the command, so the task feels no joint friction
     /// once a joint slides (stiction becomes a short breakaway). Sampled at the arm period `T`
     /// with one sample of delay the loop is stable for `K_i T < 2 (1 - K_t)`; the default is a
-    /// tenth of that at `K_t = 0.5`.
+    /// tenth of that at `K_t = 0.5` and the 250 Hz arm loop.
     pub torque_integral: f64,
 }
 
@@ -144,11 +144,13 @@ impl TaskSpaceArms {
         if !(0.0..1.0).contains(&config.torque_feedback) {
             return Err(super::stack::StackError::Plan { reason: format!("torque_feedback {} must be in [0, 1)", config.torque_feedback) });
         }
-        let arm_period = 2.0 * config.dt;
-        if !(config.torque_integral >= 0.0 && config.torque_integral * arm_period < 2.0 * (1.0 - config.torque_feedback)) {
-            return Err(super::stack::StackError::Plan {
-                reason: format!("torque_integral {} 1/s must be >= 0 and below 2 (1 - K_t) / T = {} 1/s for the sampled torque loop", config.torque_integral, 2.0 * (1.0 - config.torque_feedback) / arm_period),
-            });
+        // The torque loop runs at each controller's own period (the arm loop's).
+        for arm_period in config.controllers.iter().flatten().map(|c| c.dt) {
+            if !(config.torque_integral >= 0.0 && config.torque_integral * arm_period < 2.0 * (1.0 - config.torque_feedback)) {
+                return Err(super::stack::StackError::Plan {
+                    reason: format!("torque_integral {} 1/s must be >= 0 and below 2 (1 - K_t) / T = {} 1/s for the sampled torque loop", config.torque_integral, 2.0 * (1.0 - config.torque_feedback) / arm_period),
+                });
+            }
         }
         if model.nv() != MAX_NV {
             return Err(super::stack::StackError::Plan { reason: format!("task-space control needs the 19-DOF ballbot, the model has {} coordinates", model.nv()) });
@@ -285,7 +287,7 @@ impl TaskSpaceArms {
                 wrench,
             };
             let out = ctrl.step_factored(&input, factor.as_ref());
-            let (kt, ki, period) = (self.config.torque_feedback, self.config.torque_integral, 2.0 * self.config.dt);
+            let (kt, ki, period) = (self.config.torque_feedback, self.config.torque_integral, ctrl.config().dt);
             let limits = ctrl.config().effort;
             let integrals = self.torque_error_integral.iter_mut().skip(a - NB);
             for (i, ((dst, src), integral)) in command.arm.iter_mut().skip(a - NB).zip(out.torque.iter()).zip(integrals).enumerate() {
@@ -477,11 +479,22 @@ mod tests {
     fn the_torque_loop_gains_are_validated() {
         let model = Model::from_urdf_str(ballbot_sim::Variant::SevenDof.urdf()).unwrap_or_else(|e| panic!("{e}"));
         let mut c = TaskSpaceArmsConfig::new(0.002);
+        // The torque loop runs at the controllers' period: 250 Hz, as the arm loop.
+        let controller = |arm: Arm, dt: f64| {
+            let mut t = TaskSpaceConfig::table_5_1(arm, effort(&model, arm), reach(&model, arm).unwrap_or_else(|e| panic!("{e}")));
+            t.dt = dt;
+            Some(t)
+        };
+        c.controllers = [controller(Arm::Left, 0.004), controller(Arm::Right, 0.004)];
         c.torque_integral = 250.0;
         assert!(TaskSpaceArms::new(model.clone(), c).err().map(|e| e.to_string()).unwrap_or_default().contains("torque_integral"));
         c.torque_integral = -1.0;
         assert!(TaskSpaceArms::new(model.clone(), c).is_err());
         c.torque_integral = 25.0;
+        assert!(TaskSpaceArms::new(model.clone(), c).is_ok());
+        // An arm loop at the base rate samples twice as often: twice the integral is stable.
+        c.controllers = [controller(Arm::Left, 0.002), controller(Arm::Right, 0.002)];
+        c.torque_integral = 250.0;
         assert!(TaskSpaceArms::new(model, c).is_ok());
     }
 }

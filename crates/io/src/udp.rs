@@ -7,6 +7,7 @@
 //! else is counted per board in [`LinkStats`] and never acted on. No allocation per frame.
 
 use std::net::{SocketAddr, UdpSocket};
+use std::os::fd::AsRawFd;
 use std::time::{Duration, Instant};
 
 pub use crate::frames::{decode_command, decode_sensors, encode_command, encode_sensors, open, ChannelSet, FrameError, Header, Kind, MAX_DATAGRAM, VERSION};
@@ -16,7 +17,6 @@ use crate::{DriverLinks, LinkStats, Transport, TransportError, MAX_DRIVERS};
 /// Block until `socket` is readable or `timeout` passes (ppoll: nanosecond timeouts, unlike
 /// SO_RCVTIMEO's jiffies).
 pub fn wait_readable(socket: &UdpSocket, timeout: Duration) {
-    use std::os::fd::AsRawFd;
     let mut fd = libc::pollfd { fd: socket.as_raw_fd(), events: libc::POLLIN, revents: 0 };
     let ts = libc::timespec { tv_sec: timeout.as_secs() as libc::time_t, tv_nsec: timeout.subsec_nanos() as libc::c_long };
     // SAFETY: one valid pollfd, a valid timespec, no signal mask.
@@ -154,40 +154,40 @@ impl UdpTransport {
         self.peers.iter().flatten().all(|p| p.heard)
     }
 
-    /// Ask for a receive buffer of `bytes` (SO_RCVBUF: the kernel caps the request at
-    /// net.core.rmem_max and doubles it for its bookkeeping) and return what it granted. The
-    /// buffer holds the frames that come while the daemon is held off the CPU; what does not
-    /// fit is dropped by the kernel and counted as `overflow`.
+    /// Ask for a receive buffer of `bytes` (SO_RCVBUF) and return how much of the request the
+    /// kernel honoured: it caps the request at net.core.rmem_max, and reports twice what it
+    /// honoured (the rest is its bookkeeping). The buffer holds the frames that come while the
+    /// daemon is held off the CPU; what does not fit is dropped by the kernel and counted as
+    /// `overflow`.
     pub fn reserve_receive_buffer(&self, bytes: usize) -> Result<usize, UdpError> {
-        use std::os::fd::AsRawFd;
-        let fail = |reason: String| UdpError::ReceiveBuffer { bytes, reason };
-        let want = libc::c_int::try_from(bytes).map_err(|_| fail("beyond the largest socket buffer".into()))?;
-        let size = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
+        let fail = |e: std::io::Error| UdpError::ReceiveBuffer { bytes, reason: e.to_string() };
+        let want = libc::c_int::try_from(bytes).map_err(|_| UdpError::ReceiveBuffer { bytes, reason: "beyond the largest socket buffer".into() })?;
         // SAFETY: a valid socket and a c_int option value of the size given.
-        let set = unsafe { libc::setsockopt(self.socket.as_raw_fd(), libc::SOL_SOCKET, libc::SO_RCVBUF, (&want as *const libc::c_int).cast(), size) };
+        let set = unsafe { libc::setsockopt(self.socket.as_raw_fd(), libc::SOL_SOCKET, libc::SO_RCVBUF, (&want as *const libc::c_int).cast(), std::mem::size_of_val(&want) as libc::socklen_t) };
         if set != 0 {
-            return Err(fail(std::io::Error::last_os_error().to_string()));
+            return Err(fail(std::io::Error::last_os_error()));
         }
-        let mut got: libc::c_int = 0;
-        let mut len = size;
-        // SAFETY: a valid socket and a c_int out-value with its length.
-        let read = unsafe { libc::getsockopt(self.socket.as_raw_fd(), libc::SOL_SOCKET, libc::SO_RCVBUF, (&mut got as *mut libc::c_int).cast(), &mut len) };
-        if read != 0 {
-            return Err(fail(std::io::Error::last_os_error().to_string()));
-        }
-        Ok(usize::try_from(got).unwrap_or(0))
+        let mut reported: libc::c_int = 0;
+        self.socket_option(libc::SO_RCVBUF, &mut reported).map_err(fail)?;
+        Ok(usize::try_from(reported / 2).unwrap_or(0))
     }
 
     /// The kernel's count of datagrams the socket dropped (SO_MEMINFO; a u32 that wraps).
     fn socket_drops(&self) -> Option<u32> {
-        use std::os::fd::AsRawFd;
-        let mut info = [0u32; 9];
-        let mut len = std::mem::size_of_val(&info) as libc::socklen_t;
-        // SAFETY: a valid socket and an out-buffer of SK_MEMINFO_VARS u32 with its length.
-        let read = unsafe { libc::getsockopt(self.socket.as_raw_fd(), libc::SOL_SOCKET, libc::SO_MEMINFO, info.as_mut_ptr().cast(), &mut len) };
-        match (read, info.get(libc::SK_MEMINFO_DROPS as usize)) {
-            (0, Some(&drops)) => Some(drops),
-            _ => None,
+        let mut info = [0u32; libc::SK_MEMINFO_DROPS as usize + 1];
+        self.socket_option(libc::SO_MEMINFO, &mut info).ok()?;
+        info.last().copied()
+    }
+
+    /// Read socket option `name` (SOL_SOCKET) into `value`.
+    fn socket_option<T: Copy>(&self, name: libc::c_int, value: &mut T) -> std::io::Result<()> {
+        let mut len = std::mem::size_of::<T>() as libc::socklen_t;
+        // SAFETY: a valid socket and an out-value of `len` bytes; the kernel writes at most that.
+        let read = unsafe { libc::getsockopt(self.socket.as_raw_fd(), libc::SOL_SOCKET, name, (value as *mut T).cast(), &mut len) };
+        if read == 0 {
+            Ok(())
+        } else {
+            Err(std::io::Error::last_os_error())
         }
     }
 
@@ -431,9 +431,9 @@ mod tests {
         let mut b = bench();
         let cap = std::fs::read_to_string("/proc/sys/net/core/rmem_max").ok().and_then(|s| s.trim().parse::<usize>().ok()).unwrap_or_else(|| panic!("rmem_max"));
         let want = cap.min(1 << 20);
-        assert_eq!(ok(b.t.reserve_receive_buffer(want)), 2 * want, "the kernel doubles what it grants");
+        assert_eq!(ok(b.t.reserve_receive_buffer(want)), want, "the whole request up to rmem_max");
         let small = ok(b.t.reserve_receive_buffer(1));
-        assert!(small < 16 * 1024, "{small}");
+        assert!(small < 8 * 1024, "{small}");
         // A stall: 200 base frames come before the daemon reads; the few that fit are judged.
         let sent = 200;
         for seq in 1..=sent {
