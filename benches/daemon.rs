@@ -7,9 +7,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use ballbot::config::RealtimeConfig;
 use ballbot::config::{Config, DEFAULT_TOML};
 use ballbot::daemon::core::TickInputs;
-use ballbot::config::RealtimeConfig;
 use ballbot::daemon::rt::{apply_realtime, Clock, JitterStats, MonotonicClock};
 use ballbot::daemon::{log, sim_core};
 use ballbot::supervisor::Request;
@@ -30,9 +30,14 @@ fn monotonic_ns() -> u64 {
 }
 
 fn sleep_until_ns(abs: u64) {
-    let ts = libc::timespec { tv_sec: (abs / 1_000_000_000) as libc::time_t, tv_nsec: (abs % 1_000_000_000) as libc::c_long };
+    let ts = libc::timespec {
+        tv_sec: (abs / 1_000_000_000) as libc::time_t,
+        tv_nsec: (abs % 1_000_000_000) as libc::c_long,
+    };
     // SAFETY: `ts` is a valid timespec; a null remainder is allowed with TIMER_ABSTIME.
-    while unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) } == libc::EINTR {}
+    while unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) }
+        == libc::EINTR
+    {}
 }
 
 /// Sample period of the latency bench (1 kHz, twice the control rate).
@@ -60,7 +65,10 @@ fn state_subscriber(spec: &str) {
             eprintln!("subscriber process: {r}");
         }
     }
-    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap_or_else(|e| panic!("{e:?}"));
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap_or_else(|e| panic!("{e:?}"));
     let service = state_service(&node, prefix).unwrap_or_else(|e| panic!("{e}"));
     let subscriber = service.subscriber_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
     println!("ready");
@@ -96,7 +104,10 @@ fn iceoryx2_latency(n: u64, realtime: bool) {
         }
     }
     let prefix = format!("ballbot-bench/{}-{}", std::process::id(), u8::from(realtime));
-    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap_or_else(|e| panic!("{e:?}"));
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap_or_else(|e| panic!("{e:?}"));
     let service = state_service(&node, &prefix).unwrap_or_else(|e| panic!("{e}"));
     let publisher = service.publisher_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
     let epoch = monotonic_ns() + 300_000_000;
@@ -180,7 +191,10 @@ fn benches(c: &mut Criterion) {
     .unwrap_or_else(|_| panic!("jitter thread"));
 
     set_log_level(LogLevel::Error);
-    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap_or_else(|e| panic!("{e:?}"));
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap_or_else(|e| panic!("{e:?}"));
     let prefix = format!("ballbot-bench-same/{}", std::process::id());
     let service = state_service(&node, &prefix).unwrap_or_else(|e| panic!("{e}"));
     let publisher = service.publisher_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
@@ -194,13 +208,16 @@ fn benches(c: &mut Criterion) {
 
     let config = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
     let mut core = sim_core(&config).unwrap_or_else(|e| panic!("{e}"));
-    let mut record = core.tick(&TickInputs { request: Some(Request::Balance), ..TickInputs::default() }).unwrap_or_else(|e| panic!("{e}"));
+    let mut record = core
+        .tick(&TickInputs { request: Some(Request::Balance), ..TickInputs::default() })
+        .unwrap_or_else(|e| panic!("{e}"));
     for _ in 0..600 {
         record = core.tick(&TickInputs::default()).unwrap_or_else(|e| panic!("{e}"));
     }
     let dir = std::env::temp_dir().join(format!("ballbot-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
-    let (mut sink, writer) = log::start(&dir.join("bench.mcap"), DEFAULT_TOML, 64, 8192).unwrap_or_else(|e| panic!("{e}"));
+    let (mut sink, writer) =
+        log::start(&dir.join("bench.mcap"), DEFAULT_TOML, 64, 8192).unwrap_or_else(|e| panic!("{e}"));
     // With the real MCAP writer thread, at the real 500 Hz pace for 2 s: each push timed.
     let mut push_us = Vec::with_capacity(1000);
     for _ in 0..1000 {

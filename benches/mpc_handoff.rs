@@ -12,7 +12,15 @@ use criterion::{criterion_group, criterion_main, Criterion};
 
 fn bench_handoff(c: &mut Criterion) {
     let mut group = c.benchmark_group("mpc hand-off");
-    let slice = PlanSlice { knot: 3, len: MAX_KNOTS, q: [[0.1; MAX_NV]; MAX_KNOTS], v: [[0.2; MAX_NV]; MAX_KNOTS], lean: [[0.01; 2]; MAX_KNOTS], failed: false, solve_ns: 7_000_000 };
+    let slice = PlanSlice {
+        knot: 3,
+        len: MAX_KNOTS,
+        q: [[0.1; MAX_NV]; MAX_KNOTS],
+        v: [[0.2; MAX_NV]; MAX_KNOTS],
+        lean: [[0.01; 2]; MAX_KNOTS],
+        failed: false,
+        solve_ns: 7_000_000,
+    };
     let (mut tx, mut rx) = rtrb::RingBuffer::<PlanSlice>::new(4);
     group.bench_function("plan push + pop", |b| {
         b.iter(|| {

@@ -107,12 +107,16 @@ fn bench_tick(c: &mut Criterion) {
     };
     let chain = chain_length_like(&mut timed_tick);
     println!("tick/percentiles normal: {}", percentiles(&mut timed_tick));
-    println!("tick/percentiles normal, fixed arithmetic chain ({chain} steps): {}", percentiles(&mut |_| fixed_chain(chain)));
+    println!(
+        "tick/percentiles normal, fixed arithmetic chain ({chain} steps): {}",
+        percentiles(&mut |_| fixed_chain(chain))
+    );
     let rt = RealtimeConfig { priority: 80, lock_memory: true, cpus: vec![1] };
     let line = std::thread::scope(|s| {
         s.spawn(|| {
             let grant = apply_realtime(&rt);
-            let what = format!("fifo {:?}, locked {}, pinned {:?}", grant.fifo_priority, grant.memory_locked, grant.pinned);
+            let what =
+                format!("fifo {:?}, locked {}, pinned {:?}", grant.fifo_priority, grant.memory_locked, grant.pinned);
             let refusals = grant.refusals.iter().map(|r| format!("; {r}")).collect::<String>();
             let ticks = percentiles(&mut timed_tick);
             let control = percentiles(&mut |_| fixed_chain(chain));
@@ -181,7 +185,13 @@ fn percentiles(work: &mut dyn FnMut(usize)) -> String {
     let line = |times: &mut [f64]| {
         times.sort_by(f64::total_cmp);
         let pct = |p: f64| times[((p * n as f64) as usize).min(n - 1)];
-        format!("median {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.2} us", pct(0.5), pct(0.99), pct(0.999), times[n - 1])
+        format!(
+            "median {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.2} us",
+            pct(0.5),
+            pct(0.99),
+            pct(0.999),
+            times[n - 1]
+        )
     };
     format!("wall clock {}; thread CPU time {} ({n} ticks)", line(&mut wall), line(&mut cpu))
 }

@@ -208,7 +208,8 @@ impl Config {
     }
 
     pub fn from_file(path: &Path) -> Result<Config, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read { path: path.display().to_string(), reason: e.to_string() })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::Read { path: path.display().to_string(), reason: e.to_string() })?;
         Config::from_toml(&text)
     }
 
@@ -228,11 +229,17 @@ impl Config {
     pub fn udp_layout(&self) -> Result<Vec<DriverSpec>, ConfigError> {
         let u = &self.transport.udp;
         if u.drivers.is_empty() || u.drivers.len() > MAX_DRIVERS {
-            return Err(ConfigError::Invalid { key: "transport.udp.drivers", value: format!("{} boards", u.drivers.len()), reason: "the udp transport needs 1 to 16 driver boards" });
+            return Err(ConfigError::Invalid {
+                key: "transport.udp.drivers",
+                value: format!("{} boards", u.drivers.len()),
+                reason: "the udp transport needs 1 to 16 driver boards",
+            });
         }
         let variant = ballbot_sim::Variant::parse(&self.sim.variant).unwrap_or(ballbot_sim::Variant::SevenDof);
         let arm_dof = variant.arm_dof();
-        let bad = |index: usize, key: &'static str, value: String, reason: String| Err(ConfigError::Driver { index, key, value, reason });
+        let bad = |index: usize, key: &'static str, value: String, reason: String| {
+            Err(ConfigError::Driver { index, key, value, reason })
+        };
         let mut specs: Vec<DriverSpec> = Vec::with_capacity(u.drivers.len());
         let mut owner: Vec<(ChannelSet, usize)> = Vec::new();
         for (i, d) in u.drivers.iter().enumerate() {
@@ -247,7 +254,12 @@ impl Config {
                 return bad(i, "id", d.id.to_string(), "must be in 0..=15".into());
             }
             if let Some(k) = earlier.iter().position(|e| e.id == d.id) {
-                return bad(i, "id", d.id.to_string(), format!("already the id of drivers[{k}] ({})", u.drivers.get(k).map_or("", |e| e.name.as_str())));
+                return bad(
+                    i,
+                    "id",
+                    d.id.to_string(),
+                    format!("already the id of drivers[{k}] ({})", u.drivers.get(k).map_or("", |e| e.name.as_str())),
+                );
             }
             if d.address == u.bind {
                 return bad(i, "address", d.address.to_string(), "is the daemon's own transport.udp.bind".into());
@@ -261,11 +273,24 @@ impl Config {
             let mut set = ChannelSet::EMPTY;
             for name in &d.channels {
                 let Some(c) = ChannelSet::parse(name, arm_dof) else {
-                    return bad(i, "channels", format!("{name:?}"), format!("unknown channel for the {} robot (channels: {CHANNEL_NAMES}{arm_dof})", variant.name()));
+                    return bad(
+                        i,
+                        "channels",
+                        format!("{name:?}"),
+                        format!(
+                            "unknown channel for the {} robot (channels: {CHANNEL_NAMES}{arm_dof})",
+                            variant.name()
+                        ),
+                    );
                 };
                 if let Some((_, k)) = owner.iter().find(|(o, _)| !o.intersection(c).is_empty()) {
                     let by = u.drivers.get(*k).map_or("", |e| e.name.as_str());
-                    return bad(i, "channels", format!("{name:?}"), format!("already owned by drivers[{k}] ({by}): every channel has exactly one board"));
+                    return bad(
+                        i,
+                        "channels",
+                        format!("{name:?}"),
+                        format!("already owned by drivers[{k}] ({by}): every channel has exactly one board"),
+                    );
                 }
                 owner.push((c, i));
                 set = set.union(c);
@@ -276,14 +301,22 @@ impl Config {
         let owned = specs.iter().fold(ChannelSet::EMPTY, |a, s| a.union(s.channels));
         if owned != all {
             let missing = ChannelSet::from_bits(all.bits() & !owned.bits()).unwrap_or_default();
-            let name = if missing.has_base() { "base".to_owned() } else { missing.joints().next().map_or(String::new(), |j| format!("{}_j{}", if j < arm_dof { "left" } else { "right" }, j % arm_dof + 1)) };
+            let name = if missing.has_base() {
+                "base".to_owned()
+            } else {
+                missing.joints().next().map_or(String::new(), |j| {
+                    format!("{}_j{}", if j < arm_dof { "left" } else { "right" }, j % arm_dof + 1)
+                })
+            };
             return Err(ConfigError::Unowned { channel: name });
         }
         Ok(specs)
     }
 
     fn validate(&self) -> Result<(), ConfigError> {
-        let invalid = |key: &'static str, value: &dyn std::fmt::Display, reason: &'static str| Err(ConfigError::Invalid { key, value: value.to_string(), reason });
+        let invalid = |key: &'static str, value: &dyn std::fmt::Display, reason: &'static str| {
+            Err(ConfigError::Invalid { key, value: value.to_string(), reason })
+        };
         let c = &self.control;
         if !(c.rate_hz.is_finite() && (10.0..=10_000.0).contains(&c.rate_hz)) {
             return invalid("control.rate_hz", &c.rate_hz, "must be in [10, 10000] Hz");
@@ -293,7 +326,11 @@ impl Config {
         }
         let r = &self.realtime;
         if r.priority > 99 {
-            return invalid("realtime.priority", &r.priority, "SCHED_FIFO priorities are 1..=99 (0: normal scheduling)");
+            return invalid(
+                "realtime.priority",
+                &r.priority,
+                "SCHED_FIFO priorities are 1..=99 (0: normal scheduling)",
+            );
         }
         if let Some(cpu) = r.cpus.iter().find(|&&c| c >= libc::CPU_SETSIZE as usize) {
             return invalid("realtime.cpus", cpu, "CPU index beyond CPU_SETSIZE");
@@ -302,12 +339,22 @@ impl Config {
         if s.max_lost_frames == 0 {
             return invalid("supervisor.max_lost_frames", &s.max_lost_frames, "must be at least 1");
         }
-        let angle = |key, v: f64| if v.is_finite() && v > 0.0 && v < 90.0 { Ok(()) } else { invalid(key, &v, "must be in (0, 90) deg") };
+        let angle = |key, v: f64| {
+            if v.is_finite() && v > 0.0 && v < 90.0 {
+                Ok(())
+            } else {
+                invalid(key, &v, "must be in (0, 90) deg")
+            }
+        };
         angle("supervisor.lean_limit_deg", s.lean_limit_deg)?;
         angle("supervisor.estop_lean_deg", s.estop_lean_deg)?;
         angle("supervisor.imu_lean_range_deg", s.imu_lean_range_deg)?;
         if s.estop_lean_deg < s.lean_limit_deg {
-            return invalid("supervisor.estop_lean_deg", &s.estop_lean_deg, "must not be below supervisor.lean_limit_deg");
+            return invalid(
+                "supervisor.estop_lean_deg",
+                &s.estop_lean_deg,
+                "must not be below supervisor.lean_limit_deg",
+            );
         }
         if !(s.imu_rate_range.is_finite() && s.imu_rate_range > 0.0) {
             return invalid("supervisor.imu_rate_range", &s.imu_rate_range, "must be positive (rad/s)");
@@ -358,7 +405,11 @@ impl Config {
         }
         let p = &self.plan;
         if !(p.task.is_empty() || PLAN_TASKS.contains(&p.task.as_str())) {
-            return invalid("plan.task", &p.task, "must be \"\" or one of wb-single-ee, wb-dual-ee, wb-base, wb-near-ee, wb-far-ee");
+            return invalid(
+                "plan.task",
+                &p.task,
+                "must be \"\" or one of wb-single-ee, wb-dual-ee, wb-base, wb-near-ee, wb-far-ee",
+            );
         }
         if !(p.start_s.is_finite() && (0.0..=600.0).contains(&p.start_s)) {
             return invalid("plan.start_s", &p.start_s, "must be in [0, 600] s");
@@ -468,27 +519,53 @@ mod tests {
 
     #[test]
     fn the_default_layout_is_the_base_and_one_board_per_joint() {
-        let c = Config::from_toml(&DEFAULT_TOML.replace("kind = \"sim\"", "kind = \"udp\"")).unwrap_or_else(|e| panic!("{e}"));
+        let c = Config::from_toml(&DEFAULT_TOML.replace("kind = \"sim\"", "kind = \"udp\""))
+            .unwrap_or_else(|e| panic!("{e}"));
         let layout = c.udp_layout().unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(layout.len(), 15);
         assert_eq!((layout[0].id, layout[0].channels), (0, ChannelSet::BASE));
         for (k, d) in layout.iter().enumerate().skip(1) {
-            assert_eq!((usize::from(d.id), d.channels.joints().collect::<Vec<_>>()), (k, vec![k - 1]), "{}", c.transport.udp.drivers[k].name);
+            assert_eq!(
+                (usize::from(d.id), d.channels.joints().collect::<Vec<_>>()),
+                (k, vec![k - 1]),
+                "{}",
+                c.transport.udp.drivers[k].name
+            );
         }
-        let whole_arms = udp_with(&[board("base", 0, 47100, "[\"base\"]"), board("left", 1, 47101, "[\"left_arm\"]"), board("right", 2, 47102, "[\"right_arm\"]")].concat());
+        let whole_arms = udp_with(
+            &[
+                board("base", 0, 47100, "[\"base\"]"),
+                board("left", 1, 47101, "[\"left_arm\"]"),
+                board("right", 2, 47102, "[\"right_arm\"]"),
+            ]
+            .concat(),
+        );
         let c = Config::from_toml(&whole_arms).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(c.udp_layout().map(|l| l.iter().map(|d| d.channels.n_joints()).collect::<Vec<_>>()), Ok(vec![0, 7, 7]));
+        assert_eq!(
+            c.udp_layout().map(|l| l.iter().map(|d| d.channels.n_joints()).collect::<Vec<_>>()),
+            Ok(vec![0, 7, 7])
+        );
     }
 
     #[test]
     fn a_bad_layout_names_the_board_and_the_key() {
-        let b = |extra: &str| udp_with(&[board("base", 0, 47100, "[\"base\"]"), board("left", 1, 47101, "[\"left_arm\"]"), extra.to_owned()].concat());
+        let b = |extra: &str| {
+            udp_with(
+                &[board("base", 0, 47100, "[\"base\"]"), board("left", 1, 47101, "[\"left_arm\"]"), extra.to_owned()]
+                    .concat(),
+            )
+        };
         let right = board("right", 2, 47102, "[\"right_arm\"]");
         assert!(Config::from_toml(&b(&right)).is_ok());
         let cases = [
             (board("right", 2, 47102, "[\"right_arm\", \"right_j8\"]"), 2, "channels", "unknown channel"),
             (board("right", 2, 47102, "[\"right_arm\", \"legs\"]"), 2, "channels", "unknown channel"),
-            (board("right", 2, 47102, "[\"right_arm\", \"left_j3\"]"), 2, "channels", "already owned by drivers[1] (left)"),
+            (
+                board("right", 2, 47102, "[\"right_arm\", \"left_j3\"]"),
+                2,
+                "channels",
+                "already owned by drivers[1] (left)",
+            ),
             (board("right", 2, 47102, "[]"), 2, "channels", "at least one channel"),
             (board("right", 1, 47102, "[\"right_arm\"]"), 2, "id", "already the id of drivers[1] (left)"),
             (board("right", 16, 47102, "[\"right_arm\"]"), 2, "id", "0..=15"),
@@ -501,7 +578,13 @@ mod tests {
             assert_eq!((i, k), (index, key), "{extra}");
             assert!(r.contains(reason), "{extra}: {r}");
         }
-        let e = Config::from_toml(&b(&board("right", 2, 47102, "[\"right_j1\", \"right_j2\", \"right_j3\", \"right_j4\", \"right_j5\", \"right_j6\"]"))).unwrap_err();
+        let e = Config::from_toml(&b(&board(
+            "right",
+            2,
+            47102,
+            "[\"right_j1\", \"right_j2\", \"right_j3\", \"right_j4\", \"right_j5\", \"right_j6\"]",
+        )))
+        .unwrap_err();
         assert_eq!(e, ConfigError::Unowned { channel: "right_j7".into() });
         assert!(e.to_string().contains("transport.udp.drivers"), "{e}");
         assert!(matches!(Config::from_toml(&b("")), Err(ConfigError::Unowned { channel }) if channel == "right_j1"));
@@ -511,7 +594,9 @@ mod tests {
         let e = Config::from_toml(&b(&format!("{right}role = \"arm\"\n"))).unwrap_err().to_string();
         assert!(e.contains("role"), "{e}");
         // The 7-DOF layout does not fit the 2-DOF robot: its third joints do not exist.
-        let two = DEFAULT_TOML.replace("kind = \"sim\"", "kind = \"udp\"").replace("variant = \"7dof\"", "variant = \"2dof\"");
+        let two = DEFAULT_TOML
+            .replace("kind = \"sim\"", "kind = \"udp\"")
+            .replace("variant = \"7dof\"", "variant = \"2dof\"");
         let (i, k, r) = driver_error(&two);
         assert_eq!((i, k), (3, "channels"), "{r}");
         assert!(r.contains("\"left_j3\"") || r.contains("2dof"), "{r}");

@@ -88,10 +88,21 @@ impl<T: Transport, C: ControlStack> Executive<T, C> {
         }
         if (transport.period() - schedule.period).abs() > 1e-12 {
             return Err(ExecError::BadSchedule {
-                reason: format!("transport period {} s differs from the base period {} s", transport.period(), schedule.period),
+                reason: format!(
+                    "transport period {} s differs from the base period {} s",
+                    transport.period(),
+                    schedule.period
+                ),
             });
         }
-        Ok(Executive { transport, stack, schedule, tick: 0, command: ActuatorCommand::default(), last_frame: SensorFrame::default() })
+        Ok(Executive {
+            transport,
+            stack,
+            schedule,
+            tick: 0,
+            command: ActuatorCommand::default(),
+            last_frame: SensorFrame::default(),
+        })
     }
 
     pub fn transport(&self) -> &T {

@@ -415,7 +415,10 @@ impl Supervisor {
         self.fault(fault, 1);
         if self.upright() {
             self.enter(Mode::SafeStop, Cause::Fault(fault));
-        } else if self.mode == Mode::SafeStop && !self.legs_phase && matches!(fault, Fault::DriverSilence | Fault::ImuStuck) {
+        } else if self.mode == Mode::SafeStop
+            && !self.legs_phase
+            && matches!(fault, Fault::DriverSilence | Fault::ImuStuck)
+        {
             self.legs_phase = true;
         }
     }
@@ -429,14 +432,20 @@ impl Supervisor {
         let finite = imu.iter().all(|x| x.is_finite())
             && frame.yaw.is_finite()
             && frame.ball_angle.iter().all(|x| x.is_finite())
-            && frame.arm_position.iter().chain(frame.arm_torque.iter()).chain(frame.arm_position_incremental.iter()).all(|x| x.is_finite());
+            && frame
+                .arm_position
+                .iter()
+                .chain(frame.arm_torque.iter())
+                .chain(frame.arm_position_incremental.iter())
+                .all(|x| x.is_finite());
         if !finite {
             self.counts.imu_invalid += 1;
             self.fault(Fault::ImuNonFinite, 1);
             return false;
         }
         let lean_range = self.config.imu_lean_range_deg.to_radians();
-        let in_range = frame.lean.iter().all(|x| x.abs() <= lean_range) && frame.rate.iter().all(|x| x.abs() <= self.config.imu_rate_range);
+        let in_range = frame.lean.iter().all(|x| x.abs() <= lean_range)
+            && frame.rate.iter().all(|x| x.abs() <= self.config.imu_rate_range);
         if !in_range {
             self.counts.imu_invalid += 1;
             self.fault(Fault::ImuOutOfRange, 1);
@@ -502,7 +511,11 @@ impl Supervise for Supervisor {
         self.drivers = *drivers;
         if base_silent {
             // The base's silence first: no sensors to hold station on, the legs go down at once.
-            self.push(EventKind::Driver { driver: u8::try_from(drivers.base).unwrap_or(u8::MAX), fault: Fault::DriverSilence, count: 1 });
+            self.push(EventKind::Driver {
+                driver: u8::try_from(drivers.base).unwrap_or(u8::MAX),
+                fault: Fault::DriverSilence,
+                count: 1,
+            });
             self.safe_stop(Fault::DriverSilence);
         }
         if let Some((driver, count)) = joint_silent {
@@ -539,7 +552,9 @@ impl Supervise for Supervisor {
             self.safe_stop(Fault::LeanLimit);
         }
         match self.mode {
-            Mode::Transition if f.legs_deployed == 0 && self.elapsed() >= self.config.transition_s => self.enter(Mode::Balancing, Cause::TransitionDone),
+            Mode::Transition if f.legs_deployed == 0 && self.elapsed() >= self.config.transition_s => {
+                self.enter(Mode::Balancing, Cause::TransitionDone)
+            }
             Mode::SafeStop if !self.legs_phase && self.elapsed() >= self.config.hold_s => {
                 self.legs_phase = true;
                 self.push(EventKind::Mode { from: Mode::SafeStop, to: Mode::SafeStop, cause: Cause::HoldDone });
@@ -555,7 +570,8 @@ impl Supervise for Supervisor {
             self.enter(Mode::EStop, Cause::Fault(Fault::ControllerNonFinite));
         }
         if fresh && self.upright() {
-            let saturated = command.drive.iter().any(|d| d.abs() >= 0.999 * self.limits.drive) || command.yaw.abs() >= 0.999 * self.limits.yaw;
+            let saturated = command.drive.iter().any(|d| d.abs() >= 0.999 * self.limits.drive)
+                || command.yaw.abs() >= 0.999 * self.limits.yaw;
             if saturated {
                 self.counts.saturated_ticks += 1;
                 self.saturation_run = self.saturation_run.saturating_add(1);
@@ -605,7 +621,13 @@ mod tests {
 
     fn frame(k: u64, legs: bool) -> SensorFrame {
         let x = 1e-4 * (k as f64 * 0.7).sin();
-        SensorFrame { seq: k, lean: [x, -x], rate: [x, x, -x], legs_deployed: u32::from(legs), ..SensorFrame::default() }
+        SensorFrame {
+            seq: k,
+            lean: [x, -x],
+            rate: [x, x, -x],
+            legs_deployed: u32::from(legs),
+            ..SensorFrame::default()
+        }
     }
 
     fn tick(s: &mut Supervisor, k: u64, f: Option<&SensorFrame>, cmd: &mut ActuatorCommand) -> bool {
@@ -692,7 +714,16 @@ mod tests {
     }
 
     fn driver_events(s: &Supervisor) -> Vec<(u8, Fault, u32)> {
-        s.events().iter().filter_map(|e| if let EventKind::Driver { driver, fault, count } = e.kind { Some((driver, fault, count)) } else { None }).collect()
+        s.events()
+            .iter()
+            .filter_map(|e| {
+                if let EventKind::Driver { driver, fault, count } = e.kind {
+                    Some((driver, fault, count))
+                } else {
+                    None
+                }
+            })
+            .collect()
     }
 
     #[test]
@@ -715,7 +746,12 @@ mod tests {
         boards_tick(&mut s, k, &mut links, [false, false, true]);
         assert_eq!((s.mode(), s.legs_phase()), (Mode::SafeStop, false), "the base still reports: hold station");
         assert_eq!(driver_events(&s), [(2, Fault::JointDriverSilence, 1)]);
-        assert!(s.events().iter().any(|e| e.kind == EventKind::Mode { from: Mode::Balancing, to: Mode::SafeStop, cause: Cause::Fault(Fault::JointDriverSilence) }));
+        assert!(s.events().iter().any(|e| e.kind
+            == EventKind::Mode {
+                from: Mode::Balancing,
+                to: Mode::SafeStop,
+                cause: Cause::Fault(Fault::JointDriverSilence)
+            }));
     }
 
     #[test]
@@ -730,10 +766,17 @@ mod tests {
         assert_eq!(s.mode(), Mode::Balancing);
         boards_tick(&mut s, k, &mut links, [true, true, true]);
         assert_eq!((s.mode(), s.legs_phase()), (Mode::SafeStop, true));
-        assert_eq!(driver_events(&s), [(0, Fault::DriverSilence, 1), (1, Fault::JointDriverSilence, 2)], "the base and the first joint board named; events stay few");
+        assert_eq!(
+            driver_events(&s),
+            [(0, Fault::DriverSilence, 1), (1, Fault::JointDriverSilence, 2)],
+            "the base and the first joint board named; events stay few"
+        );
         let modes: Vec<_> = s.events().iter().filter(|e| matches!(e.kind, EventKind::Mode { .. })).collect();
         assert_eq!(modes.len(), 1);
-        assert_eq!(modes[0].kind, EventKind::Mode { from: Mode::Balancing, to: Mode::SafeStop, cause: Cause::Fault(Fault::DriverSilence) });
+        assert_eq!(
+            modes[0].kind,
+            EventKind::Mode { from: Mode::Balancing, to: Mode::SafeStop, cause: Cause::Fault(Fault::DriverSilence) }
+        );
         assert_eq!(s.events_dropped(), 0);
     }
 
@@ -753,7 +796,12 @@ mod tests {
         assert_eq!((s.mode(), s.mpc_run()), (Mode::Balancing, 2));
         s.report_mpc(MpcOutcome::Late);
         assert_eq!(s.mode(), Mode::StationKeeping);
-        assert!(s.events().iter().any(|e| e.kind == EventKind::Mode { from: Mode::Balancing, to: Mode::StationKeeping, cause: Cause::Fault(Fault::MpcDeadline) }));
+        assert!(s.events().iter().any(|e| e.kind
+            == EventKind::Mode {
+                from: Mode::Balancing,
+                to: Mode::StationKeeping,
+                cause: Cause::Fault(Fault::MpcDeadline)
+            }));
         assert_eq!((s.counts().mpc_late, s.counts().mpc_failed), (3, 2));
         // Station keeping balances: legs up, drive torques pass; a stop is a safe stop.
         let mut c = ActuatorCommand { drive: [5.0, 5.0], ..ActuatorCommand::default() };

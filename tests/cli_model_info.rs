@@ -126,7 +126,11 @@ fn broken_urdfs_exit_2_with_the_model_error() {
     let dir = scratch("broken");
     let cases = [
         ("malformed.urdf", "<robot name=\"x\"><link name=\"a\"></robot>", "malformed URDF XML"),
-        ("banana.urdf", &FALLBACK.replace("type=\"prismatic\"", "type=\"banana\""), "joint `jb` has unknown type `banana`"),
+        (
+            "banana.urdf",
+            &FALLBACK.replace("type=\"prismatic\"", "type=\"banana\""),
+            "joint `jb` has unknown type `banana`",
+        ),
         ("ghost.urdf", &FALLBACK.replace("<child link=\"b\"/>", "<child link=\"ghost\"/>"), "`ghost`"),
         ("mass.urdf", &FALLBACK.replace("<mass value=\"2\"/>", "<mass value=\"-2\"/>"), "link `a` has a negative mass"),
     ];

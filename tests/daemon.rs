@@ -22,7 +22,10 @@ fn scratch(name: &str) -> PathBuf {
 /// machine, where a streak of late ticks is the machine's doing, not the daemon's.
 fn config(dir: &Path, extra: &[(&str, &str)]) -> PathBuf {
     let prefix = format!("prefix = \"ballbot-test/{}\"", dir.file_name().and_then(|n| n.to_str()).unwrap_or("x"));
-    let mut text = DEFAULT_TOML.replace("overrun_streak = 10", "overrun_streak = 1000000").replace("period_s = 1.0", "period_s = 0.5").replace("prefix = \"ballbot\"", &prefix);
+    let mut text = DEFAULT_TOML
+        .replace("overrun_streak = 10", "overrun_streak = 1000000")
+        .replace("period_s = 1.0", "period_s = 0.5")
+        .replace("prefix = \"ballbot\"", &prefix);
     for (from, to) in extra {
         assert!(text.contains(from), "{from}");
         text = text.replace(from, to);
@@ -101,7 +104,11 @@ impl Daemon {
 
 /// Ticks in a finished line `... after N ticks ...`.
 fn ticks_run(line: &str) -> u64 {
-    line.split(" after ").nth(1).and_then(|s| s.split(' ').next()).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("no tick count in `{line}`"))
+    line.split(" after ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no tick count in `{line}`"))
 }
 
 /// `/sensors` ticks readable from a (possibly truncated) MCAP file, and the uncompressed bytes
@@ -132,7 +139,12 @@ fn sigterm_holds_station_then_legs_and_leaves_a_complete_log() {
     d.signal(libc::SIGTERM);
     let status = d.wait_exit(Duration::from_secs(20));
     assert!(status.success(), "{status:?}\n{}", d.seen.join("\n"));
-    let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_else(|| panic!("no summary:\n{}", d.seen.join("\n")));
+    let last = d
+        .seen
+        .iter()
+        .find(|l| l.contains("stopped in"))
+        .cloned()
+        .unwrap_or_else(|| panic!("no summary:\n{}", d.seen.join("\n")));
     assert!(last.contains("stopped in safe-stop") && last.contains("legs down: true"), "{last}");
     let n = ticks_run(&last);
     let (ticks, _) = logged_ticks(&log);
@@ -166,7 +178,9 @@ fn sigterm_holds_station_then_legs_and_leaves_a_complete_log() {
             assert_eq!(fields.first(), Some(&n), "{text}");
             assert!(fields.get(2).is_some_and(|&c| c > 1), "chunked: {text}");
         }
-        Ok(out) if std::env::var_os("CI").is_none() => eprintln!("python mcap reader not run: {}", String::from_utf8_lossy(&out.stderr)),
+        Ok(out) if std::env::var_os("CI").is_none() => {
+            eprintln!("python mcap reader not run: {}", String::from_utf8_lossy(&out.stderr))
+        }
         other => panic!("python mcap reader: {other:?}"),
     }
     let _ = std::fs::remove_dir_all(&dir);
@@ -185,7 +199,12 @@ fn sigkill_leaves_a_log_that_reads_up_to_its_last_chunk() {
     std::thread::sleep(Duration::from_millis(500));
     d.signal(libc::SIGKILL);
     d.wait_exit(Duration::from_secs(10));
-    let t: f64 = line.split("t=").nth(1).and_then(|s| s.split_whitespace().next()).and_then(|s| s.parse().ok()).unwrap_or_else(|| panic!("{line}"));
+    let t: f64 = line
+        .split("t=")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("{line}"));
     let ticks_by_status = (t * 500.0).round() as u64;
     let (ticks, bytes) = logged_ticks(&log);
     assert!(!ticks.is_empty());
@@ -193,8 +212,15 @@ fn sigkill_leaves_a_log_that_reads_up_to_its_last_chunk() {
     let per_tick = bytes as f64 / ticks.len() as f64;
     let ticks_per_chunk = (32.0 * 1024.0 / per_tick).ceil() as u64;
     let lost = ticks_by_status.saturating_sub(ticks.len() as u64);
-    assert!(lost <= ticks_per_chunk, "{} ticks read, {ticks_by_status} run by the last status line, a chunk holds {ticks_per_chunk}", ticks.len());
-    println!("SIGKILL: {} ticks readable, {ticks_by_status} run at the last status line, chunk = {ticks_per_chunk} ticks", ticks.len());
+    assert!(
+        lost <= ticks_per_chunk,
+        "{} ticks read, {ticks_by_status} run by the last status line, a chunk holds {ticks_per_chunk}",
+        ticks.len()
+    );
+    println!(
+        "SIGKILL: {} ticks readable, {ticks_by_status} run at the last status line, chunk = {ticks_per_chunk} ticks",
+        ticks.len()
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -249,8 +275,18 @@ fn the_systemd_unit_verifies_where_systemd_analyze_exists() {
     };
     assert!(out.status.success());
     let dir = scratch("unit");
-    let unit = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/ballbotd.service")).unwrap_or_else(|e| panic!("{e}"));
-    for key in ["Type=notify", "WatchdogSec=", "Restart=on-failure", "User=ballbot", "NoNewPrivileges=yes", "ProtectSystem=strict", "AmbientCapabilities=CAP_SYS_NICE", "CapabilityBoundingSet=CAP_SYS_NICE"] {
+    let unit = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/ballbotd.service"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    for key in [
+        "Type=notify",
+        "WatchdogSec=",
+        "Restart=on-failure",
+        "User=ballbot",
+        "NoNewPrivileges=yes",
+        "ProtectSystem=strict",
+        "AmbientCapabilities=CAP_SYS_NICE",
+        "CapabilityBoundingSet=CAP_SYS_NICE",
+    ] {
         assert!(unit.lines().any(|l| l.starts_with(key)), "{key}");
     }
     let unit = unit.replace("/usr/local/bin/ballbotd", env!("CARGO_BIN_EXE_ballbotd"));
@@ -265,7 +301,11 @@ fn the_systemd_unit_verifies_where_systemd_analyze_exists() {
 fn a_bad_config_names_the_key_and_fails() {
     let dir = scratch("badcfg");
     let cfg = config(&dir, &[("max_lost_frames = 20", "max_lost_frames = 20\nmax_lost_frame = 3")]);
-    let out = Command::new(env!("CARGO_BIN_EXE_ballbotd")).arg("--config").arg(&cfg).output().unwrap_or_else(|e| panic!("{e}"));
+    let out = Command::new(env!("CARGO_BIN_EXE_ballbotd"))
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("max_lost_frame"));
     let _ = std::fs::remove_dir_all(&dir);
@@ -281,13 +321,16 @@ fn replay_reproduces_the_log_bit_for_bit_and_spots_a_tampered_command() {
     let r = ballbot::daemon::replay::replay(&log).unwrap_or_else(|e| panic!("{e}"));
     assert!(r.ticks > 1500);
     assert_eq!((r.differing, r.mode_differences), (0, 0), "{r:?}");
-    let out = Command::new(env!("CARGO_BIN_EXE_ballbot")).arg("replay").arg(&log).output().unwrap_or_else(|e| panic!("{e}"));
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_ballbot")).arg("replay").arg(&log).output().unwrap_or_else(|e| panic!("{e}"));
     assert!(out.status.success() && String::from_utf8_lossy(&out.stdout).contains("identical"));
 
     // The same log with one command nudged by 1e-9 N m at tick 1000.
     let bytes = std::fs::read(&log).unwrap_or_else(|e| panic!("{e}"));
     let tampered = dir.join("tampered.mcap");
-    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&tampered).unwrap_or_else(|e| panic!("{e}")))).unwrap_or_else(|e| panic!("{e}"));
+    let mut w =
+        mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&tampered).unwrap_or_else(|e| panic!("{e}"))))
+            .unwrap_or_else(|e| panic!("{e}"));
     for m in mcap::MessageStream::new(&bytes).unwrap_or_else(|e| panic!("{e}")) {
         let mut m = m.unwrap_or_else(|e| panic!("{e}"));
         if m.channel.topic == "/command" {
@@ -305,7 +348,11 @@ fn replay_reproduces_the_log_bit_for_bit_and_spots_a_tampered_command() {
     let r = ballbot::daemon::replay::replay(&tampered).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!((r.differing, r.first_difference), (1, Some(1000)), "{r:?}");
     assert!(r.max_difference > 0.0 && r.max_difference < 1e-8);
-    let out = Command::new(env!("CARGO_BIN_EXE_ballbot")).arg("replay").arg(&tampered).output().unwrap_or_else(|e| panic!("{e}"));
+    let out = Command::new(env!("CARGO_BIN_EXE_ballbot"))
+        .arg("replay")
+        .arg(&tampered)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(out.status.code(), Some(3));
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -315,7 +362,8 @@ fn replay_reproduces_the_log_bit_for_bit_and_spots_a_tampered_command() {
 /// `n` distinct free UDP ports: each socket stays bound until all are chosen, so that the OS
 /// cannot hand the same port out twice.
 fn free_ports(n: usize) -> Vec<u16> {
-    let sockets: Vec<std::net::UdpSocket> = (0..n).map(|_| std::net::UdpSocket::bind("127.0.0.1:0").unwrap_or_else(|e| panic!("{e}"))).collect();
+    let sockets: Vec<std::net::UdpSocket> =
+        (0..n).map(|_| std::net::UdpSocket::bind("127.0.0.1:0").unwrap_or_else(|e| panic!("{e}"))).collect();
     sockets.iter().map(|s| s.local_addr().map(|a| a.port()).unwrap_or_else(|e| panic!("{e}"))).collect()
 }
 
@@ -325,7 +373,10 @@ const BOARDS: u16 = 15;
 /// The default config on the UDP transport, its daemon and its 15 boards on free ports.
 fn udp_config(dir: &Path) -> PathBuf {
     let ports = free_ports(1 + usize::from(BOARDS));
-    let mut swaps = vec![("kind = \"sim\"".to_owned(), "kind = \"udp\"".to_owned()), ("bind = \"127.0.0.1:47000\"".to_owned(), format!("bind = \"127.0.0.1:{}\"", ports[0]))];
+    let mut swaps = vec![
+        ("kind = \"sim\"".to_owned(), "kind = \"udp\"".to_owned()),
+        ("bind = \"127.0.0.1:47000\"".to_owned(), format!("bind = \"127.0.0.1:{}\"", ports[0])),
+    ];
     for (i, port) in (0..BOARDS).zip(&ports[1..]) {
         swaps.push((format!("address = \"127.0.0.1:{}\"", 47100 + i), format!("address = \"127.0.0.1:{port}\"")));
     }
@@ -363,7 +414,11 @@ fn driver_output(child: Child) -> String {
 
 /// A count in `text` after `label ` (e.g. "lost frames 12").
 fn count(text: &str, label: &str) -> u64 {
-    text.split(label).nth(1).and_then(|s| s.split(|c: char| !c.is_ascii_digit()).find(|x| !x.is_empty())).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("no `{label}` in {text}"))
+    text.split(label)
+        .nth(1)
+        .and_then(|s| s.split(|c: char| !c.is_ascii_digit()).find(|x| !x.is_empty()))
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no `{label}` in {text}"))
 }
 
 /// Mode-change causes with their tick, the max tilt (deg), and per tick (tick, received, wall ns).
@@ -407,10 +462,25 @@ fn log_story(path: &Path) -> Story {
 /// The per-board counters of the last `/supervisor` message: name -> (lost, corrupt, replayed, foreign).
 fn board_counts(path: &Path) -> Vec<(String, [u64; 4])> {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
-    let last = mcap::MessageStream::new(&bytes).unwrap_or_else(|e| panic!("{e}")).filter_map(Result::ok).filter(|m| m.channel.topic == "/supervisor").last().unwrap_or_else(|| panic!("no /supervisor"));
+    let last = mcap::MessageStream::new(&bytes)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .filter_map(Result::ok)
+        .filter(|m| m.channel.topic == "/supervisor")
+        .last()
+        .unwrap_or_else(|| panic!("no /supervisor"));
     let v: serde_json::Value = serde_json::from_slice(&last.data).unwrap_or_else(|e| panic!("{e}"));
     let c = |d: &serde_json::Value, k: &str| d[k].as_u64().unwrap_or_else(|| panic!("no {k} in {d}"));
-    v["drivers"].as_array().unwrap_or_else(|| panic!("no drivers in {v}")).iter().map(|d| (d["name"].as_str().unwrap_or_default().to_owned(), [c(d, "lost"), c(d, "corrupt"), c(d, "replayed"), c(d, "foreign")])).collect()
+    v["drivers"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no drivers in {v}"))
+        .iter()
+        .map(|d| {
+            (
+                d["name"].as_str().unwrap_or_default().to_owned(),
+                [c(d, "lost"), c(d, "corrupt"), c(d, "replayed"), c(d, "foreign")],
+            )
+        })
+        .collect()
 }
 
 /// The ticks at which board `name` lost a frame (its lost counter rose).
@@ -418,9 +488,19 @@ fn board_lost_ticks(path: &Path, name: &str) -> Vec<u64> {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
     let mut last = 0;
     let mut out = Vec::new();
-    for m in mcap::MessageStream::new(&bytes).unwrap_or_else(|e| panic!("{e}")).filter_map(Result::ok).filter(|m| m.channel.topic == "/supervisor") {
+    for m in mcap::MessageStream::new(&bytes)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .filter_map(Result::ok)
+        .filter(|m| m.channel.topic == "/supervisor")
+    {
         let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_else(|e| panic!("{e}"));
-        let lost = v["drivers"].as_array().into_iter().flatten().find(|d| d["name"] == name).and_then(|d| d["lost"].as_u64()).unwrap_or(0);
+        let lost = v["drivers"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .find(|d| d["name"] == name)
+            .and_then(|d| d["lost"].as_u64())
+            .unwrap_or(0);
         if lost > last {
             out.push(v["tick"].as_u64().unwrap_or(0));
         }
@@ -433,7 +513,11 @@ fn board_lost_ticks(path: &Path, name: &str) -> Vec<u64> {
 fn board_events(path: &Path) -> Vec<(u64, String, String)> {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
     let mut out = Vec::new();
-    for m in mcap::MessageStream::new(&bytes).unwrap_or_else(|e| panic!("{e}")).filter_map(Result::ok).filter(|m| m.channel.topic == "/events") {
+    for m in mcap::MessageStream::new(&bytes)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .filter_map(Result::ok)
+        .filter(|m| m.channel.topic == "/events")
+    {
         let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_else(|e| panic!("{e}"));
         for e in v["events"].as_array().into_iter().flatten() {
             if let (Some(f), Some(d)) = (e["fault"].as_str(), e["driver"].as_str()) {
@@ -492,9 +576,15 @@ fn a_200_ms_blackout_of_every_board_ends_in_a_safe_stop_with_the_legs_down_at_on
     let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_default();
     assert!(last.contains("legs down: true"), "{last}");
     let (causes, _, received) = log_story(&log);
-    let stop = causes.iter().find(|c| c.1 == "fault:driver-silence").unwrap_or_else(|| panic!("no driver-silence stop: {causes:?}"));
+    let stop = causes
+        .iter()
+        .find(|c| c.1 == "fault:driver-silence")
+        .unwrap_or_else(|| panic!("no driver-silence stop: {causes:?}"));
     assert!(causes.iter().any(|c| c.1 == "transition-done" && c.0 < stop.0));
-    assert!(!causes.iter().any(|c| c.1 == "hold-done" && c.0 > stop.0 && c.0 < stop.0 + 400), "no station hold without the base's sensors");
+    assert!(
+        !causes.iter().any(|c| c.1 == "hold-done" && c.0 > stop.0 && c.0 < stop.0 + 400),
+        "no station hold without the base's sensors"
+    );
     // The run of lost ticks that ended in the stop: exactly max_lost_frames long.
     let run: Vec<_> = received.iter().filter(|r| r.0 <= stop.0).rev().take_while(|r| !r.1).collect();
     assert_eq!(run.len(), 20, "lost run before the stop");
@@ -518,7 +608,10 @@ fn a_200_ms_blackout_of_the_right_elbow_board_alone_holds_station_then_lowers_th
     let dir = scratch("udp-board-blackout");
     let cfg = udp_config(&dir);
     let log = dir.join("run.mcap");
-    let driver = fakedriver(&cfg, &["--blackout-at", "3.5", "--blackout-ms", "200", "--blackout-boards", "right_j4", "--duration", "60"]);
+    let driver = fakedriver(
+        &cfg,
+        &["--blackout-at", "3.5", "--blackout-ms", "200", "--blackout-boards", "right_j4", "--duration", "60"],
+    );
     let mut d = spawn(&cfg, &["--duration", "6", "--log", log.to_str().unwrap_or_default()], &[]);
     assert!(d.wait_exit(Duration::from_secs(40)).success(), "{}", d.seen.join("\n"));
     let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_default();
@@ -528,9 +621,17 @@ fn a_200_ms_blackout_of_the_right_elbow_board_alone_holds_station_then_lowers_th
     assert_eq!(stop.1, "fault:joint-driver-silence", "{causes:?}");
     // Only that board went silent: the frames kept coming, the stop holds station for hold_s.
     let named = board_events(&log);
-    assert_eq!(named.iter().filter(|e| e.1.ends_with("silence")).map(|e| (e.0, e.2.as_str())).collect::<Vec<_>>(), [(stop.0, "right_j4")], "{named:?}");
-    assert!(received.iter().filter(|r| r.0 > stop.0.saturating_sub(100) && r.0 <= stop.0).filter(|r| !r.1).count() < 10, "the base kept reporting");
-    let hold = causes.iter().find(|c| c.1 == "hold-done" && c.0 > stop.0).unwrap_or_else(|| panic!("no hold: {causes:?}"));
+    assert_eq!(
+        named.iter().filter(|e| e.1.ends_with("silence")).map(|e| (e.0, e.2.as_str())).collect::<Vec<_>>(),
+        [(stop.0, "right_j4")],
+        "{named:?}"
+    );
+    assert!(
+        received.iter().filter(|r| r.0 > stop.0.saturating_sub(100) && r.0 <= stop.0).filter(|r| !r.1).count() < 10,
+        "the base kept reporting"
+    );
+    let hold =
+        causes.iter().find(|c| c.1 == "hold-done" && c.0 > stop.0).unwrap_or_else(|| panic!("no hold: {causes:?}"));
     // hold_s = 1 s: the legs go down on the first tick with the base's frame from 500 ticks on
     // (the supervisor decides nothing on a tick without one).
     let due = received.iter().find(|r| r.0 >= stop.0 + 500 && r.1).map(|r| r.0);
@@ -544,7 +645,15 @@ fn a_200_ms_blackout_of_the_right_elbow_board_alone_holds_station_then_lowers_th
     assert!((80..=200).contains(&lost("right_j4").saturating_sub(most_other)), "{boards:?}");
     // The board's own run of lost frames, tick by tick: exactly max_lost_frames at the stop.
     let runs = board_lost_ticks(&log, "right_j4");
-    let run: Vec<u64> = runs.iter().copied().filter(|&k| k <= stop.0).rev().enumerate().take_while(|(i, k)| *k == stop.0 - *i as u64).map(|(_, k)| k).collect();
+    let run: Vec<u64> = runs
+        .iter()
+        .copied()
+        .filter(|&k| k <= stop.0)
+        .rev()
+        .enumerate()
+        .take_while(|(i, k)| *k == stop.0 - *i as u64)
+        .map(|(_, k)| k)
+        .collect();
     assert_eq!(run.len(), 20, "right_j4's lost run before the stop");
     let wall = |k: u64| received.iter().find(|r| r.0 == k).map_or(0, |r| r.2);
     let react_ms = (wall(stop.0) - wall(run.last().copied().unwrap_or(stop.0))) as f64 * 1e-6 + 2.0;
@@ -558,12 +667,21 @@ fn the_daemon_does_not_start_without_every_board_and_names_the_silent_one() {
     let _pair = one_driver_pair_at_a_time();
     let dir = scratch("udp-missing-board");
     let cfg = udp_config(&dir);
-    let served = ["base", "left_j1", "left_j2", "left_j3", "left_j4", "left_j5", "left_j6", "left_j7", "right_j1", "right_j2", "right_j3", "right_j4", "right_j5", "right_j6"].join(",");
+    let served = [
+        "base", "left_j1", "left_j2", "left_j3", "left_j4", "left_j5", "left_j6", "left_j7", "right_j1", "right_j2",
+        "right_j3", "right_j4", "right_j5", "right_j6",
+    ]
+    .join(",");
     let driver = fakedriver(&cfg, &["--boards", &served, "--duration", "60"]);
     let mut d = spawn(&cfg, &["--duration", "2"], &[]);
     let status = d.wait_exit(Duration::from_secs(30));
     assert_eq!(status.code(), Some(1), "{}", d.seen.join("\n"));
-    let err = d.seen.iter().find(|l| l.contains("no sensor frame")).cloned().unwrap_or_else(|| panic!("{}", d.seen.join("\n")));
+    let err = d
+        .seen
+        .iter()
+        .find(|l| l.contains("no sensor frame"))
+        .cloned()
+        .unwrap_or_else(|| panic!("{}", d.seen.join("\n")));
     assert!(err.ends_with("from the driver boards right_j7"), "{err}");
     let _ = driver_output(driver);
     let _ = std::fs::remove_dir_all(&dir);
@@ -575,7 +693,21 @@ fn forged_replayed_corrupt_and_misaddressed_frames_are_counted_and_ignored() {
     let dir = scratch("udp-forged");
     let cfg = udp_config(&dir);
     let log = dir.join("run.mcap");
-    let driver = fakedriver(&cfg, &["--forge-from", "2.0", "--forge-until", "3.0", "--forge-every", "10", "--impostor", "left_j3", "--duration", "60"]);
+    let driver = fakedriver(
+        &cfg,
+        &[
+            "--forge-from",
+            "2.0",
+            "--forge-until",
+            "3.0",
+            "--forge-every",
+            "10",
+            "--impostor",
+            "left_j3",
+            "--duration",
+            "60",
+        ],
+    );
     let mut d = spawn(&cfg, &["--duration", "4", "--log", log.to_str().unwrap_or_default()], &[]);
     assert!(d.wait_exit(Duration::from_secs(40)).success(), "{}", d.seen.join("\n"));
     let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_default();
@@ -585,21 +717,36 @@ fn forged_replayed_corrupt_and_misaddressed_frames_are_counted_and_ignored() {
     for label in ["forged ", "replayed ", "corrupt ", "impostor "] {
         assert_eq!(injected(label), 50, "{out}");
     }
-    assert!(d.seen.iter().any(|l| l.contains("receive buffer")), "the granted receive buffer is reported: {}", d.seen.join("\n"));
+    assert!(
+        d.seen.iter().any(|l| l.contains("receive buffer")),
+        "the granted receive buffer is reported: {}",
+        d.seen.join("\n")
+    );
     // A datagram the kernel dropped unread (the daemon held off the CPU longer than its receive
     // buffer holds) is never judged: each kind may then be short, by the overflow at most in all.
     let overflow = count(&last, "receive-buffer overflow ");
     let judged = |rejected: u64, injected: u64| rejected <= injected && rejected + overflow >= injected;
     // Foreign: the other port's frames (on no board) and left_j3's frames claiming the base's id.
-    let kinds = [("foreign ", injected("forged ") + injected("impostor ")), ("replayed ", injected("replayed ")), ("corrupt ", injected("corrupt "))];
+    let kinds = [
+        ("foreign ", injected("forged ") + injected("impostor ")),
+        ("replayed ", injected("replayed ")),
+        ("corrupt ", injected("corrupt ")),
+    ];
     for (label, sent) in kinds {
-        assert!(judged(rejected(label), sent), "{label}: {} of {sent}, overflow {overflow}\n{last}\n{out}", rejected(label));
+        assert!(
+            judged(rejected(label), sent),
+            "{label}: {} of {sent}, overflow {overflow}\n{last}\n{out}",
+            rejected(label)
+        );
     }
     let unjudged: u64 = kinds.iter().map(|(label, sent)| sent - rejected(label)).sum();
     assert!(unjudged <= overflow, "{unjudged} injected frames neither rejected nor dropped unread\n{last}");
     let boards = board_counts(&log);
     let of = |n: &str| boards.iter().find(|b| b.0 == n).map(|b| b.1).unwrap_or_else(|| panic!("{n}"));
-    assert!(judged(of("left_j3")[3], 50), "the misaddressed frames are counted on the board they came from: {boards:?}");
+    assert!(
+        judged(of("left_j3")[3], 50),
+        "the misaddressed frames are counted on the board they came from: {boards:?}"
+    );
     assert!(judged(of("base")[1], 50) && judged(of("base")[2], 50) && of("base")[3] == 0, "{boards:?}");
     let (causes, tilt, _) = log_story(&log);
     assert!(causes.iter().all(|c| !c.1.starts_with("fault:")), "{causes:?}");
@@ -617,11 +764,24 @@ fn commands_over_iceoryx2_are_answered_with_accepted_or_a_reason() {
     let mut d = spawn(&cfg, &["--duration", "5"], &[]);
     d.wait_for("mode=balancing", Duration::from_secs(20));
     set_log_level(LogLevel::Error);
-    let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap_or_else(|e| panic!("{e:?}"));
-    let state = state_service(&node, &prefix).unwrap_or_else(|e| panic!("{e}")).subscriber_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
-    let client = command_service(&node, &prefix).unwrap_or_else(|e| panic!("{e}")).client_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    let state = state_service(&node, &prefix)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .subscriber_builder()
+        .create()
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    let client = command_service(&node, &prefix)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .client_builder()
+        .create()
+        .unwrap_or_else(|e| panic!("{e:?}"));
     let ask = |id: u64, kind: u32, ball: [f64; 2]| {
-        let pending = client.send_copy(CommandRequest { id, kind, reserved: 0, ball, yaw: 0.0, ..CommandRequest::default() }).unwrap_or_else(|e| panic!("{e:?}"));
+        let pending = client
+            .send_copy(CommandRequest { id, kind, reserved: 0, ball, yaw: 0.0, ..CommandRequest::default() })
+            .unwrap_or_else(|e| panic!("{e:?}"));
         let end = Instant::now() + Duration::from_secs(5);
         loop {
             if let Some(r) = pending.receive().unwrap_or_else(|e| panic!("{e:?}")) {
@@ -662,7 +822,11 @@ fn refused_real_time_setup_is_said_once_and_the_daemon_runs_on() {
     let out = if root {
         // Root holds CAP_SYS_NICE and CAP_IPC_LOCK: drop them as systemd would without
         // AmbientCapabilities (RLIMIT_RTPRIO is 0 by default).
-        match Command::new("setpriv").args(["--inh-caps=-sys_nice,-ipc_lock", "--bounding-set=-sys_nice,-ipc_lock", daemon]).args(args).output() {
+        match Command::new("setpriv")
+            .args(["--inh-caps=-sys_nice,-ipc_lock", "--bounding-set=-sys_nice,-ipc_lock", daemon])
+            .args(args)
+            .output()
+        {
             Ok(o) => o,
             Err(e) => {
                 eprintln!("setpriv unavailable ({e}): refusal not tested as root");
@@ -691,7 +855,11 @@ fn thread_policies(pid: u32) -> Vec<(String, u32, u32)> {
         let name = stat.get(open + 1..close).unwrap_or_default().to_owned();
         let fields: Vec<&str> = stat.get(close + 2..).unwrap_or_default().split_whitespace().collect();
         // After the name: field 3 is fields[0], so rt_priority (40) is [37], policy (41) [38].
-        let (Some(prio), Some(policy)) = (fields.get(37).and_then(|f| f.parse().ok()), fields.get(38).and_then(|f| f.parse().ok())) else { continue };
+        let (Some(prio), Some(policy)) =
+            (fields.get(37).and_then(|f| f.parse().ok()), fields.get(38).and_then(|f| f.parse().ok()))
+        else {
+            continue;
+        };
         out.push((name, policy, prio));
     }
     out

@@ -22,7 +22,12 @@ fn step(core: &mut Core<SimTransport>, inputs: &TickInputs) -> Record {
 
 /// The right hand's reference position at `t`.
 fn reference(core: &Core<SimTransport>, t: f64) -> [f64; 7] {
-    let p = core.stack().task_space().and_then(|a| a.reference(Arm::Right, t)).map(|s| s.pose.position).unwrap_or_else(|| panic!("no reference"));
+    let p = core
+        .stack()
+        .task_space()
+        .and_then(|a| a.reference(Arm::Right, t))
+        .map(|s| s.pose.position)
+        .unwrap_or_else(|| panic!("no reference"));
     [p.x, p.y, p.z, 0.0, 0.0, 0.0, 0.0]
 }
 
@@ -73,14 +78,19 @@ fn ee_targets_are_validated_reached_and_re_planned_without_a_jump() {
     assert_eq!(r.task_mode, [false, true]);
     // The move starts at the measured hand (the switch to task space holds it).
     let start = reference(&core, r.t);
-    assert!(distance(&start, &[hand[0], hand[1], hand[2]]) < 0.01, "reference starts {} m off the hand", distance(&start, &[hand[0], hand[1], hand[2]]));
+    assert!(
+        distance(&start, &[hand[0], hand[1], hand[2]]) < 0.01,
+        "reference starts {} m off the hand",
+        distance(&start, &[hand[0], hand[1], hand[2]])
+    );
     let mut worst_tracking = 0.0f64;
     let mut worst_ref_step = 0.0f64;
     let mut previous_ref = start;
     let mut errors = Vec::new();
     for k in 0..2500 {
         // Half-way through, a new target: the move re-plans from where the reference is.
-        let inputs = if k == 500 { ee([hand[0] + 0.10, hand[1] - 0.05, hand[2] + 0.15], q, 2.0) } else { TickInputs::default() };
+        let inputs =
+            if k == 500 { ee([hand[0] + 0.10, hand[1] - 0.05, hand[2] + 0.15], q, 2.0) } else { TickInputs::default() };
         let r = step(&mut core, &inputs);
         assert_eq!(r.input_result, None);
         assert_eq!(r.mode, Mode::Balancing, "tick {k}");
@@ -108,7 +118,8 @@ fn a_log_with_end_effector_targets_replays_bit_for_bit() {
     let dir = std::env::temp_dir().join(format!("ballbotd-ee-replay-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
     let path = dir.join("ee.mcap");
-    let (mut sink, writer) = ballbot::daemon::log::start(&path, ballbot::config::DEFAULT_TOML, 64, 4096).unwrap_or_else(|e| panic!("{e}"));
+    let (mut sink, writer) =
+        ballbot::daemon::log::start(&path, ballbot::config::DEFAULT_TOML, 64, 4096).unwrap_or_else(|e| panic!("{e}"));
     let mut hand = [0.0; 7];
     for k in 0..2500u64 {
         let inputs = match k {

@@ -16,9 +16,11 @@ use ballbot_testkit::allocations_during as count;
 
 #[test]
 fn the_mpc_threads_step_allocates_nothing_after_the_first() {
-    let model = Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/robots/cmu_ballbot_7dof.urdf")).unwrap_or_else(|e| panic!("{e}"));
+    let model = Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/robots/cmu_ballbot_7dof.urdf"))
+        .unwrap_or_else(|e| panic!("{e}"));
     let task = daemon_task("wb-near-ee").unwrap_or_else(|e| panic!("{e}"));
-    let plan = Planner::new(&model, &task).and_then(|mut p| p.solve(None, &mut |_| {})).unwrap_or_else(|e| panic!("{e}"));
+    let plan =
+        Planner::new(&model, &task).and_then(|mut p| p.solve(None, &mut |_| {})).unwrap_or_else(|e| panic!("{e}"));
     let mut runner = MpcRunner::new(&model, &task, &plan, MpcConfig::default()).unwrap_or_else(|e| panic!("{e}"));
     let arms = [0.01; MAX_ARM];
     let mut counts = Vec::with_capacity(16);

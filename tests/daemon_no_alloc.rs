@@ -3,7 +3,6 @@
 //! and the jitter statistics touch no heap once started. A counting global allocator wraps
 //! `System`, per thread so the log writer thread and other tests do not disturb it.
 
-
 use ballbot::config::Config;
 use ballbot::daemon::core::{EeTarget, Target, TickInputs};
 use ballbot::daemon::rt::{Clock, JitterStats, MonotonicClock};
@@ -21,7 +20,8 @@ fn the_control_thread_allocates_nothing_per_tick() {
     let mut core = sim_core(&config).unwrap_or_else(|e| panic!("{e}"));
     let dir = std::env::temp_dir().join(format!("ballbotd-noalloc-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
-    let (mut sink, writer) = log::start(&dir.join("t.mcap"), ballbot::config::DEFAULT_TOML, 64, 4096).unwrap_or_else(|e| panic!("{e}"));
+    let (mut sink, writer) =
+        log::start(&dir.join("t.mcap"), ballbot::config::DEFAULT_TOML, 64, 4096).unwrap_or_else(|e| panic!("{e}"));
     let mut clock = MonotonicClock::start();
     let mut jitter = JitterStats::default();
     let mut tick = |k: u64, inputs: &TickInputs| {
@@ -45,8 +45,24 @@ fn the_control_thread_allocates_nothing_per_tick() {
             800 => TickInputs { target: Some(Target { ball: [f64::NAN, 0.0], yaw: 0.0 }), ..TickInputs::default() },
             900 => TickInputs { overrun: true, ..TickInputs::default() },
             // An end-effector target: the right arm switches to task space; a refused one.
-            1000 => TickInputs { ee: Some(EeTarget { hand: ballbot_arms::Arm::Right, position: [0.1, -0.25, 0.8], orientation: [0.0, 0.0, 0.0, 1.0], duration: 1.0 }), ..TickInputs::default() },
-            1100 => TickInputs { ee: Some(EeTarget { hand: ballbot_arms::Arm::Left, position: [0.1, 0.25, 0.8], orientation: [0.0, 0.0, 0.0, 2.0], duration: 1.0 }), ..TickInputs::default() },
+            1000 => TickInputs {
+                ee: Some(EeTarget {
+                    hand: ballbot_arms::Arm::Right,
+                    position: [0.1, -0.25, 0.8],
+                    orientation: [0.0, 0.0, 0.0, 1.0],
+                    duration: 1.0,
+                }),
+                ..TickInputs::default()
+            },
+            1100 => TickInputs {
+                ee: Some(EeTarget {
+                    hand: ballbot_arms::Arm::Left,
+                    position: [0.1, 0.25, 0.8],
+                    orientation: [0.0, 0.0, 0.0, 2.0],
+                    duration: 1.0,
+                }),
+                ..TickInputs::default()
+            },
             2500 => TickInputs { request: Some(Request::Stop), ..TickInputs::default() },
             _ => TickInputs::default(),
         };

@@ -42,7 +42,11 @@ fn config(task: &str, thread: bool, deadline_ms: f64) -> Config {
 fn ticks(core: &mut Core<SimTransport>, from: u64, n: u64) -> Vec<Record> {
     (from..from + n)
         .map(|k| {
-            let inputs = if k == 0 { TickInputs { request: Some(Request::Balance), ..TickInputs::default() } } else { TickInputs::default() };
+            let inputs = if k == 0 {
+                TickInputs { request: Some(Request::Balance), ..TickInputs::default() }
+            } else {
+                TickInputs::default()
+            };
             core.tick(&inputs).unwrap_or_else(|e| panic!("tick {k}: {e}"))
         })
         .collect()
@@ -75,7 +79,10 @@ fn wb_near_ee_in_tick_reaches_its_target_and_is_deterministic() {
     let (records, counts, phase) = go();
     let last = records.last().unwrap_or_else(|| panic!("no ticks"));
     let error = hand_error(last);
-    println!("in-tick wb-near-ee: {counts:?}, final right hand error {error:.4} m, tilt max {:.2} deg", tilt_max_deg(&records));
+    println!(
+        "in-tick wb-near-ee: {counts:?}, final right hand error {error:.4} m, tilt max {:.2} deg",
+        tilt_max_deg(&records)
+    );
     assert_eq!(phase, Phase::Done);
     assert_eq!(last.mode, Mode::Balancing);
     assert!(counts.requested >= 39, "{counts:?}");
@@ -83,7 +90,10 @@ fn wb_near_ee_in_tick_reaches_its_target_and_is_deterministic() {
     assert!(error < 0.05, "final hand {:?}", last.hands[1]);
     assert!(tilt_max_deg(&records) < 8.0);
     let (again, _, _) = go();
-    assert!(records.iter().zip(&again).all(|(a, b)| a.command == b.command && a.frame == b.frame), "in-tick runs are bit-identical");
+    assert!(
+        records.iter().zip(&again).all(|(a, b)| a.command == b.command && a.frame == b.frame),
+        "in-tick runs are bit-identical"
+    );
 }
 
 #[test]
@@ -96,7 +106,8 @@ fn wb_near_ee_with_the_mpc_thread_on_the_paced_daemon_loop() {
     c.supervisor.mpc_fault_streak = 1_000_000;
     let mut core = sim_core(&c).unwrap_or_else(|e| panic!("{e}"));
     let stop = AtomicBool::new(false);
-    let opts = LoopOptions { duration: Some(6.5), pace: true, stop: &stop, notifier: None, status: None, services: None };
+    let opts =
+        LoopOptions { duration: Some(6.5), pace: true, stop: &stop, notifier: None, status: None, services: None };
     let summary = run(&mut core, &c, &mut MonotonicClock::start(), None, opts).unwrap_or_else(|e| panic!("{e}"));
     let wb = core.take_wholebody().unwrap_or_else(|| panic!("no whole-body task"));
     let counts = *wb.counts();
@@ -125,12 +136,21 @@ fn late_mpc_steps_fall_back_to_station_keeping() {
     let late = faults(&records, Fault::MpcDeadline);
     let fallback = records
         .iter()
-        .find_map(|r| r.events.iter().flatten().find(|e| matches!(e.kind, EventKind::Mode { to: Mode::StationKeeping, .. })).map(|e| (r.tick, e.kind)))
+        .find_map(|r| {
+            r.events
+                .iter()
+                .flatten()
+                .find(|e| matches!(e.kind, EventKind::Mode { to: Mode::StationKeeping, .. }))
+                .map(|e| (r.tick, e.kind))
+        })
         .unwrap_or_else(|| panic!("no station keeping; late at {late:?}"));
     let wb = core.wholebody().unwrap_or_else(|| panic!("no whole-body task"));
     let start = wb.counts().started_tick.unwrap_or_else(|| panic!("never started"));
     println!("late steps at ticks {late:?}; plan start {start}; station keeping at {fallback:?}");
-    assert_eq!(fallback.1, EventKind::Mode { from: Mode::Balancing, to: Mode::StationKeeping, cause: Cause::Fault(Fault::MpcDeadline) });
+    assert_eq!(
+        fallback.1,
+        EventKind::Mode { from: Mode::Balancing, to: Mode::StationKeeping, cause: Cause::Fault(Fault::MpcDeadline) }
+    );
     // The streak of 3 (the default): three consecutive knots, each late one tick after it
     // began. Normally knots 0, 1 and 2; a loaded machine that stalls this loop for a whole
     // MPC step lets an early one arrive in time, and the streak starts a knot later.
@@ -139,7 +159,12 @@ fn late_mpc_steps_fall_back_to_station_keeping() {
     let first = late.first().map_or(0, |&k| k.saturating_sub(start + 1) / knot);
     assert!(first <= 3, "knot {first} is the first late one: {late:?}");
     assert_eq!(late, (first..first + 3).map(|k| start + k * knot + 1).collect::<Vec<_>>());
-    assert_eq!(fallback.0, start + (first + 2) * knot + 1, "fallback {:.3} s after the plan began", (fallback.0 - start) as f64 * PERIOD);
+    assert_eq!(
+        fallback.0,
+        start + (first + 2) * knot + 1,
+        "fallback {:.3} s after the plan began",
+        (fallback.0 - start) as f64 * PERIOD
+    );
     assert_eq!(wb.phase(), Phase::Dropped);
     // Station keeping holds the ball where it was.
     let at = records.iter().position(|r| r.tick == fallback.0).unwrap_or_else(|| panic!("tick"));
@@ -154,7 +179,9 @@ fn late_mpc_steps_fall_back_to_station_keeping() {
     assert!(after.ball_error() < 0.05, "ball {:?} kept near {held:?}", after.ball);
     assert!(tilt_max_deg(&records) < 8.0);
     // A `balance` request resumes balancing; the plan stays dropped.
-    let r = core.tick(&TickInputs { request: Some(Request::Balance), ..TickInputs::default() }).unwrap_or_else(|e| panic!("{e}"));
+    let r = core
+        .tick(&TickInputs { request: Some(Request::Balance), ..TickInputs::default() })
+        .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(r.mode, Mode::Balancing);
     assert_eq!(core.supervisor().counts().mpc_late, 3);
 }
@@ -181,10 +208,10 @@ fn a_late_step_below_the_streak_keeps_the_plan_and_balancing() {
 #[test]
 fn failed_mpc_steps_keep_the_last_plan_and_fall_back_to_station_keeping() {
     let _machine = shared();
-    use ballbot::scenario::stack::{BallbotStack, StackConfig};
-    use ballbot::supervisor::{Limits, Supervisor};
     use ballbot::daemon::wholebody::WholeBodyRun;
     use ballbot::executive::Supervise;
+    use ballbot::scenario::stack::{BallbotStack, StackConfig};
+    use ballbot::supervisor::{Limits, Supervisor};
     use ballbot_io::{ActuatorCommand, DriverLinks, LinkStats, SensorFrame};
     use ballbot_sim::Variant;
 
@@ -212,20 +239,47 @@ fn failed_mpc_steps_keep_the_last_plan_and_fall_back_to_station_keeping() {
         }
         // As in the daemon's tick: the plan first, then the supervised executive tick.
         wb.drive(k, &frame, [0.0; 2], &mut stack, &mut sup);
-        let ok = sup.admit(k, Some(&SensorFrame { arm_position: [0.0; 14], ..frame }), &LinkStats::default(), &DriverLinks::default());
+        let ok = sup.admit(
+            k,
+            Some(&SensorFrame { arm_position: [0.0; 14], ..frame }),
+            &LinkStats::default(),
+            &DriverLinks::default(),
+        );
         let mut cmd = ActuatorCommand::default();
         sup.supervise(k, &frame, &mut cmd, ok);
         events.extend(sup.events().iter().copied());
         sup.clear_events();
     }
-    let failed: Vec<u64> = events.iter().filter(|e| e.kind == EventKind::Fault { fault: Fault::MpcFailed, count: 1 }).map(|e| e.tick).collect();
-    let fallback = events.iter().find(|e| matches!(e.kind, EventKind::Mode { to: Mode::StationKeeping, .. })).unwrap_or_else(|| panic!("no station keeping: {events:?}"));
+    let failed: Vec<u64> = events
+        .iter()
+        .filter(|e| e.kind == EventKind::Fault { fault: Fault::MpcFailed, count: 1 })
+        .map(|e| e.tick)
+        .collect();
+    let fallback = events
+        .iter()
+        .find(|e| matches!(e.kind, EventKind::Mode { to: Mode::StationKeeping, .. }))
+        .unwrap_or_else(|| panic!("no station keeping: {events:?}"));
     let start = wb.counts().started_tick.unwrap_or_else(|| panic!("never started"));
     println!("failed steps at {failed:?}, plan start {start}, station keeping at {}", fallback.tick);
     assert_eq!(failed, vec![start + 2 * knot, start + 3 * knot, start + 4 * knot]);
-    assert_eq!(fallback.kind, EventKind::Mode { from: Mode::Balancing, to: Mode::StationKeeping, cause: Cause::Fault(Fault::MpcFailed) });
+    assert_eq!(
+        fallback.kind,
+        EventKind::Mode { from: Mode::Balancing, to: Mode::StationKeeping, cause: Cause::Fault(Fault::MpcFailed) }
+    );
     assert_eq!(fallback.tick, start + 4 * knot);
-    assert_eq!(*wb.counts(), ballbot::daemon::wholebody::RunCounts { requested: 5, on_time: 2, late: 0, failed: 3, used: 2, started_tick: Some(start), done_tick: None, dropped_tick: Some(start + 4 * knot) });
+    assert_eq!(
+        *wb.counts(),
+        ballbot::daemon::wholebody::RunCounts {
+            requested: 5,
+            on_time: 2,
+            late: 0,
+            failed: 3,
+            used: 2,
+            started_tick: Some(start),
+            done_tick: None,
+            dropped_tick: Some(start + 4 * knot)
+        }
+    );
     // The plan in use stayed the last valid one (knot 1's) until the fallback.
     assert_eq!(wb.current().map(|p| p.knot), Some(1));
     assert_eq!(sup.mode(), Mode::StationKeeping);
@@ -236,12 +290,15 @@ fn failed_mpc_steps_keep_the_last_plan_and_fall_back_to_station_keeping() {
 fn logged_and_replayed(thread: bool) -> (ballbot::daemon::replay::ReplayReport, u64, Option<Phase>, u64) {
     use ballbot::daemon::log;
     use ballbot::daemon::rt::SimClock;
-    let text = ballbot::config::DEFAULT_TOML.replace("task = \"\"", "task = \"wb-near-ee\"").replace("enabled = true", "enabled = false");
+    let text = ballbot::config::DEFAULT_TOML
+        .replace("task = \"\"", "task = \"wb-near-ee\"")
+        .replace("enabled = true", "enabled = false");
     // On the wall clock a loaded machine can make a streak of overruns or late steps, and
     // the fallback to station keeping that follows is logged and replayed like any plan; this
     // test is about the replay of handed-over plans, so the streaks are set out of reach.
     let text = if thread {
-        text.replace("overrun_streak = 10", "overrun_streak = 1000000").replace("mpc_fault_streak = 3", "mpc_fault_streak = 1000000")
+        text.replace("overrun_streak = 10", "overrun_streak = 1000000")
+            .replace("mpc_fault_streak = 3", "mpc_fault_streak = 1000000")
     } else {
         text.replace("mpc_thread = true", "mpc_thread = false")
     };
@@ -256,9 +313,14 @@ fn logged_and_replayed(thread: bool) -> (ballbot::daemon::replay::ReplayReport, 
     let (mut sink, writer) = log::start(&path, &text, 64, 8192).unwrap_or_else(|e| panic!("{e}"));
     let mut core = sim_core(&c).unwrap_or_else(|e| panic!("{e}"));
     let stop = AtomicBool::new(false);
-    let opts = LoopOptions { duration: Some(6.5), pace: true, stop: &stop, notifier: None, status: None, services: None };
+    let opts =
+        LoopOptions { duration: Some(6.5), pace: true, stop: &stop, notifier: None, status: None, services: None };
     // The MPC thread's plans arrive when its steps end: on the wall clock, not repeatably.
-    let summary = if thread { run(&mut core, &c, &mut MonotonicClock::start(), Some(&mut sink), opts) } else { run(&mut core, &c, &mut SimClock::default(), Some(&mut sink), opts) };
+    let summary = if thread {
+        run(&mut core, &c, &mut MonotonicClock::start(), Some(&mut sink), opts)
+    } else {
+        run(&mut core, &c, &mut SimClock::default(), Some(&mut sink), opts)
+    };
     let summary = summary.unwrap_or_else(|e| panic!("{e}"));
     let wb = core.take_wholebody();
     let phase = wb.as_ref().map(|w| w.phase());

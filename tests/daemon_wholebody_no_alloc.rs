@@ -31,7 +31,11 @@ fn the_control_thread_allocates_nothing_while_the_mpc_thread_plans() {
     let mut tick = |k: u64, core: &mut ballbot::daemon::core::Core<ballbot_io::SimTransport>| {
         clock.sleep_until(deadline);
         deadline += period_ns;
-        let inputs = if k == 0 { TickInputs { request: Some(Request::Balance), ..TickInputs::default() } } else { TickInputs::default() };
+        let inputs = if k == 0 {
+            TickInputs { request: Some(Request::Balance), ..TickInputs::default() }
+        } else {
+            TickInputs::default()
+        };
         core.tick(&inputs).unwrap_or_else(|e| panic!("tick {k}: {e}"))
     };
     // Up to balancing, before the plan starts.

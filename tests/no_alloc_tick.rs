@@ -7,7 +7,6 @@
 
 mod common;
 
-
 use ballbot_sim::Variant;
 use common::tick::replayed;
 

@@ -18,7 +18,14 @@ fn reduction(with: &Metrics, without: &Metrics) -> f64 {
 fn lift_10kg_2dof_keeps_station_within_the_thesis_figures() {
     let on = metrics("lift-10kg-2dof", &[]);
     let off = metrics("lift-10kg-2dof", &["com_compensation=false"]);
-    println!("lift-10kg-2dof: max {:.4} m, steady {:.4} m; without COM-lean {:.4} m; reduction {:.0}%; mass {:.2} kg", num(&on, "ball_error_max_m"), num(&on, "ball_error_steady_m"), num(&off, "ball_error_max_m"), reduction(&on, &off), num(&on, "mass_estimate_kg"));
+    println!(
+        "lift-10kg-2dof: max {:.4} m, steady {:.4} m; without COM-lean {:.4} m; reduction {:.0}%; mass {:.2} kg",
+        num(&on, "ball_error_max_m"),
+        num(&on, "ball_error_steady_m"),
+        num(&off, "ball_error_max_m"),
+        reduction(&on, &off),
+        num(&on, "mass_estimate_kg")
+    );
     assert!(!fell(&on));
     assert!(num(&on, "ball_error_max_m") <= 0.045);
     assert!(num(&on, "ball_error_steady_m") <= 0.02);
@@ -54,7 +61,12 @@ fn station_keeping_at_rest_stays_within_1_cm() {
 #[test]
 fn max_payload_2dof_carries_15_kg_leaning_back_6_2_deg() {
     let on = metrics("max-payload-2dof", &[]);
-    println!("max-payload-2dof: lean while carrying {:.3} deg, yaw {:.2} deg, max ball error {:.4} m", num(&on, "lean_carry_deg"), num(&on, "yaw_final_deg"), num(&on, "ball_error_max_m"));
+    println!(
+        "max-payload-2dof: lean while carrying {:.3} deg, yaw {:.2} deg, max ball error {:.4} m",
+        num(&on, "lean_carry_deg"),
+        num(&on, "yaw_final_deg"),
+        num(&on, "ball_error_max_m")
+    );
     assert!(!fell(&on));
     // 6.2 deg measured in the thesis; our arm tubes (0.5 kg each, massless in eq. 3.11) add 0.1.
     assert!((num(&on, "lean_carry_deg") - 6.2).abs() <= 0.2);
@@ -82,7 +94,10 @@ fn transport_handover_2dof_ball_within_2_cm_after_the_release() {
     for seed in 0..6 {
         let s = format!("seed={seed}");
         let on = metrics("transport-handover-2dof", &[&s]);
-        println!("transport-handover-2dof seed {seed}: {:.4} m after the release", num(&on, "ball_error_after_release_m"));
+        println!(
+            "transport-handover-2dof seed {seed}: {:.4} m after the release",
+            num(&on, "ball_error_after_release_m")
+        );
         assert!(!fell(&on));
         assert!(num(&on, "ball_error_after_release_m") <= 0.02);
     }
@@ -90,7 +105,11 @@ fn transport_handover_2dof_ball_within_2_cm_after_the_release() {
     // it: no controller keeps that within 2 cm. Over 2 s the ball PD cannot move the COM in time.
     let sudden = metrics("transport-handover-2dof", &["release_s=0"]);
     let quick = metrics("transport-handover-2dof", &["release_s=2"]);
-    println!("transport-handover-2dof: sudden {:.4} m, over 2 s {:.4} m", num(&sudden, "ball_error_after_release_m"), num(&quick, "ball_error_after_release_m"));
+    println!(
+        "transport-handover-2dof: sudden {:.4} m, over 2 s {:.4} m",
+        num(&sudden, "ball_error_after_release_m"),
+        num(&quick, "ball_error_after_release_m")
+    );
     assert!(!fell(&sudden) && num(&sudden, "ball_error_after_release_m") > 0.057);
 }
 
@@ -98,7 +117,12 @@ fn transport_handover_2dof_ball_within_2_cm_after_the_release() {
 fn lift_yaw_place_2dof_keeps_station_through_lift_yaw_and_set_down() {
     let on = metrics("lift-yaw-place-2dof", &[]);
     let off = metrics("lift-yaw-place-2dof", &["com_compensation=false"]);
-    println!("lift-yaw-place-2dof: max {:.4} m, yaw {:.2} deg; without COM-lean {:.4} m", num(&on, "ball_error_max_m"), num(&on, "yaw_final_deg"), num(&off, "ball_error_max_m"));
+    println!(
+        "lift-yaw-place-2dof: max {:.4} m, yaw {:.2} deg; without COM-lean {:.4} m",
+        num(&on, "ball_error_max_m"),
+        num(&on, "yaw_final_deg"),
+        num(&off, "ball_error_max_m")
+    );
     assert!(!fell(&on));
     assert!(num(&on, "ball_error_max_m") <= 0.045);
     assert!((num(&on, "yaw_final_deg") - 90.0).abs() <= 1.0);
@@ -109,7 +133,14 @@ fn lift_yaw_place_2dof_keeps_station_through_lift_yaw_and_set_down() {
 fn single_arm_extension_cuts_the_ball_error_as_the_thesis_reports() {
     let on = metrics("single-arm-extension", &[]);
     let off = metrics("single-arm-extension", &["com_compensation=false"]);
-    println!("single-arm-extension: max {:.4} m (steady x {:.4}, y {:.4}); without {:.4} m; reduction {:.0}%", num(&on, "ball_error_max_m"), num(&on, "ball_error_steady_x_m"), num(&on, "ball_error_steady_y_m"), num(&off, "ball_error_max_m"), reduction(&on, &off));
+    println!(
+        "single-arm-extension: max {:.4} m (steady x {:.4}, y {:.4}); without {:.4} m; reduction {:.0}%",
+        num(&on, "ball_error_max_m"),
+        num(&on, "ball_error_steady_x_m"),
+        num(&on, "ball_error_steady_y_m"),
+        num(&off, "ball_error_max_m"),
+        reduction(&on, &off)
+    );
     assert!(!fell(&on));
     assert!(reduction(&on, &off) >= 87.0);
     assert!(num(&on, "ball_error_steady_x_m") <= 0.15);
@@ -120,7 +151,13 @@ fn single_arm_extension_cuts_the_ball_error_as_the_thesis_reports() {
 fn double_arm_flexion_cuts_the_ball_error_as_the_thesis_reports() {
     let on = metrics("double-arm-flexion", &[]);
     let off = metrics("double-arm-flexion", &["com_compensation=false"]);
-    println!("double-arm-flexion: max {:.4} m, steady {:.4} m; without {:.4} m; reduction {:.0}%", num(&on, "ball_error_max_m"), num(&on, "ball_error_steady_m"), num(&off, "ball_error_max_m"), reduction(&on, &off));
+    println!(
+        "double-arm-flexion: max {:.4} m, steady {:.4} m; without {:.4} m; reduction {:.0}%",
+        num(&on, "ball_error_max_m"),
+        num(&on, "ball_error_steady_m"),
+        num(&off, "ball_error_max_m"),
+        reduction(&on, &off)
+    );
     assert!(!fell(&on));
     assert!(reduction(&on, &off) >= 85.0);
     assert!(num(&on, "ball_error_steady_m") <= 0.15);
@@ -130,12 +167,21 @@ fn double_arm_flexion_cuts_the_ball_error_as_the_thesis_reports() {
 fn choreography_keeps_the_ball_within_5_cm() {
     let on = metrics("choreography", &[]);
     let off = metrics("choreography", &["com_compensation=false"]);
-    println!("choreography: ball {:.4} m, lean {:.2} deg; without {:.4} m", num(&on, "ball_error_max_m"), num(&on, "lean_max_deg"), num(&off, "ball_error_max_m"));
+    println!(
+        "choreography: ball {:.4} m, lean {:.2} deg; without {:.4} m",
+        num(&on, "ball_error_max_m"),
+        num(&on, "lean_max_deg"),
+        num(&off, "ball_error_max_m")
+    );
     assert!(!fell(&on));
     assert!(num(&on, "ball_error_max_m") <= 0.05);
     assert!(num(&off, "ball_error_max_m") > 5.0 * num(&on, "ball_error_max_m"));
     // The lean is what balance needs for the poses: it peaks where the COM-lean phi_m does.
-    println!("choreography: lean {:.3} deg, COM-lean {:.3} deg", num(&on, "lean_max_deg"), num(&on, "com_lean_max_deg"));
+    println!(
+        "choreography: lean {:.3} deg, COM-lean {:.3} deg",
+        num(&on, "lean_max_deg"),
+        num(&on, "com_lean_max_deg")
+    );
     assert!((num(&on, "lean_max_deg") - num(&on, "com_lean_max_deg")).abs() <= 0.1);
 }
 
@@ -147,14 +193,24 @@ fn choreography_leans_at_most_2_deg() {
     for seed in 0..4 {
         let s = format!("seed={seed}");
         let on = metrics("choreography", &[&s]);
-        println!("choreography seed {seed}: lean {:.3} deg, COM-lean {:.3} deg, ball {:.4} m", num(&on, "lean_max_deg"), num(&on, "com_lean_max_deg"), num(&on, "ball_error_max_m"));
+        println!(
+            "choreography seed {seed}: lean {:.3} deg, COM-lean {:.3} deg, ball {:.4} m",
+            num(&on, "lean_max_deg"),
+            num(&on, "com_lean_max_deg"),
+            num(&on, "ball_error_max_m")
+        );
         assert!(num(&on, "com_lean_max_deg") <= 2.0);
         assert!(num(&on, "lean_max_deg") <= 2.0);
         assert!(num(&on, "ball_error_max_m") <= 0.05);
     }
     // The poses at full scale need 3 deg, and the lean follows them there too.
     let wide = metrics("choreography", &["amplitude=1"]);
-    println!("choreography at amplitude 1: lean {:.3} deg, COM-lean {:.3} deg, ball {:.4} m", num(&wide, "lean_max_deg"), num(&wide, "com_lean_max_deg"), num(&wide, "ball_error_max_m"));
+    println!(
+        "choreography at amplitude 1: lean {:.3} deg, COM-lean {:.3} deg, ball {:.4} m",
+        num(&wide, "lean_max_deg"),
+        num(&wide, "com_lean_max_deg"),
+        num(&wide, "ball_error_max_m")
+    );
     assert!(num(&wide, "com_lean_max_deg") > 2.5);
     assert!((num(&wide, "lean_max_deg") - num(&wide, "com_lean_max_deg")).abs() <= 0.1);
     assert!(num(&wide, "ball_error_max_m") <= 0.05);
@@ -183,7 +239,11 @@ fn lift_increasing_payload_leans_as_the_thesis_reports() {
     // fitted to its 15 kg lean of 4.6 deg. Its 21 kg lean of 5.3 deg is then a prediction.
     let on = metrics("lift-increasing-payload", &[]);
     let max = metrics("lift-increasing-payload", &["payload_kg=21"]);
-    println!("lift-increasing-payload: lean {:.3} deg at 15 kg, {:.3} deg at 21 kg", num(&on, "lean_steady_deg"), num(&max, "lean_steady_deg"));
+    println!(
+        "lift-increasing-payload: lean {:.3} deg at 15 kg, {:.3} deg at 21 kg",
+        num(&on, "lean_steady_deg"),
+        num(&max, "lean_steady_deg")
+    );
     assert!((num(&on, "lean_steady_deg").abs() - 4.6).abs() <= 0.1);
     assert!((num(&max, "lean_steady_deg").abs() - 5.3).abs() <= 0.2);
     // On every seed the estimate settles, and with it the lean.
@@ -191,13 +251,19 @@ fn lift_increasing_payload_leans_as_the_thesis_reports() {
     for seed in 1..=5 {
         let s = format!("seed={seed}");
         let m = metrics("lift-increasing-payload", &["payload_kg=21", &s]);
-        println!("  seed {seed}: lean {:.3} deg, estimate {:.2} kg, ball {:.4} m", num(&m, "lean_steady_deg"), num(&m, "mass_estimate_kg"), num(&m, "ball_error_max_m"));
+        println!(
+            "  seed {seed}: lean {:.3} deg, estimate {:.2} kg, ball {:.4} m",
+            num(&m, "lean_steady_deg"),
+            num(&m, "mass_estimate_kg"),
+            num(&m, "ball_error_max_m")
+        );
         assert!(!fell(&m) && num(&m, "ball_error_max_m") <= 0.2);
         assert!((num(&m, "mass_estimate_kg") - 21.0).abs() <= 0.5);
         assert!((num(&m, "lean_steady_deg").abs() - 5.3).abs() <= 0.2);
         // The static estimate (eq. 3.15) reads the body's accelerations as load: at 0.15 s it
         // closes a 1 Hz loop through the COM-lean and the forearm joint torques.
-        let fast = metrics("lift-increasing-payload", &["payload_kg=21", &s, "mass_filter_s=0.15", "payload_dynamics=false"]);
+        let fast =
+            metrics("lift-increasing-payload", &["payload_kg=21", &s, "mass_filter_s=0.15", "payload_dynamics=false"]);
         if (num(&fast, "mass_estimate_kg") - 21.0).abs() > 5.0 {
             oscillating += 1;
         }
@@ -221,7 +287,12 @@ fn same_seed_same_metrics_and_bad_overrides_are_named() {
     assert_eq!(a, b);
     let c = metrics("double-arm-flexion", &["duration_s=4", "seed=7"]);
     assert_ne!(a, c);
-    let bad = |o: &[&str]| run("double-arm-flexion", &o.iter().map(|s| s.to_string()).collect::<Vec<_>>(), &RunOptions::default()).err().map(|e| e.to_string()).unwrap_or_default();
+    let bad = |o: &[&str]| {
+        run("double-arm-flexion", &o.iter().map(|s| s.to_string()).collect::<Vec<_>>(), &RunOptions::default())
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default()
+    };
     assert!(bad(&["mass=3"]).contains("unknown parameter `mass`") && bad(&["mass=3"]).contains("elbow_deg"));
     assert!(bad(&["elbow_deg=lots"]).contains("must be a number"));
     assert!(bad(&["elbow_deg=500"]).contains("outside its range"));
@@ -233,7 +304,8 @@ fn same_seed_same_metrics_and_bad_overrides_are_named() {
 fn a_run_writes_an_mcap_log_and_a_png() {
     let dir = std::env::temp_dir().join(format!("ballbot-scenario-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
-    let options = RunOptions { mcap: Some(dir.join("run.mcap")), plot: Some(dir.join("run.png")), ..RunOptions::default() };
+    let options =
+        RunOptions { mcap: Some(dir.join("run.mcap")), plot: Some(dir.join("run.png")), ..RunOptions::default() };
     let out = run("single-arm-extension", &["duration_s=3".to_string()], &options).unwrap_or_else(|e| panic!("{e}"));
     let bytes = std::fs::read(dir.join("run.mcap")).unwrap_or_else(|e| panic!("{e}"));
     let png = std::fs::read(dir.join("run.png")).unwrap_or_else(|e| panic!("{e}"));

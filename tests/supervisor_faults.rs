@@ -145,7 +145,8 @@ fn core(injection: Injection, window: (u64, u64)) -> Core<Faulty> {
     // The robot starts standing on its legs.
     sim.deploy_legs();
     let inner = SimTransport::new(sim, PERIOD).unwrap_or_else(|e| panic!("{e}"));
-    let boards = DriverLinks { n: if injection == Injection::RightArmBoardSilence { 3 } else { 0 }, ..DriverLinks::default() };
+    let boards =
+        DriverLinks { n: if injection == Injection::RightArmBoardSilence { 3 } else { 0 }, ..DriverLinks::default() };
     let t = Faulty { inner, injection, window, tick: 0, link: LinkStats::default(), frozen: None, rng: 7, boards };
     Core::new(&config, t).unwrap_or_else(|e| panic!("{e}"))
 }
@@ -169,7 +170,12 @@ fn no_inputs(_: u64) -> TickInputs {
 
 /// First tick at or after `from` whose events change the mode to `to` for `cause`.
 fn reaction(records: &[Record], from: u64, to: Mode, cause: Cause) -> Option<u64> {
-    let hit = |r: &&Record| r.events.iter().flatten().any(|e| matches!(e.kind, EventKind::Mode { to: t, cause: c, .. } if t == to && c == cause));
+    let hit = |r: &&Record| {
+        r.events
+            .iter()
+            .flatten()
+            .any(|e| matches!(e.kind, EventKind::Mode { to: t, cause: c, .. } if t == to && c == cause))
+    };
     records.iter().filter(|r| r.tick >= from).find(hit).map(|r| r.tick)
 }
 
@@ -178,7 +184,10 @@ fn row(fault: &str, reaction: &str, ticks: u64) {
 }
 
 fn first_tilt_above(records: &[Record], deg: f64) -> u64 {
-    records.iter().find(|r| (r.frame.lean[0].cos() * r.frame.lean[1].cos()).acos().to_degrees() > deg).map_or(u64::MAX, |r| r.tick)
+    records
+        .iter()
+        .find(|r| (r.frame.lean[0].cos() * r.frame.lean[1].cos()).acos().to_degrees() > deg)
+        .map_or(u64::MAX, |r| r.tick)
 }
 
 fn max_tilt_deg(records: &[Record]) -> f64 {
@@ -203,16 +212,24 @@ fn the_robot_balances_unfaulted_and_the_run_is_deterministic() {
 fn driver_silence_ends_in_safe_stop_on_the_legs() {
     let mut c = core(Injection::Silence, (INJECT, INJECT + 100));
     let r = run(&mut c, INJECT + 400, no_inputs);
-    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::DriverSilence)).unwrap_or_else(|| panic!("no safe stop"));
+    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::DriverSilence))
+        .unwrap_or_else(|| panic!("no safe stop"));
     assert_eq!(k - INJECT, 19, "the 20th lost frame stops");
-    let rest = r.iter().filter(|x| x.tick >= k).all(|x| x.mode == Mode::SafeStop && x.legs_phase && x.command.drive == [0.0; 2]);
+    let rest = r
+        .iter()
+        .filter(|x| x.tick >= k)
+        .all(|x| x.mode == Mode::SafeStop && x.legs_phase && x.command.drive == [0.0; 2]);
     assert!(rest);
     assert_eq!(r.last().map(|x| x.frame.legs_deployed), Some(1));
     // While frames were lost the last command went out again.
     let lost = r.iter().find(|x| x.tick == INJECT).unwrap_or_else(|| panic!("no tick"));
     let before = r.iter().find(|x| x.tick == INJECT - 1).unwrap_or_else(|| panic!("no tick"));
     assert!(!lost.received && lost.command.drive == before.command.drive);
-    row("driver silence (20 frames lost in a row)", "safe stop, legs down at once (no sensors to hold station on)", k - INJECT + 1);
+    row(
+        "driver silence (20 frames lost in a row)",
+        "safe stop, legs down at once (no sensors to hold station on)",
+        k - INJECT + 1,
+    );
 }
 
 #[test]
@@ -232,17 +249,31 @@ fn a_five_percent_frame_loss_is_counted_and_ridden_through() {
 fn a_silent_joint_board_holds_station_on_the_base_sensors_then_lowers_the_legs() {
     let mut c = core(Injection::RightArmBoardSilence, (INJECT, INJECT + 100));
     let r = run(&mut c, INJECT + 700, no_inputs);
-    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::JointDriverSilence)).unwrap_or_else(|| panic!("no safe stop"));
+    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::JointDriverSilence))
+        .unwrap_or_else(|| panic!("no safe stop"));
     assert_eq!(k - INJECT, 19, "the board's 20th lost frame stops");
     let at = r.iter().find(|x| x.tick == k).unwrap_or_else(|| panic!("no tick"));
-    assert!(at.events.iter().flatten().any(|e| e.kind == EventKind::Driver { driver: 2, fault: Fault::JointDriverSilence, count: 1 }), "the board is named");
-    assert!(r.iter().filter(|x| x.tick >= INJECT && x.tick <= k).all(|x| x.fresh), "the controllers ran on the base's frames throughout");
+    assert!(
+        at.events
+            .iter()
+            .flatten()
+            .any(|e| e.kind == EventKind::Driver { driver: 2, fault: Fault::JointDriverSilence, count: 1 }),
+        "the board is named"
+    );
+    assert!(
+        r.iter().filter(|x| x.tick >= INJECT && x.tick <= k).all(|x| x.fresh),
+        "the controllers ran on the base's frames throughout"
+    );
     let hold = reaction(&r, k, Mode::SafeStop, Cause::HoldDone).unwrap_or_else(|| panic!("no legs"));
     assert_eq!(hold - k, 500, "hold_s = 1 s");
     assert_eq!(r.last().map(|x| x.frame.legs_deployed), Some(1));
     assert!(max_tilt_deg(&r) < 2.0);
     assert_eq!(c.supervisor().counts().lost, 100);
-    row("one joint board silent (20 frames lost in a row)", "safe stop: hold station 1 s on the base's sensors, then legs", k - INJECT + 1);
+    row(
+        "one joint board silent (20 frames lost in a row)",
+        "safe stop: hold station 1 s on the base's sensors, then legs",
+        k - INJECT + 1,
+    );
 }
 
 #[test]
@@ -256,7 +287,8 @@ fn a_single_nan_reading_is_skipped_and_a_persistent_one_stops() {
 
     let mut c = core(Injection::ImuNan, (INJECT, u64::MAX));
     let r = run(&mut c, INJECT + 100, no_inputs);
-    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::DriverSilence)).unwrap_or_else(|| panic!("no safe stop"));
+    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::DriverSilence))
+        .unwrap_or_else(|| panic!("no safe stop"));
     assert_eq!(k - INJECT, 19);
     assert!(r.iter().all(|x| x.command.is_finite()));
     row("IMU NaN", "frame not acted on (last command reused); persistent: safe stop, legs", k - INJECT + 1);
@@ -267,7 +299,8 @@ fn an_out_of_range_imu_reading_is_not_acted_on() {
     let mut c = core(Injection::ImuOutOfRange, (INJECT, u64::MAX));
     let r = run(&mut c, INJECT + 100, no_inputs);
     assert!(r.iter().find(|x| x.tick == INJECT).is_some_and(|x| !x.fresh && x.has_fault(Fault::ImuOutOfRange)));
-    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::DriverSilence)).unwrap_or_else(|| panic!("no safe stop"));
+    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::DriverSilence))
+        .unwrap_or_else(|| panic!("no safe stop"));
     assert_eq!(k - INJECT, 19);
     row("IMU out of range (rate 50 rad/s)", "frame not acted on; persistent: safe stop, legs", k - INJECT + 1);
 }
@@ -276,7 +309,8 @@ fn an_out_of_range_imu_reading_is_not_acted_on() {
 fn a_stuck_imu_stops_on_the_legs() {
     let mut c = core(Injection::ImuStuck, (INJECT, u64::MAX));
     let r = run(&mut c, INJECT + 200, no_inputs);
-    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::ImuStuck)).unwrap_or_else(|| panic!("no safe stop"));
+    let k =
+        reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::ImuStuck)).unwrap_or_else(|| panic!("no safe stop"));
     // 25 identical readings: the first frozen one plus 24 repeats.
     assert_eq!(k - INJECT, 24);
     assert!(r.iter().filter(|x| x.tick >= k).all(|x| x.legs_phase));
@@ -294,7 +328,10 @@ fn forged_replayed_and_corrupt_frames_are_counted_and_change_nothing() {
         assert_eq!(a.command, b.command, "tick {}", a.tick);
         assert_eq!(a.mode, b.mode);
     }
-    assert!(r.iter().filter(|x| x.tick >= INJECT && x.tick < INJECT + 250).all(|x| x.has_fault(Fault::ForeignFrame) && x.has_fault(Fault::ReplayedFrame)));
+    assert!(r
+        .iter()
+        .filter(|x| x.tick >= INJECT && x.tick < INJECT + 250)
+        .all(|x| x.has_fault(Fault::ForeignFrame) && x.has_fault(Fault::ReplayedFrame)));
     row("forged / replayed / corrupt frames", "counted, ignored, logged; commands bit-identical", 0);
 }
 
@@ -304,22 +341,34 @@ fn a_push_beyond_the_lean_limit_stops_safely() {
     // saturating its drives.
     let mut c = core(Injection::ShoulderPush([55.0, 0.0, 0.0, 0.0, 0.0, 0.0], 3.0), (INJECT, INJECT + 1));
     let r = run(&mut c, INJECT + 1500, no_inputs);
-    let modes: Vec<_> = r.iter().flat_map(|x| x.events.iter().flatten().filter(|e| matches!(e.kind, EventKind::Mode { .. })).copied()).collect();
-    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::LeanLimit)).unwrap_or_else(|| panic!("no safe stop; max tilt {:.1} deg; {modes:?}", max_tilt_deg(&r)));
+    let modes: Vec<_> = r
+        .iter()
+        .flat_map(|x| x.events.iter().flatten().filter(|e| matches!(e.kind, EventKind::Mode { .. })).copied())
+        .collect();
+    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::LeanLimit))
+        .unwrap_or_else(|| panic!("no safe stop; max tilt {:.1} deg; {modes:?}", max_tilt_deg(&r)));
     let hold = reaction(&r, k, Mode::SafeStop, Cause::HoldDone).unwrap_or_else(|| panic!("no legs"));
     assert_eq!(hold - k, 500, "hold_s = 1 s");
     assert_eq!(r.last().map(|x| x.frame.legs_deployed), Some(1));
     let cross = first_tilt_above(&r, 8.0);
     assert_eq!(k, cross, "the tick that reads the tilt reacts");
-    row("lean beyond 8 deg (steady 2 x 55 N at the shoulders)", "safe stop: hold station 1 s, then legs", k - cross + 1);
+    row(
+        "lean beyond 8 deg (steady 2 x 55 N at the shoulders)",
+        "safe stop: hold station 1 s, then legs",
+        k - cross + 1,
+    );
 }
 
 #[test]
 fn a_tilt_beyond_the_estop_angle_cuts_the_torques() {
     let mut c = core(Injection::Push([1500.0, 0.0, 0.0, 0.0, 0.0, 0.0], 0.2), (INJECT, INJECT + 1));
     let r = run(&mut c, INJECT + 500, no_inputs);
-    let k = reaction(&r, INJECT, Mode::EStop, Cause::Fault(Fault::LeanEStop)).unwrap_or_else(|| panic!("no e-stop; max tilt {:.1} deg", max_tilt_deg(&r)));
-    assert!(r.iter().filter(|x| x.tick >= k).all(|x| x.command.drive == [0.0; 2] && x.command.arm.iter().all(|&a| a == 0.0)));
+    let k = reaction(&r, INJECT, Mode::EStop, Cause::Fault(Fault::LeanEStop))
+        .unwrap_or_else(|| panic!("no e-stop; max tilt {:.1} deg", max_tilt_deg(&r)));
+    assert!(r
+        .iter()
+        .filter(|x| x.tick >= k)
+        .all(|x| x.command.drive == [0.0; 2] && x.command.arm.iter().all(|&a| a == 0.0)));
     let cross = first_tilt_above(&r, 15.0);
     assert_eq!(k, cross, "the tick that reads the tilt reacts");
     row("tilt beyond 15 deg (1500 N push for 0.2 s)", "e-stop: every torque cut, legs down", k - cross + 1);
@@ -330,8 +379,10 @@ fn a_sustained_yaw_torque_saturates_and_stops() {
     // 120 N m about the vertical for 1 s: the 40 N m yaw motor cannot hold it.
     let mut c = core(Injection::Push([0.0, 0.0, 0.0, 0.0, 0.0, 120.0], 1.0), (INJECT, INJECT + 1));
     let r = run(&mut c, INJECT + 500, no_inputs);
-    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::TorqueSaturation)).unwrap_or_else(|| panic!("no safe stop"));
-    let first = r.iter().find(|x| x.tick >= INJECT && x.command.yaw.abs() >= 0.999 * 40.0).map(|x| x.tick).unwrap_or(INJECT);
+    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::TorqueSaturation))
+        .unwrap_or_else(|| panic!("no safe stop"));
+    let first =
+        r.iter().find(|x| x.tick >= INJECT && x.command.yaw.abs() >= 0.999 * 40.0).map(|x| x.tick).unwrap_or(INJECT);
     assert_eq!(k - first, 49, "50 saturated ticks");
     row("torque saturation (yaw held at 40 N m, 50 ticks)", "safe stop: hold station, then legs", k - first + 1);
 }
@@ -339,11 +390,18 @@ fn a_sustained_yaw_torque_saturates_and_stops() {
 #[test]
 fn an_overrun_streak_stops_safely() {
     let mut c = core(Injection::None, (0, 0));
-    let r = run(&mut c, INJECT + 100, |k| TickInputs { overrun: (INJECT..INJECT + 10).contains(&k), ..TickInputs::default() });
-    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::OverrunStreak)).unwrap_or_else(|| panic!("no safe stop"));
+    let r = run(&mut c, INJECT + 100, |k| TickInputs {
+        overrun: (INJECT..INJECT + 10).contains(&k),
+        ..TickInputs::default()
+    });
+    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::OverrunStreak))
+        .unwrap_or_else(|| panic!("no safe stop"));
     assert_eq!(k - INJECT, 9);
     let mut c = core(Injection::None, (0, 0));
-    let r = run(&mut c, INJECT + 100, |k| TickInputs { overrun: (INJECT..INJECT + 9).contains(&k), ..TickInputs::default() });
+    let r = run(&mut c, INJECT + 100, |k| TickInputs {
+        overrun: (INJECT..INJECT + 9).contains(&k),
+        ..TickInputs::default()
+    });
     assert_eq!(r.last().map(|x| x.mode), Some(Mode::Balancing), "9 overruns are not a streak of 10");
     assert_eq!(c.supervisor().counts().overruns, 9);
     row("overrun streak (10 ticks late)", "safe stop: hold station, then legs", k - INJECT + 1);
@@ -353,10 +411,25 @@ fn an_overrun_streak_stops_safely() {
 fn bad_commands_are_refused_with_a_reason_and_change_nothing() {
     let clean = run(&mut core(Injection::None, (0, 0)), INJECT + 10, no_inputs);
     let mut c = core(Injection::None, (0, 0));
-    let bad = [Target { ball: [f64::NAN, 0.0], yaw: 0.0 }, Target { ball: [9.0, 0.0], yaw: 0.0 }, Target { ball: [0.0; 2], yaw: f64::INFINITY }];
-    let r = run(&mut c, INJECT + 10, |k| TickInputs { target: bad.get(k.saturating_sub(INJECT) as usize).copied().filter(|_| k >= INJECT), ..TickInputs::default() });
-    let results: Vec<_> = r.iter().filter(|x| x.tick >= INJECT && x.tick < INJECT + 3).map(|x| x.input_result).collect();
-    assert_eq!(results, [Some(CommandError::NonFinite { field: "ball" }), Some(CommandError::OutOfRange), Some(CommandError::NonFinite { field: "yaw" })]);
+    let bad = [
+        Target { ball: [f64::NAN, 0.0], yaw: 0.0 },
+        Target { ball: [9.0, 0.0], yaw: 0.0 },
+        Target { ball: [0.0; 2], yaw: f64::INFINITY },
+    ];
+    let r = run(&mut c, INJECT + 10, |k| TickInputs {
+        target: bad.get(k.saturating_sub(INJECT) as usize).copied().filter(|_| k >= INJECT),
+        ..TickInputs::default()
+    });
+    let results: Vec<_> =
+        r.iter().filter(|x| x.tick >= INJECT && x.tick < INJECT + 3).map(|x| x.input_result).collect();
+    assert_eq!(
+        results,
+        [
+            Some(CommandError::NonFinite { field: "ball" }),
+            Some(CommandError::OutOfRange),
+            Some(CommandError::NonFinite { field: "yaw" })
+        ]
+    );
     assert_eq!(c.supervisor().counts().bad_commands, 3);
     for (a, b) in clean.iter().zip(&r) {
         assert_eq!(a.command, b.command);
@@ -364,7 +437,10 @@ fn bad_commands_are_refused_with_a_reason_and_change_nothing() {
     // A target while on the legs is refused too; a good one while balancing is taken, and the
     // reference reaches it by a planned move, not a step.
     let mut c = core(Injection::None, (0, 0));
-    let r = run(&mut c, 2600, |k| TickInputs { target: (k == 10 || k == 599).then_some(Target { ball: [0.2, 0.0], yaw: 0.0 }), ..TickInputs::default() });
+    let r = run(&mut c, 2600, |k| TickInputs {
+        target: (k == 10 || k == 599).then_some(Target { ball: [0.2, 0.0], yaw: 0.0 }),
+        ..TickInputs::default()
+    });
     assert_eq!(r.get(10).and_then(|x| x.input_result), Some(CommandError::NotBalancing));
     assert_eq!(r.get(599).map(|x| x.input_result), Some(None));
     let refs: Vec<f64> = r.iter().skip(599).map(|x| x.ball_ref[0]).collect();
@@ -385,7 +461,9 @@ fn a_stop_holds_station_where_the_ball_is_then_lowers_the_legs() {
         r.push(c.tick(&TickInputs::default()).unwrap_or_else(|e| panic!("{e}")));
     }
     let stop = r.len() as u64;
-    r.push(c.tick(&TickInputs { request: Some(Request::Stop), ..TickInputs::default() }).unwrap_or_else(|e| panic!("{e}")));
+    r.push(
+        c.tick(&TickInputs { request: Some(Request::Stop), ..TickInputs::default() }).unwrap_or_else(|e| panic!("{e}")),
+    );
     r.extend((0..900).map(|_| c.tick(&TickInputs::default()).unwrap_or_else(|e| panic!("{e}"))));
     let at_stop = r.get(stop as usize).unwrap_or_else(|| panic!("no tick"));
     assert_eq!(at_stop.mode, Mode::SafeStop);

@@ -2,7 +2,6 @@
 //! not touch the heap: a counting global allocator around 1000 ticks of the stack (estimate,
 //! balance, both arms every tick) on sensor frames recorded from a closed-loop run.
 
-
 use ballbot::executive::{ControlStack, Executive, Schedule};
 use ballbot::scenario::stack::{BallbotStack, StackConfig};
 use ballbot::scenario::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig};

@@ -22,7 +22,11 @@ fn hand(name: &str, m: &Metrics) {
 fn weigh(overrides: &[&str]) -> Metrics {
     let m = metrics("wrench-estimate", overrides);
     let est: Vec<f64> = (1..=6).map(|k| num(&m, &format!("mass_{k}_estimate_kg"))).collect();
-    println!("wrench-estimate {overrides:?}: estimates {est:.3?} kg; error worst {:.2}%, mean {:.2}%", num(&m, "force_error_max_pct"), num(&m, "force_error_mean_pct"));
+    println!(
+        "wrench-estimate {overrides:?}: estimates {est:.3?} kg; error worst {:.2}%, mean {:.2}%",
+        num(&m, "force_error_max_pct"),
+        num(&m, "force_error_mean_pct")
+    );
     m
 }
 
@@ -98,7 +102,12 @@ fn flag(m: &Metrics, key: &str) -> bool {
 fn posture_under_push_holds_orientation_and_the_yaw_phase_within_the_thesis_figures() {
     let m = metrics("posture-under-push", &[]);
     hand("posture-under-push", &m);
-    println!("posture-under-push: rot x/y max {:.4} rad; yaw phase {:.4} m / {:.4} rad", num(&m, "ee_rot_error_xy_max_rad"), num(&m, "ee_pos_error_yaw_max_m"), num(&m, "ee_rot_error_yaw_max_rad"));
+    println!(
+        "posture-under-push: rot x/y max {:.4} rad; yaw phase {:.4} m / {:.4} rad",
+        num(&m, "ee_rot_error_xy_max_rad"),
+        num(&m, "ee_pos_error_yaw_max_m"),
+        num(&m, "ee_rot_error_yaw_max_rad")
+    );
     assert!(!fell(&m));
     // The pushes move the ball +-0.2 m as in Fig. 5.8 (a).
     assert!((num(&m, "ball_error_max_m") - 0.2).abs() <= 0.03);
@@ -110,7 +119,11 @@ fn posture_under_push_holds_orientation_and_the_yaw_phase_within_the_thesis_figu
 #[test]
 fn posture_under_push_holds_the_hands_within_5_cm() {
     let m = metrics("posture-under-push", &[]);
-    println!("posture-under-push: hand error max {:.4} m, targets at most {:.3} reaches from the shoulders", num(&m, "ee_pos_error_max_m"), num(&m, "ee_target_reach_max"));
+    println!(
+        "posture-under-push: hand error max {:.4} m, targets at most {:.3} reaches from the shoulders",
+        num(&m, "ee_pos_error_max_m"),
+        num(&m, "ee_target_reach_max")
+    );
     // Thesis 5.4.2.2: within 0.05 m while the pushes move the ball +-0.2 m; the held targets
     // stay within the arms' reach of the moving shoulders.
     assert!(num(&m, "ee_target_reach_max") < 1.0);
@@ -118,7 +131,11 @@ fn posture_under_push_holds_the_hands_within_5_cm() {
     // Held 0.09 m farther forward (the objects' pose), the -x push carries the targets beyond the
     // reach, and no control law holds a hand there.
     let far = metrics("posture-under-push", &["shoulder_flexion_rad=0", "elbow_rad=1.8"]);
-    println!("posture-under-push, hands 0.52 m out: hand error max {:.4} m, targets at most {:.3} reaches", num(&far, "ee_pos_error_max_m"), num(&far, "ee_target_reach_max"));
+    println!(
+        "posture-under-push, hands 0.52 m out: hand error max {:.4} m, targets at most {:.3} reaches",
+        num(&far, "ee_pos_error_max_m"),
+        num(&far, "ee_target_reach_max")
+    );
     assert!(num(&far, "ee_target_reach_max") > 1.0);
     assert!(num(&far, "ee_pos_error_max_m") > 0.05);
 }
@@ -127,7 +144,12 @@ fn posture_under_push_holds_the_hands_within_5_cm() {
 fn wine_glass_neither_slides_nor_tips_while_pushed() {
     let m = metrics("wine-glass", &[]);
     hand("wine-glass", &m);
-    println!("wine-glass: contact force ratio {:.3} (limit {:.3}), apparent tilt {:.1} deg", num(&m, "glass_force_ratio_max"), num(&m, "glass_force_ratio_limit"), num(&m, "glass_tilt_max_deg"));
+    println!(
+        "wine-glass: contact force ratio {:.3} (limit {:.3}), apparent tilt {:.1} deg",
+        num(&m, "glass_force_ratio_max"),
+        num(&m, "glass_force_ratio_limit"),
+        num(&m, "glass_tilt_max_deg")
+    );
     assert!(!fell(&m));
     assert!(num(&m, "ball_error_max_m") >= 0.15, "the pushes must move the robot");
     assert!(flag(&m, "glass_stayed"));
@@ -141,7 +163,11 @@ fn wine_glass_neither_slides_nor_tips_while_pushed() {
 fn cup_circle_tracks_the_circle_with_the_cup_upright() {
     let m = metrics("cup-circle", &[]);
     hand("cup-circle", &m);
-    println!("cup-circle: radius error {:.4} m, cup tilt {:.1} deg", num(&m, "circle_radius_error_max_m"), num(&m, "cup_tilt_max_deg"));
+    println!(
+        "cup-circle: radius error {:.4} m, cup tilt {:.1} deg",
+        num(&m, "circle_radius_error_max_m"),
+        num(&m, "cup_tilt_max_deg")
+    );
     assert!(!fell(&m));
     assert!(num(&m, "circle_radius_error_max_m") <= 0.02);
     assert!(num(&m, "ee_rot_error_max_rad") <= 0.05);
@@ -152,7 +178,13 @@ fn cup_circle_tracks_the_circle_with_the_cup_upright() {
 fn box_pick_squeezes_lifts_and_holds_the_box_while_balancing() {
     let m = metrics("box-pick", &[]);
     hand("box-pick", &m);
-    println!("box-pick: lifted {:.3} m, squeeze {:.1} N (min while lifted {:.1} N, estimated {:.1} N)", num(&m, "box_lift_m"), num(&m, "squeeze_force_max_n"), num(&m, "squeeze_force_min_lifted_n"), num(&m, "squeeze_force_estimated_n"));
+    println!(
+        "box-pick: lifted {:.3} m, squeeze {:.1} N (min while lifted {:.1} N, estimated {:.1} N)",
+        num(&m, "box_lift_m"),
+        num(&m, "squeeze_force_max_n"),
+        num(&m, "squeeze_force_min_lifted_n"),
+        num(&m, "squeeze_force_estimated_n")
+    );
     assert!(!fell(&m));
     assert!(flag(&m, "box_held"));
     // Lifted by at least 80% of the 0.15 m (the hands sag under the box by weight / stiffness).
@@ -187,7 +219,12 @@ fn dumbbell_lift_stays_well_below_the_actuator_limits_and_tracks_the_motion() {
 #[test]
 fn box_pick_legs_lifts_the_box_with_both_arms_without_squashing_it() {
     let m = metrics("box-pick-legs", &[]);
-    println!("box-pick-legs: lifted {:.3} m, squeeze max {:.1} N (min while lifted {:.1} N)", num(&m, "box_lift_m"), num(&m, "squeeze_force_max_n"), num(&m, "squeeze_force_min_lifted_n"));
+    println!(
+        "box-pick-legs: lifted {:.3} m, squeeze max {:.1} N (min while lifted {:.1} N)",
+        num(&m, "box_lift_m"),
+        num(&m, "squeeze_force_max_n"),
+        num(&m, "squeeze_force_min_lifted_n")
+    );
     // Thesis 4.6.1.3: both arms pick the box up (Fig. 4.23) ...
     assert!(flag(&m, "box_held"));
     assert!(num(&m, "box_lift_m") >= 0.8 * 0.15);

@@ -11,8 +11,16 @@ use metrics::{fell, metrics, num};
 /// Balance kept: no fall, and the robot at rest at the end (momentum near zero).
 fn assert_balanced(name: &str, m: &Metrics) {
     assert!(!fell(m), "{name} fell");
-    assert!(num(m, "final_linear_momentum_per_kg") < 0.05, "{name}: final COM speed {}", num(m, "final_linear_momentum_per_kg"));
-    assert!(num(m, "final_angular_momentum") < 2.0, "{name}: final angular momentum {}", num(m, "final_angular_momentum"));
+    assert!(
+        num(m, "final_linear_momentum_per_kg") < 0.05,
+        "{name}: final COM speed {}",
+        num(m, "final_linear_momentum_per_kg")
+    );
+    assert!(
+        num(m, "final_angular_momentum") < 2.0,
+        "{name}: final angular momentum {}",
+        num(m, "final_angular_momentum")
+    );
 }
 
 fn report(name: &str, m: &Metrics) {
@@ -40,7 +48,12 @@ fn wb_single_ee_free_arm_swings_or_body_leans() {
     report("wb-single-ee (left arm held)", &held);
     for (name, m) in [("free", &free), ("held", &held)] {
         // The plan's model carries the 5 kg in each hand once, as the simulated robot does.
-        assert!((num(m, "plan_mass_kg") - num(m, "robot_mass_kg")).abs() < 1e-9, "{name}: plan {} kg, robot {} kg", num(m, "plan_mass_kg"), num(m, "robot_mass_kg"));
+        assert!(
+            (num(m, "plan_mass_kg") - num(m, "robot_mass_kg")).abs() < 1e-9,
+            "{name}: plan {} kg, robot {} kg",
+            num(m, "plan_mass_kg"),
+            num(m, "robot_mass_kg")
+        );
         assert_balanced(name, m);
         assert!(num(m, "plan_target_error_m") < 0.01, "{name}: plan error {}", num(m, "plan_target_error_m"));
         assert!(num(m, "target_error_final_m") < 0.08, "{name}: final error {}", num(m, "target_error_final_m"));
@@ -84,7 +97,13 @@ fn wb_base_reaches_one_one_by_leaning() {
 fn wb_base_barely_moves_the_arms() {
     let held = metrics("wb-base", &[]);
     let free = metrics("wb-base", &["arm_posture_weight=0"]);
-    println!("wb-base: arms up to {:.3} rad (plan {:.3}); without the posture weight {:.3} rad (plan {:.3})", num(&held, "arm_max_rad"), num(&held, "plan_arm_max_rad"), num(&free, "arm_max_rad"), num(&free, "plan_arm_max_rad"));
+    println!(
+        "wb-base: arms up to {:.3} rad (plan {:.3}); without the posture weight {:.3} rad (plan {:.3})",
+        num(&held, "arm_max_rad"),
+        num(&held, "plan_arm_max_rad"),
+        num(&free, "arm_max_rad"),
+        num(&free, "plan_arm_max_rad")
+    );
     assert!(num(&held, "plan_arm_max_rad") < 0.2, "{}", num(&held, "plan_arm_max_rad"));
     assert!(num(&held, "arm_max_rad") < 0.2, "{}", num(&held, "arm_max_rad"));
     assert!(num(&free, "plan_arm_max_rad") > 0.5, "{}", num(&free, "plan_arm_max_rad"));
@@ -130,7 +149,12 @@ fn wb_far_ee_rolls_diagonally_and_the_right_arm_crosses_the_mid_plane() {
     assert!(num(&m, "plan_target_error_m") < 0.05);
     assert!(num(&m, "target_error_final_m") < 0.08);
     // Diagonally toward the target.
-    assert!(num(&m, "ball_final_x_m") > 0.6 && num(&m, "ball_final_y_m") > 0.6, "ball at {} {}", num(&m, "ball_final_x_m"), num(&m, "ball_final_y_m"));
+    assert!(
+        num(&m, "ball_final_x_m") > 0.6 && num(&m, "ball_final_y_m") > 0.6,
+        "ball at {} {}",
+        num(&m, "ball_final_x_m"),
+        num(&m, "ball_final_y_m")
+    );
     // The body keeps facing forward, and while the robot rolls the right hand crosses to the
     // left of the mid-plane, outside the body's 0.184 m cylinder.
     assert!(num(&m, "plan_yaw_max_deg") < 20.0);
@@ -158,13 +182,24 @@ fn offline_plan_without_the_mpc_also_reaches_and_balances() {
 #[test]
 fn wb_base_mpc_starts_from_its_own_prediction_which_the_cascade_tracks() {
     let m = metrics("wb-base", &[]);
-    println!("wb-base: measured base within {:.3} m and {:.2} deg of the MPC's predicted start", num(&m, "mpc_ball_gap_max_m"), num(&m, "mpc_lean_gap_max_deg"));
+    println!(
+        "wb-base: measured base within {:.3} m and {:.2} deg of the MPC's predicted start",
+        num(&m, "mpc_ball_gap_max_m"),
+        num(&m, "mpc_lean_gap_max_deg")
+    );
     assert!(!fell(&m));
     assert!(num(&m, "mpc_ball_gap_max_m") < 0.1, "{}", num(&m, "mpc_ball_gap_max_m"));
     assert!(num(&m, "mpc_lean_gap_max_deg") < 5.0, "{}", num(&m, "mpc_lean_gap_max_deg"));
     let ablation = metrics("wb-base", &["mpc_measured_base=true"]);
-    println!("wb-base from the measured base: lean max {:.1} deg, fell {}", num(&ablation, "lean_max_deg"), fell(&ablation));
-    assert!(fell(&ablation), "from the measured base the 0.1 s centroidal model (no ball inertia or drive) does not hold the simulated base");
+    println!(
+        "wb-base from the measured base: lean max {:.1} deg, fell {}",
+        num(&ablation, "lean_max_deg"),
+        fell(&ablation)
+    );
+    assert!(
+        fell(&ablation),
+        "from the measured base the 0.1 s centroidal model (no ball inertia or drive) does not hold the simulated base"
+    );
 }
 
 #[test]

@@ -5,7 +5,10 @@
 
 use std::time::{Duration, Instant};
 
-use ballbot_io::services::{command_kind, command_service, event_kind, events_service, state_service, CommandReply, CommandRequest, EventMsg, StateMsg, DEFAULT_PREFIX};
+use ballbot_io::services::{
+    command_kind, command_service, event_kind, events_service, state_service, CommandReply, CommandRequest, EventMsg,
+    StateMsg, DEFAULT_PREFIX,
+};
 use iceoryx2::port::client::Client as RrClient;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -39,10 +42,25 @@ impl PyClient {
     #[pyo3(signature = (prefix = DEFAULT_PREFIX))]
     fn new(prefix: &str) -> PyResult<PyClient> {
         set_log_level(LogLevel::Error);
-        let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().map_err(|e| connection(format!("iceoryx2 node: {e:?}")))?;
-        let state = state_service(&node, prefix).map_err(connection)?.subscriber_builder().create().map_err(|e| connection(format!("{prefix}/state: {e:?}")))?;
-        let events = events_service(&node, prefix).map_err(connection)?.subscriber_builder().create().map_err(|e| connection(format!("{prefix}/events: {e:?}")))?;
-        let command = command_service(&node, prefix).map_err(connection)?.client_builder().create().map_err(|e| connection(format!("{prefix}/command: {e:?}")))?;
+        let node = NodeBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| connection(format!("iceoryx2 node: {e:?}")))?;
+        let state = state_service(&node, prefix)
+            .map_err(connection)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| connection(format!("{prefix}/state: {e:?}")))?;
+        let events = events_service(&node, prefix)
+            .map_err(connection)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| connection(format!("{prefix}/events: {e:?}")))?;
+        let command = command_service(&node, prefix)
+            .map_err(connection)?
+            .client_builder()
+            .create()
+            .map_err(|e| connection(format!("{prefix}/command: {e:?}")))?;
         Ok(PyClient { node, state, events, command, next_id: 0 })
     }
 
@@ -96,14 +114,23 @@ impl PyClient {
     /// ``(accepted, reason)``. Raises ``TimeoutError`` when no answer comes within ``timeout``
     /// seconds, ``ValueError`` for an unknown request.
     #[pyo3(signature = (ball = None, yaw = 0.0, request = None, timeout = 2.0))]
-    fn send(&mut self, py: Python<'_>, ball: Option<(f64, f64)>, yaw: f64, request: Option<&str>, timeout: f64) -> PyResult<(bool, String)> {
+    fn send(
+        &mut self,
+        py: Python<'_>,
+        ball: Option<(f64, f64)>,
+        yaw: f64,
+        request: Option<&str>,
+        timeout: f64,
+    ) -> PyResult<(bool, String)> {
         let kind = match (request, ball) {
             (Some("balance"), None) => command_kind::BALANCE,
             (Some("stop"), None) => command_kind::STOP,
             (Some("estop"), None) => command_kind::ESTOP,
             (Some("reset"), None) => command_kind::RESET,
             (None, Some(_)) => command_kind::TARGET,
-            (Some(r), None) => return Err(PyValueError::new_err(format!("unknown request {r:?}: balance, stop, estop or reset"))),
+            (Some(r), None) => {
+                return Err(PyValueError::new_err(format!("unknown request {r:?}: balance, stop, estop or reset")))
+            }
             _ => return Err(PyValueError::new_err("give either ball=(x, y) [and yaw] or request=...")),
         };
         let (x, y) = ball.unwrap_or((0.0, 0.0));
@@ -116,7 +143,15 @@ impl PyClient {
     /// target switches it to task-space control holding where it is. Waits for the daemon's
     /// answer ``(accepted, reason)``. Raises ``ValueError`` for an unknown hand.
     #[pyo3(signature = (hand, position, quaternion, duration, timeout = 2.0))]
-    fn send_ee(&mut self, py: Python<'_>, hand: &str, position: (f64, f64, f64), quaternion: (f64, f64, f64, f64), duration: f64, timeout: f64) -> PyResult<(bool, String)> {
+    fn send_ee(
+        &mut self,
+        py: Python<'_>,
+        hand: &str,
+        position: (f64, f64, f64),
+        quaternion: (f64, f64, f64, f64),
+        duration: f64,
+        timeout: f64,
+    ) -> PyResult<(bool, String)> {
         let hand = match hand {
             "left" => ballbot_io::services::hand::LEFT,
             "right" => ballbot_io::services::hand::RIGHT,
@@ -124,7 +159,14 @@ impl PyClient {
         };
         let (px, py_, pz) = position;
         let (qx, qy, qz, qw) = quaternion;
-        let req = CommandRequest { kind: command_kind::EE_TARGET, hand, position: [px, py_, pz], orientation: [qx, qy, qz, qw], duration, ..CommandRequest::default() };
+        let req = CommandRequest {
+            kind: command_kind::EE_TARGET,
+            hand,
+            position: [px, py_, pz],
+            orientation: [qx, qy, qz, qw],
+            duration,
+            ..CommandRequest::default()
+        };
         self.request(py, req, timeout)
     }
 

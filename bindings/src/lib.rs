@@ -9,9 +9,9 @@
 
 use std::borrow::Cow;
 
-mod scenario;
 mod client;
 mod plan;
+mod scenario;
 mod sim;
 mod taskspace;
 
@@ -52,20 +52,9 @@ fn unknown_frame_error_type(py: Python<'_>) -> PyResult<&Bound<'_, PyType>> {
                  (so a ValueError) and a KeyError; str() gives the plain message.",
             )?;
             // KeyError.__str__ would quote the message: use the plain one.
-            dict.set_item(
-                "__str__",
-                builtins.getattr("BaseException")?.getattr("__str__")?,
-            )?;
-            let bases = PyTuple::new(
-                py,
-                [
-                    py.get_type::<ModelError>().into_any(),
-                    builtins.getattr("KeyError")?,
-                ],
-            )?;
-            let ty = builtins
-                .getattr("type")?
-                .call1(("UnknownFrameError", bases, dict))?;
+            dict.set_item("__str__", builtins.getattr("BaseException")?.getattr("__str__")?)?;
+            let bases = PyTuple::new(py, [py.get_type::<ModelError>().into_any(), builtins.getattr("KeyError")?])?;
+            let ty = builtins.getattr("type")?.call1(("UnknownFrameError", bases, dict))?;
             Ok::<_, PyErr>(ty.cast_into::<PyType>()?.unbind())
         })
         .map(|t| t.bind(py))
@@ -87,24 +76,12 @@ fn to_py_err(e: RsModelError) -> PyErr {
 /// Describe a non-conforming argument for a TypeError message.
 fn describe(obj: &Bound<'_, PyAny>) -> String {
     if let Ok(arr) = obj.cast::<PyUntypedArray>() {
-        let dtype = arr
-            .dtype()
-            .str()
-            .map(|s| s.to_string())
-            .unwrap_or_else(|_| "?".into());
+        let dtype = arr.dtype().str().map(|s| s.to_string()).unwrap_or_else(|_| "?".into());
         let shape: Vec<String> = arr.shape().iter().map(|n| n.to_string()).collect();
-        let shape = if shape.len() == 1 {
-            format!("({},)", shape[0])
-        } else {
-            format!("({})", shape.join(", "))
-        };
+        let shape = if shape.len() == 1 { format!("({},)", shape[0]) } else { format!("({})", shape.join(", ")) };
         format!("a numpy array of dtype {dtype} and shape {shape}")
     } else {
-        let name = obj
-            .get_type()
-            .name()
-            .map(|s| s.to_string())
-            .unwrap_or_else(|_| "?".into());
+        let name = obj.get_type().name().map(|s| s.to_string()).unwrap_or_else(|_| "?".into());
         format!("an object of type {name}")
     }
 }
@@ -136,13 +113,7 @@ fn vec_arg<'a>(name: &str, obj: &'a Bound<'_, PyAny>) -> PyResult<Cow<'a, [f64]>
     let copy = obj.call_method0("copy")?;
     let arr = copy.cast::<PyArray1<f64>>()?;
     // SAFETY: a fresh private copy, aligned and contiguous.
-    unsafe {
-        Ok(Cow::Owned(
-            arr.as_slice()
-                .map_err(|e| PyValueError::new_err(e.to_string()))?
-                .to_vec(),
-        ))
-    }
+    unsafe { Ok(Cow::Owned(arr.as_slice().map_err(|e| PyValueError::new_err(e.to_string()))?.to_vec())) }
 }
 
 fn vec_out<'py>(py: Python<'py>, x: &[f64]) -> Bound<'py, PyArray1<f64>> {
@@ -220,12 +191,7 @@ pub struct PyModel {
 impl PyModel {
     fn wrap(model: RsModel) -> PyModel {
         let data = Data::new(&model);
-        PyModel {
-            model,
-            data,
-            last_frame: None,
-            fk_keys: None,
-        }
+        PyModel { model, data, last_frame: None, fk_keys: None }
     }
 
     fn frame(&mut self, frame: &Bound<'_, PyAny>) -> PyResult<FrameId> {
@@ -247,9 +213,7 @@ impl PyModel {
                     let ty = unknown_frame_error_type(frame.py())?;
                     Err(PyErr::from_type(
                         ty.clone(),
-                        (format!(
-                            "frame index {i} is out of range (the model has {n} frames)"
-                        ),),
+                        (format!("frame index {i} is out of range (the model has {n} frames)"),),
                     ))
                 }
             }
@@ -271,18 +235,14 @@ impl PyModel {
     /// cycle, several roots, ...).
     #[staticmethod]
     fn from_urdf(path: std::path::PathBuf) -> PyResult<PyModel> {
-        RsModel::from_urdf_file(&path)
-            .map(PyModel::wrap)
-            .map_err(to_py_err)
+        RsModel::from_urdf_file(&path).map(PyModel::wrap).map_err(to_py_err)
     }
 
     /// Load a model from URDF text. Raises ModelError naming the offending element.
     #[staticmethod]
     fn from_urdf_string(text: &Bound<'_, PyString>) -> PyResult<PyModel> {
         let text = text.to_cow()?;
-        RsModel::from_urdf_str(&text)
-            .map(PyModel::wrap)
-            .map_err(to_py_err)
+        RsModel::from_urdf_str(&text).map(PyModel::wrap).map_err(to_py_err)
     }
 
     /// The CMU ballbot model embedded in the package: ``"7dof"`` (ball, body lean, two 7-DOF
@@ -300,9 +260,7 @@ impl PyModel {
                 )))
             }
         };
-        RsModel::from_urdf_str(text)
-            .map(PyModel::wrap)
-            .map_err(to_py_err)
+        RsModel::from_urdf_str(text).map(PyModel::wrap).map_err(to_py_err)
     }
 
     fn __repr__(&self) -> String {
@@ -387,9 +345,9 @@ impl PyModel {
     /// Coordinate index of the moving joint called ``name``. Raises KeyError if there is none.
     fn joint_index(&self, name: &Bound<'_, PyString>) -> PyResult<usize> {
         let name = name.to_cow()?;
-        self.model.joint_index(&name).ok_or_else(|| {
-            pyo3::exceptions::PyKeyError::new_err(format!("no moving joint named `{name}`"))
-        })
+        self.model
+            .joint_index(&name)
+            .ok_or_else(|| pyo3::exceptions::PyKeyError::new_err(format!("no moving joint named `{name}`")))
     }
 
     /// Total mass of the moving bodies in kg (the fixed root link is not counted).
@@ -409,10 +367,7 @@ impl PyModel {
     fn set_gravity_vector(&mut self, g: &Bound<'_, PyAny>) -> PyResult<()> {
         let g = vec_arg("gravity_vector", g)?;
         if g.len() != 3 {
-            return Err(ModelError::new_err(format!(
-                "argument `gravity_vector` has length {}, expected 3",
-                g.len()
-            )));
+            return Err(ModelError::new_err(format!("argument `gravity_vector` has length {}, expected 3", g.len())));
         }
         self.model.set_gravity(Vector3::new(g[0], g[1], g[2]));
         Ok(())
@@ -448,9 +403,7 @@ impl PyModel {
     /// ``frame_poses`` for one array, which is several times faster.
     fn fk<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
         let q = vec_arg("q", q)?;
-        self.model
-            .forward_kinematics(&mut self.data, &q)
-            .map_err(to_py_err)?;
+        self.model.forward_kinematics(&mut self.data, &q).map_err(to_py_err)?;
         let model = &self.model;
         let keys = self.fk_keys.get_or_insert_with(|| {
             model
@@ -471,25 +424,16 @@ impl PyModel {
 
     /// Forward kinematics: world poses of all frames at ``q`` as one array of shape
     /// (nframes, 4, 4), in ``frame_names`` order (faster than ``fk``: one array, no dict).
-    fn frame_poses<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    fn frame_poses<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         let q = vec_arg("q", q)?;
-        self.model
-            .forward_kinematics(&mut self.data, &q)
-            .map_err(to_py_err)?;
+        self.model.forward_kinematics(&mut self.data, &q).map_err(to_py_err)?;
         let n = self.model.frames().len();
         // SAFETY: fresh contiguous array, fully written.
         unsafe {
             let out = PyArray3::<f64>::new(py, [n, 4, 4], false);
             let dst = out.as_slice_mut().expect("fresh array is contiguous");
             for i in 0..n {
-                write_pose(
-                    &mut dst[16 * i..16 * i + 16],
-                    self.data.frame_placement(i).expect("frame index in range"),
-                );
+                write_pose(&mut dst[16 * i..16 * i + 16], self.data.frame_placement(i).expect("frame index in range"));
             }
             Ok(out)
         }
@@ -505,13 +449,8 @@ impl PyModel {
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let q = vec_arg("q", q)?;
         let id = self.frame(frame)?;
-        self.model
-            .forward_kinematics(&mut self.data, &q)
-            .map_err(to_py_err)?;
-        Ok(pose_out(
-            py,
-            self.data.frame_placement(id).expect("frame index in range"),
-        ))
+        self.model.forward_kinematics(&mut self.data, &q).map_err(to_py_err)?;
+        Ok(pose_out(py, self.data.frame_placement(id).expect("frame index in range")))
     }
 
     /// Jacobian of a frame (name or index) at ``q``: shape (6, nv), LOCAL_WORLD_ALIGNED,
@@ -526,10 +465,7 @@ impl PyModel {
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let q = vec_arg("q", q)?;
         let id = self.frame(frame)?;
-        let j = self
-            .model
-            .frame_jacobian(&mut self.data, &q, id)
-            .map_err(to_py_err)?;
+        let j = self.model.frame_jacobian(&mut self.data, &q, id).map_err(to_py_err)?;
         Ok(mat_out(py, j))
     }
 
@@ -546,10 +482,7 @@ impl PyModel {
         let q = vec_arg("q", q)?;
         let v = vec_arg("v", v)?;
         let id = self.frame(frame)?;
-        let x = self
-            .model
-            .frame_jacobian_time_variation_v(&mut self.data, &q, &v, id)
-            .map_err(to_py_err)?;
+        let x = self.model.frame_jacobian_time_variation_v(&mut self.data, &q, &v, id).map_err(to_py_err)?;
         Ok(vec_out(py, x.as_slice()))
     }
 
@@ -563,20 +496,13 @@ impl PyModel {
         a: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let (q, v, a) = (vec_arg("q", q)?, vec_arg("v", v)?, vec_arg("a", a)?);
-        let tau = self
-            .model
-            .rnea(&mut self.data, &q, &v, &a)
-            .map_err(to_py_err)?;
+        let tau = self.model.rnea(&mut self.data, &q, &v, &a).map_err(to_py_err)?;
         Ok(vec_out(py, tau.as_slice()))
     }
 
     /// Joint-space mass matrix ``M(q)`` (composite rigid body algorithm), shape (nv, nv),
     /// full and symmetric (Pinocchio's ``crba`` fills only the upper triangle).
-    fn crba<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn crba<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let q = vec_arg("q", q)?;
         let m = self.model.crba(&mut self.data, &q).map_err(to_py_err)?;
         Ok(mat_out(py, m))
@@ -593,25 +519,15 @@ impl PyModel {
         tau: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let (q, v, tau) = (vec_arg("q", q)?, vec_arg("v", v)?, vec_arg("tau", tau)?);
-        let ddq = self
-            .model
-            .aba(&mut self.data, &q, &v, &tau)
-            .map_err(to_py_err)?;
+        let ddq = self.model.aba(&mut self.data, &q, &v, &tau).map_err(to_py_err)?;
         Ok(vec_out(py, ddq.as_slice()))
     }
 
     /// Generalized gravity ``g(q)`` (joint torques that hold the robot still), shape (nv,).
     /// The gravity acceleration itself is the property ``gravity_vector``.
-    fn gravity<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn gravity<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let q = vec_arg("q", q)?;
-        let g = self
-            .model
-            .generalized_gravity(&mut self.data, &q)
-            .map_err(to_py_err)?;
+        let g = self.model.generalized_gravity(&mut self.data, &q).map_err(to_py_err)?;
         Ok(vec_out(py, g.as_slice()))
     }
 
@@ -623,10 +539,7 @@ impl PyModel {
         v: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let (q, v) = (vec_arg("q", q)?, vec_arg("v", v)?);
-        let n = self
-            .model
-            .nonlinear_effects(&mut self.data, &q, &v)
-            .map_err(to_py_err)?;
+        let n = self.model.nonlinear_effects(&mut self.data, &q, &v).map_err(to_py_err)?;
         Ok(vec_out(py, n.as_slice()))
     }
 
@@ -639,24 +552,14 @@ impl PyModel {
         v: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let (q, v) = (vec_arg("q", q)?, vec_arg("v", v)?);
-        let c = self
-            .model
-            .coriolis_matrix(&mut self.data, &q, &v)
-            .map_err(to_py_err)?;
+        let c = self.model.coriolis_matrix(&mut self.data, &q, &v).map_err(to_py_err)?;
         Ok(mat_out(py, c))
     }
 
     /// Centre of mass of the moving bodies in the world frame, shape (3,), m.
-    fn com<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn com<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let q = vec_arg("q", q)?;
-        let c = self
-            .model
-            .center_of_mass(&mut self.data, &q)
-            .map_err(to_py_err)?;
+        let c = self.model.center_of_mass(&mut self.data, &q).map_err(to_py_err)?;
         Ok(vec_out(py, c.as_slice()))
     }
 
@@ -668,24 +571,14 @@ impl PyModel {
         v: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let (q, v) = (vec_arg("q", q)?, vec_arg("v", v)?);
-        let c = self
-            .model
-            .center_of_mass_velocity(&mut self.data, &q, &v)
-            .map_err(to_py_err)?;
+        let c = self.model.center_of_mass_velocity(&mut self.data, &q, &v).map_err(to_py_err)?;
         Ok(vec_out(py, c.as_slice()))
     }
 
     /// Jacobian of the centre of mass, shape (3, nv): ``com_velocity = com_jacobian @ v``.
-    fn com_jacobian<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn com_jacobian<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let q = vec_arg("q", q)?;
-        let j = self
-            .model
-            .com_jacobian(&mut self.data, &q)
-            .map_err(to_py_err)?;
+        let j = self.model.com_jacobian(&mut self.data, &q).map_err(to_py_err)?;
         Ok(mat_out(py, j))
     }
 
@@ -698,10 +591,7 @@ impl PyModel {
         q: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let q = vec_arg("q", q)?;
-        let a = self
-            .model
-            .centroidal_momentum_matrix(&mut self.data, &q)
-            .map_err(to_py_err)?;
+        let a = self.model.centroidal_momentum_matrix(&mut self.data, &q).map_err(to_py_err)?;
         Ok(mat_out(py, a))
     }
 
@@ -713,10 +603,7 @@ impl PyModel {
         v: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let (q, v) = (vec_arg("q", q)?, vec_arg("v", v)?);
-        let h = self
-            .model
-            .centroidal_momentum(&mut self.data, &q, &v)
-            .map_err(to_py_err)?;
+        let h = self.model.centroidal_momentum(&mut self.data, &q, &v).map_err(to_py_err)?;
         Ok(vec_out(py, h.as_slice()))
     }
 
@@ -731,10 +618,7 @@ impl PyModel {
         v: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let (q, v) = (vec_arg("q", q)?, vec_arg("v", v)?);
-        let h = self
-            .model
-            .centroidal_momentum_time_variation(&mut self.data, &q, &v)
-            .map_err(to_py_err)?;
+        let h = self.model.centroidal_momentum_time_variation(&mut self.data, &q, &v).map_err(to_py_err)?;
         Ok(vec_out(py, h.as_slice()))
     }
 }

@@ -42,7 +42,12 @@ fn rows<'py>(py: Python<'py>, rows: &[Vec<f64>]) -> Bound<'py, numpy::PyArray2<f
 /// ``iterations``, ``solve_s``, ``cost``, ``stationarity``, ``violation``.
 #[pyfunction]
 #[pyo3(signature = (task, variant = "7dof", progress = None))]
-fn plan<'py>(py: Python<'py>, task: &Bound<'py, PyAny>, variant: &str, progress: Option<Bound<'py, PyAny>>) -> PyResult<Bound<'py, PyDict>> {
+fn plan<'py>(
+    py: Python<'py>,
+    task: &Bound<'py, PyAny>,
+    variant: &str,
+    progress: Option<Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
     let task: Task = if let Ok(text) = task.cast::<PyString>() {
         Task::from_toml(&text.to_cow()?).map_err(plan_err)?
     } else if task.is_instance_of::<PyDict>() {
@@ -51,7 +56,8 @@ fn plan<'py>(py: Python<'py>, task: &Bound<'py, PyAny>, variant: &str, progress:
     } else {
         return Err(pyo3::exceptions::PyTypeError::new_err("task must be a dict or TOML text"));
     };
-    let variant = Variant::parse(variant).ok_or_else(|| plan_err(format!("unknown variant `{variant}` (7dof or 2dof)")))?;
+    let variant =
+        Variant::parse(variant).ok_or_else(|| plan_err(format!("unknown variant `{variant}` (7dof or 2dof)")))?;
     let model = RsModel::from_urdf_str(variant.urdf()).map_err(plan_err)?;
     let mut planner = Planner::new(&model, &task).map_err(plan_err)?;
     let mut callback_error = None;

@@ -37,7 +37,9 @@ fn override_text(key: &str, value: &Bound<'_, PyAny>) -> PyResult<String> {
         return Ok(value.str()?.to_string());
     }
     let kind = value.get_type().name().map(|s| s.to_string()).unwrap_or_else(|_| "?".into());
-    Err(PyTypeError::new_err(format!("override `{key}` must be a bool, int, float or str, got an object of type {kind}")))
+    Err(PyTypeError::new_err(format!(
+        "override `{key}` must be a bool, int, float or str, got an object of type {kind}"
+    )))
 }
 
 fn value_to_py<'py>(py: Python<'py>, v: &Value) -> PyResult<Bound<'py, PyAny>> {
@@ -119,7 +121,10 @@ fn scenario_list(py: Python<'_>) -> PyResult<Bound<'_, PyList>> {
 #[pyfunction]
 fn scenario_describe<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyDict>> {
     let def = rs::find(name).ok_or_else(|| {
-        scenario_err(RsScenarioError::UnknownScenario { name: name.to_owned(), valid: rs::CATALOG.iter().map(|d| d.name.to_owned()).collect() })
+        scenario_err(RsScenarioError::UnknownScenario {
+            name: name.to_owned(),
+            valid: rs::CATALOG.iter().map(|d| d.name.to_owned()).collect(),
+        })
     })?;
     let params = PyDict::new(py);
     for spec in def.params().specs() {

@@ -53,20 +53,12 @@ pub(crate) fn sim_unknown_frame_error_type(py: Python<'_>) -> PyResult<&Bound<'_
                  ballbot.UnknownFrameError, so a ValueError and a KeyError too; str() gives the\n\
                  plain message.",
             )?;
-            dict.set_item(
-                "__str__",
-                builtins.getattr("BaseException")?.getattr("__str__")?,
-            )?;
+            dict.set_item("__str__", builtins.getattr("BaseException")?.getattr("__str__")?)?;
             let bases = PyTuple::new(
                 py,
-                [
-                    py.get_type::<SimError>().into_any(),
-                    unknown_frame_error_type(py)?.clone().into_any(),
-                ],
+                [py.get_type::<SimError>().into_any(), unknown_frame_error_type(py)?.clone().into_any()],
             )?;
-            let ty = builtins
-                .getattr("type")?
-                .call1(("SimUnknownFrameError", bases, dict))?;
+            let ty = builtins.getattr("type")?.call1(("SimUnknownFrameError", bases, dict))?;
             Ok::<_, PyErr>(ty.cast_into::<PyType>()?.unbind())
         })
         .map(|t| t.bind(py))
@@ -89,11 +81,7 @@ fn sim_err(e: RsSimError) -> PyErr {
 }
 
 fn length_err(argument: &'static str, expected: usize, got: usize) -> PyErr {
-    sim_err(RsSimError::InputLength {
-        argument,
-        expected,
-        got,
-    })
+    sim_err(RsSimError::InputLength { argument, expected, got })
 }
 
 fn attachment(name: &str) -> PyResult<Attachment> {
@@ -125,23 +113,14 @@ fn mat3_arg(name: &'static str, obj: &Bound<'_, PyAny>) -> PyResult<Matrix3<f64>
         ))
     })?;
     if arr.shape() != [3, 3] {
-        return Err(SimError::new_err(format!(
-            "input `{name}` has shape {:?}, expected (3, 3)",
-            arr.shape()
-        )));
+        return Err(SimError::new_err(format!("input `{name}` has shape {:?}, expected (3, 3)", arr.shape())));
     }
-    let ro = arr
-        .try_readonly()
-        .map_err(|e| SimError::new_err(format!("input `{name}`: {e}")))?;
+    let ro = arr.try_readonly().map_err(|e| SimError::new_err(format!("input `{name}`: {e}")))?;
     let a = ro.as_array();
     Ok(Matrix3::from_fn(|i, j| a[[i, j]]))
 }
 
-fn payload_arg(
-    mass: f64,
-    com: Option<&Bound<'_, PyAny>>,
-    inertia: Option<&Bound<'_, PyAny>>,
-) -> PyResult<Payload> {
+fn payload_arg(mass: f64, com: Option<&Bound<'_, PyAny>>, inertia: Option<&Bound<'_, PyAny>>) -> PyResult<Payload> {
     let mut p = Payload::point(mass);
     if let Some(c) = com {
         p.com = Vector3::from(fixed_arg::<3>("com", c)?);
@@ -315,11 +294,7 @@ pub struct PySim {
 
 impl PySim {
     fn wrap(sim: RsSim) -> PySim {
-        PySim {
-            zeros_u: vec![0.0; sim.nu()],
-            zeros_v: vec![0.0; sim.nv()],
-            sim,
-        }
+        PySim { zeros_u: vec![0.0; sim.nu()], zeros_v: vec![0.0; sim.nv()], sim }
     }
 
     fn coordinate(&self, coordinate: &Bound<'_, PyAny>) -> PyResult<usize> {
@@ -334,9 +309,7 @@ impl PySim {
         } else if let Ok(i) = coordinate.cast::<PyInt>() {
             match i.extract::<i64>() {
                 Ok(k) if k >= 0 && (k as usize) < nv => Ok(k as usize),
-                _ => Err(SimError::new_err(format!(
-                    "coordinate {i} is out of range (the robot has {nv} coordinates)"
-                ))),
+                _ => Err(SimError::new_err(format!("coordinate {i} is out of range (the robot has {nv} coordinates)"))),
             }
         } else {
             Err(PyTypeError::new_err(format!(
@@ -364,15 +337,9 @@ impl PySim {
         fall_angle: Option<f64>,
     ) -> PyResult<PySim> {
         let v = Variant::parse(variant).ok_or_else(|| {
-            SimError::new_err(format!(
-                "unknown ballbot variant {variant:?}: expected \"7dof\" or \"2dof\""
-            ))
+            SimError::new_err(format!("unknown ballbot variant {variant:?}: expected \"7dof\" or \"2dof\""))
         })?;
-        let mut cfg = if noise {
-            SimConfig::new(v)
-        } else {
-            SimConfig::exact(v)
-        };
+        let mut cfg = if noise { SimConfig::new(v) } else { SimConfig::exact(v) };
         cfg.seed = seed;
         cfg.dt = dt;
         cfg.integrator = match integrator {
@@ -494,10 +461,7 @@ impl PySim {
     fn input_names<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let names = self.sim.plant().model().joint_names();
         let plant = self.sim.plant();
-        PyList::new(
-            py,
-            (0..self.sim.nu()).map(|i| names[plant.input_coordinate(i)]),
-        )
+        PyList::new(py, (0..self.sim.nu()).map(|i| names[plant.input_coordinate(i)]))
     }
 
     /// Simulated time (s).
@@ -606,10 +570,7 @@ impl PySim {
     /// Remove the payload at ``where`` now; returns whether there was one.
     fn remove_payload(&mut self, r#where: &str) -> PyResult<bool> {
         let at = attachment(r#where)?;
-        self.sim
-            .remove_payload(at)
-            .map(|p| p.is_some())
-            .map_err(sim_err)
+        self.sim.remove_payload(at).map(|p| p.is_some()).map_err(sim_err)
     }
 
     /// Change the mass (kg) of the payload held at ``where`` now, keeping its shape (COM, and
@@ -662,22 +623,9 @@ impl PySim {
 
     /// Schedule a push (see ``push``) at simulated time ``t`` (s). Scheduled events stay
     /// across ``reset`` (rewound); an event in the past raises SimError.
-    fn schedule_push(
-        &mut self,
-        t: f64,
-        frame: &str,
-        wrench: &Bound<'_, PyAny>,
-        duration: f64,
-    ) -> PyResult<()> {
+    fn schedule_push(&mut self, t: f64, frame: &str, wrench: &Bound<'_, PyAny>, duration: f64) -> PyResult<()> {
         let w = fixed_arg::<6>("wrench", wrench)?;
-        self.schedule(
-            t,
-            Action::Push {
-                frame: frame.to_owned(),
-                wrench: w,
-                duration,
-            },
-        )
+        self.schedule(t, Action::Push { frame: frame.to_owned(), wrench: w, duration })
     }
 
     /// Schedule attaching a payload (see ``add_payload``) at time ``t`` (s).

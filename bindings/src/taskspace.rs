@@ -5,7 +5,10 @@
 //! Bad arguments raise ValueError naming the field (the Rust error text); non-unit quaternions,
 //! targets out of reach and force targets under the motion law included.
 
-use ballbot_arms::{first_coordinate, Arm, ArmsError, EndEffectorState, Pose, TaskLaw, TaskSpaceConfig, TaskSpaceImpedance as RsTaskSpace, TaskSpaceInput, TaskStatus};
+use ballbot_arms::{
+    first_coordinate, Arm, ArmsError, EndEffectorState, Pose, TaskLaw, TaskSpaceConfig,
+    TaskSpaceImpedance as RsTaskSpace, TaskSpaceInput, TaskStatus,
+};
 use ballbot_estimation::{payload_mass, ResidualObserver as RsObserver, RigidBodyTerms, WrenchEstimator};
 use ballbot_model::ballbot::MAX_NV;
 use ballbot_model::{Data, FrameId, Model};
@@ -90,7 +93,13 @@ impl PyResidualObserver {
     /// arms). Returns the residual (19) ~ ``J^T F`` of the external wrenches. With
     /// ``fixed_base=True`` the arms' fixed-base model is used (base velocity taken as zero) and
     /// the base rows are zero. Also updates both hands' wrench estimates.
-    fn step<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>, v: &Bound<'py, PyAny>, tau: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        v: &Bound<'py, PyAny>,
+        tau: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let q: SVector<f64, MAX_NV> = fixed("q", q)?;
         let v: SVector<f64, MAX_NV> = fixed("v", v)?;
         let tau: SVector<f64, MAX_NV> = fixed("tau", tau)?;
@@ -108,7 +117,9 @@ impl PyResidualObserver {
             self.observer.step(&self.terms.floating_base(tau))
         };
         for k in 0..2 {
-            self.ee[k].update(&self.model, &mut self.data, q.as_slice(), v.as_slice(), self.frames[k]).map_err(value_err)?;
+            self.ee[k]
+                .update(&self.model, &mut self.data, q.as_slice(), v.as_slice(), self.frames[k])
+                .map_err(value_err)?;
             let a = first_coordinate(if k == 0 { Arm::Left } else { Arm::Right });
             let j = self.ee[k].jacobian.fixed_columns::<7>(a).into_owned();
             self.wrench[k].step(&r.fixed_rows::<7>(a).into_owned(), &j);
@@ -193,17 +204,32 @@ impl PyTaskSpaceImpedance {
         let mut c = match gains {
             "table_5_1" => TaskSpaceConfig::table_5_1(arm, effort, reach),
             "table_5_2" => TaskSpaceConfig::table_5_2(arm, effort, reach),
-            other => return Err(PyValueError::new_err(format!("gains `{other}` must be \"table_5_1\" or \"table_5_2\""))),
+            other => {
+                return Err(PyValueError::new_err(format!("gains `{other}` must be \"table_5_1\" or \"table_5_2\"")))
+            }
         };
         c.law = match law {
             "motion" => TaskLaw::Motion,
             "force" => TaskLaw::Force,
             "compliance" => TaskLaw::Compliance,
-            other => return Err(PyValueError::new_err(format!("law `{other}` must be \"motion\", \"force\" or \"compliance\""))),
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "law `{other}` must be \"motion\", \"force\" or \"compliance\""
+                )))
+            }
         };
         c.dt = dt;
         let ctrl = RsTaskSpace::new(c).map_err(value_err)?;
-        Ok(PyTaskSpaceImpedance { data, model, terms: RigidBodyTerms::default(), ee: EndEffectorState::default(), frame, shoulder, arm, ctrl })
+        Ok(PyTaskSpaceImpedance {
+            data,
+            model,
+            terms: RigidBodyTerms::default(),
+            ee: EndEffectorState::default(),
+            frame,
+            shoulder,
+            arm,
+            ctrl,
+        })
     }
 
     /// Coordinates of this arm's joints in ``q`` (its torques go to ``Sim`` inputs
@@ -215,7 +241,11 @@ impl PyTaskSpaceImpedance {
     }
 
     /// The hand pose at ``q``: ``(position (3,), quaternion [x, y, z, w] (4,))``.
-    fn hand_pose<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    fn hand_pose<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
         let q: SVector<f64, MAX_NV> = fixed("q", q)?;
         self.update(&q, &SVector::zeros())?;
         let p = self.ee.pose;
@@ -234,7 +264,14 @@ impl PyTaskSpaceImpedance {
     /// gains' peak speeds. ``q`` gives the shoulder position for the reach check. Raises
     /// ValueError (target out of reach, non-unit quaternion, NaN) and keeps the old target.
     #[pyo3(signature = (t, position, quaternion, q, duration = None))]
-    fn set_target(&mut self, t: f64, position: &Bound<'_, PyAny>, quaternion: &Bound<'_, PyAny>, q: &Bound<'_, PyAny>, duration: Option<f64>) -> PyResult<()> {
+    fn set_target(
+        &mut self,
+        t: f64,
+        position: &Bound<'_, PyAny>,
+        quaternion: &Bound<'_, PyAny>,
+        q: &Bound<'_, PyAny>,
+        duration: Option<f64>,
+    ) -> PyResult<()> {
         let p: SVector<f64, 3> = fixed("position", position)?;
         let quat: SVector<f64, 4> = fixed("quaternion", quaternion)?;
         let q: SVector<f64, MAX_NV> = fixed("q", q)?;
@@ -257,7 +294,14 @@ impl PyTaskSpaceImpedance {
     /// estimated hand wrench ``wrench`` (6, default zero): the arm's 7 joint torques. A
     /// non-finite input holds the last safe command (``status`` "held").
     #[pyo3(signature = (t, q, v, wrench = None))]
-    fn step<'py>(&mut self, py: Python<'py>, t: f64, q: &Bound<'py, PyAny>, v: &Bound<'py, PyAny>, wrench: Option<&Bound<'py, PyAny>>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: f64,
+        q: &Bound<'py, PyAny>,
+        v: &Bound<'py, PyAny>,
+        wrench: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let q: SVector<f64, MAX_NV> = fixed("q", q)?;
         let v: SVector<f64, MAX_NV> = fixed("v", v)?;
         let w: Vector6<f64> = match wrench {
@@ -269,8 +313,20 @@ impl PyTaskSpaceImpedance {
             self.update(&q, &v)?;
         }
         let a = first_coordinate(self.arm);
-        let ee = if finite { self.ee } else { EndEffectorState { pose: Pose::new(Vector3::repeat(f64::NAN), self.ee.pose.orientation), ..self.ee } };
-        let input = TaskSpaceInput { t, mass: &self.terms.mass, nonlinear: &self.terms.nonlinear, v: &self.terms.v, q_arm: q.fixed_rows::<7>(a).into_owned(), end_effector: &ee, wrench: w };
+        let ee = if finite {
+            self.ee
+        } else {
+            EndEffectorState { pose: Pose::new(Vector3::repeat(f64::NAN), self.ee.pose.orientation), ..self.ee }
+        };
+        let input = TaskSpaceInput {
+            t,
+            mass: &self.terms.mass,
+            nonlinear: &self.terms.nonlinear,
+            v: &self.terms.v,
+            q_arm: q.fixed_rows::<7>(a).into_owned(),
+            end_effector: &ee,
+            wrench: w,
+        };
         let out = self.ctrl.step(&input);
         Ok(vec_out(py, out.torque.as_slice()))
     }

@@ -138,7 +138,15 @@ fn drive(args: &Args) -> Result<(), String> {
         let socket = UdpSocket::bind(spec.address).map_err(|e| format!("bind {} for {name}: {e}", spec.address))?;
         socket.set_nonblocking(true).map_err(|e| e.to_string())?;
         let blackout = args.blackout_boards.is_empty() || args.blackout_boards.iter().any(|b| b == name);
-        boards.push(Board { name: (*name).to_owned(), spec: *spec, socket, last_command: 0, seq: 0, missed: 0, blackout });
+        boards.push(Board {
+            name: (*name).to_owned(),
+            spec: *spec,
+            socket,
+            last_command: 0,
+            seq: 0,
+            missed: 0,
+            blackout,
+        });
     }
     let base = boards.iter().position(|b| b.spec.channels.has_base());
     let impostor = args.impostor.as_ref().and_then(|n| boards.iter().position(|b| &b.name == n));
@@ -153,7 +161,13 @@ fn drive(args: &Args) -> Result<(), String> {
         None => None,
     };
     let served: Vec<&str> = boards.iter().map(|b| b.name.as_str()).collect();
-    eprintln!("ballbot-fakedriver: {} simulator, {} boards ({}) for {daemon} at {} Hz", config.sim.variant, boards.len(), served.join(", "), args.rate);
+    eprintln!(
+        "ballbot-fakedriver: {} simulator, {} boards ({}) for {daemon} at {} Hz",
+        config.sim.variant,
+        boards.len(),
+        served.join(", "),
+        args.rate
+    );
     let period_ns = (period * 1e9).round() as u64;
     let ticks = args.duration.map(|d| (d / period).round() as u64);
     let mut clock = MonotonicClock::start();
@@ -187,7 +201,13 @@ fn drive(args: &Args) -> Result<(), String> {
             let mut fresh = false;
             while let Ok((n, from)) = b.socket.recv_from(&mut buf) {
                 match open(buf.get(..n).unwrap_or(&[]), Kind::Command) {
-                    Ok(f) if from == daemon && !dark && f.header.driver == b.spec.id && f.header.channels == b.spec.channels && f.header.seq > b.last_command => {
+                    Ok(f)
+                        if from == daemon
+                            && !dark
+                            && f.header.driver == b.spec.id
+                            && f.header.channels == b.spec.channels
+                            && f.header.seq > b.last_command =>
+                    {
                         f.command_into(&mut command);
                         b.last_command = f.header.seq;
                         fresh = true;

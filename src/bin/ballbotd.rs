@@ -8,11 +8,11 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use ballbot::config::{Config, TransportKind, DEFAULT_TOML};
+use ballbot::daemon::bridge::Bridge;
+use ballbot::daemon::core::Core;
 use ballbot::daemon::notify::Notifier;
 use ballbot::daemon::rt::{apply_realtime, MonotonicClock};
 use ballbot::daemon::run::{run, DaemonError, LoopOptions};
-use ballbot::daemon::bridge::Bridge;
-use ballbot::daemon::core::Core;
 use ballbot::daemon::{log, sim_core};
 use ballbot_io::{Transport, UdpTransport};
 use clap::Parser;
@@ -57,7 +57,10 @@ fn report_plan<T: Transport>(core: &mut Core<T>) {
     let plan = format!("plan {:.2} s in {} SQP iterations", wb.plan().solve_s, wb.plan().iterations);
     let phase = wb.phase();
     let times = match wb.finish() {
-        Some(s) => format!("MPC thread: {} steps, solve p50 {:.1} ms p99 {:.1} ms max {:.1} ms, {} failed, {} not handed over", s.steps, s.solve_p50_ms, s.solve_p99_ms, s.solve_max_ms, s.failed, s.dropped),
+        Some(s) => format!(
+            "MPC thread: {} steps, solve p50 {:.1} ms p99 {:.1} ms max {:.1} ms, {} failed, {} not handed over",
+            s.steps, s.solve_p50_ms, s.solve_p99_ms, s.solve_max_ms, s.failed, s.dropped
+        ),
         None => "MPC in the tick".into(),
     };
     eprintln!("ballbotd: whole-body task {phase:?}: {plan}; {} MPC steps, {} on time, {} late, {} failed, {} plans used; {times}", c.requested, c.on_time, c.late, c.failed, c.used);
@@ -65,7 +68,8 @@ fn report_plan<T: Transport>(core: &mut Core<T>) {
 
 fn daemon(args: &Args) -> Result<(), DaemonError> {
     let text = match &args.config {
-        Some(p) => std::fs::read_to_string(p).map_err(|e| DaemonError::Setup(format!("cannot read config {}: {e}", p.display())))?,
+        Some(p) => std::fs::read_to_string(p)
+            .map_err(|e| DaemonError::Setup(format!("cannot read config {}: {e}", p.display())))?,
         None => DEFAULT_TOML.to_owned(),
     };
     let mut config = Config::from_toml(&text)?;
@@ -79,7 +83,8 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
     }
     let stop = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
-        signal_hook::flag::register(signal, Arc::clone(&stop)).map_err(|e| DaemonError::Setup(format!("signal handler: {e}")))?;
+        signal_hook::flag::register(signal, Arc::clone(&stop))
+            .map_err(|e| DaemonError::Setup(format!("signal handler: {e}")))?;
     }
     let notifier = Notifier::from_env();
     let mut services = if config.services.enabled {
@@ -114,7 +119,14 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
             let mut core = sim_core(&config)?;
             let mut clock = MonotonicClock::start();
             eprintln!("ballbotd: {} simulator at {} Hz (real time)", config.sim.variant, config.control.rate_hz);
-            let o = LoopOptions { duration: args.duration, pace: true, stop: &stop, notifier: notifier.as_ref(), status: Some(&mut status), services: services.as_mut() };
+            let o = LoopOptions {
+                duration: args.duration,
+                pace: true,
+                stop: &stop,
+                notifier: notifier.as_ref(),
+                status: Some(&mut status),
+                services: services.as_mut(),
+            };
             let summary = run(&mut core, &config, &mut clock, sink.as_mut(), o);
             report_plan(&mut core);
             summary
@@ -123,7 +135,15 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
             let u = &config.transport.udp;
             let layout = config.udp_layout()?;
             let n_arm = 2 * ballbot::daemon::core::variant(&config).arm_dof();
-            let mut udp = UdpTransport::new(u.bind, &layout, n_arm, Duration::from_secs_f64(u.timeout_ms * 1e-3), Duration::from_secs_f64(u.assembly_ms * 1e-3), config.period()).map_err(|e| DaemonError::Setup(e.to_string()))?;
+            let mut udp = UdpTransport::new(
+                u.bind,
+                &layout,
+                n_arm,
+                Duration::from_secs_f64(u.timeout_ms * 1e-3),
+                Duration::from_secs_f64(u.assembly_ms * 1e-3),
+                config.period(),
+            )
+            .map_err(|e| DaemonError::Setup(e.to_string()))?;
             let asked = u.receive_buffer_kib as usize * 1024;
             let honoured = udp.reserve_receive_buffer(asked).map_err(|e| DaemonError::Setup(e.to_string()))? / 1024;
             if honoured < u.receive_buffer_kib as usize {
@@ -136,15 +156,32 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
             let start = Instant::now();
             while udp.read().is_err() || !udp.all_heard() {
                 if start.elapsed() > DRIVER_WAIT || stop.load(Ordering::Relaxed) {
-                    let silent: Vec<&str> = udp.drivers().active().iter().zip(&names).filter(|(l, _)| l.received == 0).map(|(_, n)| *n).collect();
-                    return Err(DaemonError::Setup(format!("no sensor frame within {DRIVER_WAIT:?} from the driver boards {}", silent.join(", "))));
+                    let silent: Vec<&str> = udp
+                        .drivers()
+                        .active()
+                        .iter()
+                        .zip(&names)
+                        .filter(|(l, _)| l.received == 0)
+                        .map(|(_, n)| *n)
+                        .collect();
+                    return Err(DaemonError::Setup(format!(
+                        "no sensor frame within {DRIVER_WAIT:?} from the driver boards {}",
+                        silent.join(", ")
+                    )));
                 }
             }
             udp.clear_link();
             let mut core = Core::new(&config, udp)?;
             let mut clock = MonotonicClock::start();
             eprintln!("ballbotd: drivers up; the drivers set the pace");
-            let o = LoopOptions { duration: args.duration, pace: false, stop: &stop, notifier: notifier.as_ref(), status: Some(&mut status), services: services.as_mut() };
+            let o = LoopOptions {
+                duration: args.duration,
+                pace: false,
+                stop: &stop,
+                notifier: notifier.as_ref(),
+                status: Some(&mut status),
+                services: services.as_mut(),
+            };
             let summary = run(&mut core, &config, &mut clock, sink.as_mut(), o);
             report_plan(&mut core);
             summary
@@ -159,7 +196,12 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
     let summary = summary?;
     let boards = match &summary.drivers {
         Some(d) => {
-            let each: Vec<String> = d.active().iter().zip(&config.transport.udp.drivers).map(|(l, e)| format!("{} {}/{}/{}", e.name, l.lost, l.corrupt + l.replayed, l.foreign)).collect();
+            let each: Vec<String> = d
+                .active()
+                .iter()
+                .zip(&config.transport.udp.drivers)
+                .map(|(l, e)| format!("{} {}/{}/{}", e.name, l.lost, l.corrupt + l.replayed, l.foreign))
+                .collect();
             format!("; per board lost/corrupt+replayed/foreign: {}", each.join(", "))
         }
         None => String::new(),

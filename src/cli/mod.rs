@@ -130,7 +130,9 @@ pub fn run(cli: &Cli, out: &mut dyn Write, err: &mut dyn Write) -> u8 {
         },
         Command::Scenario { action } => scenario_command(action, out, err),
         Command::Gains { variant } => gains(variant, out, err),
-        Command::Plan { task, variant, mcap, plot, json } => plan::run(task, variant, mcap.as_deref(), plot.as_deref(), *json, out, err),
+        Command::Plan { task, variant, mcap, plot, json } => {
+            plan::run(task, variant, mcap.as_deref(), plot.as_deref(), *json, out, err)
+        }
         Command::Replay { file } => replay(file, out, err),
     }
 }
@@ -147,7 +149,11 @@ fn replay(file: &std::path::Path, out: &mut dyn Write, err: &mut dyn Write) -> u
                 EXIT_OK
             } else {
                 let first = r.first_difference.map_or("-".to_owned(), |k| k.to_string());
-                let _ = writeln!(out, "DIFFERENT: {} ticks' commands (first at tick {first}, largest {:.3e} N m), {} ticks' modes", r.differing, r.max_difference, r.mode_differences);
+                let _ = writeln!(
+                    out,
+                    "DIFFERENT: {} ticks' commands (first at tick {first}, largest {:.3e} N m), {} ticks' modes",
+                    r.differing, r.max_difference, r.mode_differences
+                );
                 EXIT_REPLAY_DIFFERS
             }
         }
@@ -167,7 +173,15 @@ fn scenario_command(action: &ScenarioCommand, out: &mut dyn Write, err: &mut dyn
                 let _ = writeln!(out, "{:26} {:22} target: {}", "", "", d.target);
                 if *params {
                     for (spec, value) in d.params().iter() {
-                        let _ = writeln!(out, "{:30} {:>18} = {:<8} {:6} {}", "", spec.key, value.to_string(), spec.unit, spec.help);
+                        let _ = writeln!(
+                            out,
+                            "{:30} {:>18} = {:<8} {:6} {}",
+                            "",
+                            spec.key,
+                            value.to_string(),
+                            spec.unit,
+                            spec.help
+                        );
                     }
                 }
             }
@@ -182,12 +196,17 @@ fn scenario_command(action: &ScenarioCommand, out: &mut dyn Write, err: &mut dyn
                         map.insert("scenario".into(), serde_json::Value::from(outcome.name.clone()));
                         for (k, v) in &outcome.metrics {
                             let value = match v {
-                                Metric::Number(x) => serde_json::Number::from_f64(*x).map_or(serde_json::Value::Null, serde_json::Value::Number),
+                                Metric::Number(x) => serde_json::Number::from_f64(*x)
+                                    .map_or(serde_json::Value::Null, serde_json::Value::Number),
                                 Metric::Flag(b) => serde_json::Value::Bool(*b),
                             };
                             map.insert(k.clone(), value);
                         }
-                        let params: serde_json::Map<String, serde_json::Value> = outcome.params.iter().map(|(k, v)| (k.clone(), serde_json::Value::from(v.clone()))).collect();
+                        let params: serde_json::Map<String, serde_json::Value> = outcome
+                            .params
+                            .iter()
+                            .map(|(k, v)| (k.clone(), serde_json::Value::from(v.clone())))
+                            .collect();
                         map.insert("params".into(), serde_json::Value::Object(params));
                         let _ = writeln!(out, "{}", serde_json::Value::Object(map));
                     } else {
@@ -216,9 +235,10 @@ fn gains(variant: &str, out: &mut dyn Write, err: &mut dyn Write) -> u8 {
         let _ = writeln!(err, "error: unknown variant `{variant}` (7dof or 2dof)");
         return EXIT_BAD_INPUT;
     };
-    let report = ballbot_model::Model::from_urdf_str(v.urdf())
-        .map_err(|e| e.to_string())
-        .and_then(|m| ballbot_balance::report(&m, &vec![0.0; m.nv()], &ballbot_balance::DesignSpec::default()).map_err(|e| e.to_string()));
+    let report = ballbot_model::Model::from_urdf_str(v.urdf()).map_err(|e| e.to_string()).and_then(|m| {
+        ballbot_balance::report(&m, &vec![0.0; m.nv()], &ballbot_balance::DesignSpec::default())
+            .map_err(|e| e.to_string())
+    });
     match report {
         Ok(text) => {
             let _ = writeln!(out, "{text}");
@@ -256,7 +276,18 @@ mod tests {
 
     #[test]
     fn parses_scenario_run_and_rejects_an_unknown_scenario() {
-        let cli = Cli::try_parse_from(["ballbot", "scenario", "run", "choreography", "--set", "speed_scale=2", "--seed", "3", "--json"]).expect("parses");
+        let cli = Cli::try_parse_from([
+            "ballbot",
+            "scenario",
+            "run",
+            "choreography",
+            "--set",
+            "speed_scale=2",
+            "--seed",
+            "3",
+            "--json",
+        ])
+        .expect("parses");
         match &cli.command {
             Command::Scenario { action: ScenarioCommand::Run { name, set, seed, json, .. } } => {
                 assert_eq!(name, "choreography");

@@ -106,7 +106,10 @@ impl ModelInfo {
         let c = self.com_at_zero;
         let _ = writeln!(s, "centre of mass at q = 0: [{}, {}, {}] m", num(c[0]), num(c[1]), num(c[2]));
         let _ = writeln!(s);
-        let _ = writeln!(s, "kinematic tree (joint: type, coordinate, axis, limits, effort, velocity -> child link, mass):");
+        let _ = writeln!(
+            s,
+            "kinematic tree (joint: type, coordinate, axis, limits, effort, velocity -> child link, mass):"
+        );
         for entry in &self.tree {
             match *entry {
                 TreeEntry::Link(i) => {
@@ -119,7 +122,14 @@ impl ModelInfo {
                     let j = &self.joints[i];
                     let indent = "  ".repeat(j.depth);
                     let child_mass = self.links.iter().find(|l| l.name == j.child_link).map_or(0.0, |l| l.mass);
-                    let _ = writeln!(s, "{indent}{}: {} -> {} {} kg", j.name, joint_summary(j), j.child_link, num(child_mass));
+                    let _ = writeln!(
+                        s,
+                        "{indent}{}: {} -> {} {} kg",
+                        j.name,
+                        joint_summary(j),
+                        j.child_link,
+                        num(child_mass)
+                    );
                 }
             }
         }
@@ -279,7 +289,8 @@ fn joint_summary(j: &JointInfo) -> String {
     } else {
         "no position limits".to_owned()
     };
-    let with_unit = |x: f64, unit: &str| if x.is_finite() { format!("{} {unit}", num(x)) } else { "unlimited".to_owned() };
+    let with_unit =
+        |x: f64, unit: &str| if x.is_finite() { format!("{} {unit}", num(x)) } else { "unlimited".to_owned() };
     format!(
         "{}, q[{k}], axis ({}, {}, {}), {limits}, effort {}, velocity {}",
         j.kind,
@@ -341,10 +352,17 @@ mod tests {
         assert_eq!(coords, [Some(0), None, Some(1), Some(2)]);
         assert_eq!(i.joints[0].axis, Some([1.0, 0.0, 0.0]), "the axis is normalised");
         assert_eq!(i.joints[2].limits.map(|l| l.lower), Some(f64::NEG_INFINITY));
-        let links: Vec<(&str, Option<&str>)> = i.links.iter().map(|l| (l.name.as_str(), l.moved_by.as_deref())).collect();
+        let links: Vec<(&str, Option<&str>)> =
+            i.links.iter().map(|l| (l.name.as_str(), l.moved_by.as_deref())).collect();
         assert_eq!(
             links,
-            [("base", None), ("slider", Some("rail")), ("bracket", Some("rail")), ("wheel", Some("spin")), ("arm", Some("shoulder"))]
+            [
+                ("base", None),
+                ("slider", Some("rail")),
+                ("bracket", Some("rail")),
+                ("wheel", Some("spin")),
+                ("arm", Some("shoulder"))
+            ]
         );
     }
 

@@ -21,13 +21,24 @@ pub fn solve(text: &str, variant: Variant, err: &mut dyn Write) -> Result<(Task,
     let task = Task::from_toml(text).map_err(|e| e.to_string())?;
     let model = Model::from_urdf_str(variant.urdf()).map_err(|e| e.to_string())?;
     let mut planner = Planner::new(&model, &task).map_err(|e| e.to_string())?;
-    let _ = writeln!(err, "{:>4} {:>12} {:>10} {:>10} {:>10} {:>7} {:>9} {:>4}", "it", "cost", "violation", "stationar", "compl", "step", "|d|", "qp");
+    let _ = writeln!(
+        err,
+        "{:>4} {:>12} {:>10} {:>10} {:>10} {:>7} {:>9} {:>4}",
+        "it", "cost", "violation", "stationar", "compl", "step", "|d|", "qp"
+    );
     let plan = planner
         .solve(None, &mut |it| {
             let _ = writeln!(
                 err,
                 "{:>4} {:>12.5e} {:>10.2e} {:>10.2e} {:>10.2e} {:>7.4} {:>9.2e} {:>4}",
-                it.iteration, it.cost, it.violation, it.stationarity, it.complementarity, it.step, it.step_norm, it.qp_iterations
+                it.iteration,
+                it.cost,
+                it.violation,
+                it.stationarity,
+                it.complementarity,
+                it.step,
+                it.step_norm,
+                it.qp_iterations
             );
         })
         .map_err(|e| e.to_string())?;
@@ -51,7 +62,23 @@ pub fn write_mcap(plan: &Plan, path: &Path) -> Result<(), String> {
 /// The plan's knots as recorder channels.
 pub fn series(plan: &Plan) -> Recorder {
     let names = [
-        "t", "l_x", "l_y", "l_z", "k_x", "k_y", "k_z", "ee_left_x", "ee_left_y", "ee_left_z", "ee_right_x", "ee_right_y", "ee_right_z", "ball_x", "ball_y", "lean_x", "lean_y",
+        "t",
+        "l_x",
+        "l_y",
+        "l_z",
+        "k_x",
+        "k_y",
+        "k_z",
+        "ee_left_x",
+        "ee_left_y",
+        "ee_left_z",
+        "ee_right_x",
+        "ee_right_y",
+        "ee_right_z",
+        "ball_x",
+        "ball_y",
+        "lean_x",
+        "lean_y",
     ];
     let mut rec = Recorder::new(&names);
     for k in &plan.knots {
@@ -70,8 +97,16 @@ pub fn series(plan: &Plan) -> Recorder {
 pub fn write_plot(plan: &Plan, title: &str, path: &Path) -> Result<(), String> {
     let rec = series(plan);
     let panels = [
-        Panel { title: "linear momentum", y_label: "l (kg m/s)", series: vec![("l_x", "l x", 1.0), ("l_y", "l y", 1.0), ("l_z", "l z", 1.0)] },
-        Panel { title: "angular momentum about the COM", y_label: "k (kg m^2/s)", series: vec![("k_x", "k x", 1.0), ("k_y", "k y", 1.0), ("k_z", "k z", 1.0)] },
+        Panel {
+            title: "linear momentum",
+            y_label: "l (kg m/s)",
+            series: vec![("l_x", "l x", 1.0), ("l_y", "l y", 1.0), ("l_z", "l z", 1.0)],
+        },
+        Panel {
+            title: "angular momentum about the COM",
+            y_label: "k (kg m^2/s)",
+            series: vec![("k_x", "k x", 1.0), ("k_y", "k y", 1.0), ("k_z", "k z", 1.0)],
+        },
         Panel {
             title: "end-effector positions",
             y_label: "position (m)",
@@ -84,13 +119,30 @@ pub fn write_plot(plan: &Plan, title: &str, path: &Path) -> Result<(), String> {
                 ("ee_right_z", "right z", 1.0),
             ],
         },
-        Panel { title: "ball (m) and lean (deg)", y_label: "", series: vec![("ball_x", "ball x", 1.0), ("ball_y", "ball y", 1.0), ("lean_x", "lean x", 1.0), ("lean_y", "lean y", 1.0)] },
+        Panel {
+            title: "ball (m) and lean (deg)",
+            y_label: "",
+            series: vec![
+                ("ball_x", "ball x", 1.0),
+                ("ball_y", "ball y", 1.0),
+                ("lean_x", "lean x", 1.0),
+                ("lean_y", "lean y", 1.0),
+            ],
+        },
     ];
     plot(&rec, title, &panels, path)
 }
 
 /// Run the subcommand; exit code as `super::run`.
-pub fn run(task: &Path, variant: &str, mcap: Option<&Path>, png: Option<&Path>, json: bool, out: &mut dyn Write, err: &mut dyn Write) -> u8 {
+pub fn run(
+    task: &Path,
+    variant: &str,
+    mcap: Option<&Path>,
+    png: Option<&Path>,
+    json: bool,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> u8 {
     let Some(variant) = Variant::parse(variant) else {
         let _ = writeln!(err, "error: unknown variant `{variant}` (7dof or 2dof)");
         return super::EXIT_BAD_INPUT;

@@ -11,7 +11,9 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use ballbot_arms::Arm;
-use ballbot_io::services::{command_kind, command_service, event_kind, events_service, hand, state_service, CommandReply, EventMsg, StateMsg};
+use ballbot_io::services::{
+    command_kind, command_service, event_kind, events_service, hand, state_service, CommandReply, EventMsg, StateMsg,
+};
 use iceoryx2::prelude::*;
 
 use super::core::{CommandError, EeTarget, Record, Target};
@@ -169,10 +171,25 @@ fn serve(
 ) {
     set_log_level(LogLevel::Error);
     let setup = || -> Result<_, String> {
-        let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().map_err(|e| format!("iceoryx2 node: {e:?}"))?;
-        let publisher = state_service(&node, prefix).map_err(|e| e.to_string())?.publisher_builder().create().map_err(|e| format!("{prefix}/state publisher: {e:?}"))?;
-        let events = events_service(&node, prefix).map_err(|e| e.to_string())?.publisher_builder().create().map_err(|e| format!("{prefix}/events publisher: {e:?}"))?;
-        let server = command_service(&node, prefix).map_err(|e| e.to_string())?.server_builder().create().map_err(|e| format!("{prefix}/command server: {e:?}"))?;
+        let node = NodeBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| format!("iceoryx2 node: {e:?}"))?;
+        let publisher = state_service(&node, prefix)
+            .map_err(|e| e.to_string())?
+            .publisher_builder()
+            .create()
+            .map_err(|e| format!("{prefix}/state publisher: {e:?}"))?;
+        let events = events_service(&node, prefix)
+            .map_err(|e| e.to_string())?
+            .publisher_builder()
+            .create()
+            .map_err(|e| format!("{prefix}/events publisher: {e:?}"))?;
+        let server = command_service(&node, prefix)
+            .map_err(|e| e.to_string())?
+            .server_builder()
+            .create()
+            .map_err(|e| format!("{prefix}/command server: {e:?}"))?;
         Ok((node, publisher, events, server))
     };
     let (node, publisher, events, server) = match setup() {
@@ -211,11 +228,17 @@ fn serve(
                         hand::LEFT => Arm::Left,
                         hand::RIGHT => Arm::Right,
                         _ => {
-                            let _ = active.send_copy(CommandReply::new(req.id, Err("ee.hand must be 0 (left) or 1 (right)")));
+                            let _ = active
+                                .send_copy(CommandReply::new(req.id, Err("ee.hand must be 0 (left) or 1 (right)")));
                             continue;
                         }
                     };
-                    ee = Some(EeTarget { hand, position: req.position, orientation: req.orientation, duration: req.duration });
+                    ee = Some(EeTarget {
+                        hand,
+                        position: req.position,
+                        orientation: req.orientation,
+                        duration: req.duration,
+                    });
                     None
                 }
                 command_kind::BALANCE => Some(Request::Balance),
@@ -249,7 +272,8 @@ fn serve(
             pending.retain(|p| p.2.is_connected());
             let cleaned = node.try_cleanup_dead_nodes();
             if cleaned.cleanups + cleaned.failed_cleanups > 0 {
-                let text = format!("clients: {} dead cleaned up, {} could not be", cleaned.cleanups, cleaned.failed_cleanups);
+                let text =
+                    format!("clients: {} dead cleaned up, {} could not be", cleaned.cleanups, cleaned.failed_cleanups);
                 let _ = events.send_copy(EventMsg::new(tick, t, event_kind::CLIENTS, &text));
             }
         }

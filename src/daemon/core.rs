@@ -169,13 +169,15 @@ impl<T: Transport> Core<T> {
         let mut stack = BallbotStack::new(sc)?;
         let model = Model::from_urdf_str(variant.urdf()).map_err(StackError::from)?;
         // The offline plan is solved here, before the loop starts.
-        let wholebody = if config.plan.task.is_empty() { None } else { Some(WholeBodyRun::new(config, &model, handoffs)?) };
+        let wholebody =
+            if config.plan.task.is_empty() { None } else { Some(WholeBodyRun::new(config, &model, handoffs)?) };
         if model.nv() == MAX_NV {
             // Both arms get the Table 5.1 task-space impedance; they stay in joint mode until
             // their first end-effector target, which switches them holding the measured pose.
             let mut c = TaskSpaceArmsConfig::new(config.period());
             for (slot, arm) in c.controllers.iter_mut().zip(Arm::BOTH) {
-                let mut t = TaskSpaceConfig::table_5_1(arm, effort(&model, arm), reach(&model, arm).map_err(StackError::from)?);
+                let mut t =
+                    TaskSpaceConfig::table_5_1(arm, effort(&model, arm), reach(&model, arm).map_err(StackError::from)?);
                 t.dt = config.period() * config.control.arm_divider as f64;
                 *slot = Some(t);
             }
@@ -184,7 +186,14 @@ impl<T: Transport> Core<T> {
         let schedule = Schedule { period: config.period(), arm_divider: config.control.arm_divider };
         let exec = Executive::new(transport, stack, schedule)?;
         let supervisor = Supervisor::new(config.supervisor.clone(), limits, config.period());
-        Ok(Core { exec, supervisor, ball_radius: plant.ball_radius(), wholebody, last_frame: SensorFrame::default(), next_tick: 0 })
+        Ok(Core {
+            exec,
+            supervisor,
+            ball_radius: plant.ball_radius(),
+            wholebody,
+            last_frame: SensorFrame::default(),
+            next_tick: 0,
+        })
     }
 
     pub fn supervisor(&self) -> &Supervisor {
@@ -210,7 +219,10 @@ impl<T: Transport> Core<T> {
 
     /// Ball position from a frame (eq. 5.2).
     fn ball_of(&self, frame: &SensorFrame) -> [f64; 2] {
-        [self.ball_radius * (frame.ball_angle[0] + frame.lean[0]), self.ball_radius * (frame.ball_angle[1] + frame.lean[1])]
+        [
+            self.ball_radius * (frame.ball_angle[0] + frame.lean[0]),
+            self.ball_radius * (frame.ball_angle[1] + frame.lean[1]),
+        ]
     }
 
     /// A new station target (validated; refused ones are counted by the supervisor).
@@ -312,7 +324,10 @@ impl<T: Transport> Core<T> {
         }
         self.supervisor.note_overrun(inputs.overrun);
         if let Some(wb) = self.wholebody.as_mut() {
-            let ball = [self.ball_radius * (self.last_frame.ball_angle[0] + self.last_frame.lean[0]), self.ball_radius * (self.last_frame.ball_angle[1] + self.last_frame.lean[1])];
+            let ball = [
+                self.ball_radius * (self.last_frame.ball_angle[0] + self.last_frame.lean[0]),
+                self.ball_radius * (self.last_frame.ball_angle[1] + self.last_frame.lean[1]),
+            ];
             wb.drive(self.next_tick, &self.last_frame, ball, self.exec.stack_mut(), &mut self.supervisor);
         }
         let t = self.exec.time();
@@ -324,7 +339,11 @@ impl<T: Transport> Core<T> {
         }
         let frame = &tick.frame;
         let ball = self.ball_of(frame);
-        let entered_stop = self.supervisor.events().iter().any(|e| matches!(e.kind, EventKind::Mode { to: Mode::SafeStop, from, .. } if from != Mode::SafeStop));
+        let entered_stop = self
+            .supervisor
+            .events()
+            .iter()
+            .any(|e| matches!(e.kind, EventKind::Mode { to: Mode::SafeStop, from, .. } if from != Mode::SafeStop));
         if entered_stop {
             // Hold station: the ball reference becomes where the ball is (eq. 5.2), at rest.
             let stack = self.exec.stack_mut();
@@ -393,6 +412,8 @@ impl Record {
 
     /// This tick raised `fault`.
     pub fn has_fault(&self, fault: Fault) -> bool {
-        self.events.iter().flatten().any(|e| matches!(e.kind, EventKind::Fault { fault: f, .. } | EventKind::Driver { fault: f, .. } if f == fault))
+        self.events.iter().flatten().any(
+            |e| matches!(e.kind, EventKind::Fault { fault: f, .. } | EventKind::Driver { fault: f, .. } if f == fault),
+        )
     }
 }

@@ -82,11 +82,16 @@ pub fn start(path: &Path, config: &str, chunk_kib: u64, queue_ticks: usize) -> R
         .create(file)
         .map_err(|e| create(e.to_string()))?;
     // Driver boards are logged by name (the record holds their config index).
-    let drivers = crate::config::Config::from_toml(config).map(|c| c.transport.udp.drivers.into_iter().map(|d| d.name).collect()).unwrap_or_default();
+    let drivers = crate::config::Config::from_toml(config)
+        .map(|c| c.transport.udp.drivers.into_iter().map(|d| d.name).collect())
+        .unwrap_or_default();
     let mut log = Mcap::new(writer, path.to_path_buf(), drivers)?;
     log.write_config(config)?;
     let (producer, consumer) = rtrb::RingBuffer::new(queue_ticks);
-    let handle = std::thread::Builder::new().name("ballbotd-log".into()).spawn(move || log.run(consumer)).map_err(|e| create(e.to_string()))?;
+    let handle = std::thread::Builder::new()
+        .name("ballbotd-log".into())
+        .spawn(move || log.run(consumer))
+        .map_err(|e| create(e.to_string()))?;
     Ok((LogSink { producer, dropped: 0 }, LogWriter { handle }))
 }
 
@@ -127,9 +132,16 @@ impl Mcap {
     fn message(&mut self, channel: usize, t: f64, value: &serde_json::Value) -> Result<(), LogError> {
         let ns = (t.max(0.0) * 1e9).round() as u64;
         self.sequence = self.sequence.wrapping_add(1);
-        let header = mcap::records::MessageHeader { channel_id: self.channels.get(channel).copied().unwrap_or(0), sequence: self.sequence, log_time: ns, publish_time: ns };
+        let header = mcap::records::MessageHeader {
+            channel_id: self.channels.get(channel).copied().unwrap_or(0),
+            sequence: self.sequence,
+            log_time: ns,
+            publish_time: ns,
+        };
         let bytes = value.to_string();
-        self.writer.write_to_known_channel(&header, bytes.as_bytes()).map_err(|e| LogError::Write { path: self.path.display().to_string(), reason: e.to_string() })?;
+        self.writer
+            .write_to_known_channel(&header, bytes.as_bytes())
+            .map_err(|e| LogError::Write { path: self.path.display().to_string(), reason: e.to_string() })?;
         self.summary.messages += 1;
         Ok(())
     }
@@ -154,11 +166,15 @@ impl Mcap {
         }))?;
         let c = &r.command;
         self.message(2, r.t, &json!({ "tick": r.tick, "seq": c.seq, "drive": c.drive, "yaw": c.yaw, "arm": arm(&c.arm), "legs": c.legs as u32 }))?;
-        self.message(3, r.t, &json!({
-            "tick": r.tick, "ball": r.ball, "ball_ref": r.ball_ref, "ball_error": r.ball_error(),
-            "lean_command": r.lean_command, "com_lean": r.com_lean, "payload_kg": r.payload_kg,
-            "hands": r.hands, "task_mode": r.task_mode,
-        }))?;
+        self.message(
+            3,
+            r.t,
+            &json!({
+                "tick": r.tick, "ball": r.ball, "ball_ref": r.ball_ref, "ball_error": r.ball_error(),
+                "lean_command": r.lean_command, "com_lean": r.com_lean, "payload_kg": r.payload_kg,
+                "hands": r.hands, "task_mode": r.task_mode,
+            }),
+        )?;
         let l = &r.link;
         let drivers: Vec<serde_json::Value> = r
             .drivers
@@ -187,8 +203,12 @@ impl Mcap {
             .flatten()
             .map(|e| match e.kind {
                 EventKind::Fault { fault, count } => json!({ "fault": fault.name(), "count": count }),
-                EventKind::Driver { driver, fault, count } => json!({ "fault": fault.name(), "driver": self.driver_name(usize::from(driver)), "count": count }),
-                EventKind::Mode { from, to, cause } => json!({ "from": from.name(), "to": to.name(), "cause": cause_name(cause) }),
+                EventKind::Driver { driver, fault, count } => {
+                    json!({ "fault": fault.name(), "driver": self.driver_name(usize::from(driver)), "count": count })
+                }
+                EventKind::Mode { from, to, cause } => {
+                    json!({ "from": from.name(), "to": to.name(), "cause": cause_name(cause) })
+                }
             })
             .collect();
         if !events.is_empty() {
@@ -217,7 +237,9 @@ impl Mcap {
                 std::thread::sleep(Duration::from_millis(2));
             }
         }
-        self.writer.finish().map_err(|e| LogError::Write { path: self.path.display().to_string(), reason: e.to_string() })?;
+        self.writer
+            .finish()
+            .map_err(|e| LogError::Write { path: self.path.display().to_string(), reason: e.to_string() })?;
         Ok(self.summary)
     }
 }

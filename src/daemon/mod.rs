@@ -14,8 +14,8 @@ pub mod wholebody;
 use ballbot_io::SimTransport;
 use ballbot_sim::{Sim, SimConfig};
 
-use crate::config::Config;
 use self::core::{variant, Core, CoreError};
+use crate::config::Config;
 
 /// The built-in simulator as the config describes it, standing on its legs.
 pub fn sim_transport(config: &Config) -> Result<SimTransport, CoreError> {

@@ -23,7 +23,8 @@ impl Notifier {
         };
         let socket = UnixDatagram::unbound().ok()?;
         socket.set_nonblocking(true).ok()?;
-        let watchdog_usec = std::env::var("WATCHDOG_USEC").ok().and_then(|v| v.parse::<u64>().ok()).filter(|&us| us > 0);
+        let watchdog_usec =
+            std::env::var("WATCHDOG_USEC").ok().and_then(|v| v.parse::<u64>().ok()).filter(|&us| us > 0);
         Some(Notifier { socket, address, watchdog_usec })
     }
 

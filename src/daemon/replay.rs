@@ -4,7 +4,9 @@
 
 use std::path::Path;
 
-use ballbot_io::{ActuatorCommand, DriverLinks, LegCommand, LinkStats, SensorFrame, Transport, TransportError, MAX_ARM};
+use ballbot_io::{
+    ActuatorCommand, DriverLinks, LegCommand, LinkStats, SensorFrame, Transport, TransportError, MAX_ARM,
+};
 use serde_json::Value;
 use thiserror::Error;
 
@@ -141,7 +143,13 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
             "/sensors" => {
                 t.seen |= 1;
                 if v["received"].as_bool() == Some(true) {
-                    let mut f = SensorFrame { t: num(&v["t"]), seq: v["seq"].as_u64().unwrap_or(0), lean: pair(&v["lean"]), yaw: num(&v["yaw"]), ..SensorFrame::default() };
+                    let mut f = SensorFrame {
+                        t: num(&v["t"]),
+                        seq: v["seq"].as_u64().unwrap_or(0),
+                        lean: pair(&v["lean"]),
+                        yaw: num(&v["yaw"]),
+                        ..SensorFrame::default()
+                    };
                     fill(&v["rate"], &mut f.rate);
                     f.ball_angle = pair(&v["ball_angle"]);
                     f.n_arm = v["n_arm"].as_u64().unwrap_or(0).min(MAX_ARM as u64) as u32;
@@ -170,7 +178,14 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
                 t.mode = v["mode"].as_str().unwrap_or_default().to_owned();
                 let stats = |l: &Value| {
                     let c = |k: &str| l[k].as_u64().unwrap_or(0);
-                    LinkStats { received: c("received"), lost: c("lost"), corrupt: c("corrupt"), replayed: c("replayed"), foreign: c("foreign"), overflow: c("overflow") }
+                    LinkStats {
+                        received: c("received"),
+                        lost: c("lost"),
+                        corrupt: c("corrupt"),
+                        replayed: c("replayed"),
+                        foreign: c("foreign"),
+                        overflow: c("overflow"),
+                    }
                 };
                 t.link = stats(&v["link"]);
                 let boards = v["drivers"].as_array().map_or(&[][..], Vec::as_slice);
@@ -198,7 +213,9 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
             }
             "/mpc" => {
                 t.handoff.requested = v["requested"].as_bool();
-                for (slot, k) in t.handoff.received.iter_mut().zip(v["received"].as_array().map_or(&[][..], Vec::as_slice)) {
+                for (slot, k) in
+                    t.handoff.received.iter_mut().zip(v["received"].as_array().map_or(&[][..], Vec::as_slice))
+                {
                     *slot = k.as_u64().and_then(|k| u32::try_from(k).ok());
                 }
             }
@@ -217,7 +234,13 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
     let inputs: Vec<TickInputs> = ticks.iter().map(|t| t.inputs).collect();
     let transport = ReplayTransport { ticks, k: 0, period: config.period(), commands: Vec::with_capacity(whole) };
     let mut core = Core::replaying(&config, transport, handoffs)?;
-    let mut report = ReplayReport { ticks: whole as u64, differing: 0, first_difference: None, max_difference: 0.0, mode_differences: 0 };
+    let mut report = ReplayReport {
+        ticks: whole as u64,
+        differing: 0,
+        first_difference: None,
+        max_difference: 0.0,
+        mode_differences: 0,
+    };
     for (k, i) in inputs.iter().enumerate() {
         let r = core.tick(i)?;
         if logged_modes.get(k).map(String::as_str) != Some(r.mode.name()) {

@@ -54,11 +54,15 @@ impl Clock for MonotonicClock {
     }
     fn sleep_until(&mut self, deadline_ns: u64) {
         let abs = self.origin.saturating_add(deadline_ns);
-        let ts = libc::timespec { tv_sec: (abs / 1_000_000_000) as libc::time_t, tv_nsec: (abs % 1_000_000_000) as libc::c_long };
+        let ts = libc::timespec {
+            tv_sec: (abs / 1_000_000_000) as libc::time_t,
+            tv_nsec: (abs % 1_000_000_000) as libc::c_long,
+        };
         // EINTR (a signal) returns early: sleep again to the same absolute deadline.
         loop {
             // SAFETY: `ts` is a valid timespec; a null remainder is allowed with TIMER_ABSTIME.
-            let r = unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+            let r =
+                unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
             if r != libc::EINTR {
                 break;
             }
@@ -85,7 +89,11 @@ pub fn apply_realtime(config: &RealtimeConfig) -> RealtimeGrant {
         if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0 {
             g.fifo_priority = Some(config.priority);
         } else {
-            g.refusals.push(format!("SCHED_FIFO priority {} refused ({}): running with normal scheduling", config.priority, errno()));
+            g.refusals.push(format!(
+                "SCHED_FIFO priority {} refused ({}): running with normal scheduling",
+                config.priority,
+                errno()
+            ));
         }
     }
     if config.lock_memory {
@@ -126,7 +134,9 @@ pub fn leave_realtime(control_cpus: &[usize]) {
     unsafe {
         let param = libc::sched_param { sched_priority: 0 };
         libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
-        let online = usize::try_from(libc::sysconf(libc::_SC_NPROCESSORS_ONLN)).unwrap_or(1).clamp(1, libc::CPU_SETSIZE as usize);
+        let online = usize::try_from(libc::sysconf(libc::_SC_NPROCESSORS_ONLN))
+            .unwrap_or(1)
+            .clamp(1, libc::CPU_SETSIZE as usize);
         let spare = (0..online).any(|c| !control_cpus.contains(&c));
         let mut set: libc::cpu_set_t = std::mem::zeroed();
         for c in (0..online).filter(|c| !spare || !control_cpus.contains(c)) {

@@ -61,12 +61,22 @@ pub struct Summary {
 /// Time the loop waits for the legs after a stop before it gives up waiting (s).
 const STOP_GRACE_S: f64 = 5.0;
 
-pub fn run<T: Transport, C: Clock>(core: &mut Core<T>, config: &Config, clock: &mut C, mut sink: Option<&mut LogSink>, mut opts: LoopOptions<'_>) -> Result<Summary, DaemonError> {
+pub fn run<T: Transport, C: Clock>(
+    core: &mut Core<T>,
+    config: &Config,
+    clock: &mut C,
+    mut sink: Option<&mut LogSink>,
+    mut opts: LoopOptions<'_>,
+) -> Result<Summary, DaemonError> {
     let period = config.period();
     let period_ns = (period * 1e9).round() as u64;
     let max_ticks = opts.duration.map(|d| (d / period).round() as u64);
-    let status_ticks = if config.status.period_s > 0.0 { ((config.status.period_s / period).round() as u64).max(1) } else { u64::MAX };
-    let watchdog_ticks = opts.notifier.and_then(|n| n.watchdog_usec()).map(|us| ((us as f64 * 1e-6 / 2.0 / period).floor() as u64).max(1));
+    let status_ticks =
+        if config.status.period_s > 0.0 { ((config.status.period_s / period).round() as u64).max(1) } else { u64::MAX };
+    let watchdog_ticks = opts
+        .notifier
+        .and_then(|n| n.watchdog_usec())
+        .map(|us| ((us as f64 * 1e-6 / 2.0 / period).floor() as u64).max(1));
     let grace_ticks = ((config.supervisor.hold_s + STOP_GRACE_S) / period).round() as u64;
     let mut jitter = JitterStats::default();
     let mut window = JitterStats::default();
@@ -86,7 +96,8 @@ pub fn run<T: Transport, C: Clock>(core: &mut Core<T>, config: &Config, clock: &
             clock.sleep_until(deadline);
         }
         let woke = clock.now_ns();
-        let late = if opts.pace { woke.saturating_sub(deadline) } else { woke.saturating_sub(last_woke).abs_diff(period_ns) };
+        let late =
+            if opts.pace { woke.saturating_sub(deadline) } else { woke.saturating_sub(last_woke).abs_diff(period_ns) };
         last_woke = woke;
         let mut inputs = TickInputs { overrun: overran, ..TickInputs::default() };
         if tick == 0 && config.control.balance_on_start {
@@ -194,7 +205,14 @@ mod tests {
         let go = || {
             let mut core = sim_core(&config).unwrap_or_else(|e| panic!("{e}"));
             let stop = AtomicBool::new(false);
-            let opts = LoopOptions { duration: Some(2.0), pace: true, stop: &stop, notifier: None, status: None, services: None };
+            let opts = LoopOptions {
+                duration: Some(2.0),
+                pace: true,
+                stop: &stop,
+                notifier: None,
+                status: None,
+                services: None,
+            };
             run(&mut core, &config, &mut SimClock::default(), None, opts).unwrap_or_else(|e| panic!("{e}"))
         };
         let s = go();

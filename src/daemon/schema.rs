@@ -71,7 +71,10 @@ pub fn channel_schema(schema_name: &str) -> Option<Value> {
                 ("arm_torque", joints()),
             ],
         ),
-        "ballbot.Command" => object(schema_name, &[tick, ("seq", count()), ("drive", vector(2)), ("yaw", number()), ("arm", joints()), ("legs", count())]),
+        "ballbot.Command" => object(
+            schema_name,
+            &[tick, ("seq", count()), ("drive", vector(2)), ("yaw", number()), ("arm", joints()), ("legs", count())],
+        ),
         "ballbot.Estimates" => object(
             schema_name,
             &[
@@ -87,7 +90,13 @@ pub fn channel_schema(schema_name: &str) -> Option<Value> {
             ],
         ),
         "ballbot.Supervisor" => {
-            let stats = [("received", count()), ("lost", count()), ("corrupt", count()), ("replayed", count()), ("foreign", count())];
+            let stats = [
+                ("received", count()),
+                ("lost", count()),
+                ("corrupt", count()),
+                ("replayed", count()),
+                ("foreign", count()),
+            ];
             let mut board = vec![("name", string())];
             board.extend(stats.iter().cloned());
             let mut link = stats.to_vec();
@@ -100,14 +109,25 @@ pub fn channel_schema(schema_name: &str) -> Option<Value> {
                     ("legs_phase", boolean()),
                     ("loss_run", count()),
                     ("link", object("ballbot.LinkStats", &link)),
-                    ("drivers", json!({ "type": "array", "items": object("ballbot.DriverLink", &board), "maxItems": 16 })),
+                    (
+                        "drivers",
+                        json!({ "type": "array", "items": object("ballbot.DriverLink", &board), "maxItems": 16 }),
+                    ),
                     ("base_driver", count()),
                 ],
             )
         }
-        "ballbot.Timing" => {
-            object(schema_name, &[tick, ("wall_ns", count()), ("late_ns", count()), ("compute_ns", count()), ("overrun", boolean()), ("arms_ran", boolean())])
-        }
+        "ballbot.Timing" => object(
+            schema_name,
+            &[
+                tick,
+                ("wall_ns", count()),
+                ("late_ns", count()),
+                ("compute_ns", count()),
+                ("overrun", boolean()),
+                ("arms_ran", boolean()),
+            ],
+        ),
         "ballbot.Inputs" => object(
             schema_name,
             &[
@@ -115,19 +135,41 @@ pub fn channel_schema(schema_name: &str) -> Option<Value> {
                 ("overrun", boolean()),
                 ("request", nullable_string()),
                 ("target", nullable(object("ballbot.Target", &[("ball", vector(2)), ("yaw", number())]))),
-                ("ee", nullable(object("ballbot.EeTarget", &[("hand", string()), ("position", vector(3)), ("orientation", vector(4)), ("duration", number())]))),
+                (
+                    "ee",
+                    nullable(object(
+                        "ballbot.EeTarget",
+                        &[
+                            ("hand", string()),
+                            ("position", vector(3)),
+                            ("orientation", vector(4)),
+                            ("duration", number()),
+                        ],
+                    )),
+                ),
                 ("refused", nullable_string()),
             ],
         ),
         "ballbot.Events" => {
             let fault = object("ballbot.Fault", &[("fault", string()), ("count", count())]);
-            let driver = object("ballbot.DriverFault", &[("fault", string()), ("driver", string()), ("count", count())]);
+            let driver =
+                object("ballbot.DriverFault", &[("fault", string()), ("driver", string()), ("count", count())]);
             let mode = object("ballbot.ModeChange", &[("from", string()), ("to", string()), ("cause", string())]);
-            object(schema_name, &[tick, ("events", json!({ "type": "array", "items": { "oneOf": [fault, driver, mode] }, "minItems": 1 }))])
+            object(
+                schema_name,
+                &[
+                    tick,
+                    ("events", json!({ "type": "array", "items": { "oneOf": [fault, driver, mode] }, "minItems": 1 })),
+                ],
+            )
         }
         "ballbot.MpcHandOff" => object(
             schema_name,
-            &[tick, ("requested", json!({ "type": ["boolean", "null"] })), ("received", json!({ "type": "array", "items": count(), "maxItems": 4 }))],
+            &[
+                tick,
+                ("requested", json!({ "type": ["boolean", "null"] })),
+                ("received", json!({ "type": "array", "items": count(), "maxItems": 4 })),
+            ],
         ),
         _ => return None,
     };

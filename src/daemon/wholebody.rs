@@ -164,7 +164,15 @@ impl MpcRunner {
         let (q0, v0) = self.start_state(req);
         let nv = self.nv;
         let step = self.mpc.step(req.knot, &q0[..nv], &v0[..nv]);
-        let mut slice = PlanSlice { knot: req.knot, len: 1, q: [[0.0; MAX_NV]; MAX_KNOTS], v: [[0.0; MAX_NV]; MAX_KNOTS], lean: [[0.0; 2]; MAX_KNOTS], failed: step.failed.is_some(), solve_ns: 0 };
+        let mut slice = PlanSlice {
+            knot: req.knot,
+            len: 1,
+            q: [[0.0; MAX_NV]; MAX_KNOTS],
+            v: [[0.0; MAX_NV]; MAX_KNOTS],
+            lean: [[0.0; 2]; MAX_KNOTS],
+            failed: step.failed.is_some(),
+            solve_ns: 0,
+        };
         slice.q[0] = q0;
         slice.v[0] = v0;
         for ((dq, dv), (sq, sv)) in slice.q.iter_mut().zip(slice.v.iter_mut()).skip(1).zip(step.knots()) {
@@ -210,7 +218,13 @@ pub struct MpcThread {
 impl MpcThread {
     /// Start the thread; it builds its MPC first (an error is returned here). It leaves the
     /// real-time class and the CPUs `control_cpus` of the control thread it was spawned from.
-    pub fn start(model: &Model, task: &Task, plan: &Plan, config: MpcConfig, control_cpus: &[usize]) -> Result<MpcThread, WholeBodyError> {
+    pub fn start(
+        model: &Model,
+        task: &Task,
+        plan: &Plan,
+        config: MpcConfig,
+        control_cpus: &[usize],
+    ) -> Result<MpcThread, WholeBodyError> {
         let (requests, mut inbox) = rtrb::RingBuffer::<StepRequest>::new(RING_SLOTS);
         let (mut outbox, plans) = rtrb::RingBuffer::<PlanSlice>::new(RING_SLOTS);
         let (ready_tx, ready_rx) = mpsc::sync_channel::<Result<(), PlanError>>(1);
@@ -249,7 +263,8 @@ impl MpcThread {
                     }
                 }
                 times.sort_by(f64::total_cmp);
-                let pct = |p: f64| times.get(((times.len() as f64 - 1.0) * p).round() as usize).copied().unwrap_or(f64::NAN);
+                let pct =
+                    |p: f64| times.get(((times.len() as f64 - 1.0) * p).round() as usize).copied().unwrap_or(f64::NAN);
                 stats.solve_p50_ms = pct(0.5);
                 stats.solve_p99_ms = pct(0.99);
                 stats.solve_max_ms = times.last().copied().unwrap_or(f64::NAN);
@@ -410,11 +425,20 @@ impl WholeBodyRun {
         let plan = planner.solve(None, &mut |_| {})?;
         let planned = plan.knots.iter().map(|k| k.q[LEAN_X].hypot(k.q[LEAN_Y])).fold(0.0, f64::max).to_degrees();
         if planned >= config.supervisor.lean_limit_deg {
-            return Err(WholeBodyError::LeansTooFar { task: config.plan.task.clone(), planned_deg: planned, limit_deg: config.supervisor.lean_limit_deg });
+            return Err(WholeBodyError::LeansTooFar {
+                task: config.plan.task.clone(),
+                planned_deg: planned,
+                limit_deg: config.supervisor.lean_limit_deg,
+            });
         }
         let mpc = MpcConfig::default();
         let executor = match (config.plan.mpc_thread, replay) {
-            (true, Some(handoffs)) => Executor::Replayed(Box::new(Replayed { runner: MpcRunner::new(model, &task, &plan, mpc)?, handoffs, computed: VecDeque::new(), delivering: (0, 0) })),
+            (true, Some(handoffs)) => Executor::Replayed(Box::new(Replayed {
+                runner: MpcRunner::new(model, &task, &plan, mpc)?,
+                handoffs,
+                computed: VecDeque::new(),
+                delivering: (0, 0),
+            })),
             (true, None) => Executor::Thread(MpcThread::start(model, &task, &plan, mpc, &config.realtime.cpus)?),
             (false, _) => Executor::InTick(Box::new(MpcRunner::new(model, &task, &plan, mpc)?)),
         };
@@ -465,7 +489,14 @@ impl WholeBodyRun {
 
     /// Before the executive's tick `tick`: follow the plan (or drop it and hold), given the
     /// last admitted frame, the ball position estimated from it, and the supervisor's mode.
-    pub fn drive(&mut self, tick: u64, frame: &SensorFrame, ball: [f64; 2], stack: &mut BallbotStack, supervisor: &mut Supervisor) {
+    pub fn drive(
+        &mut self,
+        tick: u64,
+        frame: &SensorFrame,
+        ball: [f64; 2],
+        stack: &mut BallbotStack,
+        supervisor: &mut Supervisor,
+    ) {
         self.handoff = HandOff::default();
         let mode = supervisor.mode();
         let start = match (self.phase, mode) {
@@ -566,7 +597,9 @@ impl WholeBodyRun {
                 let last = self.plan.knots.len().saturating_sub(1);
                 let k = (s.floor() as usize).min(last);
                 let f = s - k as f64;
-                let (Some(a), Some(b)) = (self.plan.knots.get(k), self.plan.knots.get((k + 1).min(last))) else { return };
+                let (Some(a), Some(b)) = (self.plan.knots.get(k), self.plan.knots.get((k + 1).min(last))) else {
+                    return;
+                };
                 let (lean, rate) = along(&self.offline_lean, s, dt);
                 (interpolate(&fixed(&a.q), &fixed(&b.q), f), fixed(&b.v), lean, rate)
             }
@@ -659,7 +692,8 @@ mod tests {
     fn the_mpc_thread_leaves_the_control_threads_fifo_class_and_cpu() {
         let policy = std::thread::spawn(|| {
             // SAFETY: the calling thread; valid plain data.
-            let fifo = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &libc::sched_param { sched_priority: 1 }) } == 0;
+            let fifo =
+                unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &libc::sched_param { sched_priority: 1 }) } == 0;
             leave_realtime(&[0]);
             // SAFETY: as above.
             let (policy, mut set) = unsafe { (libc::sched_getscheduler(0), std::mem::zeroed::<libc::cpu_set_t>()) };
@@ -691,7 +725,8 @@ mod tests {
     fn a_step_starts_from_its_own_prediction_with_the_arms_measured_and_a_failed_one_keeps_the_last_plan() {
         let model = Model::from_urdf_str(Variant::SevenDof.urdf()).unwrap_or_else(|e| panic!("{e}"));
         let task = daemon_task("wb-near-ee").unwrap_or_else(|e| panic!("{e}"));
-        let plan = Planner::new(&model, &task).and_then(|mut p| p.solve(None, &mut |_| {})).unwrap_or_else(|e| panic!("{e}"));
+        let plan =
+            Planner::new(&model, &task).and_then(|mut p| p.solve(None, &mut |_| {})).unwrap_or_else(|e| panic!("{e}"));
         let mut r = MpcRunner::new(&model, &task, &plan, MpcConfig::default()).unwrap_or_else(|e| panic!("{e}"));
         let arms = [0.01; MAX_ARM];
         let s0 = r.step(&StepRequest { knot: 0, arm_q: arms });

@@ -292,19 +292,51 @@ fn common_specs() -> Vec<Spec> {
     vec![
         Spec::count("seed", 0, 0, u64::MAX, "sensor noise seed"),
         Spec::flag("noise", true, "sensor noise, bias and quantisation"),
-        Spec::real("lean_bias_deg", SensorConfig::default().imu_lean.bias_max.to_degrees(), 0.0, 2.0, "deg", "largest constant error of the IMU lean, drawn per axis from the seed"),
+        Spec::real(
+            "lean_bias_deg",
+            SensorConfig::default().imu_lean.bias_max.to_degrees(),
+            0.0,
+            2.0,
+            "deg",
+            "largest constant error of the IMU lean, drawn per axis from the seed",
+        ),
         Spec::flag("com_compensation", true, "COM-lean feed-forward phi_m (the thesis's ablation switch)"),
         Spec::flag("lean_rate_feedback", true, "lean-rate feedback of eq. 4.20"),
         Spec::flag("friction", true, "joint friction in the simulator"),
-        Spec::real("settle_s", 3.0, 0.0, 600.0, "s", "time after the last motion from which the error counts as steady"),
+        Spec::real(
+            "settle_s",
+            3.0,
+            0.0,
+            600.0,
+            "s",
+            "time after the last motion from which the error counts as steady",
+        ),
         Spec::real("inner_omega", 10.0, 1.0, 60.0, "rad/s", "lean-loop pole pair natural frequency (gain design)"),
         Spec::real("inner_zeta", 0.7, 0.1, 2.0, "", "lean-loop pole pair damping"),
         Spec::real("outer_omega", 1.0, 0.1, 5.0, "rad/s", "ball-position pole pair natural frequency"),
         Spec::real("outer_zeta", 0.8, 0.1, 2.0, "", "ball-position pole pair damping"),
-        Spec::real("outer_integral", 0.0, 0.0, 5.0, "rad/s", "ball-position integral pole (0: the thesis's pure PD, eq. 3.4)"),
+        Spec::real(
+            "outer_integral",
+            0.0,
+            0.0,
+            5.0,
+            "rad/s",
+            "ball-position integral pole (0: the thesis's pure PD, eq. 3.4)",
+        ),
         Spec::real("yaw_omega", 4.0, 0.5, 40.0, "rad/s", "yaw loop triple pole"),
-        Spec::real("mass_filter_s", stack.mass_filter_tau, 0.005, 5.0, "s", "time constant of the payload mass estimate"),
-        Spec::flag("payload_dynamics", stack.payload_dynamics, "weigh the payload with the measured accelerations (false: the static eq. 3.15)"),
+        Spec::real(
+            "mass_filter_s",
+            stack.mass_filter_tau,
+            0.005,
+            5.0,
+            "s",
+            "time constant of the payload mass estimate",
+        ),
+        Spec::flag(
+            "payload_dynamics",
+            stack.payload_dynamics,
+            "weigh the payload with the measured accelerations (false: the static eq. 3.15)",
+        ),
     ]
 }
 
@@ -459,7 +491,14 @@ impl Script for Lift2Dof {
             let est = metrics::mean_between(rec, "payload_est_kg", carry_end - 2.0, carry_end);
             m.insert("mass_estimate_kg".into(), Metric::Number(est));
             m.insert("mass_true_kg".into(), Metric::Number(self.payload_kg));
-            m.insert("ball_error_after_release_m".into(), Metric::Number(metrics::max_abs_after(rec, "ball_err_x", self.t_release).max(metrics::max_abs_after(rec, "ball_err_y", self.t_release))));
+            m.insert(
+                "ball_error_after_release_m".into(),
+                Metric::Number(metrics::max_abs_after(rec, "ball_err_x", self.t_release).max(metrics::max_abs_after(
+                    rec,
+                    "ball_err_y",
+                    self.t_release,
+                ))),
+            );
         } else {
             let est = metrics::mean_between(rec, "payload_est_kg", end - 1.0, end);
             m.insert("mass_estimate_kg".into(), Metric::Number(est));
@@ -504,7 +543,8 @@ const ELBOW: usize = 3;
 
 fn arms_7dof(p: &Params, shape: ArmShape) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
     let variant = Variant::SevenDof;
-    let sensing = if shape == ArmShape::IncreasingPayload { PayloadSensing::ForearmTorque } else { PayloadSensing::None };
+    let sensing =
+        if shape == ArmShape::IncreasingPayload { PayloadSensing::ForearmTorque } else { PayloadSensing::None };
     let (mut sim_config, mut stack_config) = (sim_config(p, variant), stack_config(p, variant, sensing));
     if shape == ArmShape::IncreasingPayload {
         // The simulated plank and the site the stack weighs it at are the same.
@@ -581,7 +621,10 @@ impl Script for Arms7Dof {
             if t < at {
                 break;
             }
-            sim.add_payload(Attachment::Forearms, Payload::solid_box(mass, [0.6, 0.3, 0.03], nalgebra::Vector3::zeros()))?;
+            sim.add_payload(
+                Attachment::Forearms,
+                Payload::solid_box(mass, [0.6, 0.3, 0.03], nalgebra::Vector3::zeros()),
+            )?;
             self.next_weight += 1;
         }
         let (q, qd) = self.plan.sample(t);
@@ -599,8 +642,14 @@ impl Script for Arms7Dof {
             let end = rec.channel("t").and_then(|t| t.last().copied()).unwrap_or(0.0);
             let final_mass = self.weights.last().map_or(0.0, |w| w.1);
             m.insert("mass_true_kg".into(), Metric::Number(final_mass));
-            m.insert("mass_estimate_kg".into(), Metric::Number(metrics::mean_between(rec, "payload_est_kg", end - 1.0, end)));
-            m.insert("lean_steady_deg".into(), Metric::Number(metrics::mean_between(rec, "lean_x", end - 1.0, end).to_degrees()));
+            m.insert(
+                "mass_estimate_kg".into(),
+                Metric::Number(metrics::mean_between(rec, "payload_est_kg", end - 1.0, end)),
+            );
+            m.insert(
+                "lean_steady_deg".into(),
+                Metric::Number(metrics::mean_between(rec, "lean_x", end - 1.0, end).to_degrees()),
+            );
         }
     }
 }

@@ -64,7 +64,11 @@ impl Truth {
         if self.model.forward_kinematics(&mut self.data, q).is_err() {
             return [Pose::new(Vector3::repeat(f64::NAN), UnitQuaternion::identity()); 2];
         }
-        self.frames.map(|f| self.data.frame_placement(f).map_or(Pose::new(Vector3::repeat(f64::NAN), UnitQuaternion::identity()), |p| Pose::from_rotation(&p.rot, p.trans)))
+        self.frames.map(|f| {
+            self.data.frame_placement(f).map_or(Pose::new(Vector3::repeat(f64::NAN), UnitQuaternion::identity()), |p| {
+                Pose::from_rotation(&p.rot, p.trans)
+            })
+        })
     }
 
     /// Linear velocity of the hands' origins (true state).
@@ -73,7 +77,11 @@ impl Truth {
         let mut out = [Vector3::zeros(); 2];
         for (k, f) in self.frames.iter().enumerate() {
             if let Ok(j) = self.model.frame_jacobian(&mut self.data, q, *f) {
-                out[k] = Vector3::new((0..v.len()).map(|c| j[(0, c)] * v[c]).sum(), (0..v.len()).map(|c| j[(1, c)] * v[c]).sum(), (0..v.len()).map(|c| j[(2, c)] * v[c]).sum());
+                out[k] = Vector3::new(
+                    (0..v.len()).map(|c| j[(0, c)] * v[c]).sum(),
+                    (0..v.len()).map(|c| j[(1, c)] * v[c]).sum(),
+                    (0..v.len()).map(|c| j[(2, c)] * v[c]).sum(),
+                );
             }
         }
         out
@@ -114,7 +122,11 @@ impl HandErrors {
 /// The task-space configuration of Table 5.1 or 5.2 for `arm`, holding the posture of `q`.
 fn task_config(model: &Model, arm: Arm, table: u32, q: &[f64]) -> Result<TaskSpaceConfig, ScenarioError> {
     let r = reach(model, arm).map_err(StackError::from)?;
-    let mut c = if table == 1 { TaskSpaceConfig::table_5_1(arm, effort(model, arm), r) } else { TaskSpaceConfig::table_5_2(arm, effort(model, arm), r) };
+    let mut c = if table == 1 {
+        TaskSpaceConfig::table_5_1(arm, effort(model, arm), r)
+    } else {
+        TaskSpaceConfig::table_5_2(arm, effort(model, arm), r)
+    };
     c.dt = 2.0 * DT;
     let a = first_coordinate(arm);
     c.null_posture = nalgebra::SVector::<f64, 7>::from_fn(|i, _| q.get(a + i).copied().unwrap_or(0.0));
@@ -123,7 +135,14 @@ fn task_config(model: &Model, arm: Arm, table: u32, q: &[f64]) -> Result<TaskSpa
 
 /// Build the 7-DOF robot at joint pose `q` (legs deployed if asked) with the stack and the
 /// task-space arms.
-fn robot(p: &Params, q: &[f64], legs: bool, configs: [Option<TaskSpaceConfig>; 2], payload: PayloadSensing, source: WrenchSource) -> Result<(Sim, BallbotStack), ScenarioError> {
+fn robot(
+    p: &Params,
+    q: &[f64],
+    legs: bool,
+    configs: [Option<TaskSpaceConfig>; 2],
+    payload: PayloadSensing,
+    source: WrenchSource,
+) -> Result<(Sim, BallbotStack), ScenarioError> {
     let torque_feedback = p.real("torque_feedback");
     let torque_integral = p.real("torque_integral");
     let variant = Variant::SevenDof;
@@ -150,7 +169,9 @@ fn robot(p: &Params, q: &[f64], legs: bool, configs: [Option<TaskSpaceConfig>; 2
 }
 
 fn ts(stack: &mut BallbotStack) -> Result<&mut TaskSpaceArms, ScenarioError> {
-    stack.task_space_mut().ok_or_else(|| ScenarioError::Stack(StackError::Plan { reason: "no task-space arms installed".into() }))
+    stack
+        .task_space_mut()
+        .ok_or_else(|| ScenarioError::Stack(StackError::Plan { reason: "no task-space arms installed".into() }))
 }
 
 /// Switch both arms (those with controllers) to task mode at `from`, holding the hands.
@@ -176,7 +197,11 @@ pub(super) fn wrench_estimate_specs() -> Vec<Spec> {
         torque_integral_spec(),
         Spec::real("null_kp", 20.0, 0.0, 500.0, "N m/rad", "posture stiffness of the holding arms (eq. 5.33)"),
         Spec::real("null_kd", 2.0, 0.0, 50.0, "N m s/rad", "posture damping of the holding arms (eq. 5.33)"),
-        Spec::flag("floating_observer", true, "wrench from the floating-base observer (false: the per-arm fixed-base observer of 4.4.3)"),
+        Spec::flag(
+            "floating_observer",
+            true,
+            "wrench from the floating-base observer (false: the per-arm fixed-base observer of 4.4.3)",
+        ),
         Spec::real("duration_s", 36.0, 1.0, 600.0, "s", "simulated time"),
     ]
 }
@@ -216,7 +241,10 @@ pub(super) fn wrench_estimate(p: &Params) -> Result<(Setup, Box<dyn Script>), Sc
         t += hold + gap;
     }
     let duration = p.real("duration_s").max(t);
-    Ok((Setup { sim, stack, duration, steady_from: duration }, Box::new(WrenchEstimate { weighed: vec![(0.0, 0.0); holds.len()], holds, next: 0, holding: false })))
+    Ok((
+        Setup { sim, stack, duration, steady_from: duration },
+        Box::new(WrenchEstimate { weighed: vec![(0.0, 0.0); holds.len()], holds, next: 0, holding: false }),
+    ))
 }
 
 impl Script for WrenchEstimate {
@@ -253,7 +281,10 @@ impl Script for WrenchEstimate {
         }
         let max = errors.iter().copied().fold(0.0, f64::max);
         let mean = errors.iter().sum::<f64>() / errors.len().max(1) as f64;
-        m.insert("force_error_max_pct".into(), Metric::Number(if errors.iter().all(|e| e.is_finite()) { max } else { f64::NAN }));
+        m.insert(
+            "force_error_max_pct".into(),
+            Metric::Number(if errors.iter().all(|e| e.is_finite()) { max } else { f64::NAN }),
+        );
         m.insert("force_error_mean_pct".into(), Metric::Number(mean));
     }
 }
@@ -323,7 +354,10 @@ impl Script for EeMinJerk {
             let from = arms.reference(Arm::Right, t).map_or(arms.hand_pose(Arm::Right), |r| r.pose);
             // Up and in by `distance`; the palm turned about the world y axis.
             let d = Vector3::new(-0.3, 0.2, 0.9).normalize() * self.distance;
-            let goal = Pose::new(from.position + d, UnitQuaternion::from_axis_angle(&Vector3::y_axis(), self.turn) * from.orientation);
+            let goal = Pose::new(
+                from.position + d,
+                UnitQuaternion::from_axis_angle(&Vector3::y_axis(), self.turn) * from.orientation,
+            );
             arms.set_target(Arm::Right, t, goal, Some(self.move_s)).map_err(plan_err)?;
             self.goal = Some(goal);
             self.planned = true;
@@ -352,7 +386,6 @@ impl Script for EeMinJerk {
         e.report(m);
     }
 }
-
 
 // ---------------------------------------------------------------------------------------
 // posture-under-push (5.4.2.2), wine-glass (5.5.1), cup-circle (5.5.2)
@@ -384,8 +417,20 @@ impl FreeObject {
     fn new(mu: f64, radius: f64, height: f64, hand: &Pose) -> FreeObject {
         // The hand axis closest to the world's up.
         let axes = [Vector3::x(), Vector3::y(), Vector3::z(), -Vector3::x(), -Vector3::y(), -Vector3::z()];
-        let normal_in_hand = axes.iter().copied().max_by(|a, b| (hand.orientation * a).z.total_cmp(&(hand.orientation * b).z)).unwrap_or(Vector3::z());
-        FreeObject { limit: mu.min(radius / height), normal_in_hand, last_velocity: None, accel: Vector3::zeros(), tau: 0.02, ratio_max: 0.0, tilt_max: 0.0 }
+        let normal_in_hand = axes
+            .iter()
+            .copied()
+            .max_by(|a, b| (hand.orientation * a).z.total_cmp(&(hand.orientation * b).z))
+            .unwrap_or(Vector3::z());
+        FreeObject {
+            limit: mu.min(radius / height),
+            normal_in_hand,
+            last_velocity: None,
+            accel: Vector3::zeros(),
+            tau: 0.02,
+            ratio_max: 0.0,
+            tilt_max: 0.0,
+        }
     }
 
     fn add(&mut self, hand: &Pose, velocity: &Vector3<f64>, dt: f64) {
@@ -448,7 +493,14 @@ struct HoldScript {
 /// The four body pushes (+-x, +-y) of posture-under-push and wine-glass (5.4.2.2, 5.5.1).
 fn push_specs() -> Vec<Spec> {
     vec![
-        Spec::real("push_n", 40.0, 0.0, 1000.0, "N", "horizontal push on the body (each of four, +-x, +-y; 40 N for 1 s moves the ball 0.2 m)"),
+        Spec::real(
+            "push_n",
+            40.0,
+            0.0,
+            1000.0,
+            "N",
+            "horizontal push on the body (each of four, +-x, +-y; 40 N for 1 s moves the ball 0.2 m)",
+        ),
         Spec::real("push_s", 1.0, 0.01, 10.0, "s", "duration of each push"),
         Spec::real("push_height_m", 1.0, 0.0, 1.7, "m", "height of the push above the ball centre"),
     ]
@@ -457,14 +509,35 @@ fn push_specs() -> Vec<Spec> {
 /// The held pose of both arms: shoulder flexion (J1) and elbow (J4), defaults given.
 fn hold_pose_specs(shoulder_flexion: f64, elbow: f64) -> [Spec; 2] {
     [
-        Spec::real("shoulder_flexion_rad", shoulder_flexion, -1.5, 1.5, "rad", "both shoulders' flexion (J1) in the held pose; negative draws the elbows back"),
-        Spec::real("elbow_rad", elbow, 0.0, 2.79, "rad", "both elbows (J4) in the held pose; larger brings the hands in"),
+        Spec::real(
+            "shoulder_flexion_rad",
+            shoulder_flexion,
+            -1.5,
+            1.5,
+            "rad",
+            "both shoulders' flexion (J1) in the held pose; negative draws the elbows back",
+        ),
+        Spec::real(
+            "elbow_rad",
+            elbow,
+            0.0,
+            2.79,
+            "rad",
+            "both elbows (J4) in the held pose; larger brings the hands in",
+        ),
     ]
 }
 
 /// Joint torque feedback `K_t` around the task-space command (eq. 4.1), default `default`.
 fn torque_feedback_spec(default: f64) -> Spec {
-    Spec::real("torque_feedback", default, 0.0, 0.95, "", "joint torque feedback K_t around the task-space command (eq. 4.1)")
+    Spec::real(
+        "torque_feedback",
+        default,
+        0.0,
+        0.95,
+        "",
+        "joint torque feedback K_t around the task-space command (eq. 4.1)",
+    )
 }
 
 /// Integral gain `K_i` of the joint torque loop (beyond eq. 4.1).
@@ -505,7 +578,14 @@ pub(super) fn cup_circle_specs() -> Vec<Spec> {
         Spec::real("period_s", 8.0, 1.0, 60.0, "s", "time of one circle"),
         Spec::real("loops", 2.0, 0.5, 10.0, "", "circles"),
         Spec::real("cup_kg", 0.3, 0.0, 2.0, "kg", "mass of the cup of water"),
-        Spec::real("spill_deg", 15.0, 1.0, 45.0, "deg", "tilt of the apparent gravity in the cup at which the water spills"),
+        Spec::real(
+            "spill_deg",
+            15.0,
+            1.0,
+            45.0,
+            "deg",
+            "tilt of the apparent gravity in the cup at which the water spills",
+        ),
         torque_feedback_spec(0.5),
         torque_integral_spec(),
         Spec::real("duration_s", 24.0, 1.0, 600.0, "s", "simulated time"),
@@ -627,7 +707,10 @@ impl Script for HoldScript {
             Some(x) => x,
             None => {
                 // Hold the hands where the references are now (world frame, 5.4.2.2).
-                let x = [arms.reference(Arm::Left, t).map_or(actual[0], |r| r.pose), arms.reference(Arm::Right, t).map_or(actual[1], |r| r.pose)];
+                let x = [
+                    arms.reference(Arm::Left, t).map_or(actual[0], |r| r.pose),
+                    arms.reference(Arm::Right, t).map_or(actual[1], |r| r.pose),
+                ];
                 self.targets = Some(x);
                 let (mu, r, h) = self.object_spec;
                 if self.shape != HoldShape::PostureUnderPush {
@@ -647,7 +730,9 @@ impl Script for HoldScript {
             // `radius` behind it. Each tick the spline is re-planned 0.3 s ahead on the circle.
             let lead = 0.3;
             let phase = |t: f64| 2.0 * std::f64::consts::PI * ((t - start).clamp(0.0, end - start)) / period;
-            let on_circle = |t: f64| targets[1].position + Vector3::new(radius * (phase(t).cos() - 1.0), radius * phase(t).sin(), 0.0);
+            let on_circle = |t: f64| {
+                targets[1].position + Vector3::new(radius * (phase(t).cos() - 1.0), radius * phase(t).sin(), 0.0)
+            };
             if t >= start - lead && t <= end + lead {
                 let goal = Pose::new(on_circle(t + lead), targets[1].orientation);
                 arms.set_target(Arm::Right, t, goal, Some(lead)).map_err(plan_err)?;
@@ -714,10 +799,21 @@ pub(super) fn box_pick_specs() -> Vec<Spec> {
     let mut specs = vec![
         Spec::real("box_kg", 2.0, 0.0, 10.0, "kg", "mass of the box"),
         Spec::real("clearance_m", 0.03, 0.0, 0.2, "m", "gap between each hand and the box at the start"),
-        Spec::real("squeeze_m", 0.07, 0.0, 0.2, "m", "how far inside the box's width the separation target goes (the hands' 800 N/m in series with the sides)"),
+        Spec::real(
+            "squeeze_m",
+            0.07,
+            0.0,
+            0.2,
+            "m",
+            "how far inside the box's width the separation target goes (the hands' 800 N/m in series with the sides)",
+        ),
     ];
     specs.extend(box_contact_specs());
-    specs.extend([torque_feedback_spec(0.5), torque_integral_spec(), Spec::real("duration_s", 14.0, 1.0, 600.0, "s", "simulated time")]);
+    specs.extend([
+        torque_feedback_spec(0.5),
+        torque_integral_spec(),
+        Spec::real("duration_s", 14.0, 1.0, 600.0, "s", "simulated time"),
+    ]);
     specs
 }
 
@@ -785,7 +881,10 @@ impl Script for BoxPick {
             None => {
                 // The object frame of the hands as they are; the box fills the gap but the
                 // clearance on each side.
-                let (l, r) = (arms.reference(Arm::Left, t).map_or(actual[0], |x| x.pose), arms.reference(Arm::Right, t).map_or(actual[1], |x| x.pose));
+                let (l, r) = (
+                    arms.reference(Arm::Left, t).map_or(actual[0], |x| x.pose),
+                    arms.reference(Arm::Right, t).map_or(actual[1], |x| x.pose),
+                );
                 let f = ObjectFrame::from_hands(&l, &r);
                 self.contact.width = f.separation - 2.0 * self.clearance;
                 self.start_z = f.pose.position.z;
@@ -835,7 +934,10 @@ impl Script for BoxPick {
 
     fn finish(&self, rec: &Recorder, m: &mut Metrics) {
         let end = rec.channel("t").and_then(|t| t.last().copied()).unwrap_or(0.0);
-        m.insert("mass_estimate_kg".into(), Metric::Number(super::metrics::mean_between(rec, "payload_est_kg", end - 1.0, end)));
+        m.insert(
+            "mass_estimate_kg".into(),
+            Metric::Number(super::metrics::mean_between(rec, "payload_est_kg", end - 1.0, end)),
+        );
         let e = HandErrors {
             pos_max: self.errors[0].pos_max.max(self.errors[1].pos_max),
             rot_max: self.errors[0].rot_max.max(self.errors[1].rot_max),
@@ -855,7 +957,14 @@ impl Script for BoxPick {
 
 pub(super) fn dumbbell_lift_specs() -> Vec<Spec> {
     vec![
-        Spec::real("dumbbell_kg", 6.8, 0.0, 10.0, "kg", "mass of the dumbbell in the right hand (the 1.2 kg BH-280 hand is in the model)"),
+        Spec::real(
+            "dumbbell_kg",
+            6.8,
+            0.0,
+            10.0,
+            "kg",
+            "mass of the dumbbell in the right hand (the 1.2 kg BH-280 hand is in the model)",
+        ),
         Spec::real("speed_scale", 1.0, 0.2, 3.0, "", "speed of the motion (1: each move in 3-4 s)"),
         Spec::real("duration_s", 26.0, 1.0, 600.0, "s", "simulated time"),
     ]
@@ -909,7 +1018,8 @@ pub(super) fn dumbbell_lift(p: &Params) -> Result<(Setup, Box<dyn Script>), Scen
     t += 3.0 * k;
     stack.initialise_arms(&plan.sample(0.0).0);
     let model = sim.plant().model();
-    let effort = std::array::from_fn(|i| model.joints().get(ballbot_model::ballbot::ARM0 + i).map_or(0.0, |j| j.effort));
+    let effort =
+        std::array::from_fn(|i| model.joints().get(ballbot_model::ballbot::ARM0 + i).map_or(0.0, |j| j.effort));
     let duration = p.real("duration_s").max(t + 1.0);
     let script = DumbbellLift { plan, mass, effort, peak: [0.0; 14], tracking_max: 0.0, end: t };
     Ok((Setup { sim, stack, duration, steady_from: duration }, Box::new(script)))
@@ -936,9 +1046,25 @@ impl Script for DumbbellLift {
     }
 
     fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
-        let ratio = self.peak.iter().zip(self.effort.iter()).map(|(p, e)| if *e > 0.0 { p / e } else { f64::INFINITY }).fold(0.0, f64::max);
+        let ratio = self
+            .peak
+            .iter()
+            .zip(self.effort.iter())
+            .map(|(p, e)| if *e > 0.0 { p / e } else { f64::INFINITY })
+            .fold(0.0, f64::max);
         m.insert("arm_torque_peak_ratio".into(), Metric::Number(ratio));
-        for (k, name) in ["shoulder_flexion", "shoulder_abduction", "upper_arm_rotation", "elbow", "forearm_rotation", "wrist_flexion", "wrist_rotation"].iter().enumerate() {
+        for (k, name) in [
+            "shoulder_flexion",
+            "shoulder_abduction",
+            "upper_arm_rotation",
+            "elbow",
+            "forearm_rotation",
+            "wrist_flexion",
+            "wrist_rotation",
+        ]
+        .iter()
+        .enumerate()
+        {
             m.insert(format!("right_{name}_torque_peak_nm"), Metric::Number(self.peak[7 + k]));
         }
         m.insert("arm_tracking_error_max_rad".into(), Metric::Number(self.tracking_max));
@@ -957,8 +1083,22 @@ pub(super) fn box_pick_legs_specs() -> Vec<Spec> {
     ];
     specs.extend(box_contact_specs());
     specs.extend([
-        Spec::real("admittance_stiffness", 300.0, 10.0, 5000.0, "N/m", "translational stiffness K_s of the admittance (eq. 4.6); rotation: a tenth, N m/rad"),
-        Spec::real("admittance_mass", 2.0, 0.1, 50.0, "kg", "reference inertia M_d of the admittance (eq. 4.6); critically damped"),
+        Spec::real(
+            "admittance_stiffness",
+            300.0,
+            10.0,
+            5000.0,
+            "N/m",
+            "translational stiffness K_s of the admittance (eq. 4.6); rotation: a tenth, N m/rad",
+        ),
+        Spec::real(
+            "admittance_mass",
+            2.0,
+            0.1,
+            50.0,
+            "kg",
+            "reference inertia M_d of the admittance (eq. 4.6); critically damped",
+        ),
         Spec::real("duration_s", 14.0, 1.0, 600.0, "s", "simulated time"),
     ]);
     specs
@@ -1019,20 +1159,39 @@ impl BoxContact {
     /// The box of the scenario's parameters (`box_kg`, `contact_stiffness`, `mu`); its width is
     /// set when the hands are placed.
     fn new(p: &Params) -> BoxContact {
-        BoxContact { mass: p.real("box_kg"), stiffness: p.real("contact_stiffness"), mu: p.real("mu"), width: 0.0, grasped: false, dropped: false, squeeze_max: 0.0, squeeze_min_lifted: f64::INFINITY }
+        BoxContact {
+            mass: p.real("box_kg"),
+            stiffness: p.real("contact_stiffness"),
+            mu: p.real("mu"),
+            width: 0.0,
+            grasped: false,
+            dropped: false,
+            squeeze_max: 0.0,
+            squeeze_min_lifted: f64::INFINITY,
+        }
     }
 
     fn report(&self, m: &mut Metrics) {
         m.insert("box_width_m".into(), Metric::Number(self.width));
         m.insert("box_held".into(), Metric::Flag(self.held()));
         m.insert("squeeze_force_max_n".into(), Metric::Number(self.squeeze_max));
-        m.insert("squeeze_force_min_lifted_n".into(), Metric::Number(if self.squeeze_min_lifted.is_finite() { self.squeeze_min_lifted } else { 0.0 }));
+        m.insert(
+            "squeeze_force_min_lifted_n".into(),
+            Metric::Number(if self.squeeze_min_lifted.is_finite() { self.squeeze_min_lifted } else { 0.0 }),
+        );
         m.insert("mass_true_kg".into(), Metric::Number(self.mass));
     }
 
     /// Push the hands with the box's sides; grasp (from `grasp_at`) or drop it. Returns the
     /// normal force (N).
-    fn step(&mut self, t: f64, grasp_at: f64, sim: &mut Sim, hands: &[Pose; 2], frame: &ObjectFrame) -> Result<f64, ScenarioError> {
+    fn step(
+        &mut self,
+        t: f64,
+        grasp_at: f64,
+        sim: &mut Sim,
+        hands: &[Pose; 2],
+        frame: &ObjectFrame,
+    ) -> Result<f64, ScenarioError> {
         let y = frame.pose.orientation * Vector3::y();
         let separation = (hands[0].position - hands[1].position).dot(&y);
         let normal = (self.stiffness * (self.width - separation)).max(0.0);
@@ -1090,7 +1249,8 @@ pub(super) fn box_pick_legs(p: &Params) -> Result<(Setup, Box<dyn Script>), Scen
         drift_gain: 20.0,
         max_joint_rate: 1.5,
     };
-    let frames = [model.frame("ee_left").map_err(StackError::from)?, model.frame("ee_right").map_err(StackError::from)?];
+    let frames =
+        [model.frame("ee_left").map_err(StackError::from)?, model.frame("ee_right").map_err(StackError::from)?];
     let script = BoxPickLegs {
         plan,
         data: Data::new(&model),
@@ -1119,12 +1279,14 @@ impl BoxPickLegs {
         for (dst, src) in q.iter_mut().skip(5).zip(q_ref.iter()) {
             *dst = *src;
         }
-        let mut out = [(nalgebra::SMatrix::<f64, 6, 7>::zeros(), Pose::new(Vector3::zeros(), UnitQuaternion::identity())); 2];
+        let mut out =
+            [(nalgebra::SMatrix::<f64, 6, 7>::zeros(), Pose::new(Vector3::zeros(), UnitQuaternion::identity())); 2];
         for (k, arm) in Arm::BOTH.iter().enumerate() {
             let a = first_coordinate(*arm);
             let j = self.model.frame_jacobian(&mut self.data, &q, self.frames[k]).map_err(StackError::from)?;
             out[k].0 = nalgebra::SMatrix::<f64, 6, 7>::from_fn(|r, c| j[(r, a + c)]);
-            out[k].1 = self.data.frame_placement(self.frames[k]).map_or(out[k].1, |p| Pose::from_rotation(&p.rot, p.trans));
+            out[k].1 =
+                self.data.frame_placement(self.frames[k]).map_or(out[k].1, |p| Pose::from_rotation(&p.rot, p.trans));
         }
         Ok(out)
     }
@@ -1152,7 +1314,10 @@ impl Script for BoxPickLegs {
             self.frame = Some(frame);
             let make = |k: usize| -> Result<AdmittanceArm, ScenarioError> {
                 let q = nalgebra::SVector::<f64, 7>::from_fn(|i, _| q_ref[7 * k + i]);
-                Ok(AdmittanceArm { admittance: Admittance::new(self.config, q, kin[k].1).map_err(plan_err)?, desired: PoseSpline::hold(t, kin[k].1) })
+                Ok(AdmittanceArm {
+                    admittance: Admittance::new(self.config, q, kin[k].1).map_err(plan_err)?,
+                    desired: PoseSpline::hold(t, kin[k].1),
+                })
             };
             self.arms = Some([make(0)?, make(1)?]);
         }
@@ -1177,11 +1342,13 @@ impl Script for BoxPickLegs {
         // The arm loop (250 Hz): each arm's admittance on its hand wrench estimate.
         if self.ticks.is_multiple_of(2) {
             let kin = self.kinematics(&q_ref)?;
-            let wrench = stack.task_space().map_or([Vector6::zeros(); 2], |ts| [ts.wrench(Arm::Left), ts.wrench(Arm::Right)]);
+            let wrench =
+                stack.task_space().map_or([Vector6::zeros(); 2], |ts| [ts.wrench(Arm::Left), ts.wrench(Arm::Right)]);
             if let Some(arms) = self.arms.as_mut() {
                 let r = stack.references_mut();
                 for (k, a) in arms.iter_mut().enumerate() {
-                    let out = a.admittance.step(&a.desired.sample(t), &wrench[k], &Vector6::zeros(), &kin[k].0, &kin[k].1);
+                    let out =
+                        a.admittance.step(&a.desired.sample(t), &wrench[k], &Vector6::zeros(), &kin[k].0, &kin[k].1);
                     for (dst, src) in r.arm_q.iter_mut().skip(7 * k).zip(out.q_ref.iter()) {
                         *dst = *src;
                     }

@@ -5,6 +5,7 @@
 //! and a PNG laid out as the thesis figures.
 
 pub mod catalog;
+pub mod manipulation;
 pub mod metrics;
 pub mod params;
 pub mod plot;
@@ -12,7 +13,6 @@ pub mod record;
 mod runner;
 pub mod stack;
 pub mod taskspace;
-pub mod manipulation;
 pub mod wholebody;
 
 pub use catalog::{find, Definition, CATALOG};

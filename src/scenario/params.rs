@@ -108,8 +108,15 @@ impl Params {
     pub fn set(&mut self, key: &str, text: &str) -> Result<(), ParamError> {
         let i = self.index(key)?;
         let spec = &self.specs[i];
-        let wrong = || ParamError::WrongType { key: key.to_owned(), expected: spec.default.kind(), got: text.to_owned() };
-        let out_of_range = || ParamError::OutOfRange { key: key.to_owned(), value: text.to_owned(), min: spec.min, max: spec.max, unit: spec.unit };
+        let wrong =
+            || ParamError::WrongType { key: key.to_owned(), expected: spec.default.kind(), got: text.to_owned() };
+        let out_of_range = || ParamError::OutOfRange {
+            key: key.to_owned(),
+            value: text.to_owned(),
+            min: spec.min,
+            max: spec.max,
+            unit: spec.unit,
+        };
         let value = match spec.default {
             Value::Real(_) => {
                 let x: f64 = text.parse().map_err(|_| wrong())?;

@@ -73,13 +73,17 @@ pub fn plot(rec: &Recorder, title: &str, panels: &[Panel<'_>], path: &Path) -> R
             let Some(c) = rec.channel(name) else { continue };
             let color = COLORS[k % COLORS.len()];
             let dashed = name.ends_with("_ref") || name.ends_with("_cmd");
-            let points: Vec<(f64, f64)> = t.iter().zip(c).map(|(a, b)| (*a, b * scale)).filter(|p| p.1.is_finite()).collect();
+            let points: Vec<(f64, f64)> =
+                t.iter().zip(c).map(|(a, b)| (*a, b * scale)).filter(|p| p.1.is_finite()).collect();
             let style = ShapeStyle { color: color.to_rgba(), filled: false, stroke_width: if dashed { 1 } else { 2 } };
-            chart
-                .draw_series(LineSeries::new(points, style))
-                .map_err(|e| e.to_string())?
-                .label(*legend)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], ShapeStyle { color: color.to_rgba(), filled: false, stroke_width: 3 }));
+            chart.draw_series(LineSeries::new(points, style)).map_err(|e| e.to_string())?.label(*legend).legend(
+                move |(x, y)| {
+                    PathElement::new(
+                        vec![(x, y), (x + 24, y)],
+                        ShapeStyle { color: color.to_rgba(), filled: false, stroke_width: 3 },
+                    )
+                },
+            );
         }
         chart
             .configure_series_labels()

@@ -101,18 +101,41 @@ pub fn run(name: &str, overrides: &[String], options: &RunOptions) -> Result<Out
 }
 
 const CHANNELS: [&str; 18] = [
-    "t", "ball_x", "ball_y", "ball_ref_x", "ball_ref_y", "ball_err_x", "ball_err_y", "lean_x", "lean_y", "lean_cmd_x", "lean_cmd_y", "tilt", "yaw",
-    "yaw_ref", "payload_kg", "payload_est_kg", "com_lean_x", "com_lean_y",
+    "t",
+    "ball_x",
+    "ball_y",
+    "ball_ref_x",
+    "ball_ref_y",
+    "ball_err_x",
+    "ball_err_y",
+    "lean_x",
+    "lean_y",
+    "lean_cmd_x",
+    "lean_cmd_y",
+    "tilt",
+    "yaw",
+    "yaw_ref",
+    "payload_kg",
+    "payload_est_kg",
+    "com_lean_x",
+    "com_lean_y",
 ];
 
-fn execute(def: &Definition, params: &Params, setup: Setup, script: &mut dyn Script, options: &RunOptions) -> Result<Outcome, ScenarioError> {
+fn execute(
+    def: &Definition,
+    params: &Params,
+    setup: Setup,
+    script: &mut dyn Script,
+    options: &RunOptions,
+) -> Result<Outcome, ScenarioError> {
     let Setup { sim, stack, duration, steady_from } = setup;
     let n_arm = sim.nu() - 3;
     let schedule = Schedule::default();
     let transport = SimTransport::new(sim, schedule.period)?;
     let mut exec = Executive::new(transport, stack, schedule)?;
     let mut names: Vec<String> = CHANNELS.iter().map(|s| s.to_string()).collect();
-    let joint_names: Vec<String> = exec.transport().sim().plant().model().joint_names().iter().skip(5).map(|s| s.to_string()).collect();
+    let joint_names: Vec<String> =
+        exec.transport().sim().plant().model().joint_names().iter().skip(5).map(|s| s.to_string()).collect();
     for j in &joint_names {
         names.push(format!("q_{j}"));
     }
@@ -188,7 +211,14 @@ fn execute(def: &Definition, params: &Params, setup: Setup, script: &mut dyn Scr
             break;
         }
         if options.progress && k % 500 == 499 {
-            eprintln!("{}: t = {:5.1} / {:.1} s  ball error {:.3} m  lean {:.2} deg", def.name, s.t, duration, row[5].hypot(row[6]), row[11].to_degrees());
+            eprintln!(
+                "{}: t = {:5.1} / {:.1} s  ball error {:.3} m  lean {:.2} deg",
+                def.name,
+                s.t,
+                duration,
+                row[5].hypot(row[6]),
+                row[11].to_degrees()
+            );
         }
     }
     if let Some(log) = log {
@@ -200,19 +230,30 @@ fn execute(def: &Definition, params: &Params, setup: Setup, script: &mut dyn Scr
         draw(def, &rec, &joint_names, path)?;
     }
     let p = params.iter().map(|(s, v)| (s.key.to_owned(), v.to_string())).collect();
-    m.entry("mass_true_kg".into()).or_insert_with(|| Metric::Number(rec.channel("payload_kg").and_then(|c| c.last().copied()).unwrap_or(0.0)));
+    m.entry("mass_true_kg".into())
+        .or_insert_with(|| Metric::Number(rec.channel("payload_kg").and_then(|c| c.last().copied()).unwrap_or(0.0)));
     Ok(Outcome { name: def.name.to_owned(), metrics: m, series: rec, params: p })
 }
 
 fn draw(def: &Definition, rec: &Recorder, joints: &[String], path: &std::path::Path) -> Result<(), ScenarioError> {
     let arm: Vec<String> = joints.iter().map(|j| format!("q_{j}")).collect();
-    let arm_series: Vec<(&str, &str, f64)> = arm.iter().zip(joints).filter(|(name, _)| rec.channel(name).is_some_and(|c| c.iter().any(|v| v.abs() > 1e-3))).map(|(n, j)| (n.as_str(), j.as_str(), 180.0 / std::f64::consts::PI)).collect();
+    let arm_series: Vec<(&str, &str, f64)> = arm
+        .iter()
+        .zip(joints)
+        .filter(|(name, _)| rec.channel(name).is_some_and(|c| c.iter().any(|v| v.abs() > 1e-3)))
+        .map(|(n, j)| (n.as_str(), j.as_str(), 180.0 / std::f64::consts::PI))
+        .collect();
     let mut panels = vec![
         Panel { title: "arm joint angles", y_label: "angle (deg)", series: arm_series },
         Panel {
             title: "ball position",
             y_label: "position (m)",
-            series: vec![("ball_x", "ball x", 1.0), ("ball_y", "ball y", 1.0), ("ball_ref_x", "x reference", 1.0), ("ball_ref_y", "y reference", 1.0)],
+            series: vec![
+                ("ball_x", "ball x", 1.0),
+                ("ball_y", "ball y", 1.0),
+                ("ball_ref_x", "x reference", 1.0),
+                ("ball_ref_y", "y reference", 1.0),
+            ],
         },
         Panel {
             title: "body lean",
@@ -226,7 +267,11 @@ fn draw(def: &Definition, rec: &Recorder, joints: &[String], path: &std::path::P
                 ("com_lean_y", "COM-lean y", 180.0 / std::f64::consts::PI),
             ],
         },
-        Panel { title: "payload", y_label: "mass (kg)", series: vec![("payload_kg", "true", 1.0), ("payload_est_kg", "estimated", 1.0)] },
+        Panel {
+            title: "payload",
+            y_label: "mass (kg)",
+            series: vec![("payload_kg", "true", 1.0), ("payload_est_kg", "estimated", 1.0)],
+        },
     ];
     if rec.channel(HAND_CHANNELS[0]).is_some() {
         let series = [("hand_err_left", "left hand"), ("hand_err_right", "right hand")]
@@ -234,7 +279,10 @@ fn draw(def: &Definition, rec: &Recorder, joints: &[String], path: &std::path::P
             .filter(|(name, _)| rec.channel(name).is_some_and(|c| c.iter().any(|v| v.abs() > 1e-6)))
             .map(|(name, label)| (name, label, 1.0))
             .collect();
-        panels.insert(1, Panel { title: "hand position error (true pose against the reference)", y_label: "error (m)", series });
+        panels.insert(
+            1,
+            Panel { title: "hand position error (true pose against the reference)", y_label: "error (m)", series },
+        );
     }
     let title = format!("{} ({})", def.name, def.thesis);
     plot(rec, &title, &panels, path).map_err(|reason| ScenarioError::Plot { path: path.display().to_string(), reason })
@@ -264,9 +312,11 @@ impl TickLog {
     fn write(&mut self, tick: &crate::executive::Tick, sim: &Sim) -> Result<(), ScenarioError> {
         let s = sim.state();
         let n = tick.frame.n_arm as usize;
-        let state = serde_json::json!({"t": s.t, "q": s.q.as_slice(), "v": s.v.as_slice(), "payload_kg": sim.payload_mass()});
+        let state =
+            serde_json::json!({"t": s.t, "q": s.q.as_slice(), "v": s.v.as_slice(), "payload_kg": sim.payload_mass()});
         let c = &tick.command;
-        let command = serde_json::json!({"t": tick.t, "seq": c.seq, "drive": c.drive, "yaw": c.yaw, "arm": &c.arm[..n]});
+        let command =
+            serde_json::json!({"t": tick.t, "seq": c.seq, "drive": c.drive, "yaw": c.yaw, "arm": &c.arm[..n]});
         let f = &tick.frame;
         let sensors = serde_json::json!({"t": f.t, "lean": f.lean, "yaw": f.yaw, "rate": f.rate, "ball_angle": f.ball_angle, "arm_position": &f.arm_position[..n], "arm_torque": &f.arm_torque[..n]});
         self.log.write(self.state, s.t, state.to_string().as_bytes())?;

@@ -4,8 +4,8 @@
 //! torque-compliant arm control with gravity and payload compensation (4.1).
 
 use ballbot_balance::{
-    BalanceConfig, BalanceController, BalanceDesign, BalanceError, BalanceInput, BalanceReference, BallOdometry, BallbotParams, ComLean, DesignSpec, FlatPlan,
-    OdometryConfig, OdometryInput,
+    BalanceConfig, BalanceController, BalanceDesign, BalanceError, BalanceInput, BalanceReference, BallOdometry,
+    BallbotParams, ComLean, DesignSpec, FlatPlan, OdometryConfig, OdometryInput,
 };
 use ballbot_io::{ActuatorCommand, SensorFrame, MAX_ARM};
 use ballbot_model::ballbot::{forearm_point, Arm, MAX_NV, NB};
@@ -16,7 +16,6 @@ use thiserror::Error;
 
 use super::taskspace::TaskSpaceArms;
 use crate::executive::ControlStack;
-
 
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum StackError {
@@ -163,15 +162,27 @@ impl BallbotStack {
         bc.com_compensation = config.com_compensation;
         bc.lean_rate_feedback = config.lean_rate_feedback;
         let controller = BalanceController::new(bc)?;
-        let odometry = BallOdometry::new(OdometryConfig::from_params(&params, config.design.dt, config.design.velocity_filter_tau))?;
+        let odometry = BallOdometry::new(OdometryConfig::from_params(
+            &params,
+            config.design.dt,
+            config.design.velocity_filter_tau,
+        ))?;
         let sites = match config.payload {
-            PayloadSensing::ForearmTorque => Arm::BOTH.map(|arm| forearm_point(&model, arm, config.plank_at).map(|(frame, offset)| Site { frame, offset })),
-            PayloadSensing::None | PayloadSensing::TwoDofTorque | PayloadSensing::HandWrench => [model.frame("ee_left"), model.frame("ee_right")].map(|f| f.map(|frame| Site { frame, offset: Vector3::zeros() })),
+            PayloadSensing::ForearmTorque => Arm::BOTH
+                .map(|arm| forearm_point(&model, arm, config.plank_at).map(|(frame, offset)| Site { frame, offset })),
+            PayloadSensing::None | PayloadSensing::TwoDofTorque | PayloadSensing::HandWrench => {
+                [model.frame("ee_left"), model.frame("ee_right")]
+                    .map(|f| f.map(|frame| Site { frame, offset: Vector3::zeros() }))
+            }
         };
         let [left, right] = sites;
         let sites = [left?, right?];
         let name = |s: &Site| model.frames().get(s.frame).map(|f| f.name.clone()).unwrap_or_default();
-        let com_lean = ComLean::with_sites(model.clone(), (&name(&sites[0]), sites[0].offset), (&name(&sites[1]), sites[1].offset))?;
+        let com_lean = ComLean::with_sites(
+            model.clone(),
+            (&name(&sites[0]), sites[0].offset),
+            (&name(&sites[1]), sites[1].offset),
+        )?;
         let hands = [model.frame("ee_left")?, model.frame("ee_right")?];
         let mut kp = [0.0; MAX_ARM];
         let mut kd = [0.0; MAX_ARM];
@@ -277,7 +288,8 @@ impl BallbotStack {
     /// at `start` and lasting `duration`; call every tick.
     pub fn plan_ball_move(&mut self, t: f64, start: f64, duration: f64, goal: [f64; 2]) -> Result<(), StackError> {
         if self.plan.is_none() && t >= start {
-            self.plan = Some(FlatPlan::rest_to_rest([self.params.x, self.params.y], self.refs.ball, goal, duration, start)?);
+            self.plan =
+                Some(FlatPlan::rest_to_rest([self.params.x, self.params.y], self.refs.ball, goal, duration, start)?);
         }
         self.follow_ball_move(t);
         Ok(())
@@ -289,7 +301,11 @@ impl BallbotStack {
     pub fn start_ball_move(&mut self, t: f64, goal: [f64; 2], max_lean: f64) -> Result<(), StackError> {
         let params = [self.params.x, self.params.y];
         let duration = FlatPlan::duration_for_lean(&params, self.refs.ball, goal, max_lean)?;
-        self.plan = if duration > 0.0 { Some(FlatPlan::rest_to_rest(params, self.refs.ball, goal, duration, t)?) } else { None };
+        self.plan = if duration > 0.0 {
+            Some(FlatPlan::rest_to_rest(params, self.refs.ball, goal, duration, t)?)
+        } else {
+            None
+        };
         Ok(())
     }
 
@@ -324,7 +340,9 @@ impl BallbotStack {
     /// Rejects negative or non-finite masses.
     pub fn set_hand_loads(&mut self, loads: [f64; 2]) -> Result<(), StackError> {
         if loads.iter().any(|m| !m.is_finite() || *m < 0.0) {
-            return Err(StackError::Plan { reason: format!("hand loads {loads:?} kg must be finite and not negative") });
+            return Err(StackError::Plan {
+                reason: format!("hand loads {loads:?} kg must be finite and not negative"),
+            });
         }
         self.hand_loads = loads;
         Ok(())
@@ -364,7 +382,13 @@ impl BallbotStack {
             let (m, h) = (&self.data.mass_matrix, &self.data.nle);
             for (i, t) in inverse_dynamics.iter_mut().enumerate().take(self.n_arm) {
                 let row = NB + i;
-                let inertial: f64 = self.acceleration.iter().take(nv).enumerate().map(|(c, a)| m.get((row, c)).copied().unwrap_or(0.0) * a).sum();
+                let inertial: f64 = self
+                    .acceleration
+                    .iter()
+                    .take(nv)
+                    .enumerate()
+                    .map(|(c, a)| m.get((row, c)).copied().unwrap_or(0.0) * a)
+                    .sum();
                 *t = h.get(row).copied().unwrap_or(0.0) + inertial;
             }
         } else {
@@ -380,7 +404,8 @@ impl BallbotStack {
             let motion = if dynamics {
                 let bias = self.model.frame_jacobian_time_variation_v_at_terms(&mut self.data, s.frame)?;
                 let jac = self.model.frame_jacobian_at_terms(&mut self.data, s.frame)?;
-                let (mut lin, mut ang, mut omega) = (bias.fixed_rows::<3>(0).into_owned(), bias.fixed_rows::<3>(3).into_owned(), Vector3::zeros());
+                let (mut lin, mut ang, mut omega) =
+                    (bias.fixed_rows::<3>(0).into_owned(), bias.fixed_rows::<3>(3).into_owned(), Vector3::zeros());
                 for (c, (aq, vq)) in self.acceleration.iter().zip(self.velocity.iter()).enumerate().take(nv) {
                     let (jl, ja) = jacobian_column(jac, c);
                     lin += jl * *aq;
@@ -394,7 +419,8 @@ impl BallbotStack {
             };
             let r = self.data.frame_placement(s.frame).map(|m| m.rot * s.offset).unwrap_or_default();
             let jac = &self.data.jacobian;
-            let site_acceleration = motion.map_or(Vector3::zeros(), |(lin, ang, omega)| lin + ang.cross(&r) + omega.cross(&omega.cross(&r)));
+            let site_acceleration = motion
+                .map_or(Vector3::zeros(), |(lin, ang, omega)| lin + ang.cross(&r) + omega.cross(&omega.cross(&r)));
             let load = gvec - site_acceleration;
             for i in 0..self.n_arm {
                 let c = NB + i;
@@ -406,7 +432,9 @@ impl BallbotStack {
         }
         let mut num = 0.0;
         let mut den = 0.0;
-        for ((lever, torque), expected) in self.mass_lever.iter().zip(frame.arm_torque.iter()).zip(inverse_dynamics.iter()).take(self.n_arm) {
+        for ((lever, torque), expected) in
+            self.mass_lever.iter().zip(frame.arm_torque.iter()).zip(inverse_dynamics.iter()).take(self.n_arm)
+        {
             num -= lever * (torque - expected);
             den += lever * lever;
         }
@@ -421,7 +449,8 @@ impl BallbotStack {
 
     /// Whether the payload is weighed from the joint torques through the measured motion.
     fn weighs_dynamically(&self) -> bool {
-        self.config.payload_dynamics && matches!(self.config.payload, PayloadSensing::TwoDofTorque | PayloadSensing::ForearmTorque)
+        self.config.payload_dynamics
+            && matches!(self.config.payload, PayloadSensing::TwoDofTorque | PayloadSensing::ForearmTorque)
     }
 
     /// The measured generalized velocity (ball from the odometry, lean and yaw rates from the
@@ -472,7 +501,8 @@ impl ControlStack for BallbotStack {
         });
         // The payload's inverse dynamics read the terms of the measured motion, which carry the
         // gravity torques too.
-        let terms = dynamic && self.model.compute_all_terms(&mut self.data, &self.q[..nv], &self.velocity[..nv]).is_ok();
+        let terms =
+            dynamic && self.model.compute_all_terms(&mut self.data, &self.q[..nv], &self.velocity[..nv]).is_ok();
         match shared {
             Some(g) => self.gravity = g.into(),
             None if terms => self.gravity[..nv].copy_from_slice(self.data.gravity.as_slice()),
@@ -484,7 +514,8 @@ impl ControlStack for BallbotStack {
         // The torque sensors have their first reading after the first step.
         if self.config.payload == PayloadSensing::HandWrench {
             self.mass = self.task_space.as_deref().map_or(0.0, |ts| ts.payload_estimate());
-        } else if self.config.payload != PayloadSensing::None && frame.t > 0.1 && self.estimate_payload(frame).is_err() {
+        } else if self.config.payload != PayloadSensing::None && frame.t > 0.1 && self.estimate_payload(frame).is_err()
+        {
             self.mass = 0.0;
         }
         // After the payload estimate: these Jacobians recompute the kinematics, which clears
@@ -495,7 +526,9 @@ impl ControlStack for BallbotStack {
         // Unsensed, the COM-lean counts the known hand loads; sensed, the estimate split evenly.
         let loads = if self.config.payload == PayloadSensing::None { self.hand_loads } else { [0.5 * self.mass; 2] };
         let _ = self.com_lean.set_payloads(loads[0], loads[1]);
-        if let Ok(cl) = self.com_lean.update_with_rates(frame.yaw, &frame.arm_position[..n], frame.rate[2], &self.arm_rate[..n]) {
+        if let Ok(cl) =
+            self.com_lean.update_with_rates(frame.yaw, &frame.arm_position[..n], frame.rate[2], &self.arm_rate[..n])
+        {
             self.com = cl.lean;
             self.com_rate = cl.lean_rate;
         }
@@ -504,7 +537,12 @@ impl ControlStack for BallbotStack {
     fn balance(&mut self, _t: f64, command: &mut ActuatorCommand) {
         let eq = if self.config.com_compensation { self.com } else { [0.0; 2] };
         let lean_rate = [self.rate[0], self.rate[1]];
-        let ball = self.odometry.step(&OdometryInput { ball_angle: self.ball_angle, lean: [self.q[2], self.q[3]], lean_rate, equilibrium_lean: eq });
+        let ball = self.odometry.step(&OdometryInput {
+            ball_angle: self.ball_angle,
+            lean: [self.q[2], self.q[3]],
+            lean_rate,
+            equilibrium_lean: eq,
+        });
         self.ball = ball;
         let reference = BalanceReference {
             position: self.refs.ball,
@@ -632,7 +670,9 @@ impl ArmPlan {
     fn push(&mut self, at: f64, duration: f64, to: [f64; MAX_ARM]) -> Result<(), StackError> {
         let end = self.moves.last().map_or(f64::NEG_INFINITY, |m| m.0 + m.1);
         if !(duration > 0.0 && at.is_finite()) || at < end - 1e-12 {
-            return Err(StackError::Plan { reason: format!("a move at {at} s for {duration} s overlaps the previous one (ends {end} s)") });
+            return Err(StackError::Plan {
+                reason: format!("a move at {at} s for {duration} s overlaps the previous one (ends {end} s)"),
+            });
         }
         let from = self.last();
         self.moves.push((at, duration, from, to));
@@ -660,7 +700,14 @@ impl ArmPlan {
     }
 
     /// Move joint `joint` of arm `side` (0 left, 1 right) to `angle`.
-    pub fn arm_joint(&mut self, at: f64, side: usize, joint: usize, angle: f64, duration: f64) -> Result<(), StackError> {
+    pub fn arm_joint(
+        &mut self,
+        at: f64,
+        side: usize,
+        joint: usize,
+        angle: f64,
+        duration: f64,
+    ) -> Result<(), StackError> {
         let mut to = self.last();
         if let Some(q) = to.get_mut(side * self.arm_dof + joint) {
             *q = angle;
@@ -712,8 +759,19 @@ mod tests {
         for pose in ARM_DESIGN_POSES {
             q[NB..NB + 7].copy_from_slice(&pose);
             let a = model.crba(&mut data, &q).unwrap_or_else(|e| panic!("{e}")).view((NB, NB), (7, 7)).clone_owned();
-            let l_inv = a.cholesky().unwrap_or_else(|| panic!("not positive definite")).l().try_inverse().unwrap_or_else(|| panic!("singular"));
-            let modal = |g: &[f64]| SymmetricEigen::new(&l_inv * DMatrix::from_diagonal(&DVector::from_column_slice(&g[..7])) * l_inv.transpose()).eigenvalues.max();
+            let l_inv = a
+                .cholesky()
+                .unwrap_or_else(|| panic!("not positive definite"))
+                .l()
+                .try_inverse()
+                .unwrap_or_else(|| panic!("singular"));
+            let modal = |g: &[f64]| {
+                SymmetricEigen::new(
+                    &l_inv * DMatrix::from_diagonal(&DVector::from_column_slice(&g[..7])) * l_inv.transpose(),
+                )
+                .eigenvalues
+                .max()
+            };
             stiff = stiff.max(modal(kp).sqrt() / (2.0 * std::f64::consts::PI));
             damp = damp.max(modal(kd));
         }
@@ -732,10 +790,19 @@ mod tests {
         let nv = stack.model.nv();
         stack.model.forward_kinematics(&mut stack.data, &stack.q[..nv]).unwrap_or_else(|e| panic!("{e}"));
         let hand = stack.data.frame_placement(stack.hands[1]).map(|p| p.trans).unwrap_or_default();
-        let shoulder = stack.data.frame_placement(stack.model.frame("right_link1").unwrap_or_else(|e| panic!("{e}"))).map(|p| p.trans).unwrap_or_default();
+        let shoulder = stack
+            .data
+            .frame_placement(stack.model.frame("right_link1").unwrap_or_else(|e| panic!("{e}")))
+            .map(|p| p.trans)
+            .unwrap_or_default();
         // The shoulder flexion axis is lateral: the lever is the forward distance.
         let lever = (hand - shoulder).x.abs();
-        assert!((stack.load_gravity[7].abs() - 2.0 * 9.81 * lever).abs() < 1e-6 * lever, "{} vs {}", stack.load_gravity[7], 2.0 * 9.81 * lever);
+        assert!(
+            (stack.load_gravity[7].abs() - 2.0 * 9.81 * lever).abs() < 1e-6 * lever,
+            "{} vs {}",
+            stack.load_gravity[7],
+            2.0 * 9.81 * lever
+        );
         assert!(stack.load_gravity[..7].iter().all(|g| *g == 0.0));
     }
 
@@ -743,7 +810,11 @@ mod tests {
     fn site_position(stack: &mut BallbotStack, q: &[f64], s: usize) -> Vector3<f64> {
         let site = stack.sites[s];
         stack.model.forward_kinematics(&mut stack.data, q).unwrap_or_else(|e| panic!("{e}"));
-        stack.data.frame_placement(site.frame).map(|m| m.trans + m.rot * site.offset).unwrap_or_else(|| panic!("site frame"))
+        stack
+            .data
+            .frame_placement(site.frame)
+            .map(|m| m.trans + m.rot * site.offset)
+            .unwrap_or_else(|| panic!("site frame"))
     }
 
     #[test]
@@ -752,13 +823,17 @@ mod tests {
         // sensors read the arms' inverse dynamics plus the load of 6 kg at the sites (the 2-DOF
         // hands; a plank on the 7-DOF forearms), whose accelerations come here from second
         // differences of the sites' positions.
-        for (variant, sensing) in [(Variant::TwoDof, PayloadSensing::TwoDofTorque), (Variant::SevenDof, PayloadSensing::ForearmTorque)] {
+        for (variant, sensing) in
+            [(Variant::TwoDof, PayloadSensing::TwoDofTorque), (Variant::SevenDof, PayloadSensing::ForearmTorque)]
+        {
             let mut config = StackConfig::new(variant);
             config.payload = sensing;
             config.plank_at = 0.8;
             let mut stack = BallbotStack::new(config).unwrap_or_else(|e| panic!("{e}"));
             let nv = stack.model.nv();
-            let pick = |values: [f64; 5], arm: f64, i: usize| values.get(i).copied().unwrap_or(arm * (1.0 + 0.1 * i as f64) * if i % 2 == 0 { 1.0 } else { -0.5 });
+            let pick = |values: [f64; 5], arm: f64, i: usize| {
+                values.get(i).copied().unwrap_or(arm * (1.0 + 0.1 * i as f64) * if i % 2 == 0 { 1.0 } else { -0.5 })
+            };
             let q: Vec<f64> = (0..nv).map(|i| pick([0.3, -0.2, 0.05, -0.03, 0.4], 0.6, i)).collect();
             let v: Vec<f64> = (0..nv).map(|i| pick([0.4, -0.3, 0.3, -0.2, 0.5], 0.5, i)).collect();
             let a: Vec<f64> = (0..nv).map(|i| pick([1.5, 0.8, -2.5, 1.8, 1.0], 2.0, i)).collect();
@@ -772,7 +847,11 @@ mod tests {
             frame.arm_torque[..nv - NB].copy_from_slice(&tau.as_slice()[NB..]);
             for s in 0..2 {
                 let at = |t: f64| -> Vec<f64> { (0..nv).map(|i| q[i] + v[i] * t + 0.5 * a[i] * t * t).collect() };
-                let (before, now, after) = (site_position(&mut stack, &at(-h), s), site_position(&mut stack, &at(0.0), s), site_position(&mut stack, &at(h), s));
+                let (before, now, after) = (
+                    site_position(&mut stack, &at(-h), s),
+                    site_position(&mut stack, &at(0.0), s),
+                    site_position(&mut stack, &at(h), s),
+                );
                 let load = stack.model.gravity() - (after - 2.0 * now + before) / (h * h);
                 // The site's point Jacobian, by central differences along each coordinate.
                 for i in 0..nv - NB {
@@ -784,7 +863,11 @@ mod tests {
                     frame.arm_torque[i] -= 0.5 * mass * ((plus - minus) / (2.0 * h)).dot(&load);
                 }
             }
-            stack.model.generalized_gravity(&mut stack.data, &q).map(|g| stack.gravity[..nv].copy_from_slice(g.as_slice())).unwrap_or_else(|e| panic!("{e}"));
+            stack
+                .model
+                .generalized_gravity(&mut stack.data, &q)
+                .map(|g| stack.gravity[..nv].copy_from_slice(g.as_slice()))
+                .unwrap_or_else(|e| panic!("{e}"));
             stack.model.compute_all_terms(&mut stack.data, &q, &v).unwrap_or_else(|e| panic!("{e}"));
             let weigh = |stack: &mut BallbotStack| {
                 stack.mass = 0.0;
@@ -812,7 +895,8 @@ mod tests {
         // Gains placed on the diagonal of the inertia, as before, close the coupled velocity
         // loops far faster than the 250 Hz loop can sample them (a 36 Hz limit cycle).
         let mut data = Data::new(&stack.model);
-        let m = stack.model.crba(&mut data, &vec![0.0; stack.model.nv()]).unwrap_or_else(|e| panic!("{e}")).clone_owned();
+        let m =
+            stack.model.crba(&mut data, &vec![0.0; stack.model.nv()]).unwrap_or_else(|e| panic!("{e}")).clone_owned();
         let w = 2.0 * std::f64::consts::PI * ARM_BANDWIDTH_HZ;
         let kp: Vec<f64> = (0..7).map(|i| (5.0 * stack.effort[i]).min(m[(NB + i, NB + i)] * w * w)).collect();
         let kd: Vec<f64> = (0..7).map(|i| (0.08 * kp[i]).min(2.0 * m[(NB + i, NB + i)] * w)).collect();

@@ -5,7 +5,10 @@
 //! task-space impedance of each arm in task mode (eqs. 5.19-5.33). Arms in joint mode keep the
 //! joint controller of the balancing stack (eq. 4.1).
 
-use ballbot_arms::{first_coordinate, Arm, ArmsError, EndEffectorState, MassFactor, Pose, PoseSample, TaskSpaceConfig, TaskSpaceImpedance, TaskSpaceInput, TaskSpaceOutput};
+use ballbot_arms::{
+    first_coordinate, Arm, ArmsError, EndEffectorState, MassFactor, Pose, PoseSample, TaskSpaceConfig,
+    TaskSpaceImpedance, TaskSpaceInput, TaskSpaceOutput,
+};
 use ballbot_balance::BallState;
 use ballbot_estimation::{drive_generalised_forces, payload_mass, ResidualObserver, RigidBodyTerms, WrenchEstimator};
 use ballbot_io::{ActuatorCommand, SensorFrame};
@@ -63,7 +66,16 @@ pub struct TaskSpaceArmsConfig {
 
 impl TaskSpaceArmsConfig {
     pub fn new(dt: f64) -> TaskSpaceArmsConfig {
-        TaskSpaceArmsConfig { controllers: [None, None], observer_gain: 50.0, dt, wrench_source: WrenchSource::FloatingBase, tare_at: 0.5, wrench_damping: 1e-3, torque_feedback: 0.5, torque_integral: 25.0 }
+        TaskSpaceArmsConfig {
+            controllers: [None, None],
+            observer_gain: 50.0,
+            dt,
+            wrench_source: WrenchSource::FloatingBase,
+            tare_at: 0.5,
+            wrench_damping: 1e-3,
+            torque_feedback: 0.5,
+            torque_integral: 25.0,
+        }
     }
 }
 
@@ -142,18 +154,27 @@ impl TaskSpaceArms {
         let plan = |e: ArmsError| super::stack::StackError::Plan { reason: e.to_string() };
         let est = |e: ballbot_estimation::EstimationError| super::stack::StackError::Plan { reason: e.to_string() };
         if !(0.0..1.0).contains(&config.torque_feedback) {
-            return Err(super::stack::StackError::Plan { reason: format!("torque_feedback {} must be in [0, 1)", config.torque_feedback) });
+            return Err(super::stack::StackError::Plan {
+                reason: format!("torque_feedback {} must be in [0, 1)", config.torque_feedback),
+            });
         }
         // The torque loop runs at each controller's own period (the arm loop's).
         for arm_period in config.controllers.iter().flatten().map(|c| c.dt) {
-            if !(config.torque_integral >= 0.0 && config.torque_integral * arm_period < 2.0 * (1.0 - config.torque_feedback)) {
+            if !(config.torque_integral >= 0.0
+                && config.torque_integral * arm_period < 2.0 * (1.0 - config.torque_feedback))
+            {
                 return Err(super::stack::StackError::Plan {
                     reason: format!("torque_integral {} 1/s must be >= 0 and below 2 (1 - K_t) / T = {} 1/s for the sampled torque loop", config.torque_integral, 2.0 * (1.0 - config.torque_feedback) / arm_period),
                 });
             }
         }
         if model.nv() != MAX_NV {
-            return Err(super::stack::StackError::Plan { reason: format!("task-space control needs the 19-DOF ballbot, the model has {} coordinates", model.nv()) });
+            return Err(super::stack::StackError::Plan {
+                reason: format!(
+                    "task-space control needs the 19-DOF ballbot, the model has {} coordinates",
+                    model.nv()
+                ),
+            });
         }
         let frames = [model.frame("ee_left")?, model.frame("ee_right")?];
         let shoulders = [model.frame(shoulder_frame(Arm::Left))?, model.frame(shoulder_frame(Arm::Right))?];
@@ -224,7 +245,8 @@ impl TaskSpaceArms {
         }
         let q = self.q;
         self.model_ok = self.terms.update(&self.model, &mut self.data, q.as_slice(), v.as_slice()).is_ok()
-            && (0..2).all(|k| self.ee[k].update_at_terms(&self.model, &mut self.data, v.as_slice(), self.frames[k]).is_ok());
+            && (0..2)
+                .all(|k| self.ee[k].update_at_terms(&self.model, &mut self.data, v.as_slice(), self.frames[k]).is_ok());
         if !self.model_ok {
             return;
         }
@@ -243,7 +265,8 @@ impl TaskSpaceArms {
         }
         for k in 0..2 {
             let a = first_coordinate(arm_of(k));
-            let r_arm = self.arm_observers[k].step(&self.terms.fixed_base(a, tau.fixed_rows::<ARM_DOF>(a).into_owned()));
+            let r_arm =
+                self.arm_observers[k].step(&self.terms.fixed_base(a, tau.fixed_rows::<ARM_DOF>(a).into_owned()));
             let r = match self.config.wrench_source {
                 WrenchSource::FixedBase => r_arm,
                 WrenchSource::FloatingBase => r_whole.fixed_rows::<ARM_DOF>(a).into_owned(),
@@ -290,7 +313,9 @@ impl TaskSpaceArms {
             let (kt, ki, period) = (self.config.torque_feedback, self.config.torque_integral, ctrl.config().dt);
             let limits = ctrl.config().effort;
             let integrals = self.torque_error_integral.iter_mut().skip(a - NB);
-            for (i, ((dst, src), integral)) in command.arm.iter_mut().skip(a - NB).zip(out.torque.iter()).zip(integrals).enumerate() {
+            for (i, ((dst, src), integral)) in
+                command.arm.iter_mut().skip(a - NB).zip(out.torque.iter()).zip(integrals).enumerate()
+            {
                 let measured = self.torque.get(a - NB + i).copied().unwrap_or(*src);
                 let limit = limits.get(i).copied().unwrap_or(0.0);
                 *dst = torque_loop(*src, measured, integral, TorqueLoop { kt, ki, period, limit });
@@ -305,7 +330,10 @@ impl TaskSpaceArms {
         if mode == ArmMode::Task {
             let pose = self.ee[k].pose;
             let Some(ctrl) = self.controllers[k].as_mut() else {
-                return Err(ArmsError::UnknownName { what: "task-space controller for arm", name: arm.prefix().into() });
+                return Err(ArmsError::UnknownName {
+                    what: "task-space controller for arm",
+                    name: arm.prefix().into(),
+                });
             };
             ctrl.start(t, pose)?;
             let a = first_coordinate(arm) - NB;
@@ -481,13 +509,21 @@ mod tests {
         let mut c = TaskSpaceArmsConfig::new(0.002);
         // The torque loop runs at the controllers' period: 250 Hz, as the arm loop.
         let controller = |arm: Arm, dt: f64| {
-            let mut t = TaskSpaceConfig::table_5_1(arm, effort(&model, arm), reach(&model, arm).unwrap_or_else(|e| panic!("{e}")));
+            let mut t = TaskSpaceConfig::table_5_1(
+                arm,
+                effort(&model, arm),
+                reach(&model, arm).unwrap_or_else(|e| panic!("{e}")),
+            );
             t.dt = dt;
             Some(t)
         };
         c.controllers = [controller(Arm::Left, 0.004), controller(Arm::Right, 0.004)];
         c.torque_integral = 250.0;
-        assert!(TaskSpaceArms::new(model.clone(), c).err().map(|e| e.to_string()).unwrap_or_default().contains("torque_integral"));
+        assert!(TaskSpaceArms::new(model.clone(), c)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default()
+            .contains("torque_integral"));
         c.torque_integral = -1.0;
         assert!(TaskSpaceArms::new(model.clone(), c).is_err());
         c.torque_integral = 25.0;

@@ -94,7 +94,11 @@ pub fn build(e: Experiment, p: &Params) -> Result<(Setup, Box<dyn Script>), Scen
     let mut planner = Planner::new(&robot, &task)?;
     let plan = planner.solve(None, &mut |_| {})?;
     let mpc = if p.flag("mpc") {
-        let config = MpcConfig { horizon: p.count("mpc_horizon") as usize, tracking_weight: p.real("mpc_tracking"), iterations: 1 };
+        let config = MpcConfig {
+            horizon: p.count("mpc_horizon") as usize,
+            tracking_weight: p.real("mpc_tracking"),
+            iterations: 1,
+        };
         Some(Mpc::new(&robot, &task, &plan, config)?)
     } else {
         None
@@ -243,7 +247,10 @@ impl Script for WholeBodyScript {
                         q0[..NB].copy_from_slice(&q[..NB]);
                         v0.copy_from_slice(&v);
                     }
-                    let gap = [(self.last_q[0] - q0[0]).hypot(self.last_q[1] - q0[1]), (self.last_q[2] - q0[2]).hypot(self.last_q[3] - q0[3])];
+                    let gap = [
+                        (self.last_q[0] - q0[0]).hypot(self.last_q[1] - q0[1]),
+                        (self.last_q[2] - q0[2]).hypot(self.last_q[3] - q0[3]),
+                    ];
                     self.base_gap_max = [self.base_gap_max[0].max(gap[0]), self.base_gap_max[1].max(gap[1])];
                     let step = mpc.step(knot, &q0, &v0);
                     self.mpc_times.push(t0.elapsed().as_secs_f64());
@@ -287,7 +294,8 @@ impl Script for WholeBodyScript {
         m.insert("plan_violation".into(), Metric::Number(plan.last.violation));
         let mut times: Vec<f64> = self.mpc_times.clone();
         times.sort_by(f64::total_cmp);
-        let pct = |p: f64| times.get(((times.len() as f64 - 1.0) * p).round() as usize).map(|t| 1e3 * t).unwrap_or(f64::NAN);
+        let pct =
+            |p: f64| times.get(((times.len() as f64 - 1.0) * p).round() as usize).map(|t| 1e3 * t).unwrap_or(f64::NAN);
         m.insert("mpc_solve_p50_ms".into(), Metric::Number(pct(0.5)));
         m.insert("mpc_solve_p99_ms".into(), Metric::Number(pct(0.99)));
         m.insert("mpc_steps".into(), Metric::Number(times.len() as f64));
@@ -319,7 +327,8 @@ impl Script for WholeBodyScript {
         m.insert("left_arm_max_rad".into(), Metric::Number(self.left_arm_max));
         m.insert("arm_max_rad".into(), Metric::Number(self.arm_max));
         let n_arm = final_plan.len().saturating_sub(NB);
-        let plan_left = plan.knots.iter().flat_map(|k| &k.q[ARM0..ARM0 + n_arm / 2]).fold(0.0f64, |a, x| a.max(x.abs()));
+        let plan_left =
+            plan.knots.iter().flat_map(|k| &k.q[ARM0..ARM0 + n_arm / 2]).fold(0.0f64, |a, x| a.max(x.abs()));
         let plan_lean = plan.knots.iter().map(|k| k.q[2].hypot(k.q[3])).fold(0.0f64, f64::max);
         let plan_arms = plan.knots.iter().flat_map(|k| &k.q[ARM0..]).fold(0.0f64, |a, x| a.max(x.abs()));
         m.insert("plan_left_arm_max_rad".into(), Metric::Number(plan_left));
@@ -339,7 +348,11 @@ impl Script for WholeBodyScript {
             if self.model.forward_kinematics(&mut data, &k.q).is_err() {
                 continue;
             }
-            let [Some(body), Some(left), Some(right)] = frames.map(|f| f.and_then(|f| data.frame_placement(f).copied())) else { continue };
+            let [Some(body), Some(left), Some(right)] =
+                frames.map(|f| f.and_then(|f| data.frame_placement(f).copied()))
+            else {
+                continue;
+            };
             let axis = body.rot.column(2).into_owned();
             for hand in [&left, &right] {
                 let x = hand.trans - body.trans;

@@ -44,7 +44,11 @@ fn setup(variant: Variant) -> (Sim, BallbotStack, [f64; MAX_ARM]) {
         Variant::SevenDof => {
             arms[3] = 90f64.to_radians();
             arms[dof + 3] = arms[3];
-            (PayloadSensing::ForearmTorque, Attachment::Forearms, Payload::solid_box(15.0, [0.6, 0.3, 0.03], nalgebra::Vector3::zeros()))
+            (
+                PayloadSensing::ForearmTorque,
+                Attachment::Forearms,
+                Payload::solid_box(15.0, [0.6, 0.3, 0.03], nalgebra::Vector3::zeros()),
+            )
         }
     };
     let mut sim = Sim::new(SimConfig::new(variant)).unwrap_or_else(|e| panic!("{e}"));

@@ -69,7 +69,12 @@ impl Admittance {
         positive("pseudo_inverse_damping", config.pseudo_inverse_damping)?;
         positive("max_joint_rate", config.max_joint_rate)?;
         if !(config.drift_gain.is_finite() && config.drift_gain >= 0.0 && config.drift_gain * config.dt < 1.0) {
-            return Err(ArmsError::OutOfRange { field: "drift_gain", index: 0, value: config.drift_gain, reason: "must be non-negative with drift_gain * dt < 1" });
+            return Err(ArmsError::OutOfRange {
+                field: "drift_gain",
+                index: 0,
+                value: config.drift_gain,
+                reason: "must be non-negative with drift_gain * dt < 1",
+            });
         }
         check_vector("q", &q, false)?;
         Ok(Admittance { config, pose, twist: Vector6::zeros(), q_ref: q, qd_ref: Vec7::zeros() })
@@ -83,16 +88,30 @@ impl Admittance {
     /// One tick: desired pose `desired`, measured external wrench `f_ext`, virtual wrench
     /// `f_virt`, and the fixed-base arm Jacobian and end-effector pose at `q_ref` (the caller
     /// evaluates them on the model). Non-finite inputs hold the references.
-    pub fn step(&mut self, desired: &PoseSample, f_ext: &Vector6<f64>, f_virt: &Vector6<f64>, jacobian: &SMatrix<f64, 6, 7>, pose_at_q_ref: &Pose) -> AdmittanceOutput {
+    pub fn step(
+        &mut self,
+        desired: &PoseSample,
+        f_ext: &Vector6<f64>,
+        f_virt: &Vector6<f64>,
+        jacobian: &SMatrix<f64, 6, 7>,
+        pose_at_q_ref: &Pose,
+    ) -> AdmittanceOutput {
         let finite = desired.pose.is_finite()
-            && desired.twist.iter().chain(f_ext.iter()).chain(f_virt.iter()).chain(jacobian.iter()).all(|x| x.is_finite())
+            && desired
+                .twist
+                .iter()
+                .chain(f_ext.iter())
+                .chain(f_virt.iter())
+                .chain(jacobian.iter())
+                .all(|x| x.is_finite())
             && pose_at_q_ref.is_finite();
         if finite {
             let c = &self.config;
             // e = X_ref - X_des (eq. 4.6), i.e. minus the error toward the desired pose.
             let e = -pose_error(&self.pose, &desired.pose);
             let ed = self.twist - desired.twist;
-            let xdd = (-c.damping.component_mul(&ed) - c.stiffness.component_mul(&e) + f_virt + f_ext).component_div(&c.inertia);
+            let xdd = (-c.damping.component_mul(&ed) - c.stiffness.component_mul(&e) + f_virt + f_ext)
+                .component_div(&c.inertia);
             self.twist += xdd * c.dt;
             let v = Vector3::new(self.twist[0], self.twist[1], self.twist[2]);
             let w = Vector3::new(self.twist[3], self.twist[4], self.twist[5]);
@@ -100,7 +119,8 @@ impl Admittance {
             self.pose.orientation = UnitQuaternion::from_scaled_axis(w * c.dt) * self.pose.orientation;
             let drift = pose_error(pose_at_q_ref, &self.pose);
             let xd_cmd = self.twist + drift * c.drift_gain;
-            let jjt = jacobian * jacobian.transpose() + SMatrix::<f64, 6, 6>::identity() * (c.pseudo_inverse_damping * c.pseudo_inverse_damping);
+            let jjt = jacobian * jacobian.transpose()
+                + SMatrix::<f64, 6, 6>::identity() * (c.pseudo_inverse_damping * c.pseudo_inverse_damping);
             if let Some(chol) = jjt.cholesky() {
                 let mut qd = jacobian.transpose() * chol.solve(&xd_cmd);
                 let peak = qd.amax();
@@ -124,7 +144,15 @@ mod tests {
 
     /// A 7-joint chain whose end effector moves as `x = A q` (linear, for the test).
     fn linear_arm() -> SMatrix<f64, 6, 7> {
-        SMatrix::<f64, 6, 7>::from_fn(|r, c| if r == c { 1.0 } else if c == 6 { 0.2 } else { 0.0 })
+        SMatrix::<f64, 6, 7>::from_fn(|r, c| {
+            if r == c {
+                1.0
+            } else if c == 6 {
+                0.2
+            } else {
+                0.0
+            }
+        })
     }
 
     fn config() -> AdmittanceConfig {

@@ -33,7 +33,11 @@ pub enum ArmsError {
     },
 }
 
-pub(crate) fn check_vector<const N: usize>(field: &'static str, v: &nalgebra::SVector<f64, N>, non_negative: bool) -> Result<(), ArmsError> {
+pub(crate) fn check_vector<const N: usize>(
+    field: &'static str,
+    v: &nalgebra::SVector<f64, N>,
+    non_negative: bool,
+) -> Result<(), ArmsError> {
     for (index, &value) in v.iter().enumerate() {
         if !value.is_finite() {
             return Err(ArmsError::NotFinite { field, index, value });

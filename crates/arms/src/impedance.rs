@@ -190,7 +190,12 @@ impl<const N: usize> JointImpedance<N> {
         check_vector("kt", &config.kt, true)?;
         for (index, &value) in config.kt.iter().enumerate() {
             if value >= 1.0 {
-                return Err(ArmsError::OutOfRange { field: "kt", index, value, reason: "the torque loop with one sample of delay needs K_t < 1" });
+                return Err(ArmsError::OutOfRange {
+                    field: "kt",
+                    index,
+                    value,
+                    reason: "the torque loop with one sample of delay needs K_t < 1",
+                });
             }
         }
         if let Some(sch) = &config.schedule {
@@ -199,7 +204,12 @@ impl<const N: usize> JointImpedance<N> {
         }
         let scale = positive("effort_scale", config.effort_scale)?;
         if scale > 1.0 {
-            return Err(ArmsError::OutOfRange { field: "effort_scale", index: 0, value: scale, reason: "at most 1 (the URDF effort limit)" });
+            return Err(ArmsError::OutOfRange {
+                field: "effort_scale",
+                index: 0,
+                value: scale,
+                reason: "at most 1 (the URDF effort limit)",
+            });
         }
         let index = |name: String| model.joint_index(&name).ok_or(ArmsError::UnknownName { what: "joint", name });
         let base = [index("lean_x".into())?, index("lean_y".into())?, index("yaw".into())?];
@@ -213,7 +223,9 @@ impl<const N: usize> JointImpedance<N> {
             *slot = index(format!("{prefix}_j{}", k + 1))?;
         }
         let js = model.joints();
-        let pick = |f: fn(&ballbot_model::Joint) -> f64| SVector::<f64, N>::from_fn(|i, _| joints.get(i).and_then(|&j| js.get(j)).map(f).unwrap_or(0.0));
+        let pick = |f: fn(&ballbot_model::Joint) -> f64| {
+            SVector::<f64, N>::from_fn(|i, _| joints.get(i).and_then(|&j| js.get(j)).map(f).unwrap_or(0.0))
+        };
         let effort = pick(|j| j.effort) * scale;
         let (lower, upper) = (pick(|j| j.lower), pick(|j| j.upper));
         let safety = match config.safety {
@@ -222,7 +234,8 @@ impl<const N: usize> JointImpedance<N> {
         };
         let ee_name = format!("ee_{prefix}");
         let ee = model.frame_id(&ee_name).ok_or(ArmsError::UnknownName { what: "frame", name: ee_name })?;
-        let frame = model.frames().get(ee).cloned().ok_or(ArmsError::UnknownName { what: "frame", name: format!("#{ee}") })?;
+        let frame =
+            model.frames().get(ee).cloned().ok_or(ArmsError::UnknownName { what: "frame", name: format!("#{ee}") })?;
         let ee_body_inertia = model.body_inertia(frame.body).copied().unwrap_or_default();
         let nv = model.nv();
         let data = Data::new(&model);
@@ -285,7 +298,9 @@ impl<const N: usize> JointImpedance<N> {
             return Err(ArmsError::NotFinite { field: "payload com", index, value });
         }
         let payload = self.ee_placement.act_inertia(&Inertia::new(mass, com, Matrix3::zeros()));
-        self.model.set_body_inertia(self.ee_body, self.ee_body_inertia.add(&payload)).map_err(|source| ArmsError::Model { field: "payload", source })?;
+        self.model
+            .set_body_inertia(self.ee_body, self.ee_body_inertia.add(&payload))
+            .map_err(|source| ArmsError::Model { field: "payload", source })?;
         self.payload = payload;
         Ok(())
     }
@@ -388,7 +403,11 @@ impl<const N: usize> JointImpedance<N> {
                 None => return JointImpedanceOutput::zero(),
             },
         };
-        let mut tau_c = model + kp.component_mul(&(q_ref - input.q)) + kd.component_mul(&(qd_ref - input.qd)) + input.tau_ff + safety.torque;
+        let mut tau_c = model
+            + kp.component_mul(&(q_ref - input.q))
+            + kd.component_mul(&(qd_ref - input.qd))
+            + input.tau_ff
+            + safety.torque;
         let mut saturated = [false; N];
         for (i, s) in saturated.iter_mut().enumerate() {
             let lim = self.effort[i];
@@ -397,7 +416,8 @@ impl<const N: usize> JointImpedance<N> {
                 *s = true;
             }
         }
-        let mut tau_m = if finite(&input.tau_measured) { tau_c + c.kt.component_mul(&(tau_c - input.tau_measured)) } else { tau_c };
+        let mut tau_m =
+            if finite(&input.tau_measured) { tau_c + c.kt.component_mul(&(tau_c - input.tau_measured)) } else { tau_c };
         for (i, s) in saturated.iter_mut().enumerate() {
             let lim = self.effort[i];
             if tau_m[i].abs() > lim {
@@ -477,7 +497,11 @@ mod tests {
         input.tau_measured[0] = 4.0;
         input.tau_ff[2] = 1.5;
         let out = c.step(&input);
-        assert!((out.tau_command[0] - 10.0).abs() < 1e-12 && (out.tau_command[1] - 1.0).abs() < 1e-12 && (out.tau_command[2] - 1.5).abs() < 1e-12);
+        assert!(
+            (out.tau_command[0] - 10.0).abs() < 1e-12
+                && (out.tau_command[1] - 1.0).abs() < 1e-12
+                && (out.tau_command[2] - 1.5).abs() < 1e-12
+        );
         // tau_m = tau_c + K_t (tau_c - tau).
         assert!((out.tau_motor[0] - (10.0 + 0.5 * (10.0 - 4.0))).abs() < 1e-12);
         assert!((out.tau_motor[1] - 1.5).abs() < 1e-12);
@@ -502,7 +526,11 @@ mod tests {
     #[test]
     fn payload_raises_the_gravity_compensation_by_the_payload_torque() {
         let model = Model::from_urdf_str(URDF_2DOF).unwrap();
-        let mut c = JointImpedance::<2>::new(model, JointImpedanceConfig::new(Arm::Right, Vector2::repeat(50.0), Vector2::repeat(2.0))).unwrap();
+        let mut c = JointImpedance::<2>::new(
+            model,
+            JointImpedanceConfig::new(Arm::Right, Vector2::repeat(50.0), Vector2::repeat(2.0)),
+        )
+        .unwrap();
         let alpha = 1.2;
         let lean = -0.06;
         let mut input = JointImpedanceInput::holding(Vector2::new(alpha, 0.0));
@@ -516,7 +544,10 @@ mod tests {
         assert_eq!(c.payload_mass(), 5.0);
         c.set_payload(0.0, Vector3::zeros()).unwrap();
         assert!((c.step(&input).tau_motor - bare).amax() < 1e-12);
-        assert!(matches!(c.set_payload(-1.0, Vector3::zeros()), Err(ArmsError::Negative { field: "payload mass", .. })));
+        assert!(matches!(
+            c.set_payload(-1.0, Vector3::zeros()),
+            Err(ArmsError::Negative { field: "payload mass", .. })
+        ));
     }
 
     #[test]
@@ -548,7 +579,12 @@ mod tests {
         let model = Model::from_urdf_str(URDF_7DOF).unwrap();
         let mut cfg = JointImpedanceConfig::new(Arm::Left, V7::repeat(50.0), V7::zeros());
         cfg.gravity_compensation = false;
-        cfg.safety = Some(SafetyConfig { margin: V7::repeat(0.1), stiffness: V7::repeat(200.0), damping: V7::repeat(5.0), clamp_reference: true });
+        cfg.safety = Some(SafetyConfig {
+            margin: V7::repeat(0.1),
+            stiffness: V7::repeat(200.0),
+            damping: V7::repeat(5.0),
+            clamp_reference: true,
+        });
         let mut c = JointImpedance::new(model, cfg).unwrap();
         let (lower, _) = c.limits();
         let lo4 = lower[3];
@@ -581,7 +617,10 @@ mod tests {
             let m = model.crba(&mut data, &q).unwrap().view((12, 12), (7, 7)).clone_owned().try_inverse().unwrap();
             for i in 0..7 {
                 let mi = 1.0 / m[(i, i)];
-                assert!((out.kp[i] - mi * 900.0).abs() < 1e-9 * out.kp[i].max(1.0) && (out.kd[i] - 2.0 * 0.9 * 30.0 * mi).abs() < 1e-9 * out.kd[i].max(1.0));
+                assert!(
+                    (out.kp[i] - mi * 900.0).abs() < 1e-9 * out.kp[i].max(1.0)
+                        && (out.kd[i] - 2.0 * 0.9 * 30.0 * mi).abs() < 1e-9 * out.kd[i].max(1.0)
+                );
             }
             gains.push(out.kp[2]);
         }
@@ -594,10 +633,16 @@ mod tests {
         let model = Model::from_urdf_str(URDF_7DOF).unwrap();
         let mut cfg = JointImpedanceConfig::new(Arm::Left, V7::repeat(1.0), V7::repeat(1.0));
         cfg.kt[2] = 1.0;
-        assert!(matches!(JointImpedance::new(model.clone(), cfg), Err(ArmsError::OutOfRange { field: "kt", index: 2, .. })));
+        assert!(matches!(
+            JointImpedance::new(model.clone(), cfg),
+            Err(ArmsError::OutOfRange { field: "kt", index: 2, .. })
+        ));
         let mut cfg = JointImpedanceConfig::new(Arm::Left, V7::repeat(1.0), V7::repeat(1.0));
         cfg.kd[4] = -1.0;
-        assert!(matches!(JointImpedance::new(model.clone(), cfg), Err(ArmsError::Negative { field: "kd", index: 4, .. })));
+        assert!(matches!(
+            JointImpedance::new(model.clone(), cfg),
+            Err(ArmsError::Negative { field: "kd", index: 4, .. })
+        ));
         let cfg = JointImpedanceConfig::new(Arm::Left, Vector2::repeat(1.0), Vector2::repeat(1.0));
         assert!(matches!(JointImpedance::<2>::new(model, cfg), Err(ArmsError::ArmDof { expected: 2, found: 7, .. })));
     }

@@ -14,8 +14,8 @@
 //! with slerp orientation and the dual-arm object frame ([`pose`]); fixed-base task-space
 //! admittance ([`admittance`]).
 
-mod error;
 pub mod admittance;
+mod error;
 pub mod impedance;
 pub mod mass_factor;
 pub mod pose;
@@ -23,11 +23,18 @@ pub mod safety;
 pub mod taskspace;
 pub mod trajectory;
 
-pub use error::ArmsError;
-pub use impedance::{Arm, InertiaSchedule, JointImpedance, JointImpedanceConfig, JointImpedanceInput, JointImpedanceOutput};
-pub use safety::{SafetyCheck, SafetyConfig, SafetyOutput};
-pub use trajectory::{min_jerk_duration, JointSample, JointTrajectory, Quintic, Waypoint};
 pub use admittance::{Admittance, AdmittanceConfig, AdmittanceOutput};
-pub use pose::{orientation_error, pose_error, pose_move_duration, rotation_angle, ObjectFrame, Pose, PoseSample, PoseSpline};
+pub use error::ArmsError;
+pub use impedance::{
+    Arm, InertiaSchedule, JointImpedance, JointImpedanceConfig, JointImpedanceInput, JointImpedanceOutput,
+};
 pub use mass_factor::MassFactor;
-pub use taskspace::{first_coordinate, BallIntegration, EndEffectorState, TaskLaw, TaskSpaceConfig, TaskSpaceImpedance, TaskSpaceInput, TaskSpaceOutput, TaskStatus};
+pub use pose::{
+    orientation_error, pose_error, pose_move_duration, rotation_angle, ObjectFrame, Pose, PoseSample, PoseSpline,
+};
+pub use safety::{SafetyCheck, SafetyConfig, SafetyOutput};
+pub use taskspace::{
+    first_coordinate, BallIntegration, EndEffectorState, TaskLaw, TaskSpaceConfig, TaskSpaceImpedance, TaskSpaceInput,
+    TaskSpaceOutput, TaskStatus,
+};
+pub use trajectory::{min_jerk_duration, JointSample, JointTrajectory, Quintic, Waypoint};

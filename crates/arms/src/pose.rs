@@ -42,7 +42,10 @@ impl Pose {
 
     /// Pose from a rotation matrix and a position.
     pub fn from_rotation(rotation: &Matrix3<f64>, position: Vector3<f64>) -> Pose {
-        Pose { position, orientation: UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*rotation)) }
+        Pose {
+            position,
+            orientation: UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*rotation)),
+        }
     }
 
     /// Every entry finite.
@@ -100,21 +103,38 @@ pub struct PoseSpline {
 /// Normalised minimum-jerk profile at `s`: value and first and second derivatives in `s`.
 fn min_jerk_profile(s: f64) -> (f64, f64, f64) {
     let s = s.clamp(0.0, 1.0);
-    (s * s * s * (10.0 + s * (-15.0 + 6.0 * s)), 30.0 * s * s * (1.0 - s) * (1.0 - s), 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s))
+    (
+        s * s * s * (10.0 + s * (-15.0 + 6.0 * s)),
+        30.0 * s * s * (1.0 - s) * (1.0 - s),
+        60.0 * s * (1.0 - s) * (1.0 - 2.0 * s),
+    )
 }
 
 impl PoseSpline {
     /// Stay at `pose`.
     pub fn hold(t: f64, pose: Pose) -> PoseSpline {
-        PoseSpline { position: Quintic::constant(t, pose.position), start: pose.orientation, axis: Vector3::x(), angle: 0.0, t0: t, duration: 1.0, goal: pose }
+        PoseSpline {
+            position: Quintic::constant(t, pose.position),
+            start: pose.orientation,
+            axis: Vector3::x(),
+            angle: 0.0,
+            t0: t,
+            duration: 1.0,
+            goal: pose,
+        }
     }
 
     /// From the sample `from` at time `t0` to rest at `goal` in `duration` seconds.
     pub fn plan(t0: f64, from: &PoseSample, goal: Pose, duration: f64) -> Result<PoseSpline, ArmsError> {
-        let start = JointSample { q: from.pose.position, qd: from.twist.fixed_rows::<3>(0).into_owned(), qdd: from.acceleration.fixed_rows::<3>(0).into_owned() };
+        let start = JointSample {
+            q: from.pose.position,
+            qd: from.twist.fixed_rows::<3>(0).into_owned(),
+            qdd: from.acceleration.fixed_rows::<3>(0).into_owned(),
+        };
         let position = Quintic::new(t0, &start, &JointSample::at_rest(goal.position), duration)?;
         let rel = from.pose.orientation.inverse() * goal.orientation;
-        let (axis, angle) = rel.axis_angle().map_or((Vector3::x(), 0.0), |(a, angle)| (from.pose.orientation * a.into_inner(), angle));
+        let (axis, angle) =
+            rel.axis_angle().map_or((Vector3::x(), 0.0), |(a, angle)| (from.pose.orientation * a.into_inner(), angle));
         Ok(PoseSpline { position, start: from.pose.orientation, axis, angle, t0, duration, goal })
     }
 
@@ -124,7 +144,8 @@ impl PoseSpline {
         let s = if t.is_finite() { (t - self.t0) / self.duration } else { 0.0 };
         let (f, df, ddf) = min_jerk_profile(s);
         let inv = 1.0 / self.duration;
-        let orientation = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_unchecked(self.axis), f * self.angle) * self.start;
+        let orientation =
+            UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_unchecked(self.axis), f * self.angle) * self.start;
         let w = self.axis * (self.angle * df * inv);
         let dw = self.axis * (self.angle * ddf * inv * inv);
         PoseSample {
@@ -185,9 +206,14 @@ impl ObjectFrame {
         let x0 = right.orientation * Vector3::x();
         let x = (x0 - y * x0.dot(&y)).try_normalize(1e-9).unwrap_or_else(|| y.cross(&Vector3::z()).normalize());
         let z = x.cross(&y);
-        let obj = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z])));
+        let obj =
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z])));
         let grasp = obj.inverse() * right.orientation;
-        ObjectFrame { pose: Pose { position: 0.5 * (left.position + right.position), orientation: obj }, separation, grasp }
+        ObjectFrame {
+            pose: Pose { position: 0.5 * (left.position + right.position), orientation: obj },
+            separation,
+            grasp,
+        }
     }
 
     /// The hand poses (left, right).
@@ -197,7 +223,10 @@ impl ObjectFrame {
         let s = Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, 1.0));
         let g = self.grasp.to_rotation_matrix().into_inner();
         let left_local = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(s * g * s));
-        (Pose { position: self.pose.position + half, orientation: r * left_local }, Pose { position: self.pose.position - half, orientation: r * self.grasp })
+        (
+            Pose { position: self.pose.position + half, orientation: r * left_local },
+            Pose { position: self.pose.position - half, orientation: r * self.grasp },
+        )
     }
 }
 
@@ -229,7 +258,10 @@ mod tests {
     #[test]
     fn pose_from_parts_rejects_non_unit_and_nan_quaternions() {
         assert!(matches!(Pose::from_parts([0.0; 3], [0.0, 0.0, 0.0, 1.1]), Err(ArmsError::NonUnitQuaternion { .. })));
-        assert!(matches!(Pose::from_parts([0.0, f64::NAN, 0.0], [0.0, 0.0, 0.0, 1.0]), Err(ArmsError::NotFinite { .. })));
+        assert!(matches!(
+            Pose::from_parts([0.0, f64::NAN, 0.0], [0.0, 0.0, 0.0, 1.0]),
+            Err(ArmsError::NotFinite { .. })
+        ));
         assert!(Pose::from_parts([0.1, 0.2, 0.3], [0.0, 0.0, 0.0, 1.0]).is_ok());
     }
 
@@ -270,7 +302,12 @@ mod tests {
 
     #[test]
     fn object_frame_mirrors_the_hands_and_round_trips() {
-        let obj = ObjectFrame::new(Pose::new(Vector3::new(0.5, 0.0, 1.1), rot(Vector3::z(), 0.3)), 0.4, rot(Vector3::x(), -std::f64::consts::FRAC_PI_2)).unwrap();
+        let obj = ObjectFrame::new(
+            Pose::new(Vector3::new(0.5, 0.0, 1.1), rot(Vector3::z(), 0.3)),
+            0.4,
+            rot(Vector3::x(), -std::f64::consts::FRAC_PI_2),
+        )
+        .unwrap();
         let (l, r) = obj.hands();
         assert!(((l.position - r.position).norm() - 0.4).abs() < 1e-12);
         // Mirrored palms: each hand's z axis (palm normal) mirrors the other's through the

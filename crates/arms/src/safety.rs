@@ -56,10 +56,20 @@ impl<const N: usize> SafetyCheck<N> {
         for i in 0..N {
             let (lo, hi, w) = (lower[i], upper[i], config.margin[i]);
             if lo.is_nan() || hi.is_nan() || hi <= lo {
-                return Err(ArmsError::OutOfRange { field: "upper", index: i, value: hi, reason: "the upper limit must be above the lower limit" });
+                return Err(ArmsError::OutOfRange {
+                    field: "upper",
+                    index: i,
+                    value: hi,
+                    reason: "the upper limit must be above the lower limit",
+                });
             }
             if w <= 0.0 || (lo.is_finite() && hi.is_finite() && 2.0 * w >= hi - lo) {
-                return Err(ArmsError::OutOfRange { field: "margin", index: i, value: w, reason: "must be positive and less than half the joint range" });
+                return Err(ArmsError::OutOfRange {
+                    field: "margin",
+                    index: i,
+                    value: w,
+                    reason: "must be positive and less than half the joint range",
+                });
             }
         }
         Ok(SafetyCheck { soft_lower: lower + config.margin, soft_upper: upper - config.margin, config })
@@ -121,7 +131,12 @@ mod tests {
     use nalgebra::Vector2;
 
     fn check(clamp: bool) -> SafetyCheck<2> {
-        let cfg = SafetyConfig { margin: Vector2::new(0.1, 0.1), stiffness: Vector2::new(100.0, 100.0), damping: Vector2::new(5.0, 5.0), clamp_reference: clamp };
+        let cfg = SafetyConfig {
+            margin: Vector2::new(0.1, 0.1),
+            stiffness: Vector2::new(100.0, 100.0),
+            damping: Vector2::new(5.0, 5.0),
+            clamp_reference: clamp,
+        };
         SafetyCheck::new(Vector2::new(-1.0, -0.5), Vector2::new(1.0, 2.0), cfg).unwrap()
     }
 
@@ -138,7 +153,10 @@ mod tests {
         let out = s.step(&Vector2::new(0.0, -0.45), &Vector2::new(0.0, -2.0));
         assert!((out.torque[1] - (100.0 * 0.05 * 1.5 + 5.0 * 2.0)).abs() < 1e-12);
         // Stiffening: the stiffness at the hard limit is twice the initial one.
-        let (a, b) = (s.step(&Vector2::new(0.9 + 1e-6, 0.0), &Vector2::zeros()), s.step(&Vector2::new(1.0, 0.0), &Vector2::zeros()));
+        let (a, b) = (
+            s.step(&Vector2::new(0.9 + 1e-6, 0.0), &Vector2::zeros()),
+            s.step(&Vector2::new(1.0, 0.0), &Vector2::zeros()),
+        );
         assert!((a.torque[0] / 1e-6 + 100.0).abs() < 1e-2);
         assert!((b.torque[0] + 100.0 * 0.1 * 2.0).abs() < 1e-12);
     }
@@ -174,10 +192,21 @@ mod tests {
 
     #[test]
     fn configs_are_validated() {
-        let cfg = SafetyConfig { margin: Vector2::new(0.1, 2.0), stiffness: Vector2::new(1.0, 1.0), damping: Vector2::new(0.0, 0.0), clamp_reference: true };
-        assert!(matches!(SafetyCheck::new(Vector2::new(-1.0, -1.0), Vector2::new(1.0, 1.0), cfg), Err(ArmsError::OutOfRange { field: "margin", index: 1, .. })));
+        let cfg = SafetyConfig {
+            margin: Vector2::new(0.1, 2.0),
+            stiffness: Vector2::new(1.0, 1.0),
+            damping: Vector2::new(0.0, 0.0),
+            clamp_reference: true,
+        };
+        assert!(matches!(
+            SafetyCheck::new(Vector2::new(-1.0, -1.0), Vector2::new(1.0, 1.0), cfg),
+            Err(ArmsError::OutOfRange { field: "margin", index: 1, .. })
+        ));
         let cfg = SafetyConfig { margin: Vector2::new(0.1, 0.1), stiffness: Vector2::new(-1.0, 1.0), ..cfg };
-        assert!(matches!(SafetyCheck::new(Vector2::new(-1.0, -1.0), Vector2::new(1.0, 1.0), cfg), Err(ArmsError::Negative { field: "stiffness", index: 0, .. })));
+        assert!(matches!(
+            SafetyCheck::new(Vector2::new(-1.0, -1.0), Vector2::new(1.0, 1.0), cfg),
+            Err(ArmsError::Negative { field: "stiffness", index: 0, .. })
+        ));
         // Unlimited joints are accepted and never activate.
         let cfg = SafetyConfig { stiffness: Vector2::new(1.0, 1.0), ..cfg };
         let s = SafetyCheck::new(Vector2::new(f64::NEG_INFINITY, -1.0), Vector2::new(f64::INFINITY, 1.0), cfg).unwrap();

@@ -67,13 +67,25 @@ pub struct EndEffectorState {
 
 impl Default for EndEffectorState {
     fn default() -> Self {
-        EndEffectorState { pose: Pose::new(Vector3::zeros(), nalgebra::UnitQuaternion::identity()), jacobian: SMatrix::zeros(), jdot_v: Vector6::zeros(), twist: Vector6::zeros() }
+        EndEffectorState {
+            pose: Pose::new(Vector3::zeros(), nalgebra::UnitQuaternion::identity()),
+            jacobian: SMatrix::zeros(),
+            jdot_v: Vector6::zeros(),
+            twist: Vector6::zeros(),
+        }
     }
 }
 
 impl EndEffectorState {
     /// Fill from `model` at `(q, v)` for frame `frame`.
-    pub fn update(&mut self, model: &Model, data: &mut Data, q: &[f64], v: &[f64], frame: FrameId) -> Result<(), ModelError> {
+    pub fn update(
+        &mut self,
+        model: &Model,
+        data: &mut Data,
+        q: &[f64],
+        v: &[f64],
+        frame: FrameId,
+    ) -> Result<(), ModelError> {
         let j = model.frame_jacobian(data, q, frame)?;
         if j.ncols() != NV {
             return Err(ModelError::DimensionMismatch { argument: "model nv", expected: NV, got: j.ncols() });
@@ -86,7 +98,13 @@ impl EndEffectorState {
 
     /// Fill from the terms `model.compute_all_terms(data, q, v)` left in `data` (the same values
     /// as [`Self::update`] at `(q, v)`, without another pass of the kinematics).
-    pub fn update_at_terms(&mut self, model: &Model, data: &mut Data, v: &[f64], frame: FrameId) -> Result<(), ModelError> {
+    pub fn update_at_terms(
+        &mut self,
+        model: &Model,
+        data: &mut Data,
+        v: &[f64],
+        frame: FrameId,
+    ) -> Result<(), ModelError> {
         let j = model.frame_jacobian_at_terms(data, frame)?;
         if j.ncols() != NV {
             return Err(ModelError::DimensionMismatch { argument: "model nv", expected: NV, got: j.ncols() });
@@ -197,7 +215,13 @@ impl TaskSpaceConfig {
     }
 
     fn validate(&self) -> Result<(), ArmsError> {
-        for (field, v) in [("stiffness", &self.stiffness), ("inertia", &self.inertia), ("force_p", &self.force_p), ("force_d", &self.force_d), ("force_damping", &self.force_damping)] {
+        for (field, v) in [
+            ("stiffness", &self.stiffness),
+            ("inertia", &self.inertia),
+            ("force_p", &self.force_p),
+            ("force_d", &self.force_d),
+            ("force_damping", &self.force_damping),
+        ] {
             check_vector(field, v, true)?;
         }
         if let Some(b) = &self.damping {
@@ -288,7 +312,13 @@ impl TaskSpaceImpedance {
             spline: PoseSpline::hold(0.0, hold),
             force_target: Vector6::zeros(),
             last_force_error: None,
-            last: TaskSpaceOutput { torque: Vec7::zeros(), error: Vector6::zeros(), reference: at_rest(hold), task_acceleration: Vector6::zeros(), status: TaskStatus::Held },
+            last: TaskSpaceOutput {
+                torque: Vec7::zeros(),
+                error: Vector6::zeros(),
+                reference: at_rest(hold),
+                task_acceleration: Vector6::zeros(),
+                status: TaskStatus::Held,
+            },
             started: false,
         })
     }
@@ -312,12 +342,24 @@ impl TaskSpaceImpedance {
     /// the configured peak speed and rate. `shoulder` is the shoulder's world position now.
     pub fn set_target(&mut self, t: f64, target: Pose, shoulder: Vector3<f64>) -> Result<(), ArmsError> {
         let from = self.spline.sample(t);
-        let duration = pose_move_duration(&from.pose, &target, self.config.peak_speed, self.config.peak_rate, self.config.min_duration);
+        let duration = pose_move_duration(
+            &from.pose,
+            &target,
+            self.config.peak_speed,
+            self.config.peak_rate,
+            self.config.min_duration,
+        );
         self.set_target_in(t, target, shoulder, duration)
     }
 
     /// New pose target reached in `duration` seconds.
-    pub fn set_target_in(&mut self, t: f64, target: Pose, shoulder: Vector3<f64>, duration: f64) -> Result<(), ArmsError> {
+    pub fn set_target_in(
+        &mut self,
+        t: f64,
+        target: Pose,
+        shoulder: Vector3<f64>,
+        duration: f64,
+    ) -> Result<(), ArmsError> {
         if !(target.is_finite() && t.is_finite() && shoulder.iter().all(|x| x.is_finite())) {
             return Err(ArmsError::NotFinite { field: "target", index: 0, value: f64::NAN });
         }
@@ -374,7 +416,15 @@ impl TaskSpaceImpedance {
         let ee = input.end_effector;
         let all_finite = |s: &[f64]| s.iter().all(|x| x.is_finite());
         let finite = input.t.is_finite()
-            && [input.mass.as_slice(), input.nonlinear.as_slice(), input.v.as_slice(), input.q_arm.as_slice(), input.wrench.as_slice()].into_iter().all(all_finite)
+            && [
+                input.mass.as_slice(),
+                input.nonlinear.as_slice(),
+                input.v.as_slice(),
+                input.q_arm.as_slice(),
+                input.wrench.as_slice(),
+            ]
+            .into_iter()
+            .all(all_finite)
             && [ee.jacobian.as_slice(), ee.jdot_v.as_slice(), ee.twist.as_slice()].into_iter().all(all_finite)
             && ee.pose.is_finite();
         if !(finite && self.started) {
@@ -409,12 +459,14 @@ impl TaskSpaceImpedance {
             // eq. 5.22 plus velocity damping.
             TaskLaw::Force => {
                 let de_f = self.last_force_error.map_or(Vector6::zeros(), |prev| (e_f - prev) / c.dt);
-                c.force_p.component_mul(&e_f) + c.force_d.component_mul(&de_f) - c.force_damping.component_mul(&ee.twist)
+                c.force_p.component_mul(&e_f) + c.force_d.component_mul(&de_f)
+                    - c.force_damping.component_mul(&ee.twist)
             }
             // eq. 5.27: M_d (ë) + B_d ė + K_d e = e_f, restoring with e = x_d - x.
             TaskLaw::Compliance => {
                 let b = c.damping_or_critical(&c.inertia);
-                reference.acceleration + (c.stiffness.component_mul(&e) + b.component_mul(&ed) + e_f).component_div(&c.inertia)
+                reference.acceleration
+                    + (c.stiffness.component_mul(&e) + b.component_mul(&ed) + e_f).component_div(&c.inertia)
             }
         };
         self.last_force_error = Some(e_f);
@@ -438,7 +490,13 @@ impl TaskSpaceImpedance {
         for (t, limit) in torque.iter_mut().zip(c.effort.iter()) {
             *t = t.clamp(-limit, *limit);
         }
-        self.last = TaskSpaceOutput { torque, error: e, reference, task_acceleration: xdd, status: if singular { TaskStatus::Singular } else { TaskStatus::Ok } };
+        self.last = TaskSpaceOutput {
+            torque,
+            error: e,
+            reference,
+            task_acceleration: xdd,
+            status: if singular { TaskStatus::Singular } else { TaskStatus::Ok },
+        };
         self.last
     }
 }
@@ -468,11 +526,22 @@ impl BallIntegration {
         }
         positive("dt", dt)?;
         positive("max_speed", max_speed)?;
-        Ok(BallIntegration { alpha, dt, max_speed, task_velocity: [Vector6::zeros(); 2], position: Vector2::from(start), velocity: Vector2::zeros() })
+        Ok(BallIntegration {
+            alpha,
+            dt,
+            max_speed,
+            task_velocity: [Vector6::zeros(); 2],
+            position: Vector2::from(start),
+            velocity: Vector2::zeros(),
+        })
     }
 
     /// One tick with each arm's `ẍ*` and end-effector Jacobian; returns (position, velocity).
-    pub fn step(&mut self, task_acceleration: [Vector6<f64>; 2], jacobians: [&SMatrix<f64, 6, NV>; 2]) -> ([f64; 2], [f64; 2]) {
+    pub fn step(
+        &mut self,
+        task_acceleration: [Vector6<f64>; 2],
+        jacobians: [&SMatrix<f64, 6, NV>; 2],
+    ) -> ([f64; 2], [f64; 2]) {
         let mut v = Vector2::zeros();
         for k in 0..2 {
             let xdd = task_acceleration[k];

@@ -61,7 +61,14 @@ impl<const N: usize> Quintic<N> {
         if !t0.is_finite() {
             return Err(ArmsError::NotFinite { field: "t0", index: 0, value: t0 });
         }
-        for (field, v) in [("from.q", &from.q), ("from.qd", &from.qd), ("from.qdd", &from.qdd), ("to.q", &to.q), ("to.qd", &to.qd), ("to.qdd", &to.qdd)] {
+        for (field, v) in [
+            ("from.q", &from.q),
+            ("from.qd", &from.qd),
+            ("from.qdd", &from.qdd),
+            ("to.q", &to.q),
+            ("to.qd", &to.qd),
+            ("to.qdd", &to.qdd),
+        ] {
             check_vector(field, v, false)?;
         }
         let t = duration;
@@ -266,7 +273,10 @@ mod tests {
         let s = 0.5 - 3f64.sqrt() / 6.0;
         let a = q.sample(1.0 + 2.5 * s).qdd[0];
         assert!((a - MIN_JERK_PEAK_ACCELERATION * 80.0 * DEG / 6.25).abs() < 1e-9);
-        assert!((min_jerk_duration(80.0 * DEG, MIN_JERK_PEAK_VELOCITY * 80.0 * DEG / 2.5, f64::INFINITY) - 2.5).abs() < 1e-12);
+        assert!(
+            (min_jerk_duration(80.0 * DEG, MIN_JERK_PEAK_VELOCITY * 80.0 * DEG / 2.5, f64::INFINITY) - 2.5).abs()
+                < 1e-12
+        );
     }
 
     #[test]
@@ -292,7 +302,12 @@ mod tests {
     fn waypoints_with_holds_lift_hold_and_back() {
         // "0 -> 80 deg in 2.5 s, hold 3 s, back in 2.5 s".
         let up = Vector1::new(80.0 * DEG);
-        let traj = JointTrajectory::<1, 4>::plan(0.0, &JointSample::at_rest(Vector1::new(0.0)), &[Waypoint::new(up, 2.5, 3.0), Waypoint::new(Vector1::new(0.0), 2.5, 0.0)]).unwrap();
+        let traj = JointTrajectory::<1, 4>::plan(
+            0.0,
+            &JointSample::at_rest(Vector1::new(0.0)),
+            &[Waypoint::new(up, 2.5, 3.0), Waypoint::new(Vector1::new(0.0), 2.5, 0.0)],
+        )
+        .unwrap();
         assert_eq!(traj.len(), 2);
         assert!((traj.end_time() - 8.0).abs() < 1e-12);
         assert_eq!(traj.sample(-1.0).q[0], 0.0);
@@ -314,19 +329,34 @@ mod tests {
 
     #[test]
     fn replanning_mid_motion_never_jumps() {
-        let mut traj = JointTrajectory::<2, 3>::plan(0.0, &JointSample::at_rest(Vector2::zeros()), &[Waypoint::new(Vector2::new(1.0, -0.5), 2.0, 1.0)]).unwrap();
+        let mut traj = JointTrajectory::<2, 3>::plan(
+            0.0,
+            &JointSample::at_rest(Vector2::zeros()),
+            &[Waypoint::new(Vector2::new(1.0, -0.5), 2.0, 1.0)],
+        )
+        .unwrap();
         let t = 0.8;
         let before = traj.sample(t);
         assert!(before.qd.amax() > 0.1);
         traj.retarget(t, Vector2::new(-0.4, 0.2), 1.5).unwrap();
         let after = traj.sample(t);
-        assert!((after.q - before.q).amax() < 1e-12 && (after.qd - before.qd).amax() < 1e-12 && (after.qdd - before.qdd).amax() < 1e-9);
+        assert!(
+            (after.q - before.q).amax() < 1e-12
+                && (after.qd - before.qd).amax() < 1e-12
+                && (after.qdd - before.qdd).amax() < 1e-9
+        );
         let end = traj.sample(t + 1.5);
         assert!((end.q - Vector2::new(-0.4, 0.2)).amax() < 1e-12 && end.qd.amax() < 1e-12);
         // A bad request leaves the plan as it was.
         let saved = traj;
-        assert!(matches!(traj.retarget(1.0, Vector2::new(0.0, f64::NAN), 1.0), Err(ArmsError::NotFinite { field: "to.q", index: 1, .. })));
-        assert!(matches!(traj.retarget(1.0, Vector2::zeros(), 0.0), Err(ArmsError::NotPositive { field: "duration", .. })));
+        assert!(matches!(
+            traj.retarget(1.0, Vector2::new(0.0, f64::NAN), 1.0),
+            Err(ArmsError::NotFinite { field: "to.q", index: 1, .. })
+        ));
+        assert!(matches!(
+            traj.retarget(1.0, Vector2::zeros(), 0.0),
+            Err(ArmsError::NotPositive { field: "duration", .. })
+        ));
         let w = [Waypoint::new(Vector2::zeros(), 1.0, 0.0); 4];
         assert!(matches!(traj.replan(1.0, &w), Err(ArmsError::TooManyWaypoints { count: 4, capacity: 3 })));
         assert_eq!(traj, saved);

@@ -1,11 +1,14 @@
 //! The control-path `step`s of the arms and estimation crates do not touch the heap: a
 //! counting global allocator around a few hundred ticks of each, after construction.
 
-
-use ballbot_arms::{Arm, InertiaSchedule, JointImpedance, JointImpedanceConfig, JointImpedanceInput, JointSample, JointTrajectory, SafetyConfig, Waypoint};
+use ballbot_arms::{
+    Arm, InertiaSchedule, JointImpedance, JointImpedanceConfig, JointImpedanceInput, JointSample, JointTrajectory,
+    SafetyConfig, Waypoint,
+};
 use ballbot_estimation::{
-    ArmReading, CalibratedMassConfig, CalibratedMassEstimator, CalibratedMassInput, ModelMassConfig, ModelMassEstimator, ModelMassInput, MovingAverage, SeaMassConfig, SeaMassEstimator,
-    SeaMassInput, VelocityEstimator, VelocityEstimatorConfig, VelocityFilterKind,
+    ArmReading, CalibratedMassConfig, CalibratedMassEstimator, CalibratedMassInput, ModelMassConfig,
+    ModelMassEstimator, ModelMassInput, MovingAverage, SeaMassConfig, SeaMassEstimator, SeaMassInput,
+    VelocityEstimator, VelocityEstimatorConfig, VelocityFilterKind,
 };
 use ballbot_model::Model;
 use nalgebra::{SVector, Vector2, Vector3};
@@ -29,13 +32,32 @@ fn control_path_steps_do_not_allocate() {
     cfg.kt = V7::repeat(0.5);
     cfg.inertial_feedforward = true;
     cfg.schedule = Some(InertiaSchedule { bandwidth: V7::repeat(50.0), damping: 1.0 });
-    cfg.safety = Some(SafetyConfig { margin: V7::repeat(0.1), stiffness: V7::repeat(500.0), damping: V7::repeat(10.0), clamp_reference: true });
+    cfg.safety = Some(SafetyConfig {
+        margin: V7::repeat(0.1),
+        stiffness: V7::repeat(500.0),
+        damping: V7::repeat(10.0),
+        clamp_reference: true,
+    });
     let mut arm = JointImpedance::new(model7, cfg).unwrap();
-    let mut arm2 = JointImpedance::new(model2.clone(), JointImpedanceConfig::new(Arm::Right, Vector2::repeat(50.0), Vector2::repeat(2.0))).unwrap();
-    let mut traj = JointTrajectory::<7, 4>::plan(0.0, &JointSample::at_rest(V7::zeros()), &[Waypoint::new(V7::repeat(0.5), 1.0, 0.5), Waypoint::new(V7::zeros(), 1.0, 0.0)]).unwrap();
-    let mut vel = VelocityEstimator::<7>::new(VelocityEstimatorConfig { dt: 0.004, filter: VelocityFilterKind::SecondOrder { cutoff_hz: 30.0, damping: 0.8 } }).unwrap();
+    let mut arm2 = JointImpedance::new(
+        model2.clone(),
+        JointImpedanceConfig::new(Arm::Right, Vector2::repeat(50.0), Vector2::repeat(2.0)),
+    )
+    .unwrap();
+    let mut traj = JointTrajectory::<7, 4>::plan(
+        0.0,
+        &JointSample::at_rest(V7::zeros()),
+        &[Waypoint::new(V7::repeat(0.5), 1.0, 0.5), Waypoint::new(V7::zeros(), 1.0, 0.0)],
+    )
+    .unwrap();
+    let mut vel = VelocityEstimator::<7>::new(VelocityEstimatorConfig {
+        dt: 0.004,
+        filter: VelocityFilterKind::SecondOrder { cutoff_hz: 30.0, damping: 0.8 },
+    })
+    .unwrap();
     let mut avg = MovingAverage::<6, 25>::new();
-    let mut model_mass = ModelMassEstimator::<2>::new(model2, ModelMassConfig { dynamic: true, ..ModelMassConfig::default() }).unwrap();
+    let mut model_mass =
+        ModelMassEstimator::<2>::new(model2, ModelMassConfig { dynamic: true, ..ModelMassConfig::default() }).unwrap();
     let mut sea = SeaMassEstimator::new(SeaMassConfig::with_urdf_tubes()).unwrap();
     let mut calibrated = CalibratedMassEstimator::new(CalibratedMassConfig::default()).unwrap();
     let mut sink = 0.0;

@@ -4,8 +4,14 @@
 //! only (absolute encoders for position, incremental-encoder differences for velocity, the
 //! joint torque sensors for the torque loop and the mass estimate).
 
-use ballbot_arms::{Arm, InertiaSchedule, JointImpedance, JointImpedanceConfig, JointImpedanceInput, JointImpedanceOutput, JointSample, JointTrajectory, SafetyConfig, Waypoint};
-use ballbot_estimation::{ModelMassConfig, ModelMassEstimator, ModelMassInput, SeaMassConfig, SeaMassEstimator, SeaMassInput, ArmReading, VelocityEstimator, VelocityEstimatorConfig, VelocityFilterKind};
+use ballbot_arms::{
+    Arm, InertiaSchedule, JointImpedance, JointImpedanceConfig, JointImpedanceInput, JointImpedanceOutput, JointSample,
+    JointTrajectory, SafetyConfig, Waypoint,
+};
+use ballbot_estimation::{
+    ArmReading, ModelMassConfig, ModelMassEstimator, ModelMassInput, SeaMassConfig, SeaMassEstimator, SeaMassInput,
+    VelocityEstimator, VelocityEstimatorConfig, VelocityFilterKind,
+};
 use ballbot_model::{Data, Model};
 use ballbot_sim::{Attachment, Payload, Sensors, Sim, SimConfig, Variant};
 use nalgebra::{SVector, Vector3};
@@ -25,12 +31,22 @@ fn arm_vector<const N: usize>(x: &[f64], arm: usize) -> SVector<f64, N> {
 /// smaller of the two inertias it can see. Then `K_p = m w^2`, `K_d = 2 zeta m w` (a
 /// critically damped joint of bandwidth `w` at that pose; heavier poses are slower, and the
 /// inertial feed-forward covers them when enabled).
-fn model_gains<const N: usize>(variant: Variant, configs: &[[SVector<f64, N>; 2]], payload: f64, w: SVector<f64, N>, zeta: f64) -> (SVector<f64, N>, SVector<f64, N>) {
+fn model_gains<const N: usize>(
+    variant: Variant,
+    configs: &[[SVector<f64, N>; 2]],
+    payload: f64,
+    w: SVector<f64, N>,
+    zeta: f64,
+) -> (SVector<f64, N>, SVector<f64, N>) {
     let mut model = Model::from_urdf_str(variant.urdf()).unwrap();
     for name in ["ee_left", "ee_right"] {
         let f = model.frames()[model.frame_id(name).unwrap()].clone();
         let base = *model.body_inertia(f.body).unwrap();
-        let p = f.placement.act_inertia(&ballbot_model::Inertia::new(payload, Vector3::zeros(), nalgebra::Matrix3::zeros()));
+        let p = f.placement.act_inertia(&ballbot_model::Inertia::new(
+            payload,
+            Vector3::zeros(),
+            nalgebra::Matrix3::zeros(),
+        ));
         model.set_body_inertia(f.body, base.add(&p)).unwrap();
     }
     let mut data = Data::new(&model);
@@ -73,7 +89,8 @@ impl<const N: usize> Rig<N> {
         let urdf = Model::from_urdf_str(variant.urdf()).unwrap();
         assert_eq!(urdf.nv(), model.nv());
         let ctrl = configs.map(|c| JointImpedance::new(urdf.clone(), c).unwrap());
-        let vel_cfg = VelocityEstimatorConfig { dt: DT_ARM, filter: VelocityFilterKind::FirstOrder { cutoff_hz: 100.0 } };
+        let vel_cfg =
+            VelocityEstimatorConfig { dt: DT_ARM, filter: VelocityFilterKind::FirstOrder { cutoff_hz: 100.0 } };
         let vel = [VelocityEstimator::new(vel_cfg).unwrap(), VelocityEstimator::new(vel_cfg).unwrap()];
         let nu = sim.nu();
         let q0 = SVector::zeros();
@@ -142,7 +159,11 @@ fn gravity_compensated_pd_tracks_min_jerk_moves_of_both_7dof_arms() {
     let bandwidth = |hz: f64| V7::repeat(hz * 2.0 * std::f64::consts::PI);
     // Constant gains (eq. 4.1): 8 Hz, critically damped, on each joint's lightest pose.
     let (kp, kd) = model_gains::<7>(Variant::SevenDof, &[[zero, zero], goal, mid], 0.0, bandwidth(8.0), 1.0);
-    println!("7-DOF constant gains from the model: kp {:.1?} N m/rad, kd {:.2?} N m s/rad", kp.as_slice(), kd.as_slice());
+    println!(
+        "7-DOF constant gains from the model: kp {:.1?} N m/rad, kd {:.2?} N m s/rad",
+        kp.as_slice(),
+        kd.as_slice()
+    );
     let run = |kt: f64, inertial: bool, scheduled: bool| {
         let cfg = |arm| {
             let mut c = JointImpedanceConfig::new(arm, kp, kd);
@@ -154,7 +175,14 @@ fn gravity_compensated_pd_tracks_min_jerk_moves_of_both_7dof_arms() {
             c
         };
         let mut rig = Rig::<7>::new(Variant::SevenDof, [cfg(Arm::Left), cfg(Arm::Right)]);
-        let plans = goal.map(|g| JointTrajectory::<7, 4>::plan(0.0, &JointSample::at_rest(zero), &[Waypoint::new(g, 2.5, 1.5), Waypoint::new(zero, 2.5, 1.0)]).unwrap());
+        let plans = goal.map(|g| {
+            JointTrajectory::<7, 4>::plan(
+                0.0,
+                &JointSample::at_rest(zero),
+                &[Waypoint::new(g, 2.5, 1.5), Waypoint::new(zero, 2.5, 1.0)],
+            )
+            .unwrap()
+        });
         let (mut moving, mut holding, mut fin) = (V7::zeros(), V7::zeros(), 0.0f64);
         let mut max_torque = V7::zeros();
         let steps = (plans[0].end_time() / DT_ARM).round() as usize;
@@ -218,7 +246,12 @@ fn safety_check_keeps_a_joint_commanded_beyond_its_limit_near_the_soft_limit() {
             let mut c = JointImpedanceConfig::new(arm, kp, kd);
             c.kt = V7::repeat(0.5);
             // Stiffness ten times the joint's, damping likewise.
-            c.safety = Some(SafetyConfig { margin: V7::repeat(margin), stiffness: kp * 10.0, damping: kd * 3.0, clamp_reference: clamp });
+            c.safety = Some(SafetyConfig {
+                margin: V7::repeat(margin),
+                stiffness: kp * 10.0,
+                damping: kd * 3.0,
+                clamp_reference: clamp,
+            });
             c
         };
         let mut rig = Rig::<7>::new(Variant::SevenDof, [cfg(Arm::Left), cfg(Arm::Right)]);
@@ -229,7 +262,9 @@ fn safety_check_keeps_a_joint_commanded_beyond_its_limit_near_the_soft_limit() {
         goal_l[3] = -60.0 * DEG;
         let mut goal_r = zero;
         goal_r[5] = 130.0 * DEG;
-        let plans = [goal_l, goal_r].map(|g| JointTrajectory::<7, 2>::plan(0.0, &JointSample::at_rest(zero), &[Waypoint::new(g, 1.5, 2.0)]).unwrap());
+        let plans = [goal_l, goal_r].map(|g| {
+            JointTrajectory::<7, 2>::plan(0.0, &JointSample::at_rest(zero), &[Waypoint::new(g, 1.5, 2.0)]).unwrap()
+        });
         let (mut pen_l, mut pen_r) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
         for n in 0..(3.5 / DT_ARM) as usize {
             let t = n as f64 * DT_ARM;
@@ -259,7 +294,11 @@ fn two_dof_arms_lift_10kg_to_80_deg_and_the_mass_estimate_reads_10kg() {
     // compensation with the estimated mass (`set_payload` below).
     let w = V2::repeat(8.0 * 2.0 * std::f64::consts::PI);
     let (kp, kd) = model_gains::<2>(Variant::TwoDof, &[[zero, zero], [up, up]], 0.0, w, 1.0);
-    println!("2-DOF gains from the model (bare arm, 8 Hz): kp {:.1?} N m/rad, kd {:.2?} N m s/rad", kp.as_slice(), kd.as_slice());
+    println!(
+        "2-DOF gains from the model (bare arm, 8 Hz): kp {:.1?} N m/rad, kd {:.2?} N m s/rad",
+        kp.as_slice(),
+        kd.as_slice()
+    );
     let cfg = |arm| {
         let mut c = JointImpedanceConfig::new(arm, kp, kd);
         c.kt = V2::repeat(0.5);
@@ -275,15 +314,29 @@ fn two_dof_arms_lift_10kg_to_80_deg_and_the_mass_estimate_reads_10kg() {
     // estimate no longer depends on the command. For comparison, not in the loop: the static
     // model-based form and the closed forms of eq. 3.13 with and without the tube.
     let model = Model::from_urdf_str(Variant::TwoDof.urdf()).unwrap();
-    let mut est = ModelMassEstimator::<2>::new(model.clone(), ModelMassConfig { dt: 0.002, dynamic: true, ..ModelMassConfig::default() }).unwrap();
-    let mut est_static = ModelMassEstimator::<2>::new(model, ModelMassConfig { dt: 0.002, ..ModelMassConfig::default() }).unwrap();
+    let mut est = ModelMassEstimator::<2>::new(
+        model.clone(),
+        ModelMassConfig { dt: 0.002, dynamic: true, ..ModelMassConfig::default() },
+    )
+    .unwrap();
+    let mut est_static =
+        ModelMassEstimator::<2>::new(model, ModelMassConfig { dt: 0.002, ..ModelMassConfig::default() }).unwrap();
     let mut thesis = SeaMassEstimator::new(SeaMassConfig::thesis()).unwrap();
     let mut tubes = SeaMassEstimator::new(SeaMassConfig::with_urdf_tubes()).unwrap();
     // Arm velocity and acceleration for the estimator: incremental-encoder differences
     // low-passed at 40 Hz, differentiated again and low-passed at 15 Hz (500 Hz).
-    let mut mvel = VelocityEstimator::<4>::new(VelocityEstimatorConfig { dt: 0.002, filter: VelocityFilterKind::FirstOrder { cutoff_hz: 40.0 } }).unwrap();
-    let mut macc = VelocityEstimator::<4>::new(VelocityEstimatorConfig { dt: 0.002, filter: VelocityFilterKind::FirstOrder { cutoff_hz: 15.0 } }).unwrap();
-    let plan = JointTrajectory::<2, 2>::plan(0.0, &JointSample::at_rest(zero), &[Waypoint::new(up, 2.5, 10.0)]).unwrap();
+    let mut mvel = VelocityEstimator::<4>::new(VelocityEstimatorConfig {
+        dt: 0.002,
+        filter: VelocityFilterKind::FirstOrder { cutoff_hz: 40.0 },
+    })
+    .unwrap();
+    let mut macc = VelocityEstimator::<4>::new(VelocityEstimatorConfig {
+        dt: 0.002,
+        filter: VelocityFilterKind::FirstOrder { cutoff_hz: 15.0 },
+    })
+    .unwrap();
+    let plan =
+        JointTrajectory::<2, 2>::plan(0.0, &JointSample::at_rest(zero), &[Waypoint::new(up, 2.5, 10.0)]).unwrap();
     let removal = 6.0;
     let (mut e_lift, mut e_hold) = (0.0f64, 0.0f64);
     let (mut m_min, mut m_max) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -303,7 +356,12 @@ fn two_dof_arms_lift_10kg_to_80_deg_and_the_mass_estimate_reads_10kg() {
         let mut estimate = None;
         for half in 0..2 {
             let s = rig.sensors();
-            let mut input = ModelMassInput::new(s.lean, s.yaw, [arm_vector(&s.arm_position, 0), arm_vector(&s.arm_position, 1)], [arm_vector(&s.arm_torque, 0), arm_vector(&s.arm_torque, 1)]);
+            let mut input = ModelMassInput::new(
+                s.lean,
+                s.yaw,
+                [arm_vector(&s.arm_position, 0), arm_vector(&s.arm_position, 1)],
+                [arm_vector(&s.arm_torque, 0), arm_vector(&s.arm_torque, 1)],
+            );
             // The arms' measured velocity and acceleration: incremental-encoder differences,
             // low-passed, differentiated again and low-passed (500 Hz).
             let qd4 = mvel.step(&SVector::<f64, 4>::from_fn(|i, _| s.arm_position_incremental[i]));
@@ -312,7 +370,11 @@ fn two_dof_arms_lift_10kg_to_80_deg_and_the_mass_estimate_reads_10kg() {
             input.qdd = [V2::new(qdd4[0], qdd4[1]), V2::new(qdd4[2], qdd4[3])];
             let e = est.step(&input);
             let es = est_static.step(&input);
-            let reading = |k: usize| ArmReading { alpha: s.arm_position[2 * k], beta: s.arm_position[2 * k + 1], torque: s.arm_torque[2 * k] };
+            let reading = |k: usize| ArmReading {
+                alpha: s.arm_position[2 * k],
+                beta: s.arm_position[2 * k + 1],
+                torque: s.arm_torque[2 * k],
+            };
             let sea = SeaMassInput { lean: s.lean, yaw: s.yaw, arms: [reading(0), reading(1)] };
             let (a, b) = (thesis.step(&sea), tubes.step(&sea));
             if half == 0 {
@@ -354,7 +416,11 @@ fn two_dof_arms_lift_10kg_to_80_deg_and_the_mass_estimate_reads_10kg() {
     }
     println!("2-DOF lift 10 kg 0 -> 80 deg in 2.5 s on legs (model-based estimate in the gravity compensation): max tracking error lifting {:.3} deg, holding {:.3} deg", e_lift / DEG, e_hold / DEG);
     println!("  model-based mass estimate (with the measured motion, in the loop) while holding (3.5-6 s): {m_min:.3} .. {m_max:.3} kg; during the lift after 0.8 s (alpha > 15 deg): worst error {est_lift_worst:.3} kg (static form: {static_lift_worst:.3} kg)");
-    println!("  closed form eq. 3.13 (massless arm, thesis): mean {:.3} kg; with the 0.5 kg tubes: mean {:.3} kg", th_sum / n_sum as f64, tu_sum / n_sum as f64);
+    println!(
+        "  closed form eq. 3.13 (massless arm, thesis): mean {:.3} kg; with the 0.5 kg tubes: mean {:.3} kg",
+        th_sum / n_sum as f64,
+        tu_sum / n_sum as f64
+    );
     println!("  payload removed at 6 s: estimate below 0.5 kg after {:.0} ms; largest arm excursion afterwards {:.2} deg, from 1 s after {:.3} deg", removal_settle.unwrap_or(f64::NAN) * 1e3, after_removal_err / DEG, late_err / DEG);
     assert!((m_min - 10.0).abs() < 0.5 && (m_max - 10.0).abs() < 0.5, "{m_min} {m_max}");
     assert!(((tu_sum / n_sum as f64) - 10.0).abs() < 0.5);

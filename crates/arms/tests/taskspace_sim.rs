@@ -3,7 +3,10 @@
 //! null-space regulation does not disturb the hand, and bad targets and inputs are refused or
 //! held (issue item 6).
 
-use ballbot_arms::{first_coordinate, Arm, ArmsError, EndEffectorState, Pose, TaskLaw, TaskSpaceConfig, TaskSpaceImpedance, TaskSpaceInput, TaskStatus};
+use ballbot_arms::{
+    first_coordinate, Arm, ArmsError, EndEffectorState, Pose, TaskLaw, TaskSpaceConfig, TaskSpaceImpedance,
+    TaskSpaceInput, TaskStatus,
+};
 use ballbot_estimation::RigidBodyTerms;
 use ballbot_model::ballbot::MAX_NV;
 use ballbot_model::{Data, FrameId, Model};
@@ -49,7 +52,16 @@ impl Rig {
         let ctrl = [mk(Arm::Left), mk(Arm::Right)];
         let frames = [model.frame("ee_left").unwrap(), model.frame("ee_right").unwrap()];
         let shoulder = model.frame("right_link2").unwrap();
-        let mut rig = Rig { sim, model, data, terms: RigidBodyTerms::default(), ee: [EndEffectorState::default(); 2], frames, shoulder, ctrl };
+        let mut rig = Rig {
+            sim,
+            model,
+            data,
+            terms: RigidBodyTerms::default(),
+            ee: [EndEffectorState::default(); 2],
+            frames,
+            shoulder,
+            ctrl,
+        };
         rig.update();
         for k in 0..2 {
             let pose = rig.ee[k].pose;
@@ -106,7 +118,10 @@ impl Rig {
 fn tracks_a_min_jerk_pose_move_of_the_right_hand() {
     let mut rig = Rig::new(TaskLaw::Motion);
     let start = rig.ee[1].pose;
-    let goal = Pose::new(start.position + Vector3::new(-0.12, -0.08, 0.1), UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.6) * start.orientation);
+    let goal = Pose::new(
+        start.position + Vector3::new(-0.12, -0.08, 0.1),
+        UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.6) * start.orientation,
+    );
     let shoulder = rig.shoulder();
     rig.ctrl[1].set_target_in(0.2, goal, shoulder, 3.0).unwrap();
     let (mut worst_p, mut worst_r) = (0.0f64, 0.0f64);
@@ -121,7 +136,9 @@ fn tracks_a_min_jerk_pose_move_of_the_right_hand() {
     let final_p = (rig.ee[1].pose.position - goal.position).norm();
     let final_r = rig.ee[1].pose.orientation.angle_to(&goal.orientation);
     let left = (rig.ee[0].pose.position - rig.ctrl[0].target().position).norm();
-    println!("worst {worst_p:.4} m / {worst_r:.4}; final {final_p:.5} m / {final_r:.5} rad; left hand moved {left:.5} m");
+    println!(
+        "worst {worst_p:.4} m / {worst_r:.4}; final {final_p:.5} m / {final_r:.5} rad; left hand moved {left:.5} m"
+    );
     assert!(worst_p < 0.01 && worst_r < 0.05);
     // The floating-base projector (5.31) is exact for the whole model; only the arm rows are
     // applied (the base is the balancer's, here the legs'), so the posture regulation leaks
@@ -137,7 +154,10 @@ fn bad_targets_are_refused_and_the_old_target_stays() {
     let start = rig.ee[1].pose;
     let far = Pose::new(shoulder + Vector3::new(0.8, 0.0, 0.0), start.orientation);
     assert!(matches!(rig.ctrl[1].set_target(0.0, far, shoulder), Err(ArmsError::TargetOutOfReach { .. })));
-    assert!(matches!(Pose::from_parts([0.5, -0.3, 1.0], [0.0, 0.1, 0.0, 0.9]), Err(ArmsError::NonUnitQuaternion { .. })));
+    assert!(matches!(
+        Pose::from_parts([0.5, -0.3, 1.0], [0.0, 0.1, 0.0, 0.9]),
+        Err(ArmsError::NonUnitQuaternion { .. })
+    ));
     let nan = Pose::new(Vector3::new(f64::NAN, 0.0, 0.0), start.orientation);
     assert!(rig.ctrl[1].set_target(0.0, nan, shoulder).is_err());
     assert!(matches!(rig.ctrl[1].set_force_target(Vector6::zeros()), Err(ArmsError::ForceTargetInMotionMode)));
@@ -158,7 +178,15 @@ fn a_nan_input_holds_the_last_safe_command() {
     ee.pose.position.x = f64::NAN;
     let s = rig.sim.state().clone();
     let a = first_coordinate(Arm::Right);
-    let input = TaskSpaceInput { t: 0.004, mass: &rig.terms.mass, nonlinear: &rig.terms.nonlinear, v: &rig.terms.v, q_arm: SVector::<f64, 7>::from_fn(|i, _| s.q[a + i]), end_effector: &ee, wrench: Vector6::zeros() };
+    let input = TaskSpaceInput {
+        t: 0.004,
+        mass: &rig.terms.mass,
+        nonlinear: &rig.terms.nonlinear,
+        v: &rig.terms.v,
+        q_arm: SVector::<f64, 7>::from_fn(|i, _| s.q[a + i]),
+        end_effector: &ee,
+        wrench: Vector6::zeros(),
+    };
     let held = rig.ctrl[1].step(&input);
     assert_eq!(held.status, TaskStatus::Held);
     assert_eq!(held.torque, good[1].torque);
@@ -179,7 +207,9 @@ fn a_straight_arm_is_reported_singular_with_torques_within_limits() {
     let pose = rig.ee[1].pose;
     rig.ctrl[1].start(0.0, pose).unwrap();
     // Pull the straight hand farther down than the arm can reach along its singular direction.
-    rig.ctrl[1].set_target_in(0.0, Pose::new(pose.position + Vector3::new(0.0, 0.0, -0.0), pose.orientation), shoulder, 0.5).unwrap();
+    rig.ctrl[1]
+        .set_target_in(0.0, Pose::new(pose.position + Vector3::new(0.0, 0.0, -0.0), pose.orientation), shoulder, 0.5)
+        .unwrap();
     let ja = rig.ee[1].jacobian.fixed_columns::<7>(a).into_owned();
     println!("straight arm: singular values {:?}", ja.singular_values().as_slice());
     let out = rig.tick(0.0);

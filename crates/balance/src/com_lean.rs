@@ -58,7 +58,11 @@ impl ComLean {
 
     /// The COM lean with payloads at `offset` in frame `frame`, for the left and right hand
     /// (e.g. the forearm midpoints for a plank carried on the forearms, 4.6.2.4).
-    pub fn with_sites(model: Model, left: (&str, Vector3<f64>), right: (&str, Vector3<f64>)) -> Result<ComLean, BalanceError> {
+    pub fn with_sites(
+        model: Model,
+        left: (&str, Vector3<f64>),
+        right: (&str, Vector3<f64>),
+    ) -> Result<ComLean, BalanceError> {
         check_ballbot(&model)?;
         let site = |(name, offset): (&str, Vector3<f64>), role: &'static str| -> Result<Site, BalanceError> {
             let id = model.frame_id(name).ok_or_else(|| BalanceError::UnknownFrame { name: name.to_owned(), role })?;
@@ -95,7 +99,11 @@ impl ComLean {
     /// recomputed from their payload-free inertias.
     pub fn set_payload(&mut self, hand: Hand, mass: f64) -> Result<(), BalanceError> {
         if !(mass.is_finite() && mass >= 0.0) {
-            return Err(BalanceError::InvalidConfig { field: "payload mass", value: mass, reason: "must be finite and non-negative" });
+            return Err(BalanceError::InvalidConfig {
+                field: "payload mass",
+                value: mass,
+                reason: "must be finite and non-negative",
+            });
         }
         match hand {
             Hand::Left => self.payload[0] = mass,
@@ -108,7 +116,11 @@ impl ComLean {
     pub fn set_payloads(&mut self, left: f64, right: f64) -> Result<(), BalanceError> {
         for m in [left, right] {
             if !(m.is_finite() && m >= 0.0) {
-                return Err(BalanceError::InvalidConfig { field: "payload mass", value: m, reason: "must be finite and non-negative" });
+                return Err(BalanceError::InvalidConfig {
+                    field: "payload mass",
+                    value: m,
+                    reason: "must be finite and non-negative",
+                });
             }
         }
         self.payload = [left, right];
@@ -133,7 +145,11 @@ impl ComLean {
     fn load(&mut self, lean: [f64; 2], yaw: f64, arms: &[f64]) -> Result<(), BalanceError> {
         let n_arm = self.n_arm();
         if arms.len() != n_arm {
-            return Err(BalanceError::DimensionMismatch { argument: "arm positions", expected: n_arm, got: arms.len() });
+            return Err(BalanceError::DimensionMismatch {
+                argument: "arm positions",
+                expected: n_arm,
+                got: arms.len(),
+            });
         }
         self.q = [0.0; MAX_NV];
         self.q[BALL_X] = 0.0;
@@ -164,9 +180,19 @@ impl ComLean {
     }
 
     /// `phi_m` and its rate for joint rates `yaw_rate`, `arm_rates`, through the COM Jacobian.
-    pub fn update_with_rates(&mut self, yaw: f64, arms: &[f64], yaw_rate: f64, arm_rates: &[f64]) -> Result<ComLeanState, BalanceError> {
+    pub fn update_with_rates(
+        &mut self,
+        yaw: f64,
+        arms: &[f64],
+        yaw_rate: f64,
+        arm_rates: &[f64],
+    ) -> Result<ComLeanState, BalanceError> {
         if arm_rates.len() != arms.len() {
-            return Err(BalanceError::DimensionMismatch { argument: "arm rates", expected: arms.len(), got: arm_rates.len() });
+            return Err(BalanceError::DimensionMismatch {
+                argument: "arm rates",
+                expected: arms.len(),
+                got: arm_rates.len(),
+            });
         }
         self.load([0.0, 0.0], yaw, arms)?;
         let q = self.q.get(..self.nv).unwrap_or(&[]);
@@ -216,7 +242,8 @@ mod tests {
     #[test]
     fn at_phi_m_the_com_is_over_the_ball() {
         let mut c = com_lean(URDF7);
-        let arms: Vec<f64> = (0..14).map(|k| 0.3 * (k as f64 * 1.7).sin() + if k % 7 == 0 { 1.2 } else { 0.0 }).collect();
+        let arms: Vec<f64> =
+            (0..14).map(|k| 0.3 * (k as f64 * 1.7).sin() + if k % 7 == 0 { 1.2 } else { 0.0 }).collect();
         for (yaw, left, right) in [(0.0, 0.0, 0.0), (0.7, 5.0, 0.0), (-2.0, 2.0, 7.5)] {
             c.set_payloads(left, right).unwrap_or_else(|e| panic!("{e}"));
             let s = c.update(yaw, &arms).unwrap_or_else(|e| panic!("{e}"));
@@ -269,6 +296,9 @@ mod tests {
         assert!(matches!(c.set_payload(Hand::Left, -1.0), Err(BalanceError::InvalidConfig { .. })));
         assert!(matches!(c.update(0.0, &[0.0; 3]), Err(BalanceError::DimensionMismatch { .. })));
         let m = Model::from_urdf_str(URDF7).unwrap_or_else(|e| panic!("{e}"));
-        assert!(matches!(ComLean::with_sites(m, ("nope", Vector3::zeros()), ("ee_right", Vector3::zeros())), Err(BalanceError::UnknownFrame { .. })));
+        assert!(matches!(
+            ComLean::with_sites(m, ("nope", Vector3::zeros()), ("ee_right", Vector3::zeros())),
+            Err(BalanceError::UnknownFrame { .. })
+        ));
     }
 }

@@ -93,7 +93,11 @@ impl BalanceConfig {
         non_negative("yaw.kd", self.yaw.kd)?;
         positive("lean_limit", self.lean_limit)?;
         if self.lean_limit >= std::f64::consts::FRAC_PI_2 {
-            return Err(BalanceError::InvalidConfig { field: "lean_limit", value: self.lean_limit, reason: "must be below 90 deg" });
+            return Err(BalanceError::InvalidConfig {
+                field: "lean_limit",
+                value: self.lean_limit,
+                reason: "must be below 90 deg",
+            });
         }
         positive("lean_rate_limit", self.lean_rate_limit)?;
         positive("drive_torque_limit", self.drive_torque_limit)?;
@@ -103,7 +107,11 @@ impl BalanceConfig {
         non_negative("yaw_integral_limit", self.yaw_integral_limit)?;
         for k in self.lean_rate_gain {
             if !k.is_finite() {
-                return Err(BalanceError::InvalidConfig { field: "lean_rate_gain", value: k, reason: "must be finite" });
+                return Err(BalanceError::InvalidConfig {
+                    field: "lean_rate_gain",
+                    value: k,
+                    reason: "must be finite",
+                });
             }
         }
         Ok(())
@@ -317,12 +325,32 @@ impl BalanceController {
 
 fn finite_input(i: &BalanceInput) -> bool {
     let r = &i.reference;
-    let arrays = [i.position, i.velocity, i.lean, i.lean_rate, i.com_lean, i.com_lean_rate, r.position, r.velocity, r.lean, r.lean_rate, r.drive_torque];
-    arrays.iter().flatten().all(|x| x.is_finite()) && [i.yaw, i.yaw_rate, r.yaw, r.yaw_rate].iter().all(|x| x.is_finite())
+    let arrays = [
+        i.position,
+        i.velocity,
+        i.lean,
+        i.lean_rate,
+        i.com_lean,
+        i.com_lean_rate,
+        r.position,
+        r.velocity,
+        r.lean,
+        r.lean_rate,
+        r.drive_torque,
+    ];
+    arrays.iter().flatten().all(|x| x.is_finite())
+        && [i.yaw, i.yaw_rate, r.yaw, r.yaw_rate].iter().all(|x| x.is_finite())
 }
 
 /// One plane of the cascade.
-fn plane_step(c: &BalanceConfig, g: &PlaneGains, lean_rate_gain: f64, s: &mut PlaneState, i: &PlaneInput, started: bool) -> PlaneOutput {
+fn plane_step(
+    c: &BalanceConfig,
+    g: &PlaneGains,
+    lean_rate_gain: f64,
+    s: &mut PlaneState,
+    i: &PlaneInput,
+    started: bool,
+) -> PlaneOutput {
     let dt = c.dt;
     let (phi_m, phi_m_dot) = if c.com_compensation { (i.com_lean, i.com_lean_rate) } else { (0.0, 0.0) };
     // eq. 4.20: theta_dot_d = K_p phi_dot_G, phi_dot_G = -phi_dot_m (eq. 4.19); as a ball velocity.
@@ -369,7 +397,8 @@ mod tests {
     use ballbot_model::Model;
 
     fn controller() -> BalanceController {
-        let m = Model::from_urdf_str(include_str!("../../../robots/cmu_ballbot_7dof.urdf")).unwrap_or_else(|e| panic!("{e}"));
+        let m = Model::from_urdf_str(include_str!("../../../robots/cmu_ballbot_7dof.urdf"))
+            .unwrap_or_else(|e| panic!("{e}"));
         let p = BallbotParams::from_model(&m, &vec![0.0; m.nv()]).unwrap_or_else(|e| panic!("{e}"));
         let d = BalanceDesign::new(&p, &DesignSpec::default()).unwrap_or_else(|e| panic!("{e}"));
         BalanceController::new(BalanceConfig::from_design(&d)).unwrap_or_else(|e| panic!("{e}"))
@@ -385,11 +414,18 @@ mod tests {
         assert!(out.drive_torque[0] > 0.0 && out.drive_torque[1] < 0.0, "{out:?}");
         // Ball behind its reference: lean forward to get moving.
         c.reset();
-        let out = c.step(&BalanceInput { reference: BalanceReference { position: [0.1, -0.1], ..BalanceReference::default() }, ..BalanceInput::default() });
+        let out = c.step(&BalanceInput {
+            reference: BalanceReference { position: [0.1, -0.1], ..BalanceReference::default() },
+            ..BalanceInput::default()
+        });
         assert!(out.lean_feedback[0] > 0.0 && out.lean_feedback[1] < 0.0, "{out:?}");
         // Yaw short of its reference: positive yaw torque, through the wrap at pi.
         c.reset();
-        let out = c.step(&BalanceInput { yaw: 3.1, reference: BalanceReference { yaw: -3.1, ..BalanceReference::default() }, ..BalanceInput::default() });
+        let out = c.step(&BalanceInput {
+            yaw: 3.1,
+            reference: BalanceReference { yaw: -3.1, ..BalanceReference::default() },
+            ..BalanceInput::default()
+        });
         assert!(out.yaw_torque > 0.0);
     }
 
@@ -397,7 +433,10 @@ mod tests {
     fn limits_hold_and_bad_input_is_refused() {
         let mut c = controller();
         let cfg = *c.config();
-        let mut input = BalanceInput { reference: BalanceReference { position: [50.0, 0.0], ..BalanceReference::default() }, ..BalanceInput::default() };
+        let mut input = BalanceInput {
+            reference: BalanceReference { position: [50.0, 0.0], ..BalanceReference::default() },
+            ..BalanceInput::default()
+        };
         let mut last = 0.0;
         for _ in 0..2000 {
             let out = c.step(&input);

@@ -106,7 +106,11 @@ impl DesignSpec {
         positive("dt", self.dt)?;
         positive("velocity_filter_tau", self.velocity_filter_tau)?;
         if self.delay_ticks > 50 {
-            return Err(BalanceError::InvalidConfig { field: "delay_ticks", value: self.delay_ticks as f64, reason: "at most 50" });
+            return Err(BalanceError::InvalidConfig {
+                field: "delay_ticks",
+                value: self.delay_ticks as f64,
+                reason: "at most 50",
+            });
         }
         Ok(())
     }
@@ -263,7 +267,12 @@ pub fn cascade_from_full_state(p: &PlanarParams, k: &Vector6<f64>) -> Result<Pla
         return Err(BalanceError::Design { reason: "the placed poles need a negative lean gain" });
     }
     // -x^4 / k_phi + K4 x^3 - K2 kp_l x^2 + kp_l^2 K1 x - kp_l^3 K0 = 0 in x = ki_lean.
-    let (roots, n) = quartic_positive_roots(-k_phi * k[4], k_phi * k[2] * kp_l, -k_phi * kp_l * kp_l * k[1], k_phi * kp_l.powi(3) * k[0]);
+    let (roots, n) = quartic_positive_roots(
+        -k_phi * k[4],
+        k_phi * k[2] * kp_l,
+        -k_phi * kp_l * kp_l * k[1],
+        k_phi * kp_l.powi(3) * k[0],
+    );
     let mut best: Option<PlaneGains> = None;
     for &ki_l in roots.iter().take(n) {
         let kd_p = (k[4] - ki_l / k_phi) / kp_l;
@@ -279,7 +288,9 @@ pub fn cascade_from_full_state(p: &PlanarParams, k: &Vector6<f64>) -> Result<Pla
             best = Some(PlaneGains { ki_pos: ki_p.max(0.0), ..g });
         }
     }
-    best.ok_or(BalanceError::Design { reason: "no cascade with non-negative gains realises these poles; move the poles" })
+    best.ok_or(BalanceError::Design {
+        reason: "no cascade with non-negative gains realises these poles; move the poles",
+    })
 }
 
 /// Design one plane: place `spec.target_poles()` on the linear model and map onto the cascade.
@@ -300,7 +311,11 @@ pub fn design_plane(p: &PlanarParams, spec: &DesignSpec) -> Result<PlaneGains, B
 pub fn design_yaw(yaw_inertia: f64, omega: f64) -> Result<YawGains, BalanceError> {
     positive("yaw inertia", yaw_inertia)?;
     positive("yaw_omega", omega)?;
-    Ok(YawGains { kp: 3.0 * yaw_inertia * omega * omega, ki: yaw_inertia * omega.powi(3), kd: 3.0 * yaw_inertia * omega })
+    Ok(YawGains {
+        kp: 3.0 * yaw_inertia * omega * omega,
+        ki: yaw_inertia * omega.powi(3),
+        kd: 3.0 * yaw_inertia * omega,
+    })
 }
 
 /// Gain `K_p` of eq. 4.20, `theta_dot_d = K_p phi_dot_G`: the ball angular velocity that lets
@@ -346,7 +361,13 @@ fn zoh(p: &PlanarParams, dt: f64) -> (Matrix4<f64>, nalgebra::Vector4<f64>) {
 /// `BallOdometry` implement it, on the ZOH plant at `spec.dt`, with `delay` ticks of
 /// measurement delay and the drive torque scaled by `gain`. States: plant (4), position
 /// integral, lean integral, odometry flat-velocity estimate, delay line (4 per tick).
-pub fn discrete_closed_loop(p: &PlanarParams, g: &PlaneGains, spec: &DesignSpec, delay: usize, gain: f64) -> DMatrix<f64> {
+pub fn discrete_closed_loop(
+    p: &PlanarParams,
+    g: &PlaneGains,
+    spec: &DesignSpec,
+    delay: usize,
+    gain: f64,
+) -> DMatrix<f64> {
     let t = spec.dt;
     let (ad, bd) = zoh(p, t);
     let k_phi = p.accel_per_lean();
@@ -508,7 +529,10 @@ impl BalanceDesign {
             spec: *spec,
             gains: [gx, gy],
             yaw,
-            lean_rate_gain: [lean_rate_gain(&params.x, params.arm_com_height), lean_rate_gain(&params.y, params.arm_com_height)],
+            lean_rate_gain: [
+                lean_rate_gain(&params.x, params.arm_com_height),
+                lean_rate_gain(&params.y, params.arm_com_height),
+            ],
             continuous_poles: [continuous_poles(&params.x, &gx), continuous_poles(&params.y, &gy)],
             discrete_poles: [dx, dy],
             spectral_radius: [rx, ry],

@@ -137,7 +137,13 @@ mod tests {
 
     #[test]
     fn position_is_eq_5_2_and_velocity_follows_a_steady_roll() {
-        let c = OdometryConfig { dt: 0.002, ball_radius: 0.185, velocity_filter_tau: 0.05, flat_offset: [1.0, 1.0], accel_per_lean: [7.9, 7.9] };
+        let c = OdometryConfig {
+            dt: 0.002,
+            ball_radius: 0.185,
+            velocity_filter_tau: 0.05,
+            flat_offset: [1.0, 1.0],
+            accel_per_lean: [7.9, 7.9],
+        };
         let mut o = BallOdometry::new(c).unwrap_or_else(|e| panic!("{e}"));
         // Ball rolling at 0.3 m/s, upright, quantised encoders.
         let q = 2.0 * std::f64::consts::PI / 4096.0;

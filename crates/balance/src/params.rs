@@ -64,7 +64,15 @@ pub struct PlanarParams {
 
 impl PlanarParams {
     /// Validated parameters.
-    pub fn new(m_ball: f64, i_ball: f64, r: f64, m_body: f64, l: f64, i_body: f64, g: f64) -> Result<PlanarParams, BalanceError> {
+    pub fn new(
+        m_ball: f64,
+        i_ball: f64,
+        r: f64,
+        m_body: f64,
+        l: f64,
+        i_body: f64,
+        g: f64,
+    ) -> Result<PlanarParams, BalanceError> {
         let check = |field: &'static str, value: f64| {
             if value.is_finite() && value > 0.0 {
                 Ok(value)
@@ -74,11 +82,27 @@ impl PlanarParams {
         };
         let p = PlanarParams {
             m_ball: check("m_ball", m_ball)?,
-            i_ball: if i_ball.is_finite() && i_ball >= 0.0 { i_ball } else { return Err(BalanceError::InvalidParameter { field: "i_ball", value: i_ball, reason: "must be finite and non-negative" }) },
+            i_ball: if i_ball.is_finite() && i_ball >= 0.0 {
+                i_ball
+            } else {
+                return Err(BalanceError::InvalidParameter {
+                    field: "i_ball",
+                    value: i_ball,
+                    reason: "must be finite and non-negative",
+                });
+            },
             r: check("r", r)?,
             m_body: check("m_body", m_body)?,
             l: check("l", l)?,
-            i_body: if i_body.is_finite() && i_body >= 0.0 { i_body } else { return Err(BalanceError::InvalidParameter { field: "i_body", value: i_body, reason: "must be finite and non-negative" }) },
+            i_body: if i_body.is_finite() && i_body >= 0.0 {
+                i_body
+            } else {
+                return Err(BalanceError::InvalidParameter {
+                    field: "i_body",
+                    value: i_body,
+                    reason: "must be finite and non-negative",
+                });
+            },
             g: check("g", g)?,
         };
         Ok(p)
@@ -253,7 +277,15 @@ impl BallbotParams {
         let joints = model.joints();
         let drive_torque_limit = joints.get(BALL_X).map(|j| j.effort * r).unwrap_or(0.0);
         let yaw_torque_limit = joints.get(YAW).map(|j| j.effort).unwrap_or(0.0);
-        Ok(BallbotParams { x, y, yaw_inertia, equilibrium_lean: lean, drive_torque_limit, yaw_torque_limit, arm_com_height })
+        Ok(BallbotParams {
+            x,
+            y,
+            yaw_inertia,
+            equilibrium_lean: lean,
+            drive_torque_limit,
+            yaw_torque_limit,
+            arm_com_height,
+        })
     }
 
     /// The planar model of plane `k` (0: x, 1: y).

@@ -92,7 +92,13 @@ fn peak_acceleration_factor() -> f64 {
 impl FlatPlan {
     /// Move the ball from `start` to `goal` (m) in `duration` seconds from time `t0`, with
     /// the planar models of the virtual COM-aligned ballbot for plane x and plane y.
-    pub fn rest_to_rest(params: [PlanarParams; 2], start: [f64; 2], goal: [f64; 2], duration: f64, t0: f64) -> Result<FlatPlan, BalanceError> {
+    pub fn rest_to_rest(
+        params: [PlanarParams; 2],
+        start: [f64; 2],
+        goal: [f64; 2],
+        duration: f64,
+        t0: f64,
+    ) -> Result<FlatPlan, BalanceError> {
         positive("duration", duration)?;
         if ![start, goal].iter().flatten().all(|x| x.is_finite()) || !t0.is_finite() {
             return Err(BalanceError::Plan { reason: "start, goal and t0 must be finite" });
@@ -101,7 +107,12 @@ impl FlatPlan {
     }
 
     /// Shortest duration whose planned lean stays within `max_lean` (rad) for this move.
-    pub fn duration_for_lean(params: &[PlanarParams; 2], start: [f64; 2], goal: [f64; 2], max_lean: f64) -> Result<f64, BalanceError> {
+    pub fn duration_for_lean(
+        params: &[PlanarParams; 2],
+        start: [f64; 2],
+        goal: [f64; 2],
+        max_lean: f64,
+    ) -> Result<f64, BalanceError> {
         positive("max_lean", max_lean)?;
         let peak = peak_acceleration_factor();
         let mut t: f64 = 0.0;
@@ -128,7 +139,11 @@ impl FlatPlan {
         let u = (t - self.t0) / self.duration;
         let mut out = PlanPoint::default();
         let plane = |k0: bool| {
-            let (p, a, b) = if k0 { (&self.params[0], self.start[0], self.goal[0]) } else { (&self.params[1], self.start[1], self.goal[1]) };
+            let (p, a, b) = if k0 {
+                (&self.params[0], self.start[0], self.goal[0])
+            } else {
+                (&self.params[1], self.start[1], self.goal[1])
+            };
             let d = b - a;
             let mut y = [0.0; 7];
             let mut scale = 1.0;
@@ -165,7 +180,8 @@ mod tests {
     use ballbot_model::Model;
 
     fn params() -> [PlanarParams; 2] {
-        let m = Model::from_urdf_str(include_str!("../../../robots/cmu_ballbot_7dof.urdf")).unwrap_or_else(|e| panic!("{e}"));
+        let m = Model::from_urdf_str(include_str!("../../../robots/cmu_ballbot_7dof.urdf"))
+            .unwrap_or_else(|e| panic!("{e}"));
         let p = BallbotParams::from_model(&m, &vec![0.0; m.nv()]).unwrap_or_else(|e| panic!("{e}"));
         [p.x, p.y]
     }
@@ -180,13 +196,22 @@ mod tests {
         }
         // Exactly at the polynomial's end points (no clamping): sum of coefficients.
         let c = MIN_CRACKLE;
-        let at1 = |k: usize| (0..5).map(|i| { let n = i + 5; let f: f64 = (0..k).map(|j| (n - j) as f64).product(); c[i] * f }).sum::<f64>();
+        let at1 = |k: usize| {
+            (0..5)
+                .map(|i| {
+                    let n = i + 5;
+                    let f: f64 = (0..k).map(|j| (n - j) as f64).product();
+                    c[i] * f
+                })
+                .sum::<f64>()
+        };
         assert_eq!(at1(0), 1.0);
         for k in 1..5 {
             assert_eq!(at1(k), 0.0, "derivative {k}");
         }
         assert!(at1(5).abs() > 0.0);
-        let plan = FlatPlan::rest_to_rest(params(), [0.2, -0.1], [1.2, 0.4], 4.0, 1.0).unwrap_or_else(|e| panic!("{e}"));
+        let plan =
+            FlatPlan::rest_to_rest(params(), [0.2, -0.1], [1.2, 0.4], 4.0, 1.0).unwrap_or_else(|e| panic!("{e}"));
         for t in [1.0, 5.0] {
             let s = plan.sample(t);
             let want = if t < 2.0 { [0.2, -0.1] } else { [1.2, 0.4] };
@@ -207,7 +232,8 @@ mod tests {
             let s = plan.sample(i as f64 * 0.01);
             for k in 0..2 {
                 let p = &pp[k];
-                let lhs = (p.r * p.m11() + p.m12()) * s.acceleration[k] + (p.r * p.m12() + p.m22()) * s.lean_acceleration[k];
+                let lhs =
+                    (p.r * p.m11() + p.m12()) * s.acceleration[k] + (p.r * p.m12() + p.m22()) * s.lean_acceleration[k];
                 let rhs = p.m_body * p.g * p.l * s.lean[k];
                 assert!((lhs - rhs).abs() < 1e-9 * rhs.abs().max(1.0), "{lhs} vs {rhs}");
             }

@@ -77,7 +77,8 @@ impl TwoDofArms {
             return None;
         }
         let horizontal = tau * self.l_arm * alpha.sin();
-        let vertical = self.g * self.l_arm * s * self.m_body * self.l_com + tau * (self.l_joint - self.l_arm * alpha.cos());
+        let vertical =
+            self.g * self.l_arm * s * self.m_body * self.l_com + tau * (self.l_joint - self.l_arm * alpha.cos());
         // Multiplying both moments by g L_arm sin(alpha - phi) keeps atan2's quadrant only if
         // that factor is positive.
         let lean = if s > 0.0 { -horizontal.atan2(vertical) } else { -(-horizontal).atan2(-vertical) };

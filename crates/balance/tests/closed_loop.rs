@@ -5,8 +5,8 @@
 //! measured figures.
 
 use ballbot_balance::{
-    BalanceConfig, BalanceController, BalanceDesign, BalanceInput, BalanceReference, BallOdometry, BallbotParams, ComLean, DesignSpec, FlatPlan, Hand, OdometryConfig,
-    OdometryInput, TwoDofArms,
+    BalanceConfig, BalanceController, BalanceDesign, BalanceInput, BalanceReference, BallOdometry, BallbotParams,
+    ComLean, DesignSpec, FlatPlan, Hand, OdometryConfig, OdometryInput, TwoDofArms,
 };
 use ballbot_model::{Data, Model};
 use ballbot_sim::{Attachment, Payload, Sim, SimConfig, Variant};
@@ -118,7 +118,12 @@ impl Rig {
         self.started = true;
         let cl = ok(self.com.update_with_rates(s.yaw, &arm_q, s.rate[2], &self.arm_rate));
         let eq = if self.com_compensation { cl.lean } else { [0.0; 2] };
-        let ball = self.odo.step(&OdometryInput { ball_angle: s.ball_angle, lean: s.lean, lean_rate: [s.rate[0], s.rate[1]], equilibrium_lean: eq });
+        let ball = self.odo.step(&OdometryInput {
+            ball_angle: s.ball_angle,
+            lean: s.lean,
+            lean_rate: [s.rate[0], s.rate[1]],
+            equilibrium_lean: eq,
+        });
         let input = BalanceInput {
             position: ball.position,
             velocity: ball.velocity,
@@ -169,20 +174,37 @@ impl Rig {
 
     /// Largest ball position error (norm) over samples with `t` in `[t0, t1]`.
     fn max_error(&self, t0: f64, t1: f64) -> f64 {
-        self.log.iter().filter(|s| s.t >= t0 && s.t <= t1).map(|s| (s.ball[0] - s.reference[0]).hypot(s.ball[1] - s.reference[1])).fold(0.0, f64::max)
+        self.log
+            .iter()
+            .filter(|s| s.t >= t0 && s.t <= t1)
+            .map(|s| (s.ball[0] - s.reference[0]).hypot(s.ball[1] - s.reference[1]))
+            .fold(0.0, f64::max)
     }
     fn max_error_axis(&self, t0: f64, t1: f64, k: usize) -> f64 {
-        self.log.iter().filter(|s| s.t >= t0 && s.t <= t1).map(|s| (s.ball[k] - s.reference[k]).abs()).fold(0.0, f64::max)
+        self.log
+            .iter()
+            .filter(|s| s.t >= t0 && s.t <= t1)
+            .map(|s| (s.ball[k] - s.reference[k]).abs())
+            .fold(0.0, f64::max)
     }
     fn mean_lean(&self, t0: f64, t1: f64, k: usize) -> f64 {
         let v: Vec<f64> = self.log.iter().filter(|s| s.t >= t0 && s.t <= t1).map(|s| s.lean[k]).collect();
         v.iter().sum::<f64>() / v.len().max(1) as f64
     }
     fn max_abs_lean(&self, t0: f64, t1: f64) -> f64 {
-        self.log.iter().filter(|s| s.t >= t0 && s.t <= t1).map(|s| s.lean[0].abs().max(s.lean[1].abs())).fold(0.0, f64::max)
+        self.log
+            .iter()
+            .filter(|s| s.t >= t0 && s.t <= t1)
+            .map(|s| s.lean[0].abs().max(s.lean[1].abs()))
+            .fold(0.0, f64::max)
     }
     fn torque_rms(&self, t0: f64, t1: f64) -> f64 {
-        let v: Vec<f64> = self.log.iter().filter(|s| s.t >= t0 && s.t <= t1).map(|s| s.torque[0] * s.torque[0] + s.torque[1] * s.torque[1]).collect();
+        let v: Vec<f64> = self
+            .log
+            .iter()
+            .filter(|s| s.t >= t0 && s.t <= t1)
+            .map(|s| s.torque[0] * s.torque[0] + s.torque[1] * s.torque[1])
+            .collect();
         (v.iter().sum::<f64>() / v.len().max(1) as f64).sqrt()
     }
 }
@@ -315,7 +337,9 @@ fn d_two_dof_with_15_kg_at_90_deg_leans_back_6_2_deg() {
     let eq311 = TwoDofArms::default().equilibrium_lean(15.0, alpha) / DEG;
     // The 3D COM lean of the URDF (0.5 kg tubes) with the same payload.
     let model_lean = ok(rig.com.update(0.0, &[alpha, 0.0, alpha, 0.0])).lean[0] / DEG;
-    let cmd = rig.log.iter().filter(|s| s.t >= 15.0).map(|s| s.lean_command[0]).sum::<f64>() / rig.log.iter().filter(|s| s.t >= 15.0).count() as f64 / DEG;
+    let cmd = rig.log.iter().filter(|s| s.t >= 15.0).map(|s| s.lean_command[0]).sum::<f64>()
+        / rig.log.iter().filter(|s| s.t >= 15.0).count() as f64
+        / DEG;
     println!(
         "(d) 2-DOF, 15 kg at alpha = 90 deg: steady lean {lean:.3} deg (commanded {cmd:.3}); eq. 3.11 corrected {eq311:.3} deg; 3D COM lean of the URDF {model_lean:.3} deg; thesis 6.2 deg back; ball error max {:.4} m, steady {:.4} m",
         rig.max_error(0.0, 20.0),
@@ -339,7 +363,15 @@ fn e_tracks_a_one_metre_flat_plan() {
     let plan = ok(FlatPlan::rest_to_rest([p.x, p.y], [0.0, 0.0], [1.0, 0.0], duration, t0));
     let reference = |t: f64| {
         let s = plan.sample(t);
-        BalanceReference { position: s.position, velocity: s.velocity, lean: s.lean, lean_rate: s.lean_rate, drive_torque: s.drive_torque, yaw: 0.0, yaw_rate: 0.0 }
+        BalanceReference {
+            position: s.position,
+            velocity: s.velocity,
+            lean: s.lean,
+            lean_rate: s.lean_rate,
+            drive_torque: s.drive_torque,
+            yaw: 0.0,
+            yaw_rate: 0.0,
+        }
     };
     rig.run_until(t0 + duration + 5.0, &reference, &no_arms);
     assert!(!rig.sim.state().fell);

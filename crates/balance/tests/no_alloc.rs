@@ -1,9 +1,8 @@
 //! The per-tick functions do not allocate: a counting global allocator around them.
 
-
 use ballbot_balance::{
-    BalanceConfig, BalanceController, BalanceDesign, BalanceInput, BalanceReference, BallOdometry, BallbotParams, ComLean, DesignSpec, FlatPlan, Hand, OdometryConfig,
-    OdometryInput,
+    BalanceConfig, BalanceController, BalanceDesign, BalanceInput, BalanceReference, BallOdometry, BallbotParams,
+    ComLean, DesignSpec, FlatPlan, Hand, OdometryConfig, OdometryInput,
 };
 use ballbot_model::Model;
 
@@ -33,7 +32,12 @@ fn control_tick_does_not_allocate() {
         ok(com.set_payload(Hand::Left, 0.001 * k as f64));
         ok(com.set_payload(Hand::Right, 0.002 * k as f64));
         let cl = ok(com.update_with_rates(0.1, &arms, 0.01, &rates));
-        let ball = odo.step(&OdometryInput { ball_angle: [0.001 * k as f64, 0.0], lean: [0.01, -0.01], lean_rate: [0.0; 2], equilibrium_lean: cl.lean });
+        let ball = odo.step(&OdometryInput {
+            ball_angle: [0.001 * k as f64, 0.0],
+            lean: [0.01, -0.01],
+            lean_rate: [0.0; 2],
+            equilibrium_lean: cl.lean,
+        });
         let s = plan.sample(t);
         let out = ctrl.step(&BalanceInput {
             position: ball.position,
@@ -44,7 +48,15 @@ fn control_tick_does_not_allocate() {
             yaw_rate: 0.0,
             com_lean: cl.lean,
             com_lean_rate: cl.lean_rate,
-            reference: BalanceReference { position: s.position, velocity: s.velocity, lean: s.lean, lean_rate: s.lean_rate, drive_torque: s.drive_torque, yaw: 0.0, yaw_rate: 0.0 },
+            reference: BalanceReference {
+                position: s.position,
+                velocity: s.velocity,
+                lean: s.lean,
+                lean_rate: s.lean_rate,
+                drive_torque: s.drive_torque,
+                yaw: 0.0,
+                yaw_rate: 0.0,
+            },
         });
         acc += out.drive_torque[0];
     }

@@ -27,7 +27,8 @@ impl QuadraticMassModel {
     /// torque reading, in its sign convention (eq. 3.14, `tau = -K_s dalpha`: the fit needs a
     /// negative torque for a positive mass), and its calibration range; they are not
     /// transferable to another robot: refit with [`fit_quadratic`].
-    pub const THESIS: QuadraticMassModel = QuadraticMassModel { a: -7.357e-05, b: 1.06, c: -0.05059, d: -0.2027, e: 0.906, f: -4.841 };
+    pub const THESIS: QuadraticMassModel =
+        QuadraticMassModel { a: -7.357e-05, b: 1.06, c: -0.05059, d: -0.2027, e: 0.906, f: -4.841 };
 
     /// eq. 3.17: the payload mass for torque `tau` and arm angle `alpha`.
     #[inline]
@@ -78,9 +79,13 @@ pub struct FitReport {
 pub fn fit_quadratic(samples: &[CalibrationSample]) -> Result<(QuadraticMassModel, FitReport), EstimationError> {
     let n = samples.len();
     if n < 6 {
-        return Err(EstimationError::Fit { reason: format!("{n} samples; at least 6 are needed for the 6 coefficients") });
+        return Err(EstimationError::Fit {
+            reason: format!("{n} samples; at least 6 are needed for the 6 coefficients"),
+        });
     }
-    if let Some((i, s)) = samples.iter().enumerate().find(|(_, s)| !(s.torque.is_finite() && s.alpha.is_finite() && s.mass.is_finite())) {
+    if let Some((i, s)) =
+        samples.iter().enumerate().find(|(_, s)| !(s.torque.is_finite() && s.alpha.is_finite() && s.mass.is_finite()))
+    {
         return Err(EstimationError::Fit { reason: format!("sample {i} is not finite: {s:?}") });
     }
     let scale = |f: fn(&CalibrationSample) -> f64| samples.iter().map(|s| f(s).abs()).fold(0.0, f64::max).max(1e-12);
@@ -134,7 +139,12 @@ pub struct CalibratedMassConfig {
 
 impl Default for CalibratedMassConfig {
     fn default() -> Self {
-        CalibratedMassConfig { model: QuadraticMassModel::THESIS, min_angle: 10f64.to_radians(), time_constant: crate::mass::DEFAULT_TIME_CONSTANT, dt: 0.002 }
+        CalibratedMassConfig {
+            model: QuadraticMassModel::THESIS,
+            min_angle: 10f64.to_radians(),
+            time_constant: crate::mass::DEFAULT_TIME_CONSTANT,
+            dt: 0.002,
+        }
     }
 }
 
@@ -239,9 +249,11 @@ mod tests {
     fn fit_rejects_degenerate_recordings() {
         assert!(matches!(fit_quadratic(&[]), Err(EstimationError::Fit { .. })));
         // One arm angle only: alpha^2, alpha, 1 are collinear.
-        let samples: Vec<_> = (0..50).map(|k| CalibrationSample { torque: k as f64, alpha: 1.0, mass: 0.1 * k as f64 }).collect();
+        let samples: Vec<_> =
+            (0..50).map(|k| CalibrationSample { torque: k as f64, alpha: 1.0, mass: 0.1 * k as f64 }).collect();
         assert!(matches!(fit_quadratic(&samples), Err(EstimationError::Fit { .. })));
-        let mut samples: Vec<_> = (0..50).map(|k| CalibrationSample { torque: k as f64, alpha: 0.01 * k as f64, mass: 1.0 }).collect();
+        let mut samples: Vec<_> =
+            (0..50).map(|k| CalibrationSample { torque: k as f64, alpha: 0.01 * k as f64, mass: 1.0 }).collect();
         samples[3].mass = f64::NAN;
         assert!(matches!(fit_quadratic(&samples), Err(EstimationError::Fit { .. })));
     }
@@ -256,7 +268,8 @@ mod tests {
         for &m in masses {
             let model = loaded([m / 2.0, m / 2.0]);
             let mut data = Data::new(&model);
-            let (mid, amp, w) = ((0.5 * (lo + hi)).to_radians(), (0.5 * (hi - lo)).to_radians(), 2.0 * std::f64::consts::PI * 0.2);
+            let (mid, amp, w) =
+                ((0.5 * (lo + hi)).to_radians(), (0.5 * (hi - lo)).to_radians(), 2.0 * std::f64::consts::PI * 0.2);
             for k in 0..1250 {
                 let t = k as f64 * 0.004;
                 let (a, ad, add) = (mid + amp * (w * t).sin(), amp * w * (w * t).cos(), -amp * w * w * (w * t).sin());
@@ -274,7 +287,9 @@ mod tests {
     /// Worst steady-state error of the calibrated estimator for payloads between the
     /// calibration masses, held at `angles` (deg).
     fn validate(fit: QuadraticMassModel, angles: &[f64]) -> f64 {
-        let mut est = CalibratedMassEstimator::new(CalibratedMassConfig { model: fit, ..CalibratedMassConfig::default() }).unwrap();
+        let mut est =
+            CalibratedMassEstimator::new(CalibratedMassConfig { model: fit, ..CalibratedMassConfig::default() })
+                .unwrap();
         let mut worst: f64 = 0.0;
         for &m in &[1.0, 6.0, 11.0, 14.0] {
             let model = loaded([m / 2.0, m / 2.0]);
@@ -300,7 +315,11 @@ mod tests {
         // sin(alpha) is far from linear near hanging). Report it for three ranges.
         let masses = [0.0, 2.5, 5.0, 7.5, 10.0, 12.5, 15.0];
         let mut primary = None;
-        for (range, check) in [((20.0, 100.0), [30.0, 50.0, 80.0, 95.0]), ((40.0, 100.0), [45.0, 60.0, 80.0, 95.0]), ((60.0, 100.0), [65.0, 75.0, 85.0, 95.0])] {
+        for (range, check) in [
+            ((20.0, 100.0), [30.0, 50.0, 80.0, 95.0]),
+            ((40.0, 100.0), [45.0, 60.0, 80.0, 95.0]),
+            ((60.0, 100.0), [65.0, 75.0, 85.0, 95.0]),
+        ] {
             let mut noise = Noise(42);
             let samples = physics_run(&masses, range, &mut noise);
             let (fit, report) = fit_quadratic(&samples).unwrap();
@@ -321,7 +340,9 @@ mod tests {
         assert!(worst < 0.5, "{worst}");
         // The thesis's printed constants on our robot, for the record (their torque is the
         // negated spring reading of another robot: not expected to fit ours).
-        let thesis: f64 = samples.iter().map(|s| (QuadraticMassModel::THESIS.mass(-s.torque, s.alpha) - s.mass).powi(2)).sum::<f64>() / samples.len() as f64;
+        let thesis: f64 =
+            samples.iter().map(|s| (QuadraticMassModel::THESIS.mass(-s.torque, s.alpha) - s.mass).powi(2)).sum::<f64>()
+                / samples.len() as f64;
         println!("thesis constants (torque negated) on the 60-100 deg data: rms error {:.2} kg", thesis.sqrt());
     }
 
@@ -333,6 +354,9 @@ mod tests {
         let expected = QuadraticMassModel::THESIS.mass(-30.0, 1.5);
         assert!((raw.unwrap() - expected).abs() < 1e-12 && m.abs() < expected.abs());
         let bad = CalibratedMassConfig { min_angle: -1.0, ..CalibratedMassConfig::default() };
-        assert!(matches!(CalibratedMassEstimator::new(bad), Err(EstimationError::NotPositive { field: "min_angle", .. })));
+        assert!(matches!(
+            CalibratedMassEstimator::new(bad),
+            Err(EstimationError::NotPositive { field: "min_angle", .. })
+        ));
     }
 }

@@ -123,7 +123,11 @@ impl<const N: usize> LowPass2<N> {
         let phi = [[e[(0, 0)], e[(0, 1)]], [e[(1, 0)], e[(1, 1)]]];
         let gamma = [e[(0, 2)], e[(1, 2)]];
         if !phi.iter().flatten().chain(gamma.iter()).all(|x| x.is_finite()) {
-            return Err(EstimationError::OutOfRange { field: "cutoff_hz", value: cutoff_hz, reason: "the discretisation is not finite" });
+            return Err(EstimationError::OutOfRange {
+                field: "cutoff_hz",
+                value: cutoff_hz,
+                reason: "the discretisation is not finite",
+            });
         }
         Ok(LowPass2 { phi, gamma, y: SVector::zeros(), dy: SVector::zeros(), primed: false, rejected: 0 })
     }
@@ -216,19 +220,34 @@ impl<const N: usize> VelocityEstimator<N> {
             VelocityFilterKind::FirstOrder { cutoff_hz } => {
                 let nyquist = 0.5 / dt;
                 if cutoff_hz >= nyquist {
-                    return Err(EstimationError::OutOfRange { field: "cutoff_hz", value: cutoff_hz, reason: "must be below the Nyquist frequency 1 / (2 dt)" });
+                    return Err(EstimationError::OutOfRange {
+                        field: "cutoff_hz",
+                        value: cutoff_hz,
+                        reason: "must be below the Nyquist frequency 1 / (2 dt)",
+                    });
                 }
                 VelocityFilter::First(LowPass1::new(cutoff_hz, dt)?)
             }
             VelocityFilterKind::SecondOrder { cutoff_hz, damping } => {
                 let nyquist = 0.5 / dt;
                 if cutoff_hz >= nyquist {
-                    return Err(EstimationError::OutOfRange { field: "cutoff_hz", value: cutoff_hz, reason: "must be below the Nyquist frequency 1 / (2 dt)" });
+                    return Err(EstimationError::OutOfRange {
+                        field: "cutoff_hz",
+                        value: cutoff_hz,
+                        reason: "must be below the Nyquist frequency 1 / (2 dt)",
+                    });
                 }
                 VelocityFilter::Second(LowPass2::new(cutoff_hz, damping, dt)?)
             }
         };
-        Ok(VelocityEstimator { inv_dt: 1.0 / dt, filter, last: SVector::zeros(), velocity: SVector::zeros(), primed: false, rejected: 0 })
+        Ok(VelocityEstimator {
+            inv_dt: 1.0 / dt,
+            filter,
+            last: SVector::zeros(),
+            velocity: SVector::zeros(),
+            primed: false,
+            rejected: 0,
+        })
     }
 
     /// Feed the encoder positions of this tick; returns the filtered velocity.
@@ -296,7 +315,13 @@ impl<const D: usize, const L: usize> MovingAverage<D, L> {
     /// An empty filter. `L` must be at least 1 (checked at compile time).
     pub const fn new() -> Self {
         const { assert!(L > 0, "MovingAverage needs a length of at least 1") };
-        MovingAverage { buffer: [SVector::from_array_storage(nalgebra::ArrayStorage([[0.0; D]; 1])); L], sum: SVector::from_array_storage(nalgebra::ArrayStorage([[0.0; D]; 1])), head: 0, count: 0, rejected: 0 }
+        MovingAverage {
+            buffer: [SVector::from_array_storage(nalgebra::ArrayStorage([[0.0; D]; 1])); L],
+            sum: SVector::from_array_storage(nalgebra::ArrayStorage([[0.0; D]; 1])),
+            head: 0,
+            count: 0,
+            rejected: 0,
+        }
     }
 
     /// Add a sample; returns the mean of the samples in the window.
@@ -419,7 +444,11 @@ mod tests {
         }
         // A 2 Hz sine through a 20 Hz first-order filter: amplitude 1/sqrt(1 + (2/20)^2),
         // lag atan(0.1) plus half a sample from the difference quotient.
-        let mut v = VelocityEstimator::<1>::new(VelocityEstimatorConfig { dt, filter: VelocityFilterKind::FirstOrder { cutoff_hz: 20.0 } }).unwrap();
+        let mut v = VelocityEstimator::<1>::new(VelocityEstimatorConfig {
+            dt,
+            filter: VelocityFilterKind::FirstOrder { cutoff_hz: 20.0 },
+        })
+        .unwrap();
         let w = 2.0 * std::f64::consts::PI * 2.0;
         let mut peak: f64 = 0.0;
         for k in 0..2000 {
@@ -435,7 +464,8 @@ mod tests {
 
     #[test]
     fn velocity_rejects_non_finite_samples_and_holds() {
-        let mut v = VelocityEstimator::<1>::new(VelocityEstimatorConfig { dt: 0.01, filter: VelocityFilterKind::None }).unwrap();
+        let mut v = VelocityEstimator::<1>::new(VelocityEstimatorConfig { dt: 0.01, filter: VelocityFilterKind::None })
+            .unwrap();
         v.step(&Vector1::new(0.0));
         assert_eq!(v.step(&Vector1::new(0.01))[0], 1.0);
         assert_eq!(v.step(&Vector1::new(f64::NAN))[0], 1.0);
@@ -445,12 +475,23 @@ mod tests {
 
     #[test]
     fn bad_configs_name_the_field() {
-        let e = VelocityEstimator::<1>::new(VelocityEstimatorConfig { dt: 0.0, filter: VelocityFilterKind::None }).unwrap_err();
+        let e = VelocityEstimator::<1>::new(VelocityEstimatorConfig { dt: 0.0, filter: VelocityFilterKind::None })
+            .unwrap_err();
         assert_eq!(e, EstimationError::NotPositive { field: "dt", value: 0.0 });
-        let e = VelocityEstimator::<1>::new(VelocityEstimatorConfig { dt: 0.004, filter: VelocityFilterKind::FirstOrder { cutoff_hz: 200.0 } }).unwrap_err();
+        let e = VelocityEstimator::<1>::new(VelocityEstimatorConfig {
+            dt: 0.004,
+            filter: VelocityFilterKind::FirstOrder { cutoff_hz: 200.0 },
+        })
+        .unwrap_err();
         assert!(matches!(e, EstimationError::OutOfRange { field: "cutoff_hz", .. }));
-        assert!(matches!(LowPass2::<1>::new(5.0, -1.0, 0.001), Err(EstimationError::NotPositive { field: "damping", .. })));
-        assert!(matches!(LowPass1::<1>::new(f64::NAN, 0.001), Err(EstimationError::NotPositive { field: "cutoff_hz", .. })));
+        assert!(matches!(
+            LowPass2::<1>::new(5.0, -1.0, 0.001),
+            Err(EstimationError::NotPositive { field: "damping", .. })
+        ));
+        assert!(matches!(
+            LowPass1::<1>::new(f64::NAN, 0.001),
+            Err(EstimationError::NotPositive { field: "cutoff_hz", .. })
+        ));
     }
 
     #[test]

@@ -17,12 +17,16 @@ pub mod mass;
 pub mod observer;
 pub mod wrench;
 
-pub use calibration::{fit_quadratic, CalibratedMassConfig, CalibratedMassEstimator, CalibratedMassInput, CalibrationSample, FitReport, QuadraticMassModel};
+pub use calibration::{
+    fit_quadratic, CalibratedMassConfig, CalibratedMassEstimator, CalibratedMassInput, CalibrationSample, FitReport,
+    QuadraticMassModel,
+};
 pub use error::EstimationError;
-pub use observer::{arm_first, drive_generalised_forces, ResidualInput, ResidualObserver, RigidBodyTerms};
-pub use wrench::{payload_mass, WrenchEstimate, WrenchEstimator};
 pub use filter::{LowPass1, LowPass2, MovingAverage, VelocityEstimator, VelocityEstimatorConfig, VelocityFilterKind};
 pub use mass::{
-    lever_arm, lever_arm_3d, mass_from_deflection, mass_from_torque, sea_torque, up_in_body, Arm, ArmReading, MassEstimate, MassFilter, ModelMassConfig, ModelMassEstimator,
-    ModelMassInput, SeaMassConfig, SeaMassEstimator, SeaMassInput,
+    lever_arm, lever_arm_3d, mass_from_deflection, mass_from_torque, sea_torque, up_in_body, Arm, ArmReading,
+    MassEstimate, MassFilter, ModelMassConfig, ModelMassEstimator, ModelMassInput, SeaMassConfig, SeaMassEstimator,
+    SeaMassInput,
 };
+pub use observer::{arm_first, drive_generalised_forces, ResidualInput, ResidualObserver, RigidBodyTerms};
+pub use wrench::{payload_mass, WrenchEstimate, WrenchEstimator};

@@ -128,7 +128,15 @@ pub fn mass_from_torque(torque: f64, lever: f64, gravity: f64, min_lever: f64) -
 
 /// eq. 3.15: payload mass from the spring deflection, `K_s dalpha / (L g sin(alpha - phi))`.
 #[inline]
-pub fn mass_from_deflection(stiffness: f64, deflection: f64, l_arm: f64, alpha: f64, phi: f64, gravity: f64, min_lever: f64) -> Option<f64> {
+pub fn mass_from_deflection(
+    stiffness: f64,
+    deflection: f64,
+    l_arm: f64,
+    alpha: f64,
+    phi: f64,
+    gravity: f64,
+    min_lever: f64,
+) -> Option<f64> {
     mass_from_torque(sea_torque(stiffness, deflection), lever_arm(l_arm, alpha, phi), gravity, min_lever)
 }
 
@@ -266,7 +274,11 @@ impl<const A: usize> SeaMassEstimator<A> {
         non_negative("tube_com", config.tube_com)?;
         positive("min_lever", config.min_lever)?;
         if config.min_lever >= config.l_arm {
-            return Err(EstimationError::OutOfRange { field: "min_lever", value: config.min_lever, reason: "must be shorter than l_arm" });
+            return Err(EstimationError::OutOfRange {
+                field: "min_lever",
+                value: config.min_lever,
+                reason: "must be shorter than l_arm",
+            });
         }
         let f = MassFilter::new(config.time_constant, config.dt, 0.0)?;
         Ok(SeaMassEstimator { config, filters: [f; A] })
@@ -326,7 +338,12 @@ pub struct ModelMassConfig {
 
 impl Default for ModelMassConfig {
     fn default() -> Self {
-        ModelMassConfig { min_lever: DEFAULT_MIN_LEVER, time_constant: DEFAULT_TIME_CONSTANT, dt: 0.002, dynamic: false }
+        ModelMassConfig {
+            min_lever: DEFAULT_MIN_LEVER,
+            time_constant: DEFAULT_TIME_CONSTANT,
+            dt: 0.002,
+            dynamic: false,
+        }
     }
 }
 
@@ -375,7 +392,8 @@ impl<const N: usize> ModelMassEstimator<N> {
     pub fn new(model: Model, config: ModelMassConfig) -> Result<Self, EstimationError> {
         let min_lever = positive("min_lever", config.min_lever)?;
         let f = MassFilter::new(config.time_constant, config.dt, 0.0)?;
-        let index = |name: String| model.joint_index(&name).ok_or(EstimationError::UnknownName { field: "model joints", name });
+        let index =
+            |name: String| model.joint_index(&name).ok_or(EstimationError::UnknownName { field: "model joints", name });
         let lean = [index("lean_x".into())?, index("lean_y".into())?, index("yaw".into())?];
         let mut joints = [[0usize; N]; 2];
         let mut ee = [0usize; 2];
@@ -384,13 +402,26 @@ impl<const N: usize> ModelMassEstimator<N> {
                 *slot = index(format!("{}_j{}", arm.prefix(), j + 1))?;
             }
             let frame = format!("ee_{}", arm.prefix());
-            ee[k] = model.frame_id(&frame).ok_or(EstimationError::UnknownName { field: "model frames", name: frame })?;
+            ee[k] =
+                model.frame_id(&frame).ok_or(EstimationError::UnknownName { field: "model frames", name: frame })?;
         }
         let g = model.gravity().norm();
         let data = Data::new(&model);
         let q = DVector::zeros(model.nq());
         let (v, a) = (DVector::zeros(model.nv()), DVector::zeros(model.nv()));
-        Ok(ModelMassEstimator { data, q, v, a, lean, joints, ee, min_sensitivity2: (g * min_lever).powi(2), dynamic: config.dynamic, filters: [f; 2], model })
+        Ok(ModelMassEstimator {
+            data,
+            q,
+            v,
+            a,
+            lean,
+            joints,
+            ee,
+            min_sensitivity2: (g * min_lever).powi(2),
+            dynamic: config.dynamic,
+            filters: [f; 2],
+            model,
+        })
     }
 
     pub fn model(&self) -> &Model {
@@ -421,7 +452,10 @@ impl<const N: usize> ModelMassEstimator<N> {
         let frame = *self.ee.get(k)?;
         let gravity = self.model.gravity();
         let bias = if self.dynamic {
-            let dj = self.model.frame_jacobian_time_variation_v(&mut self.data, self.q.as_slice(), self.v.as_slice(), frame).ok()?;
+            let dj = self
+                .model
+                .frame_jacobian_time_variation_v(&mut self.data, self.q.as_slice(), self.v.as_slice(), frame)
+                .ok()?;
             Vector3::new(dj[0], dj[1], dj[2])
         } else {
             Vector3::zeros()
@@ -586,7 +620,10 @@ pub(crate) mod tests {
             let input = SeaMassInput {
                 lean: [phi, 0.0],
                 yaw: 0.0,
-                arms: [ArmReading { alpha, beta: 0.0, torque: g[0][0] }, ArmReading { alpha, beta: 0.0, torque: g[1][0] }],
+                arms: [
+                    ArmReading { alpha, beta: 0.0, torque: g[0][0] },
+                    ArmReading { alpha, beta: 0.0, torque: g[1][0] },
+                ],
             };
             thesis.reset(0.0);
             tubes.reset(0.0);
@@ -603,11 +640,19 @@ pub(crate) mod tests {
     #[test]
     fn model_based_estimate_is_exact_on_static_torques_for_any_pose() {
         let model = loaded([6.0, 3.5]);
-        let mut est = ModelMassEstimator::<2>::new(Model::from_urdf_str(URDF_2DOF).unwrap(), ModelMassConfig::default()).unwrap();
-        for &(lx, ly, yaw, a, b) in &[(0.0, 0.0, 0.0, 1.396, 0.0), (0.1, -0.05, 0.7, 0.8, 0.4), (-0.1, 0.0, 0.0, 2.0, 0.0)] {
+        let mut est =
+            ModelMassEstimator::<2>::new(Model::from_urdf_str(URDF_2DOF).unwrap(), ModelMassConfig::default()).unwrap();
+        for &(lx, ly, yaw, a, b) in
+            &[(0.0, 0.0, 0.0, 1.396, 0.0), (0.1, -0.05, 0.7, 0.8, 0.4), (-0.1, 0.0, 0.0, 2.0, 0.0)]
+        {
             let q = q2([lx, ly], yaw, [[a, b], [a * 0.9, b]]);
             let g = gravity_torques(&model, &q);
-            let input = ModelMassInput::new([lx, ly], yaw, [Vector2::new(a, b), Vector2::new(a * 0.9, b)], [Vector2::new(g[0][0], g[0][1]), Vector2::new(g[1][0], g[1][1])]);
+            let input = ModelMassInput::new(
+                [lx, ly],
+                yaw,
+                [Vector2::new(a, b), Vector2::new(a * 0.9, b)],
+                [Vector2::new(g[0][0], g[0][1]), Vector2::new(g[1][0], g[1][1])],
+            );
             est.reset(0.0);
             let first = est.step(&input);
             assert!((first.raw[0].unwrap() - 6.0).abs() < 1e-9 && (first.raw[1].unwrap() - 3.5).abs() < 1e-9);
@@ -631,12 +676,15 @@ pub(crate) mod tests {
         let acc = [0.0, 0.0, 0.0, 0.0, 0.0, add, 0.0, add, 0.0];
         let tau = model.rnea(&mut data, &q, &v, &acc).unwrap().clone();
         let qa = [Vector2::new(a, 0.1), Vector2::new(a, 0.1)];
-        let mut input = ModelMassInput::new([0.0; 2], 0.0, qa, [Vector2::new(tau[5], tau[6]), Vector2::new(tau[7], tau[8])]);
+        let mut input =
+            ModelMassInput::new([0.0; 2], 0.0, qa, [Vector2::new(tau[5], tau[6]), Vector2::new(tau[7], tau[8])]);
         input.qd = [Vector2::new(ad, 0.0); 2];
         input.qdd = [Vector2::new(add, 0.0); 2];
         let unloaded = Model::from_urdf_str(URDF_2DOF).unwrap();
         let mut stat = ModelMassEstimator::<2>::new(unloaded.clone(), ModelMassConfig::default()).unwrap();
-        let mut dynm = ModelMassEstimator::<2>::new(unloaded, ModelMassConfig { dynamic: true, ..ModelMassConfig::default() }).unwrap();
+        let mut dynm =
+            ModelMassEstimator::<2>::new(unloaded, ModelMassConfig { dynamic: true, ..ModelMassConfig::default() })
+                .unwrap();
         let (s, d) = (stat.step(&input), dynm.step(&input));
         assert!((d.raw[0].unwrap() - 5.0).abs() < 1e-9 && (d.raw[1].unwrap() - 5.0).abs() < 1e-9, "{d:?}");
         assert!((s.raw[0].unwrap() - 5.0).abs() > 0.3, "{s:?}");
@@ -654,7 +702,9 @@ pub(crate) mod tests {
         let mut t = 0.0;
         let mut m = 0.0;
         while t < 0.06 - 1e-12 {
-            m = est.step(&SeaMassInput { lean: [0.0; 2], yaw: 0.0, arms: [reading(1.396, 5.0), reading(1.396, 5.0)] }).mass;
+            m = est
+                .step(&SeaMassInput { lean: [0.0; 2], yaw: 0.0, arms: [reading(1.396, 5.0), reading(1.396, 5.0)] })
+                .mass;
             t += dt;
         }
         let expected = 10.0 * (1.0 - (-0.06f64 / DEFAULT_TIME_CONSTANT).exp());
@@ -679,12 +729,18 @@ pub(crate) mod tests {
     #[test]
     fn configs_are_validated_by_field() {
         let bad = SeaMassConfig { l_arm: -1.0, ..SeaMassConfig::thesis() };
-        assert_eq!(SeaMassEstimator::new(bad).unwrap_err(), EstimationError::NotPositive { field: "l_arm", value: -1.0 });
+        assert_eq!(
+            SeaMassEstimator::new(bad).unwrap_err(),
+            EstimationError::NotPositive { field: "l_arm", value: -1.0 }
+        );
         let bad = SeaMassConfig { min_lever: 0.7, ..SeaMassConfig::thesis() };
         assert!(matches!(SeaMassEstimator::new(bad), Err(EstimationError::OutOfRange { field: "min_lever", .. })));
         let bad = SeaMassConfig { time_constant: 0.0, ..SeaMassConfig::thesis() };
         assert!(matches!(SeaMassEstimator::new(bad), Err(EstimationError::NotPositive { field: "time_constant", .. })));
         let seven = Model::from_urdf_str(URDF_2DOF).unwrap();
-        assert!(matches!(ModelMassEstimator::<7>::new(seven, ModelMassConfig::default()), Err(EstimationError::UnknownName { .. })));
+        assert!(matches!(
+            ModelMassEstimator::<7>::new(seven, ModelMassConfig::default()),
+            Err(EstimationError::UnknownName { .. })
+        ));
     }
 }

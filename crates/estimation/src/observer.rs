@@ -63,17 +63,33 @@ impl<const N: usize> ResidualObserver<N> {
         for &k in gain.iter() {
             positive("gain", k)?;
             if k * dt >= 1.0 {
-                return Err(EstimationError::OutOfRange { field: "gain", value: k, reason: "gain * dt must be below 1" });
+                return Err(EstimationError::OutOfRange {
+                    field: "gain",
+                    value: k,
+                    reason: "gain * dt must be below 1",
+                });
             }
         }
-        Ok(ResidualObserver { gain, dt, p0: SVector::zeros(), integral: SVector::zeros(), residual: SVector::zeros(), started: false, rejected: 0 })
+        Ok(ResidualObserver {
+            gain,
+            dt,
+            p0: SVector::zeros(),
+            integral: SVector::zeros(),
+            residual: SVector::zeros(),
+            started: false,
+            rejected: 0,
+        })
     }
 
     /// One sample; returns the residual `r ≈ tau_ext`. The first sample sets `p(0)`. A sample
     /// with a non-finite entry is skipped (the residual holds) and counted.
     pub fn step(&mut self, input: &ResidualInput<N>) -> SVector<f64, N> {
         let finite = |v: &SVector<f64, N>| v.iter().all(|x| x.is_finite());
-        if !(finite(&input.momentum) && finite(&input.torque) && finite(&input.coriolis_transpose_v) && finite(&input.gravity)) {
+        if !(finite(&input.momentum)
+            && finite(&input.torque)
+            && finite(&input.coriolis_transpose_v)
+            && finite(&input.gravity))
+        {
             self.rejected += 1;
             return self.residual;
         }
@@ -172,7 +188,12 @@ impl RigidBodyTerms {
 
     /// Inputs of the whole floating-base observer with generalised input forces `torque`.
     pub fn floating_base(&self, torque: SVector<f64, NV>) -> ResidualInput<NV> {
-        ResidualInput { momentum: self.mass * self.v, torque, coriolis_transpose_v: self.coriolis_transpose_v, gravity: self.gravity }
+        ResidualInput {
+            momentum: self.mass * self.v,
+            torque,
+            coriolis_transpose_v: self.coriolis_transpose_v,
+            gravity: self.gravity,
+        }
     }
 }
 
@@ -189,7 +210,12 @@ pub fn arm_first(right: bool) -> usize {
 /// the ball toward +x) at lean `lean`: the drive acts on the ball and, reacted, on the inverse
 /// mouse-ball drive (IMBD, the body frame before the yaw bearing, `R = Ry(lean_x) Rx(-lean_y)`);
 /// the yaw torque acts on the yaw coordinate.
-pub fn drive_generalised_forces(lean: [f64; 2], ball_radius: f64, drive: [f64; 2], yaw_torque: f64) -> SVector<f64, NB> {
+pub fn drive_generalised_forces(
+    lean: [f64; 2],
+    ball_radius: f64,
+    drive: [f64; 2],
+    yaw_torque: f64,
+) -> SVector<f64, NB> {
     let (sx, cx) = lean[0].sin_cos();
     let (sy, cy) = lean[1].sin_cos();
     let e_x = Vector3::new(cx, 0.0, -sx);
@@ -218,7 +244,12 @@ mod tests {
         let mut p = 0.0;
         let mut r = 0.0;
         for i in 0..1000 {
-            r = obs.step(&ResidualInput { momentum: SVector::from([p]), torque: SVector::from([0.5]), coriolis_transpose_v: SVector::zeros(), gravity: SVector::zeros() })[0];
+            r = obs.step(&ResidualInput {
+                momentum: SVector::from([p]),
+                torque: SVector::from([0.5]),
+                coriolis_transpose_v: SVector::zeros(),
+                gravity: SVector::zeros(),
+            })[0];
             p += (0.5 + tau_ext) * dt;
             if i == (1.0 / (k * dt)) as usize {
                 // One time constant: about 63% of the step.
@@ -238,7 +269,12 @@ mod tests {
     #[test]
     fn a_non_finite_sample_is_skipped() {
         let mut obs = ResidualObserver::<1>::new(SVector::from([20.0]), 0.002).unwrap();
-        let good = ResidualInput { momentum: SVector::from([0.0]), torque: SVector::from([1.0]), coriolis_transpose_v: SVector::zeros(), gravity: SVector::zeros() };
+        let good = ResidualInput {
+            momentum: SVector::from([0.0]),
+            torque: SVector::from([1.0]),
+            coriolis_transpose_v: SVector::zeros(),
+            gravity: SVector::zeros(),
+        };
         obs.step(&good);
         let r = obs.step(&good);
         let bad = ResidualInput { torque: SVector::from([f64::NAN]), ..good };

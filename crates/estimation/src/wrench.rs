@@ -34,7 +34,13 @@ pub struct WrenchEstimator<const N: usize, const L: usize> {
 impl<const N: usize, const L: usize> WrenchEstimator<N, L> {
     /// Estimator with damping `lambda` (N m / N, the singular-value floor of `J`).
     pub fn new(damping: f64) -> Result<Self, EstimationError> {
-        Ok(WrenchEstimator { damping: non_negative("damping", damping)?, bias: Vector6::zeros(), tare_next: true, filter: MovingAverage::new(), last: WrenchEstimate { wrench: Vector6::zeros(), damped: false } })
+        Ok(WrenchEstimator {
+            damping: non_negative("damping", damping)?,
+            bias: Vector6::zeros(),
+            tare_next: true,
+            filter: MovingAverage::new(),
+            last: WrenchEstimate { wrench: Vector6::zeros(), damped: false },
+        })
     }
 
     /// Take the next raw estimate as the bias `W_0` (eq. 4.13) and restart the filter.
@@ -97,7 +103,8 @@ mod tests {
     #[test]
     fn recovers_the_wrench_of_a_redundant_chain_and_removes_the_bias() {
         // A 7 x 6 full-rank J^T; r = J^T F + bias torques.
-        let j = SMatrix::<f64, 6, 7>::from_fn(|r, c| ((r * 7 + c) as f64 * 0.37).sin() + if r == c { 2.0 } else { 0.0 });
+        let j =
+            SMatrix::<f64, 6, 7>::from_fn(|r, c| ((r * 7 + c) as f64 * 0.37).sin() + if r == c { 2.0 } else { 0.0 });
         let f = Vector6::new(1.0, -2.0, 30.0, 0.1, 0.2, -0.3);
         let bias = SVector::<f64, 7>::from_fn(|i, _| 0.05 * i as f64);
         let mut est = WrenchEstimator::<7, 4>::new(1e-3).unwrap();

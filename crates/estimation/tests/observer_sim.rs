@@ -99,7 +99,11 @@ fn on_legs_a_push_on_the_hand_reads_as_j_transpose_f_and_its_wrench() {
     let (arm_err, r_whole, w) = last;
     let j = rig.jacobian();
     let expected = j.transpose() * Vector6::from(F);
-    println!("arm residual error {:.2e}, whole arm rows error {:.2e}, wrench {w:?}", arm_err.norm(), (r_whole - expected).fixed_rows::<14>(NB).norm());
+    println!(
+        "arm residual error {:.2e}, whole arm rows error {:.2e}, wrench {w:?}",
+        arm_err.norm(),
+        (r_whole - expected).fixed_rows::<14>(NB).norm()
+    );
     assert!(arm_err.norm() < 1e-3 * expected.norm(), "{arm_err}");
     assert!((r_whole - expected).fixed_rows::<14>(NB).norm() < 1e-3 * expected.norm());
     assert!((w - Vector6::from(F)).norm() < 1e-3 * Vector6::from(F).norm(), "{w}");

@@ -99,13 +99,20 @@ impl ChannelSet {
     /// A channel name of the config: `base`, `left_arm`, `right_arm`, or an arm joint by its
     /// URDF name (`left_j1` .. `left_j7`, `right_j1` ..), for arms of `arm_dof` joints.
     pub fn parse(name: &str, arm_dof: usize) -> Option<ChannelSet> {
-        let arm = |side: usize| (0..arm_dof).filter_map(|k| ChannelSet::joint(side * arm_dof + k)).fold(ChannelSet::EMPTY, ChannelSet::union);
+        let arm = |side: usize| {
+            (0..arm_dof)
+                .filter_map(|k| ChannelSet::joint(side * arm_dof + k))
+                .fold(ChannelSet::EMPTY, ChannelSet::union)
+        };
         match name {
             "base" => Some(ChannelSet::BASE),
             "left_arm" => Some(arm(0)),
             "right_arm" => Some(arm(1)),
             _ => {
-                let (side, k) = name.strip_prefix("left_j").map(|k| (0, k)).or_else(|| name.strip_prefix("right_j").map(|k| (1, k)))?;
+                let (side, k) = name
+                    .strip_prefix("left_j")
+                    .map(|k| (0, k))
+                    .or_else(|| name.strip_prefix("right_j").map(|k| (1, k)))?;
                 let k: usize = k.parse().ok()?;
                 (1..=arm_dof).contains(&k).then(|| ChannelSet::joint(side * arm_dof + k - 1)).flatten()
             }
@@ -257,7 +264,10 @@ pub fn open(buf: &[u8], kind: Kind) -> Result<Frame<'_>, FrameError> {
     }
     let seq = r.u64();
     let stamp_ns = r.u64();
-    Ok(Frame { header: Header { kind, driver, channels, seq, stamp_ns }, payload: buf.get(HEADER_LEN..body).unwrap_or(&[]) })
+    Ok(Frame {
+        header: Header { kind, driver, channels, seq, stamp_ns },
+        payload: buf.get(HEADER_LEN..body).unwrap_or(&[]),
+    })
 }
 
 impl Frame<'_> {
@@ -277,7 +287,9 @@ impl Frame<'_> {
         }
         for j in self.header.channels.joints() {
             let [p, i, tau] = [r.f64(), r.f64(), r.f64()];
-            if let (Some(a), Some(b), Some(c)) = (f.arm_position.get_mut(j), f.arm_position_incremental.get_mut(j), f.arm_torque.get_mut(j)) {
+            if let (Some(a), Some(b), Some(c)) =
+                (f.arm_position.get_mut(j), f.arm_position_incremental.get_mut(j), f.arm_torque.get_mut(j))
+            {
                 (*a, *b, *c) = (p, i, tau);
             }
         }
@@ -308,7 +320,14 @@ impl Frame<'_> {
 
 /// Encode the sensor frame of board `driver` owning `channels` (driver side); returns the
 /// datagram length.
-pub fn encode_sensors(driver: u8, channels: ChannelSet, f: &SensorFrame, seq: u64, stamp_ns: u64, buf: &mut [u8; MAX_DATAGRAM]) -> usize {
+pub fn encode_sensors(
+    driver: u8,
+    channels: ChannelSet,
+    f: &SensorFrame,
+    seq: u64,
+    stamp_ns: u64,
+    buf: &mut [u8; MAX_DATAGRAM],
+) -> usize {
     let len = channels.sensor_frame_len();
     let mut w = Writer { buf, at: 0 };
     write_header(&mut w, &Header { kind: Kind::Sensors, driver, channels, seq, stamp_ns }, channels.sensor_payload());
@@ -329,7 +348,14 @@ pub fn encode_sensors(driver: u8, channels: ChannelSet, f: &SensorFrame, seq: u6
 }
 
 /// Encode the command of board `driver` owning `channels` (daemon side).
-pub fn encode_command(driver: u8, channels: ChannelSet, c: &ActuatorCommand, seq: u64, stamp_ns: u64, buf: &mut [u8; MAX_DATAGRAM]) -> usize {
+pub fn encode_command(
+    driver: u8,
+    channels: ChannelSet,
+    c: &ActuatorCommand,
+    seq: u64,
+    stamp_ns: u64,
+    buf: &mut [u8; MAX_DATAGRAM],
+) -> usize {
     let len = channels.command_frame_len();
     let mut w = Writer { buf, at: 0 };
     write_header(&mut w, &Header { kind: Kind::Command, driver, channels, seq, stamp_ns }, channels.command_payload());
@@ -366,7 +392,16 @@ mod tests {
     use super::*;
 
     fn frame() -> SensorFrame {
-        let mut f = SensorFrame { t: 1.25, lean: [0.01, -0.02], yaw: 0.3, rate: [0.1, 0.2, 0.3], ball_angle: [4.0, -5.0], n_arm: 14, legs_deployed: 1, ..SensorFrame::default() };
+        let mut f = SensorFrame {
+            t: 1.25,
+            lean: [0.01, -0.02],
+            yaw: 0.3,
+            rate: [0.1, 0.2, 0.3],
+            ball_angle: [4.0, -5.0],
+            n_arm: 14,
+            legs_deployed: 1,
+            ..SensorFrame::default()
+        };
         for i in 0..MAX_ARM {
             f.arm_position[i] = i as f64 * 0.1;
             f.arm_position_incremental[i] = i as f64 * 0.11;
@@ -376,7 +411,13 @@ mod tests {
     }
 
     fn command() -> ActuatorCommand {
-        let mut c = ActuatorCommand { seq: 0, drive: [1.0, -2.0], yaw: 0.5, legs: LegCommand::Retract, ..ActuatorCommand::default() };
+        let mut c = ActuatorCommand {
+            seq: 0,
+            drive: [1.0, -2.0],
+            yaw: 0.5,
+            legs: LegCommand::Retract,
+            ..ActuatorCommand::default()
+        };
         for (i, a) in c.arm.iter_mut().enumerate() {
             *a = 0.25 * i as f64 - 1.0;
         }
@@ -384,7 +425,10 @@ mod tests {
     }
 
     fn set(names: &[&str]) -> ChannelSet {
-        names.iter().map(|n| ChannelSet::parse(n, 7).unwrap_or_else(|| panic!("{n}"))).fold(ChannelSet::EMPTY, ChannelSet::union)
+        names
+            .iter()
+            .map(|n| ChannelSet::parse(n, 7).unwrap_or_else(|| panic!("{n}")))
+            .fold(ChannelSet::EMPTY, ChannelSet::union)
     }
 
     /// The layouts PROTOCOL.md tabulates: base, one joint, one 7-joint arm.
@@ -410,7 +454,11 @@ mod tests {
         let lens: Vec<(usize, usize)> = kinds().iter().map(|c| (c.sensor_frame_len(), c.command_frame_len())).collect();
         assert_eq!(lens, [(116, 68), (68, 44), (212, 92)]);
         let doc = include_str!("../PROTOCOL.md");
-        for line in ["| base | 80 | 116 | 32 | 68 |", "| one arm joint | 32 | 68 | 8 | 44 |", "| one 7-joint arm | 176 | 212 | 56 | 92 |"] {
+        for line in [
+            "| base | 80 | 116 | 32 | 68 |",
+            "| one arm joint | 32 | 68 | 8 | 44 |",
+            "| one 7-joint arm | 176 | 212 | 56 | 92 |",
+        ] {
             assert!(doc.contains(line), "{line}");
         }
     }
@@ -426,10 +474,17 @@ mod tests {
             assert_eq!(h, Header { kind: Kind::Sensors, driver: id, channels, seq: 42, stamp_ns: 7 });
             let full = frame();
             assert_eq!(f.t, full.t);
-            assert_eq!(f.lean == full.lean && f.rate == full.rate && f.yaw == full.yaw && f.legs_deployed == 1, channels.has_base());
+            assert_eq!(
+                f.lean == full.lean && f.rate == full.rate && f.yaw == full.yaw && f.legs_deployed == 1,
+                channels.has_base()
+            );
             for j in 0..MAX_ARM {
                 let mine = channels.joints().any(|k| k == j);
-                let expected = if mine { (full.arm_position[j], full.arm_position_incremental[j], full.arm_torque[j]) } else { (0.0, 0.0, 0.0) };
+                let expected = if mine {
+                    (full.arm_position[j], full.arm_position_incremental[j], full.arm_torque[j])
+                } else {
+                    (0.0, 0.0, 0.0)
+                };
                 assert_eq!((f.arm_position[j], f.arm_position_incremental[j], f.arm_torque[j]), expected, "joint {j}");
             }
             let n = encode_command(id, channels, &command(), 9, 1, &mut buf);
@@ -470,7 +525,11 @@ mod tests {
         let n = encode_sensors(0, ChannelSet::BASE, &frame(), 1, 0, &mut buf);
         let mut b = buf;
         b[4] = 1;
-        assert_eq!(open(&b[..n], Kind::Sensors).map(|f| f.header), Err(FrameError::Version(1)), "v1 frames are refused");
+        assert_eq!(
+            open(&b[..n], Kind::Sensors).map(|f| f.header),
+            Err(FrameError::Version(1)),
+            "v1 frames are refused"
+        );
         assert_eq!(open(&buf[..n], Kind::Command).map(|f| f.header), Err(FrameError::Kind(1)));
         let mut b = buf;
         b[14] = 0x80;

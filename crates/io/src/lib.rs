@@ -5,8 +5,8 @@
 mod frames;
 mod mcap_log;
 mod messages;
-mod sim_transport;
 pub mod services;
+mod sim_transport;
 pub mod udp;
 
 pub use mcap_log::{Channel, LogError, McapLog};

@@ -41,8 +41,14 @@ impl McapLog {
 
     /// A channel of JSON messages described by a JSON schema.
     pub fn channel(&mut self, topic: &str, schema_name: &str, json_schema: &str) -> Result<Channel, LogError> {
-        let schema = self.writer.add_schema(schema_name, "jsonschema", json_schema.as_bytes()).map_err(|e| LogError::Write(e.to_string()))?;
-        let id = self.writer.add_channel(schema, topic, "json", &BTreeMap::new()).map_err(|e| LogError::Write(e.to_string()))?;
+        let schema = self
+            .writer
+            .add_schema(schema_name, "jsonschema", json_schema.as_bytes())
+            .map_err(|e| LogError::Write(e.to_string()))?;
+        let id = self
+            .writer
+            .add_channel(schema, topic, "json", &BTreeMap::new())
+            .map_err(|e| LogError::Write(e.to_string()))?;
         Ok(Channel(id))
     }
 
@@ -50,7 +56,12 @@ impl McapLog {
     pub fn write(&mut self, channel: Channel, t: f64, json: &[u8]) -> Result<(), LogError> {
         let ns = (t.max(0.0) * 1e9).round() as u64;
         self.sequence = self.sequence.wrapping_add(1);
-        let header = mcap::records::MessageHeader { channel_id: channel.0, sequence: self.sequence, log_time: ns, publish_time: ns };
+        let header = mcap::records::MessageHeader {
+            channel_id: channel.0,
+            sequence: self.sequence,
+            log_time: ns,
+            publish_time: ns,
+        };
         self.writer.write_to_known_channel(&header, json).map_err(|e| LogError::Write(e.to_string()))
     }
 
@@ -70,7 +81,9 @@ mod tests {
         let _ = std::fs::create_dir_all(&dir);
         let path = dir.join("t.mcap");
         let mut log = McapLog::create(&path).unwrap_or_else(|e| panic!("{e}"));
-        let ch = log.channel("/state", "ballbot.State", r#"{"type":"object","properties":{"t":{"type":"number"}}}"#).unwrap_or_else(|e| panic!("{e}"));
+        let ch = log
+            .channel("/state", "ballbot.State", r#"{"type":"object","properties":{"t":{"type":"number"}}}"#)
+            .unwrap_or_else(|e| panic!("{e}"));
         for k in 0..1000 {
             let msg = format!(r#"{{"t":{}}}"#, k as f64 * 0.002);
             log.write(ch, k as f64 * 0.002, msg.as_bytes()).unwrap_or_else(|e| panic!("{e}"));

@@ -200,7 +200,10 @@ fn failed(prefix: &str, service: &str, e: impl std::fmt::Debug) -> ServiceError 
 }
 
 /// `{prefix}/state`: the newest sample only (a slow reader skips, never blocks the daemon).
-pub fn state_service<S: Service>(node: &Node<S>, prefix: &str) -> Result<publish_subscribe::PortFactory<S, StateMsg, ()>, ServiceError> {
+pub fn state_service<S: Service>(
+    node: &Node<S>,
+    prefix: &str,
+) -> Result<publish_subscribe::PortFactory<S, StateMsg, ()>, ServiceError> {
     node.service_builder(&name(prefix, STATE_SERVICE)?)
         .publish_subscribe::<StateMsg>()
         .enable_safe_overflow(true)
@@ -214,7 +217,10 @@ pub fn state_service<S: Service>(node: &Node<S>, prefix: &str) -> Result<publish
 }
 
 /// `{prefix}/events`.
-pub fn events_service<S: Service>(node: &Node<S>, prefix: &str) -> Result<publish_subscribe::PortFactory<S, EventMsg, ()>, ServiceError> {
+pub fn events_service<S: Service>(
+    node: &Node<S>,
+    prefix: &str,
+) -> Result<publish_subscribe::PortFactory<S, EventMsg, ()>, ServiceError> {
     node.service_builder(&name(prefix, EVENTS_SERVICE)?)
         .publish_subscribe::<EventMsg>()
         .enable_safe_overflow(true)
@@ -228,7 +234,10 @@ pub fn events_service<S: Service>(node: &Node<S>, prefix: &str) -> Result<publis
 }
 
 /// `{prefix}/command`.
-pub fn command_service<S: Service>(node: &Node<S>, prefix: &str) -> Result<request_response::PortFactory<S, CommandRequest, (), CommandReply, ()>, ServiceError> {
+pub fn command_service<S: Service>(
+    node: &Node<S>,
+    prefix: &str,
+) -> Result<request_response::PortFactory<S, CommandRequest, (), CommandReply, ()>, ServiceError> {
     node.service_builder(&name(prefix, COMMAND_SERVICE)?)
         .request_response::<CommandRequest, CommandReply>()
         .max_servers(1)
@@ -255,7 +264,10 @@ mod tests {
 
     #[test]
     fn state_goes_from_publisher_to_subscriber() {
-        let node = NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap_or_else(|e| panic!("{e:?}"));
+        let node = NodeBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .unwrap_or_else(|e| panic!("{e:?}"));
         let unique = format!("ballbot/test-{}", std::process::id());
         let service = node
             .service_builder(&unique.as_str().try_into().unwrap_or_else(|e| panic!("{e:?}")))
@@ -264,7 +276,9 @@ mod tests {
             .unwrap_or_else(|e| panic!("{e:?}"));
         let publisher = service.publisher_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
         let subscriber = service.subscriber_builder().create().unwrap_or_else(|e| panic!("{e:?}"));
-        publisher.send_copy(StateMsg { tick: 7, ball_error: 0.25, ..StateMsg::default() }).unwrap_or_else(|e| panic!("{e:?}"));
+        publisher
+            .send_copy(StateMsg { tick: 7, ball_error: 0.25, ..StateMsg::default() })
+            .unwrap_or_else(|e| panic!("{e:?}"));
         let got = subscriber.receive().unwrap_or_else(|e| panic!("{e:?}")).map(|s| *s);
         assert_eq!(got.map(|s| (s.tick, s.ball_error)), Some((7, 0.25)));
     }

@@ -19,7 +19,10 @@ impl SimTransport {
         let ratio = period / sim.dt();
         let steps = ratio.round();
         if !(steps >= 1.0 && (ratio - steps).abs() < 1e-9) {
-            return Err(SimError::InvalidConfig { field: "control period", reason: format!("{period} s is not a whole number of {} s simulator steps", sim.dt()) });
+            return Err(SimError::InvalidConfig {
+                field: "control period",
+                reason: format!("{period} s is not a whole number of {} s simulator steps", sim.dt()),
+            });
         }
         Ok(SimTransport { sim, steps_per_period: steps as usize, seq: 0, inputs: [0.0; MAX_NU] })
     }

@@ -10,7 +10,10 @@ use std::net::{SocketAddr, UdpSocket};
 use std::os::fd::AsRawFd;
 use std::time::{Duration, Instant};
 
-pub use crate::frames::{decode_command, decode_sensors, encode_command, encode_sensors, open, ChannelSet, FrameError, Header, Kind, MAX_DATAGRAM, VERSION};
+pub use crate::frames::{
+    decode_command, decode_sensors, encode_command, encode_sensors, open, ChannelSet, FrameError, Header, Kind,
+    MAX_DATAGRAM, VERSION,
+};
 use crate::messages::{ActuatorCommand, SensorFrame, MAX_ARM};
 use crate::{DriverLinks, LinkStats, Transport, TransportError, MAX_DRIVERS};
 
@@ -18,7 +21,8 @@ use crate::{DriverLinks, LinkStats, Transport, TransportError, MAX_DRIVERS};
 /// SO_RCVTIMEO's jiffies).
 pub fn wait_readable(socket: &UdpSocket, timeout: Duration) {
     let mut fd = libc::pollfd { fd: socket.as_raw_fd(), events: libc::POLLIN, revents: 0 };
-    let ts = libc::timespec { tv_sec: timeout.as_secs() as libc::time_t, tv_nsec: timeout.subsec_nanos() as libc::c_long };
+    let ts =
+        libc::timespec { tv_sec: timeout.as_secs() as libc::time_t, tv_nsec: timeout.subsec_nanos() as libc::c_long };
     // SAFETY: one valid pollfd, a valid timespec, no signal mask.
     unsafe { libc::ppoll(&mut fd, 1, &ts, std::ptr::null()) };
 }
@@ -122,7 +126,10 @@ pub fn check_layout(drivers: &[DriverSpec], n_arm: usize) -> Result<usize, UdpEr
     }
     let extra = owned.bits() & !all.bits();
     if extra != 0 {
-        return Err(UdpError::NoSuchChannels { id: drivers.iter().find(|d| d.channels.bits() & extra != 0).map_or(0, |d| d.id), mask: extra });
+        return Err(UdpError::NoSuchChannels {
+            id: drivers.iter().find(|d| d.channels.bits() & extra != 0).map_or(0, |d| d.id),
+            mask: extra,
+        });
     }
     Ok(drivers.iter().position(|d| d.channels.has_base()).unwrap_or(0))
 }
@@ -133,7 +140,14 @@ impl UdpTransport {
     /// at most `assembly` for the others (the boards send at the same instant; a window
     /// anchored on the period's first frame keeps a lost frame from pushing the loop out of
     /// step with the boards).
-    pub fn new(bind: SocketAddr, drivers: &[DriverSpec], n_arm: usize, timeout: Duration, assembly: Duration, period: f64) -> Result<UdpTransport, UdpError> {
+    pub fn new(
+        bind: SocketAddr,
+        drivers: &[DriverSpec],
+        n_arm: usize,
+        timeout: Duration,
+        assembly: Duration,
+        period: f64,
+    ) -> Result<UdpTransport, UdpError> {
         let base = check_layout(drivers, n_arm.min(MAX_ARM))?;
         let socket = UdpSocket::bind(bind).map_err(|e| UdpError::Bind { addr: bind, reason: e.to_string() })?;
         socket.set_nonblocking(true).map_err(|e| UdpError::Bind { addr: bind, reason: e.to_string() })?;
@@ -142,7 +156,21 @@ impl UdpTransport {
             *slot = Some(Peer { spec: *d, last_seq: None, fresh: false, heard: false, link: LinkStats::default() });
         }
         let frame = SensorFrame { n_arm: n_arm.min(MAX_ARM) as u32, ..SensorFrame::default() };
-        Ok(UdpTransport { socket, peers, n: drivers.len(), base, frame, timeout, assembly: assembly.min(timeout), period, seq: 0, origin: Instant::now(), link: LinkStats::default(), drops_at_clear: 0, buf: [0; MAX_DATAGRAM] })
+        Ok(UdpTransport {
+            socket,
+            peers,
+            n: drivers.len(),
+            base,
+            frame,
+            timeout,
+            assembly: assembly.min(timeout),
+            period,
+            seq: 0,
+            origin: Instant::now(),
+            link: LinkStats::default(),
+            drops_at_clear: 0,
+            buf: [0; MAX_DATAGRAM],
+        })
     }
 
     pub fn local_addr(&self) -> Option<SocketAddr> {
@@ -161,9 +189,18 @@ impl UdpTransport {
     /// `overflow`.
     pub fn reserve_receive_buffer(&self, bytes: usize) -> Result<usize, UdpError> {
         let fail = |e: std::io::Error| UdpError::ReceiveBuffer { bytes, reason: e.to_string() };
-        let want = libc::c_int::try_from(bytes).map_err(|_| UdpError::ReceiveBuffer { bytes, reason: "beyond the largest socket buffer".into() })?;
+        let want = libc::c_int::try_from(bytes)
+            .map_err(|_| UdpError::ReceiveBuffer { bytes, reason: "beyond the largest socket buffer".into() })?;
         // SAFETY: a valid socket and a c_int option value of the size given.
-        let set = unsafe { libc::setsockopt(self.socket.as_raw_fd(), libc::SOL_SOCKET, libc::SO_RCVBUF, (&want as *const libc::c_int).cast(), std::mem::size_of_val(&want) as libc::socklen_t) };
+        let set = unsafe {
+            libc::setsockopt(
+                self.socket.as_raw_fd(),
+                libc::SOL_SOCKET,
+                libc::SO_RCVBUF,
+                (&want as *const libc::c_int).cast(),
+                std::mem::size_of_val(&want) as libc::socklen_t,
+            )
+        };
         if set != 0 {
             return Err(fail(std::io::Error::last_os_error()));
         }
@@ -183,7 +220,9 @@ impl UdpTransport {
     fn socket_option<T: Copy>(&self, name: libc::c_int, value: &mut T) -> std::io::Result<()> {
         let mut len = std::mem::size_of::<T>() as libc::socklen_t;
         // SAFETY: a valid socket and an out-value of `len` bytes; the kernel writes at most that.
-        let read = unsafe { libc::getsockopt(self.socket.as_raw_fd(), libc::SOL_SOCKET, name, (value as *mut T).cast(), &mut len) };
+        let read = unsafe {
+            libc::getsockopt(self.socket.as_raw_fd(), libc::SOL_SOCKET, name, (value as *mut T).cast(), &mut len)
+        };
         if read == 0 {
             Ok(())
         } else {
@@ -325,7 +364,16 @@ mod tests {
     use super::*;
 
     fn frame() -> SensorFrame {
-        let mut f = SensorFrame { t: 1.25, lean: [0.01, -0.02], yaw: 0.3, rate: [0.1, 0.2, 0.3], ball_angle: [4.0, -5.0], n_arm: 14, legs_deployed: 1, ..SensorFrame::default() };
+        let mut f = SensorFrame {
+            t: 1.25,
+            lean: [0.01, -0.02],
+            yaw: 0.3,
+            rate: [0.1, 0.2, 0.3],
+            ball_angle: [4.0, -5.0],
+            n_arm: 14,
+            legs_deployed: 1,
+            ..SensorFrame::default()
+        };
         for i in 0..MAX_ARM {
             f.arm_position[i] = i as f64 * 0.1;
             f.arm_torque[i] = -(i as f64);
@@ -351,7 +399,8 @@ mod tests {
     fn a_layout_owns_every_channel_exactly_once() {
         let a: Vec<SocketAddr> = (0..3).map(|k| ok(format!("127.0.0.1:{}", 47200 + k).parse())).collect();
         let left = ChannelSet::joints_below(7);
-        let right = ChannelSet::from_bits(ChannelSet::joints_below(14).bits() & !left.bits()).unwrap_or_else(|| panic!("mask"));
+        let right =
+            ChannelSet::from_bits(ChannelSet::joints_below(14).bits() & !left.bits()).unwrap_or_else(|| panic!("mask"));
         let good = [spec(0, a[0], ChannelSet::BASE), spec(1, a[1], left), spec(2, a[2], right)];
         assert_eq!(check_layout(&good, 14), Ok(0));
         let mut l = good;
@@ -364,7 +413,13 @@ mod tests {
         l[2].channels = right.union(ChannelSet::BASE);
         assert_eq!(check_layout(&l, 14), Err(UdpError::SharedChannels { id: 2, mask: 1 }));
         assert_eq!(check_layout(&good[..2], 14), Err(UdpError::Unowned { mask: right.bits() }));
-        assert_eq!(check_layout(&good, 4), Err(UdpError::NoSuchChannels { id: 1, mask: ChannelSet::joints_below(14).bits() & !ChannelSet::joints_below(4).bits() }));
+        assert_eq!(
+            check_layout(&good, 4),
+            Err(UdpError::NoSuchChannels {
+                id: 1,
+                mask: ChannelSet::joints_below(14).bits() & !ChannelSet::joints_below(4).bits()
+            })
+        );
         let mut l = good;
         l[1].id = 16;
         assert_eq!(check_layout(&l, 14), Err(UdpError::IdRange { id: 16 }));
@@ -385,7 +440,14 @@ mod tests {
         let (arms, aa) = sock();
         let (stranger, _) = sock();
         let layout = [spec(0, ba, ChannelSet::BASE), spec(5, aa, ChannelSet::joints_below(14))];
-        let t = ok(UdpTransport::new(ok("127.0.0.1:0".parse()), &layout, 14, Duration::from_millis(30), Duration::from_millis(20), 0.002));
+        let t = ok(UdpTransport::new(
+            ok("127.0.0.1:0".parse()),
+            &layout,
+            14,
+            Duration::from_millis(30),
+            Duration::from_millis(20),
+            0.002,
+        ));
         let to = t.local_addr().unwrap_or_else(|| panic!("no address"));
         Bench { t, to, base, arms, stranger }
     }
@@ -429,7 +491,10 @@ mod tests {
     #[test]
     fn frames_the_receive_buffer_cannot_hold_are_counted_as_overflow() {
         let mut b = bench();
-        let cap = std::fs::read_to_string("/proc/sys/net/core/rmem_max").ok().and_then(|s| s.trim().parse::<usize>().ok()).unwrap_or_else(|| panic!("rmem_max"));
+        let cap = std::fs::read_to_string("/proc/sys/net/core/rmem_max")
+            .ok()
+            .and_then(|s| s.trim().parse::<usize>().ok())
+            .unwrap_or_else(|| panic!("rmem_max"));
         let want = cap.min(1 << 20);
         assert_eq!(ok(b.t.reserve_receive_buffer(want)), want, "the whole request up to rmem_max");
         let small = ok(b.t.reserve_receive_buffer(1));
@@ -470,7 +535,11 @@ mod tests {
         let d = b.t.drivers();
         assert_eq!(d.links[0], LinkStats { received: 1, lost: 1, corrupt: 1, replayed: 1, foreign: 0, overflow: 0 });
         assert_eq!(d.links[1], LinkStats { received: 1, lost: 1, corrupt: 1, replayed: 0, foreign: 1, overflow: 0 });
-        assert_eq!(b.t.link(), LinkStats { received: 2, lost: 2, corrupt: 2, replayed: 1, foreign: 2, overflow: 0 }, "the stranger is foreign on no board");
+        assert_eq!(
+            b.t.link(),
+            LinkStats { received: 2, lost: 2, corrupt: 2, replayed: 1, foreign: 2, overflow: 0 },
+            "the stranger is foreign on no board"
+        );
         // The newest queued frame wins; the arm board's sequence is its own.
         send(&b.base, b.to, 0, ChannelSet::BASE, &frame(), 8, false);
         send(&b.base, b.to, 0, ChannelSet::BASE, &strange, 9, false);
@@ -486,7 +555,10 @@ mod tests {
             assert_eq!(from, b.to);
             let (h, c) = ok(decode_command(&buf[..n]));
             assert_eq!((h.driver, h.channels, h.seq), (id, channels, 1));
-            assert_eq!((c.drive, c.arm), if id == 0 { ([1.0, 2.0], [0.0; MAX_ARM]) } else { ([0.0; 2], [3.0; MAX_ARM]) });
+            assert_eq!(
+                (c.drive, c.arm),
+                if id == 0 { ([1.0, 2.0], [0.0; MAX_ARM]) } else { ([0.0; 2], [3.0; MAX_ARM]) }
+            );
         }
     }
 }

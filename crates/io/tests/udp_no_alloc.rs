@@ -34,7 +34,14 @@ fn reading_and_writing_every_period_allocates_nothing() {
             DriverSpec { id: i as u8, address: *a, channels }
         })
         .collect();
-    let mut t = ok(UdpTransport::new(ok("127.0.0.1:0".parse()), &layout, MAX_ARM, Duration::from_millis(50), Duration::from_millis(20), 0.002));
+    let mut t = ok(UdpTransport::new(
+        ok("127.0.0.1:0".parse()),
+        &layout,
+        MAX_ARM,
+        Duration::from_millis(50),
+        Duration::from_millis(20),
+        0.002,
+    ));
     let to = t.local_addr().unwrap_or_else(|| panic!("no address"));
     let mut frame = SensorFrame { n_arm: MAX_ARM as u32, ..SensorFrame::default() };
     let mut buf = [0u8; MAX_DATAGRAM];

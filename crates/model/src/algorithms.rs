@@ -77,7 +77,12 @@ impl Model {
     }
 
     /// Jacobian of `frame` (6 x nv, LOCAL_WORLD_ALIGNED, `[linear; angular]`).
-    pub fn frame_jacobian<'d>(&self, data: &'d mut Data, q: &[f64], frame: FrameId) -> Result<&'d DMatrix<f64>, ModelError> {
+    pub fn frame_jacobian<'d>(
+        &self,
+        data: &'d mut Data,
+        q: &[f64],
+        frame: FrameId,
+    ) -> Result<&'d DMatrix<f64>, ModelError> {
         self.check_data(data)?;
         self.check_len("q", q)?;
         self.check_frame(frame)?;
@@ -86,7 +91,11 @@ impl Model {
     }
 
     /// [`Self::frame_jacobian`] at the placements already in `data`.
-    pub(crate) fn frame_jacobian_from_placements<'d>(&self, data: &'d mut Data, frame: FrameId) -> Result<&'d DMatrix<f64>, ModelError> {
+    pub(crate) fn frame_jacobian_from_placements<'d>(
+        &self,
+        data: &'d mut Data,
+        frame: FrameId,
+    ) -> Result<&'d DMatrix<f64>, ModelError> {
         let fr = self.check_frame(frame)?;
         let o_m_f = data.o_m_i[fr.body].compose(&fr.placement);
         data.o_m_f[frame] = o_m_f;
@@ -112,7 +121,13 @@ impl Model {
 
     /// Time derivative of the frame Jacobian times v (LOCAL_WORLD_ALIGNED): the classical
     /// acceleration of the frame origin and the angular acceleration at zero joint acceleration.
-    pub fn frame_jacobian_time_variation_v(&self, data: &mut Data, q: &[f64], v: &[f64], frame: FrameId) -> Result<Vector6<f64>, ModelError> {
+    pub fn frame_jacobian_time_variation_v(
+        &self,
+        data: &mut Data,
+        q: &[f64],
+        v: &[f64],
+        frame: FrameId,
+    ) -> Result<Vector6<f64>, ModelError> {
         self.check_data(data)?;
         self.check_len("q", q)?;
         self.check_len("v", v)?;
@@ -123,7 +138,11 @@ impl Model {
 
     /// [`Self::frame_jacobian_time_variation_v`] at the placements and world velocities already
     /// in `data`.
-    pub(crate) fn frame_jacobian_time_variation_from_velocities(&self, data: &mut Data, frame: FrameId) -> Result<Vector6<f64>, ModelError> {
+    pub(crate) fn frame_jacobian_time_variation_from_velocities(
+        &self,
+        data: &mut Data,
+        frame: FrameId,
+    ) -> Result<Vector6<f64>, ModelError> {
         let fr = self.check_frame(frame)?;
         let o_m_f = data.o_m_i[fr.body].compose(&fr.placement);
         data.o_m_f[frame] = o_m_f;
@@ -136,7 +155,13 @@ impl Model {
     }
 
     /// Recursive Newton-Euler: `tau = M(q) a + C(q, v) v + g(q)`.
-    pub fn rnea<'d>(&self, data: &'d mut Data, q: &[f64], v: &[f64], a: &[f64]) -> Result<&'d DVector<f64>, ModelError> {
+    pub fn rnea<'d>(
+        &self,
+        data: &'d mut Data,
+        q: &[f64],
+        v: &[f64],
+        a: &[f64],
+    ) -> Result<&'d DVector<f64>, ModelError> {
         self.check_data(data)?;
         self.check_len("q", q)?;
         self.check_len("v", v)?;
@@ -210,7 +235,12 @@ impl Model {
     }
 
     /// Nonlinear effects `C(q, v) v + g(q)`.
-    pub fn nonlinear_effects<'d>(&self, data: &'d mut Data, q: &[f64], v: &[f64]) -> Result<&'d DVector<f64>, ModelError> {
+    pub fn nonlinear_effects<'d>(
+        &self,
+        data: &'d mut Data,
+        q: &[f64],
+        v: &[f64],
+    ) -> Result<&'d DVector<f64>, ModelError> {
         self.check_data(data)?;
         self.check_len("q", q)?;
         self.check_len("v", v)?;
@@ -277,7 +307,13 @@ impl Model {
     /// Articulated-body algorithm: forward dynamics `a = M^-1 (tau - C v - g)`, in the
     /// world-aligned reference frame (Pinocchio's world-frame ABA: articulated inertias are
     /// summed without 6x6 transforms).
-    pub fn aba<'d>(&self, data: &'d mut Data, q: &[f64], v: &[f64], tau: &[f64]) -> Result<&'d DVector<f64>, ModelError> {
+    pub fn aba<'d>(
+        &self,
+        data: &'d mut Data,
+        q: &[f64],
+        v: &[f64],
+        tau: &[f64],
+    ) -> Result<&'d DVector<f64>, ModelError> {
         self.check_data(data)?;
         self.check_len("q", q)?;
         self.check_len("v", v)?;
@@ -291,20 +327,38 @@ impl Model {
     /// articulated inertia on whole, as a fixed joint would, and its torque is taken by the
     /// lock. The free joints' accelerations solve `M_ff a_f = tau_f - (C v + g)_f` with the
     /// full `v` (a locked joint may still be moving).
-    pub fn aba_locked<'d>(&self, data: &'d mut Data, q: &[f64], v: &[f64], tau: &[f64], locked: &[bool]) -> Result<&'d DVector<f64>, ModelError> {
+    pub fn aba_locked<'d>(
+        &self,
+        data: &'d mut Data,
+        q: &[f64],
+        v: &[f64],
+        tau: &[f64],
+        locked: &[bool],
+    ) -> Result<&'d DVector<f64>, ModelError> {
         self.check_data(data)?;
         self.check_len("q", q)?;
         self.check_len("v", v)?;
         self.check_len("tau", tau)?;
         if locked.len() != self.joints.len() {
-            return Err(ModelError::DimensionMismatch { argument: "locked", expected: self.joints.len(), got: locked.len() });
+            return Err(ModelError::DimensionMismatch {
+                argument: "locked",
+                expected: self.joints.len(),
+                got: locked.len(),
+            });
         }
         self.aba_passes(data, q, v, tau, locked)?;
         Ok(&data.ddq)
     }
 
     /// The three passes of the ABA; `locked` is empty or one flag per joint (lengths checked).
-    fn aba_passes(&self, data: &mut Data, q: &[f64], v: &[f64], tau: &[f64], locked: &[bool]) -> Result<(), ModelError> {
+    fn aba_passes(
+        &self,
+        data: &mut Data,
+        q: &[f64],
+        v: &[f64],
+        tau: &[f64],
+        locked: &[bool],
+    ) -> Result<(), ModelError> {
         self.reference_kinematics(data, q);
         data.o_v[0] = Motion::ZERO;
         for (k, joint) in self.joints.iter().enumerate() {
@@ -375,7 +429,12 @@ impl Model {
 
     /// Coriolis matrix `C(q, v)` of the Christoffel symbols: `C v` is the Coriolis and
     /// centrifugal torque and `M-dot = C + C^T`.
-    pub fn coriolis_matrix<'d>(&self, data: &'d mut Data, q: &[f64], v: &[f64]) -> Result<&'d DMatrix<f64>, ModelError> {
+    pub fn coriolis_matrix<'d>(
+        &self,
+        data: &'d mut Data,
+        q: &[f64],
+        v: &[f64],
+    ) -> Result<&'d DMatrix<f64>, ModelError> {
         self.check_data(data)?;
         self.check_len("q", q)?;
         self.check_len("v", v)?;
@@ -423,7 +482,12 @@ impl Model {
     /// the subtree of joint `i` (turning joint `i` moves its subtree rigidly and re-aims the
     /// descendants' axes, which changes `T` only through the parent's twist seen from the
     /// subtree). Result in `data.tau`.
-    pub fn coriolis_transpose_v<'d>(&self, data: &'d mut Data, q: &[f64], v: &[f64]) -> Result<&'d DVector<f64>, ModelError> {
+    pub fn coriolis_transpose_v<'d>(
+        &self,
+        data: &'d mut Data,
+        q: &[f64],
+        v: &[f64],
+    ) -> Result<&'d DVector<f64>, ModelError> {
         self.check_data(data)?;
         self.check_len("q", q)?;
         self.check_len("v", v)?;
@@ -482,7 +546,11 @@ impl Model {
     }
 
     /// Centroidal momentum matrix `A(q)` (6 x nv, `[l; k]` about the COM).
-    pub fn centroidal_momentum_matrix<'d>(&self, data: &'d mut Data, q: &[f64]) -> Result<&'d DMatrix<f64>, ModelError> {
+    pub fn centroidal_momentum_matrix<'d>(
+        &self,
+        data: &'d mut Data,
+        q: &[f64],
+    ) -> Result<&'d DMatrix<f64>, ModelError> {
         self.check_data(data)?;
         self.check_len("q", q)?;
         self.composite_inertias(data, q);
@@ -569,7 +637,12 @@ impl Model {
     }
 
     /// Time variation of the centroidal momentum at zero joint acceleration: `A-dot(q, v) v`.
-    pub fn centroidal_momentum_time_variation(&self, data: &mut Data, q: &[f64], v: &[f64]) -> Result<Vector6<f64>, ModelError> {
+    pub fn centroidal_momentum_time_variation(
+        &self,
+        data: &mut Data,
+        q: &[f64],
+        v: &[f64],
+    ) -> Result<Vector6<f64>, ModelError> {
         self.check_data(data)?;
         self.check_len("q", q)?;
         self.check_len("v", v)?;

@@ -26,7 +26,11 @@ pub const BASE_JOINTS: [&str; NB] = ["ball_x", "ball_y", "lean_x", "lean_y", "ya
 
 /// The first base joint that is missing or not at its coordinate, with that coordinate.
 pub fn base_mismatch(model: &Model) -> Option<(&'static str, usize)> {
-    BASE_JOINTS.iter().enumerate().find(|(index, joint)| model.joint_index(joint) != Some(*index)).map(|(index, joint)| (*joint, index))
+    BASE_JOINTS
+        .iter()
+        .enumerate()
+        .find(|(index, joint)| model.joint_index(joint) != Some(*index))
+        .map(|(index, joint)| (*joint, index))
 }
 
 /// Which arm.
@@ -60,7 +64,12 @@ pub fn tilt(lean_x: f64, lean_y: f64) -> f64 {
 /// the point in that frame's coordinates.
 pub fn forearm_point(model: &Model, arm: Arm, fraction: f64) -> Result<(FrameId, Vector3<f64>), ModelError> {
     if !(0.0..=1.0).contains(&fraction) {
-        return Err(ModelError::OutOfRange { element: format!("{} forearm point", arm.prefix()), field: "fraction (0 elbow .. 1 wrist)", value: fraction, max: 1.0 });
+        return Err(ModelError::OutOfRange {
+            element: format!("{} forearm point", arm.prefix()),
+            field: "fraction (0 elbow .. 1 wrist)",
+            value: fraction,
+            max: 1.0,
+        });
     }
     let side = arm.prefix();
     let seven = model.joint_index(&format!("{side}_j5")).is_some();
@@ -72,7 +81,9 @@ pub fn forearm_point(model: &Model, arm: Arm, fraction: f64) -> Result<(FrameId,
     let (link, from, to) = (model.frame(&link)?, model.frame(&from)?, model.frame(&to)?);
     let mut data = Data::new(model);
     model.forward_kinematics(&mut data, &vec![0.0; model.nv()])?;
-    let place = |f: FrameId| data.frame_placement(f).copied().ok_or(ModelError::FrameOutOfRange { index: f, count: model.frames().len() });
+    let place = |f: FrameId| {
+        data.frame_placement(f).copied().ok_or(ModelError::FrameOutOfRange { index: f, count: model.frames().len() })
+    };
     let (a, b) = (place(from)?.trans, place(to)?.trans);
     Ok((link, place(link)?.inverse().act_point(&(a + (b - a) * fraction))))
 }
@@ -83,23 +94,39 @@ mod tests {
 
     #[test]
     fn forearm_points_of_the_shipped_robots() {
-        let seven = Model::from_urdf_str(include_str!("../../../robots/cmu_ballbot_7dof.urdf")).unwrap_or_else(|e| panic!("{e}"));
-        let two = Model::from_urdf_str(include_str!("../../../robots/cmu_ballbot_2dof.urdf")).unwrap_or_else(|e| panic!("{e}"));
+        let seven = Model::from_urdf_str(include_str!("../../../robots/cmu_ballbot_7dof.urdf"))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let two = Model::from_urdf_str(include_str!("../../../robots/cmu_ballbot_2dof.urdf"))
+            .unwrap_or_else(|e| panic!("{e}"));
         for (model, arm_length) in [(&seven, 0.3535), (&two, 0.56)] {
             let mut data = Data::new(model);
             model.forward_kinematics(&mut data, &vec![0.0; model.nv()]).unwrap_or_else(|e| panic!("{e}"));
             for arm in Arm::BOTH {
                 let side = arm.prefix();
-                let (a, b) = if model.nv() == 19 { (format!("{side}_j4"), format!("{side}_j6")) } else { (format!("{side}_link2"), format!("ee_{side}")) };
-                let pa = data.frame_placement(model.frame(&a).unwrap_or_else(|e| panic!("{e}"))).map(|m| m.trans).unwrap_or_default();
-                let pb = data.frame_placement(model.frame(&b).unwrap_or_else(|e| panic!("{e}"))).map(|m| m.trans).unwrap_or_default();
+                let (a, b) = if model.nv() == 19 {
+                    (format!("{side}_j4"), format!("{side}_j6"))
+                } else {
+                    (format!("{side}_link2"), format!("ee_{side}"))
+                };
+                let pa = data
+                    .frame_placement(model.frame(&a).unwrap_or_else(|e| panic!("{e}")))
+                    .map(|m| m.trans)
+                    .unwrap_or_default();
+                let pb = data
+                    .frame_placement(model.frame(&b).unwrap_or_else(|e| panic!("{e}")))
+                    .map(|m| m.trans)
+                    .unwrap_or_default();
                 // The elbow is off-centre, so the joint origins are a little further apart than
                 // the Table 4.2 length.
                 assert!(((pb - pa).norm() - arm_length).abs() < 0.01, "{}", (pb - pa).norm());
                 for fraction in [0.0, 0.5, 0.8, 1.0] {
                     let (frame, point) = forearm_point(model, arm, fraction).unwrap_or_else(|e| panic!("{e}"));
-                    let world = data.frame_placement(frame).map(|m| m.act_point(&point)).unwrap_or_else(|| panic!("no frame"));
-                    assert!(((world - pa).norm() - fraction * (pb - pa).norm()).abs() < 1e-12 && ((world - pa).norm() + (world - pb).norm() - (pb - pa).norm()).abs() < 1e-12);
+                    let world =
+                        data.frame_placement(frame).map(|m| m.act_point(&point)).unwrap_or_else(|| panic!("no frame"));
+                    assert!(
+                        ((world - pa).norm() - fraction * (pb - pa).norm()).abs() < 1e-12
+                            && ((world - pa).norm() + (world - pb).norm() - (pb - pa).norm()).abs() < 1e-12
+                    );
                 }
             }
             for bad in [-0.1, 1.5, f64::NAN] {

@@ -21,13 +21,23 @@ impl Model {
     /// Centroidal momentum `h = [l; k]` (about the COM) and its partial derivative with respect
     /// to `q` at fixed `v`, written into `dh_dq` (6 x nv). The derivative with respect to `v`
     /// is the centroidal momentum matrix `A(q)` (eq. 6.4).
-    pub fn centroidal_momentum_derivatives(&self, data: &mut Data, q: &[f64], v: &[f64], dh_dq: &mut DMatrix<f64>) -> Result<Vector6<f64>, ModelError> {
+    pub fn centroidal_momentum_derivatives(
+        &self,
+        data: &mut Data,
+        q: &[f64],
+        v: &[f64],
+        dh_dq: &mut DMatrix<f64>,
+    ) -> Result<Vector6<f64>, ModelError> {
         self.check_data(data)?;
         self.check_len("q", q)?;
         self.check_len("v", v)?;
         let nv = self.joints.len();
         if dh_dq.nrows() != 6 || dh_dq.ncols() != nv {
-            return Err(ModelError::DimensionMismatch { argument: "dh_dq", expected: 6 * nv, got: dh_dq.nrows() * dh_dq.ncols() });
+            return Err(ModelError::DimensionMismatch {
+                argument: "dh_dq",
+                expected: 6 * nv,
+                got: dh_dq.nrows() * dh_dq.ncols(),
+            });
         }
         self.world_velocities(data, q, v);
         data.o_yc[0] = InertiaAtOrigin::ZERO;
@@ -115,7 +125,12 @@ mod tests {
                 let hm = m.centroidal_momentum(&mut data, &qm, &v).unwrap();
                 let fd = (hp - hm) / (2.0 * eps);
                 for r in 0..6 {
-                    assert!((d[(r, j)] - fd[r]).abs() < 1e-6 * (1.0 + fd[r].abs()), "seed {seed} row {r} col {j}: {} vs {}", d[(r, j)], fd[r]);
+                    assert!(
+                        (d[(r, j)] - fd[r]).abs() < 1e-6 * (1.0 + fd[r].abs()),
+                        "seed {seed} row {r} col {j}: {} vs {}",
+                        d[(r, j)],
+                        fd[r]
+                    );
                 }
             }
         }
@@ -142,6 +157,9 @@ mod tests {
         let mut data = Data::new(&m);
         let (q, v) = state(m.nv(), 0.3);
         let mut d = DMatrix::zeros(6, 3);
-        assert!(matches!(m.centroidal_momentum_derivatives(&mut data, &q, &v, &mut d), Err(ModelError::DimensionMismatch { argument: "dh_dq", .. })));
+        assert!(matches!(
+            m.centroidal_momentum_derivatives(&mut data, &q, &v, &mut d),
+            Err(ModelError::DimensionMismatch { argument: "dh_dq", .. })
+        ));
     }
 }

@@ -30,7 +30,9 @@ pub enum ModelError {
     NoLinks,
     #[error("joint `{joint}` has unknown type `{kind}`")]
     UnknownJointType { joint: String, kind: String },
-    #[error("joint `{joint}` has type `{kind}`, which this model does not support (fixed, revolute, continuous, prismatic)")]
+    #[error(
+        "joint `{joint}` has type `{kind}`, which this model does not support (fixed, revolute, continuous, prismatic)"
+    )]
     UnsupportedJointType { joint: String, kind: String },
     #[error("joint `{joint}` of type `{kind}` has no <limit> element")]
     MissingLimit { joint: String, kind: String },
@@ -58,8 +60,12 @@ pub enum ModelError {
     UnknownFrame { name: String },
     #[error("frame index {index} is out of range (the model has {count} frames)")]
     FrameOutOfRange { index: usize, count: usize },
-    #[error("{algorithm} reads the terms of `compute_all_terms`, and another algorithm has run since (or none has run)")]
+    #[error(
+        "{algorithm} reads the terms of `compute_all_terms`, and another algorithm has run since (or none has run)"
+    )]
     TermsNotComputed { algorithm: &'static str },
-    #[error("the articulated inertia of joint `{joint}` is singular: the subtree it moves has no inertia along its axis")]
+    #[error(
+        "the articulated inertia of joint `{joint}` is singular: the subtree it moves has no inertia along its axis"
+    )]
     SingularJointInertia { joint: String },
 }

@@ -9,8 +9,8 @@
 //! links and joints. Results agree with Pinocchio to 1e-9 relative (tests/pinocchio.rs).
 
 mod algorithms;
-mod centroidal_derivatives;
 pub mod ballbot;
+mod centroidal_derivatives;
 mod data;
 mod error;
 mod model;

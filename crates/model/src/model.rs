@@ -230,9 +230,14 @@ impl Model {
         if body == 0 || body > self.joints.len() {
             return Err(ModelError::DimensionMismatch { argument: "body", expected: self.joints.len(), got: body });
         }
-        let finite = inertia.mass.is_finite() && inertia.com.iter().all(|x| x.is_finite()) && inertia.rot_com.iter().all(|x| x.is_finite());
+        let finite = inertia.mass.is_finite()
+            && inertia.com.iter().all(|x| x.is_finite())
+            && inertia.rot_com.iter().all(|x| x.is_finite());
         if !finite || inertia.mass < 0.0 {
-            return Err(ModelError::NegativeMass { link: self.joints[body - 1].child_link.clone(), mass: inertia.mass });
+            return Err(ModelError::NegativeMass {
+                link: self.joints[body - 1].child_link.clone(),
+                mass: inertia.mass,
+            });
         }
         self.inertias[body] = inertia;
         self.inertia_matrices[body] = inertia.to_matrix();

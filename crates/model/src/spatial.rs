@@ -158,10 +158,8 @@ impl Default for Se3 {
 }
 
 impl Se3 {
-    pub const IDENTITY: Se3 = Se3 {
-        rot: Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
-        trans: Vector3::new(0.0, 0.0, 0.0),
-    };
+    pub const IDENTITY: Se3 =
+        Se3 { rot: Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), trans: Vector3::new(0.0, 0.0, 0.0) };
 
     #[inline]
     pub fn new(rot: Matrix3<f64>, trans: Vector3<f64>) -> Self {
@@ -216,11 +214,7 @@ impl Se3 {
     /// Inertia `I_b` (expressed in frame `b`) expressed in frame `a`.
     #[inline(always)]
     pub fn act_inertia(&self, i: &Inertia) -> Inertia {
-        Inertia {
-            mass: i.mass,
-            com: self.act_point(&i.com),
-            rot_com: self.rot * i.rot_com * self.rot.transpose(),
-        }
+        Inertia { mass: i.mass, com: self.act_point(&i.com), rot_com: self.rot * i.rot_com * self.rot.transpose() }
     }
     /// Symmetric 6x6 (articulated) inertia of frame `b` expressed in frame `a`: `X* I X^-1`.
     pub fn act_matrix6(&self, m: &Matrix6<f64>) -> Matrix6<f64> {
@@ -259,7 +253,11 @@ impl Default for Inertia {
 }
 
 impl Inertia {
-    pub const ZERO: Inertia = Inertia { mass: 0.0, com: Vector3::new(0.0, 0.0, 0.0), rot_com: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) };
+    pub const ZERO: Inertia = Inertia {
+        mass: 0.0,
+        com: Vector3::new(0.0, 0.0, 0.0),
+        rot_com: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
 
     pub fn new(mass: f64, com: Vector3<f64>, rot_com: Matrix3<f64>) -> Self {
         Inertia { mass, com, rot_com }
@@ -307,7 +305,11 @@ pub struct InertiaAtOrigin {
 }
 
 impl InertiaAtOrigin {
-    pub const ZERO: InertiaAtOrigin = InertiaAtOrigin { mass: 0.0, h: Vector3::new(0.0, 0.0, 0.0), rot_o: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) };
+    pub const ZERO: InertiaAtOrigin = InertiaAtOrigin {
+        mass: 0.0,
+        h: Vector3::new(0.0, 0.0, 0.0),
+        rot_o: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
 
     /// `I_O = I_c + m (|c|^2 1 - c c^T)`.
     #[inline]
@@ -385,7 +387,11 @@ impl Default for ArticulatedInertia {
 }
 
 impl ArticulatedInertia {
-    pub const ZERO: ArticulatedInertia = ArticulatedInertia { a: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), b: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), c: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) };
+    pub const ZERO: ArticulatedInertia = ArticulatedInertia {
+        a: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        b: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        c: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
 
     /// The rigid-body inertia `[[m 1, -[h]x], [[h]x, I_O]]`.
     #[inline]
@@ -450,7 +456,6 @@ pub fn force_cross_bar_matrix(f: &Force) -> Matrix6<f64> {
     out
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -485,7 +490,11 @@ mod tests {
     #[test]
     fn inertia_matrix_transform_matches_structured_transform() {
         let m = sample_se3();
-        let i = Inertia::new(2.5, Vector3::new(0.1, -0.2, 0.3), Matrix3::new(0.3, 0.01, 0.02, 0.01, 0.2, -0.03, 0.02, -0.03, 0.25));
+        let i = Inertia::new(
+            2.5,
+            Vector3::new(0.1, -0.2, 0.3),
+            Matrix3::new(0.3, 0.01, 0.02, 0.01, 0.2, -0.03, 0.02, -0.03, 0.25),
+        );
         let a = m.act_matrix6(&i.to_matrix());
         let b = m.act_inertia(&i).to_matrix();
         assert!((a - b).norm() < 1e-13);
@@ -497,7 +506,11 @@ mod tests {
 
     #[test]
     fn inertia_at_origin_matches_the_matrix_form() {
-        let i = Inertia::new(2.5, Vector3::new(0.1, -0.2, 0.3), Matrix3::new(0.3, 0.01, 0.02, 0.01, 0.2, -0.03, 0.02, -0.03, 0.25));
+        let i = Inertia::new(
+            2.5,
+            Vector3::new(0.1, -0.2, 0.3),
+            Matrix3::new(0.3, 0.01, 0.02, 0.01, 0.2, -0.03, 0.02, -0.03, 0.25),
+        );
         let v = Motion::new(Vector3::new(-0.3, 0.8, 0.1), Vector3::new(0.4, 0.2, -0.9));
         let a = InertiaAtOrigin::from_inertia(&i).mul_motion(&v).to_vector();
         assert!((a - i.to_matrix() * v.to_vector()).norm() < 1e-14);
@@ -509,7 +522,11 @@ mod tests {
 
     #[test]
     fn articulated_inertia_blocks_match_the_6x6_algebra() {
-        let i = Inertia::new(2.5, Vector3::new(0.1, -0.2, 0.3), Matrix3::new(0.3, 0.01, 0.02, 0.01, 0.2, -0.03, 0.02, -0.03, 0.25));
+        let i = Inertia::new(
+            2.5,
+            Vector3::new(0.1, -0.2, 0.3),
+            Matrix3::new(0.3, 0.01, 0.02, 0.01, 0.2, -0.03, 0.02, -0.03, 0.25),
+        );
         let full = i.to_matrix();
         let mut ai = ArticulatedInertia::from_rigid(&InertiaAtOrigin::from_inertia(&i));
         assert!((ai.to_matrix() - full).norm() < 1e-14);

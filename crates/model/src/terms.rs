@@ -36,7 +36,11 @@ impl Model {
 
     /// The centre of mass (as [`Model::center_of_mass`], also in `data.com`) and its Jacobian
     /// (as [`Model::com_jacobian`]) from one pass of the kinematics.
-    pub fn center_of_mass_and_jacobian<'d>(&self, data: &'d mut Data, q: &[f64]) -> Result<(Vector3<f64>, &'d DMatrix<f64>), ModelError> {
+    pub fn center_of_mass_and_jacobian<'d>(
+        &self,
+        data: &'d mut Data,
+        q: &[f64],
+    ) -> Result<(Vector3<f64>, &'d DMatrix<f64>), ModelError> {
         self.check_data(data)?;
         self.check_len("q", q)?;
         self.reference_kinematics(data, q);
@@ -58,7 +62,11 @@ impl Model {
     /// `C(q, w)^T w` (as [`Model::coriolis_transpose_v`]) at the configuration of the last
     /// [`Model::compute_all_terms`], for another velocity `w`; result in `data.tau`. The world
     /// velocities of the terms stay as they were.
-    pub fn coriolis_transpose_v_at_terms<'d>(&self, data: &'d mut Data, w: &[f64]) -> Result<&'d DVector<f64>, ModelError> {
+    pub fn coriolis_transpose_v_at_terms<'d>(
+        &self,
+        data: &'d mut Data,
+        w: &[f64],
+    ) -> Result<&'d DVector<f64>, ModelError> {
         self.check_terms(data, "coriolis_transpose_v_at_terms")?;
         self.check_len("w", w)?;
         // The twists of `w` in the scratch `data.v`, with the subspaces of the terms.
@@ -73,14 +81,22 @@ impl Model {
 
     /// Frame Jacobian (as [`Model::frame_jacobian`]) at the configuration of the last
     /// [`Model::compute_all_terms`]; also sets the frame's placement.
-    pub fn frame_jacobian_at_terms<'d>(&self, data: &'d mut Data, frame: FrameId) -> Result<&'d DMatrix<f64>, ModelError> {
+    pub fn frame_jacobian_at_terms<'d>(
+        &self,
+        data: &'d mut Data,
+        frame: FrameId,
+    ) -> Result<&'d DMatrix<f64>, ModelError> {
         self.check_terms(data, "frame_jacobian_at_terms")?;
         self.frame_jacobian_from_placements(data, frame)
     }
 
     /// `J̇ q̇` of a frame (as [`Model::frame_jacobian_time_variation_v`]) at the configuration
     /// and velocity of the last [`Model::compute_all_terms`].
-    pub fn frame_jacobian_time_variation_v_at_terms(&self, data: &mut Data, frame: FrameId) -> Result<Vector6<f64>, ModelError> {
+    pub fn frame_jacobian_time_variation_v_at_terms(
+        &self,
+        data: &mut Data,
+        frame: FrameId,
+    ) -> Result<Vector6<f64>, ModelError> {
         self.check_terms(data, "frame_jacobian_time_variation_v_at_terms")?;
         self.frame_jacobian_time_variation_from_velocities(data, frame)
     }
@@ -114,11 +130,20 @@ mod tests {
             assert_eq!(fused.gravity, *model.generalized_gravity(&mut single, &q).unwrap());
             assert_eq!(fused.nle, *model.nonlinear_effects(&mut single, &q, &v).unwrap());
             assert_eq!(fused.coriolis_transpose_v, *model.coriolis_transpose_v(&mut single, &q, &v).unwrap());
-            assert_eq!(*model.coriolis_transpose_v_at_terms(&mut fused, &w).unwrap(), *model.coriolis_transpose_v(&mut single, &q, &w).unwrap());
+            assert_eq!(
+                *model.coriolis_transpose_v_at_terms(&mut fused, &w).unwrap(),
+                *model.coriolis_transpose_v(&mut single, &q, &w).unwrap()
+            );
             for f in frames {
                 // After C^T w the velocities of the terms are still those of `v`.
-                assert_eq!(model.frame_jacobian_time_variation_v_at_terms(&mut fused, f).unwrap(), model.frame_jacobian_time_variation_v(&mut single, &q, &v, f).unwrap());
-                assert_eq!(*model.frame_jacobian_at_terms(&mut fused, f).unwrap(), *model.frame_jacobian(&mut single, &q, f).unwrap());
+                assert_eq!(
+                    model.frame_jacobian_time_variation_v_at_terms(&mut fused, f).unwrap(),
+                    model.frame_jacobian_time_variation_v(&mut single, &q, &v, f).unwrap()
+                );
+                assert_eq!(
+                    *model.frame_jacobian_at_terms(&mut fused, f).unwrap(),
+                    *model.frame_jacobian(&mut single, &q, f).unwrap()
+                );
                 assert_eq!(fused.frame_placement(f), single.frame_placement(f));
             }
         }
@@ -149,7 +174,10 @@ mod tests {
         assert!(matches!(model.coriolis_transpose_v_at_terms(&mut data, &v), Err(ModelError::TermsNotComputed { .. })));
         model.compute_all_terms(&mut data, &q, &v).unwrap();
         model.forward_kinematics(&mut data, &q).unwrap();
-        assert!(matches!(model.frame_jacobian_time_variation_v_at_terms(&mut data, frame), Err(ModelError::TermsNotComputed { .. })));
+        assert!(matches!(
+            model.frame_jacobian_time_variation_v_at_terms(&mut data, frame),
+            Err(ModelError::TermsNotComputed { .. })
+        ));
         assert!(model.coriolis_transpose_v_at_terms(&mut data, &v[..3]).is_err());
     }
 }

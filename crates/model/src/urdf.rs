@@ -10,7 +10,8 @@ use crate::error::ModelError;
 use crate::model::{Frame, FrameKind, Joint, JointKind, Model};
 use crate::spatial::{rpy, Inertia, Motion, Se3};
 
-const KNOWN_JOINT_TYPES: [&str; 7] = ["revolute", "continuous", "prismatic", "fixed", "floating", "planar", "spherical"];
+const KNOWN_JOINT_TYPES: [&str; 7] =
+    ["revolute", "continuous", "prismatic", "fixed", "floating", "planar", "spherical"];
 
 impl Model {
     /// Load a model from a URDF file.
@@ -65,7 +66,10 @@ fn check_structure(text: &str) -> Result<HashMap<String, bool>, ModelError> {
                 }
                 for (child, attr) in [("parent", "link"), ("child", "link")] {
                     let el = node.children().find(|c| c.has_tag_name(child)).ok_or_else(|| {
-                        ModelError::MissingAttribute { element: format!("joint `{name}`"), attribute: child_attr_name(child) }
+                        ModelError::MissingAttribute {
+                            element: format!("joint `{name}`"),
+                            attribute: child_attr_name(child),
+                        }
                     })?;
                     if el.attribute(attr).is_none() {
                         return Err(ModelError::MissingAttribute {
@@ -310,7 +314,12 @@ fn moving_joint(
     let lim = &joint.limit;
     let limited = has_limit.get(&joint.name).copied().unwrap_or(false);
     let invalid = |reason: String| ModelError::InvalidLimit { joint: joint.name.clone(), reason };
-    for (field, x) in [("limit lower", lim.lower), ("limit upper", lim.upper), ("limit effort", lim.effort), ("limit velocity", lim.velocity)] {
+    for (field, x) in [
+        ("limit lower", lim.lower),
+        ("limit upper", lim.upper),
+        ("limit effort", lim.effort),
+        ("limit velocity", lim.velocity),
+    ] {
         if x.is_nan() {
             return Err(ModelError::NonFinite { element: element.clone(), field });
         }

@@ -51,7 +51,12 @@ fn check(model: &Model, seed: u64, zero_locked_velocity: bool) {
             if locked[k] {
                 assert_eq!(got[k], 0.0, "locked joint {k}");
             } else {
-                assert!((got[k] - expected[k]).abs() <= 1e-9 * scale, "trial {trial} joint {k}: {} vs {}", got[k], expected[k]);
+                assert!(
+                    (got[k] - expected[k]).abs() <= 1e-9 * scale,
+                    "trial {trial} joint {k}: {} vs {}",
+                    got[k],
+                    expected[k]
+                );
             }
         }
     }
@@ -60,7 +65,8 @@ fn check(model: &Model, seed: u64, zero_locked_velocity: bool) {
 #[test]
 fn locked_joints_hold_and_the_free_ones_solve_the_reduced_system() {
     let branched = load(BRANCHED_URDF);
-    let urdf = std::fs::read_to_string(repo_root().join("robots/cmu_ballbot_7dof.urdf")).unwrap_or_else(|e| panic!("{e}"));
+    let urdf =
+        std::fs::read_to_string(repo_root().join("robots/cmu_ballbot_7dof.urdf")).unwrap_or_else(|e| panic!("{e}"));
     let ballbot = load(&urdf);
     for model in [&branched, &ballbot] {
         check(model, 3, true);

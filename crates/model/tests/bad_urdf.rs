@@ -91,9 +91,15 @@ fn no_links() {
 #[test]
 fn missing_name_attributes() {
     let e = err(&with("<link name=\"base\"/>", "<link/>"));
-    assert!(matches!(&e, ModelError::MissingAttribute { attribute: "name", element } if element.contains("<link>")), "{e:?}");
+    assert!(
+        matches!(&e, ModelError::MissingAttribute { attribute: "name", element } if element.contains("<link>")),
+        "{e:?}"
+    );
     let e = err(&with("<joint name=\"j1\" type=\"revolute\">", "<joint type=\"revolute\">"));
-    assert!(matches!(&e, ModelError::MissingAttribute { attribute: "name", element } if element.contains("<joint>")), "{e:?}");
+    assert!(
+        matches!(&e, ModelError::MissingAttribute { attribute: "name", element } if element.contains("<joint>")),
+        "{e:?}"
+    );
     let e = err(&with(" type=\"revolute\"", ""));
     assert_eq!(e, ModelError::MissingAttribute { element: "joint `j1`".into(), attribute: "type" });
     assert_names(&e, &["`j1`", "type"]);
@@ -156,7 +162,9 @@ fn cycles() {
     assert_eq!(e, ModelError::Cycle { link: "c".into() });
     assert_names(&e, &["`c`"]);
     // A link that is its own parent.
-    let e = err(&plus(r#"<link name="loop"/><joint name="self" type="fixed"><parent link="loop"/><child link="loop"/></joint>"#));
+    let e = err(&plus(
+        r#"<link name="loop"/><joint name="self" type="fixed"><parent link="loop"/><child link="loop"/></joint>"#,
+    ));
     assert_eq!(e, ModelError::Cycle { link: "loop".into() });
 }
 
@@ -227,8 +235,16 @@ fn non_finite_numbers() {
         assert_names(&e, &[element, field]);
     };
     for bad in ["nan", "NaN", "inf", "-inf", "1e400"] {
-        non_finite(with("<origin xyz=\"0 0 0.2\"", &format!("<origin xyz=\"0 {bad} 0.2\"")), "joint `j1`", "origin xyz");
-        non_finite(with("xyz=\"0 0 0.2\" rpy=\"0 0 0\"", &format!("xyz=\"0 0 0.2\" rpy=\"{bad} 0 0\"")), "joint `j1`", "origin rpy");
+        non_finite(
+            with("<origin xyz=\"0 0 0.2\"", &format!("<origin xyz=\"0 {bad} 0.2\"")),
+            "joint `j1`",
+            "origin xyz",
+        );
+        non_finite(
+            with("xyz=\"0 0 0.2\" rpy=\"0 0 0\"", &format!("xyz=\"0 0 0.2\" rpy=\"{bad} 0 0\"")),
+            "joint `j1`",
+            "origin rpy",
+        );
         non_finite(
             with("<origin xyz=\"0 0 0.1\"", &format!("<origin xyz=\"0 0 {bad}\"")),
             "<inertial> of link `arm`",
@@ -276,9 +292,14 @@ fn invalid_limits() {
         other => panic!("expected InvalidLimit, got {other:?}"),
     }
     assert_names(&e, &["`j1`", "lower", "upper"]);
-    for (from, to, word) in [("effort=\"10\"", "effort=\"-10\"", "effort"), ("velocity=\"2\"", "velocity=\"-2\"", "velocity")] {
+    for (from, to, word) in
+        [("effort=\"10\"", "effort=\"-10\"", "effort"), ("velocity=\"2\"", "velocity=\"-2\"", "velocity")]
+    {
         let e = err(&with(from, to));
-        assert!(matches!(&e, ModelError::InvalidLimit { joint, reason } if joint == "j1" && reason.contains(word)), "{e:?}");
+        assert!(
+            matches!(&e, ModelError::InvalidLimit { joint, reason } if joint == "j1" && reason.contains(word)),
+            "{e:?}"
+        );
     }
     // lower == upper is a (locked) valid joint.
     assert!(Model::from_urdf_str(&with("lower=\"-1\" upper=\"1\"", "lower=\"0.5\" upper=\"0.5\"")).is_ok());
@@ -355,7 +376,8 @@ fn odd_documents_do_not_panic() {
         }
     }
     // The ones with a definite answer.
-    let load = |what: &str| docs.iter().find(|(w, _)| *w == what).map(|(_, t)| Model::from_urdf_str(t)).expect("listed");
+    let load =
+        |what: &str| docs.iter().find(|(w, _)| *w == what).map(|(_, t)| Model::from_urdf_str(t)).expect("listed");
     assert!(matches!(load("URDF 1.2, upper < lower"), Err(ModelError::Xml { reason }) if reason.contains("j1")));
     assert!(matches!(load("URDF 1.2, NaN limit"), Err(ModelError::Xml { reason }) if reason.contains("j1")));
     // Components whose squares overflow still give a unit axis (once normalised to zero).
@@ -366,7 +388,9 @@ fn odd_documents_do_not_panic() {
     assert_eq!(load("axis of tiny numbers").err(), Some(ModelError::ZeroAxis { joint: "j1".into() }));
     assert!(matches!(load("DTD entity"), Err(ModelError::Xml { .. })));
     // Entries of 1e308 are beyond the physical range (their moments would overflow).
-    assert!(matches!(load("huge full inertia"), Err(ModelError::OutOfRange { element, field: "inertia", .. }) if element.contains("arm")));
+    assert!(
+        matches!(load("huge full inertia"), Err(ModelError::OutOfRange { element, field: "inertia", .. }) if element.contains("arm"))
+    );
     assert!(matches!(load("two inertials"), Err(ModelError::Xml { reason }) if reason.contains("inertial")));
     match load("2000-link chain") {
         Ok(m) => assert_eq!(m.nv(), 2000),
@@ -430,9 +454,8 @@ fn elements(doc: &[u8]) -> Vec<(usize, usize)> {
     let find = |from: usize, pat: &[u8]| doc[from..].windows(pat.len()).position(|w| w == pat).map(|p| from + p);
     let mut out = Vec::new();
     for start in (0..doc.len()).filter(|&i| doc[i] == b'<') {
-        let name_end = (start + 1..doc.len())
-            .find(|&i| !(doc[i].is_ascii_alphanumeric() || doc[i] == b'_'))
-            .unwrap_or(doc.len());
+        let name_end =
+            (start + 1..doc.len()).find(|&i| !(doc[i].is_ascii_alphanumeric() || doc[i] == b'_')).unwrap_or(doc.len());
         if name_end == start + 1 {
             continue;
         }
@@ -607,9 +630,14 @@ fn mutator_covers_the_validation() {
 fn huge_finite_values_are_out_of_range() {
     let doc = common::BRANCHED_URDF.replace(r#"<mass value="1.5"/>"#, r#"<mass value="1e308"/>"#);
     match ballbot_model::Model::from_urdf_str(&doc) {
-        Err(ballbot_model::ModelError::OutOfRange { element, field: "mass", .. }) => assert!(element.contains("slider")),
+        Err(ballbot_model::ModelError::OutOfRange { element, field: "mass", .. }) => {
+            assert!(element.contains("slider"))
+        }
         other => panic!("{other:?}"),
     }
     let doc = common::BRANCHED_URDF.replace(r#"<origin xyz="0 0 0.4"/>"#, r#"<origin xyz="0 0 1e300"/>"#);
-    assert!(matches!(ballbot_model::Model::from_urdf_str(&doc), Err(ballbot_model::ModelError::OutOfRange { field: "origin xyz", .. })));
+    assert!(matches!(
+        ballbot_model::Model::from_urdf_str(&doc),
+        Err(ballbot_model::ModelError::OutOfRange { field: "origin xyz", .. })
+    ));
 }

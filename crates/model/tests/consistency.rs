@@ -52,15 +52,35 @@ fn rnea_equals_mass_matrix_times_a_plus_nonlinear_effects() {
         let nle = m.nonlinear_effects(&mut d, &q, &v).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
         let g = m.generalized_gravity(&mut d, &q).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
         let g2 = m.rnea(&mut d, &q, &[0.0; 7], &[0.0; 7]).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
-        assert_close("rnea", &DMatrix::from_column_slice(7, 1, (&mm * dv(&a) + &nle).as_slice()), &DMatrix::from_column_slice(7, 1, tau.as_slice()), 1e-12);
-        assert_close("gravity", &DMatrix::from_column_slice(7, 1, g.as_slice()), &DMatrix::from_column_slice(7, 1, g2.as_slice()), 1e-13);
+        assert_close(
+            "rnea",
+            &DMatrix::from_column_slice(7, 1, (&mm * dv(&a) + &nle).as_slice()),
+            &DMatrix::from_column_slice(7, 1, tau.as_slice()),
+            1e-12,
+        );
+        assert_close(
+            "gravity",
+            &DMatrix::from_column_slice(7, 1, g.as_slice()),
+            &DMatrix::from_column_slice(7, 1, g2.as_slice()),
+            1e-13,
+        );
         assert_close("crba symmetric", &mm, &mm.transpose(), 0.0);
         // ABA inverts RNEA.
         let ddq = m.aba(&mut d, &q, &v, tau.as_slice()).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
-        assert_close("aba", &DMatrix::from_column_slice(7, 1, ddq.as_slice()), &DMatrix::from_column_slice(7, 1, &a), 1e-10);
+        assert_close(
+            "aba",
+            &DMatrix::from_column_slice(7, 1, ddq.as_slice()),
+            &DMatrix::from_column_slice(7, 1, &a),
+            1e-10,
+        );
         // Coriolis: C v = nle - g, and M-dot = C + C^T.
         let c = m.coriolis_matrix(&mut d, &q, &v).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
-        assert_close("C v", &DMatrix::from_column_slice(7, 1, (&c * dv(&v)).as_slice()), &DMatrix::from_column_slice(7, 1, (&nle - &g).as_slice()), 1e-12);
+        assert_close(
+            "C v",
+            &DMatrix::from_column_slice(7, 1, (&c * dv(&v)).as_slice()),
+            &DMatrix::from_column_slice(7, 1, (&nle - &g).as_slice()),
+            1e-12,
+        );
         let h = 1e-6;
         let mp = m.crba(&mut d, &add(&q, &v, h)).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
         let mn = m.crba(&mut d, &add(&q, &v, -h)).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
@@ -103,7 +123,12 @@ fn jacobians_match_finite_differences() {
         let jp = m.frame_jacobian(&mut d, &add(&q, &v, h), f).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
         let jn = m.frame_jacobian(&mut d, &add(&q, &v, -h), f).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
         let fd_djv = (jp - jn) / (2.0 * h) * dv(&v);
-        assert_close(&format!("djv {name}"), &DMatrix::from_column_slice(6, 1, djv.as_slice()), &DMatrix::from_column_slice(6, 1, fd_djv.as_slice()), 1e-7);
+        assert_close(
+            &format!("djv {name}"),
+            &DMatrix::from_column_slice(6, 1, djv.as_slice()),
+            &DMatrix::from_column_slice(6, 1, fd_djv.as_slice()),
+            1e-7,
+        );
     }
 }
 
@@ -117,7 +142,12 @@ fn centroidal_quantities_are_consistent() {
     let h = 1e-6;
     let ag = m.centroidal_momentum_matrix(&mut d, &q).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
     let hg = m.centroidal_momentum(&mut d, &q, &v).unwrap_or_else(|e| panic!("{e}"));
-    assert_close("A v = h", &DMatrix::from_column_slice(6, 1, (&ag * dv(&v)).as_slice()), &DMatrix::from_column_slice(6, 1, hg.as_slice()), 1e-12);
+    assert_close(
+        "A v = h",
+        &DMatrix::from_column_slice(6, 1, (&ag * dv(&v)).as_slice()),
+        &DMatrix::from_column_slice(6, 1, hg.as_slice()),
+        1e-12,
+    );
     let jc = m.com_jacobian(&mut d, &q).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
     let cp = m.center_of_mass(&mut d, &add(&q, &v, h)).unwrap_or_else(|e| panic!("{e}"));
     let cn = m.center_of_mass(&mut d, &add(&q, &v, -h)).unwrap_or_else(|e| panic!("{e}"));
@@ -141,10 +171,10 @@ fn wrong_lengths_are_typed_errors() {
     let mut d = Data::new(&m);
     let err = m.rnea(&mut d, &[0.0; 6], &[0.0; 7], &[0.0; 7]).err();
     assert_eq!(err, Some(ballbot_model::ModelError::DimensionMismatch { argument: "q", expected: 7, got: 6 }));
-    let other = Model::from_urdf_str(&BRANCHED_URDF.replace(
-        r#"<joint name="slide2_joint" type="prismatic">"#,
-        r#"<joint name="slide2_joint" type="fixed">"#,
-    ))
+    let other = Model::from_urdf_str(
+        &BRANCHED_URDF
+            .replace(r#"<joint name="slide2_joint" type="prismatic">"#, r#"<joint name="slide2_joint" type="fixed">"#),
+    )
     .unwrap_or_else(|e| panic!("{e}"));
     let mut d2 = Data::new(&other);
     assert!(matches!(m.crba(&mut d2, &[0.0; 7]), Err(ballbot_model::ModelError::DataMismatch { .. })));

@@ -3,7 +3,8 @@
 
 use ballbot_model::{Data, Model};
 
-const URDFS: [&str; 2] = [include_str!("../../../robots/cmu_ballbot_7dof.urdf"), include_str!("../../../robots/cmu_ballbot_2dof.urdf")];
+const URDFS: [&str; 2] =
+    [include_str!("../../../robots/cmu_ballbot_7dof.urdf"), include_str!("../../../robots/cmu_ballbot_2dof.urdf")];
 
 #[test]
 fn matches_the_transpose_of_the_coriolis_matrix_times_v() {
@@ -12,7 +13,9 @@ fn matches_the_transpose_of_the_coriolis_matrix_times_v() {
         let mut data = Data::new(&model);
         let n = model.nv();
         for seed in 0..5 {
-            let q: Vec<f64> = (0..n).map(|i| ((i * 7 + seed * 13) as f64 * 0.37).sin() * 1.5 + if i < 2 { 40.0 } else { 0.0 }).collect();
+            let q: Vec<f64> = (0..n)
+                .map(|i| ((i * 7 + seed * 13) as f64 * 0.37).sin() * 1.5 + if i < 2 { 40.0 } else { 0.0 })
+                .collect();
             let v: Vec<f64> = (0..n).map(|i| ((i * 3 + seed * 5) as f64 * 0.91).cos() * 2.0).collect();
             let c = model.coriolis_matrix(&mut data, &q, &v).unwrap().clone();
             let expected: Vec<f64> = (0..n).map(|k| (0..n).map(|r| c[(r, k)] * v[r]).sum()).collect();

@@ -4,7 +4,6 @@
 
 mod common;
 
-
 use ballbot_model::{Data, Model};
 use common::{repo_root, Rng, BRANCHED_URDF};
 

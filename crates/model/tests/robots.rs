@@ -11,7 +11,12 @@ fn urdf(name: &str) -> String {
 }
 
 fn link_mass(robot: &urdf_rs::Robot, link: &str) -> f64 {
-    robot.links.iter().find(|l| l.name == link).map(|l| l.inertial.mass.value).unwrap_or_else(|| panic!("no link {link}"))
+    robot
+        .links
+        .iter()
+        .find(|l| l.name == link)
+        .map(|l| l.inertial.mass.value)
+        .unwrap_or_else(|| panic!("no link {link}"))
 }
 
 #[test]
@@ -24,10 +29,7 @@ fn each_7dof_arm_weighs_12_9_kg_and_the_hand_1_2_kg() {
     }
     let m = Model::from_urdf_str(&urdf("cmu_ballbot_7dof.urdf")).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(m.nv(), 19);
-    assert_eq!(
-        m.joint_names()[..5],
-        ["ball_x", "ball_y", "lean_x", "lean_y", "yaw"],
-    );
+    assert_eq!(m.joint_names()[..5], ["ball_x", "ball_y", "lean_x", "lean_y", "yaw"],);
 }
 
 /// Eq. 3.11 corrected (SPEC.md §5): the lean back that puts the COM over the ball,
@@ -46,7 +48,11 @@ fn table_3_1_gives_the_measured_6_2_deg_for_15_kg_at_90_deg() {
     let mut d = Data::new(&m);
     let mut q = vec![0.0; m.nv()];
     m.forward_kinematics(&mut d, &q).unwrap_or_else(|e| panic!("{e}"));
-    let pos = |d: &Data, m: &Model, name: &str| d.frame_placement(m.frame(name).unwrap_or_else(|e| panic!("{e}"))).map(|x| x.trans).unwrap_or_else(|| panic!("{name}"));
+    let pos = |d: &Data, m: &Model, name: &str| {
+        d.frame_placement(m.frame(name).unwrap_or_else(|e| panic!("{e}")))
+            .map(|x| x.trans)
+            .unwrap_or_else(|| panic!("{name}"))
+    };
     let centre = pos(&d, &m, "lean_x");
     let shoulder = pos(&d, &m, "left_j1");
     let hand = pos(&d, &m, "ee_left");

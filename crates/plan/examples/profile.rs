@@ -9,7 +9,8 @@ use ballbot_plan::experiments::Experiment;
 use ballbot_plan::{Mpc, MpcConfig, Planner};
 
 fn model() -> Model {
-    Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots/cmu_ballbot_7dof.urdf")).expect("the 7-DOF URDF")
+    Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots/cmu_ballbot_7dof.urdf"))
+        .expect("the 7-DOF URDF")
 }
 
 fn main() {

@@ -42,6 +42,8 @@ pub enum PlanError {
     QpStatus { status: clarabel::solver::SolverStatus, iterations: u32 },
     #[error("line search failed at SQP iteration {iteration} (merit {merit:.6e}, slope {slope:.3e}, violation {violation:.3e})")]
     LineSearch { iteration: usize, merit: f64, slope: f64, violation: f64 },
-    #[error("SQP did not converge in {iterations} iterations (stationarity {stationarity:.3e}, violation {violation:.3e})")]
+    #[error(
+        "SQP did not converge in {iterations} iterations (stationarity {stationarity:.3e}, violation {violation:.3e})"
+    )]
     NotConverged { iterations: usize, stationarity: f64, violation: f64 },
 }

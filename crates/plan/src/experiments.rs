@@ -46,7 +46,8 @@ pub struct Setting {
 }
 
 impl Experiment {
-    pub const ALL: [Experiment; 5] = [Experiment::SingleEe, Experiment::DualEe, Experiment::Base, Experiment::NearEe, Experiment::FarEe];
+    pub const ALL: [Experiment; 5] =
+        [Experiment::SingleEe, Experiment::DualEe, Experiment::Base, Experiment::NearEe, Experiment::FarEe];
 
     /// The scenario's name.
     pub fn name(self) -> &'static str {

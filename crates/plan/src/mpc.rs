@@ -65,7 +65,16 @@ pub struct MpcStep {
 
 impl MpcStep {
     fn new(n: usize, nv: usize) -> MpcStep {
-        MpcStep { q: vec![0.0; n * nv], v: vec![0.0; n * nv], nv, solve_s: 0.0, violation: f64::NAN, stationarity: f64::NAN, profile: Profile::default(), failed: None }
+        MpcStep {
+            q: vec![0.0; n * nv],
+            v: vec![0.0; n * nv],
+            nv,
+            solve_s: 0.0,
+            violation: f64::NAN,
+            stationarity: f64::NAN,
+            profile: Profile::default(),
+            failed: None,
+        }
     }
 
     /// Number of knots (the horizon N).
@@ -149,14 +158,34 @@ impl Mpc {
         t.dt = plan.dt;
         let m = model_with_payloads(model, task.payload_kg)?;
         let nlp = WholeBody::with_tracking(m, &t, config.tracking_weight)?;
-        let settings = SqpSettings { real_time_iterations: Some(config.iterations), qp_tolerance: MPC_QP_TOLERANCE, qp_tolerance_max: MPC_QP_TOLERANCE, ..SqpSettings::default() };
+        let settings = SqpSettings {
+            real_time_iterations: Some(config.iterations),
+            qp_tolerance: MPC_QP_TOLERANCE,
+            qp_tolerance_max: MPC_QP_TOLERANCE,
+            ..SqpSettings::default()
+        };
         let sqp = Sqp::new(nlp.structure().clone(), settings);
         let (n, nv) = (nlp.n, nlp.q0.len());
         let reference: Vec<Vec<f64>> = plan.knots.iter().map(|k| k.q.clone()).collect();
         if let Some(k) = reference.iter().position(|q| q.len() != nv) {
-            return Err(PlanError::Dimension { what: "offline plan knot", expected: nv, got: reference.get(k).map_or(0, Vec::len) });
+            return Err(PlanError::Dimension {
+                what: "offline plan knot",
+                expected: nv,
+                got: reference.get(k).map_or(0, Vec::len),
+            });
         }
-        Ok(Mpc { nlp, sqp, reference, refs: vec![0.0; n * nv], guess: vec![0.0; n * nv], last: vec![0.0; n * nv], has_last: false, origin: vec![0.0; nv], out: MpcStep::new(n, nv), nv })
+        Ok(Mpc {
+            nlp,
+            sqp,
+            reference,
+            refs: vec![0.0; n * nv],
+            guess: vec![0.0; n * nv],
+            last: vec![0.0; n * nv],
+            has_last: false,
+            origin: vec![0.0; nv],
+            out: MpcStep::new(n, nv),
+            nv,
+        })
     }
 
     pub fn horizon(&self) -> usize {

@@ -16,7 +16,10 @@
 use ballbot_model::ballbot::{BALL_X, BALL_Y};
 use ballbot_model::{Data, FrameId, Model};
 use nalgebra::allocator::Allocator;
-use nalgebra::{ArrayStorage, Const, DMatrix, DefaultAllocator, DimDiff, DimSub, Matrix3, Rotation3, SMatrix, SymmetricEigen, Vector3, Vector6, U1};
+use nalgebra::{
+    ArrayStorage, Const, DMatrix, DefaultAllocator, DimDiff, DimSub, Matrix3, Rotation3, SMatrix, SymmetricEigen,
+    Vector3, Vector6, U1,
+};
 
 use crate::error::PlanError;
 use crate::sqp::{Evaluation, Problem, Structure};
@@ -98,7 +101,13 @@ pub fn ee_position_hessian(jacobian: &DMatrix<f64>, cols: &[usize], w2: &[f64; 3
 }
 
 /// [`ee_position_hessian`] into `h` (`cols.len()` square), allocation-free.
-pub fn ee_position_hessian_into(jacobian: &DMatrix<f64>, cols: &[usize], w2: &[f64; 3], err: &Vector3<f64>, h: &mut DMatrix<f64>) {
+pub fn ee_position_hessian_into(
+    jacobian: &DMatrix<f64>,
+    cols: &[usize],
+    w2: &[f64; 3],
+    err: &Vector3<f64>,
+    h: &mut DMatrix<f64>,
+) {
     let at = |r: usize, c: usize| jacobian.get((r, c)).copied().unwrap_or(0.0);
     let lin = |c: usize| Vector3::new(at(0, c), at(1, c), at(2, c));
     let ang = |c: usize| Vector3::new(at(3, c), at(4, c), at(5, c));
@@ -152,7 +161,11 @@ where
             *x = *y;
         }
     }
-    let Some(e) = SymmetricEigen::<f64, Const<N>>::try_new(SMatrix::from_array_storage(ArrayStorage(columns)), f64::EPSILON, QR_ITERATIONS) else {
+    let Some(e) = SymmetricEigen::<f64, Const<N>>::try_new(
+        SMatrix::from_array_storage(ArrayStorage(columns)),
+        f64::EPSILON,
+        QR_ITERATIONS,
+    ) else {
         clip_to_psd_jacobi(h, vectors, values);
         return;
     };
@@ -251,7 +264,12 @@ struct CurvatureWork {
 
 impl CurvatureWork {
     fn new(m: usize) -> CurvatureWork {
-        CurvatureWork { exact: DMatrix::zeros(m, m), gauss_newton: DMatrix::zeros(m, m), vectors: DMatrix::zeros(m, m), values: vec![0.0; m] }
+        CurvatureWork {
+            exact: DMatrix::zeros(m, m),
+            gauss_newton: DMatrix::zeros(m, m),
+            vectors: DMatrix::zeros(m, m),
+            values: vec![0.0; m],
+        }
     }
 }
 
@@ -409,7 +427,11 @@ impl WholeBody {
     /// Reference configurations `q_ref[k]` (k = 1..N, concatenated) of the tracking term.
     pub fn set_tracking(&mut self, refs: &[f64]) -> Result<(), PlanError> {
         if refs.len() != self.n * self.nv {
-            return Err(PlanError::Dimension { what: "tracking references", expected: self.n * self.nv, got: refs.len() });
+            return Err(PlanError::Dimension {
+                what: "tracking references",
+                expected: self.n * self.nv,
+                got: refs.len(),
+            });
         }
         self.track.clear();
         self.track.extend_from_slice(refs);
@@ -479,7 +501,16 @@ impl WholeBody {
         let mut rhs = vec![0.0; parts.len()];
         inequality_rhs(&parts, &self.q0, &self.v0, self.dt, &mut rhs);
         self.rhs_parts = parts;
-        Ok(Structure { n: n * nv, n_residual, residual_pattern: rp, n_equality, equality_pattern: ep, inequality: ineq, inequality_rhs: rhs, curvature_pattern: cp })
+        Ok(Structure {
+            n: n * nv,
+            n_residual,
+            residual_pattern: rp,
+            n_equality,
+            equality_pattern: ep,
+            inequality: ineq,
+            inequality_rhs: rhs,
+            curvature_pattern: cp,
+        })
     }
 
     /// `q[k]` for k in -1..=N (k >= 1 from `x`).
@@ -679,7 +710,8 @@ impl WholeBody {
                 clip_to_psd(&mut w.exact, &mut w.vectors, &mut w.values);
                 for (ia, &a) in cols.iter().enumerate() {
                     for (ib, &b) in cols.iter().enumerate().skip(ia) {
-                        let correction = w.exact.get((ia, ib)).copied().unwrap_or(0.0) - w.gauss_newton.get((ia, ib)).copied().unwrap_or(0.0);
+                        let correction = w.exact.get((ia, ib)).copied().unwrap_or(0.0)
+                            - w.gauss_newton.get((ia, ib)).copied().unwrap_or(0.0);
                         e.put(col0 + a, col0 + b, correction);
                     }
                 }
@@ -798,10 +830,13 @@ mod tests {
     #[test]
     fn clip_to_psd_matches_the_eigendecomposition() {
         for (m, seed) in [(1, 0.3), (2, 1.1), (5, 0.7), (12, 0.2), (12, 2.9), (19, 1.7)] {
-            let a = DMatrix::from_fn(m, m, |i, j| ((i * 7 + j * 3) as f64 * seed).sin() + if i == j { 0.3 } else { 0.0 });
+            let a =
+                DMatrix::from_fn(m, m, |i, j| ((i * 7 + j * 3) as f64 * seed).sin() + if i == j { 0.3 } else { 0.0 });
             let h = (&a + a.transpose()) * 0.5;
             let e = SymmetricEigen::new(h.clone());
-            let expected = &e.eigenvectors * DMatrix::from_diagonal(&e.eigenvalues.map(|l| l.max(0.0))) * e.eigenvectors.transpose();
+            let expected = &e.eigenvectors
+                * DMatrix::from_diagonal(&e.eigenvalues.map(|l| l.max(0.0)))
+                * e.eigenvectors.transpose();
             let (mut got, mut v, mut l) = (h.clone(), DMatrix::zeros(m, m), vec![0.0; m]);
             clip_to_psd(&mut got, &mut v, &mut l);
             let (mut jacobi, mut v, mut l) = (h.clone(), DMatrix::zeros(m, m), vec![0.0; m]);

@@ -144,7 +144,17 @@ impl Planner {
         let s = self.sqp.structure();
         let (pnz, anz) = self.sqp.qp_nonzeros();
         let qp_size = [s.n, s.n_equality + s.inequality_rhs.len(), pnz, anz];
-        Ok(Plan { dt: self.nlp.dt, knots: self.knots(), iterations: report.iterations, last: report.last, history: self.sqp.history().to_vec(), profile: report.profile, solve_s, cost: eval.cost(), qp_size })
+        Ok(Plan {
+            dt: self.nlp.dt,
+            knots: self.knots(),
+            iterations: report.iterations,
+            last: report.last,
+            history: self.sqp.history().to_vec(),
+            profile: report.profile,
+            solve_s,
+            cost: eval.cost(),
+            qp_size,
+        })
     }
 
     /// The knots of the last evaluated iterate, knot 0 included.
@@ -155,8 +165,13 @@ impl Planner {
         let mut prev_v = nlp.v0.clone();
         let mut data = ballbot_model::Data::new(&nlp.model);
         for k in 0..=nlp.n {
-            let (q, v) = if k == 0 { (nlp.q0.clone(), nlp.v0.clone()) } else { (nlp.knots[k - 1].q.clone(), nlp.knots[k - 1].v.clone()) };
-            let a: Vec<f64> = if k == 0 { vec![0.0; nv] } else { (0..nv).map(|j| (v[j] - prev_v[j]) / nlp.dt).collect() };
+            let (q, v) = if k == 0 {
+                (nlp.q0.clone(), nlp.v0.clone())
+            } else {
+                (nlp.knots[k - 1].q.clone(), nlp.knots[k - 1].v.clone())
+            };
+            let a: Vec<f64> =
+                if k == 0 { vec![0.0; nv] } else { (0..nv).map(|j| (v[j] - prev_v[j]) / nlp.dt).collect() };
             let (h, hdot) = nlp.momentum(k);
             let f = if k == 0 { -nlp.model.gravity() * nlp.model.total_mass() } else { nlp.contact_force(k) };
             let com = nlp.model.center_of_mass(&mut data, &q).unwrap_or_default();

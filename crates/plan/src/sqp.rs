@@ -17,7 +17,9 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
 
 use crate::error::PlanError;
 
@@ -378,7 +380,11 @@ impl Sqp {
     /// New right-hand sides of the linear inequalities (same rows).
     pub fn set_inequality_rhs(&mut self, rhs: &[f64]) -> Result<(), PlanError> {
         if rhs.len() != self.structure.inequality_rhs.len() {
-            return Err(PlanError::Dimension { what: "inequality right-hand side", expected: self.structure.inequality_rhs.len(), got: rhs.len() });
+            return Err(PlanError::Dimension {
+                what: "inequality right-hand side",
+                expected: self.structure.inequality_rhs.len(),
+                got: rhs.len(),
+            });
         }
         self.structure.inequality_rhs.copy_from_slice(rhs);
         Ok(())
@@ -412,11 +418,15 @@ impl Sqp {
             .unwrap_or_default()
     }
 
-
     /// Solve from `x0`, calling `progress` after every iteration. The solution and the
     /// iteration history stay in the workspace ([`Sqp::x`], [`Sqp::history`]); a solve
     /// allocates nothing (clarabel's first QP sets its workspace up).
-    pub fn solve<P: Problem + ?Sized>(&mut self, problem: &mut P, x0: &[f64], progress: &mut dyn FnMut(&Iteration)) -> Result<Report, PlanError> {
+    pub fn solve<P: Problem + ?Sized>(
+        &mut self,
+        problem: &mut P,
+        x0: &[f64],
+        progress: &mut dyn FnMut(&Iteration),
+    ) -> Result<Report, PlanError> {
         let n = self.structure.n;
         if x0.len() != n {
             return Err(PlanError::Dimension { what: "initial guess", expected: n, got: x0.len() });
@@ -428,7 +438,13 @@ impl Sqp {
         outcome
     }
 
-    fn iterate<P: Problem + ?Sized>(&mut self, ws: &mut Workspace, problem: &mut P, x0: &[f64], progress: &mut dyn FnMut(&Iteration)) -> Result<Report, PlanError> {
+    fn iterate<P: Problem + ?Sized>(
+        &mut self,
+        ws: &mut Workspace,
+        problem: &mut P,
+        x0: &[f64],
+        progress: &mut dyn FnMut(&Iteration),
+    ) -> Result<Report, PlanError> {
         let start = Instant::now();
         let m_eq = self.structure.n_equality;
         let m_lift = self.lifted.len();
@@ -512,7 +528,8 @@ impl Sqp {
                 lifted_cost += 0.5 * r * r;
             }
             inequality_values(&self.structure, x, gx);
-            for ((b, h), gx) in self.b.iter_mut().skip(m_eq + m_lift).zip(&self.structure.inequality_rhs).zip(gx.iter()) {
+            for ((b, h), gx) in self.b.iter_mut().skip(m_eq + m_lift).zip(&self.structure.inequality_rhs).zip(gx.iter())
+            {
                 *b = h - gx;
             }
             // KKT residuals at x with the last multipliers.
@@ -527,19 +544,36 @@ impl Sqp {
                 for &(r, c, v) in &self.structure.inequality {
                     add(s, c, v * at(multipliers, m_eq + r));
                 }
-                let comp = multipliers.iter().skip(m_eq).zip(self.b.iter().skip(m_eq + m_lift)).map(|(m, b)| (m * b).abs()).fold(0.0, f64::max);
+                let comp = multipliers
+                    .iter()
+                    .skip(m_eq)
+                    .zip(self.b.iter().skip(m_eq + m_lift))
+                    .map(|(m, b)| (m * b).abs())
+                    .fold(0.0, f64::max);
                 (s.iter().fold(0.0f64, |a, v| a.max(v.abs())), comp)
             } else {
                 (f64::INFINITY, f64::INFINITY)
             };
             profile.assembly_s += t.elapsed().as_secs_f64();
             let cost = eval.cost();
-            let kkt = stationarity <= self.settings.tol_stationarity * gnorm.max(1.0) && complementarity <= self.settings.tol_stationarity * gnorm.max(1.0);
+            let kkt = stationarity <= self.settings.tol_stationarity * gnorm.max(1.0)
+                && complementarity <= self.settings.tol_stationarity * gnorm.max(1.0);
             let flat = predicted.abs() < self.settings.tol_decrease * (1.0 + cost);
             let stationary = have_multipliers && violation <= self.settings.tol_feasibility && (kkt || flat);
             let converged = stationary && last_qp_tight;
             if converged || self.settings.real_time_iterations.is_some_and(|k| iteration >= k) {
-                let last = Iteration { iteration, cost, merit: cost + nu * l1, stationarity, violation, complementarity, step: 0.0, step_norm: 0.0, predicted_decrease: predicted, qp_iterations: 0 };
+                let last = Iteration {
+                    iteration,
+                    cost,
+                    merit: cost + nu * l1,
+                    stationarity,
+                    violation,
+                    complementarity,
+                    step: 0.0,
+                    step_norm: 0.0,
+                    predicted_decrease: predicted,
+                    qp_iterations: 0,
+                };
                 history.push(last);
                 progress(&last);
                 profile.total_s = start.elapsed().as_secs_f64();
@@ -549,8 +583,15 @@ impl Sqp {
             let t = Instant::now();
             // Inexact SQP: the QP's tolerance follows the last predicted decrease; a stationary
             // iterate reached through a loose QP is confirmed by a tight one.
-            let relative = if stationary { 0.0 } else if predicted.is_finite() { 0.01 * predicted.abs() / (1.0 + cost) } else { f64::INFINITY };
-            let tolerance = relative.clamp(self.settings.qp_tolerance, self.settings.qp_tolerance_max.max(self.settings.qp_tolerance));
+            let relative = if stationary {
+                0.0
+            } else if predicted.is_finite() {
+                0.01 * predicted.abs() / (1.0 + cost)
+            } else {
+                f64::INFINITY
+            };
+            let tolerance = relative
+                .clamp(self.settings.qp_tolerance, self.settings.qp_tolerance_max.max(self.settings.qp_tolerance));
             last_qp_tight = tolerance <= self.settings.qp_tolerance;
             let (qp_iterations, qp_objective) = self.solve_qp(tolerance, d, multipliers)?;
             predicted = lifted_cost - qp_objective;
@@ -565,7 +606,8 @@ impl Sqp {
             let merit0 = cost + nu * l1;
             recent.rotate_right(1);
             recent[0] = (cost, l1);
-            let reference = recent.iter().take(memory).filter(|(c, _)| c.is_finite()).fold(merit0, |a, &(c, v)| a.max(c + nu * v));
+            let reference =
+                recent.iter().take(memory).filter(|(c, _)| c.is_finite()).fold(merit0, |a, &(c, v)| a.max(c + nu * v));
             let slope = self.g.iter().zip(d.iter()).map(|(g, d)| g * d).sum::<f64>() - nu * l1;
             let step_norm = d.iter().fold(0.0f64, |a, v| a.max(v.abs()));
             let mut alpha = 1.0;
@@ -590,7 +632,13 @@ impl Sqp {
                 }
                 alpha *= self.settings.backtrack;
             }
-            levenberg = if alpha >= 1.0 { (levenberg * 0.1).max(self.settings.levenberg) } else if alpha < 0.3 { (levenberg * 10.0).min(1e6) } else { levenberg };
+            levenberg = if alpha >= 1.0 {
+                (levenberg * 0.1).max(self.settings.levenberg)
+            } else if alpha < 0.3 {
+                (levenberg * 10.0).min(1e6)
+            } else {
+                levenberg
+            };
             profile.derivatives_s += evals;
             profile.line_search_s += t.elapsed().as_secs_f64() - evals;
             if !accepted {
@@ -598,12 +646,27 @@ impl Sqp {
             }
             std::mem::swap(x, xt);
             std::mem::swap(eval, trial);
-            let it = Iteration { iteration, cost, merit: merit0, stationarity, violation, complementarity, step: alpha, step_norm, predicted_decrease: predicted, qp_iterations };
+            let it = Iteration {
+                iteration,
+                cost,
+                merit: merit0,
+                stationarity,
+                violation,
+                complementarity,
+                step: alpha,
+                step_norm,
+                predicted_decrease: predicted,
+                qp_iterations,
+            };
             history.push(it);
             progress(&it);
         }
         let last = history.last().copied().unwrap_or_default();
-        Err(PlanError::NotConverged { iterations: self.settings.max_iterations, stationarity: last.stationarity, violation: last.violation })
+        Err(PlanError::NotConverged {
+            iterations: self.settings.max_iterations,
+            stationarity: last.stationarity,
+            violation: last.violation,
+        })
     }
 
     /// One QP over `(d, s)`: `min 1/2 d'Pd + q'd + 1/2 |s|^2  s.t.  J_c d = -c,  s - J_l d = r_l,
@@ -617,7 +680,8 @@ impl Sqp {
         let s = match self.solver.as_mut() {
             Some(s) => {
                 if s.settings().tol_feas != tolerance {
-                    s.update_settings(Self::settings_qp(tolerance)).map_err(|e| PlanError::Qp { reason: format!("update settings: {e}") })?;
+                    s.update_settings(Self::settings_qp(tolerance))
+                        .map_err(|e| PlanError::Qp { reason: format!("update settings: {e}") })?;
                 }
                 s.update_P(&self.p.matrix.nzval).map_err(|e| PlanError::Qp { reason: format!("update P: {e}") })?;
                 s.update_q(&self.q).map_err(|e| PlanError::Qp { reason: format!("update q: {e}") })?;
@@ -633,7 +697,15 @@ impl Sqp {
                 if m_in > 0 {
                     cones.push(SupportedConeT::NonnegativeConeT(m_in));
                 }
-                let s = DefaultSolver::new(&self.p.matrix, &self.q, &self.a.matrix, &self.b, &cones, Self::settings_qp(tolerance)).map_err(|e| PlanError::Qp { reason: e.to_string() })?;
+                let s = DefaultSolver::new(
+                    &self.p.matrix,
+                    &self.q,
+                    &self.a.matrix,
+                    &self.b,
+                    &cones,
+                    Self::settings_qp(tolerance),
+                )
+                .map_err(|e| PlanError::Qp { reason: e.to_string() })?;
                 self.solver.insert(s)
             }
         };
@@ -745,7 +817,10 @@ mod tests {
     #[test]
     fn projects_onto_the_circle() {
         let mut prob = Circle::new([1.0, 2.0], 10.0);
-        let mut sqp = Sqp::new(prob.s.clone(), SqpSettings { tol_stationarity: 1e-8, tol_feasibility: 1e-10, tol_decrease: 0.0, ..SqpSettings::default() });
+        let mut sqp = Sqp::new(
+            prob.s.clone(),
+            SqpSettings { tol_stationarity: 1e-8, tol_feasibility: 1e-10, tol_decrease: 0.0, ..SqpSettings::default() },
+        );
         let mut its = 0;
         let r = sqp.solve(&mut prob, &[1.0, 0.0], &mut |_| its += 1).unwrap();
         let e = 5f64.sqrt();
@@ -760,7 +835,10 @@ mod tests {
     fn active_bound_is_respected() {
         // Target far right, bound x_0 <= 0.5: the solution is (0.5, sqrt(0.75)).
         let mut prob = Circle::new([3.0, 1.0], 0.5);
-        let mut sqp = Sqp::new(prob.s.clone(), SqpSettings { tol_stationarity: 1e-8, tol_feasibility: 1e-10, tol_decrease: 0.0, ..SqpSettings::default() });
+        let mut sqp = Sqp::new(
+            prob.s.clone(),
+            SqpSettings { tol_stationarity: 1e-8, tol_feasibility: 1e-10, tol_decrease: 0.0, ..SqpSettings::default() },
+        );
         let r = sqp.solve(&mut prob, &[0.0, 1.0], &mut |_| {}).unwrap();
         let x = sqp.x();
         assert!((x[0] - 0.5).abs() < 1e-7 && (x[1] - 0.75f64.sqrt()).abs() < 1e-7, "{x:?}");
@@ -793,7 +871,14 @@ mod tests {
         let n = 30;
         let mut pattern: Vec<(usize, usize)> = (0..n).map(|i| (i, i)).collect();
         pattern.extend((0..n).map(|i| (n, i)));
-        let s = Structure { n, n_residual: n + 1, residual_pattern: pattern, inequality: vec![(0, 0, 1.0)], inequality_rhs: vec![10.0], ..Structure::default() };
+        let s = Structure {
+            n,
+            n_residual: n + 1,
+            residual_pattern: pattern,
+            inequality: vec![(0, 0, 1.0)],
+            inequality_rhs: vec![10.0],
+            ..Structure::default()
+        };
         let p: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
         let mut prob = DenseRow { s: s.clone(), p: p.clone() };
         let mut sqp = Sqp::new(s, SqpSettings::default());
@@ -810,7 +895,10 @@ mod tests {
     fn iteration_limit_is_an_error() {
         let mut prob = Circle::new([1.0, 2.0], 10.0);
         let mut sqp = Sqp::new(prob.s.clone(), SqpSettings { max_iterations: 1, ..SqpSettings::default() });
-        assert!(matches!(sqp.solve(&mut prob, &[1.0, 0.0], &mut |_| {}), Err(PlanError::NotConverged { iterations: 1, .. })));
+        assert!(matches!(
+            sqp.solve(&mut prob, &[1.0, 0.0], &mut |_| {}),
+            Err(PlanError::NotConverged { iterations: 1, .. })
+        ));
     }
 
     #[test]

@@ -108,7 +108,15 @@ pub struct Limits {
 
 impl Default for Limits {
     fn default() -> Self {
-        Limits { lean_rad: 0.15, ball_acceleration: 2.0, lean_acceleration: 4.0, yaw_acceleration: 4.0, arm_acceleration: 8.0, velocity_fraction: 0.8, acceleration_hard: true }
+        Limits {
+            lean_rad: 0.15,
+            ball_acceleration: 2.0,
+            lean_acceleration: 4.0,
+            yaw_acceleration: 4.0,
+            arm_acceleration: 8.0,
+            velocity_fraction: 0.8,
+            acceleration_hard: true,
+        }
     }
 }
 
@@ -241,7 +249,11 @@ impl Task {
             }
         }
         let w = &self.weights;
-        let named: Vec<(String, f64)> = self.numbers().into_iter().filter(|(n, _)| n.starts_with("weights.") || n.starts_with("payload_kg")).collect();
+        let named: Vec<(String, f64)> = self
+            .numbers()
+            .into_iter()
+            .filter(|(n, _)| n.starts_with("weights.") || n.starts_with("payload_kg"))
+            .collect();
         for (term, value) in named {
             if value < 0.0 {
                 return Err(PlanError::NegativeWeight { term, value });
@@ -257,40 +269,72 @@ impl Task {
             ("velocity fraction", l.velocity_fraction),
         ] {
             if v <= 0.0 {
-                return Err(PlanError::InvalidLimits { coordinate: name.into(), reason: format!("{v} must be positive") });
+                return Err(PlanError::InvalidLimits {
+                    coordinate: name.into(),
+                    reason: format!("{v} must be positive"),
+                });
             }
         }
         if l.velocity_fraction > 1.0 {
-            return Err(PlanError::InvalidLimits { coordinate: "velocity fraction".into(), reason: format!("{} exceeds the URDF limit (1)", l.velocity_fraction) });
+            return Err(PlanError::InvalidLimits {
+                coordinate: "velocity fraction".into(),
+                reason: format!("{} exceeds the URDF limit (1)", l.velocity_fraction),
+            });
         }
         // A target needs a weight, a weight needs a target.
         for (i, side) in ["left", "right"].iter().enumerate() {
             let wp = w.ee_position[i].iter().any(|&x| x > 0.0);
             let wo = w.ee_orientation[i].iter().any(|&x| x > 0.0);
             match &self.targets.ee[i] {
-                None if wp || wo => return Err(PlanError::ContradictoryWeights { reason: format!("{side} end-effector weighted but has no target") }),
-                Some(_) if !wp => return Err(PlanError::ContradictoryWeights { reason: format!("{side} end-effector target has zero position weight") }),
+                None if wp || wo => {
+                    return Err(PlanError::ContradictoryWeights {
+                        reason: format!("{side} end-effector weighted but has no target"),
+                    })
+                }
+                Some(_) if !wp => {
+                    return Err(PlanError::ContradictoryWeights {
+                        reason: format!("{side} end-effector target has zero position weight"),
+                    })
+                }
                 Some(t) if wo && t.orientation_rpy.is_none() => {
-                    return Err(PlanError::ContradictoryWeights { reason: format!("{side} end-effector orientation weighted but no orientation target") })
+                    return Err(PlanError::ContradictoryWeights {
+                        reason: format!("{side} end-effector orientation weighted but no orientation target"),
+                    })
                 }
                 Some(t) if !wo && t.orientation_rpy.is_some() => {
-                    return Err(PlanError::ContradictoryWeights { reason: format!("{side} end-effector orientation target has zero weight") })
+                    return Err(PlanError::ContradictoryWeights {
+                        reason: format!("{side} end-effector orientation target has zero weight"),
+                    })
                 }
                 _ => {}
             }
         }
         let wb = w.base.iter().any(|&x| x > 0.0);
         match self.targets.base {
-            None if wb => return Err(PlanError::ContradictoryWeights { reason: "base weighted but has no target".into() }),
-            Some(_) if !wb => return Err(PlanError::ContradictoryWeights { reason: "base target has zero weight".into() }),
+            None if wb => {
+                return Err(PlanError::ContradictoryWeights { reason: "base weighted but has no target".into() })
+            }
+            Some(_) if !wb => {
+                return Err(PlanError::ContradictoryWeights { reason: "base target has zero weight".into() })
+            }
             _ => {}
         }
         if self.targets.ee.iter().all(|t| t.is_none()) && self.targets.base.is_none() {
-            return Err(PlanError::ContradictoryWeights { reason: "no task: neither an end-effector nor a base target".into() });
+            return Err(PlanError::ContradictoryWeights {
+                reason: "no task: neither an end-effector nor a base target".into(),
+            });
         }
-        for (name, a) in [("left arm", w.acceleration_left_arm), ("right arm", w.acceleration_right_arm), ("base", w.acceleration_base)] {
+        for (name, a) in [
+            ("left arm", w.acceleration_left_arm),
+            ("right arm", w.acceleration_right_arm),
+            ("base", w.acceleration_base),
+        ] {
             if a == 0.0 {
-                return Err(PlanError::ContradictoryWeights { reason: format!("zero acceleration weight on the {name}: the regularisation 6.8 keeps the problem well posed") });
+                return Err(PlanError::ContradictoryWeights {
+                    reason: format!(
+                        "zero acceleration weight on the {name}: the regularisation 6.8 keeps the problem well posed"
+                    ),
+                });
             }
         }
         // Limits and the initial state.
@@ -299,10 +343,18 @@ impl Task {
         for j in 0..nv {
             let name = model.joints()[j].name.clone();
             if lower[j] > upper[j] {
-                return Err(PlanError::InvalidLimits { coordinate: name, reason: format!("lower {} > upper {}", lower[j], upper[j]) });
+                return Err(PlanError::InvalidLimits {
+                    coordinate: name,
+                    reason: format!("lower {} > upper {}", lower[j], upper[j]),
+                });
             }
             if q0[j] < lower[j] || q0[j] > upper[j] {
-                return Err(PlanError::InitialOutsideLimits { coordinate: name, value: q0[j], lower: lower[j], upper: upper[j] });
+                return Err(PlanError::InitialOutsideLimits {
+                    coordinate: name,
+                    value: q0[j],
+                    lower: lower[j],
+                    upper: upper[j],
+                });
             }
         }
         // A rest-to-rest plan must reach its targets in its horizon; the MPC's short horizon
@@ -319,13 +371,20 @@ impl Task {
         let ball_speed = model.joints()[BALL_X].velocity * self.limits.velocity_fraction;
         // Rest to rest at the acceleration and speed limits.
         let a = self.limits.ball_acceleration;
-        let travel = if ball_speed * ball_speed / a < a * t * t / 4.0 { ball_speed * (t - ball_speed / a) } else { a * t * t / 4.0 };
+        let travel = if ball_speed * ball_speed / a < a * t * t / 4.0 {
+            ball_speed * (t - ball_speed / a)
+        } else {
+            a * t * t / 4.0
+        };
         let (reach, height) = reach_and_height(model);
         let lean_reach = height * self.limits.lean_rad.sin();
         if let Some(b) = self.targets.base {
             let d = (b[0] - q0[BALL_X]).hypot(b[1] - q0[BALL_Y]);
             if d > travel {
-                return Err(PlanError::Unreachable { target: "base".into(), reason: format!("{d:.2} m away; the ball covers at most {travel:.2} m in {t:.1} s") });
+                return Err(PlanError::Unreachable {
+                    target: "base".into(),
+                    reason: format!("{d:.2} m away; the ball covers at most {travel:.2} m in {t:.1} s"),
+                });
             }
         }
         for (i, side) in ["left", "right"].iter().enumerate() {
@@ -333,12 +392,18 @@ impl Task {
                 let p = e.position;
                 let top = height + reach;
                 if p[2] < 0.0 || p[2] > top {
-                    return Err(PlanError::Unreachable { target: format!("{side} end-effector"), reason: format!("height {:.2} m outside [0, {top:.2}] m", p[2]) });
+                    return Err(PlanError::Unreachable {
+                        target: format!("{side} end-effector"),
+                        reason: format!("height {:.2} m outside [0, {top:.2}] m", p[2]),
+                    });
                 }
                 let d = (p[0] - q0[BALL_X]).hypot(p[1] - q0[BALL_Y]);
                 let most = travel + reach + lean_reach;
                 if d > most {
-                    return Err(PlanError::Unreachable { target: format!("{side} end-effector"), reason: format!("{d:.2} m away; ball, lean and arm reach {most:.2} m in {t:.1} s") });
+                    return Err(PlanError::Unreachable {
+                        target: format!("{side} end-effector"),
+                        reason: format!("{d:.2} m away; ball, lean and arm reach {most:.2} m in {t:.1} s"),
+                    });
                 }
             }
         }
@@ -407,7 +472,17 @@ impl Task {
 /// One value per coordinate: `base` on the base's, `left` and `right` on each arm's joints.
 fn per_group(model: &Model, base: f64, left: f64, right: f64) -> Vec<f64> {
     let n_arm = (model.nv() - NB) / 2;
-    (0..model.nv()).map(|j| if j < ARM0 { base } else if j < ARM0 + n_arm { left } else { right }).collect()
+    (0..model.nv())
+        .map(|j| {
+            if j < ARM0 {
+                base
+            } else if j < ARM0 + n_arm {
+                left
+            } else {
+                right
+            }
+        })
+        .collect()
 }
 
 /// Arm reach from the shoulder (sum of the arm's link offsets).
@@ -419,8 +494,10 @@ pub(crate) fn arm_reach(model: &Model) -> f64 {
 fn reach_and_height(model: &Model) -> (f64, f64) {
     let joints = model.joints();
     let first = joints.iter().position(|j| j.name.starts_with("right_")).unwrap_or(joints.len());
-    let reach: f64 = joints.iter().skip(first + 1).filter(|j| j.name.starts_with("right_")).map(|j| j.placement.trans.norm()).sum();
-    let ee = model.frame_id("ee_right").and_then(|f| model.frames().get(f)).map(|f| f.placement.trans.norm()).unwrap_or(0.0);
+    let reach: f64 =
+        joints.iter().skip(first + 1).filter(|j| j.name.starts_with("right_")).map(|j| j.placement.trans.norm()).sum();
+    let ee =
+        model.frame_id("ee_right").and_then(|f| model.frames().get(f)).map(|f| f.placement.trans.norm()).unwrap_or(0.0);
     let shoulder = joints.get(first).map(|j| j.placement.trans.z).unwrap_or(0.0);
     let ball = joints.first().map(|j| j.placement.trans.z).unwrap_or(0.0);
     (reach + ee + 0.05, shoulder + ball)

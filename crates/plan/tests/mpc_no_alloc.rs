@@ -25,13 +25,23 @@ fn clarabel_allocations_per_solve() -> u64 {
     let a = CscMatrix::new(4, 3, vec![0, 2, 4, 6], vec![0, 1, 0, 2, 0, 3], vec![1.0; 6]);
     let (q, b) = (vec![1.0, -1.0, 0.5], vec![1.0, 2.0, 2.0, 2.0]);
     let cones = [SupportedConeT::ZeroConeT(1), SupportedConeT::NonnegativeConeT(3)];
-    let settings = DefaultSettingsBuilder::default().verbose(false).presolve_enable(false).input_sparse_dropzeros(false).build().expect("settings");
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .build()
+        .expect("settings");
     let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).expect("a QP");
     solver.solve();
     let counts: Vec<u64> = (0..5)
         .map(|i| {
             let (q, pv, av) = (vec![1.0, -1.0 - i as f64, 0.5], vec![1.0, 2.0 + i as f64, 3.0], vec![1.0; 6]);
-            let (updates, ok) = count(|| solver.update_q(&q).is_ok() && solver.update_P(&pv).is_ok() && solver.update_A(&av).is_ok() && solver.update_b(&b).is_ok());
+            let (updates, ok) = count(|| {
+                solver.update_q(&q).is_ok()
+                    && solver.update_P(&pv).is_ok()
+                    && solver.update_A(&av).is_ok()
+                    && solver.update_b(&b).is_ok()
+            });
             assert!(ok, "updates with the same sparsity");
             assert_eq!(updates, 0, "clarabel's update calls allocate nothing");
             let (n, _) = count(|| solver.solve());
@@ -52,7 +62,8 @@ fn a_clarabel_solve_after_the_first_allocates_nothing() {
 /// state is the MPC's first knot), step 12 from a NaN measured state; the allocations of each
 /// step, and the final configuration.
 fn steps_along_the_plan(task: &Task) -> (Vec<u64>, Vec<f64>) {
-    let m = Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots/cmu_ballbot_7dof.urdf")).expect("the 7-DOF URDF");
+    let m = Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots/cmu_ballbot_7dof.urdf"))
+        .expect("the 7-DOF URDF");
     let plan = Planner::new(&m, task).and_then(|mut p| p.solve(None, &mut |_| {})).expect("the offline plan");
     let mut mpc = Mpc::new(&m, task, &plan, MpcConfig::default()).expect("the MPC");
     let nv = m.nv();
@@ -69,7 +80,10 @@ fn steps_along_the_plan(task: &Task) -> (Vec<u64>, Vec<f64>) {
         let start = if k == 12 { &bad } else { &q };
         let (n, (failed, whole)) = count(|| {
             let step = mpc.step(k, start, &v);
-            let whole = step.len() == 10 && step.knots().all(|(q, v)| q.len() == nv && v.len() == nv && q.iter().chain(v).all(|x| x.is_finite()));
+            let whole = step.len() == 10
+                && step
+                    .knots()
+                    .all(|(q, v)| q.len() == nv && v.len() == nv && q.iter().chain(v).all(|x| x.is_finite()));
             if let (Some(q), Some(v)) = (step.q(0), step.v(0)) {
                 next_q.copy_from_slice(q);
                 next_v.copy_from_slice(v);

@@ -29,7 +29,10 @@ fn jacobians_match_finite_differences() {
     let s = nlp.structure().clone();
     let x: Vec<f64> = (0..s.n).map(|i| 0.05 * ((i as f64) * 0.7).sin()).collect();
     let mut e = Evaluation::new(&s);
-    assert!(matches!(nlp.evaluate(&x[1..], &mut e), Err(ballbot_plan::PlanError::Dimension { what: "iterate", .. })), "a short iterate is a typed error");
+    assert!(
+        matches!(nlp.evaluate(&x[1..], &mut e), Err(ballbot_plan::PlanError::Dimension { what: "iterate", .. })),
+        "a short iterate is a typed error"
+    );
     nlp.evaluate(&x, &mut e).unwrap();
     let mut jr = vec![vec![0.0; s.n]; s.n_residual];
     for (k, &(r, c)) in s.residual_pattern.iter().enumerate() {
@@ -72,9 +75,17 @@ fn base_move_converges_and_balances() {
     task.targets.base = Some([0.5, 0.3]);
     let mut planner = Planner::new(&model(), &task).unwrap();
     let plan = planner
-        .solve(None, &mut |it| eprintln!("it {:2} cost {:10.4e} viol {:9.2e} stat {:9.2e} step {:.3} |d| {:.2e} qp {}", it.iteration, it.cost, it.violation, it.stationarity, it.step, it.step_norm, it.qp_iterations))
+        .solve(None, &mut |it| {
+            eprintln!(
+                "it {:2} cost {:10.4e} viol {:9.2e} stat {:9.2e} step {:.3} |d| {:.2e} qp {}",
+                it.iteration, it.cost, it.violation, it.stationarity, it.step, it.step_norm, it.qp_iterations
+            )
+        })
         .unwrap();
-    eprintln!("solve {:.3} s, {} iterations, profile {:?}, qp {:?}", plan.solve_s, plan.iterations, plan.profile, plan.qp_size);
+    eprintln!(
+        "solve {:.3} s, {} iterations, profile {:?}, qp {:?}",
+        plan.solve_s, plan.iterations, plan.profile, plan.qp_size
+    );
     for k in &plan.knots {
         eprintln!("t {:.1} ball {:6.3} {:6.3} v {:6.3} lean {:6.3} {:6.3} yaw {:6.3} a_ball {:6.3} l {:7.2} k {:7.2} {:7.2} {:7.2}", k.t, k.q[0], k.q[1], k.v[0], k.q[2], k.q[3], k.q[4], k.a[0], k.h[0], k.h[3], k.h[4], k.h[5]);
     }
@@ -87,8 +98,18 @@ fn base_move_converges_and_balances() {
 fn reach_beyond_the_arm_converges() {
     let task = reach_task(40);
     let mut planner = Planner::new(&model(), &task).unwrap();
-    let plan = planner.solve(None, &mut |it| eprintln!("it {:2} cost {:10.4e} viol {:9.2e} stat {:9.2e} step {:.3} |d| {:.2e} qp {}", it.iteration, it.cost, it.violation, it.stationarity, it.step, it.step_norm, it.qp_iterations)).unwrap();
-    eprintln!("solve {:.3} s, {} iterations, profile {:?}, qp {:?}", plan.solve_s, plan.iterations, plan.profile, plan.qp_size);
+    let plan = planner
+        .solve(None, &mut |it| {
+            eprintln!(
+                "it {:2} cost {:10.4e} viol {:9.2e} stat {:9.2e} step {:.3} |d| {:.2e} qp {}",
+                it.iteration, it.cost, it.violation, it.stationarity, it.step, it.step_norm, it.qp_iterations
+            )
+        })
+        .unwrap();
+    eprintln!(
+        "solve {:.3} s, {} iterations, profile {:?}, qp {:?}",
+        plan.solve_s, plan.iterations, plan.profile, plan.qp_size
+    );
     for k in &plan.knots {
         eprintln!("t {:.1} ball {:6.3} {:6.3} lean {:6.3} {:6.3} ee_r {:6.3} {:6.3} {:6.3} l {:7.2} k {:7.2} {:7.2} {:7.2} left {:6.3} {:6.3}", k.t, k.q[0], k.q[1], k.q[2], k.q[3], k.ee[1][0], k.ee[1][1], k.ee[1][2], k.h[0], k.h[3], k.h[4], k.h[5], k.q[5], k.q[6]);
     }
@@ -197,10 +218,17 @@ fn mpc_follows_the_offline_plan_in_closed_loop_on_the_model() {
         v.copy_from_slice(step.v(0).unwrap());
     }
     times.sort_by(f64::total_cmp);
-    eprintln!("MPC N=10 step: median {:.2} ms, max {:.2} ms", 1e3 * times[times.len() / 2], 1e3 * times[times.len() - 1]);
+    eprintln!(
+        "MPC N=10 step: median {:.2} ms, max {:.2} ms",
+        1e3 * times[times.len() / 2],
+        1e3 * times[times.len() - 1]
+    );
     assert!((q[0] - 0.5).abs() < 0.03 && (q[1] - 0.3).abs() < 0.03, "{:?}", &q[..2]);
     assert!(v.iter().all(|x| x.abs() < 0.05), "{v:?}");
-    assert!(matches!(Mpc::new(&m, &task, &plan, MpcConfig { horizon: 11, ..MpcConfig::default() }), Err(ballbot_plan::PlanError::HorizonTooLong { .. })));
+    assert!(matches!(
+        Mpc::new(&m, &task, &plan, MpcConfig { horizon: 11, ..MpcConfig::default() }),
+        Err(ballbot_plan::PlanError::HorizonTooLong { .. })
+    ));
 }
 
 #[test]
@@ -245,14 +273,23 @@ fn the_experiments_and_their_ablations_converge() {
     use ballbot_plan::experiments::{Experiment, Setting};
     let m = model();
     let (single, far, base) = (Experiment::SingleEe.setting(), Experiment::FarEe.setting(), Experiment::Base.setting());
-    let mut cases: Vec<(String, Experiment, Setting)> = Experiment::ALL.iter().map(|&e| (e.name().to_owned(), e, e.setting())).collect();
+    let mut cases: Vec<(String, Experiment, Setting)> =
+        Experiment::ALL.iter().map(|&e| (e.name().to_owned(), e, e.setting())).collect();
     cases.extend([
-        ("wb-single-ee left_arm_weight=1000".to_owned(), Experiment::SingleEe, Setting { left_arm_weight: 1000.0, ..single }),
+        (
+            "wb-single-ee left_arm_weight=1000".to_owned(),
+            Experiment::SingleEe,
+            Setting { left_arm_weight: 1000.0, ..single },
+        ),
         ("wb-single-ee base_weight=0".to_owned(), Experiment::SingleEe, Setting { base_weight: 0.0, ..single }),
         ("wb-base arm_posture_weight=0".to_owned(), Experiment::Base, Setting { arm_posture_weight: 0.0, ..base }),
         ("wb-far-ee heading_weight=0".to_owned(), Experiment::FarEe, Setting { heading_weight: 0.0, ..far }),
         ("wb-far-ee base_weight=0".to_owned(), Experiment::FarEe, Setting { base_weight: 0.0, ..far }),
-        ("wb-far-ee base_weight=0 heading_weight=0".to_owned(), Experiment::FarEe, Setting { base_weight: 0.0, heading_weight: 0.0, ..far }),
+        (
+            "wb-far-ee base_weight=0 heading_weight=0".to_owned(),
+            Experiment::FarEe,
+            Setting { base_weight: 0.0, heading_weight: 0.0, ..far },
+        ),
     ]);
     for (name, e, setting) in &cases {
         let plan = Planner::new(&m, &e.task(setting)).and_then(|mut p| p.solve(None, &mut |_| {}));

@@ -29,18 +29,8 @@ fn bench_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("step");
     let cases: [(&str, Variant, Integrator, bool); 4] = [
         ("7dof_rk4", Variant::SevenDof, Integrator::Rk4, false),
-        (
-            "7dof_semi_implicit_euler",
-            Variant::SevenDof,
-            Integrator::SemiImplicitEuler,
-            false,
-        ),
-        (
-            "7dof_rk4_legs_deployed",
-            Variant::SevenDof,
-            Integrator::Rk4,
-            true,
-        ),
+        ("7dof_semi_implicit_euler", Variant::SevenDof, Integrator::SemiImplicitEuler, false),
+        ("7dof_rk4_legs_deployed", Variant::SevenDof, Integrator::Rk4, true),
         ("2dof_rk4", Variant::TwoDof, Integrator::Rk4, false),
     ];
     for (name, variant, integrator, legs) in cases {

@@ -47,18 +47,8 @@ fn simulate(payload_kg: f64) -> Result<Run, Box<dyn Error>> {
         sim.add_payload(Attachment::BothHands, Payload::point(payload_kg))?;
     }
     let u = vec![0.0; sim.nu()];
-    let label = if payload_kg > 0.0 {
-        format!("{payload_kg:.0} kg in both hands")
-    } else {
-        "no payload".to_owned()
-    };
-    let mut run = Run {
-        label,
-        t: Vec::new(),
-        lean_deg: Vec::new(),
-        ball_x: Vec::new(),
-        fall_time: None,
-    };
+    let label = if payload_kg > 0.0 { format!("{payload_kg:.0} kg in both hands") } else { "no payload".to_owned() };
+    let mut run = Run { label, t: Vec::new(), lean_deg: Vec::new(), ball_x: Vec::new(), fall_time: None };
     let mut record = |s: &ballbot_sim::SimState| {
         run.t.push(s.t);
         run.lean_deg.push(s.q[LEAN_X].to_degrees());
@@ -89,12 +79,7 @@ fn tick(x: &f64) -> String {
 
 /// Every `stride`-th sample and the last one (thick lines through 1 ms samples look jagged).
 fn decimate(t: &[f64], y: &[f64], stride: usize) -> Vec<(f64, f64)> {
-    let mut out: Vec<(f64, f64)> = t
-        .iter()
-        .copied()
-        .zip(y.iter().copied())
-        .step_by(stride)
-        .collect();
+    let mut out: Vec<(f64, f64)> = t.iter().copied().zip(y.iter().copied()).step_by(stride).collect();
     if let (Some(&tl), Some(&yl)) = (t.last(), y.last()) {
         if out.last().map(|p| p.0) != Some(tl) {
             out.push((tl, yl));
@@ -104,8 +89,7 @@ fn decimate(t: &[f64], y: &[f64], stride: usize) -> Vec<(f64, f64)> {
 }
 
 fn plot(runs: &[Run], fall_deg: f64, path: &PathBuf) -> Result<(), Box<dyn Error>> {
-    register_font("sans-serif", FontStyle::Normal, FONT)
-        .map_err(|_| "the shipped font does not parse")?;
+    register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| "the shipped font does not parse")?;
     let root = BitMapBackend::new(path, (1200, 1000)).into_drawing_area();
     root.fill(&WHITE)?;
     let (title, body) = root.split_vertically(60);
@@ -115,43 +99,20 @@ fn plot(runs: &[Run], fall_deg: f64, path: &PathBuf) -> Result<(), Box<dyn Error
         ("sans-serif", 26).into_font(),
     ))?;
     let panels = body.split_evenly((2, 1));
-    let t_max = runs
-        .iter()
-        .filter_map(|r| r.t.last().copied())
-        .fold(0.0, f64::max);
+    let t_max = runs.iter().filter_map(|r| r.t.last().copied()).fold(0.0, f64::max);
     let t_axis = (t_max * 10.0).ceil() / 10.0;
     let colours = [RGBColor(0, 90, 181), RGBColor(220, 50, 32)];
-    let style = |k: usize| ShapeStyle {
-        color: colours[k % 2].to_rgba(),
-        filled: false,
-        stroke_width: 3,
-    };
-    let grey = ShapeStyle {
-        color: RGBColor(90, 90, 90).to_rgba(),
-        filled: false,
-        stroke_width: 2,
-    };
+    let style = |k: usize| ShapeStyle { color: colours[k % 2].to_rgba(), filled: false, stroke_width: 3 };
+    let grey = ShapeStyle { color: RGBColor(90, 90, 90).to_rgba(), filled: false, stroke_width: 2 };
 
     type Pick = fn(&Run) -> &[f64];
     let series: [(&str, Pick, &str, SeriesLabelPosition); 2] = [
-        (
-            "lean angle (deg)",
-            |r| &r.lean_deg,
-            "(a) body lean",
-            SeriesLabelPosition::UpperLeft,
-        ),
-        (
-            "ball position (m)",
-            |r| &r.ball_x,
-            "(b) ball position",
-            SeriesLabelPosition::LowerLeft,
-        ),
+        ("lean angle (deg)", |r| &r.lean_deg, "(a) body lean", SeriesLabelPosition::UpperLeft),
+        ("ball position (m)", |r| &r.ball_x, "(b) ball position", SeriesLabelPosition::LowerLeft),
     ];
     for (p, (panel, (y_label, pick, caption, legend_at))) in panels.iter().zip(series).enumerate() {
-        let (mut lo, mut hi) = runs
-            .iter()
-            .flat_map(|r| pick(r).iter().copied())
-            .fold((0.0f64, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
+        let (mut lo, mut hi) =
+            runs.iter().flat_map(|r| pick(r).iter().copied()).fold((0.0f64, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
         if p == 0 {
             hi = hi.max(fall_deg);
         }
@@ -176,12 +137,7 @@ fn plot(runs: &[Run], fall_deg: f64, path: &PathBuf) -> Result<(), Box<dyn Error
             .draw()?;
         if p == 0 {
             chart
-                .draw_series(DashedLineSeries::new(
-                    [(0.0, fall_deg), (t_axis, fall_deg)],
-                    12,
-                    8,
-                    grey,
-                ))?
+                .draw_series(DashedLineSeries::new([(0.0, fall_deg), (t_axis, fall_deg)], 12, 8, grey))?
                 .label(format!("fall detection ({fall_deg:.0} deg tilt)"))
                 .legend(move |(x, y)| {
                     EmptyElement::at((x, y))
@@ -224,11 +180,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             None => println!("{}: no fall within {T_END} s", run.label),
         }
     }
-    plot(
-        &runs,
-        SimConfig::new(Variant::SevenDof).fall_angle.to_degrees(),
-        &path,
-    )?;
+    plot(&runs, SimConfig::new(Variant::SevenDof).fall_angle.to_degrees(), &path)?;
     println!("wrote {}", path.display());
     Ok(())
 }

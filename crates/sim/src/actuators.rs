@@ -71,7 +71,8 @@ mod tests {
 
     #[test]
     fn lag_mean_is_the_exact_integral_of_the_first_order_response() {
-        let act = Actuator { torque_limit: 10.0, velocity_limit: 5.0, lag_time_constant: 2e-4, friction: Friction::NONE };
+        let act =
+            Actuator { torque_limit: 10.0, velocity_limit: 5.0, lag_time_constant: 2e-4, friction: Friction::NONE };
         let mut state = 1.0;
         let mean = applied_torque(&act, 4.0, 0.0, 1e-3, &mut state);
         // Riemann sum of x(t) = 4 + (1 - 4) e^{-t/tau} over [0, 1 ms].
@@ -84,7 +85,8 @@ mod tests {
 
     #[test]
     fn limits_clamp_and_cut_torque_beyond_the_velocity_limit() {
-        let act = Actuator { torque_limit: 10.0, velocity_limit: 2.0, lag_time_constant: 0.0, friction: Friction::NONE };
+        let act =
+            Actuator { torque_limit: 10.0, velocity_limit: 2.0, lag_time_constant: 0.0, friction: Friction::NONE };
         let mut s = 0.0;
         assert_eq!(applied_torque(&act, 50.0, 0.0, 1e-3, &mut s), 10.0);
         assert_eq!(applied_torque(&act, 5.0, 2.5, 1e-3, &mut s), 0.0);
@@ -93,7 +95,8 @@ mod tests {
 
     #[test]
     fn friction_opposes_motion_and_peaks_at_breakaway() {
-        let f = Friction { viscous: 0.1, coulomb: 1.0, stiction: 1.5, stribeck_velocity: 0.05, smoothing_velocity: 1e-3 };
+        let f =
+            Friction { viscous: 0.1, coulomb: 1.0, stiction: 1.5, stribeck_velocity: 0.05, smoothing_velocity: 1e-3 };
         assert!(f.torque(0.5) > 1.0 && f.torque(-0.5) < -1.0);
         assert!(f.torque(0.005) > f.torque(0.3) - 0.1 * 0.3);
         assert_eq!(f.torque(0.0), 0.0);

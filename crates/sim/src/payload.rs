@@ -21,7 +21,8 @@ pub enum Attachment {
 }
 
 impl Attachment {
-    pub const ALL: [Attachment; 4] = [Attachment::LeftHand, Attachment::RightHand, Attachment::BothHands, Attachment::Forearms];
+    pub const ALL: [Attachment; 4] =
+        [Attachment::LeftHand, Attachment::RightHand, Attachment::BothHands, Attachment::Forearms];
 
     pub fn parse(s: &str) -> Option<Attachment> {
         match s {
@@ -68,7 +69,15 @@ impl Payload {
     pub fn solid_box(mass: f64, size: [f64; 3], com: Vector3<f64>) -> Payload {
         let [a, b, c] = size;
         let k = mass / 12.0;
-        Payload { mass, com, inertia: Matrix3::from_diagonal(&Vector3::new(k * (b * b + c * c), k * (a * a + c * c), k * (a * a + b * b))) }
+        Payload {
+            mass,
+            com,
+            inertia: Matrix3::from_diagonal(&Vector3::new(
+                k * (b * b + c * c),
+                k * (a * a + c * c),
+                k * (a * a + b * b),
+            )),
+        }
     }
 
     /// Reject a non-physical payload: mass not positive and finite, non-finite COM, an
@@ -128,7 +137,9 @@ impl PayloadSites {
             let f = &model.frames()[frame];
             Ok((f.body, Se3::new(f.placement.rot, f.placement.act_point(&point))))
         };
-        Ok(PayloadSites { hands: [site("ee_left")?, site("ee_right")?], forearms: [forearm(Arm::Left)?, forearm(Arm::Right)?] })
+        Ok(PayloadSites {
+            hands: [site("ee_left")?, site("ee_right")?],
+            forearms: [forearm(Arm::Left)?, forearm(Arm::Right)?],
+        })
     }
 }
-

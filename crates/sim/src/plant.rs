@@ -94,7 +94,10 @@ impl Plant {
         }
         let ball_radius = model.joints()[BALL_X].placement.trans.z;
         if !(ball_radius > 0.0) {
-            return Err(SimError::InvalidConfig { field: "ball radius", reason: "ball_x must sit at the ball radius above the floor".into() });
+            return Err(SimError::InvalidConfig {
+                field: "ball radius",
+                reason: "ball_x must sit at the ball radius above the floor".into(),
+            });
         }
         // The ball body only translates in the tree; its rotational inertia enters through the
         // rolling constraint as reflected inertia I_b / r^2 on the ball coordinates.

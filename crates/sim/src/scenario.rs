@@ -24,7 +24,10 @@ impl Scenario {
     /// A simulator set to the scenario's start with its events scheduled.
     pub fn sim(&self) -> Result<Sim, SimError> {
         if !(self.duration.is_finite() && self.duration > 0.0) {
-            return Err(SimError::InvalidConfig { field: "duration", reason: format!("{} must be positive", self.duration) });
+            return Err(SimError::InvalidConfig {
+                field: "duration",
+                reason: format!("{} must be positive", self.duration),
+            });
         }
         let mut sim = Sim::new(self.config.clone())?;
         for e in &self.events {

@@ -61,8 +61,18 @@ impl Default for SensorConfig {
             resolution: TWO_PI / f64::from(1u32 << bits),
             range: f64::INFINITY,
         };
-        let inc = |counts: f64, gear: f64| ChannelSpec { bias_max: 0.0, noise_std: 0.0, resolution: TWO_PI / (counts * gear), range: f64::INFINITY };
-        let torque = |acc: f64, range: f64| ChannelSpec { bias_max: 0.5 * acc, noise_std: acc / 6.0, resolution: range / 32768.0, range };
+        let inc = |counts: f64, gear: f64| ChannelSpec {
+            bias_max: 0.0,
+            noise_std: 0.0,
+            resolution: TWO_PI / (counts * gear),
+            range: f64::INFINITY,
+        };
+        let torque = |acc: f64, range: f64| ChannelSpec {
+            bias_max: 0.5 * acc,
+            noise_std: acc / 6.0,
+            resolution: range / 32768.0,
+            range,
+        };
         SensorConfig {
             noise: true,
             latency_ticks: 1,
@@ -72,14 +82,53 @@ impl Default for SensorConfig {
             // the lean zero is calibrated: the pure ball PD holds a station error of about
             // 0.1 m per degree of it, and the thesis keeps station within +-0.01 m at rest
             // (3.3.1): with the noise, at most 0.08 deg.
-            imu_lean: ChannelSpec { bias_max: 0.08 * DEG, noise_std: 0.2 * DEG / 3.0, resolution: 0.0, range: f64::INFINITY },
-            imu_yaw: ChannelSpec { bias_max: 0.3 * DEG, noise_std: 0.2 * DEG / 3.0, resolution: 0.0, range: f64::INFINITY },
+            imu_lean: ChannelSpec {
+                bias_max: 0.08 * DEG,
+                noise_std: 0.2 * DEG / 3.0,
+                resolution: 0.0,
+                range: f64::INFINITY,
+            },
+            imu_yaw: ChannelSpec {
+                bias_max: 0.3 * DEG,
+                noise_std: 0.2 * DEG / 3.0,
+                resolution: 0.0,
+                range: f64::INFINITY,
+            },
             imu_rate: ChannelSpec { bias_max: 0.002, noise_std: 0.0015, resolution: 0.0, range: 8.7 },
             // IMBD encoders: assumed 4096 counts per ball-equivalent turn (not in the thesis).
-            drive_encoder: ChannelSpec { bias_max: 0.0, noise_std: 0.0, resolution: TWO_PI / 4096.0, range: f64::INFINITY },
-            arm_absolute: [abs(14, 0.25), abs(14, 0.25), abs(14, 0.25), abs(14, 0.25), abs(16, 0.1), abs(16, 0.1), abs(16, 0.1)],
-            arm_incremental: [inc(4096.0, 160.0), inc(4096.0, 160.0), inc(4096.0, 160.0), inc(4096.0, 160.0), inc(3200.0, 100.0), inc(3200.0, 100.0), inc(3200.0, 100.0)],
-            arm_torque: [torque(0.6, 200.0), torque(0.6, 200.0), torque(0.4, 80.0), torque(0.4, 80.0), torque(0.1, 20.0), torque(0.1, 20.0), torque(0.1, 20.0)],
+            drive_encoder: ChannelSpec {
+                bias_max: 0.0,
+                noise_std: 0.0,
+                resolution: TWO_PI / 4096.0,
+                range: f64::INFINITY,
+            },
+            arm_absolute: [
+                abs(14, 0.25),
+                abs(14, 0.25),
+                abs(14, 0.25),
+                abs(14, 0.25),
+                abs(16, 0.1),
+                abs(16, 0.1),
+                abs(16, 0.1),
+            ],
+            arm_incremental: [
+                inc(4096.0, 160.0),
+                inc(4096.0, 160.0),
+                inc(4096.0, 160.0),
+                inc(4096.0, 160.0),
+                inc(3200.0, 100.0),
+                inc(3200.0, 100.0),
+                inc(3200.0, 100.0),
+            ],
+            arm_torque: [
+                torque(0.6, 200.0),
+                torque(0.6, 200.0),
+                torque(0.4, 80.0),
+                torque(0.4, 80.0),
+                torque(0.1, 20.0),
+                torque(0.1, 20.0),
+                torque(0.1, 20.0),
+            ],
         }
     }
 }
@@ -184,7 +233,8 @@ impl SensorModel {
         if !self.config.noise {
             return x;
         }
-        let noise: f64 = if spec.noise_std > 0.0 { self.rng.sample::<f64, _>(StandardNormal) * spec.noise_std } else { 0.0 };
+        let noise: f64 =
+            if spec.noise_std > 0.0 { self.rng.sample::<f64, _>(StandardNormal) * spec.noise_std } else { 0.0 };
         let mut y = x + bias + noise;
         if spec.resolution > 0.0 {
             y = (y / spec.resolution).round() * spec.resolution;
@@ -211,7 +261,10 @@ impl SensorModel {
         }
         if truth.t + eps >= self.next_joint {
             let c = self.config;
-            self.held.ball_angle = [self.measure(truth.theta[0], 0.0, &c.drive_encoder), self.measure(truth.theta[1], 0.0, &c.drive_encoder)];
+            self.held.ball_angle = [
+                self.measure(truth.theta[0], 0.0, &c.drive_encoder),
+                self.measure(truth.theta[1], 0.0, &c.drive_encoder),
+            ];
             let n = (2 * self.arm_dof).min(MAX_ARM);
             for i in 0..n {
                 let j = joint_class(i, self.arm_dof);

@@ -50,7 +50,8 @@ impl ActuatorConfig {
             smoothing_velocity: 1e-3,
         };
         let arm_dof = plant.variant().arm_dof();
-        let mut arm = [Actuator { torque_limit: 0.0, velocity_limit: 0.0, lag_time_constant: lag, friction: Friction::NONE }; 7];
+        let mut arm =
+            [Actuator { torque_limit: 0.0, velocity_limit: 0.0, lag_time_constant: lag, friction: Friction::NONE }; 7];
         for (k, a) in arm.iter_mut().enumerate() {
             let joint = &j[ARM0 + k.min(arm_dof - 1)];
             let coulomb = match k {
@@ -58,7 +59,12 @@ impl ActuatorConfig {
                 2 | 3 => 0.8,
                 _ => 0.2,
             };
-            *a = Actuator { torque_limit: joint.effort, velocity_limit: joint.velocity, lag_time_constant: lag, friction: harmonic(coulomb) };
+            *a = Actuator {
+                torque_limit: joint.effort,
+                velocity_limit: joint.velocity,
+                lag_time_constant: lag,
+                friction: harmonic(coulomb),
+            };
         }
         ActuatorConfig {
             drive: Actuator {
@@ -67,7 +73,12 @@ impl ActuatorConfig {
                 lag_time_constant: lag,
                 friction: Friction::NONE,
             },
-            yaw: Actuator { torque_limit: j[YAW].effort, velocity_limit: j[YAW].velocity, lag_time_constant: lag, friction: harmonic(0.5) },
+            yaw: Actuator {
+                torque_limit: j[YAW].effort,
+                velocity_limit: j[YAW].velocity,
+                lag_time_constant: lag,
+                friction: harmonic(0.5),
+            },
             arm,
         }
     }
@@ -146,10 +157,16 @@ impl SimConfig {
             return Err(SimError::InvalidConfig { field: "dt", reason: format!("{} must be in (0, 0.01] s", self.dt) });
         }
         if !(self.fall_angle.is_finite() && self.fall_angle > 0.0) {
-            return Err(SimError::InvalidConfig { field: "fall_angle", reason: format!("{} must be positive", self.fall_angle) });
+            return Err(SimError::InvalidConfig {
+                field: "fall_angle",
+                reason: format!("{} must be positive", self.fall_angle),
+            });
         }
         if !(0.0..=1.0).contains(&self.plank_at) {
-            return Err(SimError::InvalidConfig { field: "plank_at", reason: format!("{} must be in [0, 1] (elbow to wrist)", self.plank_at) });
+            return Err(SimError::InvalidConfig {
+                field: "plank_at",
+                reason: format!("{} must be in [0, 1] (elbow to wrist)", self.plank_at),
+            });
         }
         if !(self.sensors.imu_period > 0.0 && self.sensors.joint_period > 0.0) {
             return Err(SimError::InvalidConfig { field: "sensor periods", reason: "must be positive".into() });
@@ -376,14 +393,20 @@ impl Sim {
                 self.frame(frame)?;
                 check_vector("wrench", wrench, 6)?;
                 if !(duration.is_finite() && *duration > 0.0) {
-                    return Err(SimError::InvalidEvent { t: event.t, reason: format!("push duration {duration} must be positive") });
+                    return Err(SimError::InvalidEvent {
+                        t: event.t,
+                        reason: format!("push duration {duration} must be positive"),
+                    });
                 }
             }
             Action::RemovePayload { .. } | Action::DeployLegs | Action::RetractLegs => {}
         }
         let pos = self.events.partition_point(|e| e.t <= event.t);
         if pos < self.next_event {
-            return Err(SimError::InvalidEvent { t: event.t, reason: format!("is in the past (t = {})", self.state.t) });
+            return Err(SimError::InvalidEvent {
+                t: event.t,
+                reason: format!("is in the past (t = {})", self.state.t),
+            });
         }
         self.events.insert(pos, event);
         Ok(())
@@ -427,7 +450,10 @@ impl Sim {
         let id = self.frame(frame)?;
         check_vector("wrench", &wrench, 6)?;
         if !(duration.is_finite() && duration > 0.0) {
-            return Err(SimError::InvalidEvent { t: self.state.t, reason: format!("push duration {duration} must be positive") });
+            return Err(SimError::InvalidEvent {
+                t: self.state.t,
+                reason: format!("push duration {duration} must be positive"),
+            });
         }
         if self.pushes.len() >= MAX_PUSHES {
             return Err(SimError::TooManyPushes { capacity: MAX_PUSHES });

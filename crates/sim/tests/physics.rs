@@ -2,7 +2,9 @@
 
 use ballbot_model::{Data, Model};
 use ballbot_sim::plant::{ARM0, BALL_X, BALL_Y, LEAN_X, LEAN_Y};
-use ballbot_sim::{Action, ActuatorConfig, Attachment, Event, Integrator, Payload, Plant, Sim, SimConfig, SimError, Variant};
+use ballbot_sim::{
+    Action, ActuatorConfig, Attachment, Event, Integrator, Payload, Plant, Sim, SimConfig, SimError, Variant,
+};
 use nalgebra::{DMatrix, Vector3};
 
 fn ok<T, E: std::fmt::Display>(r: Result<T, E>) -> T {
@@ -122,12 +124,21 @@ fn planar_params(plant: &Plant) -> PlanarParams {
         let i = m.body_inertia(b).copied().unwrap_or_default();
         let x = d.joint_placement(b - 1).copied().unwrap_or_default();
         let p = x.act_point(&i.com) - c;
-        ic += x.rot * i.rot_com * x.rot.transpose() + (nalgebra::Matrix3::identity() * p.norm_squared() - p * p.transpose()) * i.mass;
+        ic += x.rot * i.rot_com * x.rot.transpose()
+            + (nalgebra::Matrix3::identity() * p.norm_squared() - p * p.transpose()) * i.mass;
     }
     let ball = m.body_inertia(BALL_Y + 1).copied().unwrap_or_default();
     // The body pivots about the ball centre, where the lean joints sit.
     let pivot = d.joint_placement(LEAN_X).map(|x| x.trans.z).unwrap_or_default();
-    PlanarParams { m_ball: ball.mass, i_ball: plant.ball_inertia(), r: plant.ball_radius(), m_body: mass, l: c.z - pivot, i_yy: ic[(1, 1)], i_xx: ic[(0, 0)] }
+    PlanarParams {
+        m_ball: ball.mass,
+        i_ball: plant.ball_inertia(),
+        r: plant.ball_radius(),
+        m_body: mass,
+        l: c.z - pivot,
+        i_yy: ic[(1, 1)],
+        i_xx: ic[(0, 0)],
+    }
 }
 
 /// Unstable pole of the linearised planar ballbot (DERIVATION.md §Linearisation):
@@ -211,7 +222,10 @@ fn arms_on_locked_base_match_fixed_base_aba() {
     let mut urdf = Variant::SevenDof.urdf().to_owned();
     for j in ["ball_x", "ball_y", "lean_x", "lean_y", "yaw"] {
         for kind in ["prismatic", "revolute", "continuous"] {
-            urdf = urdf.replace(&format!(r#"<joint name="{j}" type="{kind}">"#), &format!(r#"<joint name="{j}" type="fixed">"#));
+            urdf = urdf.replace(
+                &format!(r#"<joint name="{j}" type="{kind}">"#),
+                &format!(r#"<joint name="{j}" type="fixed">"#),
+            );
         }
     }
     let arms = ok(Model::from_urdf_str(&urdf));
@@ -231,7 +245,12 @@ fn arms_on_locked_base_match_fixed_base_aba() {
         let qdd = ok(sim.forward_dynamics(&q, &v, &tau));
         let fixed = ok(arms.aba(&mut data, &q[ARM0..], &v[ARM0..], &tau[3..])).clone();
         for i in 0..14 {
-            assert!((qdd[ARM0 + i] - fixed[i]).abs() < 1e-9 * fixed.amax().max(1.0), "joint {i}: {} vs {}", qdd[ARM0 + i], fixed[i]);
+            assert!(
+                (qdd[ARM0 + i] - fixed[i]).abs() < 1e-9 * fixed.amax().max(1.0),
+                "joint {i}: {} vs {}",
+                qdd[ARM0 + i],
+                fixed[i]
+            );
         }
         assert!(qdd[..5].iter().all(|&x| x == 0.0));
     }
@@ -249,7 +268,14 @@ fn energy_change_equals_actuator_work() {
     for k in 0..3000 {
         if k % 10 == 0 {
             for (i, x) in u.iter_mut().enumerate() {
-                *x = rng.next() * if i < 2 { 20.0 } else if i == 2 { 10.0 } else { 15.0 };
+                *x = rng.next()
+                    * if i < 2 {
+                        20.0
+                    } else if i == 2 {
+                        10.0
+                    } else {
+                        15.0
+                    };
             }
         }
         ok(sim.step(&u));
@@ -302,8 +328,14 @@ fn same_seed_is_bit_identical_and_seeds_differ() {
         cfg.seed = seed;
         let mut sim = ok(Sim::new(cfg));
         ok(sim.schedule(Event::new(0.0, Action::DeployLegs)));
-        ok(sim.schedule(Event::new(2.0, Action::AttachPayload { at: Attachment::RightHand, payload: Payload::point(3.0) })));
-        ok(sim.schedule(Event::new(4.0, Action::Push { frame: "ee_left".into(), wrench: [0.0, 20.0, 0.0, 0.0, 0.0, 0.0], duration: 0.5 })));
+        ok(sim.schedule(Event::new(
+            2.0,
+            Action::AttachPayload { at: Attachment::RightHand, payload: Payload::point(3.0) },
+        )));
+        ok(sim.schedule(Event::new(
+            4.0,
+            Action::Push { frame: "ee_left".into(), wrench: [0.0, 20.0, 0.0, 0.0, 0.0, 0.0], duration: 0.5 },
+        )));
         ok(sim.schedule(Event::new(6.0, Action::RemovePayload { at: Attachment::RightHand })));
         ok(sim.reset(None, None));
         let nu = sim.nu();
@@ -339,15 +371,15 @@ fn bad_inputs_are_typed_errors_and_leave_the_state_untouched() {
     assert!(matches!(sim.step(&[0.0; 3]), Err(SimError::InputLength { expected: 17, got: 3, .. })));
     assert_eq!(sim.state(), &before);
     assert!(matches!(sim.push("no_such_frame", [1.0; 6], 0.1), Err(SimError::UnknownFrame { .. })));
-    assert!(matches!(sim.add_payload(Attachment::LeftHand, Payload::point(-1.0)), Err(SimError::InvalidPayload { .. })));
+    assert!(matches!(
+        sim.add_payload(Attachment::LeftHand, Payload::point(-1.0)),
+        Err(SimError::InvalidPayload { .. })
+    ));
     let mut bad = Payload::point(2.0);
     bad.inertia = nalgebra::Matrix3::from_diagonal(&Vector3::new(1.0, 0.1, 0.1));
     assert!(matches!(sim.add_payload(Attachment::LeftHand, bad), Err(SimError::InvalidPayload { .. })));
     assert_eq!(sim.payload_mass(), 0.0);
-    assert!(matches!(
-        sim.schedule(Event::new(f64::NAN, Action::DeployLegs)),
-        Err(SimError::InvalidEvent { .. })
-    ));
+    assert!(matches!(sim.schedule(Event::new(f64::NAN, Action::DeployLegs)), Err(SimError::InvalidEvent { .. })));
     // A fall is detected with its time, and stepping after it is an error.
     let mut q = vec![0.0; sim.nv()];
     q[LEAN_X] = 0.1;
