@@ -22,11 +22,12 @@ use std::time::Instant;
 use ballbot::config::RealtimeConfig;
 use ballbot::daemon::rt::apply_realtime;
 use ballbot::executive::{ControlStack, Executive, Schedule};
-use ballbot::scenario::stack::{BallbotStack, StackConfig};
-use ballbot::scenario::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig};
 use ballbot_arms::{Arm, TaskSpaceConfig};
-use ballbot_io::{ActuatorCommand, SensorFrame, SimTransport};
+use ballbot_control::stack::{BallbotStack, StackConfig};
+use ballbot_control::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig};
+use ballbot_io::{ActuatorCommand, SensorFrame};
 use ballbot_model::Model;
+use ballbot_sim::SimTransport;
 use ballbot_sim::{Sim, SimConfig, Variant};
 use criterion::{criterion_group, criterion_main, Criterion};
 
@@ -66,8 +67,9 @@ fn recorded() -> (BallbotStack, Vec<SensorFrame>) {
 #[inline]
 fn tick(stack: &mut BallbotStack, frame: &SensorFrame, t: f64, command: &mut ActuatorCommand) {
     stack.estimate(frame, t);
-    stack.balance(t, command);
-    stack.arms(t, command);
+    let schedule = Schedule::default();
+    stack.balance(t, schedule.period, command);
+    stack.arms(t, schedule.arm_period(), command);
 }
 
 fn bench_tick(c: &mut Criterion) {
@@ -83,14 +85,15 @@ fn bench_tick(c: &mut Criterion) {
         })
     });
     // As the executive schedules it: the arms every second tick (250 Hz).
+    let schedule = Schedule::default();
     let mut k2 = 0usize;
     c.bench_function("tick/taskspace_amortised_arms_at_250_hz", |b| {
         b.iter(|| {
             let f = &frames[k2 % frames.len()];
             stack.estimate(black_box(f), f.t);
-            stack.balance(f.t, &mut command);
+            stack.balance(f.t, schedule.period, &mut command);
             if k2 % 2 == 0 {
-                stack.arms(f.t, &mut command);
+                stack.arms(f.t, schedule.arm_period(), &mut command);
             }
             k2 += 1;
             black_box(command.arm[0]);

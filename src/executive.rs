@@ -6,16 +6,7 @@
 use ballbot_io::{ActuatorCommand, DriverLinks, LinkStats, SensorFrame, Transport, TransportError};
 use thiserror::Error;
 
-/// The controllers the executive schedules. Each call is one pure step: no clocks, I/O or
-/// allocation.
-pub trait ControlStack {
-    /// Update the estimates from this tick's sensor frame.
-    fn estimate(&mut self, frame: &SensorFrame, t: f64);
-    /// Balancing (drive, yaw) at the base rate: writes `drive` and `yaw`.
-    fn balance(&mut self, t: f64, command: &mut ActuatorCommand);
-    /// The arms at the arm rate: writes `arm` (held between arm ticks).
-    fn arms(&mut self, t: f64, command: &mut ActuatorCommand);
-}
+pub use ballbot_control::ControlStack;
 
 /// The supervise stage of a tick ([`Executive::step_supervised`]): judges each sensor frame
 /// before the controllers see it and each command before it is written.
@@ -35,6 +26,13 @@ pub struct Schedule {
     pub period: f64,
     /// The arm loop runs every `arm_divider` base ticks (2: 250 Hz).
     pub arm_divider: u64,
+}
+
+impl Schedule {
+    /// Period of the arm loop (s): `arm_divider` base periods.
+    pub fn arm_period(&self) -> f64 {
+        self.arm_divider as f64 * self.period
+    }
 }
 
 impl Default for Schedule {
@@ -132,10 +130,10 @@ impl<T: Transport, C: ControlStack> Executive<T, C> {
         let frame = self.transport.read()?;
         check_frame(&frame, self.tick)?;
         self.stack.estimate(&frame, t);
-        self.stack.balance(t, &mut self.command);
+        self.stack.balance(t, self.schedule.period, &mut self.command);
         let arms_ran = self.tick % self.schedule.arm_divider == 0;
         if arms_ran {
-            self.stack.arms(t, &mut self.command);
+            self.stack.arms(t, self.schedule.arm_period(), &mut self.command);
         }
         if !self.command.is_finite() {
             return Err(ExecError::BadCommand { tick: self.tick });
@@ -164,10 +162,10 @@ impl<T: Transport, C: ControlStack> Executive<T, C> {
         if let (true, Some(frame)) = (fresh, read) {
             self.last_frame = frame;
             self.stack.estimate(&frame, t);
-            self.stack.balance(t, &mut self.command);
+            self.stack.balance(t, self.schedule.period, &mut self.command);
             arms_ran = self.tick.is_multiple_of(self.schedule.arm_divider);
             if arms_ran {
-                self.stack.arms(t, &mut self.command);
+                self.stack.arms(t, self.schedule.arm_period(), &mut self.command);
             }
         }
         let received = read.is_some();

@@ -8,7 +8,7 @@ use ballbot::daemon::core::{CommandError, Core, EeTarget, Record, TickInputs};
 use ballbot::daemon::sim_core;
 use ballbot::supervisor::{Mode, Request};
 use ballbot_arms::Arm;
-use ballbot_io::SimTransport;
+use ballbot_sim::SimTransport;
 
 const PERIOD: f64 = 0.002;
 

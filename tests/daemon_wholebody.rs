@@ -13,7 +13,7 @@ use ballbot::daemon::run::{run, LoopOptions};
 use ballbot::daemon::sim_core;
 use ballbot::daemon::wholebody::Phase;
 use ballbot::supervisor::{Cause, EventKind, Fault, Mode, Request};
-use ballbot_io::SimTransport;
+use ballbot_sim::SimTransport;
 
 const PERIOD: f64 = 0.002;
 
@@ -210,8 +210,8 @@ fn failed_mpc_steps_keep_the_last_plan_and_fall_back_to_station_keeping() {
     let _machine = shared();
     use ballbot::daemon::wholebody::WholeBodyRun;
     use ballbot::executive::Supervise;
-    use ballbot::scenario::stack::{BallbotStack, StackConfig};
     use ballbot::supervisor::{Limits, Supervisor};
+    use ballbot_control::stack::{BallbotStack, StackConfig};
     use ballbot_io::{ActuatorCommand, DriverLinks, LinkStats, SensorFrame};
     use ballbot_sim::Variant;
 

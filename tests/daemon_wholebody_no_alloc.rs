@@ -28,7 +28,7 @@ fn the_control_thread_allocates_nothing_while_the_mpc_thread_plans() {
     let mut clock = MonotonicClock::start();
     let period_ns = 2_000_000;
     let mut deadline = clock.now_ns();
-    let mut tick = |k: u64, core: &mut ballbot::daemon::core::Core<ballbot_io::SimTransport>| {
+    let mut tick = |k: u64, core: &mut ballbot::daemon::core::Core<ballbot_sim::SimTransport>| {
         clock.sleep_until(deadline);
         deadline += period_ns;
         let inputs = if k == 0 {

@@ -4,7 +4,8 @@
 use ballbot::config::Config;
 use ballbot::daemon::core::{CommandError, Core, Record, Target, TickInputs};
 use ballbot::supervisor::{Cause, EventKind, Fault, Mode, Request};
-use ballbot_io::{ActuatorCommand, DriverLinks, LinkStats, SensorFrame, SimTransport, Transport, TransportError};
+use ballbot_io::{ActuatorCommand, DriverLinks, LinkStats, SensorFrame, Transport, TransportError};
+use ballbot_sim::SimTransport;
 use ballbot_sim::{Sim, SimConfig, Variant};
 
 const PERIOD: f64 = 0.002;

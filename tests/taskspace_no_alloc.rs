@@ -3,11 +3,12 @@
 //! balance, both arms every tick) on sensor frames recorded from a closed-loop run.
 
 use ballbot::executive::{ControlStack, Executive, Schedule};
-use ballbot::scenario::stack::{BallbotStack, StackConfig};
-use ballbot::scenario::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig};
 use ballbot_arms::{Arm, TaskSpaceConfig};
-use ballbot_io::{ActuatorCommand, SimTransport};
+use ballbot_control::stack::{BallbotStack, StackConfig};
+use ballbot_control::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig};
+use ballbot_io::ActuatorCommand;
 use ballbot_model::Model;
+use ballbot_sim::SimTransport;
 use ballbot_sim::{Sim, SimConfig, Variant};
 
 #[global_allocator]
@@ -44,8 +45,8 @@ fn the_task_space_tick_does_not_allocate() {
     let before = ballbot_testkit::allocations();
     for f in &frames {
         stack.estimate(f, f.t);
-        stack.balance(f.t, &mut command);
-        stack.arms(f.t, &mut command);
+        stack.balance(f.t, Schedule::default().period, &mut command);
+        stack.arms(f.t, Schedule::default().arm_period(), &mut command);
     }
     let after = ballbot_testkit::allocations();
     assert!(command.is_finite());

@@ -19,7 +19,8 @@ use ballbot::config::{Config, DEFAULT_TOML};
 use ballbot::daemon::core::variant;
 use ballbot::daemon::rt::{Clock, MonotonicClock};
 use ballbot_io::udp::{encode_sensors, open, ChannelSet, DriverSpec, Kind, MAX_DATAGRAM};
-use ballbot_io::{ActuatorCommand, LegCommand, SimTransport, Transport, TransportError};
+use ballbot_io::{ActuatorCommand, LegCommand, Transport, TransportError};
+use ballbot_sim::SimTransport;
 use ballbot_sim::{Sim, SimConfig};
 use clap::Parser;
 

@@ -11,9 +11,9 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 use crate::config::Config;
 use crate::executive::{ExecError, Executive, Schedule};
-use crate::scenario::stack::{BallbotStack, StackConfig, StackError};
-use crate::scenario::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig};
 use crate::supervisor::{Event, EventKind, Fault, Limits, Mode, Request, Supervisor, MAX_EVENTS};
+use ballbot_control::stack::{BallbotStack, StackConfig, StackError};
+use ballbot_control::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig};
 
 use super::wholebody::{HandOff, WholeBodyError, WholeBodyRun};
 

@@ -11,7 +11,7 @@ pub mod run;
 pub mod schema;
 pub mod wholebody;
 
-use ballbot_io::SimTransport;
+use ballbot_sim::SimTransport;
 use ballbot_sim::{Sim, SimConfig};
 
 use self::core::{variant, Core, CoreError};

@@ -22,9 +22,9 @@ use thiserror::Error;
 use super::rt::leave_realtime;
 use crate::config::Config;
 use crate::scenario::params::Params;
-use crate::scenario::stack::BallbotStack;
 use crate::scenario::wholebody::{along, specs, task, virtual_lean, Experiment};
 use crate::supervisor::{Mode, MpcOutcome, Supervisor};
+use ballbot_control::stack::BallbotStack;
 
 /// Knots a hand-off holds: the start state and the horizon.
 pub const MAX_KNOTS: usize = MAX_HORIZON + 1;

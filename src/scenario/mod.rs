@@ -11,10 +11,9 @@ pub mod params;
 pub mod plot;
 pub mod record;
 mod runner;
-pub mod stack;
-pub mod taskspace;
 pub mod wholebody;
 
+pub use ballbot_control::{stack, taskspace};
 pub use catalog::{find, Definition, CATALOG};
 pub use metrics::{Metric, Metrics};
 pub use params::{ParamError, Params, Spec, Value};

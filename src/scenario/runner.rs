@@ -4,7 +4,8 @@
 
 use std::path::PathBuf;
 
-use ballbot_io::{LogError, McapLog, SimTransport, TransportError};
+use ballbot_io::{LogError, McapLog, TransportError};
+use ballbot_sim::SimTransport;
 use ballbot_sim::{Sim, SimError};
 use thiserror::Error;
 

@@ -5,8 +5,9 @@
 //! with its arms raised, so that every part of the tick does its full work.
 
 use ballbot::executive::{Executive, Schedule};
-use ballbot::scenario::stack::{BallbotStack, PayloadSensing, StackConfig};
-use ballbot_io::{ActuatorCommand, SensorFrame, SimTransport, Transport, TransportError, MAX_ARM};
+use ballbot_control::stack::{BallbotStack, PayloadSensing, StackConfig};
+use ballbot_io::{ActuatorCommand, SensorFrame, Transport, TransportError, MAX_ARM};
+use ballbot_sim::SimTransport;
 use ballbot_sim::{Attachment, Payload, Sim, SimConfig, Variant};
 
 /// Replays recorded sensor frames in a loop; commands are accepted and dropped.

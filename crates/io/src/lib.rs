@@ -1,17 +1,15 @@
 //! Input/output of the controller: the [`Transport`] between the executive and the robot
-//! (the motor drivers or the simulator, which the executive cannot tell apart), and the
+//! (the motor drivers, or the simulator, which implements it in `ballbot-sim`: the executive cannot tell them apart), and the
 //! message types that cross it, the UDP driver protocol (`PROTOCOL.md`) and the MCAP log.
 
 mod frames;
 mod mcap_log;
 mod messages;
 pub mod services;
-mod sim_transport;
 pub mod udp;
 
 pub use mcap_log::{Channel, LogError, McapLog};
 pub use messages::{ActuatorCommand, LegCommand, SensorFrame, MAX_ARM};
-pub use sim_transport::SimTransport;
 pub use udp::UdpTransport;
 
 use thiserror::Error;

@@ -2,7 +2,7 @@
 //! cross process boundaries unchanged.
 
 /// Arm joints on the robot (two 7-DOF arms; the 2-DOF robot uses the first entries).
-pub use ballbot_sim::plant::MAX_ARM;
+pub use ballbot_model::ballbot::MAX_ARM;
 
 /// One reading of every sensor.
 #[repr(C)]

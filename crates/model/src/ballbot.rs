@@ -24,6 +24,43 @@ pub const MAX_NV: usize = NB + MAX_ARM;
 /// URDF joint names of the base coordinates, in coordinate order.
 pub const BASE_JOINTS: [&str; NB] = ["ball_x", "ball_y", "lean_x", "lean_y", "yaw"];
 
+/// Which robot: the ballbot with two 7-DOF arms (ch. 4-6) or with two 2-DOF arms (ch. 3).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Variant {
+    SevenDof,
+    TwoDof,
+}
+
+impl Variant {
+    /// The URDF shipped in `robots/`.
+    pub fn urdf(&self) -> &'static str {
+        match self {
+            Variant::SevenDof => include_str!("../../../robots/cmu_ballbot_7dof.urdf"),
+            Variant::TwoDof => include_str!("../../../robots/cmu_ballbot_2dof.urdf"),
+        }
+    }
+    pub fn name(&self) -> &'static str {
+        match self {
+            Variant::SevenDof => "7dof",
+            Variant::TwoDof => "2dof",
+        }
+    }
+    pub fn parse(s: &str) -> Option<Variant> {
+        match s {
+            "7dof" => Some(Variant::SevenDof),
+            "2dof" => Some(Variant::TwoDof),
+            _ => None,
+        }
+    }
+    /// Joints per arm.
+    pub fn arm_dof(&self) -> usize {
+        match self {
+            Variant::SevenDof => 7,
+            Variant::TwoDof => 2,
+        }
+    }
+}
+
 /// The first base joint that is missing or not at its coordinate, with that coordinate.
 pub fn base_mismatch(model: &Model) -> Option<(&'static str, usize)> {
     BASE_JOINTS
@@ -94,10 +131,8 @@ mod tests {
 
     #[test]
     fn forearm_points_of_the_shipped_robots() {
-        let seven = Model::from_urdf_str(include_str!("../../../robots/cmu_ballbot_7dof.urdf"))
-            .unwrap_or_else(|e| panic!("{e}"));
-        let two = Model::from_urdf_str(include_str!("../../../robots/cmu_ballbot_2dof.urdf"))
-            .unwrap_or_else(|e| panic!("{e}"));
+        let seven = Model::from_urdf_str(Variant::SevenDof.urdf()).unwrap_or_else(|e| panic!("{e}"));
+        let two = Model::from_urdf_str(Variant::TwoDof.urdf()).unwrap_or_else(|e| panic!("{e}"));
         for (model, arm_length) in [(&seven, 0.3535), (&two, 0.56)] {
             let mut data = Data::new(model);
             model.forward_kinematics(&mut data, &vec![0.0; model.nv()]).unwrap_or_else(|e| panic!("{e}"));

@@ -13,6 +13,7 @@ pub mod plant;
 mod scenario;
 pub mod sensors;
 mod sim;
+mod sim_transport;
 
 pub use error::SimError;
 pub use events::{Action, Event};
@@ -21,3 +22,4 @@ pub use plant::{Plant, Variant};
 pub use scenario::Scenario;
 pub use sensors::{SensorConfig, Sensors};
 pub use sim::{ActuatorConfig, Integrator, Sim, SimConfig, SimState, MAX_NU};
+pub use sim_transport::SimTransport;

@@ -8,44 +8,7 @@ use nalgebra::{DVector, Vector3};
 use crate::error::SimError;
 
 /// Coordinates of the ballbot (SPEC.md §3).
-pub use ballbot_model::ballbot::{ARM0, BALL_X, BALL_Y, LEAN_X, LEAN_Y, MAX_ARM, MAX_NV, NB, YAW};
-
-/// Which robot: the ballbot with two 7-DOF arms (ch. 4-6) or with two 2-DOF arms (ch. 3).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Variant {
-    SevenDof,
-    TwoDof,
-}
-
-impl Variant {
-    /// The URDF shipped in `robots/`.
-    pub fn urdf(&self) -> &'static str {
-        match self {
-            Variant::SevenDof => include_str!("../../../robots/cmu_ballbot_7dof.urdf"),
-            Variant::TwoDof => include_str!("../../../robots/cmu_ballbot_2dof.urdf"),
-        }
-    }
-    pub fn name(&self) -> &'static str {
-        match self {
-            Variant::SevenDof => "7dof",
-            Variant::TwoDof => "2dof",
-        }
-    }
-    pub fn parse(s: &str) -> Option<Variant> {
-        match s {
-            "7dof" => Some(Variant::SevenDof),
-            "2dof" => Some(Variant::TwoDof),
-            _ => None,
-        }
-    }
-    /// Joints per arm.
-    pub fn arm_dof(&self) -> usize {
-        match self {
-            Variant::SevenDof => 7,
-            Variant::TwoDof => 2,
-        }
-    }
-}
+pub use ballbot_model::ballbot::{Variant, ARM0, BALL_X, BALL_Y, LEAN_X, LEAN_Y, MAX_ARM, MAX_NV, NB, YAW};
 
 /// The rigid-body model of the ballbot with its rolling ball, and workspaces for its dynamics.
 #[derive(Clone, Debug)]

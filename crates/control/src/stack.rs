@@ -8,14 +8,14 @@ use ballbot_balance::{
     BallbotParams, ComLean, DesignSpec, FlatPlan, OdometryConfig, OdometryInput,
 };
 use ballbot_io::{ActuatorCommand, SensorFrame, MAX_ARM};
+use ballbot_model::ballbot::Variant;
 use ballbot_model::ballbot::{forearm_point, Arm, MAX_NV, NB};
 use ballbot_model::{Data, FrameId, Model, ModelError};
-use ballbot_sim::Variant;
 use nalgebra::Vector3;
 use thiserror::Error;
 
-use super::taskspace::TaskSpaceArms;
-use crate::executive::ControlStack;
+use crate::taskspace::TaskSpaceArms;
+use crate::ControlStack;
 
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum StackError {
@@ -534,7 +534,7 @@ impl ControlStack for BallbotStack {
         }
     }
 
-    fn balance(&mut self, _t: f64, command: &mut ActuatorCommand) {
+    fn balance(&mut self, _t: f64, _period: f64, command: &mut ActuatorCommand) {
         let eq = if self.config.com_compensation { self.com } else { [0.0; 2] };
         let lean_rate = [self.rate[0], self.rate[1]];
         let ball = self.odometry.step(&OdometryInput {
@@ -570,10 +570,9 @@ impl ControlStack for BallbotStack {
         }
     }
 
-    fn arms(&mut self, t: f64, command: &mut ActuatorCommand) {
+    fn arms(&mut self, t: f64, period: f64, command: &mut ActuatorCommand) {
         let g = &self.gravity;
-        // The arm loop runs every second tick.
-        let dt = 2.0 * self.dt;
+        let dt = period;
         let ti = self.config.arm_integral_time;
         for i in 0..self.n_arm.min(MAX_ARM) {
             let e = self.refs.arm_q[i] - self.q[NB + i];

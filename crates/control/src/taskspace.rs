@@ -116,7 +116,7 @@ fn arm_of(k: usize) -> Arm {
 }
 
 /// The shoulder frame of an arm (the J2 axis point, Table 4.2 "shoulder").
-pub(super) fn shoulder_frame(arm: Arm) -> &'static str {
+pub fn shoulder_frame(arm: Arm) -> &'static str {
     match arm {
         Arm::Left => "left_link2",
         Arm::Right => "right_link2",
@@ -150,11 +150,11 @@ pub fn effort(model: &Model, arm: Arm) -> SVector<f64, ARM_DOF> {
 }
 
 impl TaskSpaceArms {
-    pub fn new(model: Model, config: TaskSpaceArmsConfig) -> Result<TaskSpaceArms, super::stack::StackError> {
-        let plan = |e: ArmsError| super::stack::StackError::Plan { reason: e.to_string() };
-        let est = |e: ballbot_estimation::EstimationError| super::stack::StackError::Plan { reason: e.to_string() };
+    pub fn new(model: Model, config: TaskSpaceArmsConfig) -> Result<TaskSpaceArms, crate::stack::StackError> {
+        let plan = |e: ArmsError| crate::stack::StackError::Plan { reason: e.to_string() };
+        let est = |e: ballbot_estimation::EstimationError| crate::stack::StackError::Plan { reason: e.to_string() };
         if !(0.0..1.0).contains(&config.torque_feedback) {
-            return Err(super::stack::StackError::Plan {
+            return Err(crate::stack::StackError::Plan {
                 reason: format!("torque_feedback {} must be in [0, 1)", config.torque_feedback),
             });
         }
@@ -163,13 +163,13 @@ impl TaskSpaceArms {
             if !(config.torque_integral >= 0.0
                 && config.torque_integral * arm_period < 2.0 * (1.0 - config.torque_feedback))
             {
-                return Err(super::stack::StackError::Plan {
+                return Err(crate::stack::StackError::Plan {
                     reason: format!("torque_integral {} 1/s must be >= 0 and below 2 (1 - K_t) / T = {} 1/s for the sampled torque loop", config.torque_integral, 2.0 * (1.0 - config.torque_feedback) / arm_period),
                 });
             }
         }
         if model.nv() != MAX_NV {
-            return Err(super::stack::StackError::Plan {
+            return Err(crate::stack::StackError::Plan {
                 reason: format!(
                     "task-space control needs the 19-DOF ballbot, the model has {} coordinates",
                     model.nv()
@@ -505,7 +505,8 @@ mod tests {
 
     #[test]
     fn the_torque_loop_gains_are_validated() {
-        let model = Model::from_urdf_str(ballbot_sim::Variant::SevenDof.urdf()).unwrap_or_else(|e| panic!("{e}"));
+        let model =
+            Model::from_urdf_str(ballbot_model::ballbot::Variant::SevenDof.urdf()).unwrap_or_else(|e| panic!("{e}"));
         let mut c = TaskSpaceArmsConfig::new(0.002);
         // The torque loop runs at the controllers' period: 250 Hz, as the arm loop.
         let controller = |arm: Arm, dt: f64| {

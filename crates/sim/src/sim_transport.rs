@@ -1,10 +1,10 @@
 //! The in-process simulator behind the `Transport` trait: each `write` holds the command for
 //! one control period and advances the simulator by as many steps as the period spans.
 
-use ballbot_sim::{Sim, SimError, MAX_NU};
+use ballbot_io::{ActuatorCommand, LegCommand, SensorFrame, Transport, TransportError, MAX_ARM};
 
-use crate::messages::{ActuatorCommand, LegCommand, SensorFrame, MAX_ARM};
-use crate::{Transport, TransportError};
+use crate::error::SimError;
+use crate::sim::{Sim, MAX_NU};
 
 pub struct SimTransport {
     sim: Sim,
