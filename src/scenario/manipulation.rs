@@ -8,7 +8,7 @@ use ballbot_arms::admittance::{Admittance, AdmittanceConfig};
 use ballbot_arms::{first_coordinate, Arm, ObjectFrame, Pose, PoseSample, PoseSpline, TaskSpaceConfig};
 use ballbot_model::ballbot::MAX_NV;
 use ballbot_model::{Data, FrameId, Model};
-use ballbot_sim::{Attachment, Payload, Sim, Variant};
+use ballbot_sim::{Attachment, BoxContact, FreeObject, Payload, Sim, Variant};
 use nalgebra::{UnitQuaternion, Vector3, Vector6};
 
 use super::catalog::{sim_config, stack_config};
@@ -396,64 +396,12 @@ fn body_push(force: Vector3<f64>, height: f64) -> [f64; 6] {
     [force.x, force.y, force.z, m.x, m.y, m.z]
 }
 
-/// A free object resting on the right palm (5.5.1, 5.5.2): it stays if the contact force it
-/// needs, `f = m (a - g)` with `a` the palm's acceleration, lies inside the friction cone
-/// (`|f_t| <= mu f_n`) and inside the tipping limit (`|f_t| <= (r / h) f_n`, base radius `r`,
-/// centre of mass height `h`); `f_n` along the palm normal (the hand axis that pointed up at
-/// the start). The palm acceleration is the difference of the true hand velocity low-passed
-/// over `tau` (the free object does not feel contact chatter faster than that).
-#[derive(Clone, Copy, Debug)]
-struct FreeObject {
-    limit: f64,
-    normal_in_hand: Vector3<f64>,
-    last_velocity: Option<Vector3<f64>>,
-    accel: Vector3<f64>,
-    tau: f64,
-    ratio_max: f64,
-    tilt_max: f64,
-}
-
-impl FreeObject {
-    fn new(mu: f64, radius: f64, height: f64, hand: &Pose) -> FreeObject {
-        // The hand axis closest to the world's up.
-        let axes = [Vector3::x(), Vector3::y(), Vector3::z(), -Vector3::x(), -Vector3::y(), -Vector3::z()];
-        let normal_in_hand = axes
-            .iter()
-            .copied()
-            .max_by(|a, b| (hand.orientation * a).z.total_cmp(&(hand.orientation * b).z))
-            .unwrap_or(Vector3::z());
-        FreeObject {
-            limit: mu.min(radius / height),
-            normal_in_hand,
-            last_velocity: None,
-            accel: Vector3::zeros(),
-            tau: 0.02,
-            ratio_max: 0.0,
-            tilt_max: 0.0,
-        }
-    }
-
-    fn add(&mut self, hand: &Pose, velocity: &Vector3<f64>, dt: f64) {
-        if let Some(v0) = self.last_velocity {
-            let raw = (velocity - v0) / dt;
-            self.accel += (raw - self.accel) * (dt / (self.tau + dt));
-        }
-        self.last_velocity = Some(*velocity);
-        let f = self.accel - Vector3::new(0.0, 0.0, -9.81);
-        let n = hand.orientation * self.normal_in_hand;
-        let fn_ = f.dot(&n);
-        let ft = (f - n * fn_).norm();
-        let ratio = if fn_ > 0.0 { ft / fn_ } else { f64::INFINITY };
-        self.ratio_max = self.ratio_max.max(ratio);
-        self.tilt_max = self.tilt_max.max(ft.atan2(fn_));
-    }
-
-    fn report(&self, m: &mut Metrics, prefix: &str) {
-        m.insert(format!("{prefix}_force_ratio_max"), Metric::Number(self.ratio_max));
-        m.insert(format!("{prefix}_force_ratio_limit"), Metric::Number(self.limit));
-        m.insert(format!("{prefix}_tilt_max_deg"), Metric::Number(self.tilt_max.to_degrees()));
-        m.insert(format!("{prefix}_stayed"), Metric::Flag(self.ratio_max <= self.limit));
-    }
+/// What a free object on the palm reports: whether it stayed, and how close it came.
+fn report_object(o: &FreeObject, m: &mut Metrics, prefix: &str) {
+    m.insert(format!("{prefix}_force_ratio_max"), Metric::Number(o.force_ratio_max()));
+    m.insert(format!("{prefix}_force_ratio_limit"), Metric::Number(o.force_ratio_limit()));
+    m.insert(format!("{prefix}_tilt_max_deg"), Metric::Number(o.tilt_max().to_degrees()));
+    m.insert(format!("{prefix}_stayed"), Metric::Flag(o.stayed()));
 }
 
 #[derive(Clone, Copy, PartialEq)]
@@ -714,7 +662,7 @@ impl Script for HoldScript {
                 self.targets = Some(x);
                 let (mu, r, h) = self.object_spec;
                 if self.shape != HoldShape::PostureUnderPush {
-                    self.object = Some(FreeObject::new(mu, r, h, &actual[1]));
+                    self.object = Some(FreeObject::new(sim, mu, r, h, &actual[1].orientation)?);
                 }
                 x
             }
@@ -753,7 +701,7 @@ impl Script for HoldScript {
             }
         }
         if let Some(o) = self.object.as_mut() {
-            o.add(&actual[1], &velocity[1], DT);
+            o.step(&actual[1].orientation, &velocity[1], DT);
         }
         Ok(())
     }
@@ -784,7 +732,7 @@ impl Script for HoldScript {
             m.insert("ee_rot_error_final_rad".into(), Metric::Number(y.rot_final));
         }
         if let Some(o) = &self.object {
-            o.report(m, if self.shape == HoldShape::CupCircle { "cup" } else { "glass" });
+            report_object(o, m, if self.shape == HoldShape::CupCircle { "cup" } else { "glass" });
         }
         if self.circle.is_some() {
             m.insert("circle_radius_error_max_m".into(), Metric::Number(self.radius_error_max));
@@ -854,7 +802,7 @@ pub(super) fn box_pick(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioE
     let (sim, stack) = robot(p, &q, false, configs, PayloadSensing::HandWrench, WrenchSource::FloatingBase)?;
     let script = BoxPick {
         truth: Truth::new(&sim)?,
-        contact: BoxContact::new(p),
+        contact: box_contact(p)?,
         clearance: p.real("clearance_m"),
         squeeze: p.real("squeeze_m"),
         lift: p.real("lift_m"),
@@ -886,7 +834,7 @@ impl Script for BoxPick {
                     arms.reference(Arm::Right, t).map_or(actual[1], |x| x.pose),
                 );
                 let f = ObjectFrame::from_hands(&l, &r);
-                self.contact.width = f.separation - 2.0 * self.clearance;
+                self.contact.set_width(f.separation - 2.0 * self.clearance);
                 self.start_z = f.pose.position.z;
                 self.frame = Some(f);
                 let (hl, hr) = f.hands();
@@ -901,7 +849,7 @@ impl Script for BoxPick {
             arms.set_target(Arm::Right, t, hr, Some(d)).map_err(plan_err)
         };
         if (t - SQUEEZE_AT).abs() < 0.5 * DT {
-            let f = ObjectFrame { separation: self.contact.width - self.squeeze, ..frame };
+            let f = ObjectFrame { separation: self.contact.width() - self.squeeze, ..frame };
             self.frame = Some(f);
             plan(arms, f, 1.5)?;
         }
@@ -912,7 +860,13 @@ impl Script for BoxPick {
             plan(arms, f, self.lift_s)?;
         }
         // The box's sides on the hands.
-        self.contact.step(t, GRASP_AT, sim, &actual, &frame)?;
+        self.contact.step(
+            sim,
+            actual.map(|h| h.position),
+            &(frame.pose.orientation * Vector3::y()),
+            t >= GRASP_AT,
+            DT,
+        )?;
         if self.contact.held() {
             let y = frame.pose.orientation * Vector3::y();
             let mid = 0.5 * (actual[0].position + actual[1].position);
@@ -947,7 +901,7 @@ impl Script for BoxPick {
         };
         e.report(m);
         m.insert("box_lift_m".into(), Metric::Number(self.lift_achieved));
-        self.contact.report(m);
+        report_box(&self.contact, m);
         m.insert("squeeze_force_estimated_n".into(), Metric::Number(self.squeeze_estimated));
     }
 }
@@ -1141,84 +1095,19 @@ struct BoxPickLegs {
     ticks: u64,
 }
 
-/// The box between the hands: its sides push each hand out with `k (w - s)` along the
-/// object's y axis when the hands' separation `s` is below the width `w`; it is lifted with
-/// the hands (a payload split between them) once friction can carry it, `2 mu f_n >= m g`.
-struct BoxContact {
-    mass: f64,
-    stiffness: f64,
-    mu: f64,
-    width: f64,
-    grasped: bool,
-    dropped: bool,
-    squeeze_max: f64,
-    squeeze_min_lifted: f64,
+/// The box of the scenario's parameters (`box_kg`, `contact_stiffness`, `mu`); its width is
+/// set when the hands are placed.
+fn box_contact(p: &Params) -> Result<BoxContact, ScenarioError> {
+    Ok(BoxContact::new(p.real("box_kg"), p.real("contact_stiffness"), p.real("mu"))?)
 }
 
-impl BoxContact {
-    /// The box of the scenario's parameters (`box_kg`, `contact_stiffness`, `mu`); its width is
-    /// set when the hands are placed.
-    fn new(p: &Params) -> BoxContact {
-        BoxContact {
-            mass: p.real("box_kg"),
-            stiffness: p.real("contact_stiffness"),
-            mu: p.real("mu"),
-            width: 0.0,
-            grasped: false,
-            dropped: false,
-            squeeze_max: 0.0,
-            squeeze_min_lifted: f64::INFINITY,
-        }
-    }
-
-    fn report(&self, m: &mut Metrics) {
-        m.insert("box_width_m".into(), Metric::Number(self.width));
-        m.insert("box_held".into(), Metric::Flag(self.held()));
-        m.insert("squeeze_force_max_n".into(), Metric::Number(self.squeeze_max));
-        m.insert(
-            "squeeze_force_min_lifted_n".into(),
-            Metric::Number(if self.squeeze_min_lifted.is_finite() { self.squeeze_min_lifted } else { 0.0 }),
-        );
-        m.insert("mass_true_kg".into(), Metric::Number(self.mass));
-    }
-
-    /// Push the hands with the box's sides; grasp (from `grasp_at`) or drop it. Returns the
-    /// normal force (N).
-    fn step(
-        &mut self,
-        t: f64,
-        grasp_at: f64,
-        sim: &mut Sim,
-        hands: &[Pose; 2],
-        frame: &ObjectFrame,
-    ) -> Result<f64, ScenarioError> {
-        let y = frame.pose.orientation * Vector3::y();
-        let separation = (hands[0].position - hands[1].position).dot(&y);
-        let normal = (self.stiffness * (self.width - separation)).max(0.0);
-        if normal > 0.0 {
-            let f = y * normal;
-            sim.push("ee_left", [f.x, f.y, f.z, 0.0, 0.0, 0.0], DT)?;
-            sim.push("ee_right", [-f.x, -f.y, -f.z, 0.0, 0.0, 0.0], DT)?;
-        }
-        self.squeeze_max = self.squeeze_max.max(normal);
-        let carried = 2.0 * self.mu * normal >= self.mass * 9.81;
-        if !self.grasped && t >= grasp_at && carried && self.mass > 0.0 {
-            sim.add_payload(Attachment::BothHands, Payload::point(self.mass))?;
-            self.grasped = true;
-        }
-        if self.grasped && !self.dropped {
-            self.squeeze_min_lifted = self.squeeze_min_lifted.min(normal);
-            if !carried {
-                sim.remove_payload(Attachment::BothHands)?;
-                self.dropped = true;
-            }
-        }
-        Ok(normal)
-    }
-
-    fn held(&self) -> bool {
-        self.grasped && !self.dropped
-    }
+/// What the box reports: held or not, its squeeze, its mass.
+fn report_box(b: &BoxContact, m: &mut Metrics) {
+    m.insert("box_width_m".into(), Metric::Number(b.width()));
+    m.insert("box_held".into(), Metric::Flag(b.held()));
+    m.insert("squeeze_force_max_n".into(), Metric::Number(b.squeeze_max()));
+    m.insert("squeeze_force_min_lifted_n".into(), Metric::Number(b.squeeze_min_lifted().unwrap_or(0.0)));
+    m.insert("mass_true_kg".into(), Metric::Number(b.mass()));
 }
 
 pub(super) fn box_pick_legs(p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
@@ -1259,7 +1148,7 @@ pub(super) fn box_pick_legs(p: &Params) -> Result<(Setup, Box<dyn Script>), Scen
         config,
         arms: None,
         truth: Truth::new(&sim)?,
-        contact: BoxContact::new(p),
+        contact: box_contact(p)?,
         frame: None,
         clearance: p.real("clearance_m"),
         squeeze: p.real("squeeze_m"),
@@ -1309,7 +1198,7 @@ impl Script for BoxPickLegs {
             // hands there; the box fills the gap but the clearance on each side.
             let kin = self.kinematics(&q_ref)?;
             let frame = ObjectFrame::from_hands(&kin[0].1, &kin[1].1);
-            self.contact.width = frame.separation - 2.0 * self.clearance;
+            self.contact.set_width(frame.separation - 2.0 * self.clearance);
             self.start_z = frame.pose.position.z;
             self.frame = Some(frame);
             let make = |k: usize| -> Result<AdmittanceArm, ScenarioError> {
@@ -1324,7 +1213,7 @@ impl Script for BoxPickLegs {
         let frame = self.frame.unwrap_or_else(|| ObjectFrame::from_hands(&actual[0], &actual[1]));
         let mut replan = None;
         if (t - LEGS_SQUEEZE_AT).abs() < 0.5 * DT {
-            replan = Some((ObjectFrame { separation: self.contact.width - self.squeeze, ..frame }, 1.5));
+            replan = Some((ObjectFrame { separation: self.contact.width() - self.squeeze, ..frame }, 1.5));
         }
         if (t - LEGS_LIFT_AT).abs() < 0.5 * DT && self.contact.held() {
             let mut f = frame;
@@ -1359,7 +1248,13 @@ impl Script for BoxPickLegs {
             }
         }
         let frame = self.frame.unwrap_or(frame);
-        self.contact.step(t, LEGS_GRASP_AT, sim, &actual, &frame)?;
+        self.contact.step(
+            sim,
+            actual.map(|h| h.position),
+            &(frame.pose.orientation * Vector3::y()),
+            t >= LEGS_GRASP_AT,
+            DT,
+        )?;
         if self.contact.held() {
             self.lift_achieved = 0.5 * (actual[0].position.z + actual[1].position.z) - self.start_z;
         }
@@ -1368,6 +1263,6 @@ impl Script for BoxPickLegs {
 
     fn finish(&self, _rec: &Recorder, m: &mut Metrics) {
         m.insert("box_lift_m".into(), Metric::Number(self.lift_achieved));
-        self.contact.report(m);
+        report_box(&self.contact, m);
     }
 }

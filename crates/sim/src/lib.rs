@@ -2,15 +2,14 @@
 //! without slip, body lean and yaw and both arms (`plant`), actuators with limits, current-loop
 //! lag and friction (`actuators`), sensors with seeded noise, bias, quantisation and latency
 //! (`sensors`), payloads (`payload`), pushes, legs and events scripted in time (`events`),
-//! fall detection, and the `Scenario` that later crates fill with controllers. The physics is
-//! derived in `DERIVATION.md`.
+//! fall detection, and props with their contact physics (`props`). The physics is derived in `DERIVATION.md`.
 
 pub mod actuators;
 mod error;
 pub mod events;
 pub mod payload;
 pub mod plant;
-mod scenario;
+pub mod props;
 pub mod sensors;
 mod sim;
 
@@ -18,6 +17,6 @@ pub use error::SimError;
 pub use events::{Action, Event};
 pub use payload::{Attachment, Payload};
 pub use plant::{Plant, Variant};
-pub use scenario::Scenario;
+pub use props::{BoxContact, FreeObject};
 pub use sensors::{SensorConfig, Sensors};
 pub use sim::{ActuatorConfig, Integrator, Sim, SimConfig, SimState, MAX_NU};
