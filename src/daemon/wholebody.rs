@@ -15,15 +15,14 @@ use std::time::{Duration, Instant};
 use ballbot_io::{SensorFrame, MAX_ARM};
 use ballbot_model::ballbot::{ARM0, BALL_X, BALL_Y, LEAN_X, LEAN_Y, MAX_NV, NB, YAW};
 use ballbot_model::{Data, Model};
+use ballbot_plan::experiments::{Experiment, Setting};
 use ballbot_plan::mpc::MAX_HORIZON;
-use ballbot_plan::{Mpc, MpcConfig, Plan, PlanError, Planner, Task};
+use ballbot_plan::{along, virtual_lean, Mpc, MpcConfig, Plan, PlanError, Planner, Task};
 use thiserror::Error;
 
 use super::rt::leave_realtime;
 use crate::config::Config;
-use crate::scenario::params::Params;
 use crate::scenario::stack::BallbotStack;
-use crate::scenario::wholebody::{along, specs, task, virtual_lean, Experiment};
 use crate::supervisor::{Mode, MpcOutcome, Supervisor};
 
 /// Knots a hand-off holds: the start state and the horizon.
@@ -98,13 +97,11 @@ pub fn experiment(name: &str) -> Option<Experiment> {
     Experiment::ALL.into_iter().find(|e| e.name() == name)
 }
 
-/// The task of a `plan.task` name: the scenario's task, without payloads (the daemon's robot
-/// carries none it knows of).
+/// The task of a `plan.task` name: the experiment's at the thesis's setting, without payloads
+/// (the daemon's robot carries none it knows of).
 pub fn daemon_task(name: &str) -> Result<Task, WholeBodyError> {
     let e = experiment(name).ok_or_else(|| WholeBodyError::UnknownTask(name.to_owned()))?;
-    let mut p = Params::new(specs(e));
-    p.set("payload_kg", "0").map_err(|err| WholeBodyError::UnknownTask(format!("{name}: {err}")))?;
-    Ok(task(e, &p))
+    Ok(e.task(&Setting { payload_kg: 0.0, ..e.setting() }))
 }
 
 /// The MPC with what a step needs around it: the start state from its own prediction and

@@ -13,7 +13,7 @@ use std::time::Instant;
 use ballbot_model::ballbot::{ARM0, NB};
 use ballbot_model::{Data, Model};
 use ballbot_plan::experiments::Setting;
-use ballbot_plan::{Mpc, MpcConfig, Plan, Planner, Task};
+use ballbot_plan::{along, virtual_lean, Mpc, MpcConfig, Plan, Planner, Task};
 use ballbot_sim::{Attachment, Payload, Sim, Variant};
 use nalgebra::Vector3;
 
@@ -165,25 +165,6 @@ struct WholeBodyScript {
     /// Largest gap at an MPC step between the measured base and the start state the step
     /// used: ball (m) and lean (rad).
     base_gap_max: [f64; 2],
-}
-
-/// The lean of the COM-aligned virtual ballbot at `q`: the COM's angle about the ball centre.
-pub(crate) fn virtual_lean(model: &Model, data: &mut Data, q: &[f64]) -> [f64; 2] {
-    let ball_height = model.joints().first().map(|j| j.placement.trans.z).unwrap_or(0.0);
-    match model.center_of_mass(data, q) {
-        Ok(c) => [(c.x - q[0]).atan2(c.z - ball_height), (c.y - q[1]).atan2(c.z - ball_height)],
-        Err(_) => [0.0; 2],
-    }
-}
-
-/// Value and rate at fractional knot `s` of a per-knot series.
-pub(crate) fn along(series: &[[f64; 2]], s: f64, dt: f64) -> ([f64; 2], [f64; 2]) {
-    let last = series.len().saturating_sub(1);
-    let k = (s.max(0.0).floor() as usize).min(last);
-    let (Some(a), b) = (series.get(k), series.get(k + 1)) else { return ([0.0; 2], [0.0; 2]) };
-    let b = b.unwrap_or(a);
-    let f = (s - k as f64).clamp(0.0, 1.0);
-    ([a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])], [(b[0] - a[0]) / dt, (b[1] - a[1]) / dt])
 }
 
 impl WholeBodyScript {

@@ -7,10 +7,12 @@
 //! - [`sqp`]: Gauss-Newton SQP, clarabel QPs, l1 merit line search, KKT report;
 //! - [`planner`]: the offline plan;
 //! - [`mpc`]: the short-horizon MPC around it (6.3.2);
+//! - [`follow`]: the lean feed-forward of a plan, read along its knots;
 //! - [`experiments`]: the tasks of the experiments of 6.4.
 
 mod error;
 pub mod experiments;
+pub mod follow;
 pub mod mpc;
 pub mod nlp;
 pub mod planner;
@@ -18,6 +20,7 @@ pub mod sqp;
 pub mod task;
 
 pub use error::PlanError;
+pub use follow::{along, virtual_lean};
 pub use mpc::{Mpc, MpcConfig, MpcStep};
 pub use planner::{model_with_payloads, KnotState, Plan, Planner};
 pub use task::{EeTarget, Limits, Targets, Task, Weights};
