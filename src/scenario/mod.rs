@@ -3,20 +3,27 @@
 //! Each scenario declares typed parameters (every one an override), scripts its references
 //! and disturbances in time, and reports JSON metrics; it can write an MCAP log of every tick
 //! and a PNG laid out as the thesis figures.
+//!
+//! The modules form a DAG: the [`registry`] of scenarios on top; the [`runner`] over it; the
+//! experiments (`experiments/`, one per experiment or thesis section) under the registry,
+//! each on the common setup (`setup`), the script types ([`script`]), and the parameters,
+//! metrics and recorder.
 
-pub mod catalog;
-pub mod manipulation;
+mod experiments;
 pub mod metrics;
 pub mod params;
 pub mod plot;
 pub mod record;
-mod runner;
+pub mod registry;
+pub mod runner;
+pub mod script;
+mod setup;
 pub mod stack;
 pub mod taskspace;
-pub mod wholebody;
 
-pub use catalog::{find, Definition, CATALOG};
 pub use metrics::{Metric, Metrics};
 pub use params::{ParamError, Params, Spec, Value};
 pub use record::Recorder;
-pub use runner::{run, Outcome, RunOptions, ScenarioError};
+pub use registry::{find, Definition, CATALOG};
+pub use runner::{run, Outcome, RunOptions};
+pub use script::{Build, ScenarioError, Script, Setup};

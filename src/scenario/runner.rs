@@ -4,16 +4,15 @@
 
 use std::path::PathBuf;
 
-use ballbot_io::{LogError, McapLog, SimTransport, TransportError};
-use ballbot_sim::{Sim, SimError};
-use thiserror::Error;
+use ballbot_io::{McapLog, SimTransport, TransportError};
+use ballbot_sim::Sim;
 
-use super::catalog::{find, Definition};
 use super::metrics::{self, Metric, Metrics};
-use super::params::{ParamError, Params};
+use super::params::Params;
 use super::plot::{plot, Panel};
 use super::record::Recorder;
-use super::stack::{BallbotStack, StackError};
+use super::registry::{find, Definition, CATALOG};
+use super::script::{ScenarioError, Script, Setup};
 use crate::executive::{ExecError, Executive, Schedule};
 
 /// How to run.
@@ -37,49 +36,6 @@ pub struct Outcome {
     pub params: Vec<(String, String)>,
 }
 
-#[derive(Debug, Error)]
-pub enum ScenarioError {
-    #[error("unknown scenario `{name}`; scenarios: {}", valid.join(", "))]
-    UnknownScenario { name: String, valid: Vec<String> },
-    #[error(transparent)]
-    Param(#[from] ParamError),
-    #[error("simulator: {0}")]
-    Sim(#[from] SimError),
-    #[error("executive: {0}")]
-    Exec(#[from] ExecError),
-    #[error("controllers: {0}")]
-    Stack(#[from] StackError),
-    #[error("plan: {0}")]
-    Plan(#[from] ballbot_plan::PlanError),
-    #[error("log: {0}")]
-    Log(#[from] LogError),
-    #[error("plot {path}: {reason}")]
-    Plot { path: String, reason: String },
-}
-
-/// What a scenario sets up before the loop.
-pub struct Setup {
-    pub sim: Sim,
-    pub stack: BallbotStack,
-    /// Simulated time (s).
-    pub duration: f64,
-    /// Ball error after this time counts as steady state.
-    pub steady_from: f64,
-}
-
-/// The scenario's part of every tick: references and disturbances in time.
-pub trait Script {
-    fn tick(&mut self, t: f64, sim: &mut Sim, stack: &mut BallbotStack) -> Result<(), ScenarioError>;
-    /// Scenario-specific metrics, once the run is over.
-    fn finish(&self, _rec: &Recorder, _metrics: &mut Metrics) {}
-    /// The hands' position errors against their references this tick (left, right; m),
-    /// recorded as `hand_err_left`, `hand_err_right` and drawn in the plot; `None`: the
-    /// scenario has no hand references.
-    fn hand_errors(&self) -> Option<[f64; 2]> {
-        None
-    }
-}
-
 /// Recorder channels of the hand errors (scripts with [`Script::hand_errors`]).
 const HAND_CHANNELS: [&str; 2] = ["hand_err_left", "hand_err_right"];
 
@@ -87,7 +43,7 @@ const HAND_CHANNELS: [&str; 2] = ["hand_err_left", "hand_err_right"];
 pub fn run(name: &str, overrides: &[String], options: &RunOptions) -> Result<Outcome, ScenarioError> {
     let def = find(name).ok_or_else(|| ScenarioError::UnknownScenario {
         name: name.to_owned(),
-        valid: super::catalog::CATALOG.iter().map(|d| d.name.to_owned()).collect(),
+        valid: CATALOG.iter().map(|d| d.name.to_owned()).collect(),
     })?;
     let mut params = def.params();
     for o in overrides {
@@ -96,8 +52,10 @@ pub fn run(name: &str, overrides: &[String], options: &RunOptions) -> Result<Out
     if let Some(seed) = options.seed {
         params.set("seed", &seed.to_string())?;
     }
-    let (setup, mut script) = (def.build)(&params)?;
-    execute(def, &params, setup, script.as_mut(), options)
+    // The scenario is built for the schedule it runs at.
+    let schedule = Schedule::default();
+    let (setup, mut script) = (def.build)(&params, &schedule)?;
+    execute(def, &params, schedule, setup, script.as_mut(), options)
 }
 
 const CHANNELS: [&str; 18] = [
@@ -124,13 +82,13 @@ const CHANNELS: [&str; 18] = [
 fn execute(
     def: &Definition,
     params: &Params,
+    schedule: Schedule,
     setup: Setup,
     script: &mut dyn Script,
     options: &RunOptions,
 ) -> Result<Outcome, ScenarioError> {
     let Setup { sim, stack, duration, steady_from } = setup;
     let n_arm = sim.nu() - 3;
-    let schedule = Schedule::default();
     let transport = SimTransport::new(sim, schedule.period)?;
     let mut exec = Executive::new(transport, stack, schedule)?;
     let mut names: Vec<String> = CHANNELS.iter().map(|s| s.to_string()).collect();

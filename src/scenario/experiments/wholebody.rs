@@ -12,22 +12,20 @@ use std::time::Instant;
 
 use ballbot_model::ballbot::{ARM0, NB};
 use ballbot_model::{Data, Model};
-use ballbot_plan::experiments::Setting;
+use ballbot_plan::experiments::{Experiment, Setting};
 use ballbot_plan::{along, virtual_lean, Mpc, MpcConfig, Plan, Planner, Task};
 use ballbot_sim::{Attachment, Payload, Sim, Variant};
 use nalgebra::Vector3;
 
-use super::catalog::{sim_config, stack_config};
-use super::metrics::{Metric, Metrics};
-use super::params::{Params, Spec};
-use super::record::Recorder;
-use super::runner::{ScenarioError, Script, Setup};
-use super::stack::{BallbotStack, PayloadSensing};
-
-pub use ballbot_plan::experiments::Experiment;
+use crate::scenario::metrics::{Metric, Metrics};
+use crate::scenario::params::{Params, Spec};
+use crate::scenario::record::Recorder;
+use crate::scenario::script::{ScenarioError, Script, Setup};
+use crate::scenario::setup::{sim_config, stack_config};
+use crate::scenario::stack::{BallbotStack, PayloadSensing};
 
 /// Parameters of the whole-body scenarios, at the thesis's setting of the experiment.
-pub fn specs(e: Experiment) -> Vec<Spec> {
+pub(crate) fn specs(e: Experiment) -> Vec<Spec> {
     let s = e.setting();
     vec![
         Spec::count("horizon", s.horizon as u64, 2, 200, "offline plan knots N"),
@@ -52,8 +50,8 @@ pub fn specs(e: Experiment) -> Vec<Spec> {
     ]
 }
 
-/// The task of experiment `e` with the scenario's parameters.
-pub fn task(e: Experiment, p: &Params) -> Task {
+/// The task of experiment `e` with the scenario's parameters as its setting.
+fn task(e: Experiment, p: &Params) -> Task {
     e.task(&Setting {
         horizon: p.count("horizon") as usize,
         dt: p.real("plan_dt"),
@@ -70,7 +68,7 @@ pub fn task(e: Experiment, p: &Params) -> Task {
 }
 
 /// Build the scenario: solve the offline plan, set up the simulator and the stack.
-pub fn build(e: Experiment, p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+pub(crate) fn build(e: Experiment, p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
     let variant = Variant::SevenDof;
     let mut sim = Sim::new(sim_config(p, variant))?;
     let task = task(e, p);

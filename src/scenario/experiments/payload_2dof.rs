@@ -1,0 +1,171 @@
+//! The 2-DOF payload experiments of 3.3 (lift-10kg-2dof, max-payload-2dof,
+//! transport-handover-2dof, lift-yaw-place-2dof): a payload of unknown mass held in both
+//! hands, weighed from the joint torques for the COM-lean while the robot station-keeps,
+//! yaws or carries it with the flat planner.
+
+use ballbot_sim::{Attachment, Payload, Sim, Variant};
+
+use crate::scenario::metrics::{self, Metric, Metrics};
+use crate::scenario::params::Params;
+use crate::scenario::record::Recorder;
+use crate::scenario::script::{ScenarioError, Script, Setup};
+use crate::scenario::setup::{sim_config, stack_config};
+use crate::scenario::stack::{ArmPlan, BallbotStack, PayloadSensing};
+
+/// Which of the section's experiments.
+#[derive(Clone, Copy, PartialEq)]
+pub(crate) enum LiftShape {
+    Lift,
+    CarryAndYaw,
+    Transport,
+    LiftYawPlace,
+}
+
+/// The 2-DOF scenarios of 3.3: a payload of unknown mass held in both hands, the arms lifted
+/// together (alpha = shoulder flexion), estimated every tick from the joint torques (3.2.3.1).
+struct Lift2Dof {
+    shape: LiftShape,
+    payload_kg: f64,
+    plan: ArmPlan,
+    t_grasp: f64,
+    t_release: f64,
+    yaw_start: f64,
+    yaw_end: f64,
+    yaw: f64,
+    grasped: bool,
+    released: bool,
+    /// The human takes the weight over this time (s).
+    release_s: f64,
+    transport: Option<(f64, f64, f64)>,
+}
+
+/// Build the experiment `shape`.
+pub(crate) fn lift_2dof(p: &Params, shape: LiftShape) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+    let variant = Variant::TwoDof;
+    let sim = Sim::new(sim_config(p, variant))?;
+    let stack = BallbotStack::new(stack_config(p, variant, PayloadSensing::TwoDofTorque))?;
+    let alpha = p.real("lift_deg").to_radians();
+    let duration = p.real("duration_s");
+    let payload_kg = p.real("payload_kg");
+    let t0 = p.real("lift_start_s");
+    let lift = p.real("lift_s");
+    let mut plan = ArmPlan::new(variant);
+    let mut t_release = f64::INFINITY;
+    let (mut yaw_start, mut yaw_end, mut yaw) = (f64::INFINITY, f64::INFINITY, 0.0);
+    let mut transport = None;
+    let mut last_motion = t0 + lift;
+    // Every 2-DOF scenario grasps the payload at t0 and lifts both arms (alpha = joint 1).
+    plan.both_arms_joint(t0, 0, alpha, lift)?;
+    match shape {
+        LiftShape::Lift => {}
+        LiftShape::CarryAndYaw | LiftShape::LiftYawPlace => {
+            yaw = p.real("yaw_deg").to_radians();
+            yaw_start = t0 + lift + 1.0;
+            yaw_end = yaw_start + yaw.abs() / p.real("yaw_rate_deg_s").to_radians();
+            last_motion = yaw_end;
+            if shape == LiftShape::LiftYawPlace {
+                let down = yaw_end + 1.0;
+                plan.both_arms_joint(down, 0, 0.0, lift)?;
+                t_release = down + lift + 0.5;
+                last_motion = t_release;
+            }
+        }
+        LiftShape::Transport => {
+            // Then transport it with the flat planner.
+            let start = t0 + lift + 2.5;
+            let dist = p.real("distance_m");
+            let time = (dist / p.real("speed_m_s")).max(0.5);
+            transport = Some((start, time, dist));
+            t_release = start + time + p.real("release_delay_s");
+            last_motion = t_release + p.real("release_s");
+        }
+    }
+    let steady_from = (last_motion + p.real("settle_s")).min(duration);
+    let mut stack = stack;
+    stack.initialise_arms(&plan.sample(0.0).0);
+    let script = Lift2Dof {
+        shape,
+        payload_kg,
+        plan,
+        t_grasp: t0,
+        t_release,
+        yaw_start,
+        yaw_end,
+        yaw,
+        grasped: false,
+        released: false,
+        release_s: if shape == LiftShape::Transport { p.real("release_s") } else { 0.0 },
+        transport,
+    };
+    Ok((Setup { sim, stack, duration, steady_from }, Box::new(script)))
+}
+
+impl Script for Lift2Dof {
+    fn tick(&mut self, t: f64, sim: &mut Sim, stack: &mut BallbotStack) -> Result<(), ScenarioError> {
+        if !self.grasped && t >= self.t_grasp && self.payload_kg > 0.0 {
+            sim.add_payload(Attachment::BothHands, Payload::point(self.payload_kg))?;
+            self.grasped = true;
+        }
+        if !self.released && t >= self.t_release {
+            let left = 1.0 - (t - self.t_release) / self.release_s.max(1e-9);
+            if left <= 1e-9 {
+                sim.remove_payload(Attachment::BothHands)?;
+                self.released = true;
+            } else {
+                sim.set_payload_mass(Attachment::BothHands, self.payload_kg * left)?;
+            }
+        }
+        let (q, qd) = self.plan.sample(t);
+        let r = stack.references_mut();
+        r.arm_q = q;
+        r.arm_qd = qd;
+        if self.yaw_start.is_finite() {
+            let s = ((t - self.yaw_start) / (self.yaw_end - self.yaw_start)).clamp(0.0, 1.0);
+            let (pos, vel) = min_jerk(s);
+            r.yaw = self.yaw * pos;
+            r.yaw_rate = self.yaw * vel / (self.yaw_end - self.yaw_start);
+        }
+        if let Some((start, time, dist)) = self.transport {
+            stack.plan_ball_move(t, start, time, [dist, 0.0])?;
+        }
+        Ok(())
+    }
+
+    fn finish(&self, rec: &Recorder, m: &mut Metrics) {
+        let end = rec.channel("t").and_then(|t| t.last().copied()).unwrap_or(0.0);
+        m.insert("mass_true_kg".into(), Metric::Number(if self.released { 0.0 } else { self.payload_kg }));
+        if self.shape == LiftShape::Transport {
+            // The estimate while carrying, and the ball error after the sudden removal.
+            let carry_end = self.t_release - 0.5;
+            let est = metrics::mean_between(rec, "payload_est_kg", carry_end - 2.0, carry_end);
+            m.insert("mass_estimate_kg".into(), Metric::Number(est));
+            m.insert("mass_true_kg".into(), Metric::Number(self.payload_kg));
+            m.insert(
+                "ball_error_after_release_m".into(),
+                Metric::Number(metrics::max_abs_after(rec, "ball_err_x", self.t_release).max(metrics::max_abs_after(
+                    rec,
+                    "ball_err_y",
+                    self.t_release,
+                ))),
+            );
+        } else {
+            let est = metrics::mean_between(rec, "payload_est_kg", end - 1.0, end);
+            m.insert("mass_estimate_kg".into(), Metric::Number(est));
+        }
+        let lean = metrics::mean_between(rec, "lean_x", end - 1.0, end);
+        m.insert("lean_steady_deg".into(), Metric::Number(lean.to_degrees()));
+        if self.yaw_start.is_finite() {
+            // The lean while carrying, before the yaw turns it into the other plane.
+            let carry = metrics::mean_between(rec, "tilt", self.yaw_start - 1.0, self.yaw_start);
+            m.insert("lean_carry_deg".into(), Metric::Number(carry.to_degrees()));
+            let yaw = metrics::mean_between(rec, "yaw", end - 0.5, end);
+            m.insert("yaw_final_deg".into(), Metric::Number(yaw.to_degrees()));
+        }
+    }
+}
+
+/// Normalised minimum-jerk profile: position and velocity (per unit time) at `s` in [0, 1].
+fn min_jerk(s: f64) -> (f64, f64) {
+    let s = s.clamp(0.0, 1.0);
+    (s * s * s * (10.0 - 15.0 * s + 6.0 * s * s), 30.0 * s * s * (1.0 - s) * (1.0 - s))
+}

@@ -1,0 +1,98 @@
+//! The setup every scenario shares: the parameters every scenario has (noise, switches, the
+//! design of the balancing gains), the simulator and the balancing stack they configure, and
+//! the task-space hands of the manipulation experiments ([`hands`]).
+
+pub(crate) mod hands;
+
+use ballbot_sim::{SensorConfig, SimConfig, Variant};
+
+use super::params::{Params, Spec};
+use super::stack::{PayloadSensing, StackConfig};
+use crate::executive::Schedule;
+
+/// Parameters every scenario has: noise, switches, and the design of the balancing gains.
+pub(crate) fn common_specs() -> Vec<Spec> {
+    let stack = StackConfig::new(Variant::TwoDof);
+    vec![
+        Spec::count("seed", 0, 0, u64::MAX, "sensor noise seed"),
+        Spec::flag("noise", true, "sensor noise, bias and quantisation"),
+        Spec::real(
+            "lean_bias_deg",
+            SensorConfig::default().imu_lean.bias_max.to_degrees(),
+            0.0,
+            2.0,
+            "deg",
+            "largest constant error of the IMU lean, drawn per axis from the seed",
+        ),
+        Spec::flag("com_compensation", true, "COM-lean feed-forward phi_m (the thesis's ablation switch)"),
+        Spec::flag("lean_rate_feedback", true, "lean-rate feedback of eq. 4.20"),
+        Spec::flag("friction", true, "joint friction in the simulator"),
+        Spec::real(
+            "settle_s",
+            3.0,
+            0.0,
+            600.0,
+            "s",
+            "time after the last motion from which the error counts as steady",
+        ),
+        Spec::real("inner_omega", 10.0, 1.0, 60.0, "rad/s", "lean-loop pole pair natural frequency (gain design)"),
+        Spec::real("inner_zeta", 0.7, 0.1, 2.0, "", "lean-loop pole pair damping"),
+        Spec::real("outer_omega", 1.0, 0.1, 5.0, "rad/s", "ball-position pole pair natural frequency"),
+        Spec::real("outer_zeta", 0.8, 0.1, 2.0, "", "ball-position pole pair damping"),
+        Spec::real(
+            "outer_integral",
+            0.0,
+            0.0,
+            5.0,
+            "rad/s",
+            "ball-position integral pole (0: the thesis's pure PD, eq. 3.4)",
+        ),
+        Spec::real("yaw_omega", 4.0, 0.5, 40.0, "rad/s", "yaw loop triple pole"),
+        Spec::real(
+            "mass_filter_s",
+            stack.mass_filter_tau,
+            0.005,
+            5.0,
+            "s",
+            "time constant of the payload mass estimate",
+        ),
+        Spec::flag(
+            "payload_dynamics",
+            stack.payload_dynamics,
+            "weigh the payload with the measured accelerations (false: the static eq. 3.15)",
+        ),
+    ]
+}
+
+/// The simulator of `variant` with the noise, bias and friction of `p`.
+pub(crate) fn sim_config(p: &Params, variant: Variant) -> SimConfig {
+    let mut c = SimConfig::new(variant);
+    c.seed = p.count("seed");
+    c.sensors.noise = p.flag("noise");
+    c.sensors.imu_lean.bias_max = p.real("lean_bias_deg").to_radians();
+    c.friction = p.flag("friction");
+    c
+}
+
+/// The balancing stack of `variant` with the switches and gain design of `p`, weighing the payload
+/// by `payload`.
+pub(crate) fn stack_config(p: &Params, variant: Variant, payload: PayloadSensing) -> StackConfig {
+    let mut c = StackConfig::new(variant);
+    c.com_compensation = p.flag("com_compensation");
+    c.lean_rate_feedback = p.flag("lean_rate_feedback");
+    c.design.inner.omega = p.real("inner_omega");
+    c.design.inner.zeta = p.real("inner_zeta");
+    c.design.outer.omega = p.real("outer_omega");
+    c.design.outer.zeta = p.real("outer_zeta");
+    c.design.outer_integral = p.real("outer_integral");
+    c.design.yaw_omega = p.real("yaw_omega");
+    c.mass_filter_tau = p.real("mass_filter_s");
+    c.payload_dynamics = p.flag("payload_dynamics");
+    c.payload = payload;
+    c
+}
+
+/// The arm loop's period (s): every `arm_divider`-th base tick of `schedule`.
+pub(crate) fn arm_period(schedule: &Schedule) -> f64 {
+    schedule.period * schedule.arm_divider as f64
+}
