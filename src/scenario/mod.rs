@@ -4,7 +4,7 @@
 //! and disturbances in time, and reports JSON metrics; it can write an MCAP log of every tick
 //! and a PNG laid out as the thesis figures.
 //!
-//! The modules form a DAG: the [`registry`] of scenarios on top; the [`runner`] over it; the
+//! The modules form a DAG: the [`registry`] of scenarios on top; the runner over it; the
 //! experiments (`experiments/`, one per experiment or thesis section) under the registry,
 //! each on the common setup (`setup`), the script types ([`script`]), and the parameters,
 //! metrics and recorder.
@@ -15,7 +15,7 @@ pub mod params;
 pub mod plot;
 pub mod record;
 pub mod registry;
-pub mod runner;
+mod runner;
 pub mod script;
 mod setup;
 pub mod stack;
