@@ -12,22 +12,20 @@ use std::time::Instant;
 
 use ballbot_model::ballbot::{ARM0, NB};
 use ballbot_model::{Data, Model};
-use ballbot_plan::experiments::Setting;
-use ballbot_plan::{Mpc, MpcConfig, Plan, Planner, Task};
+use ballbot_plan::experiments::{Experiment, Setting};
+use ballbot_plan::{along, virtual_lean, Mpc, MpcConfig, Plan, Planner, Task};
 use ballbot_sim::{Attachment, Payload, Sim, Variant};
 use nalgebra::Vector3;
 
-use super::catalog::{sim_config, stack_config};
-use super::metrics::{Metric, Metrics};
-use super::params::{Params, Spec};
-use super::record::Recorder;
-use super::runner::{ScenarioError, Script, Setup};
-use super::stack::{BallbotStack, PayloadSensing};
-
-pub use ballbot_plan::experiments::Experiment;
+use crate::scenario::metrics::{Metric, Metrics};
+use crate::scenario::params::{Params, Spec};
+use crate::scenario::record::Recorder;
+use crate::scenario::script::{ScenarioError, Script, Setup};
+use crate::scenario::setup::{sim_config, stack_config};
+use crate::scenario::stack::{BallbotStack, PayloadSensing};
 
 /// Parameters of the whole-body scenarios, at the thesis's setting of the experiment.
-pub fn specs(e: Experiment) -> Vec<Spec> {
+pub(crate) fn specs(e: Experiment) -> Vec<Spec> {
     let s = e.setting();
     vec![
         Spec::count("horizon", s.horizon as u64, 2, 200, "offline plan knots N"),
@@ -52,8 +50,8 @@ pub fn specs(e: Experiment) -> Vec<Spec> {
     ]
 }
 
-/// The task of experiment `e` with the scenario's parameters.
-pub fn task(e: Experiment, p: &Params) -> Task {
+/// The task of experiment `e` with the scenario's parameters as its setting.
+fn task(e: Experiment, p: &Params) -> Task {
     e.task(&Setting {
         horizon: p.count("horizon") as usize,
         dt: p.real("plan_dt"),
@@ -70,7 +68,7 @@ pub fn task(e: Experiment, p: &Params) -> Task {
 }
 
 /// Build the scenario: solve the offline plan, set up the simulator and the stack.
-pub fn build(e: Experiment, p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
+pub(crate) fn build(e: Experiment, p: &Params) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
     let variant = Variant::SevenDof;
     let mut sim = Sim::new(sim_config(p, variant))?;
     let task = task(e, p);
@@ -165,25 +163,6 @@ struct WholeBodyScript {
     /// Largest gap at an MPC step between the measured base and the start state the step
     /// used: ball (m) and lean (rad).
     base_gap_max: [f64; 2],
-}
-
-/// The lean of the COM-aligned virtual ballbot at `q`: the COM's angle about the ball centre.
-pub(crate) fn virtual_lean(model: &Model, data: &mut Data, q: &[f64]) -> [f64; 2] {
-    let ball_height = model.joints().first().map(|j| j.placement.trans.z).unwrap_or(0.0);
-    match model.center_of_mass(data, q) {
-        Ok(c) => [(c.x - q[0]).atan2(c.z - ball_height), (c.y - q[1]).atan2(c.z - ball_height)],
-        Err(_) => [0.0; 2],
-    }
-}
-
-/// Value and rate at fractional knot `s` of a per-knot series.
-pub(crate) fn along(series: &[[f64; 2]], s: f64, dt: f64) -> ([f64; 2], [f64; 2]) {
-    let last = series.len().saturating_sub(1);
-    let k = (s.max(0.0).floor() as usize).min(last);
-    let (Some(a), b) = (series.get(k), series.get(k + 1)) else { return ([0.0; 2], [0.0; 2]) };
-    let b = b.unwrap_or(a);
-    let f = (s - k as f64).clamp(0.0, 1.0);
-    ([a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])], [(b[0] - a[0]) / dt, (b[1] - a[1]) / dt])
 }
 
 impl WholeBodyScript {
