@@ -37,4 +37,6 @@ pub use taskspace::{
     first_coordinate, BallIntegration, EndEffectorState, TaskLaw, TaskSpaceConfig, TaskSpaceImpedance, TaskSpaceInput,
     TaskSpaceOutput, TaskStatus,
 };
-pub use trajectory::{min_jerk_duration, JointSample, JointTrajectory, Quintic, Waypoint};
+pub use trajectory::{
+    min_jerk_duration, min_jerk_profile, JointSample, JointTrajectory, MinJerkProfile, Quintic, Waypoint,
+};

@@ -4,7 +4,7 @@
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3, Vector6};
 
 use crate::error::ArmsError;
-use crate::trajectory::{JointSample, Quintic};
+use crate::trajectory::{min_jerk_profile, JointSample, MinJerkProfile, Quintic};
 
 /// A world-frame pose: position and orientation (`[x, y, z, w]` quaternion, SPEC.md §3).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -100,16 +100,6 @@ pub struct PoseSpline {
     goal: Pose,
 }
 
-/// Normalised minimum-jerk profile at `s`: value and first and second derivatives in `s`.
-fn min_jerk_profile(s: f64) -> (f64, f64, f64) {
-    let s = s.clamp(0.0, 1.0);
-    (
-        s * s * s * (10.0 + s * (-15.0 + 6.0 * s)),
-        30.0 * s * s * (1.0 - s) * (1.0 - s),
-        60.0 * s * (1.0 - s) * (1.0 - 2.0 * s),
-    )
-}
-
 impl PoseSpline {
     /// Stay at `pose`.
     pub fn hold(t: f64, pose: Pose) -> PoseSpline {
@@ -142,7 +132,7 @@ impl PoseSpline {
     pub fn sample(&self, t: f64) -> PoseSample {
         let p = self.position.sample(t);
         let s = if t.is_finite() { (t - self.t0) / self.duration } else { 0.0 };
-        let (f, df, ddf) = min_jerk_profile(s);
+        let MinJerkProfile { position: f, velocity: df, acceleration: ddf } = min_jerk_profile(s);
         let inv = 1.0 / self.duration;
         let orientation =
             UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_unchecked(self.axis), f * self.angle) * self.start;

@@ -29,6 +29,28 @@ pub const MIN_JERK_PEAK_VELOCITY: f64 = 15.0 / 8.0;
 /// Peak acceleration factor of a rest-to-rest minimum-jerk move: `10 / sqrt(3) d / T^2`.
 pub const MIN_JERK_PEAK_ACCELERATION: f64 = 5.773_502_691_896_258;
 
+/// The normalised rest-to-rest minimum-jerk profile at one instant: `f(s)` and its first and
+/// second derivatives in `s`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MinJerkProfile {
+    pub position: f64,
+    pub velocity: f64,
+    pub acceleration: f64,
+}
+
+/// eq. 5.37 from rest to rest in normalised time `s` (clamped to `[0, 1]`): `f = s^3 (10 - 15 s
+/// + 6 s^2)`, `f' = 30 s^2 (1 - s)^2`, `f'' = 60 s (1 - s) (1 - 2 s)`; a move of `d` in `T`
+/// is `d f`, `d f' / T`, `d f'' / T^2`.
+#[inline]
+pub fn min_jerk_profile(s: f64) -> MinJerkProfile {
+    let s = s.clamp(0.0, 1.0);
+    MinJerkProfile {
+        position: s * s * s * (10.0 - 15.0 * s + 6.0 * s * s),
+        velocity: 30.0 * s * s * (1.0 - s) * (1.0 - s),
+        acceleration: 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s),
+    }
+}
+
 /// Shortest rest-to-rest minimum-jerk duration for `distance` within `max_velocity` and
 /// `max_acceleration` (either may be infinite).
 pub fn min_jerk_duration(distance: f64, max_velocity: f64, max_acceleration: f64) -> f64 {
@@ -277,6 +299,21 @@ mod tests {
             (min_jerk_duration(80.0 * DEG, MIN_JERK_PEAK_VELOCITY * 80.0 * DEG / 2.5, f64::INFINITY) - 2.5).abs()
                 < 1e-12
         );
+    }
+
+    #[test]
+    fn the_normalised_profile_is_the_rest_to_rest_quintic() {
+        let q = Quintic::min_jerk(0.0, Vector1::new(0.0), Vector1::new(1.0), 1.0).unwrap();
+        for k in 0..=40 {
+            let s = k as f64 / 40.0;
+            let (p, exact) = (min_jerk_profile(s), q.sample(s));
+            assert!((p.position - exact.q[0]).abs() < 1e-14, "s {s}");
+            assert!((p.velocity - exact.qd[0]).abs() < 1e-13, "s {s}");
+            assert!((p.acceleration - exact.qdd[0]).abs() < 1e-12, "s {s}");
+        }
+        // Clamped outside the move: at rest at either end.
+        assert_eq!(min_jerk_profile(-0.5), MinJerkProfile::default());
+        assert_eq!(min_jerk_profile(1.5), MinJerkProfile { position: 1.0, velocity: 0.0, acceleration: 0.0 });
     }
 
     #[test]

@@ -3,6 +3,7 @@
 //! COM-lean (3.3, 4.14-4.20), the flat planner's references (3.1.5, 3.2.4), and joint
 //! torque-compliant arm control with gravity and payload compensation (4.1).
 
+use ballbot_arms::min_jerk_profile;
 use ballbot_balance::{
     BalanceConfig, BalanceController, BalanceDesign, BalanceError, BalanceInput, BalanceReference, BallOdometry,
     BallbotParams, ComLean, DesignSpec, FlatPlan, OdometryConfig, OdometryInput,
@@ -732,9 +733,8 @@ impl ArmPlan {
             if t < *t0 {
                 break;
             }
-            let u = ((t - t0) / dur).min(1.0);
-            let s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u);
-            let ds = if u < 1.0 { 30.0 * u * u * (1.0 - u) * (1.0 - u) / dur } else { 0.0 };
+            let profile = min_jerk_profile((t - t0) / dur);
+            let (s, ds) = (profile.position, profile.velocity / dur);
             for i in 0..self.n_arm {
                 q[i] = from[i] + (to[i] - from[i]) * s;
                 qd[i] = (to[i] - from[i]) * ds;
