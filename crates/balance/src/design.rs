@@ -74,7 +74,7 @@ pub struct DesignSpec {
     pub dt: f64,
     /// Measurement delay in controller ticks for the discrete analysis.
     pub delay_ticks: usize,
-    /// Time constant of the ball odometry's velocity filter (s), see `odometry.rs`.
+    /// Time constant of the ball odometry's velocity filter (s), see `ballbot_estimation::odometry`.
     pub velocity_filter_tau: f64,
 }
 
@@ -384,7 +384,7 @@ pub fn discrete_closed_loop(
             base + 4 * (delay - 1) + k
         }
     };
-    // Odometry (odometry.rs), state the predicted flat velocity y_hat: corrected
+    // Odometry (`ballbot_estimation::odometry`), state the predicted flat velocity y_hat: corrected
     // y_plus = y_hat + alpha (p_dot_m + beta phi_dot_m - y_hat), output v = y_plus - beta
     // phi_dot_m, predicted y_hat' = y_plus + dt k_phi phi_m.
     let mut v = vec![0.0; n];

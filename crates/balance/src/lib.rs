@@ -8,7 +8,6 @@
 //! - [`design`]: gains by pole placement mapped exactly onto the cascade; closed-loop poles
 //!   (continuous and 500 Hz discrete), margins, the `ballbot gains` report.
 //! - [`controller`]: [`BalanceController`], the per-tick control law.
-//! - [`odometry`]: ball position/velocity from the drive encoders and IMU (eq. 5.2).
 //! - [`com_lean`]: `phi_m` from the 3D COM with payload estimates (eq. 4.15-4.19).
 //! - [`two_dof`]: the closed forms of the 2-DOF arms (eq. 3.11, 3.13, 3.16, corrected).
 //! - [`planner`]: the minimum-crackle flat planner.
@@ -21,7 +20,6 @@ pub mod com_lean;
 pub mod controller;
 pub mod design;
 mod error;
-pub mod odometry;
 pub mod params;
 pub mod planner;
 pub mod two_dof;
@@ -30,7 +28,6 @@ pub use com_lean::{ComLean, ComLeanState, Hand};
 pub use controller::{BalanceConfig, BalanceController, BalanceInput, BalanceOutput, BalanceReference};
 pub use design::{report, BalanceDesign, DesignSpec, Margins, PlaneGains, PolePair, YawGains};
 pub use error::BalanceError;
-pub use odometry::{BallOdometry, BallState, OdometryConfig, OdometryInput};
 pub use params::{BallbotParams, PlanarParams};
 pub use planner::{FlatPlan, PlanPoint};
 pub use two_dof::TwoDofArms;

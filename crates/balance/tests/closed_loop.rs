@@ -5,9 +5,10 @@
 //! measured figures.
 
 use ballbot_balance::{
-    BalanceConfig, BalanceController, BalanceDesign, BalanceInput, BalanceReference, BallOdometry, BallbotParams,
-    ComLean, DesignSpec, FlatPlan, Hand, OdometryConfig, OdometryInput, TwoDofArms,
+    BalanceConfig, BalanceController, BalanceDesign, BalanceInput, BalanceReference, BallbotParams, ComLean,
+    DesignSpec, FlatPlan, Hand, TwoDofArms,
 };
+use ballbot_estimation::{BallOdometry, OdometryConfig, OdometryInput};
 use ballbot_model::{Data, Model};
 use ballbot_sim::{Attachment, Payload, Sim, SimConfig, Variant};
 
@@ -69,7 +70,13 @@ impl Rig {
         let spec = DesignSpec::default();
         let design = ok(BalanceDesign::new(&params, &spec));
         let ctrl = ok(BalanceController::new(BalanceConfig::from_design(&design)));
-        let odo = ok(BallOdometry::new(OdometryConfig::from_params(&params, spec.dt, spec.velocity_filter_tau)));
+        let odo = ok(BallOdometry::new(OdometryConfig {
+            dt: spec.dt,
+            ball_radius: params.x.r,
+            velocity_filter_tau: spec.velocity_filter_tau,
+            flat_offset: [params.x.flat_offset(), params.y.flat_offset()],
+            accel_per_lean: [params.x.accel_per_lean(), params.y.accel_per_lean()],
+        }));
         let grav_data = Data::new(sim.plant().model());
         let com = ok(ComLean::new(model));
         let n_arm = sim.nv() - NB;

@@ -1,9 +1,10 @@
 //! The per-tick functions do not allocate: a counting global allocator around them.
 
 use ballbot_balance::{
-    BalanceConfig, BalanceController, BalanceDesign, BalanceInput, BalanceReference, BallOdometry, BallbotParams,
-    ComLean, DesignSpec, FlatPlan, Hand, OdometryConfig, OdometryInput,
+    BalanceConfig, BalanceController, BalanceDesign, BalanceInput, BalanceReference, BallbotParams, ComLean,
+    DesignSpec, FlatPlan, Hand,
 };
+use ballbot_estimation::{BallOdometry, OdometryConfig, OdometryInput};
 use ballbot_model::Model;
 
 #[global_allocator]
@@ -20,7 +21,13 @@ fn control_tick_does_not_allocate() {
     let spec = DesignSpec::default();
     let design = ok(BalanceDesign::new(&params, &spec));
     let mut ctrl = ok(BalanceController::new(BalanceConfig::from_design(&design)));
-    let mut odo = ok(BallOdometry::new(OdometryConfig::from_params(&params, spec.dt, spec.velocity_filter_tau)));
+    let mut odo = ok(BallOdometry::new(OdometryConfig {
+        dt: spec.dt,
+        ball_radius: params.x.r,
+        velocity_filter_tau: spec.velocity_filter_tau,
+        flat_offset: [params.x.flat_offset(), params.y.flat_offset()],
+        accel_per_lean: [params.x.accel_per_lean(), params.y.accel_per_lean()],
+    }));
     let mut com = ok(ComLean::new(model));
     let plan = ok(FlatPlan::rest_to_rest([params.x, params.y], [0.0, 0.0], [1.0, 0.5], 4.0, 0.0));
     let arms = [0.3; 14];

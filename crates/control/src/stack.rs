@@ -5,14 +5,18 @@
 
 use ballbot_arms::min_jerk_profile;
 use ballbot_balance::{
-    BalanceConfig, BalanceController, BalanceDesign, BalanceError, BalanceInput, BalanceReference, BallOdometry,
-    BallbotParams, ComLean, DesignSpec, FlatPlan, OdometryConfig, OdometryInput,
+    BalanceConfig, BalanceController, BalanceDesign, BalanceError, BalanceInput, BalanceReference, BallbotParams,
+    ComLean, DesignSpec, FlatPlan,
+};
+use ballbot_estimation::{
+    jacobian_column, BallOdometry, BallState, EstimationError, OdometryConfig, OdometryInput, PayloadSite,
+    SiteMassConfig, SiteMassEstimator, SiteMassInput, VelocityEstimator, VelocityEstimatorConfig, VelocityFilterKind,
 };
 use ballbot_io::{ActuatorCommand, SensorFrame, MAX_ARM};
 use ballbot_model::ballbot::Variant;
 use ballbot_model::ballbot::{forearm_point, Arm, MAX_NV, NB};
 use ballbot_model::{Data, FrameId, Model, ModelError};
-use nalgebra::Vector3;
+use nalgebra::{SVector, Vector3};
 use thiserror::Error;
 
 use crate::taskspace::TaskSpaceArms;
@@ -24,6 +28,8 @@ pub enum StackError {
     Balance(#[from] BalanceError),
     #[error("model: {0}")]
     Model(#[from] ModelError),
+    #[error("estimation: {0}")]
+    Estimation(#[from] EstimationError),
     #[error("arm plan: {reason}")]
     Plan { reason: String },
     #[error("the arm joint-space inertia is not positive definite at a gain design pose")]
@@ -98,13 +104,6 @@ pub struct References {
     pub arm_qd: [f64; MAX_ARM],
 }
 
-/// A payload site: frame and offset in it.
-#[derive(Clone, Copy, Debug)]
-struct Site {
-    frame: FrameId,
-    offset: Vector3<f64>,
-}
-
 pub struct BallbotStack {
     config: StackConfig,
     n_arm: usize,
@@ -112,24 +111,26 @@ pub struct BallbotStack {
     odometry: BallOdometry,
     com_lean: ComLean,
     params: BallbotParams,
+    /// The robot's model and the workspace of this tick's rigid-body terms.
     model: Model,
     data: Data,
-    sites: [Site; 2],
+    /// The payload weighed from the joint torques (`PayloadSensing::{TwoDofTorque,
+    /// ForearmTorque}`).
+    payload: Option<SiteMassEstimator>,
     refs: References,
     plan: Option<FlatPlan>,
     plan_point: BalanceReference,
     // estimates
     q: [f64; MAX_NV],
+    /// Arm joint rates from the incremental encoders, filtered.
+    arm_rates: VelocityEstimator<MAX_ARM>,
     arm_rate: [f64; MAX_ARM],
-    last_inc: [f64; MAX_ARM],
-    started: bool,
-    ball_angle: [f64; 2],
     rate: [f64; 3],
     /// Model gravity torques at this tick's measured configuration (without payload).
     gravity: [f64; MAX_NV],
     mass: f64,
-    mass_lever: [f64; MAX_ARM],
-    /// Measured generalized velocity of the last tick and the filtered acceleration.
+    /// Measured generalized velocity of this tick and its filtered derivative.
+    accelerations: VelocityEstimator<MAX_NV>,
     velocity: [f64; MAX_NV],
     acceleration: [f64; MAX_NV],
     /// Known loads held in the hands (kg, left and right) and the hand frames: part of the
@@ -145,9 +146,8 @@ pub struct BallbotStack {
     kd: [f64; MAX_ARM],
     arm_integral: [f64; MAX_ARM],
     effort: [f64; MAX_ARM],
-    dt: f64,
     /// Ball position and velocity from the odometry of the last balancing tick.
-    ball: ballbot_balance::BallState,
+    ball: BallState,
     /// Observers and task-space arm control (ch. 5), when the scenario installs them.
     task_space: Option<Box<TaskSpaceArms>>,
 }
@@ -163,22 +163,47 @@ impl BallbotStack {
         bc.com_compensation = config.com_compensation;
         bc.lean_rate_feedback = config.lean_rate_feedback;
         let controller = BalanceController::new(bc)?;
-        let odometry = BallOdometry::new(OdometryConfig::from_params(
-            &params,
-            config.design.dt,
-            config.design.velocity_filter_tau,
-        ))?;
+        let odometry = BallOdometry::new(OdometryConfig {
+            dt: config.design.dt,
+            ball_radius: params.x.r,
+            velocity_filter_tau: config.design.velocity_filter_tau,
+            flat_offset: [params.x.flat_offset(), params.y.flat_offset()],
+            accel_per_lean: [params.x.accel_per_lean(), params.y.accel_per_lean()],
+        })?;
         let sites = match config.payload {
-            PayloadSensing::ForearmTorque => Arm::BOTH
-                .map(|arm| forearm_point(&model, arm, config.plank_at).map(|(frame, offset)| Site { frame, offset })),
+            PayloadSensing::ForearmTorque => Arm::BOTH.map(|arm| {
+                forearm_point(&model, arm, config.plank_at).map(|(frame, offset)| PayloadSite { frame, offset })
+            }),
             PayloadSensing::None | PayloadSensing::TwoDofTorque | PayloadSensing::HandWrench => {
                 [model.frame("ee_left"), model.frame("ee_right")]
-                    .map(|f| f.map(|frame| Site { frame, offset: Vector3::zeros() }))
+                    .map(|f| f.map(|frame| PayloadSite { frame, offset: Vector3::zeros() }))
             }
         };
         let [left, right] = sites;
         let sites = [left?, right?];
-        let name = |s: &Site| model.frames().get(s.frame).map(|f| f.name.clone()).unwrap_or_default();
+        let payload = match config.payload {
+            PayloadSensing::TwoDofTorque | PayloadSensing::ForearmTorque => {
+                Some(SiteMassEstimator::new(SiteMassConfig {
+                    sites,
+                    arm_first: NB,
+                    n_arm,
+                    time_constant: config.mass_filter_tau,
+                    dt: config.design.dt,
+                    dynamic: config.payload_dynamics,
+                    min_sensitivity: MIN_PAYLOAD_SENSITIVITY,
+                })?)
+            }
+            PayloadSensing::None | PayloadSensing::HandWrench => None,
+        };
+        fn rates<const N: usize>(dt: f64, time_constant: f64) -> Result<VelocityEstimator<N>, EstimationError> {
+            VelocityEstimator::new(VelocityEstimatorConfig {
+                dt,
+                filter: VelocityFilterKind::BackwardEuler { time_constant },
+            })
+        }
+        let arm_rates = rates(config.design.dt, ARM_RATE_FILTER_S)?;
+        let accelerations = rates(config.design.dt, ACCELERATION_FILTER_S)?;
+        let name = |s: &PayloadSite| model.frames().get(s.frame).map(|f| f.name.clone()).unwrap_or_default();
         let com_lean = ComLean::with_sites(
             model.clone(),
             (&name(&sites[0]), sites[0].offset),
@@ -207,7 +232,6 @@ impl BallbotStack {
             }
         }
         Ok(BallbotStack {
-            dt: config.design.dt,
             config,
             n_arm,
             controller,
@@ -216,19 +240,17 @@ impl BallbotStack {
             params,
             model,
             data,
-            sites,
+            payload,
             refs: References::default(),
             plan: None,
             plan_point: BalanceReference::default(),
             q: [0.0; MAX_NV],
+            arm_rates,
             arm_rate: [0.0; MAX_ARM],
-            last_inc: [0.0; MAX_ARM],
-            started: false,
-            ball_angle: [0.0; 2],
             rate: [0.0; 3],
             gravity: [0.0; MAX_NV],
             mass: 0.0,
-            mass_lever: [0.0; MAX_ARM],
+            accelerations,
             velocity: [0.0; MAX_NV],
             acceleration: [0.0; MAX_NV],
             hand_loads: [0.0; 2],
@@ -241,7 +263,7 @@ impl BallbotStack {
             kd,
             arm_integral: [0.0; MAX_ARM],
             effort,
-            ball: ballbot_balance::BallState::default(),
+            ball: BallState::default(),
             task_space: None,
         })
     }
@@ -276,7 +298,7 @@ impl BallbotStack {
         self.task_space.as_deref_mut()
     }
     /// Ball position and velocity estimate of the last tick.
-    pub fn ball_estimate(&self) -> ballbot_balance::BallState {
+    pub fn ball_estimate(&self) -> BallState {
         self.ball
     }
 
@@ -349,113 +371,25 @@ impl BallbotStack {
         Ok(())
     }
 
-    /// Gravity torques `-m J_p^T g` of the hand loads at the measured configuration.
+    /// Gravity torques `-m J_p^T g` of the hand loads, read at this tick's terms.
     fn update_load_gravity(&mut self) -> Result<(), StackError> {
         self.load_gravity = [0.0; MAX_ARM];
-        let nv = self.model.nv();
         let gvec = self.model.gravity();
         for (frame, mass) in self.hands.iter().zip(self.hand_loads.iter()) {
             if *mass == 0.0 {
                 continue;
             }
-            self.model.frame_jacobian(&mut self.data, &self.q[..nv], *frame)?;
-            let jac = &self.data.jacobian;
+            let jac = self.model.frame_jacobian_at_terms(&mut self.data, *frame)?;
             for (i, g) in self.load_gravity.iter_mut().enumerate().take(self.n_arm) {
-                let c = NB + i;
-                *g -= mass * jacobian_column(jac, c).0.dot(&gvec);
+                *g -= mass * jacobian_column(jac, NB + i).0.dot(&gvec);
             }
         }
         Ok(())
-    }
-
-    /// Payload mass from the arm joint torques: the torque sensors read the arm's inverse
-    /// dynamics plus `-m J^T (g - a)` of the load at the sites (split evenly), `a` the sites'
-    /// accelerations. Static (eq. 3.15 with the model's gravity), `a = 0` and the inverse
-    /// dynamics are the gravity torques.
-    fn estimate_payload(&mut self, frame: &SensorFrame) -> Result<(), StackError> {
-        let nv = self.model.nv();
-        let q = &self.q[..nv];
-        let dynamics = self.weighs_dynamically();
-        // From the terms of the measured motion (`estimate` computes them): the arms' inverse
-        // dynamics `M a + h` and, per site, its Jacobian and `Jdot v`.
-        let mut inverse_dynamics = [0.0; MAX_ARM];
-        if dynamics {
-            let (m, h) = (&self.data.mass_matrix, &self.data.nle);
-            for (i, t) in inverse_dynamics.iter_mut().enumerate().take(self.n_arm) {
-                let row = NB + i;
-                let inertial: f64 = self
-                    .acceleration
-                    .iter()
-                    .take(nv)
-                    .enumerate()
-                    .map(|(c, a)| m.get((row, c)).copied().unwrap_or(0.0) * a)
-                    .sum();
-                *t = h.get(row).copied().unwrap_or(0.0) + inertial;
-            }
-        } else {
-            for (t, g) in inverse_dynamics.iter_mut().zip(self.gravity.iter().skip(NB)) {
-                *t = *g;
-            }
-        }
-        let gvec = self.model.gravity();
-        self.mass_lever = [0.0; MAX_ARM];
-        for s in self.sites {
-            // The site's acceleration `J a_q + Jdot v`: that of the frame origin (linear and
-            // angular) and the frame's angular velocity, carried to the site below.
-            let motion = if dynamics {
-                let bias = self.model.frame_jacobian_time_variation_v_at_terms(&mut self.data, s.frame)?;
-                let jac = self.model.frame_jacobian_at_terms(&mut self.data, s.frame)?;
-                let (mut lin, mut ang, mut omega) =
-                    (bias.fixed_rows::<3>(0).into_owned(), bias.fixed_rows::<3>(3).into_owned(), Vector3::zeros());
-                for (c, (aq, vq)) in self.acceleration.iter().zip(self.velocity.iter()).enumerate().take(nv) {
-                    let (jl, ja) = jacobian_column(jac, c);
-                    lin += jl * *aq;
-                    ang += ja * *aq;
-                    omega += ja * *vq;
-                }
-                Some((lin, ang, omega))
-            } else {
-                self.model.frame_jacobian(&mut self.data, q, s.frame)?;
-                None
-            };
-            let r = self.data.frame_placement(s.frame).map(|m| m.rot * s.offset).unwrap_or_default();
-            let jac = &self.data.jacobian;
-            let site_acceleration = motion
-                .map_or(Vector3::zeros(), |(lin, ang, omega)| lin + ang.cross(&r) + omega.cross(&omega.cross(&r)));
-            let load = gvec - site_acceleration;
-            for i in 0..self.n_arm {
-                let c = NB + i;
-                let (lin, ang) = jacobian_column(jac, c);
-                // Point Jacobian of the site: v_p = v_o + w x r.
-                let jp = lin + ang.cross(&r);
-                self.mass_lever[i] += 0.5 * jp.dot(&load);
-            }
-        }
-        let mut num = 0.0;
-        let mut den = 0.0;
-        for ((lever, torque), expected) in
-            self.mass_lever.iter().zip(frame.arm_torque.iter()).zip(inverse_dynamics.iter()).take(self.n_arm)
-        {
-            num -= lever * (torque - expected);
-            den += lever * lever;
-        }
-        // Hold the estimate where the load has almost no lever arm (arms hanging down).
-        if den > 0.1 {
-            let raw = (num / den).max(0.0);
-            let a = self.dt / (self.config.mass_filter_tau + self.dt);
-            self.mass += a * (raw - self.mass);
-        }
-        Ok(())
-    }
-
-    /// Whether the payload is weighed from the joint torques through the measured motion.
-    fn weighs_dynamically(&self) -> bool {
-        self.config.payload_dynamics
-            && matches!(self.config.payload, PayloadSensing::TwoDofTorque | PayloadSensing::ForearmTorque)
     }
 
     /// The measured generalized velocity (ball from the odometry, lean and yaw rates from the
-    /// IMU, filtered arm rates) and its filtered derivative, for the payload's inverse dynamics.
+    /// IMU, filtered arm rates) and, for the payload's inverse dynamics, its filtered
+    /// derivative.
     fn update_motion(&mut self, differentiate: bool) {
         let n = self.n_arm.min(MAX_ARM);
         let mut v = [0.0; MAX_NV];
@@ -464,10 +398,7 @@ impl BallbotStack {
         v[2..5].copy_from_slice(&self.rate);
         v[NB..NB + n].copy_from_slice(&self.arm_rate[..n]);
         if differentiate {
-            let k = self.dt / (ACCELERATION_FILTER_S + self.dt);
-            for ((a, v_new), v_old) in self.acceleration.iter_mut().zip(v).zip(self.velocity) {
-                *a += k * ((v_new - v_old) / self.dt - *a);
-            }
+            self.acceleration = self.accelerations.step(&SVector::from(v)).into();
         }
         self.velocity = v;
     }
@@ -475,24 +406,20 @@ impl BallbotStack {
 
 impl ControlStack for BallbotStack {
     fn estimate(&mut self, frame: &SensorFrame, _t: f64) {
+        // Sensing: the measured configuration and rates.
         let n = self.n_arm.min(MAX_ARM);
         self.q[2] = frame.lean[0];
         self.q[3] = frame.lean[1];
         self.q[4] = frame.yaw;
         self.q[NB..NB + n].copy_from_slice(&frame.arm_position[..n]);
-        self.ball_angle = frame.ball_angle;
         self.rate = frame.rate;
-        let a = self.dt / (0.01 + self.dt);
-        for i in 0..n {
-            let raw = if self.started { (frame.arm_position_incremental[i] - self.last_inc[i]) / self.dt } else { 0.0 };
-            self.arm_rate[i] += a * (raw - self.arm_rate[i]);
-            self.last_inc[i] = frame.arm_position_incremental[i];
+        let mut increments = SVector::<f64, MAX_ARM>::zeros();
+        for (dst, src) in increments.iter_mut().zip(frame.arm_position_incremental.iter()).take(n) {
+            *dst = *src;
         }
-        let dynamic = self.weighs_dynamically();
-        if dynamic {
-            self.update_motion(self.started);
-        }
-        self.started = true;
+        self.arm_rate = self.arm_rates.step(&increments).into();
+        let dynamic = self.payload.as_ref().is_some_and(|p| p.config().dynamic);
+        self.update_motion(dynamic);
         let nv = self.model.nv();
         // The task-space layer computes the gravity torques with the rest of its terms (the
         // same values: the RNEA's gravity torques do not depend on the ball's position).
@@ -500,28 +427,35 @@ impl ControlStack for BallbotStack {
             ts.estimate(frame, &self.q[..nv], &self.ball, &self.arm_rate[..n]);
             ts.gravity().copied()
         });
-        // The payload's inverse dynamics read the terms of the measured motion, which carry the
-        // gravity torques too.
+        // One pass of the rigid-body terms at the measured motion for the gravity torques, the
+        // payload estimate and the hand loads' gravity.
+        let needs_terms = shared.is_none() || self.payload.is_some() || self.hand_loads.iter().any(|m| *m != 0.0);
         let terms =
-            dynamic && self.model.compute_all_terms(&mut self.data, &self.q[..nv], &self.velocity[..nv]).is_ok();
+            needs_terms && self.model.compute_all_terms(&mut self.data, &self.q[..nv], &self.velocity[..nv]).is_ok();
         match shared {
             Some(g) => self.gravity = g.into(),
             None if terms => self.gravity[..nv].copy_from_slice(self.data.gravity.as_slice()),
-            None => match self.model.generalized_gravity(&mut self.data, &self.q[..nv]) {
-                Ok(g) => self.gravity[..nv].copy_from_slice(g.as_slice()),
-                Err(_) => self.gravity = [0.0; MAX_NV],
-            },
+            None => self.gravity = [0.0; MAX_NV],
         }
-        // The torque sensors have their first reading after the first step.
+        // Estimation: the payload (the torque sensors have their first reading after the first
+        // step), the hand loads' gravity, the COM-lean with the loads, the ball.
         if self.config.payload == PayloadSensing::HandWrench {
             self.mass = self.task_space.as_deref().map_or(0.0, |ts| ts.payload_estimate());
-        } else if self.config.payload != PayloadSensing::None && frame.t > 0.1 && self.estimate_payload(frame).is_err()
-        {
-            self.mass = 0.0;
+        } else if let Some(estimator) = self.payload.as_mut().filter(|_| frame.t > 0.1) {
+            let input = SiteMassInput {
+                torque: &frame.arm_torque[..n],
+                velocity: &self.velocity[..nv],
+                acceleration: &self.acceleration[..nv],
+            };
+            let weighed = if terms { estimator.step(&self.model, &mut self.data, &input).ok() } else { None };
+            if let Some(mass) = weighed {
+                self.mass = mass;
+            } else {
+                estimator.reset(0.0);
+                self.mass = 0.0;
+            }
         }
-        // After the payload estimate: these Jacobians recompute the kinematics, which clears
-        // the terms it reads.
-        if self.update_load_gravity().is_err() {
+        if !(terms && self.update_load_gravity().is_ok()) {
             self.load_gravity = [0.0; MAX_ARM];
         }
         // Unsensed, the COM-lean counts the known hand loads; sensed, the estimate split evenly.
@@ -533,18 +467,17 @@ impl ControlStack for BallbotStack {
             self.com = cl.lean;
             self.com_rate = cl.lean_rate;
         }
+        // eq. 5.2: the ball from the drive encoders, the odometry's prediction about the COM-lean.
+        self.ball = self.odometry.step(&OdometryInput {
+            ball_angle: frame.ball_angle,
+            lean: frame.lean,
+            lean_rate: [frame.rate[0], frame.rate[1]],
+            equilibrium_lean: if self.config.com_compensation { self.com } else { [0.0; 2] },
+        });
     }
 
     fn balance(&mut self, _t: f64, _period: f64, command: &mut ActuatorCommand) {
-        let eq = if self.config.com_compensation { self.com } else { [0.0; 2] };
-        let lean_rate = [self.rate[0], self.rate[1]];
-        let ball = self.odometry.step(&OdometryInput {
-            ball_angle: self.ball_angle,
-            lean: [self.q[2], self.q[3]],
-            lean_rate,
-            equilibrium_lean: eq,
-        });
-        self.ball = ball;
+        let (ball, lean_rate) = (self.ball, [self.rate[0], self.rate[1]]);
         let reference = BalanceReference {
             position: self.refs.ball,
             velocity: self.refs.ball_vel,
@@ -598,14 +531,15 @@ impl ControlStack for BallbotStack {
 /// latency and a filtered velocity keeps its phase margin up to about this.
 const ARM_BANDWIDTH_HZ: f64 = 8.0;
 
-/// The linear and angular parts of column `c` of a 6 x nv frame Jacobian (zero beyond it).
-fn jacobian_column(jac: &nalgebra::DMatrix<f64>, c: usize) -> (Vector3<f64>, Vector3<f64>) {
-    let at = |r: usize| jac.get((r, c)).copied().unwrap_or(0.0);
-    (Vector3::new(at(0), at(1), at(2)), Vector3::new(at(3), at(4), at(5)))
-}
-
 /// Time constant of the measured accelerations the payload estimate uses (s).
 const ACCELERATION_FILTER_S: f64 = 0.02;
+
+/// Time constant of the arm joint rates from the incremental encoders (s).
+const ARM_RATE_FILTER_S: f64 = 0.01;
+
+/// The payload estimate holds below this `sum s_i^2` of the per-kilogram joint torques
+/// ((N m / kg)^2): the load has almost no lever arm (arms hanging down).
+const MIN_PAYLOAD_SENSITIVITY: f64 = 0.1;
 
 /// Arm poses (one 7-DOF arm; both arms take it) over which the arm gains are designed: hanging,
 /// elbow at 90 deg, shoulder flexed 90 deg, both, and a multi-joint pose.
@@ -785,8 +719,10 @@ mod tests {
         // The right arm straight forward: 2 kg at the hand weighs m g r on the shoulder.
         stack.q[NB + 7] = std::f64::consts::FRAC_PI_2;
         stack.set_hand_loads([0.0, 2.0]).unwrap_or_else(|e| panic!("{e}"));
-        stack.update_load_gravity().unwrap_or_else(|e| panic!("{e}"));
         let nv = stack.model.nv();
+        let v = [0.0; MAX_NV];
+        stack.model.compute_all_terms(&mut stack.data, &stack.q[..nv], &v[..nv]).unwrap_or_else(|e| panic!("{e}"));
+        stack.update_load_gravity().unwrap_or_else(|e| panic!("{e}"));
         stack.model.forward_kinematics(&mut stack.data, &stack.q[..nv]).unwrap_or_else(|e| panic!("{e}"));
         let hand = stack.data.frame_placement(stack.hands[1]).map(|p| p.trans).unwrap_or_default();
         let shoulder = stack
@@ -805,89 +741,43 @@ mod tests {
         assert!(stack.load_gravity[..7].iter().all(|g| *g == 0.0));
     }
 
-    /// Position of payload site `s` at configuration `q`.
-    fn site_position(stack: &mut BallbotStack, q: &[f64], s: usize) -> Vector3<f64> {
-        let site = stack.sites[s];
-        stack.model.forward_kinematics(&mut stack.data, q).unwrap_or_else(|e| panic!("{e}"));
-        stack
-            .data
-            .frame_placement(site.frame)
-            .map(|m| m.trans + m.rot * site.offset)
-            .unwrap_or_else(|| panic!("site frame"))
-    }
-
     #[test]
-    fn the_payload_is_weighed_through_the_motion_of_the_body_and_arms() {
-        // A body that leans, yaws and rolls, arms moving, all with accelerations: the torque
-        // sensors read the arms' inverse dynamics plus the load of 6 kg at the sites (the 2-DOF
-        // hands; a plank on the 7-DOF forearms), whose accelerations come here from second
-        // differences of the sites' positions.
-        for (variant, sensing) in
-            [(Variant::TwoDof, PayloadSensing::TwoDofTorque), (Variant::SevenDof, PayloadSensing::ForearmTorque)]
-        {
-            let mut config = StackConfig::new(variant);
-            config.payload = sensing;
-            config.plank_at = 0.8;
-            let mut stack = BallbotStack::new(config).unwrap_or_else(|e| panic!("{e}"));
-            let nv = stack.model.nv();
-            let pick = |values: [f64; 5], arm: f64, i: usize| {
-                values.get(i).copied().unwrap_or(arm * (1.0 + 0.1 * i as f64) * if i % 2 == 0 { 1.0 } else { -0.5 })
-            };
-            let q: Vec<f64> = (0..nv).map(|i| pick([0.3, -0.2, 0.05, -0.03, 0.4], 0.6, i)).collect();
-            let v: Vec<f64> = (0..nv).map(|i| pick([0.4, -0.3, 0.3, -0.2, 0.5], 0.5, i)).collect();
-            let a: Vec<f64> = (0..nv).map(|i| pick([1.5, 0.8, -2.5, 1.8, 1.0], 2.0, i)).collect();
-            stack.q[..nv].copy_from_slice(&q);
-            stack.velocity[..nv].copy_from_slice(&v);
-            stack.acceleration[..nv].copy_from_slice(&a);
-            let mass = 6.0;
-            let h = 1e-4;
-            let mut frame = SensorFrame::default();
-            let tau = stack.model.rnea(&mut stack.data, &q, &v, &a).unwrap_or_else(|e| panic!("{e}")).clone_owned();
-            frame.arm_torque[..nv - NB].copy_from_slice(&tau.as_slice()[NB..]);
-            for s in 0..2 {
-                let at = |t: f64| -> Vec<f64> { (0..nv).map(|i| q[i] + v[i] * t + 0.5 * a[i] * t * t).collect() };
-                let (before, now, after) = (
-                    site_position(&mut stack, &at(-h), s),
-                    site_position(&mut stack, &at(0.0), s),
-                    site_position(&mut stack, &at(h), s),
-                );
-                let load = stack.model.gravity() - (after - 2.0 * now + before) / (h * h);
-                // The site's point Jacobian, by central differences along each coordinate.
-                for i in 0..nv - NB {
-                    let mut dq = q.clone();
-                    dq[NB + i] += h;
-                    let plus = site_position(&mut stack, &dq, s);
-                    dq[NB + i] -= 2.0 * h;
-                    let minus = site_position(&mut stack, &dq, s);
-                    frame.arm_torque[i] -= 0.5 * mass * ((plus - minus) / (2.0 * h)).dot(&load);
-                }
+    fn the_stack_weighs_the_payload_from_the_joint_torques_of_its_frames() {
+        // The 2-DOF arms at 80 deg hold 10 kg split between the hands, the body at rest: the
+        // torque sensors read the arms' gravity plus the load's.
+        let mut config = StackConfig::new(Variant::TwoDof);
+        config.payload = PayloadSensing::TwoDofTorque;
+        config.com_compensation = false;
+        let mut stack = BallbotStack::new(config).unwrap_or_else(|e| panic!("{e}"));
+        let model = Model::from_urdf_str(Variant::TwoDof.urdf()).unwrap_or_else(|e| panic!("{e}"));
+        let mut data = Data::new(&model);
+        let (alpha, mass) = (80f64.to_radians(), 10.0);
+        let arms = [alpha, 0.0, alpha, 0.0];
+        let mut q = vec![0.0; model.nv()];
+        q[NB..].copy_from_slice(&arms);
+        let mut frame = SensorFrame::default();
+        frame.arm_position[..4].copy_from_slice(&arms);
+        frame.arm_position_incremental[..4].copy_from_slice(&arms);
+        let gravity = model.generalized_gravity(&mut data, &q).unwrap_or_else(|e| panic!("{e}")).clone_owned();
+        frame.arm_torque[..4].copy_from_slice(&gravity.as_slice()[NB..]);
+        for hand in ["ee_left", "ee_right"] {
+            let id = model.frame(hand).unwrap_or_else(|e| panic!("{e}"));
+            let jac = model.frame_jacobian(&mut data, &q, id).unwrap_or_else(|e| panic!("{e}"));
+            for i in 0..4 {
+                frame.arm_torque[i] -= 0.5 * mass * jacobian_column(jac, NB + i).0.dot(&model.gravity());
             }
-            stack
-                .model
-                .generalized_gravity(&mut stack.data, &q)
-                .map(|g| stack.gravity[..nv].copy_from_slice(g.as_slice()))
-                .unwrap_or_else(|e| panic!("{e}"));
-            stack.model.compute_all_terms(&mut stack.data, &q, &v).unwrap_or_else(|e| panic!("{e}"));
-            let weigh = |stack: &mut BallbotStack| {
-                stack.mass = 0.0;
-                for _ in 0..2000 {
-                    stack.estimate_payload(&frame).unwrap_or_else(|e| panic!("{e}"));
-                }
-                stack.mass
-            };
-            let dynamic = weigh(&mut stack);
-            assert!((dynamic - mass).abs() < 1e-5 * mass, "{variant:?}: {dynamic}");
-            // The static estimate (eq. 3.15) takes the accelerations for load.
-            stack.config.payload_dynamics = false;
-            let fixed = weigh(&mut stack);
-            assert!((fixed - mass).abs() > 0.05 * mass, "{variant:?}: {fixed}");
         }
+        for k in 0..500 {
+            frame.t = k as f64 * 0.002;
+            stack.estimate(&frame, frame.t);
+        }
+        assert!((stack.payload_estimate() - mass).abs() < 1e-6, "{}", stack.payload_estimate());
     }
 
     #[test]
     fn seven_dof_arm_gains_hold_every_coupled_mode_at_250_hz() {
         let stack = BallbotStack::new(StackConfig::new(Variant::SevenDof)).unwrap_or_else(|e| panic!("{e}"));
-        let arm_period = 2.0 * stack.dt;
+        let arm_period = 2.0 * stack.config.design.dt;
         let (stiff, damp) = fastest_arm_modes(&stack.model, &stack.kp, &stack.kd);
         assert!(stiff <= 1.5 * ARM_BANDWIDTH_HZ, "fastest arm mode {stiff} Hz");
         assert!(damp * arm_period <= 1.0, "velocity feedback {damp} 1/s at {arm_period} s");

@@ -9,8 +9,9 @@ use ballbot_arms::{
     first_coordinate, Arm, ArmsError, EndEffectorState, MassFactor, Pose, PoseSample, TaskSpaceConfig,
     TaskSpaceImpedance, TaskSpaceInput, TaskSpaceOutput,
 };
-use ballbot_balance::BallState;
-use ballbot_estimation::{drive_generalised_forces, payload_mass, ResidualObserver, RigidBodyTerms, WrenchEstimator};
+use ballbot_estimation::{
+    drive_generalised_forces, payload_mass, BallState, ResidualObserver, RigidBodyTerms, WrenchEstimator,
+};
 use ballbot_io::{ActuatorCommand, SensorFrame};
 use ballbot_model::ballbot::{MAX_NV, NB};
 use ballbot_model::{Data, FrameId, Model, ModelError};

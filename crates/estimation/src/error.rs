@@ -21,6 +21,8 @@ pub enum EstimationError {
         #[source]
         source: ballbot_model::ModelError,
     },
+    #[error("`{argument}` has {got} entries, {expected} expected")]
+    Dimension { argument: &'static str, expected: usize, got: usize },
     #[error("calibration data: {reason}")]
     Fit { reason: String },
 }

@@ -22,11 +22,23 @@ pub fn time_constant(cutoff_hz: f64) -> f64 {
     1.0 / (2.0 * std::f64::consts::PI * cutoff_hz)
 }
 
-/// First-order low-pass `tau y' + y = u`, exact for a piecewise-constant input:
-/// `y_k = a y_{k-1} + (1 - a) u_k`, `a = exp(-dt / tau)`. Unity DC gain. The first sample
-/// initialises the output (no start-up transient).
+/// How [`LowPass1`] samples `tau y' + y = u`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum FirstOrderForm {
+    /// Exact under a zero-order hold: `y_k = a y_{k-1} + (1 - a) u_k`, `a = exp(-dt / tau)`.
+    Exact,
+    /// Backward Euler: `y_k = y_{k-1} + k (u_k - y_{k-1})`, `k = dt / (tau + dt)`.
+    BackwardEuler,
+}
+
+/// First-order low-pass `tau y' + y = u` with unity DC gain, exact for a piecewise-constant
+/// input (`y_k = a y_{k-1} + (1 - a) u_k`, `a = exp(-dt / tau)`) or by backward Euler
+/// ([`LowPass1::backward_euler`]). The first sample initialises the output (no start-up
+/// transient) unless the output was set by [`LowPass1::reset_to`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LowPass1<const N: usize> {
+    form: FirstOrderForm,
+    /// The pole `a` (exact) or the gain `k` (backward Euler).
     a: f64,
     y: SVector<f64, N>,
     primed: bool,
@@ -44,12 +56,36 @@ impl<const N: usize> LowPass1<N> {
     pub fn from_time_constant(tau: f64, dt: f64) -> Result<Self, EstimationError> {
         let tau = positive("time_constant", tau)?;
         let dt = positive("dt", dt)?;
-        Ok(LowPass1 { a: first_order_pole(tau, dt), y: SVector::zeros(), primed: false, rejected: 0 })
+        Ok(LowPass1 {
+            form: FirstOrderForm::Exact,
+            a: first_order_pole(tau, dt),
+            y: SVector::zeros(),
+            primed: false,
+            rejected: 0,
+        })
     }
 
-    /// Discrete pole `a` (0: no filtering, close to 1: heavy filtering).
+    /// The backward-Euler filter of time constant `tau` (s) at `dt` (s): `y += k (u - y)`,
+    /// `k = dt / (tau + dt)`, pole `tau / (tau + dt)`, a little slower than the exact
+    /// `exp(-dt / tau)`.
+    pub fn backward_euler(tau: f64, dt: f64) -> Result<Self, EstimationError> {
+        let tau = positive("time_constant", tau)?;
+        let dt = positive("dt", dt)?;
+        Ok(LowPass1 {
+            form: FirstOrderForm::BackwardEuler,
+            a: dt / (tau + dt),
+            y: SVector::zeros(),
+            primed: false,
+            rejected: 0,
+        })
+    }
+
+    /// Discrete pole (0: no filtering, close to 1: heavy filtering).
     pub fn pole(&self) -> f64 {
-        self.a
+        match self.form {
+            FirstOrderForm::Exact => self.a,
+            FirstOrderForm::BackwardEuler => 1.0 - self.a,
+        }
     }
 
     /// Filter one sample; returns the new output.
@@ -58,11 +94,14 @@ impl<const N: usize> LowPass1<N> {
             self.rejected += 1;
             return self.y;
         }
-        if self.primed {
-            self.y = self.y * self.a + u * (1.0 - self.a);
-        } else {
+        if !self.primed {
             self.y = *u;
             self.primed = true;
+            return self.y;
+        }
+        match self.form {
+            FirstOrderForm::Exact => self.y = self.y * self.a + u * (1.0 - self.a),
+            FirstOrderForm::BackwardEuler => self.y += (u - self.y) * self.a,
         }
         self.y
     }
@@ -180,6 +219,9 @@ pub enum VelocityFilterKind {
     FirstOrder { cutoff_hz: f64 },
     /// Second-order low-pass with this natural frequency (Hz) and damping ratio.
     SecondOrder { cutoff_hz: f64, damping: f64 },
+    /// First-order backward-Euler low-pass of this time constant (s), starting at rest
+    /// ([`LowPass1::backward_euler`]).
+    BackwardEuler { time_constant: f64 },
 }
 
 /// Configuration of [`VelocityEstimator`].
@@ -200,10 +242,10 @@ enum VelocityFilter<const N: usize> {
 /// Joint velocity from encoder differences (Fig. 4.15): the difference quotient
 /// `(q_k - q_{k-1}) / dt` is the exact mean velocity over the last period, and it is passed
 /// through a first- or second-order low-pass discretised exactly for that piecewise-constant
-/// signal. The first sample returns zero velocity.
+/// signal (or by backward Euler). The first sample returns zero velocity.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct VelocityEstimator<const N: usize> {
-    inv_dt: f64,
+    dt: f64,
     filter: VelocityFilter<N>,
     last: SVector<f64, N>,
     velocity: SVector<f64, N>,
@@ -239,9 +281,14 @@ impl<const N: usize> VelocityEstimator<N> {
                 }
                 VelocityFilter::Second(LowPass2::new(cutoff_hz, damping, dt)?)
             }
+            VelocityFilterKind::BackwardEuler { time_constant } => {
+                let mut f = LowPass1::backward_euler(time_constant, dt)?;
+                f.reset_to(SVector::zeros());
+                VelocityFilter::First(f)
+            }
         };
         Ok(VelocityEstimator {
-            inv_dt: 1.0 / dt,
+            dt,
             filter,
             last: SVector::zeros(),
             velocity: SVector::zeros(),
@@ -261,7 +308,7 @@ impl<const N: usize> VelocityEstimator<N> {
             self.primed = true;
             return self.velocity;
         }
-        let raw = (position - self.last) * self.inv_dt;
+        let raw = (position - self.last) / self.dt;
         self.last = *position;
         self.velocity = match &mut self.filter {
             VelocityFilter::None => raw,
@@ -282,6 +329,7 @@ impl<const N: usize> VelocityEstimator<N> {
         self.velocity = SVector::zeros();
         match &mut self.filter {
             VelocityFilter::None => {}
+            VelocityFilter::First(f) if f.form == FirstOrderForm::BackwardEuler => f.reset_to(SVector::zeros()),
             VelocityFilter::First(f) => f.reset(),
             VelocityFilter::Second(f) => f.reset(),
         }
@@ -397,6 +445,32 @@ mod tests {
             assert!((y - exact).abs() < 1e-12, "k {k}: {y} vs {exact}");
         }
         assert!(y > 0.98);
+    }
+
+    #[test]
+    fn backward_euler_step_response_and_start_at_rest() {
+        let (dt, tau) = (0.002, 0.02);
+        let mut f = LowPass1::<1>::backward_euler(tau, dt).unwrap();
+        f.reset_to(Vector1::new(0.0));
+        let pole = tau / (tau + dt);
+        assert!((f.pole() - pole).abs() < 1e-15);
+        let mut inline = 0.0;
+        for k in 1..=100 {
+            let y = f.step(&Vector1::new(1.0))[0];
+            // The step `y += k (u - y)`, bit for bit.
+            inline += dt / (tau + dt) * (1.0 - inline);
+            assert_eq!(y, inline);
+            assert!((y - (1.0 - pole.powi(k))).abs() < 1e-12, "k {k}");
+        }
+        // A velocity estimator on it starts at rest: the first difference is filtered too.
+        let mut v = VelocityEstimator::<1>::new(VelocityEstimatorConfig {
+            dt,
+            filter: VelocityFilterKind::BackwardEuler { time_constant: tau },
+        })
+        .unwrap();
+        assert_eq!(v.step(&Vector1::new(1.0))[0], 0.0);
+        let raw = ((1.0 + dt) - 1.0) / dt;
+        assert_eq!(v.step(&Vector1::new(1.0 + dt))[0], raw * (dt / (tau + dt)));
     }
 
     #[test]

@@ -3,7 +3,8 @@
 //! derived in [`mass`]), the quadratic calibration map of eq. 3.17 and its least-squares fit,
 //! filtered joint velocities from encoder differences and a moving-average filter; the residual
 //! momentum observers per arm and for the whole floating-base model (eq. 4.12, standard form)
-//! with the end-effector wrench (eq. 4.13) and payload mass (eq. 4.21) from them.
+//! with the end-effector wrench (eq. 4.13) and payload mass (eq. 4.21) from them; the ball
+//! position and velocity from the drive encoders and the IMU (eq. 5.2, [`odometry`]).
 //!
 //! Every estimator is a struct with its configuration and state and a `step(&mut self,
 //! input) -> output` that does no I/O, no allocation and cannot panic; configurations are
@@ -15,6 +16,7 @@ mod error;
 pub mod filter;
 pub mod mass;
 pub mod observer;
+pub mod odometry;
 pub mod wrench;
 
 pub use calibration::{
@@ -24,9 +26,10 @@ pub use calibration::{
 pub use error::EstimationError;
 pub use filter::{LowPass1, LowPass2, MovingAverage, VelocityEstimator, VelocityEstimatorConfig, VelocityFilterKind};
 pub use mass::{
-    lever_arm, lever_arm_3d, mass_from_deflection, mass_from_torque, sea_torque, up_in_body, Arm, ArmReading,
-    MassEstimate, MassFilter, ModelMassConfig, ModelMassEstimator, ModelMassInput, SeaMassConfig, SeaMassEstimator,
-    SeaMassInput,
+    jacobian_column, lever_arm, lever_arm_3d, mass_from_deflection, mass_from_torque, sea_torque, up_in_body, Arm,
+    ArmReading, MassEstimate, MassFilter, ModelMassConfig, ModelMassEstimator, ModelMassInput, PayloadSite,
+    SeaMassConfig, SeaMassEstimator, SeaMassInput, SiteMassConfig, SiteMassEstimator, SiteMassInput,
 };
 pub use observer::{arm_first, drive_generalised_forces, ResidualInput, ResidualObserver, RigidBodyTerms};
+pub use odometry::{BallOdometry, BallState, OdometryConfig, OdometryInput};
 pub use wrench::{payload_mass, WrenchEstimate, WrenchEstimator};

@@ -32,6 +32,11 @@
 //!   arm's joints) by the gravity torque of 1 kg at the end effector, `-J_ee^T g`; optionally
 //!   (`dynamic`) over the unloaded inverse dynamics, divided by `J_ee^T (a_ee - g)`, so the
 //!   payload's own inertia during a lift does not read as mass.
+//! - [`SiteMassEstimator`]: the whole body's payload at two sites (the hands, a plank across
+//!   the forearms) from all arm joint torques, read at the terms of the tick's one
+//!   [`Model::compute_all_terms`]: static (eq. 3.15 with the model's gravity) or through the
+//!   measured motion of the body and arms (the inverse dynamics `M a + h` and the sites'
+//!   accelerations `J a + Jdot v`).
 //!
 //! # Feeding the estimate back into the gravity compensation
 //!
@@ -51,10 +56,12 @@
 //! reaches 95% of its step in 60 ms. Near the hanging pose the torque carries no information
 //! about the mass (the lever vanishes); below a minimum lever the arm's estimate holds.
 
+use ballbot_model::ballbot::MAX_ARM;
 use ballbot_model::{Data, FrameId, Model};
-use nalgebra::{DVector, Rotation3, SVector, Vector3};
+use nalgebra::{DMatrix, DVector, Rotation3, SVector, Vector1, Vector3};
 
 use crate::error::{finite, non_negative, positive, EstimationError};
+use crate::filter::LowPass1;
 
 /// Standard gravity used by the closed forms (m/s^2), as the URDF model's default.
 pub const G: f64 = 9.81;
@@ -140,34 +147,40 @@ pub fn mass_from_deflection(
     mass_from_torque(sea_torque(stiffness, deflection), lever_arm(l_arm, alpha, phi), gravity, min_lever)
 }
 
-/// First-order low-pass on a mass estimate that holds while the estimate is unobservable.
+/// First-order low-pass ([`LowPass1`]) on a mass estimate that holds while the estimate is
+/// unobservable.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MassFilter {
-    a: f64,
-    mass: f64,
+    filter: LowPass1<1>,
 }
 
 impl MassFilter {
-    /// Time constant `tau` (s), tick `dt` (s), starting at `initial` kg.
+    /// Time constant `tau` (s), tick `dt` (s), starting at `initial` kg; exact sampling.
     pub fn new(time_constant: f64, dt: f64, initial: f64) -> Result<MassFilter, EstimationError> {
-        let tau = positive("time_constant", time_constant)?;
-        let dt = positive("dt", dt)?;
-        let initial = finite("initial_mass", initial)?;
-        Ok(MassFilter { a: crate::filter::first_order_pole(tau, dt), mass: initial })
+        MassFilter::starting_at(LowPass1::from_time_constant(time_constant, dt)?, initial)
     }
-    /// One tick: `Some(raw)` moves the estimate toward `raw`, `None` holds it.
+    /// The same with the backward-Euler step ([`LowPass1::backward_euler`]).
+    pub fn backward_euler(time_constant: f64, dt: f64, initial: f64) -> Result<MassFilter, EstimationError> {
+        MassFilter::starting_at(LowPass1::backward_euler(time_constant, dt)?, initial)
+    }
+    fn starting_at(mut filter: LowPass1<1>, initial: f64) -> Result<MassFilter, EstimationError> {
+        filter.reset_to(Vector1::new(finite("initial_mass", initial)?));
+        Ok(MassFilter { filter })
+    }
+    /// One tick: `Some(raw)` moves the estimate toward `raw`, `None` (or a non-finite raw)
+    /// holds it.
     #[inline]
     pub fn step(&mut self, raw: Option<f64>) -> f64 {
-        if let Some(m) = raw.filter(|m| m.is_finite()) {
-            self.mass = self.a * self.mass + (1.0 - self.a) * m;
+        if let Some(m) = raw {
+            self.filter.step(&Vector1::new(m));
         }
-        self.mass
+        self.mass()
     }
     pub fn mass(&self) -> f64 {
-        self.mass
+        self.filter.output().x
     }
     pub fn reset(&mut self, mass: f64) {
-        self.mass = mass;
+        self.filter.reset_to(Vector1::new(mass));
     }
 }
 
@@ -526,6 +539,162 @@ impl<const N: usize> ModelMassEstimator<N> {
     }
 }
 
+/// A point where the payload rests: a frame and an offset in it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PayloadSite {
+    pub frame: FrameId,
+    pub offset: Vector3<f64>,
+}
+
+/// Configuration of [`SiteMassEstimator`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SiteMassConfig {
+    /// The two sites; the payload is split evenly between them.
+    pub sites: [PayloadSite; 2],
+    /// First generalised coordinate of the arms and their number (at most `MAX_ARM`).
+    pub arm_first: usize,
+    pub n_arm: usize,
+    /// Time constant (s) and tick (s) of the backward-Euler mass filter.
+    pub time_constant: f64,
+    pub dt: f64,
+    /// Weigh through the measured motion (beyond eq. 3.15): a static estimate reads the body's
+    /// and the arms' accelerations as load, which closes a loop through the COM-lean.
+    pub dynamic: bool,
+    /// Smallest `sum_i s_i^2` ((N m / kg)^2) of the per-kilogram joint torques `s` below which
+    /// the load has almost no lever (arms hanging down) and the estimate holds.
+    pub min_sensitivity: f64,
+}
+
+/// One tick's readings of [`SiteMassEstimator`]; the terms of `(q, velocity)` are in the
+/// `Data` given to [`SiteMassEstimator::step`].
+#[derive(Clone, Copy, Debug)]
+pub struct SiteMassInput<'a> {
+    /// Measured arm joint torques (N m), `n_arm` of them.
+    pub torque: &'a [f64],
+    /// The measured generalised velocity of the terms and its filtered derivative (`nv`
+    /// each; read only when dynamic).
+    pub velocity: &'a [f64],
+    pub acceleration: &'a [f64],
+}
+
+/// Payload mass from the arm joint torques: the torque sensors read the arms' inverse dynamics
+/// plus `-m J^T (g - a)` of the load at the sites (split evenly), `a` the sites'
+/// accelerations; least squares over the arm joints, then a low-pass. Static (eq. 3.15 with the
+/// model's gravity): `a = 0` and the inverse dynamics are the gravity torques. Holds no model:
+/// it reads the terms the tick computed; `step` does not allocate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SiteMassEstimator {
+    config: SiteMassConfig,
+    filter: MassFilter,
+}
+
+impl SiteMassEstimator {
+    pub fn new(config: SiteMassConfig) -> Result<SiteMassEstimator, EstimationError> {
+        if config.n_arm > MAX_ARM {
+            return Err(EstimationError::Dimension { argument: "n_arm", expected: MAX_ARM, got: config.n_arm });
+        }
+        positive("min_sensitivity", config.min_sensitivity)?;
+        let filter = MassFilter::backward_euler(config.time_constant, config.dt, 0.0)?;
+        Ok(SiteMassEstimator { config, filter })
+    }
+
+    pub fn config(&self) -> &SiteMassConfig {
+        &self.config
+    }
+    /// The filtered estimate (kg).
+    pub fn mass(&self) -> f64 {
+        self.filter.mass()
+    }
+    pub fn reset(&mut self, mass: f64) {
+        self.filter.reset(mass);
+    }
+
+    /// One tick at the terms of [`Model::compute_all_terms`] in `data` (an error if they are
+    /// not there); returns the filtered estimate (kg).
+    pub fn step(&mut self, model: &Model, data: &mut Data, input: &SiteMassInput) -> Result<f64, EstimationError> {
+        let c = self.config;
+        let nv = model.nv();
+        let field = |source| EstimationError::Model { field: "payload site terms", source };
+        for (argument, got, expected) in [
+            ("torque", input.torque.len(), c.n_arm),
+            ("velocity", input.velocity.len(), nv),
+            ("acceleration", input.acceleration.len(), nv),
+        ] {
+            if got < expected {
+                return Err(EstimationError::Dimension { argument, expected, got });
+            }
+        }
+        // The arms' inverse dynamics: `M a + h` of the measured motion, or the gravity torques.
+        let mut inverse_dynamics = [0.0; MAX_ARM];
+        if c.dynamic {
+            let (m, h) = (&data.mass_matrix, &data.nle);
+            for (i, t) in inverse_dynamics.iter_mut().enumerate().take(c.n_arm) {
+                let row = c.arm_first + i;
+                let inertial: f64 = input
+                    .acceleration
+                    .iter()
+                    .take(nv)
+                    .enumerate()
+                    .map(|(col, a)| m.get((row, col)).copied().unwrap_or(0.0) * a)
+                    .sum();
+                *t = h.get(row).copied().unwrap_or(0.0) + inertial;
+            }
+        } else {
+            for (t, g) in inverse_dynamics.iter_mut().zip(data.gravity.iter().skip(c.arm_first)) {
+                *t = *g;
+            }
+        }
+        let gvec = model.gravity();
+        let mut lever = [0.0; MAX_ARM];
+        for s in c.sites {
+            // The site's acceleration `J a_q + Jdot v`: that of the frame origin (linear and
+            // angular) and the frame's angular velocity, carried to the site below.
+            let motion = if c.dynamic {
+                let bias = model.frame_jacobian_time_variation_v_at_terms(data, s.frame).map_err(field)?;
+                let jac = model.frame_jacobian_at_terms(data, s.frame).map_err(field)?;
+                let (mut lin, mut ang, mut omega) =
+                    (bias.fixed_rows::<3>(0).into_owned(), bias.fixed_rows::<3>(3).into_owned(), Vector3::zeros());
+                for (col, (aq, vq)) in input.acceleration.iter().zip(input.velocity.iter()).enumerate().take(nv) {
+                    let (jl, ja) = jacobian_column(jac, col);
+                    lin += jl * *aq;
+                    ang += ja * *aq;
+                    omega += ja * *vq;
+                }
+                Some((lin, ang, omega))
+            } else {
+                model.frame_jacobian_at_terms(data, s.frame).map_err(field)?;
+                None
+            };
+            let r = data.frame_placement(s.frame).map(|m| m.rot * s.offset).unwrap_or_default();
+            let jac = &data.jacobian;
+            let site_acceleration = motion
+                .map_or(Vector3::zeros(), |(lin, ang, omega)| lin + ang.cross(&r) + omega.cross(&omega.cross(&r)));
+            let load = gvec - site_acceleration;
+            for (i, l) in lever.iter_mut().enumerate().take(c.n_arm) {
+                let (lin, ang) = jacobian_column(jac, c.arm_first + i);
+                // Point Jacobian of the site: v_p = v_o + w x r.
+                let jp = lin + ang.cross(&r);
+                *l += 0.5 * jp.dot(&load);
+            }
+        }
+        let mut num = 0.0;
+        let mut den = 0.0;
+        for ((l, torque), expected) in lever.iter().zip(input.torque.iter()).zip(inverse_dynamics.iter()).take(c.n_arm)
+        {
+            num -= l * (torque - expected);
+            den += l * l;
+        }
+        let raw = (den > c.min_sensitivity).then(|| (num / den).max(0.0));
+        Ok(self.filter.step(raw))
+    }
+}
+
+/// The linear and angular parts of column `c` of a 6 x nv frame Jacobian (zero beyond it).
+pub fn jacobian_column(jac: &DMatrix<f64>, c: usize) -> (Vector3<f64>, Vector3<f64>) {
+    let at = |r: usize| jac.get((r, c)).copied().unwrap_or(0.0);
+    (Vector3::new(at(0), at(1), at(2)), Vector3::new(at(3), at(4), at(5)))
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
@@ -724,6 +893,99 @@ pub(crate) mod tests {
         let r = ArmReading::from_deflection(alpha, 0.0, ks, defl);
         assert!((r.torque - tau).abs() < 1e-12);
         assert_eq!(mass_from_deflection(ks, defl, L_ARM, 0.01, 0.0, G, 0.1), None);
+    }
+
+    #[test]
+    fn the_payload_is_weighed_through_the_motion_of_the_body_and_arms() {
+        use ballbot_model::ballbot::{forearm_point, Variant, NB};
+        // A body that leans, yaws and rolls, arms moving, all with accelerations: the torque
+        // sensors read the arms' inverse dynamics plus the load of 6 kg at the sites (the 2-DOF
+        // hands; a plank on the 7-DOF forearms), whose accelerations come here from second
+        // differences of the sites' positions.
+        for variant in [Variant::TwoDof, Variant::SevenDof] {
+            let model = Model::from_urdf_str(variant.urdf()).unwrap();
+            let mut data = Data::new(&model);
+            let sites = match variant {
+                Variant::TwoDof => ["ee_left", "ee_right"]
+                    .map(|n| PayloadSite { frame: model.frame(n).unwrap(), offset: Vector3::zeros() }),
+                Variant::SevenDof => Arm::BOTH.map(|arm| {
+                    let (frame, offset) = forearm_point(&model, arm, 0.8).unwrap();
+                    PayloadSite { frame, offset }
+                }),
+            };
+            let nv = model.nv();
+            let pick = |values: [f64; 5], arm: f64, i: usize| {
+                values.get(i).copied().unwrap_or(arm * (1.0 + 0.1 * i as f64) * if i % 2 == 0 { 1.0 } else { -0.5 })
+            };
+            let q: Vec<f64> = (0..nv).map(|i| pick([0.3, -0.2, 0.05, -0.03, 0.4], 0.6, i)).collect();
+            let v: Vec<f64> = (0..nv).map(|i| pick([0.4, -0.3, 0.3, -0.2, 0.5], 0.5, i)).collect();
+            let a: Vec<f64> = (0..nv).map(|i| pick([1.5, 0.8, -2.5, 1.8, 1.0], 2.0, i)).collect();
+            let mass = 6.0;
+            let h = 1e-4;
+            let mut torque = model.rnea(&mut data, &q, &v, &a).unwrap().as_slice()[NB..].to_vec();
+            let mut site_position = |q: &[f64], s: &PayloadSite| {
+                model.forward_kinematics(&mut data, q).unwrap();
+                data.frame_placement(s.frame).map(|m| m.trans + m.rot * s.offset).unwrap()
+            };
+            for s in &sites {
+                let at = |t: f64| -> Vec<f64> { (0..nv).map(|i| q[i] + v[i] * t + 0.5 * a[i] * t * t).collect() };
+                let (before, now, after) =
+                    (site_position(&at(-h), s), site_position(&at(0.0), s), site_position(&at(h), s));
+                let load = model.gravity() - (after - 2.0 * now + before) / (h * h);
+                // The site's point Jacobian, by central differences along each coordinate.
+                for (i, t) in torque.iter_mut().enumerate() {
+                    let mut dq = q.clone();
+                    dq[NB + i] += h;
+                    let plus = site_position(&dq, s);
+                    dq[NB + i] -= 2.0 * h;
+                    let minus = site_position(&dq, s);
+                    *t -= 0.5 * mass * ((plus - minus) / (2.0 * h)).dot(&load);
+                }
+            }
+            model.compute_all_terms(&mut data, &q, &v).unwrap();
+            let mut weigh = |dynamic: bool| {
+                let config = SiteMassConfig {
+                    sites,
+                    arm_first: NB,
+                    n_arm: nv - NB,
+                    time_constant: 0.02,
+                    dt: 0.002,
+                    dynamic,
+                    min_sensitivity: 0.1,
+                };
+                let mut est = SiteMassEstimator::new(config).unwrap();
+                let input = SiteMassInput { torque: &torque, velocity: &v, acceleration: &a };
+                (0..2000).map(|_| est.step(&model, &mut data, &input).unwrap()).last().unwrap()
+            };
+            let dynamic = weigh(true);
+            assert!((dynamic - mass).abs() < 1e-5 * mass, "{variant:?}: {dynamic}");
+            // The static estimate (eq. 3.15) takes the accelerations for load.
+            let fixed = weigh(false);
+            assert!((fixed - mass).abs() > 0.05 * mass, "{variant:?}: {fixed}");
+        }
+    }
+
+    #[test]
+    fn the_site_estimate_needs_the_terms_and_checks_its_inputs() {
+        let model = Model::from_urdf_str(URDF_2DOF).unwrap();
+        let mut data = Data::new(&model);
+        let site = PayloadSite { frame: model.frame("ee_left").unwrap(), offset: Vector3::zeros() };
+        let config = SiteMassConfig {
+            sites: [site; 2],
+            arm_first: 5,
+            n_arm: 4,
+            time_constant: 0.02,
+            dt: 0.002,
+            dynamic: true,
+            min_sensitivity: 0.1,
+        };
+        let mut est = SiteMassEstimator::new(config).unwrap();
+        let zeros = [0.0; 9];
+        let input = SiteMassInput { torque: &zeros[..4], velocity: &zeros, acceleration: &zeros };
+        assert!(matches!(est.step(&model, &mut data, &input), Err(EstimationError::Model { .. })));
+        let short = SiteMassInput { velocity: &zeros[..3], ..input };
+        assert!(matches!(est.step(&model, &mut data, &short), Err(EstimationError::Dimension { .. })));
+        assert!(SiteMassEstimator::new(SiteMassConfig { n_arm: 15, ..config }).is_err());
     }
 
     #[test]

@@ -9,10 +9,12 @@
 //! predicts without the torque (`y_ddot = k_phi psi`, `psi = phi - phi_m` the COM lean): a
 //! complementary filter integrates the prediction and corrects it with the measurement at
 //! time constant `tau`, and the ball velocity is `y_dot_hat - beta phi_dot`. The discrete
-//! analysis in `design.rs` includes it.
+//! analysis of the balancing design (`ballbot_balance::design`) includes it.
 
-use crate::error::{positive, BalanceError};
-use crate::params::BallbotParams;
+use nalgebra::Vector2;
+
+use crate::error::{positive, EstimationError};
+use crate::filter::LowPass1;
 
 /// Configuration of `BallOdometry`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -23,25 +25,14 @@ pub struct OdometryConfig {
     pub ball_radius: f64,
     /// Correction time constant of the velocity filter (s).
     pub velocity_filter_tau: f64,
-    /// Flat-output offset `beta` per plane (m), `PlanarParams::flat_offset`.
+    /// Flat-output offset `beta` per plane (m), `ballbot_balance::PlanarParams::flat_offset`.
     pub flat_offset: [f64; 2],
-    /// `k_phi` per plane (m/s^2/rad), `PlanarParams::accel_per_lean`.
+    /// `k_phi` per plane (m/s^2/rad), `ballbot_balance::PlanarParams::accel_per_lean`.
     pub accel_per_lean: [f64; 2],
 }
 
 impl OdometryConfig {
-    /// From the model parameters.
-    pub fn from_params(p: &BallbotParams, dt: f64, velocity_filter_tau: f64) -> OdometryConfig {
-        OdometryConfig {
-            dt,
-            ball_radius: p.x.r,
-            velocity_filter_tau,
-            flat_offset: [p.x.flat_offset(), p.y.flat_offset()],
-            accel_per_lean: [p.x.accel_per_lean(), p.y.accel_per_lean()],
-        }
-    }
-
-    pub fn validate(&self) -> Result<(), BalanceError> {
+    pub fn validate(&self) -> Result<(), EstimationError> {
         positive("dt", self.dt)?;
         positive("ball_radius", self.ball_radius)?;
         positive("velocity_filter_tau", self.velocity_filter_tau)?;
@@ -79,15 +70,17 @@ pub struct BallState {
 pub struct BallOdometry {
     config: OdometryConfig,
     last_angle: [f64; 2],
-    /// Predicted flat-output velocity per plane.
-    y_dot: [f64; 2],
+    /// Flat-output velocity per plane: corrected toward the measurement at `tau`, then
+    /// advanced by the model's prediction.
+    y_dot: LowPass1<2>,
     started: bool,
 }
 
 impl BallOdometry {
-    pub fn new(config: OdometryConfig) -> Result<BallOdometry, BalanceError> {
+    pub fn new(config: OdometryConfig) -> Result<BallOdometry, EstimationError> {
         config.validate()?;
-        Ok(BallOdometry { config, last_angle: [0.0; 2], y_dot: [0.0; 2], started: false })
+        let y_dot = LowPass1::backward_euler(config.velocity_filter_tau, config.dt)?;
+        Ok(BallOdometry { config, last_angle: [0.0; 2], y_dot, started: false })
     }
 
     pub fn config(&self) -> &OdometryConfig {
@@ -97,37 +90,36 @@ impl BallOdometry {
     /// Forget the history (the next step starts from rest).
     pub fn reset(&mut self) {
         self.started = false;
-        self.y_dot = [0.0; 2];
+        self.y_dot.reset();
     }
 
     /// One tick. Non-finite readings leave the state unchanged and give NaN position and
     /// the last predicted velocity.
     pub fn step(&mut self, i: &OdometryInput) -> BallState {
         let ok = [i.ball_angle, i.lean, i.lean_rate, i.equilibrium_lean].iter().flatten().all(|x| x.is_finite());
-        let [y0, y1] = &mut self.y_dot;
         if !ok {
-            return BallState { position: [f64::NAN; 2], velocity: [*y0, *y1] };
+            let y = self.y_dot.output();
+            return BallState { position: [f64::NAN; 2], velocity: [y.x, y.y] };
         }
         let c = &self.config;
-        let plane = |k0: bool, y_dot: &mut f64| -> (f64, f64) {
-            let pick = |a: [f64; 2]| if k0 { a[0] } else { a[1] };
-            let (beta, k_phi) = (pick(c.flat_offset), pick(c.accel_per_lean));
+        let plane = |first: bool| {
+            let pick = |a: [f64; 2]| if first { a[0] } else { a[1] };
             let (theta, phi, rate) = (pick(i.ball_angle), pick(i.lean), pick(i.lean_rate));
             let theta_dot = if self.started { (theta - pick(self.last_angle)) / c.dt } else { 0.0 };
             // eq. 5.2 and its rate.
             let p = c.ball_radius * (theta + phi);
             let p_dot = c.ball_radius * (theta_dot + rate);
-            let measured = p_dot + beta * rate;
-            let alpha = c.dt / (c.velocity_filter_tau + c.dt);
-            let corrected = if self.started { *y_dot + alpha * (measured - *y_dot) } else { measured };
-            *y_dot = corrected + c.dt * k_phi * (phi - pick(i.equilibrium_lean));
-            (p, corrected - beta * rate)
+            let prediction = c.dt * pick(c.accel_per_lean) * (phi - pick(i.equilibrium_lean));
+            (p, p_dot + pick(c.flat_offset) * rate, prediction)
         };
-        let (p0, v0) = plane(true, y0);
-        let (p1, v1) = plane(false, y1);
+        let ((p0, m0, y0), (p1, m1, y1)) = (plane(true), plane(false));
+        // The first reading initialises the flat velocity (the filter's first sample).
+        let corrected = self.y_dot.step(&Vector2::new(m0, m1));
+        self.y_dot.reset_to(corrected + Vector2::new(y0, y1));
         self.last_angle = i.ball_angle;
         self.started = true;
-        BallState { position: [p0, p1], velocity: [v0, v1] }
+        let ([b0, b1], [r0, r1]) = (c.flat_offset, i.lean_rate);
+        BallState { position: [p0, p1], velocity: [corrected.x - b0 * r0, corrected.y - b1 * r1] }
     }
 }
 
