@@ -2,6 +2,7 @@
 //! the plan out as per-knot trajectories (configuration, velocity, acceleration, centroidal
 //! momentum and rate, COM, contact force, end-effector positions).
 
+use ballbot_arms::trajectory::min_jerk_profile;
 use std::time::Instant;
 
 use ballbot_model::spatial::Inertia;
@@ -116,8 +117,7 @@ impl Planner {
         };
         let mut x = Vec::with_capacity(nlp.n * nv);
         for k in 1..=nlp.n {
-            let s = (k as f64 / (0.7 * nlp.n as f64)).min(1.0);
-            let blend = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+            let blend = min_jerk_profile(k as f64 / (0.7 * nlp.n as f64)).position;
             for j in 0..nv {
                 let carried = nlp.q0[j] + nlp.v0[j] * nlp.dt * k as f64;
                 x.push(match j {

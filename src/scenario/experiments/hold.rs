@@ -4,6 +4,7 @@
 //! 5.10), the right hand carrying a cup on a horizontal circle. The objects are the
 //! simulator's [`FreeObject`].
 
+use ballbot_arms::trajectory::min_jerk_profile;
 use ballbot_arms::{first_coordinate, Arm, Pose};
 use ballbot_model::Model;
 use ballbot_sim::{Attachment, FreeObject, Payload, Sim, Variant};
@@ -256,11 +257,10 @@ impl Script for HoldScript {
         }
         for &(t0, t1, from, to) in &self.yaws {
             if t >= t0 && t <= t1 + self.period {
-                let s = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
-                let (f, df) = (s * s * s * (10.0 - 15.0 * s + 6.0 * s * s), 30.0 * s * s * (1.0 - s) * (1.0 - s));
+                let profile = min_jerk_profile((t - t0) / (t1 - t0));
                 let r = stack.references_mut();
-                r.yaw = from + (to - from) * f;
-                r.yaw_rate = (to - from) * df / (t1 - t0);
+                r.yaw = from + (to - from) * profile.position;
+                r.yaw_rate = (to - from) * profile.velocity / (t1 - t0);
             }
         }
         let actual = self.truth.poses(sim);

@@ -3,6 +3,7 @@
 //! hands, weighed from the joint torques for the COM-lean while the robot station-keeps,
 //! yaws or carries it with the flat planner.
 
+use ballbot_arms::trajectory::min_jerk_profile;
 use ballbot_sim::{Attachment, Payload, Sim, Variant};
 
 use crate::scenario::metrics::{self, Metric, Metrics};
@@ -120,10 +121,9 @@ impl Script for Lift2Dof {
         r.arm_q = q;
         r.arm_qd = qd;
         if self.yaw_start.is_finite() {
-            let s = ((t - self.yaw_start) / (self.yaw_end - self.yaw_start)).clamp(0.0, 1.0);
-            let (pos, vel) = min_jerk(s);
-            r.yaw = self.yaw * pos;
-            r.yaw_rate = self.yaw * vel / (self.yaw_end - self.yaw_start);
+            let profile = min_jerk_profile((t - self.yaw_start) / (self.yaw_end - self.yaw_start));
+            r.yaw = self.yaw * profile.position;
+            r.yaw_rate = self.yaw * profile.velocity / (self.yaw_end - self.yaw_start);
         }
         if let Some((start, time, dist)) = self.transport {
             stack.plan_ball_move(t, start, time, [dist, 0.0])?;
@@ -162,10 +162,4 @@ impl Script for Lift2Dof {
             m.insert("yaw_final_deg".into(), Metric::Number(yaw.to_degrees()));
         }
     }
-}
-
-/// Normalised minimum-jerk profile: position and velocity (per unit time) at `s` in [0, 1].
-fn min_jerk(s: f64) -> (f64, f64) {
-    let s = s.clamp(0.0, 1.0);
-    (s * s * s * (10.0 - 15.0 * s + 6.0 * s * s), 30.0 * s * s * (1.0 - s) * (1.0 - s))
 }
