@@ -4,9 +4,8 @@
 
 use ballbot_arms::{Arm, Pose, TaskSpaceConfig};
 use ballbot_io::{ActuatorCommand, DriverLinks, LinkStats, SensorFrame, Transport};
-use ballbot_model::ballbot::MAX_NV;
+use ballbot_model::ballbot::{Robot, Variant, MAX_NV};
 use ballbot_model::Model;
-use ballbot_sim::{ActuatorConfig, Plant, Variant};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 use crate::config::Config;
@@ -161,9 +160,8 @@ impl<T: Transport> Core<T> {
     /// A core whose whole-body task, if it ran the MPC thread, replays the logged `handoffs`.
     pub fn replaying(config: &Config, transport: T, handoffs: Option<Vec<HandOff>>) -> Result<Core<T>, CoreError> {
         let variant = variant(config);
-        let plant = Plant::new(variant).map_err(|e| CoreError::Plant(e.to_string()))?;
-        let act = ActuatorConfig::from_plant(&plant);
-        let limits = Limits { drive: act.drive.torque_limit, yaw: act.yaw.torque_limit };
+        let robot = Robot::new(variant).map_err(StackError::from)?;
+        let limits = Limits { drive: robot.limits.drive.torque, yaw: robot.limits.yaw.torque };
         let mut sc = StackConfig::new(variant);
         sc.design.dt = config.period();
         let mut stack = BallbotStack::new(sc)?;
@@ -189,7 +187,7 @@ impl<T: Transport> Core<T> {
         Ok(Core {
             exec,
             supervisor,
-            ball_radius: plant.ball_radius(),
+            ball_radius: robot.ball_radius,
             wholebody,
             last_frame: SensorFrame::default(),
             next_tick: 0,

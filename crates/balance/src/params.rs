@@ -17,13 +17,14 @@
 //! - `r (row 1) + (row 2)` has no input: with the flat output `y = p + beta phi`,
 //!   `y_ddot = k_phi phi` (the torque-free moment balance about the contact point).
 
+use ballbot_model::ballbot::ActuatorLimits;
 use ballbot_model::{Data, Inertia, Model};
 use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
 
 use crate::error::{positive, BalanceError};
 
 /// Coordinates of the ballbot (SPEC.md §3).
-pub use ballbot_model::ballbot::{BALL_X, BALL_Y, LEAN_X, LEAN_Y, NB, YAW};
+pub use ballbot_model::ballbot::{ball_radius, BALL_X, BALL_Y, LEAN_X, LEAN_Y, NB, YAW};
 /// Largest number of coordinates the allocation-free parts of the crate support.
 pub const MAX_NV: usize = 32;
 
@@ -36,11 +37,6 @@ pub fn check_ballbot(model: &Model) -> Result<(), BalanceError> {
         return Err(BalanceError::TooManyCoordinates { nv: model.nv(), max: MAX_NV });
     }
     Ok(())
-}
-
-/// Ball radius: the height of the `ball_x` joint above the floor.
-pub fn ball_radius(model: &Model) -> f64 {
-    model.joints().get(BALL_X).map(|j| j.placement.trans.z).unwrap_or(0.0)
 }
 
 /// Parameters of the planar ballbot in one vertical plane.
@@ -181,9 +177,9 @@ pub struct BallbotParams {
     pub yaw_inertia: f64,
     /// Equilibrium (COM-over-ball) lean of this configuration, rad (eq. 4.19, corrected).
     pub equilibrium_lean: [f64; 2],
-    /// Drive torque limit from the URDF: ball force effort times the radius (N m).
+    /// Drive torque limit (N m): `ActuatorLimits::drive`, the URDF's ball force times the radius.
     pub drive_torque_limit: f64,
-    /// Yaw torque limit from the URDF (N m).
+    /// Yaw torque limit (N m): `ActuatorLimits::yaw`, the URDF's yaw effort.
     pub yaw_torque_limit: f64,
     /// Height above the ball centre of the COM of the arm bodies (with what they hold), body
     /// upright: where the arms' momentum acts, for the gain of eq. 4.20 (m).
@@ -274,9 +270,8 @@ impl BallbotParams {
         let l = c.norm();
         let x = PlanarParams::new(ball.mass, ball.rot_com[(1, 1)], r, m_body, l, ic[(1, 1)], g)?;
         let y = PlanarParams::new(ball.mass, ball.rot_com[(0, 0)], r, m_body, l, ic[(0, 0)], g)?;
-        let joints = model.joints();
-        let drive_torque_limit = joints.get(BALL_X).map(|j| j.effort * r).unwrap_or(0.0);
-        let yaw_torque_limit = joints.get(YAW).map(|j| j.effort).unwrap_or(0.0);
+        let limits = ActuatorLimits::from_model(model)?;
+        let (drive_torque_limit, yaw_torque_limit) = (limits.drive.torque, limits.yaw.torque);
         Ok(BallbotParams {
             x,
             y,

@@ -1,5 +1,7 @@
-//! The CMU ballbot's coordinates as every crate indexes them (SPEC.md §3, eq. 5.3 / 6.1):
-//! `q = [ball x, ball y, lean x, lean y, yaw, left arm, right arm]`, and which arm is which.
+//! The CMU ballbot's description, in one place: its variants and their URDFs, the coordinates
+//! as every crate indexes them (SPEC.md §3, eq. 5.3 / 6.1: `q = [ball x, ball y, lean x,
+//! lean y, yaw, left arm, right arm]`), which arm is which, the ball radius and the actuator
+//! limits (`Robot`).
 
 use nalgebra::Vector3;
 
@@ -58,6 +60,109 @@ impl Variant {
             Variant::SevenDof => 7,
             Variant::TwoDof => 2,
         }
+    }
+}
+
+/// Ball radius the thesis gives (2.2: 185 mm); both URDFs put the `ball_x` joint this high.
+pub const BALL_RADIUS: f64 = 0.185;
+/// Table 4.3: peak output torque of the 7-DOF arm's joints 1-7 (N m), the URDF's `effort`.
+pub const ARM_PEAK_TORQUE: [f64; 7] = [120.0, 120.0, 100.8, 100.8, 19.0, 19.0, 19.0];
+/// Table 4.3: maximum velocity of the 7-DOF arm's joints 1-7 (rpm), the URDF's `velocity` in rad/s.
+pub const ARM_MAX_RPM: [f64; 7] = [21.0, 21.0, 34.0, 34.0, 85.0, 85.0, 85.0];
+
+/// Ball radius (m): the height of the `ball_x` joint above the floor (2.2: 185 mm); 0 if the
+/// model has no joints, which `ActuatorLimits::from_model` rejects.
+pub fn ball_radius(model: &Model) -> f64 {
+    model.joints().get(BALL_X).map_or(0.0, |j| j.placement.trans.z)
+}
+
+/// The output limits of one actuator.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ActuatorLimit {
+    /// Peak torque (N m).
+    pub torque: f64,
+    /// Maximum velocity (rad/s).
+    pub velocity: f64,
+}
+
+/// The actuator limits of a ballbot, read from its URDF's `<limit>` elements: the 7-DOF arm
+/// joints' are Table 4.3's (peak torque, maximum velocity); the drive's, the yaw motor's and
+/// the 2-DOF arms' are assumed (`robots/README.md`: the thesis gives no data for them).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ActuatorLimits {
+    /// The drive (IMBD) per axis, at the ball: the `ball_x` force effort times the ball radius
+    /// (ball torque, N m) and the `ball_x` speed over the radius (ball rate, rad/s).
+    pub drive: ActuatorLimit,
+    /// The yaw motor: the `yaw` joint's effort and velocity.
+    pub yaw: ActuatorLimit,
+    /// The arm joints in coordinate order, left arm first; `arm_joints` of them are used.
+    arm: [ActuatorLimit; MAX_ARM],
+    arm_joints: usize,
+}
+
+impl ActuatorLimits {
+    /// The limits of a ballbot model: base coordinates first (`BASE_JOINTS`), a positive ball
+    /// radius, then at most `MAX_ARM` arm joints.
+    pub fn from_model(model: &Model) -> Result<ActuatorLimits, ModelError> {
+        if let Some((joint, index)) = base_mismatch(model) {
+            return Err(ModelError::NotABallbot { joint, index });
+        }
+        let r = ball_radius(model);
+        if !(r.is_finite() && r > 0.0) {
+            return Err(ModelError::BallRadius { value: r });
+        }
+        let joints = model.joints();
+        // base_mismatch found every base joint at its coordinate.
+        let (Some(ball), Some(yaw)) = (joints.get(BALL_X), joints.get(YAW)) else {
+            return Err(ModelError::NotABallbot { joint: "yaw", index: YAW });
+        };
+        let arms = joints.get(ARM0..).unwrap_or_default();
+        if arms.len() > MAX_ARM {
+            return Err(ModelError::ArmJoints { got: arms.len(), max: MAX_ARM });
+        }
+        let mut arm = [ActuatorLimit::default(); MAX_ARM];
+        for (limit, j) in arm.iter_mut().zip(arms) {
+            *limit = ActuatorLimit { torque: j.effort, velocity: j.velocity };
+        }
+        Ok(ActuatorLimits {
+            drive: ActuatorLimit { torque: ball.effort * r, velocity: ball.velocity / r },
+            yaw: ActuatorLimit { torque: yaw.effort, velocity: yaw.velocity },
+            arm,
+            arm_joints: arms.len(),
+        })
+    }
+
+    /// The arm joints' limits in coordinate order (left arm, then right).
+    pub fn arm(&self) -> &[ActuatorLimit] {
+        self.arm.get(..self.arm_joints).unwrap_or_default()
+    }
+}
+
+/// The robot's description the simulator, the controllers and the supervisor share: which
+/// variant, its ball radius and its actuator limits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Robot {
+    pub variant: Variant,
+    /// Ball radius (m, 2.2: 185 mm).
+    pub ball_radius: f64,
+    pub limits: ActuatorLimits,
+}
+
+impl Robot {
+    /// The description of a shipped variant, from its URDF.
+    pub fn new(variant: Variant) -> Result<Robot, ModelError> {
+        Robot::from_model(&Model::from_urdf_str(variant.urdf())?, variant)
+    }
+
+    /// The description of a ballbot model with `variant`'s arms (e.g. a shipped URDF with
+    /// other inertias).
+    pub fn from_model(model: &Model, variant: Variant) -> Result<Robot, ModelError> {
+        let limits = ActuatorLimits::from_model(model)?;
+        let nv = NB + 2 * variant.arm_dof();
+        if model.nv() != nv {
+            return Err(ModelError::VariantMismatch { variant: variant.name(), nv, got: model.nv() });
+        }
+        Ok(Robot { variant, ball_radius: ball_radius(model), limits })
     }
 }
 
@@ -128,6 +233,42 @@ pub fn forearm_point(model: &Model, arm: Arm, fraction: f64) -> Result<(FrameId,
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_shipped_robots_carry_the_thesis_values() {
+        for variant in [Variant::SevenDof, Variant::TwoDof] {
+            let robot = Robot::new(variant).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(robot.ball_radius, BALL_RADIUS);
+            assert_eq!(robot.limits.arm().len(), 2 * variant.arm_dof());
+            // robots/README.md: 500 N ball force and 40 N m yaw torque, assumed.
+            assert_eq!(robot.limits.drive.torque, 500.0 * BALL_RADIUS);
+            assert_eq!(robot.limits.yaw.torque, 40.0);
+        }
+        let seven = Robot::new(Variant::SevenDof).unwrap_or_else(|e| panic!("{e}"));
+        let (left, right) = seven.limits.arm().split_at(7);
+        for side in [left, right] {
+            for ((limit, torque), rpm) in side.iter().zip(ARM_PEAK_TORQUE).zip(ARM_MAX_RPM) {
+                assert_eq!(limit.torque, torque);
+                // The URDF rounds the rad/s to 10 digits.
+                assert!((limit.velocity - rpm * std::f64::consts::TAU / 60.0).abs() < 1e-9, "{limit:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_model_that_is_not_the_variant_is_rejected() {
+        let two = Model::from_urdf_str(Variant::TwoDof.urdf()).unwrap_or_else(|e| panic!("{e}"));
+        assert!(matches!(
+            Robot::from_model(&two, Variant::SevenDof),
+            Err(ModelError::VariantMismatch { nv: 19, got: 9, .. })
+        ));
+        let arm = r#"<robot name="arm"><link name="a"/><link name="b"><inertial><mass value="1"/>
+            <inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link>
+            <joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/>
+            <limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#;
+        let arm = Model::from_urdf_str(arm).unwrap_or_else(|e| panic!("{e}"));
+        assert!(matches!(ActuatorLimits::from_model(&arm), Err(ModelError::NotABallbot { joint: "ball_x", index: 0 })));
+    }
 
     #[test]
     fn forearm_points_of_the_shipped_robots() {

@@ -64,6 +64,14 @@ pub enum ModelError {
         "{algorithm} reads the terms of `compute_all_terms`, and another algorithm has run since (or none has run)"
     )]
     TermsNotComputed { algorithm: &'static str },
+    #[error("not a ballbot: joint `{joint}` is missing or not coordinate {index}")]
+    NotABallbot { joint: &'static str, index: usize },
+    #[error("not a ballbot: the ball radius (the `ball_x` joint's height) {value} m must be positive")]
+    BallRadius { value: f64 },
+    #[error("not a ballbot: {got} arm joints, at most {max}")]
+    ArmJoints { got: usize, max: usize },
+    #[error("the {variant} ballbot has {nv} coordinates, the model {got}")]
+    VariantMismatch { variant: &'static str, nv: usize, got: usize },
     #[error(
         "the articulated inertia of joint `{joint}` is singular: the subtree it moves has no inertia along its axis"
     )]

@@ -7,8 +7,6 @@ use thiserror::Error;
 pub enum SimError {
     #[error("robot model: {0}")]
     Model(#[from] ModelError),
-    #[error("the robot model lacks joint `{joint}` that the ballbot needs (or it is not at coordinate {index})")]
-    NotABallbot { joint: &'static str, index: usize },
     #[error("input `{argument}` has length {got}, expected {expected}")]
     InputLength { argument: &'static str, expected: usize, got: usize },
     #[error("input `{argument}`[{index}] is not finite ({value})")]

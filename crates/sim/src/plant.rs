@@ -2,6 +2,7 @@
 //! constraint, the drive (IMBD) between ball and body, the yaw motor, the arms, external
 //! wrenches and locked coordinates (legs). Derivation: `DERIVATION.md`.
 
+use ballbot_model::ballbot::Robot;
 use ballbot_model::{Data, FrameId, Inertia, Model};
 use nalgebra::{DVector, Vector3};
 
@@ -15,8 +16,7 @@ pub use ballbot_model::ballbot::{Variant, ARM0, BALL_X, BALL_Y, LEAN_X, LEAN_Y, 
 pub struct Plant {
     pub(crate) model: Model,
     pub(crate) data: Data,
-    variant: Variant,
-    ball_radius: f64,
+    robot: Robot,
     ball_inertia: f64,
     /// Inertias of the bodies as loaded, before payloads.
     base_inertias: Vec<Inertia>,
@@ -46,22 +46,11 @@ impl Plant {
     }
 
     /// A plant from a ballbot model: coordinates `ball_x, ball_y, lean_x, lean_y, yaw` first,
-    /// then the arms.
+    /// then the arms; its ball radius and actuator limits are the model's `Robot` description.
     pub fn from_model(mut model: Model, variant: Variant) -> Result<Plant, SimError> {
-        if let Some((joint, index)) = ballbot_model::ballbot::base_mismatch(&model) {
-            return Err(SimError::NotABallbot { joint, index });
-        }
+        let robot = Robot::from_model(&model, variant)?;
         let nv = model.nv();
-        if nv != NB + 2 * variant.arm_dof() {
-            return Err(SimError::NotABallbot { joint: "arm joints", index: NB + 2 * variant.arm_dof() });
-        }
-        let ball_radius = model.joints()[BALL_X].placement.trans.z;
-        if !(ball_radius > 0.0) {
-            return Err(SimError::InvalidConfig {
-                field: "ball radius",
-                reason: "ball_x must sit at the ball radius above the floor".into(),
-            });
-        }
+        let ball_radius = robot.ball_radius;
         // The ball body only translates in the tree; its rotational inertia enters through the
         // rolling constraint as reflected inertia I_b / r^2 on the ball coordinates.
         let ball = model.body_inertia(BALL_Y + 1).copied().unwrap_or_default();
@@ -73,8 +62,7 @@ impl Plant {
         let data = Data::new(&model);
         Ok(Plant {
             data,
-            variant,
-            ball_radius,
+            robot,
             ball_inertia,
             base_inertias,
             locked: [false; MAX_NV],
@@ -88,8 +76,12 @@ impl Plant {
     pub fn model(&self) -> &Model {
         &self.model
     }
+    /// The robot's description: variant, ball radius, actuator limits.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
     pub fn variant(&self) -> Variant {
-        self.variant
+        self.robot.variant
     }
     pub fn nv(&self) -> usize {
         self.model.nv()
@@ -99,7 +91,7 @@ impl Plant {
         self.model.nv() - 2
     }
     pub fn ball_radius(&self) -> f64 {
-        self.ball_radius
+        self.robot.ball_radius
     }
     /// Rotational inertia of the ball about any diameter.
     pub fn ball_inertia(&self) -> f64 {
@@ -141,7 +133,7 @@ impl Plant {
         let (sy, cy) = q[LEAN_Y].sin_cos();
         let e_x = Vector3::new(cx, 0.0, -sx);
         let e_y = Vector3::new(-sy * sx, cy, -sy * cx);
-        let r = self.ball_radius;
+        let r = self.robot.ball_radius;
         let w_ball = Vector3::new(-v[BALL_Y] / r, v[BALL_X] / r, 0.0);
         let w_imbd = Vector3::new(0.0, v[LEAN_X], 0.0) - e_x * v[LEAN_Y];
         let rel = w_ball - w_imbd;
@@ -154,7 +146,7 @@ impl Plant {
         out.fill(0.0);
         let dk = self.drive_kinematics(q, v);
         let tw = dk.e_y * tau[0] - dk.e_x * tau[1];
-        let r = self.ball_radius;
+        let r = self.robot.ball_radius;
         out[BALL_X] += tw.y / r;
         out[BALL_Y] -= tw.x / r;
         out[LEAN_X] -= tw.y;

@@ -8,7 +8,7 @@ use crate::actuators::{applied_torque, Actuator, Friction};
 use crate::error::SimError;
 use crate::events::{Action, Event};
 use crate::payload::{Attachment, Payload, PayloadSites};
-use crate::plant::{Plant, Variant, ARM0, BALL_X, BALL_Y, LEAN_X, LEAN_Y, MAX_NV, NB, YAW};
+use crate::plant::{Plant, Variant, BALL_X, BALL_Y, LEAN_X, LEAN_Y, MAX_NV, NB};
 use crate::sensors::{SensorConfig, SensorModel, Sensors, Truth};
 
 /// Largest number of inputs (drive x, drive y, yaw, 14 arm joints).
@@ -35,12 +35,11 @@ pub struct ActuatorConfig {
 }
 
 impl ActuatorConfig {
-    /// Limits from the URDF (effort, velocity), the assumed current-loop lag and friction of
+    /// The plant's actuator limits (`Robot::limits`: Table 4.3 for the arms, the URDF's
+    /// assumed drive and yaw limits) with the assumed current-loop lag and friction of
     /// `DERIVATION.md` §Actuators.
     pub fn from_plant(plant: &Plant) -> ActuatorConfig {
-        let m = plant.model();
-        let j = m.joints();
-        let r = plant.ball_radius();
+        let limits = &plant.robot().limits;
         let lag = 2e-4;
         let harmonic = |coulomb: f64| Friction {
             viscous: 0.4 * coulomb,
@@ -53,14 +52,15 @@ impl ActuatorConfig {
         let mut arm =
             [Actuator { torque_limit: 0.0, velocity_limit: 0.0, lag_time_constant: lag, friction: Friction::NONE }; 7];
         for (k, a) in arm.iter_mut().enumerate() {
-            let joint = &j[ARM0 + k.min(arm_dof - 1)];
+            // A 2-DOF arm's joints 3-7 repeat its joint 2 (the slots stay unused).
+            let joint = limits.arm().get(k.min(arm_dof - 1)).copied().unwrap_or_default();
             let coulomb = match k {
                 0 | 1 => 1.0,
                 2 | 3 => 0.8,
                 _ => 0.2,
             };
             *a = Actuator {
-                torque_limit: joint.effort,
+                torque_limit: joint.torque,
                 velocity_limit: joint.velocity,
                 lag_time_constant: lag,
                 friction: harmonic(coulomb),
@@ -68,14 +68,14 @@ impl ActuatorConfig {
         }
         ActuatorConfig {
             drive: Actuator {
-                torque_limit: j[BALL_X].effort * r,
-                velocity_limit: j[BALL_X].velocity / r,
+                torque_limit: limits.drive.torque,
+                velocity_limit: limits.drive.velocity,
                 lag_time_constant: lag,
                 friction: Friction::NONE,
             },
             yaw: Actuator {
-                torque_limit: j[YAW].effort,
-                velocity_limit: j[YAW].velocity,
+                torque_limit: limits.yaw.torque,
+                velocity_limit: limits.yaw.velocity,
                 lag_time_constant: lag,
                 friction: harmonic(0.5),
             },
