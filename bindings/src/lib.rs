@@ -15,6 +15,7 @@ mod scenario;
 mod sim;
 mod taskspace;
 
+use ballbot_model::ballbot::Variant;
 use ballbot_model::{Data, FrameId, Model as RsModel, ModelError as RsModelError};
 use nalgebra::{DMatrix, Vector3};
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
@@ -22,10 +23,6 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyInt, PyList, PyString, PyTuple, PyType};
-
-/// The CMU ballbot URDFs, embedded so that an installed wheel needs no repository checkout.
-const CMU_BALLBOT_7DOF_URDF: &str = include_str!("../../robots/cmu_ballbot_7dof.urdf");
-const CMU_BALLBOT_2DOF_URDF: &str = include_str!("../../robots/cmu_ballbot_2dof.urdf");
 
 pyo3::create_exception!(
     ballbot,
@@ -251,16 +248,12 @@ impl PyModel {
     #[staticmethod]
     #[pyo3(signature = (variant = String::from("7dof")), text_signature = "(variant='7dof')")]
     fn cmu_ballbot(variant: String) -> PyResult<PyModel> {
-        let text = match variant.as_str() {
-            "7dof" => CMU_BALLBOT_7DOF_URDF,
-            "2dof" => CMU_BALLBOT_2DOF_URDF,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "unknown ballbot variant {other:?}: expected \"7dof\" or \"2dof\""
-                )))
-            }
+        let Some(variant) = Variant::parse(&variant) else {
+            return Err(PyValueError::new_err(format!(
+                "unknown ballbot variant {variant:?}: expected \"7dof\" or \"2dof\""
+            )));
         };
-        RsModel::from_urdf_str(text).map(PyModel::wrap).map_err(to_py_err)
+        RsModel::from_urdf_str(variant.urdf()).map(PyModel::wrap).map_err(to_py_err)
     }
 
     fn __repr__(&self) -> String {
@@ -636,7 +629,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     client::add_to_module(m)?;
     plan::add_to_module(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    m.add("CMU_BALLBOT_7DOF_URDF", CMU_BALLBOT_7DOF_URDF)?;
-    m.add("CMU_BALLBOT_2DOF_URDF", CMU_BALLBOT_2DOF_URDF)?;
+    // The CMU ballbot URDFs, embedded so that an installed wheel needs no repository checkout.
+    m.add("CMU_BALLBOT_7DOF_URDF", Variant::SevenDof.urdf())?;
+    m.add("CMU_BALLBOT_2DOF_URDF", Variant::TwoDof.urdf())?;
     Ok(())
 }

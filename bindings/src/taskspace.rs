@@ -10,7 +10,7 @@ use ballbot_arms::{
     TaskSpaceImpedance as RsTaskSpace, TaskSpaceInput, TaskStatus,
 };
 use ballbot_estimation::{payload_mass, ResidualObserver as RsObserver, RigidBodyTerms, WrenchEstimator};
-use ballbot_model::ballbot::MAX_NV;
+use ballbot_model::ballbot::{Variant, MAX_NV};
 use ballbot_model::{Data, FrameId, Model};
 use nalgebra::{SVector, Vector3, Vector6};
 use numpy::PyArray1;
@@ -19,7 +19,7 @@ use pyo3::prelude::*;
 
 use crate::{vec_arg, vec_out};
 
-const URDF: &str = include_str!("../../robots/cmu_ballbot_7dof.urdf");
+const URDF: &str = Variant::SevenDof.urdf();
 const WINDOW: usize = 50;
 
 fn value_err(e: impl std::fmt::Display) -> PyErr {

@@ -442,10 +442,11 @@ impl<const N: usize> JointImpedance<N> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ballbot_model::ballbot::Variant;
     use nalgebra::{SVector, Vector2};
 
-    const URDF_7DOF: &str = include_str!("../../../robots/cmu_ballbot_7dof.urdf");
-    const URDF_2DOF: &str = include_str!("../../../robots/cmu_ballbot_2dof.urdf");
+    const URDF_7DOF: &str = Variant::SevenDof.urdf();
+    const URDF_2DOF: &str = Variant::TwoDof.urdf();
 
     type V7 = SVector<f64, 7>;
 

@@ -10,14 +10,15 @@ use ballbot_estimation::{
     ModelMassEstimator, ModelMassInput, MovingAverage, SeaMassConfig, SeaMassEstimator, SeaMassInput,
     VelocityEstimator, VelocityEstimatorConfig, VelocityFilterKind,
 };
+use ballbot_model::ballbot::Variant;
 use ballbot_model::Model;
 use nalgebra::{SVector, Vector2, Vector3};
 
 #[global_allocator]
 static GLOBAL: ballbot_testkit::CountingAllocator = ballbot_testkit::CountingAllocator;
 
-const URDF_7DOF: &str = include_str!("../../../robots/cmu_ballbot_7dof.urdf");
-const URDF_2DOF: &str = include_str!("../../../robots/cmu_ballbot_2dof.urdf");
+const URDF_7DOF: &str = Variant::SevenDof.urdf();
+const URDF_2DOF: &str = Variant::TwoDof.urdf();
 
 fn allocations_during(f: impl FnOnce()) -> u64 {
     ballbot_testkit::allocations_during(f).0

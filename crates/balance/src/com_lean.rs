@@ -231,13 +231,14 @@ pub fn equilibrium_lean_rate(c: &Vector3<f64>, c_dot: &Vector3<f64>) -> [f64; 2]
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ballbot_model::ballbot::Variant;
 
     fn com_lean(urdf: &str) -> ComLean {
         ComLean::new(Model::from_urdf_str(urdf).unwrap_or_else(|e| panic!("{e}"))).unwrap_or_else(|e| panic!("{e}"))
     }
 
-    const URDF7: &str = include_str!("../../../robots/cmu_ballbot_7dof.urdf");
-    const URDF2: &str = include_str!("../../../robots/cmu_ballbot_2dof.urdf");
+    const URDF7: &str = Variant::SevenDof.urdf();
+    const URDF2: &str = Variant::TwoDof.urdf();
 
     #[test]
     fn at_phi_m_the_com_is_over_the_ball() {

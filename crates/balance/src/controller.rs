@@ -394,11 +394,11 @@ mod tests {
     use super::*;
     use crate::design::DesignSpec;
     use crate::params::BallbotParams;
+    use ballbot_model::ballbot::Variant;
     use ballbot_model::Model;
 
     fn controller() -> BalanceController {
-        let m = Model::from_urdf_str(include_str!("../../../robots/cmu_ballbot_7dof.urdf"))
-            .unwrap_or_else(|e| panic!("{e}"));
+        let m = Model::from_urdf_str(Variant::SevenDof.urdf()).unwrap_or_else(|e| panic!("{e}"));
         let p = BallbotParams::from_model(&m, &vec![0.0; m.nv()]).unwrap_or_else(|e| panic!("{e}"));
         let d = BalanceDesign::new(&p, &DesignSpec::default()).unwrap_or_else(|e| panic!("{e}"));
         BalanceController::new(BalanceConfig::from_design(&d)).unwrap_or_else(|e| panic!("{e}"))

@@ -640,6 +640,7 @@ pub fn report(model: &ballbot_model::Model, q: &[f64], spec: &DesignSpec) -> Res
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ballbot_model::ballbot::Variant;
     use ballbot_model::Model;
 
     fn params(urdf: &str) -> BallbotParams {
@@ -647,8 +648,8 @@ mod tests {
         BallbotParams::from_model(&m, &vec![0.0; m.nv()]).unwrap_or_else(|e| panic!("{e}"))
     }
 
-    const URDF7: &str = include_str!("../../../robots/cmu_ballbot_7dof.urdf");
-    const URDF2: &str = include_str!("../../../robots/cmu_ballbot_2dof.urdf");
+    const URDF7: &str = Variant::SevenDof.urdf();
+    const URDF2: &str = Variant::TwoDof.urdf();
 
     #[test]
     fn placed_poles_are_the_closed_loop_poles_of_the_cascade() {

@@ -296,6 +296,7 @@ impl BallbotParams {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ballbot_model::ballbot::Variant;
 
     fn model(urdf: &str) -> Model {
         Model::from_urdf_str(urdf).unwrap_or_else(|e| panic!("{e}"))
@@ -306,10 +307,7 @@ mod tests {
         // DERIVATION.md §7 table (simulator linearised by central differences, arms locked):
         // 7-DOF 5.48930 / 5.38027, 2-DOF 5.05092 / 5.04716 1/s. Our parameters come from the
         // COM-aligned pose, which is within 0.08 deg of upright for these robots.
-        let cases = [
-            (include_str!("../../../robots/cmu_ballbot_7dof.urdf"), 5.48930, 5.38027),
-            (include_str!("../../../robots/cmu_ballbot_2dof.urdf"), 5.05092, 5.04716),
-        ];
+        let cases = [(Variant::SevenDof.urdf(), 5.48930, 5.38027), (Variant::TwoDof.urdf(), 5.05092, 5.04716)];
         for (urdf, sx, sy) in cases {
             let m = model(urdf);
             let p = BallbotParams::from_model(&m, &vec![0.0; m.nv()]).unwrap_or_else(|e| panic!("{e}"));
@@ -320,7 +318,7 @@ mod tests {
 
     #[test]
     fn flat_output_eliminates_the_input() {
-        let m = model(include_str!("../../../robots/cmu_ballbot_7dof.urdf"));
+        let m = model(Variant::SevenDof.urdf());
         let p = BallbotParams::from_model(&m, &vec![0.0; m.nv()]).unwrap_or_else(|e| panic!("{e}")).x;
         let (a, b) = p.state_space();
         // y = p + beta phi: y_ddot = (row p_ddot + beta row phi_ddot) x; no tau, k_phi on phi.

@@ -177,11 +177,11 @@ impl FlatPlan {
 mod tests {
     use super::*;
     use crate::params::BallbotParams;
+    use ballbot_model::ballbot::Variant;
     use ballbot_model::Model;
 
     fn params() -> [PlanarParams; 2] {
-        let m = Model::from_urdf_str(include_str!("../../../robots/cmu_ballbot_7dof.urdf"))
-            .unwrap_or_else(|e| panic!("{e}"));
+        let m = Model::from_urdf_str(Variant::SevenDof.urdf()).unwrap_or_else(|e| panic!("{e}"));
         let p = BallbotParams::from_model(&m, &vec![0.0; m.nv()]).unwrap_or_else(|e| panic!("{e}"));
         [p.x, p.y]
     }

@@ -4,6 +4,7 @@ use ballbot_balance::{
     BalanceConfig, BalanceController, BalanceDesign, BalanceInput, BalanceReference, BallOdometry, BallbotParams,
     ComLean, DesignSpec, FlatPlan, Hand, OdometryConfig, OdometryInput,
 };
+use ballbot_model::ballbot::Variant;
 use ballbot_model::Model;
 
 #[global_allocator]
@@ -15,7 +16,7 @@ fn ok<T, E: std::fmt::Display>(r: Result<T, E>) -> T {
 
 #[test]
 fn control_tick_does_not_allocate() {
-    let model = ok(Model::from_urdf_str(include_str!("../../../robots/cmu_ballbot_7dof.urdf")));
+    let model = ok(Model::from_urdf_str(Variant::SevenDof.urdf()));
     let params = ok(BallbotParams::from_model(&model, &[0.0; 19]));
     let spec = DesignSpec::default();
     let design = ok(BalanceDesign::new(&params, &spec));

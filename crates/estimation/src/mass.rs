@@ -532,7 +532,7 @@ pub(crate) mod tests {
     use ballbot_model::Inertia;
     use nalgebra::{Matrix3, Vector2};
 
-    pub(crate) const URDF_2DOF: &str = include_str!("../../../robots/cmu_ballbot_2dof.urdf");
+    pub(crate) const URDF_2DOF: &str = ballbot_model::ballbot::Variant::TwoDof.urdf();
 
     /// The 2-DOF model with point masses `m[k]` at `ee_left` / `ee_right`.
     pub(crate) fn loaded(m: [f64; 2]) -> Model {

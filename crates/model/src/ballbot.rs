@@ -35,7 +35,7 @@ pub enum Variant {
 
 impl Variant {
     /// The URDF shipped in `robots/`.
-    pub fn urdf(&self) -> &'static str {
+    pub const fn urdf(&self) -> &'static str {
         match self {
             Variant::SevenDof => include_str!("../../../robots/cmu_ballbot_7dof.urdf"),
             Variant::TwoDof => include_str!("../../../robots/cmu_ballbot_2dof.urdf"),

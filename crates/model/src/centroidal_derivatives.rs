@@ -87,7 +87,7 @@ mod tests {
     use super::*;
 
     fn model() -> Model {
-        Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots/cmu_ballbot_7dof.urdf")).unwrap()
+        Model::from_urdf_str(crate::ballbot::Variant::SevenDof.urdf()).unwrap()
     }
 
     fn state(nv: usize, seed: f64) -> (Vec<f64>, Vec<f64>) {

@@ -105,8 +105,9 @@ impl Model {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ballbot::Variant;
 
-    const URDF7: &str = include_str!("../../../robots/cmu_ballbot_7dof.urdf");
+    const URDF7: &str = Variant::SevenDof.urdf();
 
     fn state(model: &Model, seed: f64) -> (Vec<f64>, Vec<f64>) {
         let n = model.nv();

@@ -4,8 +4,9 @@
 
 mod common;
 
+use ballbot_model::ballbot::Variant;
 use ballbot_model::{Data, Model, ModelError};
-use common::{repo_root, Rng, BRANCHED_URDF};
+use common::{Rng, BRANCHED_URDF};
 use nalgebra::{DMatrix, DVector};
 
 fn load(urdf: &str) -> Model {
@@ -65,9 +66,7 @@ fn check(model: &Model, seed: u64, zero_locked_velocity: bool) {
 #[test]
 fn locked_joints_hold_and_the_free_ones_solve_the_reduced_system() {
     let branched = load(BRANCHED_URDF);
-    let urdf =
-        std::fs::read_to_string(repo_root().join("robots/cmu_ballbot_7dof.urdf")).unwrap_or_else(|e| panic!("{e}"));
-    let ballbot = load(&urdf);
+    let ballbot = load(Variant::SevenDof.urdf());
     for model in [&branched, &ballbot] {
         check(model, 3, true);
         check(model, 4, false);

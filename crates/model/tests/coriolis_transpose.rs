@@ -1,10 +1,10 @@
 //! `coriolis_transpose_v` (the O(n) `C(q, v)^T v`) against the Coriolis matrix on both
 //! ballbots and at configurations far from the origin.
 
+use ballbot_model::ballbot::Variant;
 use ballbot_model::{Data, Model};
 
-const URDFS: [&str; 2] =
-    [include_str!("../../../robots/cmu_ballbot_7dof.urdf"), include_str!("../../../robots/cmu_ballbot_2dof.urdf")];
+const URDFS: [&str; 2] = [Variant::SevenDof.urdf(), Variant::TwoDof.urdf()];
 
 #[test]
 fn matches_the_transpose_of_the_coriolis_matrix_times_v() {

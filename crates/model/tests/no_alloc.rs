@@ -4,8 +4,9 @@
 
 mod common;
 
+use ballbot_model::ballbot::Variant;
 use ballbot_model::{Data, Model};
-use common::{repo_root, Rng, BRANCHED_URDF};
+use common::{Rng, BRANCHED_URDF};
 
 #[global_allocator]
 static GLOBAL: ballbot_testkit::CountingAllocator = ballbot_testkit::CountingAllocator;
@@ -84,24 +85,14 @@ fn no_algorithm_allocates_on_the_branched_robot() {
 
 #[test]
 fn no_algorithm_allocates_on_the_7dof_ballbot() {
-    let path = repo_root().join("robots/cmu_ballbot_7dof.urdf");
-    if !path.exists() {
-        eprintln!("skipping: {} is absent", path.display());
-        return;
-    }
-    let model = Model::from_urdf_file(&path).expect("7-DOF ballbot URDF loads");
+    let model = Model::from_urdf_str(Variant::SevenDof.urdf()).expect("7-DOF ballbot URDF loads");
     assert_eq!(model.nv(), 19);
     assert_no_allocations("cmu_ballbot_7dof", &model, "ee_right");
 }
 
 #[test]
 fn no_algorithm_allocates_on_the_2dof_ballbot() {
-    let path = repo_root().join("robots/cmu_ballbot_2dof.urdf");
-    if !path.exists() {
-        eprintln!("skipping: {} is absent", path.display());
-        return;
-    }
-    let model = Model::from_urdf_file(&path).expect("2-DOF ballbot URDF loads");
+    let model = Model::from_urdf_str(Variant::TwoDof.urdf()).expect("2-DOF ballbot URDF loads");
     let frame = model.frames().last().map(|f| f.name.clone()).expect("a frame");
     assert_no_allocations("cmu_ballbot_2dof", &model, &frame);
 }
