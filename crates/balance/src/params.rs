@@ -23,10 +23,9 @@ use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
 
 use crate::error::{positive, BalanceError};
 
-/// Coordinates of the ballbot (SPEC.md §3).
-pub use ballbot_model::ballbot::{ball_radius, BALL_X, BALL_Y, LEAN_X, LEAN_Y, NB, YAW};
-/// Largest number of coordinates the allocation-free parts of the crate support.
-pub const MAX_NV: usize = 32;
+/// Coordinates of the ballbot (SPEC.md §3); the allocation-free parts of the crate size their
+/// buffers for `MAX_NV` coordinates, the largest shipped ballbot.
+pub use ballbot_model::ballbot::{ball_radius, BALL_X, BALL_Y, LEAN_X, LEAN_Y, MAX_NV, NB, YAW};
 
 /// Check that `model` has the ballbot base `ball_x, ball_y, lean_x, lean_y, yaw` first.
 pub fn check_ballbot(model: &Model) -> Result<(), BalanceError> {
