@@ -131,7 +131,7 @@ impl<T: Transport, C: ControlStack> Executive<T, C> {
         check_frame(&frame, self.tick)?;
         self.stack.estimate(&frame, t);
         self.stack.balance(t, self.schedule.period, &mut self.command);
-        let arms_ran = self.tick % self.schedule.arm_divider == 0;
+        let arms_ran = self.tick.is_multiple_of(self.schedule.arm_divider);
         if arms_ran {
             self.stack.arms(t, self.schedule.arm_period(), &mut self.command);
         }

@@ -72,7 +72,6 @@ fn ee_targets_are_validated_reached_and_re_planned_without_a_jump() {
     }
     // Forward 0.15 m and up 0.10 m in 2 s, the orientation kept.
     let goal = [hand[0] + 0.15, hand[1], hand[2] + 0.10];
-    drop(tick);
     let r = step(&mut core, &ee(goal, q, 2.0));
     assert_eq!(r.input_result, None);
     assert_eq!(r.task_mode, [false, true]);

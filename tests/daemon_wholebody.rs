@@ -325,7 +325,10 @@ fn logged_and_replayed(thread: bool) -> (ballbot::daemon::replay::ReplayReport, 
     let wb = core.take_wholebody();
     let phase = wb.as_ref().map(|w| w.phase());
     let received = wb.as_ref().map_or(0, |w| w.counts().on_time + w.counts().late);
-    drop(wb.map(|w| w.finish()));
+    // Join the MPC thread before the log is closed.
+    if let Some(w) = wb {
+        w.finish();
+    }
     writer.finish(sink).unwrap_or_else(|e| panic!("{e}"));
     let r = ballbot::daemon::replay::replay(&path).unwrap_or_else(|e| panic!("{e}"));
     let _ = std::fs::remove_dir_all(&dir);

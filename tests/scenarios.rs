@@ -311,7 +311,7 @@ fn a_run_writes_an_mcap_log_and_a_png() {
     let png = std::fs::read(dir.join("run.png")).unwrap_or_else(|e| panic!("{e}"));
     assert!(png.starts_with(&[0x89, b'P', b'N', b'G']));
     // Three channels (state, command, sensors) per tick.
-    assert_eq!(bytes.len() > 1000, true);
+    assert!(bytes.len() > 1000, "{}", bytes.len());
     assert_eq!(out.series.len(), 1500);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -22,6 +22,9 @@ use crate::{vec_arg, vec_out};
 const URDF: &str = Variant::SevenDof.urdf();
 const WINDOW: usize = 50;
 
+/// A hand pose for Python: position (3,) and quaternion `[x, y, z, w]` (4,).
+type PoseArrays<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
+
 fn value_err(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
@@ -241,11 +244,7 @@ impl PyTaskSpaceImpedance {
     }
 
     /// The hand pose at ``q``: ``(position (3,), quaternion [x, y, z, w] (4,))``.
-    fn hand_pose<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'py, PyAny>,
-    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    fn hand_pose<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<PoseArrays<'py>> {
         let q: SVector<f64, MAX_NV> = fixed("q", q)?;
         self.update(&q, &SVector::zeros())?;
         let p = self.ee.pose;

@@ -424,7 +424,7 @@ impl ArticulatedInertia {
     }
     /// The full 6x6 matrix.
     #[cfg(test)]
-    pub fn to_matrix(&self) -> Matrix6<f64> {
+    pub fn to_matrix(self) -> Matrix6<f64> {
         let mut out = Matrix6::zeros();
         out.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.a);
         out.fixed_view_mut::<3, 3>(0, 3).copy_from(&self.b);

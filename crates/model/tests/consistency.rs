@@ -47,11 +47,11 @@ fn rnea_equals_mass_matrix_times_a_plus_nonlinear_effects() {
     let mut rng = Rng::new(1);
     for _ in 0..5 {
         let (q, v, a) = (rng.vec(7, 1.0), rng.vec(7, 2.0), rng.vec(7, 3.0));
-        let tau = m.rnea(&mut d, &q, &v, &a).map(|t| t.clone()).unwrap_or_else(|e| panic!("{e}"));
-        let mm = m.crba(&mut d, &q).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
-        let nle = m.nonlinear_effects(&mut d, &q, &v).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
-        let g = m.generalized_gravity(&mut d, &q).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
-        let g2 = m.rnea(&mut d, &q, &[0.0; 7], &[0.0; 7]).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
+        let tau = m.rnea(&mut d, &q, &v, &a).cloned().unwrap_or_else(|e| panic!("{e}"));
+        let mm = m.crba(&mut d, &q).cloned().unwrap_or_else(|e| panic!("{e}"));
+        let nle = m.nonlinear_effects(&mut d, &q, &v).cloned().unwrap_or_else(|e| panic!("{e}"));
+        let g = m.generalized_gravity(&mut d, &q).cloned().unwrap_or_else(|e| panic!("{e}"));
+        let g2 = m.rnea(&mut d, &q, &[0.0; 7], &[0.0; 7]).cloned().unwrap_or_else(|e| panic!("{e}"));
         assert_close(
             "rnea",
             &DMatrix::from_column_slice(7, 1, (&mm * dv(&a) + &nle).as_slice()),
@@ -66,7 +66,7 @@ fn rnea_equals_mass_matrix_times_a_plus_nonlinear_effects() {
         );
         assert_close("crba symmetric", &mm, &mm.transpose(), 0.0);
         // ABA inverts RNEA.
-        let ddq = m.aba(&mut d, &q, &v, tau.as_slice()).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
+        let ddq = m.aba(&mut d, &q, &v, tau.as_slice()).cloned().unwrap_or_else(|e| panic!("{e}"));
         assert_close(
             "aba",
             &DMatrix::from_column_slice(7, 1, ddq.as_slice()),
@@ -74,7 +74,7 @@ fn rnea_equals_mass_matrix_times_a_plus_nonlinear_effects() {
             1e-10,
         );
         // Coriolis: C v = nle - g, and M-dot = C + C^T.
-        let c = m.coriolis_matrix(&mut d, &q, &v).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
+        let c = m.coriolis_matrix(&mut d, &q, &v).cloned().unwrap_or_else(|e| panic!("{e}"));
         assert_close(
             "C v",
             &DMatrix::from_column_slice(7, 1, (&c * dv(&v)).as_slice()),
@@ -82,8 +82,8 @@ fn rnea_equals_mass_matrix_times_a_plus_nonlinear_effects() {
             1e-12,
         );
         let h = 1e-6;
-        let mp = m.crba(&mut d, &add(&q, &v, h)).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
-        let mn = m.crba(&mut d, &add(&q, &v, -h)).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
+        let mp = m.crba(&mut d, &add(&q, &v, h)).cloned().unwrap_or_else(|e| panic!("{e}"));
+        let mn = m.crba(&mut d, &add(&q, &v, -h)).cloned().unwrap_or_else(|e| panic!("{e}"));
         let mdot = (mp - mn) / (2.0 * h);
         assert_close("M-dot = C + C^T", &(&c + c.transpose()), &mdot, 1e-7);
     }
@@ -99,7 +99,7 @@ fn jacobians_match_finite_differences() {
     let h = 1e-6;
     for name in ["tip", "spinner", "slider", "hub_fixed"] {
         let f = m.frame(name).unwrap_or_else(|e| panic!("{e}"));
-        let j = m.frame_jacobian(&mut d, &q, f).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
+        let j = m.frame_jacobian(&mut d, &q, f).cloned().unwrap_or_else(|e| panic!("{e}"));
         let pose = |d: &mut Data, q: &[f64]| {
             m.forward_kinematics(d, q).unwrap_or_else(|e| panic!("{e}"));
             *d.frame_placement(f).unwrap_or_else(|| panic!("no frame"))
@@ -120,8 +120,8 @@ fn jacobians_match_finite_differences() {
         assert_close(&format!("jacobian {name}"), &j, &fd, 1e-8);
         // dJ v: d/dt (J v) along q + t v, at fixed v.
         let djv = m.frame_jacobian_time_variation_v(&mut d, &q, &v, f).unwrap_or_else(|e| panic!("{e}"));
-        let jp = m.frame_jacobian(&mut d, &add(&q, &v, h), f).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
-        let jn = m.frame_jacobian(&mut d, &add(&q, &v, -h), f).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
+        let jp = m.frame_jacobian(&mut d, &add(&q, &v, h), f).cloned().unwrap_or_else(|e| panic!("{e}"));
+        let jn = m.frame_jacobian(&mut d, &add(&q, &v, -h), f).cloned().unwrap_or_else(|e| panic!("{e}"));
         let fd_djv = (jp - jn) / (2.0 * h) * dv(&v);
         assert_close(
             &format!("djv {name}"),
@@ -140,7 +140,7 @@ fn centroidal_quantities_are_consistent() {
     let q = rng.vec(7, 1.0);
     let v = rng.vec(7, 1.0);
     let h = 1e-6;
-    let ag = m.centroidal_momentum_matrix(&mut d, &q).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
+    let ag = m.centroidal_momentum_matrix(&mut d, &q).cloned().unwrap_or_else(|e| panic!("{e}"));
     let hg = m.centroidal_momentum(&mut d, &q, &v).unwrap_or_else(|e| panic!("{e}"));
     assert_close(
         "A v = h",
@@ -148,7 +148,7 @@ fn centroidal_quantities_are_consistent() {
         &DMatrix::from_column_slice(6, 1, hg.as_slice()),
         1e-12,
     );
-    let jc = m.com_jacobian(&mut d, &q).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
+    let jc = m.com_jacobian(&mut d, &q).cloned().unwrap_or_else(|e| panic!("{e}"));
     let cp = m.center_of_mass(&mut d, &add(&q, &v, h)).unwrap_or_else(|e| panic!("{e}"));
     let cn = m.center_of_mass(&mut d, &add(&q, &v, -h)).unwrap_or_else(|e| panic!("{e}"));
     let fd: Vector3<f64> = (cp - cn) / (2.0 * h);
@@ -161,7 +161,7 @@ fn centroidal_quantities_are_consistent() {
     let hn = m.centroidal_momentum(&mut d, &add(&q, &v, -h), &v).unwrap_or_else(|e| panic!("{e}"));
     assert!(((hp - hn) / (2.0 * h) - dh).amax() < 1e-7, "{dh} vs {}", (hp - hn) / (2.0 * h));
     // Gravity is the only external wrench at rest: the linear momentum rate is m g.
-    let g = m.generalized_gravity(&mut d, &q).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
+    let g = m.generalized_gravity(&mut d, &q).cloned().unwrap_or_else(|e| panic!("{e}"));
     assert!(g.amax() > 0.1);
 }
 
@@ -190,12 +190,12 @@ fn armature_enters_rnea_crba_and_aba_consistently() {
     let mut d = Data::new(&m);
     let mut rng = Rng::new(9);
     let (q, v, a) = (rng.vec(7, 1.0), rng.vec(7, 2.0), rng.vec(7, 3.0));
-    let tau = m.rnea(&mut d, &q, &v, &a).map(|t| t.clone()).unwrap_or_else(|e| panic!("{e}"));
-    let mm = m.crba(&mut d, &q).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
-    let nle = m.nonlinear_effects(&mut d, &q, &v).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
+    let tau = m.rnea(&mut d, &q, &v, &a).cloned().unwrap_or_else(|e| panic!("{e}"));
+    let mm = m.crba(&mut d, &q).cloned().unwrap_or_else(|e| panic!("{e}"));
+    let nle = m.nonlinear_effects(&mut d, &q, &v).cloned().unwrap_or_else(|e| panic!("{e}"));
     let lhs = &mm * dv(&a) + &nle;
     assert!((lhs - &tau).amax() < 1e-12);
-    let ddq = m.aba(&mut d, &q, &v, tau.as_slice()).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
+    let ddq = m.aba(&mut d, &q, &v, tau.as_slice()).cloned().unwrap_or_else(|e| panic!("{e}"));
     assert!((ddq - dv(&a)).amax() < 1e-10);
 }
 
@@ -208,11 +208,11 @@ fn world_frame_algorithms_are_exact_far_from_the_origin() {
     let mut q = rng.vec(7, 1.0);
     let v = rng.vec(7, 1.0);
     let near = |d: &mut Data, q: &[f64]| {
-        let c = m.coriolis_matrix(d, q, &v).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
-        let mm = m.crba(d, q).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
-        let ag = m.centroidal_momentum_matrix(d, q).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
+        let c = m.coriolis_matrix(d, q, &v).cloned().unwrap_or_else(|e| panic!("{e}"));
+        let mm = m.crba(d, q).cloned().unwrap_or_else(|e| panic!("{e}"));
+        let ag = m.centroidal_momentum_matrix(d, q).cloned().unwrap_or_else(|e| panic!("{e}"));
         let f = m.frame("tip").unwrap_or_else(|e| panic!("{e}"));
-        let j = m.frame_jacobian(d, q, f).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
+        let j = m.frame_jacobian(d, q, f).cloned().unwrap_or_else(|e| panic!("{e}"));
         let djv = m.frame_jacobian_time_variation_v(d, q, &v, f).unwrap_or_else(|e| panic!("{e}"));
         let dh = m.centroidal_momentum_time_variation(d, q, &v).unwrap_or_else(|e| panic!("{e}"));
         (c, mm, ag, j, djv, dh)
@@ -230,10 +230,10 @@ fn world_frame_algorithms_are_exact_far_from_the_origin() {
     far.set_gravity(m.gravity());
     let mut dfar = Data::new(&far);
     let b = {
-        let c = far.coriolis_matrix(&mut dfar, &q, &v).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
-        let mm = far.crba(&mut dfar, &q).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
+        let c = far.coriolis_matrix(&mut dfar, &q, &v).cloned().unwrap_or_else(|e| panic!("{e}"));
+        let mm = far.crba(&mut dfar, &q).cloned().unwrap_or_else(|e| panic!("{e}"));
         let f = far.frame("tip").unwrap_or_else(|e| panic!("{e}"));
-        let j = far.frame_jacobian(&mut dfar, &q, f).map(|x| x.clone()).unwrap_or_else(|e| panic!("{e}"));
+        let j = far.frame_jacobian(&mut dfar, &q, f).cloned().unwrap_or_else(|e| panic!("{e}"));
         let djv = far.frame_jacobian_time_variation_v(&mut dfar, &q, &v, f).unwrap_or_else(|e| panic!("{e}"));
         (c, mm, j, djv)
     };

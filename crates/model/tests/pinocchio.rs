@@ -111,7 +111,7 @@ impl Report {
         }
         let rel = max_abs / scale;
         let location = format!("sample {sample}{what}, entry {}", entry_name(at.0, at.1));
-        if !(rel <= TOL) {
+        if rel.is_nan() || rel > TOL {
             let (i, j) = at;
             self.failures.push(format!(
                 "{}: {quantity} mismatch at {location}: ours {:e}, pinocchio {:e}, |err| {:e} > {TOL:e} * {:e} (rel {:e})",
@@ -194,7 +194,7 @@ fn check_fixture(path: &Path) -> Report {
         }
     }
     let mass_err = (model.total_mass() - fx.total_mass).abs() / fx.total_mass.abs().max(1.0);
-    if !(mass_err <= TOL) {
+    if mass_err.is_nan() || mass_err > TOL {
         rep.failures.push(format!(
             "{}: total mass: ours {} != pinocchio {} (Pinocchio excludes bodies welded to the fixed base)",
             fx.robot,
@@ -213,7 +213,7 @@ fn check_fixture(path: &Path) -> Report {
     );
     let g = model.gravity();
     let g_err = (0..3).map(|i| (g[i] - fx.gravity[i]).abs()).fold(0.0, f64::max);
-    if !(g_err <= TOL * 9.81) {
+    if g_err.is_nan() || g_err > TOL * 9.81 {
         rep.failures.push(format!("{}: gravity: ours {:?} != pinocchio {:?}", fx.robot, g.as_slice(), fx.gravity));
     }
 

@@ -227,7 +227,7 @@ mod tests {
         v[BALL_X] = 0.3;
         v[BALL_Y] = -0.2;
         let f = p.model.frame("lean_y_link").unwrap_or_else(|e| panic!("{e}"));
-        let j = p.model.frame_jacobian(&mut p.data, &q, f).map(|j| j.clone()).unwrap_or_else(|e| panic!("{e}"));
+        let j = p.model.frame_jacobian(&mut p.data, &q, f).cloned().unwrap_or_else(|e| panic!("{e}"));
         let w = (&j * DVector::from_column_slice(&v)).rows(3, 3).into_owned();
         let dk = p.drive_kinematics(&q, &v);
         let w_imbd = Vector3::new(0.0, v[LEAN_X], 0.0) - dk.e_x * v[LEAN_Y];

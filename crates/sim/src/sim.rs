@@ -259,8 +259,8 @@ impl Sim {
         let arm_dof = config.variant.arm_dof();
         let mut actuators = [ac.drive; MAX_NU];
         actuators[2] = ac.yaw;
-        for i in 3..nu {
-            actuators[i] = ac.arm[((i - 3) % arm_dof).min(6)];
+        for (k, actuator) in actuators.iter_mut().take(nu).skip(3).enumerate() {
+            *actuator = ac.arm[(k % arm_dof).min(6)];
         }
         let sites = PayloadSites::new(plant.model(), config.plank_at)?;
         let sensor_model = SensorModel::new(config.sensors, config.seed, arm_dof);
@@ -592,9 +592,10 @@ impl Sim {
         let dt = self.config.dt;
         // Actuators: limits and current-loop lag, constant over the step.
         let dk = self.plant.drive_kinematics(self.state.q.as_slice(), self.state.v.as_slice());
-        for i in 0..nu {
+        let inputs = self.applied.iter_mut().zip(&self.actuators).zip(self.lag.iter_mut()).zip(u);
+        for (i, (((applied, actuator), lag), &command)) in inputs.enumerate() {
             let vel = if i < 2 { dk.theta_dot[i] } else { self.state.v[i + 2] };
-            self.applied[i] = applied_torque(&self.actuators[i], u[i], vel, dt, &mut self.lag[i]);
+            *applied = applied_torque(actuator, command, vel, dt, lag);
         }
         self.q0[..nv].copy_from_slice(self.state.q.as_slice());
         self.v0[..nv].copy_from_slice(self.state.v.as_slice());
@@ -686,9 +687,9 @@ impl Sim {
             }
             let r = self.evaluate()?;
             let w = weights[s] * h / 6.0;
+            prev_v[..nv].copy_from_slice(&self.vs[..nv]);
+            prev_a[..nv].copy_from_slice(&self.dv[..nv]);
             for i in 0..nv {
-                prev_v[i] = self.vs[i];
-                prev_a[i] = self.dv[i];
                 acc_q[i] += w * prev_v[i];
                 acc_v[i] += w * prev_a[i];
             }

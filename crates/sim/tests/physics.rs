@@ -343,9 +343,9 @@ fn same_seed_is_bit_identical_and_seeds_differ() {
         // A joint PD on the noisy encoders, so that the noise reaches the state.
         for _ in 0..10_000 {
             let s = *sim.sensors();
-            for i in 3..nu {
+            for (i, ui) in u.iter_mut().enumerate().skip(3) {
                 let j = i - 3;
-                u[i] = -40.0 * (s.arm_position[j] - 0.2) - 2.0 * sim.state().v[i + 2];
+                *ui = -40.0 * (s.arm_position[j] - 0.2) - 2.0 * sim.state().v[i + 2];
             }
             ok(sim.step(&u));
         }
