@@ -10,7 +10,7 @@ use ballbot_arms::{
     TaskSpaceImpedance as RsTaskSpace, TaskSpaceInput, TaskStatus,
 };
 use ballbot_estimation::{payload_mass, ResidualObserver as RsObserver, RigidBodyTerms, WrenchEstimator};
-use ballbot_model::ballbot::MAX_NV;
+use ballbot_model::ballbot::{Variant, MAX_NV};
 use ballbot_model::{Data, FrameId, Model};
 use nalgebra::{SVector, Vector3, Vector6};
 use numpy::PyArray1;
@@ -19,8 +19,11 @@ use pyo3::prelude::*;
 
 use crate::{vec_arg, vec_out};
 
-const URDF: &str = include_str!("../../robots/cmu_ballbot_7dof.urdf");
+const URDF: &str = Variant::SevenDof.urdf();
 const WINDOW: usize = 50;
+
+/// A hand pose for Python: position (3,) and quaternion `[x, y, z, w]` (4,).
+type PoseArrays<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
 
 fn value_err(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -241,11 +244,7 @@ impl PyTaskSpaceImpedance {
     }
 
     /// The hand pose at ``q``: ``(position (3,), quaternion [x, y, z, w] (4,))``.
-    fn hand_pose<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'py, PyAny>,
-    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    fn hand_pose<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<PoseArrays<'py>> {
         let q: SVector<f64, MAX_NV> = fixed("q", q)?;
         self.update(&q, &SVector::zeros())?;
         let p = self.ee.pose;

@@ -17,15 +17,15 @@
 //! - `r (row 1) + (row 2)` has no input: with the flat output `y = p + beta phi`,
 //!   `y_ddot = k_phi phi` (the torque-free moment balance about the contact point).
 
+use ballbot_model::ballbot::ActuatorLimits;
 use ballbot_model::{Data, Inertia, Model};
 use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
 
 use crate::error::{positive, BalanceError};
 
-/// Coordinates of the ballbot (SPEC.md §3).
-pub use ballbot_model::ballbot::{BALL_X, BALL_Y, LEAN_X, LEAN_Y, NB, YAW};
-/// Largest number of coordinates the allocation-free parts of the crate support.
-pub const MAX_NV: usize = 32;
+/// Coordinates of the ballbot (SPEC.md §3); the allocation-free parts of the crate size their
+/// buffers for `MAX_NV` coordinates, the largest shipped ballbot.
+pub use ballbot_model::ballbot::{ball_radius, BALL_X, BALL_Y, LEAN_X, LEAN_Y, MAX_NV, NB, YAW};
 
 /// Check that `model` has the ballbot base `ball_x, ball_y, lean_x, lean_y, yaw` first.
 pub fn check_ballbot(model: &Model) -> Result<(), BalanceError> {
@@ -36,11 +36,6 @@ pub fn check_ballbot(model: &Model) -> Result<(), BalanceError> {
         return Err(BalanceError::TooManyCoordinates { nv: model.nv(), max: MAX_NV });
     }
     Ok(())
-}
-
-/// Ball radius: the height of the `ball_x` joint above the floor.
-pub fn ball_radius(model: &Model) -> f64 {
-    model.joints().get(BALL_X).map(|j| j.placement.trans.z).unwrap_or(0.0)
 }
 
 /// Parameters of the planar ballbot in one vertical plane.
@@ -181,9 +176,9 @@ pub struct BallbotParams {
     pub yaw_inertia: f64,
     /// Equilibrium (COM-over-ball) lean of this configuration, rad (eq. 4.19, corrected).
     pub equilibrium_lean: [f64; 2],
-    /// Drive torque limit from the URDF: ball force effort times the radius (N m).
+    /// Drive torque limit (N m): `ActuatorLimits::drive`, the URDF's ball force times the radius.
     pub drive_torque_limit: f64,
-    /// Yaw torque limit from the URDF (N m).
+    /// Yaw torque limit (N m): `ActuatorLimits::yaw`, the URDF's yaw effort.
     pub yaw_torque_limit: f64,
     /// Height above the ball centre of the COM of the arm bodies (with what they hold), body
     /// upright: where the arms' momentum acts, for the gain of eq. 4.20 (m).
@@ -274,9 +269,8 @@ impl BallbotParams {
         let l = c.norm();
         let x = PlanarParams::new(ball.mass, ball.rot_com[(1, 1)], r, m_body, l, ic[(1, 1)], g)?;
         let y = PlanarParams::new(ball.mass, ball.rot_com[(0, 0)], r, m_body, l, ic[(0, 0)], g)?;
-        let joints = model.joints();
-        let drive_torque_limit = joints.get(BALL_X).map(|j| j.effort * r).unwrap_or(0.0);
-        let yaw_torque_limit = joints.get(YAW).map(|j| j.effort).unwrap_or(0.0);
+        let limits = ActuatorLimits::from_model(model)?;
+        let (drive_torque_limit, yaw_torque_limit) = (limits.drive.torque, limits.yaw.torque);
         Ok(BallbotParams {
             x,
             y,
@@ -301,6 +295,7 @@ impl BallbotParams {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ballbot_model::ballbot::Variant;
 
     fn model(urdf: &str) -> Model {
         Model::from_urdf_str(urdf).unwrap_or_else(|e| panic!("{e}"))
@@ -311,10 +306,7 @@ mod tests {
         // DERIVATION.md §7 table (simulator linearised by central differences, arms locked):
         // 7-DOF 5.48930 / 5.38027, 2-DOF 5.05092 / 5.04716 1/s. Our parameters come from the
         // COM-aligned pose, which is within 0.08 deg of upright for these robots.
-        let cases = [
-            (include_str!("../../../robots/cmu_ballbot_7dof.urdf"), 5.48930, 5.38027),
-            (include_str!("../../../robots/cmu_ballbot_2dof.urdf"), 5.05092, 5.04716),
-        ];
+        let cases = [(Variant::SevenDof.urdf(), 5.48930, 5.38027), (Variant::TwoDof.urdf(), 5.05092, 5.04716)];
         for (urdf, sx, sy) in cases {
             let m = model(urdf);
             let p = BallbotParams::from_model(&m, &vec![0.0; m.nv()]).unwrap_or_else(|e| panic!("{e}"));
@@ -325,7 +317,7 @@ mod tests {
 
     #[test]
     fn flat_output_eliminates_the_input() {
-        let m = model(include_str!("../../../robots/cmu_ballbot_7dof.urdf"));
+        let m = model(Variant::SevenDof.urdf());
         let p = BallbotParams::from_model(&m, &vec![0.0; m.nv()]).unwrap_or_else(|e| panic!("{e}")).x;
         let (a, b) = p.state_space();
         // y = p + beta phi: y_ddot = (row p_ddot + beta row phi_ddot) x; no tau, k_phi on phi.

@@ -8,7 +8,7 @@ use crate::actuators::{applied_torque, Actuator, Friction};
 use crate::error::SimError;
 use crate::events::{Action, Event};
 use crate::payload::{Attachment, Payload, PayloadSites};
-use crate::plant::{Plant, Variant, ARM0, BALL_X, BALL_Y, LEAN_X, LEAN_Y, MAX_NV, NB, YAW};
+use crate::plant::{Plant, Variant, BALL_X, BALL_Y, LEAN_X, LEAN_Y, MAX_NV, NB};
 use crate::sensors::{SensorConfig, SensorModel, Sensors, Truth};
 
 /// Largest number of inputs (drive x, drive y, yaw, 14 arm joints).
@@ -35,12 +35,11 @@ pub struct ActuatorConfig {
 }
 
 impl ActuatorConfig {
-    /// Limits from the URDF (effort, velocity), the assumed current-loop lag and friction of
+    /// The plant's actuator limits (`Robot::limits`: Table 4.3 for the arms, the URDF's
+    /// assumed drive and yaw limits) with the assumed current-loop lag and friction of
     /// `DERIVATION.md` §Actuators.
     pub fn from_plant(plant: &Plant) -> ActuatorConfig {
-        let m = plant.model();
-        let j = m.joints();
-        let r = plant.ball_radius();
+        let limits = &plant.robot().limits;
         let lag = 2e-4;
         let harmonic = |coulomb: f64| Friction {
             viscous: 0.4 * coulomb,
@@ -53,14 +52,15 @@ impl ActuatorConfig {
         let mut arm =
             [Actuator { torque_limit: 0.0, velocity_limit: 0.0, lag_time_constant: lag, friction: Friction::NONE }; 7];
         for (k, a) in arm.iter_mut().enumerate() {
-            let joint = &j[ARM0 + k.min(arm_dof - 1)];
+            // A 2-DOF arm's joints 3-7 repeat its joint 2 (the slots stay unused).
+            let joint = limits.arm().get(k.min(arm_dof - 1)).copied().unwrap_or_default();
             let coulomb = match k {
                 0 | 1 => 1.0,
                 2 | 3 => 0.8,
                 _ => 0.2,
             };
             *a = Actuator {
-                torque_limit: joint.effort,
+                torque_limit: joint.torque,
                 velocity_limit: joint.velocity,
                 lag_time_constant: lag,
                 friction: harmonic(coulomb),
@@ -68,14 +68,14 @@ impl ActuatorConfig {
         }
         ActuatorConfig {
             drive: Actuator {
-                torque_limit: j[BALL_X].effort * r,
-                velocity_limit: j[BALL_X].velocity / r,
+                torque_limit: limits.drive.torque,
+                velocity_limit: limits.drive.velocity,
                 lag_time_constant: lag,
                 friction: Friction::NONE,
             },
             yaw: Actuator {
-                torque_limit: j[YAW].effort,
-                velocity_limit: j[YAW].velocity,
+                torque_limit: limits.yaw.torque,
+                velocity_limit: limits.yaw.velocity,
                 lag_time_constant: lag,
                 friction: harmonic(0.5),
             },
@@ -259,8 +259,8 @@ impl Sim {
         let arm_dof = config.variant.arm_dof();
         let mut actuators = [ac.drive; MAX_NU];
         actuators[2] = ac.yaw;
-        for i in 3..nu {
-            actuators[i] = ac.arm[((i - 3) % arm_dof).min(6)];
+        for (k, actuator) in actuators.iter_mut().take(nu).skip(3).enumerate() {
+            *actuator = ac.arm[(k % arm_dof).min(6)];
         }
         let sites = PayloadSites::new(plant.model(), config.plank_at)?;
         let sensor_model = SensorModel::new(config.sensors, config.seed, arm_dof);
@@ -592,9 +592,10 @@ impl Sim {
         let dt = self.config.dt;
         // Actuators: limits and current-loop lag, constant over the step.
         let dk = self.plant.drive_kinematics(self.state.q.as_slice(), self.state.v.as_slice());
-        for i in 0..nu {
+        let inputs = self.applied.iter_mut().zip(&self.actuators).zip(self.lag.iter_mut()).zip(u);
+        for (i, (((applied, actuator), lag), &command)) in inputs.enumerate() {
             let vel = if i < 2 { dk.theta_dot[i] } else { self.state.v[i + 2] };
-            self.applied[i] = applied_torque(&self.actuators[i], u[i], vel, dt, &mut self.lag[i]);
+            *applied = applied_torque(actuator, command, vel, dt, lag);
         }
         self.q0[..nv].copy_from_slice(self.state.q.as_slice());
         self.v0[..nv].copy_from_slice(self.state.v.as_slice());
@@ -686,9 +687,9 @@ impl Sim {
             }
             let r = self.evaluate()?;
             let w = weights[s] * h / 6.0;
+            prev_v[..nv].copy_from_slice(&self.vs[..nv]);
+            prev_a[..nv].copy_from_slice(&self.dv[..nv]);
             for i in 0..nv {
-                prev_v[i] = self.vs[i];
-                prev_a[i] = self.dv[i];
                 acc_q[i] += w * prev_v[i];
                 acc_v[i] += w * prev_a[i];
             }
