@@ -92,7 +92,7 @@ fn bench_tick(c: &mut Criterion) {
             let f = &frames[k2 % frames.len()];
             stack.estimate(black_box(f), f.t);
             stack.balance(f.t, schedule.period, &mut command);
-            if k2 % 2 == 0 {
+            if (k2 as u64).is_multiple_of(schedule.arm_divider) {
                 stack.arms(f.t, schedule.arm_period(), &mut command);
             }
             k2 += 1;
