@@ -19,7 +19,6 @@ mod runner;
 pub mod script;
 mod setup;
 
-pub use ballbot_control::{stack, taskspace};
 pub use metrics::{Metric, Metrics};
 pub use params::{ParamError, Params, Spec, Value};
 pub use record::Recorder;

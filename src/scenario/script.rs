@@ -8,8 +8,8 @@ use thiserror::Error;
 use super::metrics::Metrics;
 use super::params::{ParamError, Params};
 use super::record::Recorder;
-use super::stack::{BallbotStack, StackError};
 use crate::executive::{ExecError, Schedule};
+use ballbot_control::stack::{BallbotStack, StackError};
 
 /// Why a scenario could not be built or run.
 #[derive(Debug, Error)]

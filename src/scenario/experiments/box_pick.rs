@@ -20,8 +20,8 @@ use crate::scenario::setup::hands::{
     HandErrors, Truth,
 };
 use crate::scenario::setup::{sim_config, stack_config};
-use crate::scenario::stack::{ArmPlan, BallbotStack, PayloadSensing, StackError};
-use crate::scenario::taskspace::{TaskSpaceArms, TaskSpaceArmsConfig, WrenchSource};
+use ballbot_control::stack::{ArmPlan, BallbotStack, PayloadSensing, StackError};
+use ballbot_control::taskspace::{TaskSpaceArms, TaskSpaceArmsConfig, WrenchSource};
 
 pub(crate) fn box_pick_specs() -> Vec<Spec> {
     let mut specs = vec![

@@ -14,8 +14,8 @@ use crate::scenario::script::{ScenarioError, Script, Setup};
 use crate::scenario::setup::hands::{
     hands_forward, plan_err, robot, task_config, torque_feedback_spec, torque_integral_spec, ts, HandErrors, Truth,
 };
-use crate::scenario::stack::{BallbotStack, PayloadSensing, StackError};
-use crate::scenario::taskspace::{ArmMode, WrenchSource};
+use ballbot_control::stack::{BallbotStack, PayloadSensing, StackError};
+use ballbot_control::taskspace::{ArmMode, WrenchSource};
 
 pub(crate) fn ee_min_jerk_specs() -> Vec<Spec> {
     vec![

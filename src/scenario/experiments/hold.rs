@@ -19,8 +19,8 @@ use crate::scenario::setup::hands::{
     hands_forward, hold_hands_from, plan_err, robot, task_config, torque_feedback_spec, torque_integral_spec, ts,
     HandErrors, Truth,
 };
-use crate::scenario::stack::{BallbotStack, PayloadSensing, StackError};
-use crate::scenario::taskspace::WrenchSource;
+use ballbot_control::stack::{BallbotStack, PayloadSensing, StackError};
+use ballbot_control::taskspace::WrenchSource;
 
 /// A push on the body `height` above the ball centre: `[force; moment]` at the body origin.
 fn body_push(force: Vector3<f64>, height: f64) -> [f64; 6] {

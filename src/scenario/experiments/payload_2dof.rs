@@ -11,7 +11,7 @@ use crate::scenario::params::Params;
 use crate::scenario::record::Recorder;
 use crate::scenario::script::{ScenarioError, Script, Setup};
 use crate::scenario::setup::{sim_config, stack_config};
-use crate::scenario::stack::{ArmPlan, BallbotStack, PayloadSensing};
+use ballbot_control::stack::{ArmPlan, BallbotStack, PayloadSensing};
 
 /// Which of the section's experiments.
 #[derive(Clone, Copy, PartialEq)]

@@ -22,7 +22,7 @@ use crate::scenario::params::{Params, Spec};
 use crate::scenario::record::Recorder;
 use crate::scenario::script::{ScenarioError, Script, Setup};
 use crate::scenario::setup::{sim_config, stack_config};
-use crate::scenario::stack::{BallbotStack, PayloadSensing};
+use ballbot_control::stack::{BallbotStack, PayloadSensing};
 
 /// Parameters of the whole-body scenarios, at the thesis's setting of the experiment.
 pub(crate) fn specs(e: Experiment) -> Vec<Spec> {

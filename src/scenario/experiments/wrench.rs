@@ -13,8 +13,8 @@ use crate::scenario::script::{ScenarioError, Script, Setup};
 use crate::scenario::setup::hands::{
     hands_forward, hold_hands_from, robot, task_config, torque_feedback_spec, torque_integral_spec, ts,
 };
-use crate::scenario::stack::{BallbotStack, PayloadSensing, StackError};
-use crate::scenario::taskspace::WrenchSource;
+use ballbot_control::stack::{BallbotStack, PayloadSensing, StackError};
+use ballbot_control::taskspace::WrenchSource;
 
 pub(crate) fn wrench_estimate_specs() -> Vec<Spec> {
     vec![

@@ -14,8 +14,8 @@ use crate::executive::Schedule;
 use crate::scenario::metrics::{Metric, Metrics};
 use crate::scenario::params::{Params, Spec};
 use crate::scenario::script::ScenarioError;
-use crate::scenario::stack::{BallbotStack, PayloadSensing, StackError};
-use crate::scenario::taskspace::{
+use ballbot_control::stack::{BallbotStack, PayloadSensing, StackError};
+use ballbot_control::taskspace::{
     effort, reach, shoulder_frame, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig, WrenchSource,
 };
 

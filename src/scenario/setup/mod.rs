@@ -7,7 +7,7 @@ pub(crate) mod hands;
 use ballbot_sim::{SensorConfig, SimConfig, Variant};
 
 use super::params::{Params, Spec};
-use super::stack::{PayloadSensing, StackConfig};
+use ballbot_control::stack::{PayloadSensing, StackConfig};
 
 /// Parameters every scenario has: noise, switches, and the design of the balancing gains.
 pub(crate) fn common_specs() -> Vec<Spec> {
