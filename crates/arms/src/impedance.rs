@@ -10,7 +10,9 @@
 //!    `inertial_feedforward`, the inverse dynamics `M(q) qdd_d + C(q, qd) qd + g(q)` of the arm
 //!    on a fixed body (RNEA) — both from `ballbot-model`, held with its `Data`;
 //! 3. the joint torque command (eq. 4.1 without its last term)
-//!    `tau_c = model + K_p (q_d - q) + K_d (qd_d - qd) + tau_ff + tau_safety`, saturated;
+//!    `tau_c = model + K_p (q_d - q) + K_d (qd_d - qd) + tau_i + tau_ff + tau_safety`,
+//!    saturated, with the optional bounded integral `tau_i` (beyond eq. 4.1: it takes up a load
+//!    the model lacks) stepped every tick by `K_p (q_d - q) T / T_i` over the arm period `T`;
 //! 4. the torque-feedback inner loop `tau_m = tau_c + K_t (tau_c - tau)`, saturated to the URDF
 //!    effort limits. Eq. 4.1 writes the measured torque `tau` subtracted from the command: the
 //!    torque error `tau_c - tau` is what the inner loop acts on, and with `K_t = 1` and the
@@ -19,7 +21,9 @@
 //!    has a pole at `-K_t`, so `K_t < 1` is required (and checked).
 //!
 //! The arm's own payload (if known, e.g. from the mass estimator) is added to the model at the
-//! end-effector frame with [`JointImpedance::set_payload`], which does not allocate either.
+//! end-effector frame with [`JointImpedance::set_payload`], which does not allocate either. A
+//! caller that has the model torque already (the control stack computes the whole robot's
+//! gravity once per tick) passes it in [`JointImpedanceInput::model_torque`] instead.
 //!
 //! # Gains
 //!
@@ -60,6 +64,11 @@ pub struct JointImpedanceConfig<const N: usize> {
     pub safety: Option<SafetyConfig<N>>,
     /// Inertia-scaled gains instead of the constant `kp`, `kd` (module docs, "Gains").
     pub schedule: Option<InertiaSchedule<N>>,
+    /// Integral time `T_i` (s) of the position integral `tau_i += K_p (q_d - q) T / T_i`;
+    /// 0 switches it off.
+    pub integral_time: f64,
+    /// Bound of `|tau_i|` as a fraction of each joint's effort limit, in `[0, 1]`.
+    pub integral_limit: f64,
 }
 
 /// Gains scaled by the joint's effective inertia at the current pose: `K_p = m_i(q) w_i^2`,
@@ -85,6 +94,8 @@ impl<const N: usize> JointImpedanceConfig<N> {
             effort_scale: 1.0,
             safety: None,
             schedule: None,
+            integral_time: 0.0,
+            integral_limit: 0.0,
         }
     }
 }
@@ -104,6 +115,11 @@ pub struct JointImpedanceInput<const N: usize> {
     pub reference: JointSample<N>,
     /// Extra feed-forward torque (N m), e.g. from a task-space or whole-body controller.
     pub tau_ff: SVector<f64, N>,
+    /// The model torque computed by the caller (used instead of `g(q)` or the inverse
+    /// dynamics of this controller's own model); `None`: computed here.
+    pub model_torque: Option<SVector<f64, N>>,
+    /// The arm loop's period (s), the integral's time step; finite and not negative.
+    pub period: f64,
 }
 
 impl<const N: usize> JointImpedanceInput<N> {
@@ -117,6 +133,8 @@ impl<const N: usize> JointImpedanceInput<N> {
             yaw: 0.0,
             reference: JointSample::at_rest(q),
             tau_ff: SVector::zeros(),
+            model_torque: None,
+            period: 0.0,
         }
     }
 }
@@ -179,6 +197,8 @@ pub struct JointImpedance<const N: usize> {
     ee_placement: Se3,
     ee_body_inertia: Inertia,
     payload: Inertia,
+    /// The position integral `tau_i` (N m).
+    integral: SVector<f64, N>,
 }
 
 impl<const N: usize> JointImpedance<N> {
@@ -201,6 +221,17 @@ impl<const N: usize> JointImpedance<N> {
         if let Some(sch) = &config.schedule {
             check_vector("schedule.bandwidth", &sch.bandwidth, true)?;
             positive("schedule.damping", sch.damping)?;
+        }
+        if !(config.integral_time.is_finite() && config.integral_time >= 0.0) {
+            return Err(ArmsError::Negative { field: "integral_time", index: 0, value: config.integral_time });
+        }
+        if !(0.0..=1.0).contains(&config.integral_limit) {
+            return Err(ArmsError::OutOfRange {
+                field: "integral_limit",
+                index: 0,
+                value: config.integral_limit,
+                reason: "a fraction of the effort limit, in [0, 1]",
+            });
         }
         let scale = positive("effort_scale", config.effort_scale)?;
         if scale > 1.0 {
@@ -255,6 +286,7 @@ impl<const N: usize> JointImpedance<N> {
             ee_placement: frame.placement,
             ee_body_inertia,
             payload: Inertia::ZERO,
+            integral: SVector::zeros(),
             model,
         })
     }
@@ -303,6 +335,11 @@ impl<const N: usize> JointImpedance<N> {
             .map_err(|source| ArmsError::Model { field: "payload", source })?;
         self.payload = payload;
         Ok(())
+    }
+
+    /// The position integral `tau_i` (N m).
+    pub fn integral(&self) -> &SVector<f64, N> {
+        &self.integral
     }
 
     /// Payload mass currently compensated (kg).
@@ -356,6 +393,9 @@ impl<const N: usize> JointImpedance<N> {
             && finite(&r.qd)
             && finite(&r.qdd)
             && finite(&input.tau_ff)
+            && input.model_torque.as_ref().is_none_or(finite)
+            && input.period.is_finite()
+            && input.period >= 0.0
             && input.lean.iter().all(|x| x.is_finite())
             && input.yaw.is_finite();
         if !inputs_ok {
@@ -383,7 +423,9 @@ impl<const N: usize> JointImpedance<N> {
             }
         }
         let c = self.config;
-        let model = if c.inertial_feedforward {
+        let model = if let Some(given) = input.model_torque {
+            Some(given)
+        } else if c.inertial_feedforward {
             self.model_torque(true)
         } else if c.gravity_compensation {
             self.model_torque(false)
@@ -403,11 +445,16 @@ impl<const N: usize> JointImpedance<N> {
                 None => return JointImpedanceOutput::zero(),
             },
         };
-        let mut tau_c = model
-            + kp.component_mul(&(q_ref - input.q))
-            + kd.component_mul(&(qd_ref - input.qd))
-            + input.tau_ff
-            + safety.torque;
+        let e = q_ref - input.q;
+        let stiffness = kp.component_mul(&e);
+        if c.integral_time > 0.0 {
+            for (i, integral) in self.integral.iter_mut().enumerate() {
+                let bound = c.integral_limit * self.effort[i];
+                *integral = (*integral + stiffness[i] * input.period / c.integral_time).clamp(-bound, bound);
+            }
+        }
+        let mut tau_c =
+            model + stiffness + kd.component_mul(&(qd_ref - input.qd)) + self.integral + input.tau_ff + safety.torque;
         let mut saturated = [false; N];
         for (i, s) in saturated.iter_mut().enumerate() {
             let lim = self.effort[i];
@@ -629,6 +676,40 @@ mod tests {
     }
 
     #[test]
+    fn a_given_model_torque_and_the_bounded_integral_over_the_period() {
+        let model = Model::from_urdf_str(URDF_7DOF).unwrap();
+        let mut cfg = JointImpedanceConfig::new(Arm::Left, V7::repeat(100.0), V7::repeat(5.0));
+        cfg.integral_time = 0.4;
+        cfg.integral_limit = 0.5;
+        let mut c = JointImpedance::new(model, cfg).unwrap();
+        let mut input = JointImpedanceInput::holding(V7::zeros());
+        input.model_torque = Some(V7::repeat(2.0));
+        input.reference.q[0] = 0.1;
+        input.period = 0.004;
+        // tau = given + K_p e + K_d ed + tau_i, tau_i stepped first by K_p e T / T_i.
+        let out = c.step(&input);
+        let step = 100.0 * 0.1 * 0.004 / 0.4;
+        assert_eq!(out.model_torque, V7::repeat(2.0));
+        assert_eq!(out.tau_motor[0], 2.0 + 100.0 * 0.1 + step);
+        assert_eq!(out.tau_motor[1], 2.0);
+        // Twice the period, twice the step: the same integral in physical time.
+        input.period = 0.008;
+        c.step(&input);
+        assert!((c.integral()[0] - 3.0 * step).abs() < 1e-15);
+        // Bounded to half the shoulder's 120 N m.
+        for _ in 0..100_000 {
+            c.step(&input);
+        }
+        assert_eq!(c.integral()[0], 60.0);
+        // A non-finite period or given torque is refused like any other input.
+        input.period = f64::NAN;
+        assert!(!c.step(&input).valid);
+        input.period = 0.004;
+        input.model_torque = Some(V7::repeat(f64::INFINITY));
+        assert!(!c.step(&input).valid);
+    }
+
+    #[test]
     fn configs_are_validated_by_field() {
         let model = Model::from_urdf_str(URDF_7DOF).unwrap();
         let mut cfg = JointImpedanceConfig::new(Arm::Left, V7::repeat(1.0), V7::repeat(1.0));
@@ -642,6 +723,18 @@ mod tests {
         assert!(matches!(
             JointImpedance::new(model.clone(), cfg),
             Err(ArmsError::Negative { field: "kd", index: 4, .. })
+        ));
+        let mut cfg = JointImpedanceConfig::new(Arm::Left, V7::repeat(1.0), V7::repeat(1.0));
+        cfg.integral_limit = 1.5;
+        assert!(matches!(
+            JointImpedance::new(model.clone(), cfg),
+            Err(ArmsError::OutOfRange { field: "integral_limit", .. })
+        ));
+        cfg.integral_limit = 0.5;
+        cfg.integral_time = -1.0;
+        assert!(matches!(
+            JointImpedance::new(model.clone(), cfg),
+            Err(ArmsError::Negative { field: "integral_time", .. })
         ));
         let cfg = JointImpedanceConfig::new(Arm::Left, Vector2::repeat(1.0), Vector2::repeat(1.0));
         assert!(matches!(JointImpedance::<2>::new(model, cfg), Err(ArmsError::ArmDof { expected: 2, found: 7, .. })));

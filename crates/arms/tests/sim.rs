@@ -118,6 +118,8 @@ impl<const N: usize> Rig<N> {
                 yaw: s.yaw,
                 reference: refs[k],
                 tau_ff: SVector::zeros(),
+                model_torque: None,
+                period: DT_ARM,
             };
             let out = self.ctrl[k].step(&input);
             assert!(out.valid);
