@@ -3,9 +3,11 @@
 //! arms with the joint-limit safety check) and holds no algorithm of its own: each tick passes
 //! typed values along sensing -> estimation -> balance -> arms -> command.
 
+mod joints;
 pub mod stack;
 pub mod taskspace;
 
+pub use joints::{SAFETY_MARGIN, SAFETY_STIFFNESS_PER_KP};
 pub use stack::{ArmPlan, BallbotStack, PayloadSensing, References, StackConfig, StackError};
 pub use taskspace::{ArmMode, TaskSpaceArms, TaskSpaceArmsConfig, WrenchSource};
 

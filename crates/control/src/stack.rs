@@ -1,7 +1,8 @@
 //! The control stack of the balancing issue, as the executive schedules it: ball odometry
 //! (eq. 5.2) and payload estimation from the joint torques, the balancing cascade with
 //! COM-lean (3.3, 4.14-4.20), the flat planner's references (3.1.5, 3.2.4), and joint
-//! torque-compliant arm control with gravity and payload compensation (4.1).
+//! torque-compliant arm control with gravity and payload compensation (4.1) and the joint-limit
+//! safety check (4.4.1).
 
 use ballbot_balance::{
     BalanceConfig, BalanceController, BalanceDesign, BalanceError, BalanceInput, BalanceReference, BallOdometry,
@@ -14,6 +15,7 @@ use ballbot_model::{Data, FrameId, Model, ModelError};
 use nalgebra::Vector3;
 use thiserror::Error;
 
+use crate::joints::{JointGains, JointLoops, JointTick};
 use crate::taskspace::TaskSpaceArms;
 use crate::ControlStack;
 
@@ -27,6 +29,10 @@ pub enum StackError {
     Plan { reason: String },
     #[error("the arm joint-space inertia is not positive definite at a gain design pose")]
     ArmInertia,
+    #[error("arm joint controller: {0}")]
+    Arms(#[from] ballbot_arms::ArmsError),
+    #[error("the task-space controllers run at {configured} s, the arm loop at {scheduled} s")]
+    ArmPeriod { configured: f64, scheduled: f64 },
 }
 
 /// How the payload mass is sensed.
@@ -66,6 +72,11 @@ pub struct StackConfig {
     /// is the static estimate, whose reading of the body's accelerations as load closes a loop
     /// through the COM-lean.
     pub payload_dynamics: bool,
+    /// The joint-limit safety check (4.4.1) in the joint loops and under task-space control.
+    /// `new` leaves it off: the thesis scenarios' scripted arm poses hold the right shoulder
+    /// J2 0.025 rad off its stop, inside the zone, and their thesis bounds were measured
+    /// without it; the daemon switches it on (`control.safety_check`).
+    pub safety_check: bool,
 }
 
 impl StackConfig {
@@ -82,6 +93,7 @@ impl StackConfig {
             mass_filter_tau: 0.02,
             plank_at: 0.5,
             payload_dynamics: true,
+            safety_check: false,
         }
     }
 }
@@ -140,10 +152,12 @@ pub struct BallbotStack {
     com: [f64; 2],
     com_rate: [f64; 2],
     lean_command: [f64; 2],
-    kp: [f64; MAX_ARM],
-    kd: [f64; MAX_ARM],
-    arm_integral: [f64; MAX_ARM],
-    effort: [f64; MAX_ARM],
+    /// Eq. 4.1 joint loops of both arms with the safety check (4.4.1).
+    joint_loops: JointLoops,
+    /// Arm joints beyond a soft limit at the last arm tick (bit `i`: arm joint `i`), and how
+    /// many times a joint has entered that zone.
+    limit_zone: u32,
+    limit_entries: u64,
     dt: f64,
     /// Ball position and velocity from the odometry of the last balancing tick.
     ball: ballbot_balance::BallState,
@@ -186,7 +200,6 @@ impl BallbotStack {
         let hands = [model.frame("ee_left")?, model.frame("ee_right")?];
         let mut kp = [0.0; MAX_ARM];
         let mut kd = [0.0; MAX_ARM];
-        let mut effort = [0.0; MAX_ARM];
         let data = Data::new(&model);
         let apparent = match config.variant {
             Variant::SevenDof => Some(apparent_arm_inertia(&model, n_arm)?),
@@ -194,7 +207,6 @@ impl BallbotStack {
         };
         for i in 0..n_arm.min(MAX_ARM) {
             let e = model.joints()[NB + i].effort;
-            effort[i] = e;
             kp[i] = config.arm_stiffness_per_effort * e;
             kd[i] = kp[i] * config.arm_damping_time;
             if let Some(m) = apparent.as_ref().and_then(|a| a.get(i)) {
@@ -205,6 +217,8 @@ impl BallbotStack {
                 kd[i] = kd[i].min(2.0 * m * w);
             }
         }
+        let gains = JointGains { kp, kd, integral_time: config.arm_integral_time, safety_check: config.safety_check };
+        let joint_loops = JointLoops::new(&model, n_arm / 2, &gains)?;
         Ok(BallbotStack {
             dt: config.design.dt,
             config,
@@ -236,10 +250,9 @@ impl BallbotStack {
             com: [0.0; 2],
             com_rate: [0.0; 2],
             lean_command: [0.0; 2],
-            kp,
-            kd,
-            arm_integral: [0.0; MAX_ARM],
-            effort,
+            joint_loops,
+            limit_zone: 0,
+            limit_entries: 0,
             ball: ballbot_balance::BallState::default(),
             task_space: None,
         })
@@ -264,9 +277,23 @@ impl BallbotStack {
         self.mass
     }
 
-    /// Install the observers and task-space arm control.
-    pub fn set_task_space(&mut self, arms: TaskSpaceArms) {
+    /// Install the observers and task-space arm control, with the joint loops' safety check.
+    pub fn set_task_space(&mut self, mut arms: TaskSpaceArms) {
+        arms.set_safety(self.joint_loops.seven_dof_safety());
         self.task_space = Some(Box::new(arms));
+    }
+    /// Arm joints beyond their soft limits at the last arm tick (4.4.1; bit `i`: arm joint `i`,
+    /// left arm first), under joint or task-space control.
+    pub fn joint_limit_zone(&self) -> u32 {
+        self.limit_zone
+    }
+    /// Joints per arm (2 or 7).
+    pub fn arm_dof(&self) -> usize {
+        self.n_arm / 2
+    }
+    /// How many times an arm joint has entered its soft-limit zone.
+    pub fn joint_limit_entries(&self) -> u64 {
+        self.limit_entries
     }
     pub fn task_space(&self) -> Option<&TaskSpaceArms> {
         self.task_space.as_deref()
@@ -571,25 +598,31 @@ impl ControlStack for BallbotStack {
     }
 
     fn arms(&mut self, t: f64, period: f64, command: &mut ActuatorCommand) {
-        let g = &self.gravity;
-        let dt = period;
-        let ti = self.config.arm_integral_time;
-        for i in 0..self.n_arm.min(MAX_ARM) {
-            let e = self.refs.arm_q[i] - self.q[NB + i];
-            let ed = self.refs.arm_qd[i] - self.arm_rate[i];
-            // eq. 4.1: gravity compensation plus a stiffness and damping about the reference;
-            // the integral takes up an unknown payload's weight without the estimate feeding
-            // back into the arm (the estimate reads the same torque sensors).
-            if ti > 0.0 {
-                let limit = 0.5 * self.effort[i];
-                self.arm_integral[i] = (self.arm_integral[i] + self.kp[i] * e * dt / ti).clamp(-limit, limit);
-            }
-            let tau = g[NB + i] + self.load_gravity[i] + self.kp[i] * e + self.kd[i] * ed + self.arm_integral[i];
-            command.arm[i] = tau.clamp(-self.effort[i], self.effort[i]);
+        // eq. 4.1: gravity compensation of the arm and its hand load plus a stiffness and
+        // damping about the reference; the integral takes up an unknown payload's weight
+        // without the estimate feeding back into the arm (the estimate reads the same torque
+        // sensors). Every arm runs it; task-mode arms' torques are replaced below.
+        let mut model_torque = [0.0; MAX_ARM];
+        for ((m, g), load) in model_torque.iter_mut().zip(self.gravity.iter().skip(NB)).zip(self.load_gravity) {
+            *m = g + load;
         }
+        let n = self.n_arm.min(MAX_ARM);
+        let tick = JointTick {
+            q: self.q.get(NB..NB + n).unwrap_or(&[]),
+            rate: &self.arm_rate[..n],
+            q_ref: &self.refs.arm_q,
+            rate_ref: &self.refs.arm_qd,
+            model_torque: &model_torque,
+            lean: [self.q[2], self.q[3]],
+            yaw: self.q[4],
+            period,
+        };
+        let mut zone = self.joint_loops.step(&tick, &mut command.arm);
         if let Some(ts) = self.task_space.as_deref_mut() {
-            ts.arms(t, command);
+            zone |= ts.arms(t, period, command);
         }
+        self.limit_entries += u64::from((zone & !self.limit_zone).count_ones());
+        self.limit_zone = zone;
     }
 }
 
@@ -888,7 +921,8 @@ mod tests {
     fn seven_dof_arm_gains_hold_every_coupled_mode_at_250_hz() {
         let stack = BallbotStack::new(StackConfig::new(Variant::SevenDof)).unwrap_or_else(|e| panic!("{e}"));
         let arm_period = 2.0 * stack.dt;
-        let (stiff, damp) = fastest_arm_modes(&stack.model, &stack.kp, &stack.kd);
+        let (kp, kd, effort) = stack.joint_loops.gains();
+        let (stiff, damp) = fastest_arm_modes(&stack.model, &kp, &kd);
         assert!(stiff <= 1.5 * ARM_BANDWIDTH_HZ, "fastest arm mode {stiff} Hz");
         assert!(damp * arm_period <= 1.0, "velocity feedback {damp} 1/s at {arm_period} s");
         // Gains placed on the diagonal of the inertia, as before, close the coupled velocity
@@ -897,11 +931,12 @@ mod tests {
         let m =
             stack.model.crba(&mut data, &vec![0.0; stack.model.nv()]).unwrap_or_else(|e| panic!("{e}")).clone_owned();
         let w = 2.0 * std::f64::consts::PI * ARM_BANDWIDTH_HZ;
-        let kp: Vec<f64> = (0..7).map(|i| (5.0 * stack.effort[i]).min(m[(NB + i, NB + i)] * w * w)).collect();
-        let kd: Vec<f64> = (0..7).map(|i| (0.08 * kp[i]).min(2.0 * m[(NB + i, NB + i)] * w)).collect();
-        let (_, damp_diagonal) = fastest_arm_modes(&stack.model, &kp, &kd);
+        let kp_diagonal: Vec<f64> = (0..7).map(|i| (5.0 * effort[i]).min(m[(NB + i, NB + i)] * w * w)).collect();
+        let kd_diagonal: Vec<f64> =
+            (0..7).map(|i| (0.08 * kp_diagonal[i]).min(2.0 * m[(NB + i, NB + i)] * w)).collect();
+        let (_, damp_diagonal) = fastest_arm_modes(&stack.model, &kp_diagonal, &kd_diagonal);
         assert!(damp_diagonal * arm_period > 4.0, "{damp_diagonal}");
         // Both arms get the same gains.
-        assert_eq!(stack.kp[..7], stack.kp[7..14]);
+        assert_eq!(kp[..7], kp[7..14]);
     }
 }

@@ -2,11 +2,12 @@
 //! rigid-body terms at the measured configuration, the residual observers (one per arm on the
 //! fixed-base arm model, one on the floating-base model with the measured base motion), the
 //! hand wrenches (eq. 4.13) and payload masses (eq. 4.21); every arm tick the floating-base
-//! task-space impedance of each arm in task mode (eqs. 5.19-5.33). Arms in joint mode keep the
-//! joint controller of the balancing stack (eq. 4.1).
+//! task-space impedance of each arm in task mode (eqs. 5.19-5.33), with the joint-limit safety
+//! check (4.4.1) added to its joint torques. Arms in joint mode keep the joint controller of the
+//! balancing stack (eq. 4.1).
 
 use ballbot_arms::{
-    first_coordinate, Arm, ArmsError, EndEffectorState, MassFactor, Pose, PoseSample, TaskSpaceConfig,
+    first_coordinate, Arm, ArmsError, EndEffectorState, MassFactor, Pose, PoseSample, SafetyCheck, TaskSpaceConfig,
     TaskSpaceImpedance, TaskSpaceInput, TaskSpaceOutput,
 };
 use ballbot_balance::BallState;
@@ -105,6 +106,11 @@ pub struct TaskSpaceArms {
     tared: bool,
     t: f64,
     model_ok: bool,
+    /// The joint-limit safety check of each arm (4.4.1), from the stack's joint loops.
+    safety: [Option<SafetyCheck<ARM_DOF>>; 2],
+    /// The task-space controllers' period and the arm loop's, when they differ: the task arms
+    /// are not run (the joint loops keep them) until the schedule matches.
+    period_mismatch: Option<(f64, f64)>,
 }
 
 fn arm_of(k: usize) -> Arm {
@@ -212,6 +218,8 @@ impl TaskSpaceArms {
             tared: false,
             t: 0.0,
             model_ok: false,
+            safety: [None, None],
+            period_mismatch: None,
         })
     }
 
@@ -284,12 +292,39 @@ impl TaskSpaceArms {
         self.tared = true;
     }
 
-    /// Arm tick: the task-mode arms' torques into `command`.
-    pub fn arms(&mut self, t: f64, command: &mut ActuatorCommand) {
+    /// The joint-limit safety checks (4.4.1) of the arms (left, right) in task mode.
+    pub fn set_safety(&mut self, safety: [Option<SafetyCheck<ARM_DOF>>; 2]) {
+        self.safety = safety;
+    }
+
+    /// The task-space controllers' period against the arm loop's, if they differ (the task arms
+    /// then stay under the joint loops).
+    pub fn period_error(&self) -> Option<crate::stack::StackError> {
+        self.period_mismatch
+            .map(|(configured, scheduled)| crate::stack::StackError::ArmPeriod { configured, scheduled })
+    }
+
+    /// Arm tick, `period` seconds after the last: the task-mode arms' torques into `command`,
+    /// with the safety check's torque on each joint beyond a soft limit. Returns the task-mode
+    /// joints beyond a soft limit (bit `i`: arm joint `i`).
+    pub fn arms(&mut self, t: f64, period: f64, command: &mut ActuatorCommand) -> u32 {
         let any_task = self.modes.iter().zip(self.controllers.iter()).any(|(m, c)| *m == ArmMode::Task && c.is_some());
         if !(any_task && self.model_ok) {
-            return;
+            return 0;
         }
+        // The controllers' force-law derivative and the torque loop's gain bound (checked in
+        // `new`) were designed at their configured period: run only on that schedule.
+        self.period_mismatch = self
+            .controllers
+            .iter()
+            .flatten()
+            .map(|c| c.config().dt)
+            .find(|dt| (dt - period).abs() > 1e-9 * period.abs())
+            .map(|dt| (dt, period));
+        if self.period_mismatch.is_some() {
+            return 0;
+        }
+        let mut zone = 0;
         // One factor of M for both arms (eqs. 5.9, 5.32).
         let factor = MassFactor::new(&self.terms.mass);
         for k in 0..2 {
@@ -310,11 +345,23 @@ impl TaskSpaceArms {
                 wrench,
             };
             let out = ctrl.step_factored(&input, factor.as_ref());
-            let (kt, ki, period) = (self.config.torque_feedback, self.config.torque_integral, ctrl.config().dt);
+            let (kt, ki) = (self.config.torque_feedback, self.config.torque_integral);
             let limits = ctrl.config().effort;
+            let mut torque = out.torque;
+            // 4.4.1: the null space or the task may drive a joint toward its limit; the check
+            // holds it off, added before the torque loop so the loop delivers it too.
+            if let Some(check) = &self.safety[k] {
+                let held = check.step(&input.q_arm, &self.terms.v.fixed_rows::<ARM_DOF>(a).into_owned());
+                for (i, (tau, push)) in torque.iter_mut().zip(held.torque.iter()).enumerate() {
+                    if held.active[i] {
+                        *tau += push;
+                        zone |= 1 << (a - NB + i);
+                    }
+                }
+            }
             let integrals = self.torque_error_integral.iter_mut().skip(a - NB);
             for (i, ((dst, src), integral)) in
-                command.arm.iter_mut().skip(a - NB).zip(out.torque.iter()).zip(integrals).enumerate()
+                command.arm.iter_mut().skip(a - NB).zip(torque.iter()).zip(integrals).enumerate()
             {
                 let measured = self.torque.get(a - NB + i).copied().unwrap_or(*src);
                 let limit = limits.get(i).copied().unwrap_or(0.0);
@@ -322,6 +369,7 @@ impl TaskSpaceArms {
             }
             self.outputs[k] = Some(out);
         }
+        zone
     }
 
     /// Switch an arm's mode at time `t`; task mode starts holding the measured hand pose.
