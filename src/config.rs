@@ -81,6 +81,8 @@ pub struct ControlConfig {
     pub arm_divider: u64,
     /// Request balancing as soon as the daemon is up (otherwise it waits on its legs).
     pub balance_on_start: bool,
+    /// The arm joints' safety check at their limits (4.4.1).
+    pub safety_check: bool,
 }
 
 /// Real-time mode of the executive.

@@ -4,6 +4,7 @@
 //! controllers see it and each command before the transport sends it. No allocation, no
 //! panics: the events of a tick go into a fixed buffer the daemon drains into the log.
 
+use ballbot_arms::Arm;
 use ballbot_io::{ActuatorCommand, DriverLinks, LegCommand, LinkStats, SensorFrame, MAX_ARM, MAX_DRIVERS};
 
 use crate::config::SupervisorConfig;
@@ -119,6 +120,9 @@ pub enum EventKind {
     Mode { from: Mode, to: Mode, cause: Cause },
     /// A fault of one driver board (`driver`: its index in the config's list).
     Driver { driver: u8, fault: Fault, count: u32 },
+    /// Joint `joint` (1-based, the URDF's `{arm}_j{joint}`) of `arm` entered its soft-limit
+    /// zone, where the safety check (4.4.1) holds it off its hard limit. Raised once per entry.
+    JointLimit { arm: Arm, joint: u8 },
 }
 
 /// Why the mode changed.
@@ -222,6 +226,8 @@ pub struct Supervisor {
     /// The tick being judged, and the next one (a request between ticks takes effect there).
     tick: u64,
     next: u64,
+    /// Arm joints in their soft-limit zone at the last [`Supervisor::note_joint_limits`].
+    limit_zone: u32,
 }
 
 impl Supervisor {
@@ -251,6 +257,7 @@ impl Supervisor {
             events_dropped: 0,
             tick: 0,
             next: 0,
+            limit_zone: 0,
         }
     }
 
@@ -368,6 +375,18 @@ impl Supervisor {
                 self.reject_command();
                 Err(reason)
             }
+        }
+    }
+
+    /// The arm joints in their soft-limit zone after this tick's arm loop (bit `i`: arm joint
+    /// `i`, left arm first, arms of `arm_dof` joints; `BallbotStack::joint_limit_zone`): each
+    /// joint that entered it raises one event.
+    pub fn note_joint_limits(&mut self, zone: u32, arm_dof: usize) {
+        let entered = zone & !self.limit_zone;
+        self.limit_zone = zone;
+        for i in (0..MAX_ARM).filter(|i| entered & (1 << i) != 0) {
+            let (arm, joint) = if i < arm_dof { (Arm::Left, i) } else { (Arm::Right, i - arm_dof) };
+            self.push(EventKind::JointLimit { arm, joint: u8::try_from(joint + 1).unwrap_or(u8::MAX) });
         }
     }
 

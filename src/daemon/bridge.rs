@@ -157,6 +157,8 @@ fn event_text(kind: &EventKind, drivers: &[String]) -> (u32, String) {
             };
             (event_kind::MODE, format!("{} -> {} ({cause})", from.name(), to.name()))
         }
+        // The events service's kinds (crates/io) have none of its own: it reads as a fault.
+        EventKind::JointLimit { arm, joint } => (event_kind::FAULT, format!("joint-limit:{}_j{joint}", arm.prefix())),
     }
 }
 

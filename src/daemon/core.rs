@@ -166,6 +166,7 @@ impl<T: Transport> Core<T> {
         let limits = Limits { drive: act.drive.torque_limit, yaw: act.yaw.torque_limit };
         let mut sc = StackConfig::new(variant);
         sc.design.dt = config.period();
+        sc.safety_check = config.control.safety_check;
         let mut stack = BallbotStack::new(sc)?;
         let model = Model::from_urdf_str(variant.urdf()).map_err(StackError::from)?;
         // The offline plan is solved here, before the loop starts.
@@ -207,6 +208,10 @@ impl<T: Transport> Core<T> {
     }
     pub fn stack(&self) -> &BallbotStack {
         self.exec.stack()
+    }
+    /// The stack, e.g. to set arm joint references between ticks.
+    pub fn stack_mut(&mut self) -> &mut BallbotStack {
+        self.exec.stack_mut()
     }
     /// The whole-body task of `plan.task`, if any.
     pub fn wholebody(&self) -> Option<&WholeBodyRun> {
@@ -333,6 +338,8 @@ impl<T: Transport> Core<T> {
         let t = self.exec.time();
         self.exec.stack_mut().follow_ball_move(t);
         let tick = self.exec.step_supervised(&mut self.supervisor)?;
+        let stack = self.exec.stack();
+        self.supervisor.note_joint_limits(stack.joint_limit_zone(), stack.arm_dof());
         self.next_tick = tick.index.saturating_add(1);
         if tick.fresh {
             self.last_frame = tick.frame;

@@ -209,6 +209,9 @@ impl Mcap {
                 EventKind::Mode { from, to, cause } => {
                     json!({ "from": from.name(), "to": to.name(), "cause": cause_name(cause) })
                 }
+                EventKind::JointLimit { arm, joint } => {
+                    json!({ "joint_limit": format!("{}_j{joint}", arm.prefix()) })
+                }
             })
             .collect();
         if !events.is_empty() {

@@ -155,11 +155,15 @@ pub fn channel_schema(schema_name: &str) -> Option<Value> {
             let driver =
                 object("ballbot.DriverFault", &[("fault", string()), ("driver", string()), ("count", count())]);
             let mode = object("ballbot.ModeChange", &[("from", string()), ("to", string()), ("cause", string())]);
+            let joint_limit = object("ballbot.JointLimit", &[("joint_limit", string())]);
             object(
                 schema_name,
                 &[
                     tick,
-                    ("events", json!({ "type": "array", "items": { "oneOf": [fault, driver, mode] }, "minItems": 1 })),
+                    (
+                        "events",
+                        json!({ "type": "array", "items": { "oneOf": [fault, driver, mode, joint_limit] }, "minItems": 1 }),
+                    ),
                 ],
             )
         }
