@@ -50,16 +50,16 @@ pub(crate) struct JointGains {
 /// Eq. 4.1 joint loops of both arms (4.4.1), sized by the variant at run time.
 #[derive(Clone, Debug)]
 pub(crate) enum JointLoops {
-    TwoDof([JointImpedance<2>; 2]),
-    SevenDof([JointImpedance<7>; 2]),
+    TwoDof(Box<[JointImpedance<2>; 2]>),
+    SevenDof(Box<[JointImpedance<7>; 2]>),
 }
 
 impl JointLoops {
     /// Loops for the arms of `model` (2 or 7 joints per arm).
     pub fn new(model: &Model, arm_dof: usize, gains: &JointGains) -> Result<JointLoops, ArmsError> {
         match arm_dof {
-            2 => Ok(JointLoops::TwoDof([arm(model, Arm::Left, gains)?, arm(model, Arm::Right, gains)?])),
-            _ => Ok(JointLoops::SevenDof([arm(model, Arm::Left, gains)?, arm(model, Arm::Right, gains)?])),
+            2 => Ok(JointLoops::TwoDof(Box::new([arm(model, Arm::Left, gains)?, arm(model, Arm::Right, gains)?]))),
+            _ => Ok(JointLoops::SevenDof(Box::new([arm(model, Arm::Left, gains)?, arm(model, Arm::Right, gains)?]))),
         }
     }
 
