@@ -407,22 +407,25 @@ impl<const N: usize> JointImpedance<N> {
             check.clamp_reference(&mut q_ref, &mut qd_ref, &mut qdd_ref);
             safety = check.step(&input.q, &input.qd);
         }
-        // The full configuration: measured lean and yaw, this arm's joints; the other arm and
-        // the ball position do not enter this arm's gravity or inverse dynamics.
-        let [ix, iy, iz] = self.base;
-        for (i, value) in [(ix, input.lean[0]), (iy, input.lean[1]), (iz, input.yaw)] {
-            if let Some(slot) = self.q.get_mut(i) {
-                *slot = value;
-            }
-        }
-        for (k, &j) in self.joints.iter().enumerate() {
-            if let (Some(q), Some(v), Some(a)) = (self.q.get_mut(j), self.v.get_mut(j), self.a.get_mut(j)) {
-                *q = input.q[k];
-                *v = input.qd[k];
-                *a = qdd_ref[k];
-            }
-        }
         let c = self.config;
+        // The full configuration: measured lean and yaw, this arm's joints; the other arm and
+        // the ball position do not enter this arm's gravity or inverse dynamics. Only the own
+        // model torque and the inertia schedule read it.
+        if input.model_torque.is_none() || c.schedule.is_some() {
+            let [ix, iy, iz] = self.base;
+            for (i, value) in [(ix, input.lean[0]), (iy, input.lean[1]), (iz, input.yaw)] {
+                if let Some(slot) = self.q.get_mut(i) {
+                    *slot = value;
+                }
+            }
+            for (k, &j) in self.joints.iter().enumerate() {
+                if let (Some(q), Some(v), Some(a)) = (self.q.get_mut(j), self.v.get_mut(j), self.a.get_mut(j)) {
+                    *q = input.q[k];
+                    *v = input.qd[k];
+                    *a = qdd_ref[k];
+                }
+            }
+        }
         let model = if let Some(given) = input.model_torque {
             Some(given)
         } else if c.inertial_feedforward {
