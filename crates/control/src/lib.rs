@@ -3,12 +3,14 @@
 //! arms with the joint-limit safety check) and holds no algorithm of its own: each tick passes
 //! typed values along sensing -> estimation -> balance -> arms -> command.
 
+mod error;
 mod joints;
 pub mod stack;
 pub mod taskspace;
 
+pub use error::StackError;
 pub use joints::{SAFETY_MARGIN, SAFETY_STIFFNESS_PER_KP};
-pub use stack::{ArmPlan, BallbotStack, PayloadSensing, References, StackConfig, StackError};
+pub use stack::{ArmPlan, BallbotStack, PayloadSensing, References, StackConfig};
 pub use taskspace::{ArmMode, TaskSpaceArms, TaskSpaceArmsConfig, WrenchSource};
 
 use ballbot_io::{ActuatorCommand, SensorFrame};

@@ -6,8 +6,8 @@
 
 use ballbot_arms::min_jerk_profile;
 use ballbot_balance::{
-    BalanceConfig, BalanceController, BalanceDesign, BalanceError, BalanceInput, BalanceReference, BallbotParams,
-    ComLean, DesignSpec, FlatPlan,
+    BalanceConfig, BalanceController, BalanceDesign, BalanceInput, BalanceReference, BallbotParams, ComLean,
+    DesignSpec, FlatPlan,
 };
 use ballbot_estimation::{
     jacobian_column, BallOdometry, BallState, EstimationError, OdometryConfig, OdometryInput, PayloadSite,
@@ -16,31 +16,13 @@ use ballbot_estimation::{
 use ballbot_io::{ActuatorCommand, SensorFrame, MAX_ARM};
 use ballbot_model::ballbot::Variant;
 use ballbot_model::ballbot::{forearm_point, Arm, MAX_NV, NB};
-use ballbot_model::{Data, FrameId, Model, ModelError};
+use ballbot_model::{Data, FrameId, Model};
 use nalgebra::{SVector, Vector3};
-use thiserror::Error;
 
+pub use crate::error::StackError;
 use crate::joints::{JointGains, JointLoops, JointTick};
 use crate::taskspace::TaskSpaceArms;
 use crate::ControlStack;
-
-#[derive(Debug, Clone, PartialEq, Error)]
-pub enum StackError {
-    #[error("balance: {0}")]
-    Balance(#[from] BalanceError),
-    #[error("model: {0}")]
-    Model(#[from] ModelError),
-    #[error("estimation: {0}")]
-    Estimation(#[from] EstimationError),
-    #[error("arm plan: {reason}")]
-    Plan { reason: String },
-    #[error("the arm joint-space inertia is not positive definite at a gain design pose")]
-    ArmInertia,
-    #[error("arm joint controller: {0}")]
-    Arms(#[from] ballbot_arms::ArmsError),
-    #[error("the task-space controllers run at {configured} s, the arm loop at {scheduled} s")]
-    ArmPeriod { configured: f64, scheduled: f64 },
-}
 
 /// How the payload mass is sensed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

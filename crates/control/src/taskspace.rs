@@ -157,11 +157,11 @@ pub fn effort(model: &Model, arm: Arm) -> SVector<f64, ARM_DOF> {
 }
 
 impl TaskSpaceArms {
-    pub fn new(model: Model, config: TaskSpaceArmsConfig) -> Result<TaskSpaceArms, crate::stack::StackError> {
-        let plan = |e: ArmsError| crate::stack::StackError::Plan { reason: e.to_string() };
-        let est = |e: ballbot_estimation::EstimationError| crate::stack::StackError::Plan { reason: e.to_string() };
+    pub fn new(model: Model, config: TaskSpaceArmsConfig) -> Result<TaskSpaceArms, crate::error::StackError> {
+        let plan = |e: ArmsError| crate::error::StackError::Plan { reason: e.to_string() };
+        let est = |e: ballbot_estimation::EstimationError| crate::error::StackError::Plan { reason: e.to_string() };
         if !(0.0..1.0).contains(&config.torque_feedback) {
-            return Err(crate::stack::StackError::Plan {
+            return Err(crate::error::StackError::Plan {
                 reason: format!("torque_feedback {} must be in [0, 1)", config.torque_feedback),
             });
         }
@@ -170,13 +170,13 @@ impl TaskSpaceArms {
             if !(config.torque_integral >= 0.0
                 && config.torque_integral * arm_period < 2.0 * (1.0 - config.torque_feedback))
             {
-                return Err(crate::stack::StackError::Plan {
+                return Err(crate::error::StackError::Plan {
                     reason: format!("torque_integral {} 1/s must be >= 0 and below 2 (1 - K_t) / T = {} 1/s for the sampled torque loop", config.torque_integral, 2.0 * (1.0 - config.torque_feedback) / arm_period),
                 });
             }
         }
         if model.nv() != MAX_NV {
-            return Err(crate::stack::StackError::Plan {
+            return Err(crate::error::StackError::Plan {
                 reason: format!(
                     "task-space control needs the 19-DOF ballbot, the model has {} coordinates",
                     model.nv()
@@ -300,9 +300,9 @@ impl TaskSpaceArms {
 
     /// The task-space controllers' period against the arm loop's, if they differ (the task arms
     /// then stay under the joint loops).
-    pub fn period_error(&self) -> Option<crate::stack::StackError> {
+    pub fn period_error(&self) -> Option<crate::error::StackError> {
         self.period_mismatch
-            .map(|(configured, scheduled)| crate::stack::StackError::ArmPeriod { configured, scheduled })
+            .map(|(configured, scheduled)| crate::error::StackError::ArmPeriod { configured, scheduled })
     }
 
     /// Arm tick, `period` seconds after the last: the task-mode arms' torques into `command`,

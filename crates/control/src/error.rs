@@ -1,0 +1,25 @@
+//! Why the running controller could not be built or configured.
+
+use ballbot_balance::BalanceError;
+use ballbot_estimation::EstimationError;
+use ballbot_model::ModelError;
+use thiserror::Error;
+
+/// Why a [`crate::BallbotStack`] or its task-space layer was refused.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum StackError {
+    #[error("balance: {0}")]
+    Balance(#[from] BalanceError),
+    #[error("model: {0}")]
+    Model(#[from] ModelError),
+    #[error("estimation: {0}")]
+    Estimation(#[from] EstimationError),
+    #[error("arm plan: {reason}")]
+    Plan { reason: String },
+    #[error("the arm joint-space inertia is not positive definite at a gain design pose")]
+    ArmInertia,
+    #[error("arm joint controller: {0}")]
+    Arms(#[from] ballbot_arms::ArmsError),
+    #[error("the task-space controllers run at {configured} s, the arm loop at {scheduled} s")]
+    ArmPeriod { configured: f64, scheduled: f64 },
+}
