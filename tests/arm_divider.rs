@@ -178,7 +178,10 @@ const HAND_FOR: f64 = 0.5;
 const HAND_END: f64 = 2.5;
 const HAND_MOVE: [f64; 3] = [0.05, 0.0, 0.03];
 
-fn task_run(k: u64) -> (Vec<Vector3<f64>>, Vector3<f64>) {
+/// The true hand positions of a run and its goal.
+type HandRun = (Vec<Vector3<f64>>, Vector3<f64>);
+
+fn task_run(k: u64) -> HandRun {
     let (mut exec, _) = executive(k, true);
     let model = exec.transport().sim().plant().model().clone();
     let mut data = Data::new(&model);
@@ -211,7 +214,7 @@ fn task_run(k: u64) -> (Vec<Vector3<f64>>, Vector3<f64>) {
 
 #[test]
 fn task_space_dynamics_do_not_depend_on_the_arm_divider() {
-    let runs: Vec<(u64, (Vec<Vector3<f64>>, Vector3<f64>))> = [1, 2, 4].into_iter().map(|k| (k, task_run(k))).collect();
+    let runs: Vec<(u64, HandRun)> = [1, 2, 4].into_iter().map(|k| (k, task_run(k))).collect();
     let (base, _) = &runs[0].1;
     let n = base.len();
     for (k, (p, goal)) in &runs {
@@ -226,13 +229,13 @@ fn task_space_dynamics_do_not_depend_on_the_arm_divider() {
         );
     }
     let gap = |p: &[Vector3<f64>]| (0..n).map(|i| (p[i] - base[i]).norm()).fold(0.0, f64::max);
-    let final_error = |r: &(Vec<Vector3<f64>>, Vector3<f64>)| (r.0[n - 1] - r.1).norm();
+    let final_error = |r: &HandRun| (r.0[n - 1] - r.1).norm();
     let e1 = final_error(&runs[0].1);
     // The zero-order hold delays the hand by `(k - 1) T / 2` = 1 ms at k = 2, 0.2 mm at the
     // move's peak speed (1.875 * 5.8 cm / 0.5 s); the gap is dominated instead by the switch to
     // task mode, whose transient (the hand held against the unknown load) rings differently
     // per sampling: measured 11 mm before the move, 7.5 mm during and after it. Tolerance:
-    // twice the measured k = 2 gap, 2.5 cm at k = 4 (measured 3.1 cm, all of it before the move
+    // twice the measured k = 2 gap, 4 cm at k = 4 (measured 3.1 cm, all of it before the move
     // starts; 1.6 cm during and after it).
     let (g2, g4) = (gap(&runs[1].1 .0), gap(&runs[2].1 .0));
     assert!(g2 < 0.022, "k = 2 hand departs {g2} m from k = 1");
