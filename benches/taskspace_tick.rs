@@ -39,7 +39,7 @@ fn stack() -> BallbotStack {
         let r = reach(&model, arm).unwrap_or_else(|e| panic!("{e}"));
         *slot = Some(TaskSpaceConfig::table_5_2(arm, effort(&model, arm), r));
     }
-    stack.set_task_space(TaskSpaceArms::new(model, c).unwrap_or_else(|e| panic!("{e}")));
+    stack.set_task_space(TaskSpaceArms::new(&model, c).unwrap_or_else(|e| panic!("{e}")));
     stack
 }
 

@@ -21,7 +21,7 @@ fn stack() -> BallbotStack {
     for (slot, arm) in c.controllers.iter_mut().zip(Arm::BOTH) {
         *slot = Some(TaskSpaceConfig::table_5_2(arm, effort(&model, arm), reach(&model, arm).unwrap()));
     }
-    stack.set_task_space(TaskSpaceArms::new(model, c).unwrap());
+    stack.set_task_space(TaskSpaceArms::new(&model, c).unwrap());
     stack
 }
 

@@ -179,7 +179,7 @@ impl<T: Transport> Core<T> {
                 t.dt = config.period() * config.control.arm_divider as f64;
                 *slot = Some(t);
             }
-            stack.set_task_space(TaskSpaceArms::new(model, c)?);
+            stack.set_task_space(TaskSpaceArms::new(&model, c)?);
         }
         let schedule = Schedule { period: config.period(), arm_divider: config.control.arm_divider };
         let exec = Executive::new(transport, stack, schedule)?;

@@ -44,6 +44,9 @@ struct Rig {
     ctrl: BalanceController,
     odo: BallOdometry,
     com: ComLean,
+    /// The controller's model and the workspace of its terms (the sim's differs: payloads).
+    model: Model,
+    data: Data,
     design: BalanceDesign,
     /// Model and workspace for the arm PD's gravity compensation (the simulator's, payloads included).
     grav_data: Data,
@@ -78,7 +81,8 @@ impl Rig {
             accel_per_lean: [params.x.accel_per_lean(), params.y.accel_per_lean()],
         }));
         let grav_data = Data::new(sim.plant().model());
-        let com = ok(ComLean::new(model));
+        let com = ok(ComLean::new(&model));
+        let data = Data::new(&model);
         let n_arm = sim.nv() - NB;
         let nu = sim.nu();
         Rig {
@@ -86,6 +90,8 @@ impl Rig {
             ctrl,
             odo,
             com,
+            model,
+            data,
             design,
             grav_data,
             n_arm,
@@ -123,7 +129,12 @@ impl Rig {
         }
         self.last_arm.copy_from_slice(&arm_inc);
         self.started = true;
-        let cl = ok(self.com.update_with_rates(s.yaw, &arm_q, s.rate[2], &self.arm_rate));
+        let mut q = vec![0.0, 0.0, s.lean[0], s.lean[1], s.yaw];
+        q.extend_from_slice(&arm_q);
+        let mut v = vec![0.0, 0.0, s.rate[0], s.rate[1], s.rate[2]];
+        v.extend_from_slice(&self.arm_rate);
+        ok(self.model.compute_all_terms(&mut self.data, &q, &v));
+        let cl = ok(self.com.update(&self.model, &mut self.data, s.rate[2], &self.arm_rate));
         let eq = if self.com_compensation { cl.lean } else { [0.0; 2] };
         let ball = self.odo.step(&OdometryInput {
             ball_angle: s.ball_angle,
@@ -343,7 +354,8 @@ fn d_two_dof_with_15_kg_at_90_deg_leans_back_6_2_deg() {
     let lean = rig.mean_lean(15.0, 20.0, 0) / DEG;
     let eq311 = TwoDofArms::default().equilibrium_lean(15.0, alpha) / DEG;
     // The 3D COM lean of the URDF (0.5 kg tubes) with the same payload.
-    let model_lean = ok(rig.com.update(0.0, &[alpha, 0.0, alpha, 0.0])).lean[0] / DEG;
+    ok(rig.model.compute_all_terms(&mut rig.data, &[0.0, 0.0, 0.0, 0.0, 0.0, alpha, 0.0, alpha, 0.0], &[0.0; 9]));
+    let model_lean = ok(rig.com.update(&rig.model, &mut rig.data, 0.0, &[0.0; 4])).lean[0] / DEG;
     let cmd = rig.log.iter().filter(|s| s.t >= 15.0).map(|s| s.lean_command[0]).sum::<f64>()
         / rig.log.iter().filter(|s| s.t >= 15.0).count() as f64
         / DEG;

@@ -6,7 +6,7 @@ use ballbot_balance::{
 };
 use ballbot_estimation::{BallOdometry, OdometryConfig, OdometryInput};
 use ballbot_model::ballbot::Variant;
-use ballbot_model::Model;
+use ballbot_model::{Data, Model};
 
 #[global_allocator]
 static GLOBAL: ballbot_testkit::CountingAllocator = ballbot_testkit::CountingAllocator;
@@ -29,9 +29,13 @@ fn control_tick_does_not_allocate() {
         flat_offset: [params.x.flat_offset(), params.y.flat_offset()],
         accel_per_lean: [params.x.accel_per_lean(), params.y.accel_per_lean()],
     }));
-    let mut com = ok(ComLean::new(model));
+    let mut com = ok(ComLean::new(&model));
+    let mut data = Data::new(&model);
+    let mut q = [0.3; 19];
+    q[..5].copy_from_slice(&[0.0, 0.0, 0.01, -0.01, 0.1]);
+    let mut v = [0.1; 19];
+    v[..5].copy_from_slice(&[0.0, 0.0, 0.0, 0.0, 0.01]);
     let plan = ok(FlatPlan::rest_to_rest([params.x, params.y], [0.0, 0.0], [1.0, 0.5], 4.0, 0.0));
-    let arms = [0.3; 14];
     let rates = [0.1; 14];
     let before = ballbot_testkit::allocations();
     let mut acc = 0.0;
@@ -39,7 +43,8 @@ fn control_tick_does_not_allocate() {
         let t = k as f64 * 0.002;
         ok(com.set_payload(Hand::Left, 0.001 * k as f64));
         ok(com.set_payload(Hand::Right, 0.002 * k as f64));
-        let cl = ok(com.update_with_rates(0.1, &arms, 0.01, &rates));
+        ok(model.compute_all_terms(&mut data, &q, &v));
+        let cl = ok(com.update(&model, &mut data, 0.01, &rates));
         let ball = odo.step(&OdometryInput {
             ball_angle: [0.001 * k as f64, 0.0],
             lean: [0.01, -0.01],

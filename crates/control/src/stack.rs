@@ -111,7 +111,8 @@ pub struct BallbotStack {
     odometry: BallOdometry,
     com_lean: ComLean,
     params: BallbotParams,
-    /// The robot's model and the workspace of this tick's rigid-body terms.
+    /// The robot's one model and the workspace of this tick's one pass of the rigid-body terms,
+    /// which every consumer reads: gravity, payload estimate, hand loads, COM-lean, task space.
     model: Model,
     data: Data,
     /// The payload weighed from the joint torques (`PayloadSensing::{TwoDofTorque,
@@ -121,6 +122,7 @@ pub struct BallbotStack {
     plan: Option<FlatPlan>,
     plan_point: BalanceReference,
     // estimates
+    /// The measured configuration: the ball from the odometry, lean, yaw and arm joints.
     q: [f64; MAX_NV],
     /// Arm joint rates from the incremental encoders, filtered.
     arm_rates: VelocityEstimator<MAX_ARM>,
@@ -204,11 +206,8 @@ impl BallbotStack {
         let arm_rates = rates(config.design.dt, ARM_RATE_FILTER_S)?;
         let accelerations = rates(config.design.dt, ACCELERATION_FILTER_S)?;
         let name = |s: &PayloadSite| model.frames().get(s.frame).map(|f| f.name.clone()).unwrap_or_default();
-        let com_lean = ComLean::with_sites(
-            model.clone(),
-            (&name(&sites[0]), sites[0].offset),
-            (&name(&sites[1]), sites[1].offset),
-        )?;
+        let com_lean =
+            ComLean::with_sites(&model, (&name(&sites[0]), sites[0].offset), (&name(&sites[1]), sites[1].offset))?;
         let hands = [model.frame("ee_left")?, model.frame("ee_right")?];
         let mut kp = [0.0; MAX_ARM];
         let mut kd = [0.0; MAX_ARM];
@@ -287,7 +286,12 @@ impl BallbotStack {
         self.mass
     }
 
-    /// Install the observers and task-space arm control.
+    /// The robot's model the stack runs on (every consumer of the tick reads its terms).
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// Install the observers and task-space arm control (made for this robot's model).
     pub fn set_task_space(&mut self, arms: TaskSpaceArms) {
         self.task_space = Some(Box::new(arms));
     }
@@ -388,14 +392,16 @@ impl BallbotStack {
     }
 
     /// The measured generalized velocity (ball from the odometry, lean and yaw rates from the
-    /// IMU, filtered arm rates) and, for the payload's inverse dynamics, its filtered
-    /// derivative.
-    fn update_motion(&mut self, differentiate: bool) {
+    /// IMU, filtered arm rates; on legs the base stands still, 4.6.1) and, for the payload's
+    /// inverse dynamics, its filtered derivative.
+    fn update_motion(&mut self, differentiate: bool, on_legs: bool) {
         let n = self.n_arm.min(MAX_ARM);
         let mut v = [0.0; MAX_NV];
-        v[0] = self.ball.velocity[0];
-        v[1] = self.ball.velocity[1];
-        v[2..5].copy_from_slice(&self.rate);
+        if !on_legs {
+            v[0] = self.ball.velocity[0];
+            v[1] = self.ball.velocity[1];
+            v[2..5].copy_from_slice(&self.rate);
+        }
         v[NB..NB + n].copy_from_slice(&self.arm_rate[..n]);
         if differentiate {
             self.acceleration = self.accelerations.step(&SVector::from(v)).into();
@@ -419,23 +425,25 @@ impl ControlStack for BallbotStack {
         }
         self.arm_rate = self.arm_rates.step(&increments).into();
         let dynamic = self.payload.as_ref().is_some_and(|p| p.config().dynamic);
-        self.update_motion(dynamic);
+        let on_legs = frame.legs_deployed != 0;
+        self.update_motion(dynamic, on_legs);
+        // On legs the base stays where the legs were deployed (4.6.1).
+        if !on_legs {
+            self.q[0] = self.ball.position[0];
+            self.q[1] = self.ball.position[1];
+        }
         let nv = self.model.nv();
-        // The task-space layer computes the gravity torques with the rest of its terms (the
-        // same values: the RNEA's gravity torques do not depend on the ball's position).
-        let shared = self.task_space.as_deref_mut().and_then(|ts| {
-            ts.estimate(frame, &self.q[..nv], &self.ball, &self.arm_rate[..n]);
-            ts.gravity().copied()
-        });
-        // One pass of the rigid-body terms at the measured motion for the gravity torques, the
-        // payload estimate and the hand loads' gravity.
-        let needs_terms = shared.is_none() || self.payload.is_some() || self.hand_loads.iter().any(|m| *m != 0.0);
-        let terms =
-            needs_terms && self.model.compute_all_terms(&mut self.data, &self.q[..nv], &self.velocity[..nv]).is_ok();
-        match shared {
-            Some(g) => self.gravity = g.into(),
-            None if terms => self.gravity[..nv].copy_from_slice(self.data.gravity.as_slice()),
-            None => self.gravity = [0.0; MAX_NV],
+        // The tick's one pass of the rigid-body terms at the measured state; a refused pass
+        // leaves none, so every reader below fails with a typed error instead of reading stale
+        // terms.
+        let terms = self.model.compute_all_terms(&mut self.data, &self.q[..nv], &self.velocity[..nv]).is_ok();
+        if terms {
+            self.gravity[..nv].copy_from_slice(self.data.gravity.as_slice());
+        } else {
+            self.gravity = [0.0; MAX_NV];
+        }
+        if let Some(ts) = self.task_space.as_deref_mut() {
+            ts.estimate(frame, &self.model, &mut self.data, &self.q[..nv], &self.velocity[..nv]);
         }
         // Estimation: the payload (the torque sensors have their first reading after the first
         // step), the hand loads' gravity, the COM-lean with the loads, the ball.
@@ -461,9 +469,7 @@ impl ControlStack for BallbotStack {
         // Unsensed, the COM-lean counts the known hand loads; sensed, the estimate split evenly.
         let loads = if self.config.payload == PayloadSensing::None { self.hand_loads } else { [0.5 * self.mass; 2] };
         let _ = self.com_lean.set_payloads(loads[0], loads[1]);
-        if let Ok(cl) =
-            self.com_lean.update_with_rates(frame.yaw, &frame.arm_position[..n], frame.rate[2], &self.arm_rate[..n])
-        {
+        if let Ok(cl) = self.com_lean.update(&self.model, &mut self.data, frame.rate[2], &self.arm_rate[..n]) {
             self.com = cl.lean;
             self.com_rate = cl.lean_rate;
         }

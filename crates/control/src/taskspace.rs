@@ -1,5 +1,5 @@
-//! The manipulation layer of the control stack (4.4.3, ch. 5): every base tick the whole-model
-//! rigid-body terms at the measured configuration, the residual observers (one per arm on the
+//! The manipulation layer of the control stack (4.4.3, ch. 5): every base tick, from the
+//! whole-model rigid-body terms the stack computed at the measured state, the residual observers (one per arm on the
 //! fixed-base arm model, one on the floating-base model with the measured base motion), the
 //! hand wrenches (eq. 4.13) and payload masses (eq. 4.21); every arm tick the floating-base
 //! task-space impedance of each arm in task mode (eqs. 5.19-5.33). Arms in joint mode keep the
@@ -9,9 +9,7 @@ use ballbot_arms::{
     first_coordinate, Arm, ArmsError, EndEffectorState, MassFactor, Pose, PoseSample, TaskSpaceConfig,
     TaskSpaceImpedance, TaskSpaceInput, TaskSpaceOutput,
 };
-use ballbot_estimation::{
-    drive_generalised_forces, payload_mass, BallState, ResidualObserver, RigidBodyTerms, WrenchEstimator,
-};
+use ballbot_estimation::{drive_generalised_forces, payload_mass, ResidualObserver, RigidBodyTerms, WrenchEstimator};
 use ballbot_io::{ActuatorCommand, SensorFrame};
 use ballbot_model::ballbot::{MAX_NV, NB};
 use ballbot_model::{Data, FrameId, Model, ModelError};
@@ -80,16 +78,20 @@ impl TaskSpaceArmsConfig {
     }
 }
 
-/// Observers, wrench estimates and task-space controllers of both arms.
+/// Observers, wrench estimates and task-space controllers of both arms. Holds no model: every
+/// tick reads the terms of the stack's one `Model` and `Data`.
 pub struct TaskSpaceArms {
     config: TaskSpaceArmsConfig,
-    model: Model,
-    data: Data,
+    /// The tick's terms, copied for the arm tick.
     terms: RigidBodyTerms,
     q: SVector<f64, MAX_NV>,
     ee: [EndEffectorState; 2],
     frames: [FrameId; 2],
     shoulders: [FrameId; 2],
+    /// The shoulders' positions at the tick's configuration (the spline's timing, 5.3.7).
+    shoulder_positions: [Vector3<f64>; 2],
+    /// The model's gravity acceleration (eq. 4.21).
+    gravity_acceleration: Vector3<f64>,
     controllers: [Option<TaskSpaceImpedance>; 2],
     modes: [ArmMode; 2],
     arm_observers: [ResidualObserver<ARM_DOF>; 2],
@@ -151,7 +153,9 @@ pub fn effort(model: &Model, arm: Arm) -> SVector<f64, ARM_DOF> {
 }
 
 impl TaskSpaceArms {
-    pub fn new(model: Model, config: TaskSpaceArmsConfig) -> Result<TaskSpaceArms, crate::stack::StackError> {
+    /// The layer for the robot `model` (sizes, frames, ball radius and gravity are read from it;
+    /// every tick then runs on the terms of the same robot's model).
+    pub fn new(model: &Model, config: TaskSpaceArmsConfig) -> Result<TaskSpaceArms, crate::stack::StackError> {
         let plan = |e: ArmsError| crate::stack::StackError::Plan { reason: e.to_string() };
         let est = |e: ballbot_estimation::EstimationError| crate::stack::StackError::Plan { reason: e.to_string() };
         if !(0.0..1.0).contains(&config.torque_feedback) {
@@ -189,16 +193,21 @@ impl TaskSpaceArms {
         let arm_obs = ResidualObserver::new(SVector::from_element(k), config.dt).map_err(est)?;
         let whole = ResidualObserver::new(SVector::from_element(k), config.dt).map_err(est)?;
         let wrench = WrenchEstimator::new(config.wrench_damping).map_err(est)?;
-        let ball_radius = ballbot_balance::params::ball_radius(&model);
+        let ball_radius = ballbot_balance::params::ball_radius(model);
+        // Until the first tick, the shoulders of the zero configuration.
+        let mut data = Data::new(model);
+        model.forward_kinematics(&mut data, &[0.0; MAX_NV])?;
+        let shoulder_positions =
+            shoulders.map(|f| data.frame_placement(f).map_or(Vector3::repeat(f64::NAN), |p| p.trans));
         Ok(TaskSpaceArms {
-            data: Data::new(&model),
-            model,
             config,
             terms: RigidBodyTerms::default(),
             q: SVector::zeros(),
             ee: [EndEffectorState::default(); 2],
             frames,
             shoulders,
+            shoulder_positions,
+            gravity_acceleration: model.gravity(),
             controllers,
             modes: [ArmMode::Joint; 2],
             arm_observers: [arm_obs; 2],
@@ -223,31 +232,24 @@ impl TaskSpaceArms {
         self.yaw_torque = yaw;
     }
 
-    /// Base tick: terms, end effectors, observers and wrenches at the measured state (`q` of
-    /// the stack with the lean, yaw and arm joints; the ball from the odometry).
-    pub fn estimate(&mut self, frame: &SensorFrame, q_stack: &[f64], ball: &BallState, arm_rate: &[f64]) {
+    /// Base tick: end effectors, observers and wrenches at the measured state `(q, v)` (the
+    /// stack's: the ball from the odometry, lean, yaw and arm joints), from the terms
+    /// `model.compute_all_terms(data, q, v)` of this tick, which `data` keeps. Terms that are
+    /// missing or of another model stop the task-space arms until the next tick.
+    pub fn estimate(&mut self, frame: &SensorFrame, model: &Model, data: &mut Data, q: &[f64], v: &[f64]) {
         self.t = frame.t;
-        for (dst, src) in self.q.iter_mut().zip(q_stack.iter()) {
+        for (dst, src) in self.q.iter_mut().zip(q.iter()) {
             *dst = *src;
         }
-        let mut v = SVector::<f64, MAX_NV>::zeros();
-        // On legs the base stands still where the legs were deployed (4.6.1).
-        if frame.legs_deployed == 0 {
-            self.q[0] = ball.position[0];
-            self.q[1] = ball.position[1];
-            v[0] = ball.velocity[0];
-            v[1] = ball.velocity[1];
-            v[2] = frame.rate[0];
-            v[3] = frame.rate[1];
-            v[4] = frame.rate[2];
+        self.model_ok = q.len() == MAX_NV
+            && self.terms.update_at_terms(model, data, v).is_ok()
+            && (0..2).all(|k| self.ee[k].update_at_terms(model, data, v, self.frames[k]).is_ok());
+        for (position, shoulder) in self.shoulder_positions.iter_mut().zip(self.shoulders) {
+            *position = match model.frame_placement_at_terms(data, shoulder) {
+                Ok(p) if self.model_ok => p.trans,
+                _ => Vector3::repeat(f64::NAN),
+            };
         }
-        for (dst, src) in v.iter_mut().skip(NB).zip(arm_rate.iter()) {
-            *dst = *src;
-        }
-        let q = self.q;
-        self.model_ok = self.terms.update(&self.model, &mut self.data, q.as_slice(), v.as_slice()).is_ok()
-            && (0..2)
-                .all(|k| self.ee[k].update_at_terms(&self.model, &mut self.data, v.as_slice(), self.frames[k]).is_ok());
         if !self.model_ok {
             return;
         }
@@ -368,12 +370,9 @@ impl TaskSpaceArms {
         }
     }
 
-    fn shoulder(&mut self, arm: Arm) -> Vector3<f64> {
-        let q = self.q;
-        if self.model.forward_kinematics(&mut self.data, q.as_slice()).is_err() {
-            return Vector3::repeat(f64::NAN);
-        }
-        self.data.frame_placement(self.shoulders[arm as usize]).map_or(Vector3::repeat(f64::NAN), |p| p.trans)
+    /// The shoulder's position at the last tick's configuration.
+    fn shoulder(&self, arm: Arm) -> Vector3<f64> {
+        self.shoulder_positions[arm as usize]
     }
 
     /// The estimated hand pose (from the measured configuration).
@@ -403,7 +402,7 @@ impl TaskSpaceArms {
     }
     /// Payload mass in one hand from its wrench (eq. 4.21).
     pub fn hand_payload(&self, arm: Arm) -> f64 {
-        payload_mass(&self.wrench(arm).fixed_rows::<3>(0).into_owned(), &self.model.gravity())
+        payload_mass(&self.wrench(arm).fixed_rows::<3>(0).into_owned(), &self.gravity_acceleration)
     }
     /// Payload mass in both hands (kg, not below zero); zero until the wrenches are tared,
     /// before which they carry the observers' start and the unknown bias `W_0`.
@@ -424,9 +423,6 @@ impl TaskSpaceArms {
     }
     pub fn end_effector(&self, arm: Arm) -> &EndEffectorState {
         &self.ee[arm as usize]
-    }
-    pub fn model(&self) -> &Model {
-        &self.model
     }
 }
 
@@ -521,18 +517,18 @@ mod tests {
         };
         c.controllers = [controller(Arm::Left, 0.004), controller(Arm::Right, 0.004)];
         c.torque_integral = 250.0;
-        assert!(TaskSpaceArms::new(model.clone(), c)
+        assert!(TaskSpaceArms::new(&model, c)
             .err()
             .map(|e| e.to_string())
             .unwrap_or_default()
             .contains("torque_integral"));
         c.torque_integral = -1.0;
-        assert!(TaskSpaceArms::new(model.clone(), c).is_err());
+        assert!(TaskSpaceArms::new(&model, c).is_err());
         c.torque_integral = 25.0;
-        assert!(TaskSpaceArms::new(model.clone(), c).is_ok());
+        assert!(TaskSpaceArms::new(&model, c).is_ok());
         // An arm loop at the base rate samples twice as often: twice the integral is stable.
         c.controllers = [controller(Arm::Left, 0.002), controller(Arm::Right, 0.002)];
         c.torque_integral = 250.0;
-        assert!(TaskSpaceArms::new(model, c).is_ok());
+        assert!(TaskSpaceArms::new(&model, c).is_ok());
     }
 }

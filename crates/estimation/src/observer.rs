@@ -161,15 +161,28 @@ impl RigidBodyTerms {
             return Err(ModelError::DimensionMismatch { argument: "model nv", expected: NV, got: model.nv() });
         }
         model.compute_all_terms(data, q, v)?;
-        self.mass.copy_from(&data.mass_matrix);
-        self.gravity.copy_from(&data.gravity);
-        self.nonlinear.copy_from(&data.nle);
+        self.update_at_terms(model, data, v)
+    }
+
+    /// Copy every term from `model.compute_all_terms(data, q, v)` already in `data` (the tick's
+    /// one pass, shared with the other readers); `data` keeps them readable.
+    pub fn update_at_terms(&mut self, model: &Model, data: &mut Data, v: &[f64]) -> Result<(), ModelError> {
+        if model.nv() != NV {
+            return Err(ModelError::DimensionMismatch { argument: "model nv", expected: NV, got: model.nv() });
+        }
+        if v.len() != NV {
+            return Err(ModelError::DimensionMismatch { argument: "v", expected: NV, got: v.len() });
+        }
         self.v.copy_from_slice(v);
-        self.coriolis_transpose_v.copy_from(&data.coriolis_transpose_v);
         self.v_fixed = self.v;
         self.v_fixed.fixed_rows_mut::<NB>(0).fill(0.0);
         let v_fixed = self.v_fixed;
+        // Checks first that `data` is the model's and holds the terms.
         self.coriolis_transpose_v_fixed.copy_from(model.coriolis_transpose_v_at_terms(data, v_fixed.as_slice())?);
+        self.mass.copy_from(&data.mass_matrix);
+        self.gravity.copy_from(&data.gravity);
+        self.nonlinear.copy_from(&data.nle);
+        self.coriolis_transpose_v.copy_from(&data.coriolis_transpose_v);
         Ok(())
     }
 

@@ -7,7 +7,7 @@ use nalgebra::{DMatrix, DVector, Matrix6, Vector3, Vector6};
 
 use crate::data::Data;
 use crate::error::ModelError;
-use crate::model::{FrameId, Model};
+use crate::model::{FrameId, Model, PointMass};
 use crate::spatial::{force_cross_bar_matrix, ArticulatedInertia, Force, InertiaAtOrigin, Motion};
 
 impl Model {
@@ -591,6 +591,12 @@ impl Model {
 
     /// [`Self::com_jacobian`] at the placements already in `data`.
     pub(crate) fn com_jacobian_from_placements(&self, data: &mut Data) {
+        self.com_jacobian_with_points_from_placements(data, &[]);
+    }
+
+    /// [`Self::com_jacobian_from_placements`] of the model with the point masses `points` added
+    /// to their bodies (bodies out of range are skipped; the caller checks them).
+    pub(crate) fn com_jacobian_with_points_from_placements(&self, data: &mut Data, points: &[PointMass]) {
         data.sub_mass[0] = 0.0;
         data.sub_mc[0] = Vector3::zeros();
         for b in 1..self.nbodies() {
@@ -598,13 +604,23 @@ impl Model {
             data.sub_mass[b] = i.mass;
             data.sub_mc[b] = data.o_m_r[b].act_point(&i.com) * i.mass;
         }
+        let mut total = self.total_mass;
+        for p in points {
+            if let (Some(placement), Some(m), Some(mc)) =
+                (data.o_m_r.get(p.body), data.sub_mass.get_mut(p.body), data.sub_mc.get_mut(p.body))
+            {
+                *m += p.mass;
+                *mc += placement.act_point(&p.point) * p.mass;
+                total += p.mass;
+            }
+        }
         for b in (1..self.nbodies()).rev() {
             let p = self.parents[b];
             let (m, mc) = (data.sub_mass[b], data.sub_mc[b]);
             data.sub_mass[p] += m;
             data.sub_mc[p] += mc;
         }
-        let total = if self.total_mass > 0.0 { self.total_mass } else { 1.0 };
+        let total = if total > 0.0 { total } else { 1.0 };
         data.com = data.sub_mc[0] / total + data.p_ref;
         for b in 1..self.nbodies() {
             let m = &data.o_m_r[b];

@@ -60,6 +60,8 @@ pub enum ModelError {
     UnknownFrame { name: String },
     #[error("frame index {index} is out of range (the model has {count} frames)")]
     FrameOutOfRange { index: usize, count: usize },
+    #[error("point mass on body {body}: the model has bodies 1..{count}, and the mass {mass} must be finite and not negative")]
+    InvalidPointMass { body: usize, count: usize, mass: f64 },
     #[error(
         "{algorithm} reads the terms of `compute_all_terms`, and another algorithm has run since (or none has run)"
     )]

@@ -20,5 +20,5 @@ mod urdf;
 
 pub use data::Data;
 pub use error::ModelError;
-pub use model::{AxisKind, Frame, FrameId, FrameKind, Joint, JointKind, Model};
+pub use model::{AxisKind, Frame, FrameId, FrameKind, Joint, JointKind, Model, PointMass};
 pub use spatial::{Force, Inertia, InertiaAtOrigin, Motion, Se3};

@@ -90,6 +90,17 @@ pub enum FrameKind {
 /// Index of a frame in `Model::frames()`.
 pub type FrameId = usize;
 
+/// A point mass fixed in a body (e.g. a payload held at a hand).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PointMass {
+    /// The body it is fixed to (a frame's `body`).
+    pub body: usize,
+    /// Its position in the body's frame (m).
+    pub point: Vector3<f64>,
+    /// Its mass (kg).
+    pub mass: f64,
+}
+
 /// A named frame rigidly attached to a body.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Frame {

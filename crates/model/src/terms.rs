@@ -9,8 +9,8 @@ use nalgebra::{DMatrix, DVector, Vector3, Vector6};
 
 use crate::data::Data;
 use crate::error::ModelError;
-use crate::model::{FrameId, Model};
-use crate::spatial::Motion;
+use crate::model::{FrameId, Model, PointMass};
+use crate::spatial::{Motion, Se3};
 
 impl Model {
     /// `M(q)` into `data.mass_matrix`, `g(q)` into `data.gravity`, `h(q, v) = C(q, v) v + g(q)`
@@ -18,6 +18,8 @@ impl Model {
     /// and world velocities of `(q, v)` kept for the `*_at_terms` readers.
     pub fn compute_all_terms(&self, data: &mut Data, q: &[f64], v: &[f64]) -> Result<(), ModelError> {
         self.check_data(data)?;
+        // A refused pass leaves no terms of an earlier one to read.
+        data.all_terms = false;
         self.check_len("q", q)?;
         self.check_len("v", v)?;
         self.reference_kinematics(data, q);
@@ -48,6 +50,25 @@ impl Model {
         let com = self.com_from_placements(data);
         data.com = com;
         Ok((com, &data.com_jacobian))
+    }
+
+    /// The centre of mass and its Jacobian (as [`Self::center_of_mass_and_jacobian`]) of the
+    /// model with the point masses `points` added to their bodies, at the configuration of the
+    /// last [`Model::compute_all_terms`]; the terms stay readable.
+    pub fn center_of_mass_and_jacobian_at_terms<'d>(
+        &self,
+        data: &'d mut Data,
+        points: &[PointMass],
+    ) -> Result<(Vector3<f64>, &'d DMatrix<f64>), ModelError> {
+        self.check_terms(data, "center_of_mass_and_jacobian_at_terms")?;
+        let count = self.nbodies();
+        if let Some(p) =
+            points.iter().find(|p| p.body == 0 || p.body >= count || !(p.mass >= 0.0 && p.mass.is_finite()))
+        {
+            return Err(ModelError::InvalidPointMass { body: p.body, count, mass: p.mass });
+        }
+        self.com_jacobian_with_points_from_placements(data, points);
+        Ok((data.com, &data.com_jacobian))
     }
 
     fn check_terms(&self, data: &Data, algorithm: &'static str) -> Result<(), ModelError> {
@@ -88,6 +109,18 @@ impl Model {
     ) -> Result<&'d DMatrix<f64>, ModelError> {
         self.check_terms(data, "frame_jacobian_at_terms")?;
         self.frame_jacobian_from_placements(data, frame)
+    }
+
+    /// World placement of a frame (as after [`Model::forward_kinematics`]) at the configuration
+    /// of the last [`Model::compute_all_terms`]; also sets it in `data`.
+    pub fn frame_placement_at_terms(&self, data: &mut Data, frame: FrameId) -> Result<Se3, ModelError> {
+        self.check_terms(data, "frame_placement_at_terms")?;
+        let fr = self.check_frame(frame)?;
+        let placement = data.o_m_i.get(fr.body).copied().unwrap_or_default().compose(&fr.placement);
+        if let Some(f) = data.o_m_f.get_mut(frame) {
+            *f = placement;
+        }
+        Ok(placement)
     }
 
     /// `J̇ q̇` of a frame (as [`Model::frame_jacobian_time_variation_v`]) at the configuration
@@ -146,6 +179,8 @@ mod tests {
                     *model.frame_jacobian(&mut single, &q, f).unwrap()
                 );
                 assert_eq!(fused.frame_placement(f), single.frame_placement(f));
+                model.forward_kinematics(&mut single, &q).unwrap();
+                assert_eq!(Some(&model.frame_placement_at_terms(&mut fused, f).unwrap()), single.frame_placement(f));
             }
         }
     }
@@ -160,6 +195,36 @@ mod tests {
         assert_eq!(*j, *model.com_jacobian(&mut single, &q).unwrap());
         assert_eq!(c, model.center_of_mass(&mut single, &q).unwrap());
         assert_eq!(fused.joint_placement(3), single.joint_placement(3));
+    }
+
+    #[test]
+    fn com_at_terms_with_point_masses_is_the_com_of_the_loaded_model() {
+        let model = Model::from_urdf_str(URDF7).unwrap();
+        let mut data = Data::new(&model);
+        let (q, v) = state(&model, 0.6);
+        let hand = &model.frames()[model.frame("ee_right").unwrap()];
+        let point = crate::spatial::Inertia::new(
+            3.0,
+            hand.placement.act_point(&Vector3::new(0.0, 0.0, 0.05)),
+            nalgebra::Matrix3::zeros(),
+        );
+        let mut loaded = model.clone();
+        loaded.set_body_inertia(hand.body, loaded.body_inertia(hand.body).unwrap().add(&point)).unwrap();
+        let (c_ref, j_ref) =
+            loaded.center_of_mass_and_jacobian(&mut Data::new(&loaded), &q).map(|(c, j)| (c, j.clone())).unwrap();
+        model.compute_all_terms(&mut data, &q, &v).unwrap();
+        let mass = PointMass { body: hand.body, point: point.com, mass: 3.0 };
+        let (c, j) = model.center_of_mass_and_jacobian_at_terms(&mut data, &[mass]).unwrap();
+        assert!((c - c_ref).norm() < 1e-13, "{c} vs {c_ref}");
+        assert!((j - &j_ref).abs().max() < 1e-13);
+        // The terms are still readable, and bad point masses are typed errors.
+        assert!(model.frame_jacobian_at_terms(&mut data, model.frame("ee_left").unwrap()).is_ok());
+        for bad in [PointMass { body: 0, ..mass }, PointMass { mass: -1.0, ..mass }, PointMass { body: 999, ..mass }] {
+            assert!(matches!(
+                model.center_of_mass_and_jacobian_at_terms(&mut data, &[bad]),
+                Err(ModelError::InvalidPointMass { .. })
+            ));
+        }
     }
 
     #[test]
@@ -180,5 +245,8 @@ mod tests {
             Err(ModelError::TermsNotComputed { .. })
         ));
         assert!(model.coriolis_transpose_v_at_terms(&mut data, &v[..3]).is_err());
+        model.compute_all_terms(&mut data, &q, &v).unwrap();
+        assert!(model.compute_all_terms(&mut data, &q, &v[..3]).is_err());
+        assert!(matches!(model.frame_jacobian_at_terms(&mut data, frame), Err(ModelError::TermsNotComputed { .. })));
     }
 }

@@ -284,7 +284,7 @@ pub(crate) fn box_pick_legs(p: &Params, schedule: &Schedule) -> Result<(Setup, B
     let model = Model::from_urdf_str(variant.urdf()).map_err(StackError::from)?;
     let mut c = TaskSpaceArmsConfig::new(schedule.period);
     c.wrench_source = WrenchSource::FixedBase;
-    stack.set_task_space(TaskSpaceArms::new(model.clone(), c)?);
+    stack.set_task_space(TaskSpaceArms::new(&model, c)?);
     // From hanging to the hands beside the box (joint impedance, 4.4.1).
     let pregrasp = hands_forward(0.0, 1.8, 0.15);
     let pose = |side: usize| -> [f64; 7] { std::array::from_fn(|i| pregrasp[5 + 7 * side + i]) };

@@ -174,7 +174,7 @@ pub(crate) fn robot(
     c.torque_integral = torque_integral;
     // The controller's model of the robot, without the payloads it does not know about.
     let model = Model::from_urdf_str(variant.urdf()).map_err(StackError::from)?;
-    stack.set_task_space(TaskSpaceArms::new(model, c)?);
+    stack.set_task_space(TaskSpaceArms::new(&model, c)?);
     Ok((sim, stack))
 }
 
