@@ -1,9 +1,9 @@
 //! The manipulation layer of the control stack (4.4.3, ch. 5): every base tick, from the
-//! whole-model rigid-body terms the stack computed at the measured state, the residual observers (one per arm on the
-//! fixed-base arm model, one on the floating-base model with the measured base motion), the
-//! hand wrenches (eq. 4.13) and payload masses (eq. 4.21); every arm tick the floating-base
-//! task-space impedance of each arm in task mode (eqs. 5.19-5.33). Arms in joint mode keep the
-//! joint controller of the balancing stack (eq. 4.1).
+//! whole-model rigid-body terms the stack computed at the measured state, the residual
+//! observers (one per arm on the fixed-base arm model, one on the floating-base model with the
+//! measured base motion), the hand wrenches (eq. 4.13) and payload masses (eq. 4.21); every arm
+//! tick the floating-base task-space impedance of each arm in task mode (eqs. 5.19-5.33). Arms
+//! in joint mode keep the joint controller of the balancing stack (eq. 4.1).
 
 use ballbot_arms::{
     first_coordinate, Arm, ArmsError, EndEffectorState, MassFactor, Pose, PoseSample, TaskSpaceConfig,
