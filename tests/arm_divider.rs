@@ -10,7 +10,7 @@ use ballbot_arms::{first_coordinate, Arm, Pose, TaskSpaceConfig};
 use ballbot_control::stack::{ArmPlan, BallbotStack, StackConfig};
 use ballbot_control::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig};
 use ballbot_io::MAX_ARM;
-use ballbot_model::{Data, Model};
+use ballbot_model::Data;
 use ballbot_sim::{Attachment, Payload, Sim, SimConfig, SimTransport, Variant};
 use nalgebra::Vector3;
 
@@ -49,13 +49,14 @@ fn executive(k: u64, task: bool) -> (Executive<SimTransport, BallbotStack>, Sche
     stack.initialise_arms(&arms);
     stack.references_mut().arm_q = arms;
     if task {
-        let model = Model::from_urdf_str(Variant::SevenDof.urdf()).unwrap_or_else(|e| panic!("{e}"));
+        let model = stack.model();
         let mut c = TaskSpaceArmsConfig::new(schedule.arm_period());
-        let reach = reach(&model, Arm::Right).unwrap_or_else(|e| panic!("{e}"));
-        let mut controller = TaskSpaceConfig::table_5_2(Arm::Right, effort(&model, Arm::Right), reach);
+        let reach = reach(model, Arm::Right).unwrap_or_else(|e| panic!("{e}"));
+        let mut controller = TaskSpaceConfig::table_5_2(Arm::Right, effort(model, Arm::Right), reach);
         controller.dt = schedule.arm_period();
         c.controllers[RIGHT] = Some(controller);
-        stack.set_task_space(TaskSpaceArms::new(model, c).unwrap_or_else(|e| panic!("{e}")));
+        let arms = TaskSpaceArms::new(model, c).unwrap_or_else(|e| panic!("{e}"));
+        stack.set_task_space(arms);
     }
     let transport = SimTransport::new(sim, PERIOD).unwrap_or_else(|e| panic!("{e}"));
     (Executive::new(transport, stack, schedule).unwrap_or_else(|e| panic!("{e}")), schedule)

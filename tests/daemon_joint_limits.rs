@@ -67,7 +67,7 @@ fn run(safety_check: bool, seconds: f64, command: impl FnOnce(&mut Core<SimTrans
 /// only an elbow and a wrist folded past their limits would put the hand there.
 fn ee_near_the_shoulder(core: &mut Core<SimTransport>) -> TickInputs {
     let arms = core.stack().task_space().unwrap_or_else(|| panic!("no task-space arms"));
-    let model = arms.model();
+    let model = core.stack().model();
     let mut data = ballbot_model::Data::new(model);
     let q = &core.transport().sim().state().q;
     model.forward_kinematics(&mut data, &q.as_slice()[..model.nv()]).unwrap_or_else(|e| panic!("{e}"));
