@@ -915,7 +915,10 @@ pub(crate) mod tests {
             };
             let nv = model.nv();
             let pick = |values: [f64; 5], arm: f64, i: usize| {
-                values.get(i).copied().unwrap_or(arm * (1.0 + 0.1 * i as f64) * if i % 2 == 0 { 1.0 } else { -0.5 })
+                values
+                    .get(i)
+                    .copied()
+                    .unwrap_or(arm * (1.0 + 0.1 * i as f64) * if i.is_multiple_of(2) { 1.0 } else { -0.5 })
             };
             let q: Vec<f64> = (0..nv).map(|i| pick([0.3, -0.2, 0.05, -0.03, 0.4], 0.6, i)).collect();
             let v: Vec<f64> = (0..nv).map(|i| pick([0.4, -0.3, 0.3, -0.2, 0.5], 0.5, i)).collect();
