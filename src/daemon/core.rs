@@ -5,7 +5,6 @@
 use ballbot_arms::{Arm, Pose, TaskSpaceConfig};
 use ballbot_io::{ActuatorCommand, DriverLinks, LinkStats, SensorFrame, Transport};
 use ballbot_model::ballbot::{Robot, Variant, MAX_NV};
-use ballbot_model::Model;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 use crate::config::Config;
@@ -160,29 +159,30 @@ impl<T: Transport> Core<T> {
     /// A core whose whole-body task, if it ran the MPC thread, replays the logged `handoffs`.
     pub fn replaying(config: &Config, transport: T, handoffs: Option<Vec<HandOff>>) -> Result<Core<T>, CoreError> {
         let variant = variant(config);
-        let robot = Robot::new(variant).map_err(StackError::from)?;
-        let limits = Limits { drive: robot.limits.drive.torque, yaw: robot.limits.yaw.torque };
         let mut sc = StackConfig::new(variant);
         sc.design.dt = config.period();
         sc.safety_check = config.control.safety_check;
         let mut stack = BallbotStack::new(sc)?;
-        let model = Model::from_urdf_str(variant.urdf()).map_err(StackError::from)?;
+        let robot = Robot::from_model(stack.model(), variant).map_err(StackError::from)?;
+        let limits = Limits { drive: robot.limits.drive.torque, yaw: robot.limits.yaw.torque };
+        let schedule = Schedule { period: config.period(), arm_divider: config.control.arm_divider };
         // The offline plan is solved here, before the loop starts.
         let wholebody =
-            if config.plan.task.is_empty() { None } else { Some(WholeBodyRun::new(config, &model, handoffs)?) };
-        if model.nv() == MAX_NV {
+            if config.plan.task.is_empty() { None } else { Some(WholeBodyRun::new(config, stack.model(), handoffs)?) };
+        if stack.model().nv() == MAX_NV {
             // Both arms get the Table 5.1 task-space impedance; they stay in joint mode until
             // their first end-effector target, which switches them holding the measured pose.
+            let model = stack.model();
             let mut c = TaskSpaceArmsConfig::new(config.period());
             for (slot, arm) in c.controllers.iter_mut().zip(Arm::BOTH) {
                 let mut t =
-                    TaskSpaceConfig::table_5_1(arm, effort(&model, arm), reach(&model, arm).map_err(StackError::from)?);
-                t.dt = config.period() * config.control.arm_divider as f64;
+                    TaskSpaceConfig::table_5_1(arm, effort(model, arm), reach(model, arm).map_err(StackError::from)?);
+                t.dt = schedule.arm_period();
                 *slot = Some(t);
             }
-            stack.set_task_space(TaskSpaceArms::new(&model, c)?);
+            let arms = TaskSpaceArms::new(model, c)?;
+            stack.set_task_space(arms);
         }
-        let schedule = Schedule { period: config.period(), arm_divider: config.control.arm_divider };
         let exec = Executive::new(transport, stack, schedule)?;
         let supervisor = Supervisor::new(config.supervisor.clone(), limits, config.period());
         Ok(Core {
