@@ -228,7 +228,14 @@ pub struct Supervisor {
     next: u64,
     /// Arm joints in their soft-limit zone at the last [`Supervisor::note_joint_limits`].
     limit_zone: u32,
+    /// Per arm joint, the tick it was last in its zone.
+    limit_seen: [Option<u64>; MAX_ARM],
 }
+
+/// A joint that re-enters its soft-limit zone within this time of leaving it (s) continues the
+/// same approach: held off its limit it crosses in and out many times a second, and with its
+/// reference clamped to the soft limit it rests there, creeping out and back over seconds.
+const LIMIT_APPROACH_QUIET: f64 = 3.0;
 
 impl Supervisor {
     /// Starts on the legs.
@@ -258,6 +265,7 @@ impl Supervisor {
             tick: 0,
             next: 0,
             limit_zone: 0,
+            limit_seen: [None; MAX_ARM],
         }
     }
 
@@ -380,13 +388,22 @@ impl Supervisor {
 
     /// The arm joints in their soft-limit zone after this tick's arm loop (bit `i`: arm joint
     /// `i`, left arm first, arms of `arm_dof` joints; `BallbotStack::joint_limit_zone`): each
-    /// joint that entered it raises one event.
+    /// approach of a joint to its limit (its entry into the zone after
+    /// `LIMIT_APPROACH_QUIET` outside it) raises one event.
     pub fn note_joint_limits(&mut self, zone: u32, arm_dof: usize) {
         let entered = zone & !self.limit_zone;
         self.limit_zone = zone;
-        for i in (0..MAX_ARM).filter(|i| entered & (1 << i) != 0) {
-            let (arm, joint) = if i < arm_dof { (Arm::Left, i) } else { (Arm::Right, i - arm_dof) };
-            self.push(EventKind::JointLimit { arm, joint: u8::try_from(joint + 1).unwrap_or(u8::MAX) });
+        let quiet = (LIMIT_APPROACH_QUIET / self.period).ceil() as u64;
+        for i in 0..MAX_ARM {
+            if zone & (1 << i) == 0 {
+                continue;
+            }
+            let last = self.limit_seen.get_mut(i).and_then(|seen| seen.replace(self.tick));
+            let new_approach = last.is_none_or(|t| self.tick.saturating_sub(t) > quiet);
+            if entered & (1 << i) != 0 && new_approach {
+                let (arm, joint) = if i < arm_dof { (Arm::Left, i) } else { (Arm::Right, i - arm_dof) };
+                self.push(EventKind::JointLimit { arm, joint: u8::try_from(joint + 1).unwrap_or(u8::MAX) });
+            }
         }
     }
 
@@ -654,6 +671,36 @@ mod tests {
         let fr = f.copied().unwrap_or_default();
         s.supervise(k, &fr, cmd, ok);
         ok
+    }
+
+    #[test]
+    fn one_approach_to_a_joint_limit_is_one_event_however_often_the_joint_crosses_in() {
+        let mut s = supervisor();
+        let mut cmd = ActuatorCommand::default();
+        let limit_events =
+            |s: &Supervisor| s.events().iter().filter(|e| matches!(e.kind, EventKind::JointLimit { .. })).count();
+        let mut events = 0;
+        // The left elbow (bit 3) chatters at its soft limit for 0.4 s, and the right wrist J6
+        // (bit 7 + 5) enters once.
+        for k in 0..200u64 {
+            tick(&mut s, k, Some(&frame(k, true)), &mut cmd);
+            let chatter = if k % 3 == 0 { 1 << 3 } else { 0 };
+            s.note_joint_limits(chatter | if k == 150 { 1 << 12 } else { 0 }, 7);
+            events += limit_events(&s);
+            s.clear_events();
+        }
+        assert_eq!(events, 2);
+        // Out of its zone for longer than LIMIT_APPROACH_QUIET, the elbow's next entry is a new
+        // approach, with its 1-based joint number.
+        let back = 200 + (LIMIT_APPROACH_QUIET / 0.002) as u64 + 2;
+        for k in 200..=back {
+            tick(&mut s, k, Some(&frame(k, true)), &mut cmd);
+            s.note_joint_limits(if k == back { 1 << 3 } else { 0 }, 7);
+            if k == back {
+                assert_eq!(s.events().last().map(|e| e.kind), Some(EventKind::JointLimit { arm: Arm::Left, joint: 4 }));
+            }
+            s.clear_events();
+        }
     }
 
     #[test]

@@ -8,6 +8,7 @@ use ballbot::daemon::core::{CommandError, Core, EeTarget, Record, TickInputs};
 use ballbot::daemon::sim_core;
 use ballbot::supervisor::{Mode, Request};
 use ballbot_arms::Arm;
+use ballbot_model::ballbot::MAX_ARM;
 use ballbot_sim::SimTransport;
 
 const PERIOD: f64 = 0.002;
@@ -48,6 +49,10 @@ fn ee_targets_are_validated_reached_and_re_planned_without_a_jump() {
     assert_eq!(r.input_result, Some(CommandError::NotBalancing));
     assert_eq!(r.task_mode, [false, false]);
     tick(&TickInputs { request: Some(Request::Balance), ..TickInputs::default() });
+    // The right elbow bent, out of the straight, singular hanging pose from which the task law
+    // would fold it backward into its -30 deg limit, where the safety check holds it.
+    core.stack_mut().references_mut().arm_q[MAX_ARM / 2 + 3] = 1.2;
+    let mut tick = |inputs: &TickInputs| -> Record { step(&mut core, inputs) };
     let mut last = tick(&TickInputs::default());
     for _ in 0..1500 {
         last = tick(&TickInputs::default());

@@ -12,9 +12,10 @@ use ballbot_arms::Arm;
 use ballbot_model::ballbot::NB;
 use ballbot_sim::SimTransport;
 
-/// How far inside its hard limit every joint stays with the check on (rad): half the 0.1 rad
-/// soft-limit margin.
-const HELD_OFF: f64 = 0.05;
+/// How far inside its hard limit every joint stays with the check on (rad). The check cuts a
+/// joint's outward drive wholly halfway into its 0.1 rad zone, where a joint driven into it
+/// comes to rest 0.05 rad inside its limit; the approach overshoots that by up to 8 mrad.
+const HELD_OFF: f64 = 0.04;
 
 struct Run {
     /// Smallest distance of any arm joint inside its hard limits over the run (rad; negative:
@@ -92,6 +93,13 @@ fn elbow_beyond_its_limit(core: &mut Core<SimTransport>) -> TickInputs {
     TickInputs::default()
 }
 
+/// Held at its soft limit a joint crosses in and out; each joint's one approach is one event.
+fn one_event_per_approach(events: &[(Arm, u8)]) {
+    for (i, e) in events.iter().enumerate() {
+        assert!(!events[..i].contains(e), "{e:?} raised twice: {events:?}");
+    }
+}
+
 fn report(name: &str, on: &Run, off: &Run) {
     println!(
         "{name}: with the check the closest joint (arm joint {}) stays {:.4} rad inside its limits, {} events {:?}; \
@@ -106,26 +114,24 @@ fn report(name: &str, on: &Run, off: &Run) {
 }
 
 #[test]
-#[ignore = "measured: the right wrist J6 ends 0.18 rad past its limit with the check (J4 2.69 rad without): \
-            the check's spring, K_p / 3 for the sampled loop, is far weaker than the task torque"]
 fn an_end_effector_target_into_the_joint_limits_is_held_off_them() {
     let on = run(true, 4.0, ee_near_the_shoulder);
     let off = run(false, 4.0, ee_near_the_shoulder);
     report("ee target at the shoulder", &on, &off);
     assert!(on.closest >= HELD_OFF, "arm joint {} came within {} rad of its limit", on.joint, on.closest);
     assert!(on.events.iter().any(|(arm, _)| *arm == Arm::Right), "no joint-limit event: {:?}", on.events);
-    assert!(off.closest < HELD_OFF, "without the check arm joint {} stayed {} rad inside", off.joint, off.closest);
+    assert!(on.events.iter().all(|(arm, _)| *arm == Arm::Right), "an event of the idle arm: {:?}", on.events);
+    one_event_per_approach(&on.events);
+    assert!(off.closest < 0.0, "without the check arm joint {} stayed {} rad inside", off.joint, off.closest);
     assert!(off.events.is_empty());
 }
 
 #[test]
-#[ignore = "measured: the left elbow J4 overshoots its limit by 0.026 rad with the check (0.92 rad without) \
-            and enters the zone 13 times: the check's damper and spring do not stop a step at peak torque"]
 fn a_joint_reference_beyond_its_limit_is_held_off_it() {
     let on = run(true, 3.0, elbow_beyond_its_limit);
     let off = run(false, 3.0, elbow_beyond_its_limit);
     report("elbow reference 0.5 rad past its limit", &on, &off);
     assert!(on.closest >= HELD_OFF, "arm joint {} came within {} rad of its limit", on.joint, on.closest);
-    assert!(on.events.contains(&(Arm::Left, 4)), "no event for left_j4: {:?}", on.events);
+    assert_eq!(on.events, [(Arm::Left, 4)], "one event, for left_j4");
     assert!(off.closest < 0.0 && off.joint == 3, "without the check: arm joint {} at {}", off.joint, off.closest);
 }

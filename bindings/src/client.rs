@@ -171,8 +171,8 @@ impl PyClient {
     }
 
     /// Daemon events since the last call: a list of dicts ``{tick, t, kind, text}``
-    /// (``kind`` "fault" or "mode" from the supervisor, "clients" when the daemon freed the
-    /// resources of dead clients).
+    /// (``kind`` "fault", "mode" or "joint-limit" from the supervisor, "clients" when the
+    /// daemon freed the resources of dead clients).
     fn events<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
         let mut out = Vec::new();
         while let Some(e) = self.events.receive().map_err(|e| connection(format!("{e:?}")))? {
@@ -183,6 +183,7 @@ impl PyClient {
                 event_kind::FAULT => "fault",
                 event_kind::MODE => "mode",
                 event_kind::CLIENTS => "clients",
+                event_kind::JOINT_LIMIT => "joint-limit",
                 _ => "unknown",
             };
             d.set_item("kind", kind)?;

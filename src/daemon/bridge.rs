@@ -157,8 +157,9 @@ fn event_text(kind: &EventKind, drivers: &[String]) -> (u32, String) {
             };
             (event_kind::MODE, format!("{} -> {} ({cause})", from.name(), to.name()))
         }
-        // The events service's kinds (crates/io) have none of its own: it reads as a fault.
-        EventKind::JointLimit { arm, joint } => (event_kind::FAULT, format!("joint-limit:{}_j{joint}", arm.prefix())),
+        EventKind::JointLimit { arm, joint } => {
+            (event_kind::JOINT_LIMIT, format!("joint-limit:{}_j{joint}", arm.prefix()))
+        }
     }
 }
 
@@ -282,5 +283,17 @@ fn serve(
         if !busy {
             std::thread::sleep(Duration::from_micros(500));
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_joint_limit_goes_out_as_its_own_event_kind_naming_the_joint() {
+        let (kind, text) = event_text(&EventKind::JointLimit { arm: Arm::Right, joint: 6 }, &[]);
+        assert_eq!((kind, text.as_str()), (event_kind::JOINT_LIMIT, "joint-limit:right_j6"));
+        assert_ne!(event_kind::JOINT_LIMIT, event_kind::FAULT);
     }
 }

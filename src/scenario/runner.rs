@@ -97,6 +97,9 @@ fn execute(
     for j in &joint_names {
         names.push(format!("q_{j}"));
     }
+    let limits: Vec<(f64, f64)> =
+        exec.transport().sim().plant().model().joints().iter().skip(5).map(|j| (j.lower, j.upper)).collect();
+    let mut limit_margin = f64::INFINITY;
     for j in &joint_names {
         names.push(format!("q_{j}_ref"));
     }
@@ -155,6 +158,9 @@ fn execute(
             row[arm + i] = s.q[5 + i];
             row[arm + n_arm + i] = refs.arm_q[i];
         }
+        for (q, (lower, upper)) in s.q.iter().skip(5).zip(&limits) {
+            limit_margin = limit_margin.min((q - lower).min(upper - q));
+        }
         if let (Some(c), Some(e)) = (hand_column, script.hand_errors()) {
             for (dst, src) in row.iter_mut().skip(c).zip(e.iter()) {
                 *dst = *src;
@@ -183,6 +189,11 @@ fn execute(
         log.finish()?;
     }
     let mut m = metrics::standard(&rec, fell, steady_from);
+    // The closest any arm joint came to its URDF limit (negative: beyond it), the 4.4.1 check's
+    // figure of merit.
+    if limit_margin.is_finite() {
+        m.insert("arm_limit_margin_min_rad".into(), Metric::Number(limit_margin));
+    }
     script.finish(&rec, &mut m);
     if let Some(path) = &options.plot {
         draw(def, &rec, &joint_names, path)?;

@@ -480,8 +480,8 @@ class Client:
         ``quaternion`` (x, y, z, w), move ``duration`` (s); returns ``(accepted, reason)``.
         ValueError for an unknown hand, TimeoutError without an answer."""
     def events(self) -> List[Dict[str, object]]:
-        """Daemon events since the last call: ``{tick, t, kind, text}``; ``kind`` "fault" or
-        "mode" (supervisor), "clients" (dead clients' resources freed)."""
+        """Daemon events since the last call: ``{tick, t, kind, text}``; ``kind`` "fault",
+        "mode" or "joint-limit" (supervisor), "clients" (dead clients' resources freed)."""
     @property
     def node_id(self) -> str: ...
 class PlanError(ValueError):

@@ -12,7 +12,9 @@
 //! 3. the joint torque command (eq. 4.1 without its last term)
 //!    `tau_c = model + K_p (q_d - q) + K_d (qd_d - qd) + tau_i + tau_ff + tau_safety`,
 //!    saturated, with the optional bounded integral `tau_i` (beyond eq. 4.1: it takes up a load
-//!    the model lacks) stepped every tick by `K_p (q_d - q) T / T_i` over the arm period `T`;
+//!    the model lacks) stepped every tick by `K_p (q_d - q) T / T_i` over the arm period `T`,
+//!    and `tau_safety` the safety check's (which governs the rest less the model torque, and
+//!    discharges the integral's push toward a limit a joint is beyond);
 //! 4. the torque-feedback inner loop `tau_m = tau_c + K_t (tau_c - tau)`, saturated to the URDF
 //!    effort limits. Eq. 4.1 writes the measured torque `tau` subtracted from the command: the
 //!    torque error `tau_c - tau` is what the inner loop acts on, and with `K_t = 1` and the
@@ -182,29 +184,76 @@ impl<const N: usize> JointImpedanceOutput<N> {
 #[derive(Clone, Debug)]
 pub struct JointImpedance<const N: usize> {
     config: JointImpedanceConfig<N>,
-    model: Model,
-    data: Data,
-    q: DVector<f64>,
-    v: DVector<f64>,
-    a: DVector<f64>,
+    /// The arm's own model, for its model torque and inertia; `None` when the caller gives the
+    /// model torque every tick ([`JointImpedance::with_given_model_torque`]).
+    dynamics: Option<Box<ArmDynamics>>,
     base: [usize; 3],
     joints: [usize; N],
     effort: SVector<f64, N>,
     lower: SVector<f64, N>,
     upper: SVector<f64, N>,
     safety: Option<SafetyCheck<N>>,
+    /// The position integral `tau_i` (N m).
+    integral: SVector<f64, N>,
+}
+
+/// The model, workspace and configuration an arm computes its own model torque with.
+#[derive(Clone, Debug)]
+struct ArmDynamics {
+    model: Model,
+    data: Data,
+    q: DVector<f64>,
+    v: DVector<f64>,
+    a: DVector<f64>,
     ee_body: usize,
     ee_placement: Se3,
     ee_body_inertia: Inertia,
     payload: Inertia,
-    /// The position integral `tau_i` (N m).
-    integral: SVector<f64, N>,
 }
 
 impl<const N: usize> JointImpedance<N> {
     /// A controller for `config.arm` of `model` (the robot's URDF model, without payload);
     /// the arm's joints are `{left,right}_j1..N` and its end effector `ee_{left,right}`.
     pub fn new(model: Model, config: JointImpedanceConfig<N>) -> Result<Self, ArmsError> {
+        let mut arm = JointImpedance::build(&model, config)?;
+        let ee_name = format!("ee_{}", config.arm.prefix());
+        let ee = model.frame_id(&ee_name).ok_or(ArmsError::UnknownName { what: "frame", name: ee_name })?;
+        let frame =
+            model.frames().get(ee).cloned().ok_or(ArmsError::UnknownName { what: "frame", name: format!("#{ee}") })?;
+        let ee_body_inertia = model.body_inertia(frame.body).copied().unwrap_or_default();
+        let nv = model.nv();
+        arm.dynamics = Some(Box::new(ArmDynamics {
+            data: Data::new(&model),
+            q: DVector::zeros(nv),
+            v: DVector::zeros(nv),
+            a: DVector::zeros(nv),
+            ee_body: frame.body,
+            ee_placement: frame.placement,
+            ee_body_inertia,
+            payload: Inertia::ZERO,
+            model,
+        }));
+        Ok(arm)
+    }
+
+    /// A controller that holds no model: every tick's input gives its model torque
+    /// ([`JointImpedanceInput::model_torque`]), as the control stack does from its one model.
+    /// Without a model it has no inertia schedule (`config.schedule` is rejected), and a tick
+    /// that compensates gravity but is given no model torque outputs nothing (`valid` false).
+    pub fn with_given_model_torque(model: &Model, config: JointImpedanceConfig<N>) -> Result<Self, ArmsError> {
+        if config.schedule.is_some() {
+            return Err(ArmsError::OutOfRange {
+                field: "schedule",
+                index: 0,
+                value: f64::NAN,
+                reason: "an inertia schedule needs the arm's model (JointImpedance::new)",
+            });
+        }
+        JointImpedance::build(model, config)
+    }
+
+    /// The controller without its own model.
+    fn build(model: &Model, config: JointImpedanceConfig<N>) -> Result<Self, ArmsError> {
         check_vector("kp", &config.kp, true)?;
         check_vector("kd", &config.kd, true)?;
         check_vector("kt", &config.kt, true)?;
@@ -263,31 +312,16 @@ impl<const N: usize> JointImpedance<N> {
             Some(s) => Some(SafetyCheck::new(lower, upper, s)?),
             None => None,
         };
-        let ee_name = format!("ee_{prefix}");
-        let ee = model.frame_id(&ee_name).ok_or(ArmsError::UnknownName { what: "frame", name: ee_name })?;
-        let frame =
-            model.frames().get(ee).cloned().ok_or(ArmsError::UnknownName { what: "frame", name: format!("#{ee}") })?;
-        let ee_body_inertia = model.body_inertia(frame.body).copied().unwrap_or_default();
-        let nv = model.nv();
-        let data = Data::new(&model);
         Ok(JointImpedance {
             config,
-            data,
-            q: DVector::zeros(nv),
-            v: DVector::zeros(nv),
-            a: DVector::zeros(nv),
+            dynamics: None,
             base,
             joints,
             effort,
             lower,
             upper,
             safety,
-            ee_body: frame.body,
-            ee_placement: frame.placement,
-            ee_body_inertia,
-            payload: Inertia::ZERO,
             integral: SVector::zeros(),
-            model,
         })
     }
 
@@ -329,11 +363,17 @@ impl<const N: usize> JointImpedance<N> {
         if let Some((index, &value)) = com.iter().enumerate().find(|(_, x)| !x.is_finite()) {
             return Err(ArmsError::NotFinite { field: "payload com", index, value });
         }
-        let payload = self.ee_placement.act_inertia(&Inertia::new(mass, com, Matrix3::zeros()));
-        self.model
-            .set_body_inertia(self.ee_body, self.ee_body_inertia.add(&payload))
+        let Some(d) = self.dynamics.as_mut() else {
+            return Err(ArmsError::UnknownName {
+                what: "model of the arm (its model torque is given)",
+                name: "payload".into(),
+            });
+        };
+        let payload = d.ee_placement.act_inertia(&Inertia::new(mass, com, Matrix3::zeros()));
+        d.model
+            .set_body_inertia(d.ee_body, d.ee_body_inertia.add(&payload))
             .map_err(|source| ArmsError::Model { field: "payload", source })?;
-        self.payload = payload;
+        d.payload = payload;
         Ok(())
     }
 
@@ -344,16 +384,17 @@ impl<const N: usize> JointImpedance<N> {
 
     /// Payload mass currently compensated (kg).
     pub fn payload_mass(&self) -> f64 {
-        self.payload.mass
+        self.dynamics.as_ref().map_or(0.0, |d| d.payload.mass)
     }
 
     /// Model torque on the arm's joints at the configuration in `self.q` (and `self.v`,
     /// `self.a` for the inertial feed-forward).
     fn model_torque(&mut self, inertial: bool) -> Option<SVector<f64, N>> {
+        let d = self.dynamics.as_deref_mut()?;
         let tau = if inertial {
-            self.model.rnea(&mut self.data, self.q.as_slice(), self.v.as_slice(), self.a.as_slice()).ok()?
+            d.model.rnea(&mut d.data, d.q.as_slice(), d.v.as_slice(), d.a.as_slice()).ok()?
         } else {
-            self.model.generalized_gravity(&mut self.data, self.q.as_slice()).ok()?
+            d.model.generalized_gravity(&mut d.data, d.q.as_slice()).ok()?
         };
         let mut out = SVector::<f64, N>::zeros();
         for (slot, &j) in out.iter_mut().zip(self.joints.iter()) {
@@ -364,7 +405,8 @@ impl<const N: usize> JointImpedance<N> {
 
     /// Effective joint inertias `1 / (M_arm^-1)_ii` at the configuration in `self.q` (CRBA).
     fn effective_inertia(&mut self) -> Option<SVector<f64, N>> {
-        let m = self.model.crba(&mut self.data, self.q.as_slice()).ok()?;
+        let d = self.dynamics.as_deref_mut()?;
+        let m = d.model.crba(&mut d.data, d.q.as_slice()).ok()?;
         let mut block = nalgebra::SMatrix::<f64, N, N>::zeros();
         for (a, &ja) in self.joints.iter().enumerate() {
             for (b, &jb) in self.joints.iter().enumerate() {
@@ -402,24 +444,22 @@ impl<const N: usize> JointImpedance<N> {
             return JointImpedanceOutput::zero();
         }
         let (mut q_ref, mut qd_ref, mut qdd_ref) = (r.q, r.qd, r.qdd);
-        let mut safety = SafetyOutput { torque: SVector::zeros(), active: [false; N] };
         if let Some(check) = &self.safety {
             check.clamp_reference(&mut q_ref, &mut qd_ref, &mut qdd_ref);
-            safety = check.step(&input.q, &input.qd);
         }
         let c = self.config;
         // The full configuration: measured lean and yaw, this arm's joints; the other arm and
         // the ball position do not enter this arm's gravity or inverse dynamics. Only the own
         // model torque and the inertia schedule read it.
-        if input.model_torque.is_none() || c.schedule.is_some() {
+        if let (true, Some(d)) = (input.model_torque.is_none() || c.schedule.is_some(), self.dynamics.as_deref_mut()) {
             let [ix, iy, iz] = self.base;
             for (i, value) in [(ix, input.lean[0]), (iy, input.lean[1]), (iz, input.yaw)] {
-                if let Some(slot) = self.q.get_mut(i) {
+                if let Some(slot) = d.q.get_mut(i) {
                     *slot = value;
                 }
             }
             for (k, &j) in self.joints.iter().enumerate() {
-                if let (Some(q), Some(v), Some(a)) = (self.q.get_mut(j), self.v.get_mut(j), self.a.get_mut(j)) {
+                if let (Some(q), Some(v), Some(a)) = (d.q.get_mut(j), d.v.get_mut(j), d.a.get_mut(j)) {
                     *q = input.q[k];
                     *v = input.qd[k];
                     *a = qdd_ref[k];
@@ -450,14 +490,28 @@ impl<const N: usize> JointImpedance<N> {
         };
         let e = q_ref - input.q;
         let stiffness = kp.component_mul(&e);
+        let damping = kd.component_mul(&(qd_ref - input.qd));
         if c.integral_time > 0.0 {
             for (i, integral) in self.integral.iter_mut().enumerate() {
                 let bound = c.integral_limit * self.effort[i];
                 *integral = (*integral + stiffness[i] * input.period / c.integral_time).clamp(-bound, bound);
             }
         }
-        let mut tau_c =
-            model + stiffness + kd.component_mul(&(qd_ref - input.qd)) + self.integral + input.tau_ff + safety.torque;
+        let safety = match &self.safety {
+            Some(check) => {
+                // Anti-windup at the limits: what the integral stored pushing a joint toward
+                // the limit it is beyond or brakes toward is discharged, not left to drive it on.
+                let zone = check.zone(&input.q, &input.qd);
+                for (integral, side) in self.integral.iter_mut().zip(zone.iter()) {
+                    if side * *integral > 0.0 {
+                        *integral = 0.0;
+                    }
+                }
+                check.step(&input.q, &input.qd, &(stiffness + damping + self.integral + input.tau_ff))
+            }
+            None => SafetyOutput::inactive(),
+        };
+        let mut tau_c = model + stiffness + damping + self.integral + input.tau_ff + safety.torque;
         let mut saturated = [false; N];
         for (i, s) in saturated.iter_mut().enumerate() {
             let lim = self.effort[i];
@@ -533,6 +587,26 @@ mod tests {
                 assert!((out.tau_motor[k] - g[first + k]).abs() < 1e-12, "at the reference the command is g(q)");
             }
         }
+    }
+
+    #[test]
+    fn a_controller_without_its_model_runs_on_the_given_model_torque() {
+        let model = Model::from_urdf_str(URDF_7DOF).unwrap();
+        let cfg = JointImpedanceConfig::new(Arm::Right, V7::repeat(100.0), V7::repeat(5.0));
+        let mut own = JointImpedance::new(model.clone(), cfg).unwrap();
+        let mut given = JointImpedance::with_given_model_torque(&model, cfg).unwrap();
+        let mut input = JointImpedanceInput::holding(V7::from_column_slice(&[0.7, 0.3, -0.2, 1.1, 0.4, -0.3, 0.2]));
+        input.reference.q[3] = 1.0;
+        assert!(!given.step(&input).valid, "gravity compensation without a model torque");
+        let reference = own.step(&input);
+        input.model_torque = Some(reference.model_torque);
+        assert_eq!(given.step(&input), reference);
+        assert!(given.set_payload(1.0, Vector3::zeros()).is_err());
+        let scheduled = JointImpedanceConfig {
+            schedule: Some(InertiaSchedule { bandwidth: V7::repeat(30.0), damping: 0.9 }),
+            ..cfg
+        };
+        assert!(JointImpedance::with_given_model_torque(&model, scheduled).is_err());
     }
 
     #[test]
@@ -634,6 +708,7 @@ mod tests {
             margin: V7::repeat(0.1),
             stiffness: V7::repeat(200.0),
             damping: V7::repeat(5.0),
+            braking_time: V7::zeros(),
             clamp_reference: true,
         });
         let mut c = JointImpedance::new(model, cfg).unwrap();

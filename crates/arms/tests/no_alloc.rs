@@ -37,6 +37,7 @@ fn control_path_steps_do_not_allocate() {
         margin: V7::repeat(0.1),
         stiffness: V7::repeat(500.0),
         damping: V7::repeat(10.0),
+        braking_time: V7::repeat(0.05),
         clamp_reference: true,
     });
     let mut arm = JointImpedance::new(model7, cfg).unwrap();

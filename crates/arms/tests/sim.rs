@@ -252,6 +252,7 @@ fn safety_check_keeps_a_joint_commanded_beyond_its_limit_near_the_soft_limit() {
                 margin: V7::repeat(margin),
                 stiffness: kp * 10.0,
                 damping: kd * 3.0,
+                braking_time: V7::zeros(),
                 clamp_reference: clamp,
             });
             c

@@ -18,9 +18,12 @@ pub const SAFETY_MARGIN: f64 = 0.1;
 /// tangent stiffness `k (1 + 2 e / w)` reaches `3 k` at the hard limit, so `k = K_p / 3` at
 /// most doubles the joint's stiffness there and its fastest mode rises by `sqrt 2`, from the
 /// 8 Hz the 250 Hz loop is designed for (`ARM_BANDWIDTH_HZ`) to 11.3 Hz, inside the 12 Hz the
-/// gain test holds every coupled mode to. The outward damper is the joint's own `K_d`: the
-/// velocity feedback at most doubles, `2 K_d / m T <= 0.8` at 250 Hz.
+/// gain test holds every coupled mode to.
 pub const SAFETY_STIFFNESS_PER_KP: f64 = 1.0 / 3.0;
+
+/// The safety check's outward damper as a fraction of the joint's own `K_d` (4.4.1): the
+/// velocity feedback at most doubles in the zone, `2 K_d / m T <= 0.8` at 250 Hz.
+const SAFETY_DAMPING_PER_KD: f64 = 1.0;
 
 /// Bound of the joint loop's integral as a fraction of the effort limit: room for an unknown
 /// payload's weight, not for a blocked joint.
@@ -43,6 +46,11 @@ pub(crate) struct JointTick<'a> {
 pub(crate) struct JointGains {
     pub kp: [f64; MAX_ARM],
     pub kd: [f64; MAX_ARM],
+    /// The safety check's braking time per joint (s): its largest inertia over its `K_d`, the
+    /// viscous stop of the joint's own damper (the check's damper is the reserve for the
+    /// sampling and the rate filter's lag; with both counted a 2 rad elbow step stops 0.038
+    /// rad from the hard limit, with one 0.068 rad).
+    pub braking_time: [f64; MAX_ARM],
     pub integral_time: f64,
     pub safety_check: bool,
 }
@@ -116,11 +124,12 @@ fn arm<const N: usize>(model: &Model, arm: Arm, gains: &JointGains) -> Result<Jo
         config.safety = Some(SafetyConfig {
             margin: SVector::repeat(SAFETY_MARGIN),
             stiffness: kp * SAFETY_STIFFNESS_PER_KP,
-            damping: kd,
+            damping: kd * SAFETY_DAMPING_PER_KD,
+            braking_time: pick(&gains.braking_time),
             clamp_reference: true,
         });
     }
-    JointImpedance::new(model.clone(), config)
+    JointImpedance::with_given_model_torque(model, config)
 }
 
 /// One arm's tick from its arm coordinates `first..first + N`; a non-finite input writes NaN,

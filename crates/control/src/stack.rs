@@ -61,10 +61,8 @@ pub struct StackConfig {
     /// is the static estimate, whose reading of the body's accelerations as load closes a loop
     /// through the COM-lean.
     pub payload_dynamics: bool,
-    /// The joint-limit safety check (4.4.1) in the joint loops and under task-space control.
-    /// `new` leaves it off: the thesis scenarios' scripted arm poses hold the right shoulder
-    /// J2 0.025 rad off its stop, inside the zone, and their thesis bounds were measured
-    /// without it; the daemon switches it on (`control.safety_check`).
+    /// The joint-limit safety check (4.4.1) in the joint loops and under task-space control;
+    /// on in `new` and in the daemon (`control.safety_check`).
     pub safety_check: bool,
 }
 
@@ -82,7 +80,7 @@ impl StackConfig {
             mass_filter_tau: 0.02,
             plank_at: 0.5,
             payload_dynamics: true,
-            safety_check: false,
+            safety_check: true,
         }
     }
 }
@@ -207,24 +205,29 @@ impl BallbotStack {
         let hands = [model.frame("ee_left")?, model.frame("ee_right")?];
         let mut kp = [0.0; MAX_ARM];
         let mut kd = [0.0; MAX_ARM];
+        let mut braking_time = [0.0; MAX_ARM];
         let data = Data::new(&model);
-        let apparent = match config.variant {
-            Variant::SevenDof => Some(apparent_arm_inertia(&model, n_arm)?),
-            Variant::TwoDof => None,
-        };
+        let inertia = arm_inertia(&model, n_arm)?;
         for i in 0..n_arm.min(MAX_ARM) {
             let e = model.joints()[NB + i].effort;
             kp[i] = config.arm_stiffness_per_effort * e;
             kd[i] = kp[i] * config.arm_damping_time;
-            if let Some(m) = apparent.as_ref().and_then(|a| a.get(i)) {
+            if config.variant == Variant::SevenDof {
                 // A PD sampled at 250 Hz stays stable only up to about 8 Hz; the light wrist
                 // and forearm joints get softer gains than their torque allows.
-                let w = 2.0 * std::f64::consts::PI * ARM_BANDWIDTH_HZ;
+                let (m, w) = (inertia.apparent[i], 2.0 * std::f64::consts::PI * ARM_BANDWIDTH_HZ);
                 kp[i] = kp[i].min(m * w * w);
                 kd[i] = kd[i].min(2.0 * m * w);
             }
+            braking_time[i] = if kd[i] > 0.0 { inertia.largest[i] / kd[i] } else { 0.0 };
         }
-        let gains = JointGains { kp, kd, integral_time: config.arm_integral_time, safety_check: config.safety_check };
+        let gains = JointGains {
+            kp,
+            kd,
+            braking_time,
+            integral_time: config.arm_integral_time,
+            safety_check: config.safety_check,
+        };
         let joint_loops = JointLoops::new(&model, n_arm / 2, &gains)?;
         Ok(BallbotStack {
             config,
@@ -578,10 +581,11 @@ const ARM_DESIGN_POSES: [[f64; 7]; 5] = [
 /// yield. The diagonal `A_ii` overstates it many times where the light wrist and the forearm
 /// couple (14 times at the elbow), and gains placed on `A_ii` close the coupled velocity loops
 /// at up to 1100 1/s, four times what a 250 Hz loop can sample: the arms limit-cycle at 36 Hz.
-fn apparent_arm_inertia(model: &Model, n_arm: usize) -> Result<[f64; MAX_ARM], StackError> {
+/// Also the largest diagonal `A_ii`, the most a joint's own drive has to stop.
+fn arm_inertia(model: &Model, n_arm: usize) -> Result<ArmInertia, StackError> {
     let mut data = Data::new(model);
     let dof = n_arm / 2;
-    let mut apparent = [f64::INFINITY; MAX_ARM];
+    let mut out = ArmInertia { apparent: [f64::INFINITY; MAX_ARM], largest: [0.0; MAX_ARM] };
     let mut q = vec![0.0; model.nv()];
     for pose in ARM_DESIGN_POSES {
         for side in 0..2 {
@@ -593,14 +597,22 @@ fn apparent_arm_inertia(model: &Model, n_arm: usize) -> Result<[f64; MAX_ARM], S
         for side in 0..2 {
             let first = NB + side * dof;
             let block = m.view((first, first), (dof, dof)).clone_owned();
-            let inverse = block.cholesky().ok_or(StackError::ArmInertia)?.inverse();
+            let inverse = block.clone().cholesky().ok_or(StackError::ArmInertia)?.inverse();
             for k in 0..dof {
-                let a = &mut apparent[side * dof + k];
+                let a = &mut out.apparent[side * dof + k];
                 *a = a.min(1.0 / inverse[(k, k)]);
+                let l = &mut out.largest[side * dof + k];
+                *l = l.max(block[(k, k)]);
             }
         }
     }
-    Ok(apparent)
+    Ok(out)
+}
+
+/// Inertias of the arm joints over `ARM_DESIGN_POSES` (kg m^2, arm coordinates).
+struct ArmInertia {
+    apparent: [f64; MAX_ARM],
+    largest: [f64; MAX_ARM],
 }
 
 /// Arm joint references as minimum-jerk moves at given times (the scenario's arm script).

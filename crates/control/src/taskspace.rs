@@ -352,12 +352,22 @@ impl TaskSpaceArms {
             let limits = ctrl.config().effort;
             let mut torque = out.torque;
             // 4.4.1: the null space or the task may drive a joint toward its limit; the check
-            // holds it off, added before the torque loop so the loop delivers it too.
+            // governs the task torque less its gravity and holds the joint off, added before the
+            // torque loop so the loop delivers it too.
             if let Some(check) = &self.safety[k] {
-                let held = check.step(&input.q_arm, &self.terms.v.fixed_rows::<ARM_DOF>(a).into_owned());
-                for (i, (tau, push)) in torque.iter_mut().zip(held.torque.iter()).enumerate() {
-                    if held.active[i] {
-                        *tau += push;
+                let v_arm = self.terms.v.fixed_rows::<ARM_DOF>(a).into_owned();
+                let nominal = torque - self.terms.gravity.fixed_rows::<ARM_DOF>(a);
+                let held = check.step(&input.q_arm, &v_arm, &nominal);
+                torque += held.torque;
+                // The other joints' task torques drive a governed joint through the arm's
+                // inertia (the base held): its outward acceleration is cut too.
+                let inertia = self.terms.mass.fixed_view::<ARM_DOF, ARM_DOF>(a, a).into_owned();
+                if let Some(factor) = inertia.cholesky() {
+                    let qdd = factor.solve(&(torque - self.terms.nonlinear.fixed_rows::<ARM_DOF>(a)));
+                    torque += inertia * check.acceleration_cut(&input.q_arm, &v_arm, &qdd);
+                }
+                for (i, active) in held.active.iter().enumerate() {
+                    if *active {
                         zone |= 1 << (a - NB + i);
                     }
                 }

@@ -80,6 +80,8 @@ pub mod event_kind {
     pub const MODE: u32 = 1;
     /// Dead clients found and their resources freed.
     pub const CLIENTS: u32 = 2;
+    /// An arm joint's approach to its limit, held off by the safety check (4.4.1).
+    pub const JOINT_LIMIT: u32 = 3;
 }
 
 /// Kinds of [`CommandRequest`].

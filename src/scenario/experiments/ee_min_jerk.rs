@@ -20,7 +20,8 @@ use ballbot_control::taskspace::{ArmMode, WrenchSource};
 pub(crate) fn ee_min_jerk_specs() -> Vec<Spec> {
     vec![
         Spec::real("distance_m", 0.27, 0.0, 0.4, "m", "length of the hand's translation"),
-        Spec::real("turn_deg", 90.0, 0.0, 120.0, "deg", "turn of the hand about the world y axis"),
+        Spec::real("turn_deg", -90.0, -120.0, 120.0, "deg", "turn of the hand about the world y axis"),
+        Spec::real("wrist_flex_rad", 0.0, -1.4, 1.4, "rad", "the right wrist's flexion J6 at the start"),
         Spec::real("move_s", 5.5, 0.5, 30.0, "s", "duration of the minimum-jerk move (thesis: < 6 s)"),
         Spec::real("move_start_s", 2.0, 0.5, 60.0, "s", "start of the move"),
         torque_feedback_spec(0.5),
@@ -42,10 +43,12 @@ struct EeMinJerk {
 }
 
 pub(crate) fn ee_min_jerk(p: &Params, schedule: &Schedule) -> Result<(Setup, Box<dyn Script>), ScenarioError> {
-    // Forearm forward, the right wrist flexed 0.75 rad: the 90 deg turn about y takes the
-    // wrist (limits +-90 deg) through the middle of its range.
+    // Forearm forward, the wrist straight. The 0.24 m rise flexes the shoulder and elbow by
+    // 1.1 rad, so a hand tipped up (-90 deg about y) leaves the wrist (limits +-90 deg) 0.45 rad
+    // to turn; tipped down it would need 2.7 rad of its 3.1 rad range, 0.35 rad past its stop
+    // from the 0.75 rad flexion this scenario once started at.
     let mut q = hands_forward(0.2, 1.4, 0.15);
-    q[first_coordinate(Arm::Right) + 5] = 0.75;
+    q[first_coordinate(Arm::Right) + 5] = p.real("wrist_flex_rad");
     let model = Model::from_urdf_str(Variant::SevenDof.urdf()).map_err(StackError::from)?;
     let right = task_config(&model, Arm::Right, 1, &q, schedule)?;
     let (sim, stack) =

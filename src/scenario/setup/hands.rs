@@ -24,12 +24,14 @@ pub(crate) fn plan_err(e: ballbot_arms::ArmsError) -> ScenarioError {
     ScenarioError::Stack(StackError::Plan { reason: e.to_string() })
 }
 
-/// Joint pose of both arms (left, right) with the elbows bent and the hands in front.
+/// Joint pose of both arms (left, right) with the elbows bent and the hands in front; the
+/// URDF mirrors the right shoulder's abduction axis (`right_j2` about -x), so the same angle
+/// abducts both arms outward.
 pub(crate) fn hands_forward(shoulder_flexion: f64, elbow: f64, abduction: f64) -> Vec<f64> {
     let mut q = vec![0.0; MAX_NV];
-    for (arm, sign) in [(Arm::Left, 1.0), (Arm::Right, -1.0)] {
+    for arm in [Arm::Left, Arm::Right] {
         let a = first_coordinate(arm);
-        for (i, x) in [(0, shoulder_flexion), (1, abduction * sign), (3, elbow)] {
+        for (i, x) in [(0, shoulder_flexion), (1, abduction), (3, elbow)] {
             if let Some(q) = q.get_mut(a + i) {
                 *q = x;
             }

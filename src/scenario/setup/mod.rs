@@ -60,6 +60,7 @@ pub(crate) fn common_specs() -> Vec<Spec> {
             stack.payload_dynamics,
             "weigh the payload with the measured accelerations (false: the static eq. 3.15)",
         ),
+        Spec::flag("safety_check", stack.safety_check, "the arm joints' joint-limit safety check (4.4.1)"),
     ]
 }
 
@@ -87,6 +88,7 @@ pub(crate) fn stack_config(p: &Params, variant: Variant, payload: PayloadSensing
     c.design.yaw_omega = p.real("yaw_omega");
     c.mass_filter_tau = p.real("mass_filter_s");
     c.payload_dynamics = p.flag("payload_dynamics");
+    c.safety_check = p.flag("safety_check");
     c.payload = payload;
     c
 }
