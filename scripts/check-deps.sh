@@ -1,10 +1,15 @@
 #!/usr/bin/env bash
 # The dependency direction of SPEC.md §2: the transport crate and the running controller know
 # no simulator. Fails if `ballbot-sim` is among the normal (non-dev, non-build) dependencies of
-# `ballbot-io` or `ballbot-control`, on any target. Offline and locked: run it after the build,
-# which has fetched every crate Cargo.lock names.
+# `ballbot-io` or `ballbot-control`, on any target. The build fetches only the host's crates;
+# `--target all` reads every platform's, so they are fetched first (locked), then read offline.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+if ! cargo fetch --locked --quiet; then
+    echo "check-deps: cargo fetch --locked failed (above): Cargo.lock is stale or the registry unreachable" >&2
+    exit 2
+fi
 
 forbidden=ballbot-sim
 status=0
@@ -12,7 +17,7 @@ for package in ballbot-io ballbot-control; do
     # One package per line ("name vX.Y.Z (path)").
     if ! tree=$(cargo tree --locked --offline --edges normal --target all --package "$package" --prefix none \
         --format '{p}'); then
-        echo "check-deps: cargo tree of $package failed (above); build first, with a current Cargo.lock" >&2
+        echo "check-deps: cargo tree of $package failed (above)" >&2
         exit 2
     fi
     if grep -q "^$forbidden " <<<"$tree"; then
