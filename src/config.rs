@@ -201,6 +201,23 @@ pub struct StatusConfig {
     pub period_s: f64,
 }
 
+/// Most consecutive lost frames before the stop (frames).
+const MAX_LOST_FRAMES: u32 = 50;
+/// Most ticks of a stuck IMU or a saturated drive before the stop (0.5 s at 500 Hz).
+const MAX_FAULT_TICKS: u32 = 250;
+
+/// Why a link address cannot be used, if it cannot: port 0 (the kernel's choice, which no
+/// board knows) or the unspecified address (a board's frames name one address).
+fn unusable_address(a: &SocketAddr) -> Option<&'static str> {
+    if a.port() == 0 {
+        Some("port 0 is the kernel's choice, not an address a board can use")
+    } else if a.ip().is_unspecified() {
+        Some("the unspecified address (0.0.0.0 or ::) names no one interface")
+    } else {
+        None
+    }
+}
+
 impl Config {
     /// Parse and validate.
     pub fn from_toml(text: &str) -> Result<Config, ConfigError> {
@@ -262,6 +279,9 @@ impl Config {
                     d.id.to_string(),
                     format!("already the id of drivers[{k}] ({})", u.drivers.get(k).map_or("", |e| e.name.as_str())),
                 );
+            }
+            if let Some(reason) = unusable_address(&d.address) {
+                return bad(i, "address", d.address.to_string(), reason.into());
             }
             if d.address == u.bind {
                 return bad(i, "address", d.address.to_string(), "is the daemon's own transport.udp.bind".into());
@@ -338,8 +358,10 @@ impl Config {
             return invalid("realtime.cpus", cpu, "CPU index beyond CPU_SETSIZE");
         }
         let s = &self.supervisor;
-        if s.max_lost_frames == 0 {
-            return invalid("supervisor.max_lost_frames", &s.max_lost_frames, "must be at least 1");
+        // A reaction that can be configured away is no reaction: every fault's detection stays
+        // within a bound a balancing robot survives (a 2 s blackout leans it 10.6 deg).
+        if !(1..=MAX_LOST_FRAMES).contains(&s.max_lost_frames) {
+            return invalid("supervisor.max_lost_frames", &s.max_lost_frames, "must be in [1, 50] frames");
         }
         let angle = |key, v: f64| {
             if v.is_finite() && v > 0.0 && v < 90.0 {
@@ -351,21 +373,25 @@ impl Config {
         angle("supervisor.lean_limit_deg", s.lean_limit_deg)?;
         angle("supervisor.estop_lean_deg", s.estop_lean_deg)?;
         angle("supervisor.imu_lean_range_deg", s.imu_lean_range_deg)?;
-        if s.estop_lean_deg < s.lean_limit_deg {
+        if s.estop_lean_deg <= s.lean_limit_deg {
+            return invalid("supervisor.estop_lean_deg", &s.estop_lean_deg, "must be above supervisor.lean_limit_deg");
+        }
+        // A limit the IMU cannot read is never reached.
+        if s.imu_lean_range_deg <= s.estop_lean_deg {
             return invalid(
                 "supervisor.estop_lean_deg",
                 &s.estop_lean_deg,
-                "must not be below supervisor.lean_limit_deg",
+                "must be below supervisor.imu_lean_range_deg, the most the IMU reads",
             );
         }
         if !(s.imu_rate_range.is_finite() && s.imu_rate_range > 0.0) {
             return invalid("supervisor.imu_rate_range", &s.imu_rate_range, "must be positive (rad/s)");
         }
-        if s.imu_stuck_ticks < 2 {
-            return invalid("supervisor.imu_stuck_ticks", &s.imu_stuck_ticks, "must be at least 2");
+        if !(2..=MAX_FAULT_TICKS).contains(&s.imu_stuck_ticks) {
+            return invalid("supervisor.imu_stuck_ticks", &s.imu_stuck_ticks, "must be in [2, 250] ticks");
         }
-        if s.saturation_ticks == 0 {
-            return invalid("supervisor.saturation_ticks", &s.saturation_ticks, "must be at least 1");
+        if !(1..=MAX_FAULT_TICKS).contains(&s.saturation_ticks) {
+            return invalid("supervisor.saturation_ticks", &s.saturation_ticks, "must be in [1, 250] ticks");
         }
         if s.overrun_streak == 0 {
             return invalid("supervisor.overrun_streak", &s.overrun_streak, "must be at least 1");
@@ -391,6 +417,9 @@ impl Config {
         }
         if !(64..=65_536).contains(&u.receive_buffer_kib) {
             return invalid("transport.udp.receive_buffer_kib", &u.receive_buffer_kib, "must be in [64, 65536] KiB");
+        }
+        if let Some(reason) = unusable_address(&u.bind) {
+            return invalid("transport.udp.bind", &u.bind, reason);
         }
         if self.transport.kind == TransportKind::Udp {
             self.udp_layout()?;
@@ -422,8 +451,9 @@ impl Config {
         if !p.task.is_empty() && self.sim.variant != "7dof" {
             return invalid("plan.task", &p.task, "whole-body tasks need the 7dof robot");
         }
-        if !(self.status.period_s.is_finite() && self.status.period_s >= 0.0) {
-            return invalid("status.period_s", &self.status.period_s, "must be 0 (off) or positive");
+        let period = self.status.period_s;
+        if !(period == 0.0 || (0.1..=3600.0).contains(&period)) {
+            return invalid("status.period_s", &period, "must be 0 (off) or in [0.1, 3600] s");
         }
         Ok(())
     }
@@ -491,6 +521,18 @@ mod tests {
             ("task", "task = \"wb-moon\"", "plan.task"),
             ("start_s", "start_s = -1.0", "plan.start_s"),
             ("mpc_deadline_ms", "mpc_deadline_ms = 0.0", "plan.mpc_deadline_ms"),
+            // Safety values that would switch a reaction off or put it out of the IMU's reach.
+            ("max_lost_frames", "max_lost_frames = 4294967295", "supervisor.max_lost_frames"),
+            ("max_lost_frames", "max_lost_frames = 51", "supervisor.max_lost_frames"),
+            ("imu_stuck_ticks", "imu_stuck_ticks = 4294967295", "supervisor.imu_stuck_ticks"),
+            ("saturation_ticks", "saturation_ticks = 251", "supervisor.saturation_ticks"),
+            ("estop_lean_deg", "estop_lean_deg = 8.0", "supervisor.estop_lean_deg"),
+            ("estop_lean_deg", "estop_lean_deg = 30.0", "supervisor.estop_lean_deg"),
+            ("lean_limit_deg", "lean_limit_deg = 45.0", "supervisor.estop_lean_deg"),
+            ("period_s", "period_s = 1e-300", "status.period_s"),
+            ("period_s", "period_s = -1.0", "status.period_s"),
+            ("bind", "bind = \"0.0.0.0:47000\"", "transport.udp.bind"),
+            ("bind", "bind = \"127.0.0.1:0\"", "transport.udp.bind"),
         ];
         for (line, replacement, key) in cases {
             let text = with(line, replacement);
@@ -573,6 +615,7 @@ mod tests {
             (board("right", 16, 47102, "[\"right_arm\"]"), 2, "id", "0..=15"),
             (board("right", 2, 47101, "[\"right_arm\"]"), 2, "address", "already the address of drivers[1]"),
             (board("right", 2, 47000, "[\"right_arm\"]"), 2, "address", "transport.udp.bind"),
+            (board("right", 2, 0, "[\"right_arm\"]"), 2, "address", "port 0"),
             (board("left", 2, 47102, "[\"right_arm\"]"), 2, "name", "already names drivers[1]"),
         ];
         for (extra, index, key, reason) in cases {

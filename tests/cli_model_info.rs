@@ -133,6 +133,17 @@ fn broken_urdfs_exit_2_with_the_model_error() {
         ),
         ("ghost.urdf", &FALLBACK.replace("<child link=\"b\"/>", "<child link=\"ghost\"/>"), "`ghost`"),
         ("mass.urdf", &FALLBACK.replace("<mass value=\"2\"/>", "<mass value=\"-2\"/>"), "link `a` has a negative mass"),
+        // 30 000 levels deep: it aborted the CLI with a stack overflow (exit 134).
+        (
+            "deep.urdf",
+            &format!(
+                "<robot name=\"r\"><link name=\"a\">{}{}</link></robot>",
+                "<x>".repeat(30_000),
+                "</x>".repeat(30_000)
+            ),
+            "deeper than 64 levels",
+        ),
+        ("large.urdf", &format!("<robot name=\"r\">{}</robot>", " ".repeat(9 << 20)), "more than the 8388608 read"),
     ];
     for (file, text, message) in cases {
         let path = dir.join(file);

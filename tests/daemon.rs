@@ -806,7 +806,11 @@ fn commands_over_iceoryx2_are_answered_with_accepted_or_a_reason() {
         std::thread::sleep(Duration::from_millis(1));
     };
     assert_eq!(s.mode, 2);
-    assert!(d.wait_exit(Duration::from_secs(20)).success());
+    // Any client may e-stop; a run that ends in e-stop says so in its exit code.
+    assert_eq!(ask(5, command_kind::ESTOP, [0.0; 2]), (5, 1, String::new()));
+    let status = d.wait_exit(Duration::from_secs(20));
+    assert_eq!(status.code(), Some(i32::from(ballbot::daemon::run::exit_code::ESTOP)), "{}", d.seen.join("\n"));
+    assert!(d.seen.iter().any(|l| l.contains("the run ended in e-stop")), "{}", d.seen.join("\n"));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -13,6 +13,13 @@ use ballbot_sim::SimTransport;
 
 const PERIOD: f64 = 0.002;
 
+/// The orientation `q` (x, y, z, w) turned `angle` about the world z axis.
+fn turned(q: [f64; 4], angle: f64) -> [f64; 4] {
+    let from = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]));
+    let r = (nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), angle) * from).into_inner();
+    [r.i, r.j, r.k, r.w]
+}
+
 fn ee(position: [f64; 3], orientation: [f64; 4], duration: f64) -> TickInputs {
     TickInputs { ee: Some(EeTarget { hand: Arm::Right, position, orientation, duration }), ..TickInputs::default() }
 }
@@ -68,6 +75,9 @@ fn ee_targets_are_validated_reached_and_re_planned_without_a_jump() {
         (ee([hand[0], hand[1], hand[2]], q, 0.0), CommandError::BadDuration),
         (ee([hand[0], hand[1], hand[2]], q, 31.0), CommandError::BadDuration),
         (ee(far, q, 2.0), CommandError::OutOfReach { hand: "right" }),
+        // 0.18 m in a microsecond (it would command 86 N m); a 1 rad turn in 0.3 s (6 rad/s).
+        (ee([hand[0] + 0.15, hand[1], hand[2] + 0.10], q, 1e-6), CommandError::EeTooFast { hand: "right" }),
+        (ee([hand[0], hand[1], hand[2]], turned(q, 1.0), 0.3), CommandError::EeTooFast { hand: "right" }),
     ];
     for (inputs, expected) in &cases {
         let r = tick(inputs);

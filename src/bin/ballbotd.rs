@@ -12,14 +12,20 @@ use ballbot::daemon::bridge::Bridge;
 use ballbot::daemon::core::Core;
 use ballbot::daemon::notify::Notifier;
 use ballbot::daemon::rt::{apply_realtime, MonotonicClock};
-use ballbot::daemon::run::{run, DaemonError, LoopOptions};
+use ballbot::daemon::run::{exit_code, run, DaemonError, LoopOptions};
 use ballbot::daemon::{log, sim_core};
 use ballbot_io::{Transport, UdpTransport};
 use clap::Parser;
 
 /// The CMU ballbot controller daemon.
 #[derive(Debug, Parser)]
-#[command(name = "ballbotd", version, about)]
+#[command(
+    name = "ballbotd",
+    version,
+    about,
+    after_help = "Exit codes: 0 stopped with the legs down; 1 could not start or run; 4 ended in e-stop; \
+                  5 ended without the legs read down."
+)]
 struct Args {
     /// TOML config (default: the embedded deploy/ballbotd.toml).
     #[arg(long)]
@@ -41,10 +47,10 @@ const DRIVER_WAIT: Duration = Duration::from_secs(10);
 fn main() -> ExitCode {
     let args = Args::parse();
     match daemon(&args) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => ExitCode::from(code),
         Err(e) => {
             eprintln!("ballbotd: {e}");
-            ExitCode::from(1)
+            ExitCode::from(exit_code::FAILED)
         }
     }
 }
@@ -66,7 +72,8 @@ fn report_plan<T: Transport>(core: &mut Core<T>) {
     eprintln!("ballbotd: whole-body task {phase:?}: {plan}; {} MPC steps, {} on time, {} late, {} failed, {} plans used; {times}", c.requested, c.on_time, c.late, c.failed, c.used);
 }
 
-fn daemon(args: &Args) -> Result<(), DaemonError> {
+/// Runs the daemon; the exit code of how the run ended ([`exit_code`]).
+fn daemon(args: &Args) -> Result<u8, DaemonError> {
     let text = match &args.config {
         Some(p) => std::fs::read_to_string(p)
             .map_err(|e| DaemonError::Setup(format!("cannot read config {}: {e}", p.display())))?,
@@ -227,5 +234,11 @@ fn daemon(args: &Args) -> Result<(), DaemonError> {
         },
         boards
     );
-    Ok(())
+    let code = summary.exit_code();
+    match code {
+        exit_code::ESTOP => eprintln!("ballbotd: the run ended in e-stop (exit {code})"),
+        exit_code::LEGS_NOT_DOWN => eprintln!("ballbotd: the run ended without the legs read down (exit {code})"),
+        _ => {}
+    }
+    Ok(code)
 }

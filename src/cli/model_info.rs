@@ -78,10 +78,7 @@ pub struct ModelInfo {
 impl ModelInfo {
     /// Load and describe a URDF file.
     pub fn from_file(path: impl AsRef<Path>) -> Result<ModelInfo, ModelError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ModelError::Io { path: path.display().to_string(), reason: e.to_string() })?;
-        ModelInfo::from_urdf_str(&text)
+        ModelInfo::from_urdf_str(&ballbot_model::read_urdf(path)?)
     }
 
     /// Load and describe URDF text.

@@ -58,6 +58,31 @@ pub struct Summary {
     pub drivers: Option<DriverLinks>,
 }
 
+/// `ballbotd`'s exit codes: systemd and operators read from the code alone how a run ended.
+pub mod exit_code {
+    /// Stopped as asked (duration or SIGTERM), or safely after a fault, with the legs down.
+    pub const STOPPED: u8 = 0;
+    /// The daemon could not start or run: a bad config, a transport or log failure.
+    pub const FAILED: u8 = 1;
+    /// The run ended in e-stop: every torque cut.
+    pub const ESTOP: u8 = 4;
+    /// The run ended without the legs read down: the robot may still stand on its ball.
+    pub const LEGS_NOT_DOWN: u8 = 5;
+}
+
+impl Summary {
+    /// The exit code of the run this summarises ([`exit_code`]).
+    pub fn exit_code(&self) -> u8 {
+        if self.mode == Mode::EStop {
+            exit_code::ESTOP
+        } else if !self.at_rest {
+            exit_code::LEGS_NOT_DOWN
+        } else {
+            exit_code::STOPPED
+        }
+    }
+}
+
 /// Time the loop waits for the legs after a stop before it gives up waiting (s).
 const STOP_GRACE_S: f64 = 5.0;
 
@@ -219,7 +244,24 @@ mod tests {
         // 1000 ticks, the stop at tick 1000, 500 ticks (1 s) holding station, the legs commanded
         // at tick 1500 and read down at tick 1501.
         assert_eq!((s.ticks, s.mode, s.at_rest), (1502, Mode::SafeStop, true));
+        assert_eq!(s.exit_code(), exit_code::STOPPED);
         assert_eq!((s.jitter.overruns, s.jitter.max_us), (0, 0.0), "simulated time is never late");
         assert_eq!(s, go(), "deterministic");
+    }
+
+    #[test]
+    fn a_run_that_ends_in_e_stop_or_without_the_legs_down_exits_non_zero() {
+        let config = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
+        let mut core = sim_core(&config).unwrap_or_else(|e| panic!("{e}"));
+        let stop = AtomicBool::new(false);
+        let opts =
+            LoopOptions { duration: Some(0.1), pace: true, stop: &stop, notifier: None, status: None, services: None };
+        let s = run(&mut core, &config, &mut SimClock::default(), None, opts).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(s.exit_code(), exit_code::STOPPED, "{s:?}");
+        let up = Summary { mode: Mode::SafeStop, at_rest: false, ..s.clone() };
+        assert_eq!(up.exit_code(), exit_code::LEGS_NOT_DOWN);
+        for at_rest in [true, false] {
+            assert_eq!(Summary { mode: Mode::EStop, at_rest, ..s.clone() }.exit_code(), exit_code::ESTOP);
+        }
     }
 }

@@ -10,6 +10,10 @@ pub enum ModelError {
     Io { path: String, reason: String },
     #[error("malformed URDF XML: {reason}")]
     Xml { reason: String },
+    #[error("the URDF is {bytes} bytes, more than the {limit} read")]
+    UrdfTooLarge { bytes: u64, limit: usize },
+    #[error("the URDF nests its elements deeper than {limit} levels")]
+    UrdfTooDeep { limit: usize },
     #[error("URDF has no <robot> root element (found <{found}>)")]
     NotARobot { found: String },
     #[error("{element} is missing the attribute `{attribute}`")]

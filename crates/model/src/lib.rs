@@ -22,3 +22,4 @@ pub use data::Data;
 pub use error::ModelError;
 pub use model::{AxisKind, Frame, FrameId, FrameKind, Joint, JointKind, Model, PointMass};
 pub use spatial::{Force, Inertia, InertiaAtOrigin, Motion, Se3};
+pub use urdf::{read_urdf, MAX_URDF_BYTES, MAX_URDF_DEPTH};

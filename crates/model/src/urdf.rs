@@ -13,21 +13,85 @@ use crate::spatial::{rpy, Inertia, Motion, Se3};
 const KNOWN_JOINT_TYPES: [&str; 7] =
     ["revolute", "continuous", "prismatic", "fixed", "floating", "planar", "spherical"];
 
+/// The largest URDF read (bytes): the shipped robots' are 30 KB, and meshes live in files.
+pub const MAX_URDF_BYTES: usize = 8 << 20;
+/// The deepest element nesting read: a URDF's is 5 (robot, link, visual, geometry, mesh); the
+/// parsers recurse once per level, and 30 000 levels overflow the stack.
+pub const MAX_URDF_DEPTH: usize = 64;
+
+/// The text of a URDF file, refused before reading when it is larger than [`MAX_URDF_BYTES`].
+pub fn read_urdf(path: impl AsRef<std::path::Path>) -> Result<String, ModelError> {
+    let path = path.as_ref();
+    let io = |e: std::io::Error| ModelError::Io { path: path.display().to_string(), reason: e.to_string() };
+    let bytes = std::fs::metadata(path).map_err(io)?.len();
+    if bytes > MAX_URDF_BYTES as u64 {
+        return Err(ModelError::UrdfTooLarge { bytes, limit: MAX_URDF_BYTES });
+    }
+    std::fs::read_to_string(path).map_err(io)
+}
+
 impl Model {
     /// Load a model from a URDF file.
     pub fn from_urdf_file(path: impl AsRef<std::path::Path>) -> Result<Model, ModelError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ModelError::Io { path: path.display().to_string(), reason: e.to_string() })?;
-        Model::from_urdf_str(&text)
+        Model::from_urdf_str(&read_urdf(path)?)
     }
 
     /// Load a model from URDF text.
     pub fn from_urdf_str(text: &str) -> Result<Model, ModelError> {
+        check_size_and_depth(text)?;
         let limits = check_structure(text)?;
         let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::Xml { reason: e.to_string() })?;
         build(&robot, &limits)
     }
+}
+
+/// Size and nesting depth, from the bytes alone and without recursion, before either parser
+/// (both recurse once per level): comments, CDATA, processing instructions and quoted attribute
+/// values are skipped whole, so no markup hidden in them can hide a level.
+fn check_size_and_depth(text: &str) -> Result<(), ModelError> {
+    if text.len() > MAX_URDF_BYTES {
+        return Err(ModelError::UrdfTooLarge { bytes: text.len() as u64, limit: MAX_URDF_BYTES });
+    }
+    let b = text.as_bytes();
+    let find = |from: usize, pat: &[u8]| {
+        b.get(from..).and_then(|rest| rest.windows(pat.len()).position(|w| w == pat)).map(|k| from + k + pat.len())
+    };
+    let (mut depth, mut i) = (0usize, 0usize);
+    while let Some(start) = find(i, b"<").map(|k| k - 1) {
+        let rest = b.get(start..).unwrap_or(&[]);
+        let skip = [(&b"<!--"[..], &b"-->"[..]), (b"<![CDATA[", b"]]>"), (b"<?", b"?>")];
+        if let Some((_, close)) = skip.iter().find(|(open, _)| rest.starts_with(open)) {
+            i = find(start, close).unwrap_or(b.len());
+            continue;
+        }
+        // The tag's end: the first `>` outside quotes.
+        let mut quote = None;
+        let mut end = b.len();
+        for (k, &c) in rest.iter().enumerate().skip(1) {
+            match (quote, c) {
+                (None, b'"' | b'\'') => quote = Some(c),
+                (Some(q), _) if c == q => quote = None,
+                (None, b'>') => {
+                    end = start + k;
+                    break;
+                }
+                _ => {}
+            }
+        }
+        match rest.get(1) {
+            Some(b'/') => depth = depth.saturating_sub(1),
+            Some(b'!') => {}
+            _ if end > 0 && b.get(end - 1) == Some(&b'/') => {}
+            _ => {
+                depth += 1;
+                if depth > MAX_URDF_DEPTH {
+                    return Err(ModelError::UrdfTooDeep { limit: MAX_URDF_DEPTH });
+                }
+            }
+        }
+        i = end + 1;
+    }
+    Ok(())
 }
 
 /// Structural pass over the raw XML; returns, per joint name, whether it has a `<limit>`.
@@ -403,4 +467,48 @@ fn finish(name: String, root_link: String, tree: TreeBuilder) -> Result<Model, M
         gravity: Vector3::new(0.0, 0.0, -9.81),
         total_mass,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn nested(open: &str, close: &str, n: usize) -> String {
+        format!("<robot name=\"r\">{}{}</robot>", open.repeat(n), close.repeat(n))
+    }
+
+    #[test]
+    fn the_shipped_robots_are_within_the_bounds() {
+        for v in [crate::ballbot::Variant::SevenDof, crate::ballbot::Variant::TwoDof] {
+            assert_eq!(check_size_and_depth(v.urdf()), Ok(()));
+        }
+    }
+
+    #[test]
+    fn a_deep_urdf_is_refused_before_any_parser_recurses() {
+        // 30 000 levels overflowed the CLI's stack (exit 134).
+        let deep = nested("<x>", "</x>", 30_000);
+        assert_eq!(Model::from_urdf_str(&deep).err(), Some(ModelError::UrdfTooDeep { limit: MAX_URDF_DEPTH }));
+        // The robot element is a level: MAX_URDF_DEPTH - 1 inside it pass, one more does not.
+        assert_eq!(check_size_and_depth(&nested("<x>", "</x>", MAX_URDF_DEPTH - 1)), Ok(()));
+        assert!(check_size_and_depth(&nested("<x>", "</x>", MAX_URDF_DEPTH)).is_err());
+        // Self-closing elements, comments and declarations are no level.
+        let flat =
+            format!("<?xml version=\"1.0\"?><!-- <a> --><robot name=\"r\">{}</robot>", "<x a=\"1\"/>".repeat(1000));
+        assert_eq!(check_size_and_depth(&flat), Ok(()));
+    }
+
+    #[test]
+    fn closing_tags_hidden_in_comments_cdata_or_attributes_hide_no_level() {
+        for open in ["<x><!-- </x> -->", "<x><![CDATA[</x>]]>", "<x a=\"></x>\">", "<x a='/>'>"] {
+            let text = nested(open, "</x>", 2 * MAX_URDF_DEPTH);
+            assert_eq!(check_size_and_depth(&text), Err(ModelError::UrdfTooDeep { limit: MAX_URDF_DEPTH }), "{open}");
+        }
+    }
+
+    #[test]
+    fn a_large_urdf_is_refused() {
+        let big = format!("<robot name=\"r\">{}</robot>", " ".repeat(MAX_URDF_BYTES));
+        assert!(matches!(Model::from_urdf_str(&big), Err(ModelError::UrdfTooLarge { .. })));
+    }
 }

@@ -10,6 +10,8 @@ pub enum PlanError {
     HorizonZero,
     #[error("the MPC horizon is {n} knots; at most {max}")]
     HorizonTooLong { n: usize, max: usize },
+    #[error("the plan's horizon is {n} knots; at most {max} (a solve's time and memory grow with it)")]
+    PlanHorizonTooLong { n: usize, max: usize },
     #[error("time step dt = {dt} must be finite and positive")]
     InvalidTimeStep { dt: f64 },
     #[error("`{field}` is not a finite number")]

@@ -23,4 +23,4 @@ pub use error::PlanError;
 pub use follow::{along, virtual_lean};
 pub use mpc::{Mpc, MpcConfig, MpcStep};
 pub use planner::{model_with_payloads, KnotState, Plan, Planner};
-pub use task::{EeTarget, Limits, Targets, Task, Weights};
+pub use task::{EeTarget, Limits, Targets, Task, Weights, MAX_PLAN_HORIZON};

@@ -120,6 +120,17 @@ impl Default for Limits {
     }
 }
 
+/// The longest plan (knots): the experiments of 6.4 plan 40, and 1000 knots ran past 60 s.
+pub const MAX_PLAN_HORIZON: usize = 250;
+
+/// Exactly two payloads, left then right: a third is an error, not ignored.
+fn two_payloads<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
+    let v = <Vec<f64> as serde::Deserialize>::deserialize(d)?;
+    <[f64; 2]>::try_from(v.as_slice()).map_err(|_| {
+        serde::de::Error::custom(format!("payload_kg has {} entries; it takes two, left then right", v.len()))
+    })
+}
+
 /// A planning task.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -135,7 +146,7 @@ pub struct Task {
     #[serde(default)]
     pub limits: Limits,
     /// Point payload in each hand (kg), left then right.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "two_payloads")]
     pub payload_kg: [f64; 2],
     /// Initial configuration and velocity (6.21); zeros if absent.
     #[serde(default)]
@@ -231,6 +242,9 @@ impl Task {
     pub fn validate(&self, model: &Model) -> Result<(), PlanError> {
         if self.horizon == 0 {
             return Err(PlanError::HorizonZero);
+        }
+        if self.horizon > MAX_PLAN_HORIZON {
+            return Err(PlanError::PlanHorizonTooLong { n: self.horizon, max: MAX_PLAN_HORIZON });
         }
         for (field, v) in self.numbers() {
             if !v.is_finite() {

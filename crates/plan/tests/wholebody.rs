@@ -128,6 +128,14 @@ fn bad_tasks_are_typed_errors_before_any_solve() {
     let m = model();
     let err = |t: &Task| Planner::new(&m, t).err().unwrap();
     assert_eq!(err(&reach_task(0)), PlanError::HorizonZero);
+    // A horizon of 10^8 aborted on a 51 GB allocation; 1000 knots ran past 60 s.
+    let max = ballbot_plan::MAX_PLAN_HORIZON;
+    assert_eq!(err(&reach_task(100_000_000)), PlanError::PlanHorizonTooLong { n: 100_000_000, max });
+    assert_eq!(err(&reach_task(max + 1)), PlanError::PlanHorizonTooLong { n: max + 1, max });
+    // Three payloads for two hands: refused when read, not truncated.
+    let three = Task::from_toml("horizon = 10\ndt = 0.1\npayload_kg = [5.0, 5.0, 5.0]\n").err().map(|e| e.to_string());
+    assert!(three.as_deref().is_some_and(|e| e.contains("payload_kg has 3 entries")), "{three:?}");
+    assert!(Task::from_toml("horizon = 10\ndt = 0.1\npayload_kg = [5.0, 2.0]\n").is_ok());
     let mut t = reach_task(10);
     t.targets.ee[1] = Some(EeTarget { position: [f64::NAN, 0.0, 1.0], orientation_rpy: Some([0.0; 3]) });
     assert!(matches!(err(&t), PlanError::NonFinite { field } if field.contains("position[0]")));
