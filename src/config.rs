@@ -206,6 +206,14 @@ const MAX_LOST_FRAMES: u32 = 50;
 /// Most ticks of a stuck IMU or a saturated drive before the stop (0.5 s at 500 Hz).
 const MAX_FAULT_TICKS: u32 = 250;
 
+/// A number as its shortest readable text: Rust prints 1e308 with all its 309 digits.
+fn compact(text: String) -> String {
+    match text.parse::<f64>() {
+        Ok(x) if text.len() > 16 => format!("{x:e}"),
+        _ => text,
+    }
+}
+
 /// Why a link address cannot be used, if it cannot: port 0 (the kernel's choice, which no
 /// board knows) or the unspecified address (a board's frames name one address).
 fn unusable_address(a: &SocketAddr) -> Option<&'static str> {
@@ -337,7 +345,7 @@ impl Config {
 
     fn validate(&self) -> Result<(), ConfigError> {
         let invalid = |key: &'static str, value: &dyn std::fmt::Display, reason: &'static str| {
-            Err(ConfigError::Invalid { key, value: value.to_string(), reason })
+            Err(ConfigError::Invalid { key, value: compact(value.to_string()), reason })
         };
         let c = &self.control;
         if !(c.rate_hz.is_finite() && (10.0..=10_000.0).contains(&c.rate_hz)) {
@@ -501,6 +509,16 @@ mod tests {
     fn a_wrong_type_names_the_key() {
         let e = Config::from_toml(&with("rate_hz", "rate_hz = \"fast\"")).unwrap_err().to_string();
         assert!(e.contains("rate_hz"), "{e}");
+    }
+
+    #[test]
+    fn a_huge_value_is_shown_in_exponent_form() {
+        match Config::from_toml(&with("rate_hz", "rate_hz = 1e308")) {
+            Err(e @ ConfigError::Invalid { .. }) => {
+                assert!(e.to_string().contains("= 1e308:"), "{e}");
+            }
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]

@@ -85,6 +85,10 @@ pub enum Fault {
     /// `max_lost_frames` consecutive frames of one arm-joint board lost: the base still
     /// reports, so the safe stop holds station before the legs go down.
     JointDriverSilence = 16,
+    /// A reading that changed faster than its body can since the last accepted frame (a lean
+    /// beyond the IMU's rate range, an arm joint beyond the fastest joint's speed): the frame is
+    /// not acted on (counts as lost).
+    ImplausibleFrame = 17,
 }
 
 impl Fault {
@@ -107,6 +111,7 @@ impl Fault {
             Fault::MpcDeadline => "mpc-deadline",
             Fault::MpcFailed => "mpc-failed",
             Fault::JointDriverSilence => "joint-driver-silence",
+            Fault::ImplausibleFrame => "implausible-frame",
         }
     }
 }
@@ -191,6 +196,8 @@ pub struct FaultCounts {
     /// longer than the buffer holds).
     pub overflow: u64,
     pub imu_invalid: u64,
+    /// Frames whose readings changed faster than the robot can move ([`Fault::ImplausibleFrame`]).
+    pub implausible: u64,
     pub saturated_ticks: u64,
     pub overruns: u64,
     pub bad_commands: u64,
@@ -228,9 +235,19 @@ pub struct Supervisor {
     next: u64,
     /// Arm joints in their soft-limit zone at the last [`Supervisor::note_joint_limits`].
     limit_zone: u32,
+    /// The last frame acted on and the ticks since: what the next reading is judged against.
+    last_accepted: Option<(SensorFrame, u64)>,
     /// Per arm joint, the tick it was last in its zone.
     limit_seen: [Option<u64>; MAX_ARM],
 }
+
+/// What a lean reading may differ from the last accepted one beyond the IMU's rate range over
+/// the time between them (rad): its noise and quantisation (Table A.1), several times over.
+const LEAN_NOISE: f64 = 0.005;
+/// The fastest an arm joint turns (rad/s): above Table 4.3's fastest, the wrists' 8.9 rad/s.
+const MAX_ARM_JOINT_RATE: f64 = 12.0;
+/// What an arm encoder reading may differ beyond that (rad): its noise, several times over.
+const ENCODER_NOISE: f64 = 0.005;
 
 /// A joint that re-enters its soft-limit zone within this time of leaving it (s) continues the
 /// same approach: held off its limit it crosses in and out many times a second, and with its
@@ -266,6 +283,7 @@ impl Supervisor {
             next: 0,
             limit_zone: 0,
             limit_seen: [None; MAX_ARM],
+            last_accepted: None,
         }
     }
 
@@ -487,6 +505,23 @@ impl Supervisor {
             self.fault(Fault::ImuOutOfRange, 1);
             return false;
         }
+        // While it balances; on its legs the robot stands whatever a board reads, and a board's
+        // first frames after its boot are the anchor.
+        let balancing = self.upright() || (self.mode == Mode::SafeStop && !self.legs_phase);
+        if let Some((last, tick)) = self.last_accepted.filter(|_| balancing) {
+            let dt = self.tick.saturating_sub(tick).max(1) as f64 * self.period;
+            let lean_step = self.config.imu_rate_range * dt + LEAN_NOISE;
+            let joint_step = MAX_ARM_JOINT_RATE * dt + ENCODER_NOISE;
+            let lean_jumped = frame.lean.iter().zip(&last.lean).any(|(a, b)| (a - b).abs() > lean_step);
+            let joint_jumped =
+                frame.arm_position.iter().zip(&last.arm_position).any(|(a, b)| (a - b).abs() > joint_step);
+            if lean_jumped || joint_jumped {
+                self.counts.implausible += 1;
+                self.fault(Fault::ImplausibleFrame, 1);
+                return false;
+            }
+        }
+        self.last_accepted = Some((*frame, self.tick));
         let bits = imu.map(f64::to_bits);
         self.stuck_run = if self.last_imu == Some(bits) { self.stuck_run.saturating_add(1) } else { 0 };
         self.last_imu = Some(bits);

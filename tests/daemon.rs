@@ -307,7 +307,10 @@ fn a_bad_config_names_the_key_and_fails() {
         .output()
         .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(out.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("max_lost_frame"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("max_lost_frame"), "{err}");
+    // Said once: the prefix `config:` printed twice was a finding of issue 16.
+    assert!(err.contains("ballbotd: config: ") && !err.contains("config: config"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

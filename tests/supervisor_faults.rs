@@ -23,6 +23,10 @@ enum Injection {
     ImuOutOfRange,
     /// The IMU repeats its last reading.
     ImuStuck,
+    /// One forged frame that reads 20 deg of lean (issue 16, observation 2).
+    ForgedLean,
+    /// One frame in which the left elbow's encoder jumps 1 rad.
+    JointSpike,
     /// The link rejects this many forged, replayed and corrupt frames every tick.
     Rejected(u64),
     /// A push on the body: wrench ([force; torque]) for a duration (s), once.
@@ -83,6 +87,8 @@ impl Transport for Faulty {
             }
             Injection::ImuNan => f.lean[0] = f64::NAN,
             Injection::ImuOutOfRange => f.rate[1] = 50.0,
+            Injection::ForgedLean => f.lean[0] = 20f64.to_radians(),
+            Injection::JointSpike => f.arm_position[3] += 1.0,
             Injection::ImuStuck => {
                 let frozen = *self.frozen.get_or_insert(f);
                 f.lean = frozen.lean;
@@ -304,6 +310,24 @@ fn an_out_of_range_imu_reading_is_not_acted_on() {
         .unwrap_or_else(|| panic!("no safe stop"));
     assert_eq!(k - INJECT, 19);
     row("IMU out of range (rate 50 rad/s)", "frame not acted on; persistent: safe stop, legs", k - INJECT + 1);
+}
+
+#[test]
+fn one_forged_20_deg_lean_or_one_joint_spike_is_not_believed_and_stops_nothing() {
+    // Observation 2 of issue 16: one forged frame reading 20 deg took the balancing robot to
+    // e-stop. A lean cannot change faster than the IMU's rate range, nor a joint faster than
+    // the fastest joint turns.
+    for injection in [Injection::ForgedLean, Injection::JointSpike] {
+        let mut c = core(injection, (INJECT, INJECT + 1));
+        let r = run(&mut c, INJECT + 500, no_inputs);
+        let at = r.iter().find(|x| x.tick == INJECT).unwrap_or_else(|| panic!("no tick {INJECT}"));
+        assert!(!at.fresh && at.has_fault(Fault::ImplausibleFrame), "{injection:?}: the frame was acted on");
+        assert!(r.iter().all(|x| x.tick < INJECT || x.mode == Mode::Balancing), "{injection:?}: the mode changed");
+        assert_eq!(c.supervisor().counts().implausible, 1, "{injection:?}");
+        let after: Vec<Record> = r.into_iter().filter(|x| x.tick != INJECT).collect();
+        assert!(max_tilt_deg(&after) < 2.0, "{injection:?}: {} deg", max_tilt_deg(&after));
+    }
+    row("one forged 20 deg lean, or a 1 rad joint spike", "frame not acted on; balancing goes on", 1);
 }
 
 #[test]

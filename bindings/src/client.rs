@@ -30,6 +30,8 @@ pub struct PyClient {
     events: Subscriber<ipc::Service, EventMsg, ()>,
     command: RrClient<ipc::Service, CommandRequest, (), CommandReply, ()>,
     next_id: u64,
+    /// The newest state received, kept for the calls that find nothing new.
+    last_state: Option<StateMsg>,
 }
 
 fn connection(e: impl std::fmt::Display) -> PyErr {
@@ -61,7 +63,7 @@ impl PyClient {
             .client_builder()
             .create()
             .map_err(|e| connection(format!("{prefix}/command: {e:?}")))?;
-        Ok(PyClient { node, state, events, command, next_id: 0 })
+        Ok(PyClient { node, state, events, command, next_id: 0, last_state: None })
     }
 
     /// The newest state as a dict (``tick``, ``t``, ``mode``, ``ball``, ``ball_ref``,
@@ -69,13 +71,12 @@ impl PyClient {
     /// ``yaw_torque``, ``arm_command``, ``payload_kg``, ``late_ns``, ``compute_ns``, ``lost``,
     /// ``rejected``, and per motor-driver board in config order ``driver_lost`` and
     /// ``driver_rejected``, lists, empty on the simulator; arrays as numpy float64), or
-    /// ``None`` when nothing arrived yet.
-    fn state<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
-        let mut newest = None;
+    /// ``None`` when nothing arrived yet; a call that finds nothing newer returns the last.
+    fn state<'py>(&mut self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
         while let Some(s) = self.state.receive().map_err(|e| connection(format!("{e:?}")))? {
-            newest = Some(*s);
+            self.last_state = Some(*s);
         }
-        let Some(s) = newest else { return Ok(None) };
+        let Some(s) = self.last_state else { return Ok(None) };
         let d = PyDict::new(py);
         let n = (s.n_arm as usize).min(14);
         let arr = |v: &[f64]| PyArray1::from_slice(py, v);

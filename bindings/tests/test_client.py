@@ -81,6 +81,9 @@ def test_a_client_reads_state_commands_and_a_killed_client_changes_nothing(tmp_p
         s = _wait_state(client, lambda s: s["mode"] == "balancing")
         assert s["arm_position"].shape == (14,) and s["ball"].dtype.name == "float64"
         assert s["ball_error"] < 0.05
+        # Back to back, the second call finds nothing newer: it returns the last state, not None.
+        first, second = client.state(), client.state()
+        assert first is not None and second is not None and second["tick"] >= first["tick"]
 
         # A target is accepted and becomes the reference; bad ones come back with a reason.
         assert client.send(ball=(0.1, 0.0)) == (True, "")

@@ -18,6 +18,7 @@ use std::sync::Arc;
 use ballbot::config::{Config, DEFAULT_TOML};
 use ballbot::daemon::core::variant;
 use ballbot::daemon::rt::{Clock, MonotonicClock};
+use ballbot_io::sequence::{SequenceWindow, Verdict};
 use ballbot_io::udp::{encode_sensors, open, ChannelSet, DriverSpec, Kind, MAX_DATAGRAM};
 use ballbot_io::{ActuatorCommand, LegCommand, Transport, TransportError};
 use ballbot_sim::SimTransport;
@@ -103,8 +104,9 @@ struct Board {
     name: String,
     spec: DriverSpec,
     socket: UdpSocket,
-    /// Sequence numbers: the last command taken, the last frame sent.
-    last_command: u64,
+    /// The daemon's commands' sequence window (one forged number blinds no board) and the
+    /// last frame sent.
+    commands: SequenceWindow,
     seq: u64,
     missed: u64,
     blackout: bool,
@@ -143,7 +145,7 @@ fn drive(args: &Args) -> Result<(), String> {
             name: (*name).to_owned(),
             spec: *spec,
             socket,
-            last_command: 0,
+            commands: SequenceWindow::default(),
             seq: 0,
             missed: 0,
             blackout,
@@ -207,10 +209,9 @@ fn drive(args: &Args) -> Result<(), String> {
                             && !dark
                             && f.header.driver == b.spec.id
                             && f.header.channels == b.spec.channels
-                            && f.header.seq > b.last_command =>
+                            && b.commands.judge(f.header.seq) != Verdict::OutOfWindow =>
                     {
                         f.command_into(&mut command);
-                        b.last_command = f.header.seq;
                         fresh = true;
                     }
                     _ => c.refused += 1,

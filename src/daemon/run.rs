@@ -22,7 +22,7 @@ pub enum DaemonError {
     Core(#[from] CoreError),
     #[error(transparent)]
     Log(#[from] LogError),
-    #[error("config: {0}")]
+    #[error(transparent)]
     Config(#[from] crate::config::ConfigError),
     #[error("{0}")]
     Setup(String),

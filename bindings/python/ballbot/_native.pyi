@@ -458,7 +458,8 @@ class Client:
         ``lean``, ``arm_position``, ``hand_pose`` (left, right: x, y, z, qx, qy, qz, qw),
         ``task_mode`` (left, right), ... as float64 arrays; ``lost``, ``rejected`` and, per
         motor-driver board in config order, ``driver_lost`` and ``driver_rejected`` lists,
-        empty on the simulator), or None before the first."""
+        empty on the simulator), or None before the first; a call that finds nothing newer
+        returns the last again."""
     def send(
         self,
         ball: Optional[tuple[float, float]] = None,

@@ -5,6 +5,7 @@
 mod frames;
 mod mcap_log;
 mod messages;
+pub mod sequence;
 pub mod services;
 pub mod udp;
 
@@ -75,7 +76,9 @@ pub struct LinkStats {
     pub lost: u64,
     /// Frames rejected: bad length, version, channel mask or CRC.
     pub corrupt: u64,
-    /// Frames rejected: sequence number not newer than the board's last accepted one.
+    /// Frames rejected for their sequence number, outside the acceptance window
+    /// ([`sequence`]): not newer than the board's last accepted one (a replay), or too far
+    /// ahead of it (a jump).
     pub replayed: u64,
     /// Frames rejected: from an address that is not a configured board, or from a board's
     /// address carrying another board's id.

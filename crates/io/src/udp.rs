@@ -15,6 +15,7 @@ pub use crate::frames::{
     MAX_DATAGRAM, VERSION,
 };
 use crate::messages::{ActuatorCommand, SensorFrame, MAX_ARM};
+use crate::sequence::{SequenceWindow, Verdict};
 use crate::{DriverLinks, LinkStats, Transport, TransportError, MAX_DRIVERS};
 
 /// Block until `socket` is readable or `timeout` passes (ppoll: nanosecond timeouts, unlike
@@ -64,7 +65,7 @@ pub enum UdpError {
 #[derive(Clone, Copy, Debug)]
 struct Peer {
     spec: DriverSpec,
-    last_seq: Option<u64>,
+    window: SequenceWindow,
     /// A frame arrived this period.
     fresh: bool,
     /// A frame arrived since the link opened.
@@ -153,7 +154,13 @@ impl UdpTransport {
         socket.set_nonblocking(true).map_err(|e| UdpError::Bind { addr: bind, reason: e.to_string() })?;
         let mut peers = [None; MAX_DRIVERS];
         for (slot, d) in peers.iter_mut().zip(drivers) {
-            *slot = Some(Peer { spec: *d, last_seq: None, fresh: false, heard: false, link: LinkStats::default() });
+            *slot = Some(Peer {
+                spec: *d,
+                window: SequenceWindow::default(),
+                fresh: false,
+                heard: false,
+                link: LinkStats::default(),
+            });
         }
         let frame = SensorFrame { n_arm: n_arm.min(MAX_ARM) as u32, ..SensorFrame::default() };
         Ok(UdpTransport {
@@ -263,12 +270,11 @@ impl UdpTransport {
             self.link.corrupt += 1;
             return;
         }
-        if peer.last_seq.is_some_and(|last| h.seq <= last) {
+        if peer.window.judge(h.seq) == Verdict::OutOfWindow {
             peer.link.replayed += 1;
             self.link.replayed += 1;
             return;
         }
-        peer.last_seq = Some(h.seq);
         peer.fresh = true;
         peer.heard = true;
         peer.link.received += 1;
@@ -560,5 +566,40 @@ mod tests {
                 if id == 0 { ([1.0, 2.0], [0.0; MAX_ARM]) } else { ([0.0; 2], [3.0; MAX_ARM]) }
             );
         }
+    }
+
+    #[test]
+    fn one_frame_numbered_at_the_end_of_the_counter_blinds_no_board_and_a_restarted_board_resyncs() {
+        let mut b = bench();
+        let arms = ChannelSet::joints_below(14);
+        let both = |b: &Bench, seq: u64| {
+            send(&b.base, b.to, 0, ChannelSet::BASE, &frame(), seq, false);
+            send(&b.arms, b.to, 5, arms, &frame(), seq, false);
+        };
+        for seq in 1..=3 {
+            both(&b, seq);
+            assert!(b.t.read().is_ok());
+        }
+        // Issue 16, observation 1: one CRC-valid base frame numbered 2^64 - 1 made every later
+        // real base frame read as replayed, and the daemon stopped for the base's silence.
+        send(&b.base, b.to, 0, ChannelSet::BASE, &frame(), u64::MAX, false);
+        for seq in 4..=10 {
+            both(&b, seq);
+            assert_eq!(ok(b.t.read()).seq, seq, "the base's real frame {seq}");
+        }
+        assert_eq!(b.t.drivers().links[0].replayed, 1, "the forged frame, counted");
+        // The base board restarts its counter: its first frames are refused, until the fifth
+        // consecutive one moves the window.
+        let mut read = Vec::new();
+        for seq in 1..=7 {
+            send(&b.base, b.to, 0, ChannelSet::BASE, &frame(), seq, false);
+            send(&b.arms, b.to, 5, arms, &frame(), 10 + seq, false);
+            read.push(b.t.read().ok().map(|f| f.seq));
+        }
+        assert_eq!(
+            read,
+            [None, None, None, None, Some(5), Some(6), Some(7)],
+            "from the restarted board's fifth frame on"
+        );
     }
 }
