@@ -195,8 +195,10 @@ def test_an_end_effector_target_is_reached_and_a_bad_one_refused(tmp_path):
             client.send_ee("middle", position, quaternion, 2.0)
         assert client.state()["task_mode"] == (False, False)
 
-        # 0.15 m forward and 0.10 m up in 1.5 s, the orientation kept.
-        goal = (position[0] + 0.15, position[1], position[2] + 0.10)
+        # 0.15 m forward and 0.05 m up in 1.5 s, the orientation kept. From the straight
+        # hanging arm the task law bends the elbow backward; 0.10 m up would need it past its
+        # -30 deg limit, where the joint-limit safety check holds it (tests/daemon_ee_target.rs).
+        goal = (position[0] + 0.15, position[1], position[2] + 0.05)
         assert client.send_ee("right", goal, quaternion, 1.5) == (True, "")
         start = client.state()["t"]
         # The core test measures 8 mm left after the move on this simulator; 3 cm allows the
