@@ -117,6 +117,9 @@ pub struct SupervisorConfig {
     pub saturation_ticks: u32,
     /// Consecutive overrun ticks before safe stop.
     pub overrun_streak: u32,
+    /// Wall-clock time between two ticks beyond which the loop stalled (ms): a safe stop, on
+    /// the simulator and on UDP alike.
+    pub stall_ms: f64,
     /// Consecutive late or failed MPC steps before station keeping.
     pub mpc_fault_streak: u32,
     /// Time on the balance controller with the legs up before the mode is `balancing` (s).
@@ -398,6 +401,9 @@ impl Config {
         if !(2..=MAX_FAULT_TICKS).contains(&s.imu_stuck_ticks) {
             return invalid("supervisor.imu_stuck_ticks", &s.imu_stuck_ticks, "must be in [2, 250] ticks");
         }
+        if !(s.stall_ms.is_finite() && (5.0..=1000.0).contains(&s.stall_ms)) {
+            return invalid("supervisor.stall_ms", &s.stall_ms, "must be in [5, 1000] ms");
+        }
         if !(1..=MAX_FAULT_TICKS).contains(&s.saturation_ticks) {
             return invalid("supervisor.saturation_ticks", &s.saturation_ticks, "must be in [1, 250] ticks");
         }
@@ -548,6 +554,8 @@ mod tests {
             ("estop_lean_deg", "estop_lean_deg = 30.0", "supervisor.estop_lean_deg"),
             ("lean_limit_deg", "lean_limit_deg = 45.0", "supervisor.estop_lean_deg"),
             ("period_s", "period_s = 1e-300", "status.period_s"),
+            ("stall_ms", "stall_ms = 1e9", "supervisor.stall_ms"),
+            ("stall_ms", "stall_ms = 0.0", "supervisor.stall_ms"),
             ("period_s", "period_s = -1.0", "status.period_s"),
             ("bind", "bind = \"0.0.0.0:47000\"", "transport.udp.bind"),
             ("bind", "bind = \"127.0.0.1:0\"", "transport.udp.bind"),

@@ -89,6 +89,13 @@ pub enum Fault {
     /// beyond the IMU's rate range, an arm joint beyond the fastest joint's speed): the frame is
     /// not acted on (counts as lost).
     ImplausibleFrame = 17,
+    /// The base board read the legs down for `LEGS_MISMATCH_S` while they were to be up (its
+    /// own watchdog lowered them, or it refused the daemon's commands): the robot stands on
+    /// its legs, so the stop lowers them at once.
+    LegsMismatch = 18,
+    /// The loop started a tick `stall_ms` or more after the last one (the process was held off
+    /// the CPU or stopped): what it balanced on is stale.
+    Stall = 19,
 }
 
 impl Fault {
@@ -112,6 +119,8 @@ impl Fault {
             Fault::MpcFailed => "mpc-failed",
             Fault::JointDriverSilence => "joint-driver-silence",
             Fault::ImplausibleFrame => "implausible-frame",
+            Fault::LegsMismatch => "legs-mismatch",
+            Fault::Stall => "stall",
         }
     }
 }
@@ -200,6 +209,8 @@ pub struct FaultCounts {
     pub implausible: u64,
     pub saturated_ticks: u64,
     pub overruns: u64,
+    /// Ticks the loop started `stall_ms` or more after the last.
+    pub stalls: u64,
     pub bad_commands: u64,
     pub mpc_late: u64,
     pub mpc_failed: u64,
@@ -224,6 +235,7 @@ pub struct Supervisor {
     saturation_run: u32,
     overrun_run: u32,
     overrun_pending: bool,
+    stall_pending: bool,
     /// Consecutive late or failed MPC steps.
     mpc_run: u32,
     counts: FaultCounts,
@@ -237,6 +249,8 @@ pub struct Supervisor {
     limit_zone: u32,
     /// The last frame acted on and the ticks since: what the next reading is judged against.
     last_accepted: Option<(SensorFrame, u64)>,
+    /// Consecutive frames that read the legs down while they were to be up.
+    legs_run: u32,
     /// Per arm joint, the tick it was last in its zone.
     limit_seen: [Option<u64>; MAX_ARM],
 }
@@ -244,6 +258,10 @@ pub struct Supervisor {
 /// What a lean reading may differ from the last accepted one beyond the IMU's rate range over
 /// the time between them (rad): its noise and quantisation (Table A.1), several times over.
 const LEAN_NOISE: f64 = 0.005;
+/// How long the legs may read down while they are to be up (s): beyond the retraction's own
+/// time after the transition.
+const LEGS_MISMATCH_S: f64 = 0.2;
+
 /// The fastest an arm joint turns (rad/s): above Table 4.3's fastest, the wrists' 8.9 rad/s.
 const MAX_ARM_JOINT_RATE: f64 = 12.0;
 /// What an arm encoder reading may differ beyond that (rad): its noise, several times over.
@@ -274,6 +292,7 @@ impl Supervisor {
             saturation_run: 0,
             overrun_run: 0,
             overrun_pending: false,
+            stall_pending: false,
             mpc_run: 0,
             counts: FaultCounts::default(),
             events: [blank; MAX_EVENTS],
@@ -284,6 +303,7 @@ impl Supervisor {
             limit_zone: 0,
             limit_seen: [None; MAX_ARM],
             last_accepted: None,
+            legs_run: 0,
         }
     }
 
@@ -361,6 +381,11 @@ impl Supervisor {
     /// The next tick ends past its deadline (the real-time clock reports it before the tick).
     pub fn note_overrun(&mut self, overran: bool) {
         self.overrun_pending = overran;
+    }
+
+    /// The loop stalled before the next tick (the wall clock reports it before the tick).
+    pub fn note_stall(&mut self, stalled: bool) {
+        self.stall_pending = stalled;
     }
 
     /// An operator request; `Err` names why it is refused in this mode (also an event).
@@ -454,9 +479,10 @@ impl Supervisor {
         let from = self.mode;
         self.mode = to;
         self.since = self.tick;
-        // A safe stop holds station unless the sensors it would balance on are gone.
+        // A safe stop holds station unless the sensors it would balance on are gone, or the
+        // robot already stands on its legs.
         self.legs_phase = match (to, cause) {
-            (Mode::SafeStop, Cause::Fault(Fault::DriverSilence | Fault::ImuStuck)) => true,
+            (Mode::SafeStop, Cause::Fault(Fault::DriverSilence | Fault::ImuStuck | Fault::LegsMismatch)) => true,
             (Mode::SafeStop, _) => !matches!(from, Mode::Transition | Mode::Balancing | Mode::StationKeeping),
             _ => true,
         };
@@ -471,7 +497,7 @@ impl Supervisor {
             self.enter(Mode::SafeStop, Cause::Fault(fault));
         } else if self.mode == Mode::SafeStop
             && !self.legs_phase
-            && matches!(fault, Fault::DriverSilence | Fault::ImuStuck)
+            && matches!(fault, Fault::DriverSilence | Fault::ImuStuck | Fault::LegsMismatch)
         {
             self.legs_phase = true;
         }
@@ -558,6 +584,10 @@ impl Supervise for Supervisor {
         if self.overrun_run == self.config.overrun_streak {
             self.safe_stop(Fault::OverrunStreak);
         }
+        if std::mem::take(&mut self.stall_pending) {
+            self.counts.stalls += 1;
+            self.safe_stop(Fault::Stall);
+        }
 
         // Per board (PROTOCOL.md v2): a board's missing frame is a loss of that board; its run
         // of max_lost_frames is its silence, named in the log.
@@ -621,6 +651,16 @@ impl Supervise for Supervisor {
             self.enter(Mode::EStop, Cause::Fault(Fault::LeanEStop));
         } else if tilt > self.config.lean_limit_deg.to_radians() && self.upright() {
             self.safe_stop(Fault::LeanLimit);
+        }
+        let legs_up = match self.mode {
+            Mode::Balancing | Mode::StationKeeping => true,
+            Mode::Transition => self.elapsed() >= self.config.transition_s,
+            Mode::SafeStop => !self.legs_phase,
+            Mode::OnLegs | Mode::EStop => false,
+        };
+        self.legs_run = if legs_up && f.legs_deployed != 0 { self.legs_run.saturating_add(1) } else { 0 };
+        if self.legs_run == (LEGS_MISMATCH_S / self.period).ceil() as u32 {
+            self.safe_stop(Fault::LegsMismatch);
         }
         match self.mode {
             Mode::Transition if f.legs_deployed == 0 && self.elapsed() >= self.config.transition_s => {

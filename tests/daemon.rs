@@ -18,12 +18,14 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-/// The default config with the overrun reaction relaxed: these tests share a loaded 2-core
-/// machine, where a streak of late ticks is the machine's doing, not the daemon's.
+/// The default config with the overrun and stall reactions relaxed: these tests share a loaded
+/// 2-core machine, where a streak of late ticks or a 40 ms stall is the machine's doing, not the
+/// daemon's (the stall test sets its own bound).
 fn config(dir: &Path, extra: &[(&str, &str)]) -> PathBuf {
     let prefix = format!("prefix = \"ballbot-test/{}\"", dir.file_name().and_then(|n| n.to_str()).unwrap_or("x"));
     let mut text = DEFAULT_TOML
         .replace("overrun_streak = 10", "overrun_streak = 1000000")
+        .replace("stall_ms = 50.0", "stall_ms = 1000.0")
         .replace("period_s = 1.0", "period_s = 0.5")
         .replace("prefix = \"ballbot\"", &prefix);
     for (from, to) in extra {
@@ -602,6 +604,38 @@ fn a_200_ms_blackout_of_every_board_ends_in_a_safe_stop_with_the_legs_down_at_on
     println!("FAULT | blackout of all boards 200 ms over UDP | safe stop, legs down | {react_ms:.1} ms after the last frame ({} lost ticks from {:.1} ms)", run.len(), (stop_wall - first_lost) as f64 * 1e-6);
     let out = driver_output(driver);
     assert!(count(&out, "watchdog ") > 0, "the boards' own watchdogs held the legs during the blackout: {out}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_300_ms_stall_of_the_daemon_on_udp_is_seen_and_stops_it_safely() {
+    // Observation 3 of issue 16: the daemon stopped for 300 ms (SIGSTOP) on UDP went on
+    // balancing with no fault while the boards' own watchdogs put the legs down.
+    let _pair = one_driver_pair_at_a_time();
+    let dir = scratch("udp-stall");
+    let cfg = udp_config(&dir);
+    let text = std::fs::read_to_string(&cfg).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(&cfg, text.replace("stall_ms = 1000.0", "stall_ms = 50.0")).unwrap_or_else(|e| panic!("{e}"));
+    let log = dir.join("run.mcap");
+    let driver = fakedriver(&cfg, &["--duration", "60"]);
+    let mut d = spawn(&cfg, &["--duration", "6", "--log", log.to_str().unwrap_or_default()], &[]);
+    d.wait_for("mode=balancing", Duration::from_secs(20));
+    std::thread::sleep(Duration::from_millis(500));
+    let pid = d.child.id() as libc::pid_t;
+    // SAFETY: our own child's pid.
+    unsafe { libc::kill(pid, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(300));
+    // SAFETY: as above.
+    unsafe { libc::kill(pid, libc::SIGCONT) };
+    let status = d.wait_exit(Duration::from_secs(40));
+    let (causes, _, _) = log_story(&log);
+    let stall = causes.iter().find(|c| c.1 == "fault:stall").unwrap_or_else(|| panic!("no stall stop: {causes:?}"));
+    assert!(causes.iter().any(|c| c.1 == "transition-done" && c.0 < stall.0), "{causes:?}");
+    let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_default();
+    assert!(last.contains("stopped in safe-stop") && last.contains("legs down: true"), "{last}");
+    assert!(status.success(), "{status:?}\n{}", d.seen.join("\n"));
+    let out = driver_output(driver);
+    assert!(count(&out, "watchdog ") > 0, "the boards' own watchdogs acted during the stall: {out}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -104,6 +104,7 @@ fn wb_near_ee_with_the_mpc_thread_on_the_paced_daemon_loop() {
     // late steps here says nothing of the hand-off (both faults have tests of their own).
     c.supervisor.overrun_streak = 1_000_000;
     c.supervisor.mpc_fault_streak = 1_000_000;
+    c.supervisor.stall_ms = 1000.0;
     let mut core = sim_core(&c).unwrap_or_else(|e| panic!("{e}"));
     let stop = AtomicBool::new(false);
     let opts =
@@ -299,6 +300,7 @@ fn logged_and_replayed(thread: bool) -> (ballbot::daemon::replay::ReplayReport, 
     let text = if thread {
         text.replace("overrun_streak = 10", "overrun_streak = 1000000")
             .replace("mpc_fault_streak = 3", "mpc_fault_streak = 1000000")
+            .replace("stall_ms = 50.0", "stall_ms = 1000.0")
     } else {
         text.replace("mpc_thread = true", "mpc_thread = false")
     };

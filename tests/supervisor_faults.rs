@@ -27,6 +27,8 @@ enum Injection {
     ForgedLean,
     /// One frame in which the left elbow's encoder jumps 1 rad.
     JointSpike,
+    /// The base board reads the legs down (its watchdog lowered them, issue 16 observation 4).
+    LegsDown,
     /// The link rejects this many forged, replayed and corrupt frames every tick.
     Rejected(u64),
     /// A push on the body: wrench ([force; torque]) for a duration (s), once.
@@ -89,6 +91,7 @@ impl Transport for Faulty {
             Injection::ImuOutOfRange => f.rate[1] = 50.0,
             Injection::ForgedLean => f.lean[0] = 20f64.to_radians(),
             Injection::JointSpike => f.arm_position[3] += 1.0,
+            Injection::LegsDown => f.legs_deployed = 1,
             Injection::ImuStuck => {
                 let frozen = *self.frozen.get_or_insert(f);
                 f.lean = frozen.lean;
@@ -328,6 +331,22 @@ fn one_forged_20_deg_lean_or_one_joint_spike_is_not_believed_and_stops_nothing()
         assert!(max_tilt_deg(&after) < 2.0, "{injection:?}: {} deg", max_tilt_deg(&after));
     }
     row("one forged 20 deg lean, or a 1 rad joint spike", "frame not acted on; balancing goes on", 1);
+}
+
+#[test]
+fn legs_that_read_down_while_balancing_are_a_fault_and_the_stop_lowers_them() {
+    // Observation 4 of issue 16: the base board's legs were down for 5934 ticks while the
+    // daemon reported balancing.
+    let mut c = core(Injection::LegsDown, (INJECT, u64::MAX));
+    let r = run(&mut c, INJECT + 300, no_inputs);
+    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::LegsMismatch))
+        .unwrap_or_else(|| panic!("no safe stop for the legs"));
+    assert_eq!(k - INJECT + 1, 100, "0.2 s of frames reading the legs down");
+    assert!(r
+        .iter()
+        .filter(|x| x.tick > k)
+        .all(|x| x.command.legs == ballbot_io::LegCommand::Deploy && x.command.drive == [0.0; 2]));
+    row("legs read down while balancing", "safe stop, legs down at once", k - INJECT + 1);
 }
 
 #[test]

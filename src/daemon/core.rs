@@ -94,6 +94,8 @@ pub enum CommandError {
 pub struct TickInputs {
     /// The tick before this one ended past its deadline.
     pub overrun: bool,
+    /// The loop stalled before this tick: it started `supervisor.stall_ms` or more after the last.
+    pub stalled: bool,
     pub request: Option<Request>,
     pub target: Option<Target>,
     pub ee: Option<EeTarget>,
@@ -360,6 +362,7 @@ impl<T: Transport> Core<T> {
             }
         }
         self.supervisor.note_overrun(inputs.overrun);
+        self.supervisor.note_stall(inputs.stalled);
         if let Some(wb) = self.wholebody.as_mut() {
             let ball = [
                 self.ball_radius * (self.last_frame.ball_angle[0] + self.last_frame.lean[0]),

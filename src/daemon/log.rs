@@ -190,12 +190,12 @@ impl Mcap {
         }))?;
         self.message(5, r.t, &json!({ "tick": r.tick, "wall_ns": r.wall_ns, "late_ns": r.late_ns, "compute_ns": r.compute_ns, "overrun": r.inputs.overrun, "arms_ran": r.arms_ran }))?;
         let i = &r.inputs;
-        if i.request.is_some() || i.target.is_some() || i.ee.is_some() || i.overrun {
+        if i.request.is_some() || i.target.is_some() || i.ee.is_some() || i.overrun || i.stalled {
             let request = i.request.map(request_name);
             let target = i.target.map(|t| json!({ "ball": t.ball, "yaw": t.yaw }));
             let ee = i.ee.map(|e| json!({ "hand": e.hand.prefix(), "position": e.position, "orientation": e.orientation, "duration": e.duration }));
             let result = r.input_result.map(|e| e.to_string());
-            self.message(6, r.t, &json!({ "tick": r.tick, "overrun": i.overrun, "request": request, "target": target, "ee": ee, "refused": result }))?;
+            self.message(6, r.t, &json!({ "tick": r.tick, "overrun": i.overrun, "stalled": i.stalled, "request": request, "target": target, "ee": ee, "refused": result }))?;
         }
         let events: Vec<serde_json::Value> = r
             .events

@@ -197,6 +197,7 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
             }
             "/inputs" => {
                 t.inputs.overrun = v["overrun"].as_bool().unwrap_or(false);
+                t.inputs.stalled = v["stalled"].as_bool().unwrap_or(false);
                 t.inputs.request = v["request"].as_str().and_then(parse_request);
                 if v["target"].is_object() {
                     t.inputs.target = Some(Target { ball: pair(&v["target"]["ball"]), yaw: num(&v["target"]["yaw"]) });

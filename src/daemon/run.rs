@@ -107,6 +107,7 @@ pub fn run<T: Transport, C: Clock>(
     let mut window = JitterStats::default();
     let mut deadline = clock.now_ns();
     let mut last_woke = deadline;
+    let stall_ns = (config.supervisor.stall_ms * 1e6).round() as u64;
     let mut window_start = deadline;
     let mut overran = false;
     let mut stop_at: Option<u64> = None;
@@ -123,8 +124,10 @@ pub fn run<T: Transport, C: Clock>(
         let woke = clock.now_ns();
         let late =
             if opts.pace { woke.saturating_sub(deadline) } else { woke.saturating_sub(last_woke).abs_diff(period_ns) };
+        // The same wall-clock monitor whoever sets the pace (the clock, or the boards' frames).
+        let stalled = tick > 0 && woke.saturating_sub(last_woke) >= stall_ns;
         last_woke = woke;
-        let mut inputs = TickInputs { overrun: overran, ..TickInputs::default() };
+        let mut inputs = TickInputs { overrun: overran, stalled, ..TickInputs::default() };
         if tick == 0 && config.control.balance_on_start {
             inputs.request = Some(Request::Balance);
         }
@@ -247,6 +250,48 @@ mod tests {
         assert_eq!(s.exit_code(), exit_code::STOPPED);
         assert_eq!((s.jitter.overruns, s.jitter.max_us), (0, 0.0), "simulated time is never late");
         assert_eq!(s, go(), "deterministic");
+    }
+
+    /// Simulated time that stalls `stall_ns` once, before tick `at`.
+    struct StallingClock {
+        clock: SimClock,
+        ticks: u64,
+        at: u64,
+        stall_ns: u64,
+    }
+
+    impl crate::daemon::rt::Clock for StallingClock {
+        fn now_ns(&self) -> u64 {
+            self.clock.now_ns()
+        }
+        fn sleep_until(&mut self, deadline_ns: u64) {
+            self.ticks += 1;
+            let extra = if self.ticks == self.at { self.stall_ns } else { 0 };
+            self.clock.sleep_until(deadline_ns + extra);
+        }
+    }
+
+    #[test]
+    fn a_stall_on_the_wall_clock_is_a_safe_stop_and_a_shorter_one_is_not() {
+        let config = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
+        let go = |stall_ms: f64| {
+            let mut core = sim_core(&config).unwrap_or_else(|e| panic!("{e}"));
+            let stop = AtomicBool::new(false);
+            let opts = LoopOptions {
+                duration: Some(3.0),
+                pace: true,
+                stop: &stop,
+                notifier: None,
+                status: None,
+                services: None,
+            };
+            let mut clock =
+                StallingClock { clock: SimClock::default(), ticks: 0, at: 1000, stall_ns: (stall_ms * 1e6) as u64 };
+            run(&mut core, &config, &mut clock, None, opts).unwrap_or_else(|e| panic!("{e}")).counts.stalls
+        };
+        assert_eq!(go(300.0), 1, "the 300 ms stall");
+        // The tick's own 2 ms period comes on top of the stall.
+        assert_eq!(go(config.supervisor.stall_ms - 4.0), 0, "a stall inside the bound");
     }
 
     #[test]

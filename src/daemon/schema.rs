@@ -133,6 +133,7 @@ pub fn channel_schema(schema_name: &str) -> Option<Value> {
             &[
                 tick,
                 ("overrun", boolean()),
+                ("stalled", boolean()),
                 ("request", nullable_string()),
                 ("target", nullable(object("ballbot.Target", &[("ball", vector(2)), ("yaw", number())]))),
                 (
