@@ -779,6 +779,16 @@ mod tests {
     }
 
     #[test]
+    fn a_non_finite_command_is_an_e_stop_and_nothing_of_it_goes_out() {
+        let mut s = supervisor();
+        let mut cmd = ActuatorCommand { drive: [f64::NAN, 0.0], arm: [1.0; MAX_ARM], ..ActuatorCommand::default() };
+        tick(&mut s, 0, Some(&frame(0, true)), &mut cmd);
+        assert_eq!(s.mode(), Mode::EStop);
+        assert_eq!((cmd.drive, cmd.arm, cmd.legs), ([0.0; 2], [0.0; MAX_ARM], LegCommand::Deploy));
+        assert!(s.events().iter().any(|e| e.kind == EventKind::Fault { fault: Fault::ControllerNonFinite, count: 1 }));
+    }
+
+    #[test]
     fn requests_walk_the_modes() {
         let mut s = supervisor();
         let mut c = ActuatorCommand { drive: [5.0, 5.0], ..ActuatorCommand::default() };

@@ -227,29 +227,31 @@ mod tests {
     use crate::daemon::rt::SimClock;
     use crate::daemon::sim_core;
 
+    /// The embedded config's daemon loop on the simulator for `seconds`, timed by `clock`.
+    fn simulated_run(seconds: f64, clock: &mut impl crate::daemon::rt::Clock) -> Summary {
+        let config = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
+        let mut core = sim_core(&config).unwrap_or_else(|e| panic!("{e}"));
+        let stop = AtomicBool::new(false);
+        let opts = LoopOptions {
+            duration: Some(seconds),
+            pace: true,
+            stop: &stop,
+            notifier: None,
+            status: None,
+            services: None,
+        };
+        run(&mut core, &config, clock, None, opts).unwrap_or_else(|e| panic!("{e}"))
+    }
+
     #[test]
     fn the_same_loop_runs_on_simulated_time_and_stops_safely() {
-        let config = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
-        let go = || {
-            let mut core = sim_core(&config).unwrap_or_else(|e| panic!("{e}"));
-            let stop = AtomicBool::new(false);
-            let opts = LoopOptions {
-                duration: Some(2.0),
-                pace: true,
-                stop: &stop,
-                notifier: None,
-                status: None,
-                services: None,
-            };
-            run(&mut core, &config, &mut SimClock::default(), None, opts).unwrap_or_else(|e| panic!("{e}"))
-        };
-        let s = go();
+        let s = simulated_run(2.0, &mut SimClock::default());
         // 1000 ticks, the stop at tick 1000, 500 ticks (1 s) holding station, the legs commanded
         // at tick 1500 and read down at tick 1501.
         assert_eq!((s.ticks, s.mode, s.at_rest), (1502, Mode::SafeStop, true));
         assert_eq!(s.exit_code(), exit_code::STOPPED);
         assert_eq!((s.jitter.overruns, s.jitter.max_us), (0, 0.0), "simulated time is never late");
-        assert_eq!(s, go(), "deterministic");
+        assert_eq!(s, simulated_run(2.0, &mut SimClock::default()), "deterministic");
     }
 
     /// Simulated time that stalls `stall_ns` once, before tick `at`.
@@ -273,35 +275,20 @@ mod tests {
 
     #[test]
     fn a_stall_on_the_wall_clock_is_a_safe_stop_and_a_shorter_one_is_not() {
-        let config = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
         let go = |stall_ms: f64| {
-            let mut core = sim_core(&config).unwrap_or_else(|e| panic!("{e}"));
-            let stop = AtomicBool::new(false);
-            let opts = LoopOptions {
-                duration: Some(3.0),
-                pace: true,
-                stop: &stop,
-                notifier: None,
-                status: None,
-                services: None,
-            };
             let mut clock =
                 StallingClock { clock: SimClock::default(), ticks: 0, at: 1000, stall_ns: (stall_ms * 1e6) as u64 };
-            run(&mut core, &config, &mut clock, None, opts).unwrap_or_else(|e| panic!("{e}")).counts.stalls
+            simulated_run(3.0, &mut clock).counts.stalls
         };
         assert_eq!(go(300.0), 1, "the 300 ms stall");
         // The tick's own 2 ms period comes on top of the stall.
-        assert_eq!(go(config.supervisor.stall_ms - 4.0), 0, "a stall inside the bound");
+        let bound = Config::embedded().map(|c| c.supervisor.stall_ms).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(go(bound - 4.0), 0, "a stall inside the bound");
     }
 
     #[test]
     fn a_run_that_ends_in_e_stop_or_without_the_legs_down_exits_non_zero() {
-        let config = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
-        let mut core = sim_core(&config).unwrap_or_else(|e| panic!("{e}"));
-        let stop = AtomicBool::new(false);
-        let opts =
-            LoopOptions { duration: Some(0.1), pace: true, stop: &stop, notifier: None, status: None, services: None };
-        let s = run(&mut core, &config, &mut SimClock::default(), None, opts).unwrap_or_else(|e| panic!("{e}"));
+        let s = simulated_run(0.1, &mut SimClock::default());
         assert_eq!(s.exit_code(), exit_code::STOPPED, "{s:?}");
         let up = Summary { mode: Mode::SafeStop, at_rest: false, ..s.clone() };
         assert_eq!(up.exit_code(), exit_code::LEGS_NOT_DOWN);
