@@ -253,6 +253,9 @@ pub struct Supervisor {
     legs_run: u32,
     /// Per arm joint, the tick it was last in its zone.
     limit_seen: [Option<u64>; MAX_ARM],
+    /// `LIMIT_APPROACH_QUIET` and `LEGS_MISMATCH_S` in ticks.
+    limit_quiet_ticks: u64,
+    legs_mismatch_ticks: u32,
 }
 
 /// What a lean reading may differ from the last accepted one beyond the IMU's rate range over
@@ -302,6 +305,8 @@ impl Supervisor {
             next: 0,
             limit_zone: 0,
             limit_seen: [None; MAX_ARM],
+            limit_quiet_ticks: (LIMIT_APPROACH_QUIET / period).ceil() as u64,
+            legs_mismatch_ticks: (LEGS_MISMATCH_S / period).ceil() as u32,
             last_accepted: None,
             legs_run: 0,
         }
@@ -436,13 +441,12 @@ impl Supervisor {
     pub fn note_joint_limits(&mut self, zone: u32, arm_dof: usize) {
         let entered = zone & !self.limit_zone;
         self.limit_zone = zone;
-        let quiet = (LIMIT_APPROACH_QUIET / self.period).ceil() as u64;
         for i in 0..MAX_ARM {
             if zone & (1 << i) == 0 {
                 continue;
             }
             let last = self.limit_seen.get_mut(i).and_then(|seen| seen.replace(self.tick));
-            let new_approach = last.is_none_or(|t| self.tick.saturating_sub(t) > quiet);
+            let new_approach = last.is_none_or(|t| self.tick.saturating_sub(t) > self.limit_quiet_ticks);
             if entered & (1 << i) != 0 && new_approach {
                 let (arm, joint) = if i < arm_dof { (Arm::Left, i) } else { (Arm::Right, i - arm_dof) };
                 self.push(EventKind::JointLimit { arm, joint: u8::try_from(joint + 1).unwrap_or(u8::MAX) });
@@ -659,7 +663,7 @@ impl Supervise for Supervisor {
             Mode::OnLegs | Mode::EStop => false,
         };
         self.legs_run = if legs_up && f.legs_deployed != 0 { self.legs_run.saturating_add(1) } else { 0 };
-        if self.legs_run == (LEGS_MISMATCH_S / self.period).ceil() as u32 {
+        if self.legs_run == self.legs_mismatch_ticks {
             self.safe_stop(Fault::LegsMismatch);
         }
         match self.mode {

@@ -361,10 +361,12 @@ impl TaskSpaceArms {
                 torque += held.torque;
                 // The other joints' task torques drive a governed joint through the arm's
                 // inertia (the base held): its outward acceleration is cut too.
-                let inertia = self.terms.mass.fixed_view::<ARM_DOF, ARM_DOF>(a, a).into_owned();
-                if let Some(factor) = inertia.cholesky() {
-                    let qdd = factor.solve(&(torque - self.terms.nonlinear.fixed_rows::<ARM_DOF>(a)));
-                    torque += inertia * check.acceleration_cut(&input.q_arm, &v_arm, &qdd);
+                if held.side.iter().any(|s| *s != 0.0) {
+                    let inertia = self.terms.mass.fixed_view::<ARM_DOF, ARM_DOF>(a, a).into_owned();
+                    if let Some(factor) = inertia.cholesky() {
+                        let qdd = factor.solve(&(torque - self.terms.nonlinear.fixed_rows::<ARM_DOF>(a)));
+                        torque += inertia * check.acceleration_cut(&input.q_arm, &v_arm, &qdd);
+                    }
                 }
                 for (i, active) in held.active.iter().enumerate() {
                     if *active {
