@@ -223,6 +223,172 @@ fn sigkill_leaves_a_log_that_reads_up_to_its_last_chunk() {
         "SIGKILL: {} ticks readable, {ticks_by_status} run at the last status line, chunk = {ticks_per_chunk} ticks",
         ticks.len()
     );
+    // The standard seeking reader fails on the killed file (observation 7 of issue 16) ...
+    let python = |path: &Path| {
+        let script = format!(
+            "from mcap.reader import make_reader\nr = make_reader(open({:?}, 'rb'))\nprint(sum(1 for _, c, _ in r.iter_messages() if c.topic == '/sensors'))",
+            path.display().to_string()
+        );
+        Command::new("python3").args(["-c", &script]).output().ok().filter(|_| python_mcap())
+    };
+    if let Some(out) = python(&log) {
+        assert!(!out.status.success(), "the killed log read whole: {}", String::from_utf8_lossy(&out.stdout));
+    }
+    // ... which the replay refuses, naming the cut ...
+    let replay = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_ballbot")).arg("replay").args(args).output();
+        let out = out.unwrap_or_else(|e| panic!("{e}"));
+        (out.status.code(), String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr))
+    };
+    let (code, text) = replay(&[log.to_str().unwrap_or_default()]);
+    assert!(code == Some(3) && text.contains("without its summary (killed or truncated)"), "{code:?} {text}");
+    // ... and `ballbot log recover` makes whole: the standard reader reads every tick.
+    let out = Command::new(env!("CARGO_BIN_EXE_ballbot")).args(["log", "recover"]).arg(&log).output();
+    let out = out.unwrap_or_else(|e| panic!("{e}"));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let recovered = dir.join("run.recovered.mcap");
+    if let Some(out) = python(&recovered) {
+        let n: Option<u64> = String::from_utf8_lossy(&out.stdout).trim().parse().ok();
+        assert_eq!(n, Some(ticks.len() as u64), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    // Chunks close at tick boundaries: every tick the killed log holds is whole and replays.
+    let (code, text) = replay(&["--allow-gaps", recovered.to_str().unwrap_or_default()]);
+    assert_eq!(code, Some(0), "{text}");
+    assert!(text.contains(&format!("replayed {} of the {} ticks", ticks.len(), ticks.len())), "{text}");
+    assert!(text.contains("skipped: recovered from") && text.contains("identical: every replayed command"), "{text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The Python `mcap` package is there (CI installs it; elsewhere its checks are skipped).
+fn python_mcap() -> bool {
+    let ok = Command::new("python3").args(["-c", "import mcap"]).output().is_ok_and(|o| o.status.success());
+    assert!(ok || std::env::var_os("CI").is_none(), "CI runs without the Python mcap package");
+    ok
+}
+
+#[test]
+fn a_log_is_never_overwritten_nor_shared_and_a_failed_start_leaves_none() {
+    let dir = scratch("never-lost");
+    let cfg = config(&dir, &[]);
+    let log = dir.join("run.mcap");
+    let mut d = spawn(&cfg, &["--duration", "3", "--log", log.to_str().unwrap_or_default()], &[]);
+    d.wait_for("mode=balancing", Duration::from_secs(20));
+    // While it runs: a second daemon on the same path is refused, and the log is locked.
+    let second = Command::new(env!("CARGO_BIN_EXE_ballbotd"))
+        .args(["--sim", "--duration", "1", "--log"])
+        .arg(&log)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(second.status.code() == Some(1) && err.contains("exists: a log is never overwritten"), "{err}");
+    let check = Command::new(env!("CARGO_BIN_EXE_ballbot")).args(["log", "check"]).arg(&log).output();
+    let check = check.unwrap_or_else(|e| panic!("{e}"));
+    assert!(String::from_utf8_lossy(&check.stderr).contains("locked by another process"), "{check:?}");
+    assert!(d.wait_exit(Duration::from_secs(30)).success());
+    let first = std::fs::read(&log).unwrap_or_else(|e| panic!("{e}"));
+    let check = Command::new(env!("CARGO_BIN_EXE_ballbot")).args(["log", "check"]).arg(&log).output();
+    let check = check.unwrap_or_else(|e| panic!("{e}"));
+    assert!(check.status.success(), "{}", String::from_utf8_lossy(&check.stdout));
+    // After it: the same path is still refused, and the first run's log is untouched.
+    let again = Command::new(env!("CARGO_BIN_EXE_ballbotd"))
+        .args(["--sim", "--duration", "1", "--log"])
+        .arg(&log)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(again.status.code(), Some(1));
+    assert!(std::fs::read(&log).is_ok_and(|b| b == first), "the first log changed");
+
+    // --log-dir: every run its own file, named by its start time and pid.
+    let logs = dir.join("logs");
+    for _ in 0..2 {
+        let run = Command::new(env!("CARGO_BIN_EXE_ballbotd"))
+            .args(["--sim", "--duration", "0.2", "--log-dir"])
+            .arg(&logs)
+            .output()
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    }
+    let names: Vec<String> = std::fs::read_dir(&logs)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().into_owned()))
+        .collect();
+    assert_eq!(names.len(), 2, "{names:?}");
+    assert!(names.iter().all(|n| n.starts_with("ballbotd-20") && n.ends_with(".mcap") && n.contains('T')), "{names:?}");
+
+    // A start that fails after the log was opened (the UDP port taken) leaves no log behind.
+    let taken = std::net::UdpSocket::bind("127.0.0.1:0").unwrap_or_else(|e| panic!("{e}"));
+    let port = taken.local_addr().map(|a| a.port()).unwrap_or_else(|e| panic!("{e}"));
+    let udp = config(
+        &dir,
+        &[
+            ("kind = \"sim\"", "kind = \"udp\""),
+            ("bind = \"127.0.0.1:47000\"", &format!("bind = \"127.0.0.1:{port}\"")),
+        ],
+    );
+    let failed_dir = dir.join("failed");
+    let failed = Command::new(env!("CARGO_BIN_EXE_ballbotd"))
+        .arg("--config")
+        .arg(&udp)
+        .arg("--log-dir")
+        .arg(&failed_dir)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let err = String::from_utf8_lossy(&failed.stderr);
+    assert_eq!(failed.status.code(), Some(1), "{err}");
+    assert!(err.contains("removed"), "{err}");
+    let left = std::fs::read_dir(&failed_dir).map(|d| d.count()).unwrap_or(0);
+    assert_eq!(left, 0, "a failed start left a log: {err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_damaged_log_is_refused_naming_the_damage_and_allow_gaps_replays_what_is_there() {
+    let dir = scratch("damaged");
+    let cfg = config(&dir, &[]);
+    let log = dir.join("run.mcap");
+    let mut d = spawn(&cfg, &["--duration", "3", "--log", log.to_str().unwrap_or_default()], &[]);
+    assert!(d.wait_exit(Duration::from_secs(30)).success());
+    let bytes = std::fs::read(&log).unwrap_or_else(|e| panic!("{e}"));
+    let whole = ballbot::daemon::replay::replay(&log, Default::default()).unwrap_or_else(|e| panic!("{e}"));
+    assert!(whole.problems.is_empty() && whole.ticks == whole.logged_ticks && whole.ticks > 2000, "{whole:?}");
+    let n = bytes.len();
+    let mut flipped = bytes.clone();
+    for k in 0..10 {
+        if let Some(b) = flipped.get_mut(n / 3 + k * 997) {
+            *b ^= 0x04;
+        }
+    }
+    let mut zeroed = bytes.clone();
+    for b in zeroed.iter_mut().skip(n / 2).take(4096) {
+        *b = 0;
+    }
+    let cut = bytes.get(..n * 3 / 5).unwrap_or(&[]).to_vec();
+    for (name, damaged) in [("flipped", flipped), ("zeroed", zeroed), ("cut", cut)] {
+        let path = dir.join(format!("{name}.mcap"));
+        std::fs::write(&path, &damaged).unwrap_or_else(|e| panic!("{e}"));
+        let out = Command::new(env!("CARGO_BIN_EXE_ballbot")).arg("replay").arg(&path).output();
+        let out = out.unwrap_or_else(|e| panic!("{e}"));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(3), "{name}: {err}");
+        // A cut log has lost its end with its summary: what is missing is not known, only that.
+        let named = if name == "cut" { "without its summary" } else { "ticks missing" };
+        assert!(err.contains("is damaged or has gaps") && err.contains(named), "{name}: {err}");
+        assert!(!String::from_utf8_lossy(&out.stdout).contains("identical"), "{name}");
+        let r = ballbot::daemon::replay::replay(&path, ballbot::daemon::replay::ReplayOptions { allow_gaps: true })
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        let missing: u64 = r.missing.iter().map(|(a, b)| b - a + 1).sum();
+        assert!(r.ticks < whole.ticks && (missing > 0 || name == "cut"), "{name}: {r:?}");
+        assert_eq!(
+            r.ticks + missing + r.after_gap,
+            r.logged_ticks,
+            "{name}: every tick replayed, missing or after the gap"
+        );
+        assert_eq!((r.differing, r.mode_differences), (0, 0), "{name}: what is there replays bit for bit");
+        println!(
+            "{name}: replayed {} of {} ticks, {missing} missing, {} after the gap; {:?}",
+            r.ticks, r.logged_ticks, r.after_gap, r.problems
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -288,9 +454,13 @@ fn the_systemd_unit_verifies_where_systemd_analyze_exists() {
         "ProtectSystem=strict",
         "AmbientCapabilities=CAP_SYS_NICE",
         "CapabilityBoundingSet=CAP_SYS_NICE",
+        "LogsDirectory=ballbot",
     ] {
         assert!(unit.lines().any(|l| l.starts_with(key)), "{key}");
     }
+    // A restart after a failure logs to a new file: never over the failed run's log.
+    let exec = unit.lines().find(|l| l.starts_with("ExecStart=")).unwrap_or_default();
+    assert!(exec.contains("--log-dir /var/log/ballbot") && !exec.contains("--log "), "{exec}");
     let unit = unit.replace("/usr/local/bin/ballbotd", env!("CARGO_BIN_EXE_ballbotd"));
     let path = dir.join("ballbotd.service");
     std::fs::write(&path, unit).unwrap_or_else(|e| panic!("{e}"));
@@ -323,7 +493,7 @@ fn replay_reproduces_the_log_bit_for_bit_and_spots_a_tampered_command() {
     let log = dir.join("run.mcap");
     let mut d = spawn(&cfg, &["--duration", "2", "--log", log.to_str().unwrap_or_default()], &[]);
     assert!(d.wait_exit(Duration::from_secs(30)).success());
-    let r = ballbot::daemon::replay::replay(&log).unwrap_or_else(|e| panic!("{e}"));
+    let r = ballbot::daemon::replay::replay(&log, Default::default()).unwrap_or_else(|e| panic!("{e}"));
     assert!(r.ticks > 1500);
     assert_eq!((r.differing, r.mode_differences), (0, 0), "{r:?}");
     let out =
@@ -350,7 +520,7 @@ fn replay_reproduces_the_log_bit_for_bit_and_spots_a_tampered_command() {
     }
     w.finish().unwrap_or_else(|e| panic!("{e}"));
     drop(w);
-    let r = ballbot::daemon::replay::replay(&tampered).unwrap_or_else(|e| panic!("{e}"));
+    let r = ballbot::daemon::replay::replay(&tampered, Default::default()).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!((r.differing, r.first_difference), (1, Some(1000)), "{r:?}");
     assert!(r.max_difference > 0.0 && r.max_difference < 1e-8);
     let out = Command::new(env!("CARGO_BIN_EXE_ballbot"))
@@ -561,7 +731,7 @@ fn over_udp_with_five_percent_frame_loss_on_every_board_the_robot_keeps_its_bala
     assert_eq!(names, ["request:balance", "transition-done", "request:stop", "hold-done"], "no fault stopped it");
     assert!(tilt < 3.0, "max tilt {tilt} deg");
     // Replayed through the controllers, the UDP run is bit-identical too.
-    let r = ballbot::daemon::replay::replay(&log).unwrap_or_else(|e| panic!("{e}"));
+    let r = ballbot::daemon::replay::replay(&log, Default::default()).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!((r.ticks, r.differing, r.mode_differences), (ticks, 0, 0));
     let share = lost as f64 / (ticks * u64::from(BOARDS)) as f64;
     println!("UDP 5% loss on each of {BOARDS} boards: {ticks} ticks, {lost} board frames lost ({:.1}%), max tilt {tilt:.2} deg", share * 100.0);

@@ -152,7 +152,7 @@ fn a_log_with_end_effector_targets_replays_bit_for_bit() {
         }
     }
     writer.finish(sink).unwrap_or_else(|e| panic!("{e}"));
-    let r = ballbot::daemon::replay::replay(&path).unwrap_or_else(|e| panic!("{e}"));
+    let r = ballbot::daemon::replay::replay(&path, Default::default()).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(r.ticks, 2500);
     assert_eq!((r.differing, r.mode_differences), (0, 0), "{r:?}");
     let _ = std::fs::remove_dir_all(&dir);

@@ -332,7 +332,7 @@ fn logged_and_replayed(thread: bool) -> (ballbot::daemon::replay::ReplayReport, 
         w.finish();
     }
     writer.finish(sink).unwrap_or_else(|e| panic!("{e}"));
-    let r = ballbot::daemon::replay::replay(&path).unwrap_or_else(|e| panic!("{e}"));
+    let r = ballbot::daemon::replay::replay(&path, Default::default()).unwrap_or_else(|e| panic!("{e}"));
     let _ = std::fs::remove_dir_all(&dir);
     (r, summary.ticks, phase, received)
 }

@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 use ballbot::config::{Config, TransportKind, DEFAULT_TOML};
 use ballbot::daemon::bridge::Bridge;
 use ballbot::daemon::core::Core;
+use ballbot::daemon::log::LogTarget;
 use ballbot::daemon::notify::Notifier;
 use ballbot::daemon::rt::{apply_realtime, MonotonicClock};
 use ballbot::daemon::run::{exit_code, run, DaemonError, LoopOptions};
@@ -36,9 +37,14 @@ struct Args {
     /// Seconds to run before stopping safely (default: until SIGTERM).
     #[arg(long)]
     duration: Option<f64>,
-    /// MCAP log of every tick.
-    #[arg(long)]
+    /// MCAP log of every tick, in this new file (an existing file is refused, never
+    /// overwritten).
+    #[arg(long, conflicts_with = "log_dir")]
     log: Option<PathBuf>,
+    /// MCAP log of every tick, in a new file in this directory named by the start time and
+    /// pid (`ballbotd-20261223T101500Z-1234.mcap`).
+    #[arg(long)]
+    log_dir: Option<PathBuf>,
 }
 
 /// How long the daemon waits for the drivers' first frame.
@@ -107,9 +113,18 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
         None
     };
     let mut status = std::io::stderr();
-    let (mut sink, writer) = match &args.log {
-        Some(path) => {
-            let (s, w) = log::start(path, &text, config.log.chunk_kib, config.log.queue_ticks)?;
+    // Opened once the config is valid and before the drivers are awaited, so that a log path
+    // in use fails the start at once.
+    let target = match (&args.log, &args.log_dir) {
+        (Some(f), _) => Some(LogTarget::File(f.clone())),
+        (None, Some(d)) => Some(LogTarget::Dir(d.clone())),
+        (None, None) => None,
+    };
+    let (mut sink, writer) = match target {
+        Some(t) => {
+            let path = t.path(std::time::SystemTime::now(), std::process::id());
+            let (s, w) = log::start(&path, &text, config.log.chunk_kib, config.log.queue_ticks)?;
+            eprintln!("ballbotd: logging to {}", path.display());
             (Some(s), Some(w))
         }
         None => (None, None),
@@ -121,11 +136,13 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
     for refusal in &grant.refusals {
         eprintln!("ballbotd: {refusal}");
     }
+    let mut started = false;
     let mut looped = || match config.transport.kind {
         TransportKind::Sim => {
             let mut core = sim_core(&config)?;
             let mut clock = MonotonicClock::start();
             eprintln!("ballbotd: {} simulator at {} Hz (real time)", config.sim.variant, config.control.rate_hz);
+            started = true;
             let o = LoopOptions {
                 duration: args.duration,
                 pace: true,
@@ -181,6 +198,7 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
             let mut core = Core::new(&config, udp)?;
             let mut clock = MonotonicClock::start();
             eprintln!("ballbotd: drivers up; the drivers set the pace");
+            started = true;
             let o = LoopOptions {
                 duration: args.duration,
                 pace: false,
@@ -195,9 +213,16 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
         }
     };
     let summary = looped();
-    // The log is closed whatever ended the loop (a transport failure included).
-    let logged = match (writer, sink) {
-        (Some(w), Some(s)) => Some(w.finish(s)?),
+    // The log is closed whatever ended the loop (a transport failure included); the log of a
+    // start that failed before the first tick holds nothing and is removed.
+    let logged = match (writer, sink, &summary) {
+        (Some(w), Some(s), Err(_)) if !started => {
+            let path = w.path().display().to_string();
+            w.discard(s)?;
+            eprintln!("ballbotd: the start failed before the first tick: log {path} removed");
+            None
+        }
+        (Some(w), Some(s), _) => Some(w.finish(s)?),
         _ => None,
     };
     let summary = summary?;

@@ -2,6 +2,7 @@
 //! only parses and calls [`run`]; each subcommand's work and formatting lives in its own module
 //! so that it can be unit tested without a process.
 
+pub mod log;
 pub mod model_info;
 pub mod plan;
 
@@ -36,10 +37,20 @@ pub enum Command {
         #[command(subcommand)]
         action: ScenarioCommand,
     },
-    /// Re-run the controllers on a ballbotd MCAP log's sensor data and report differences.
+    /// Verify a ballbotd MCAP log, re-run the controllers on its sensor data and report
+    /// differences.
     Replay {
         /// The log (`ballbotd --log F.mcap`).
         file: PathBuf,
+        /// Replay the ticks before the first gap or damage and report what was skipped,
+        /// instead of refusing the log.
+        #[arg(long)]
+        allow_gaps: bool,
+    },
+    /// Check and recover MCAP logs.
+    Log {
+        #[command(subcommand)]
+        action: LogCommand,
     },
     /// Solve a whole-body plan (thesis 6.3.1) from a TOML task file.
     Plan {
@@ -99,6 +110,21 @@ pub enum ScenarioCommand {
     },
 }
 
+/// `ballbot log ...`
+#[derive(Debug, Subcommand)]
+pub enum LogCommand {
+    /// Verify a log: record framing, chunk and section CRCs, the summary's counts.
+    Check { file: PathBuf },
+    /// Rewrite a killed or damaged log's readable messages as a new, whole MCAP (footer,
+    /// summary, indexes) that the standard readers open.
+    Recover {
+        file: PathBuf,
+        /// Where to write it (default: FILE with `.recovered.mcap`); never overwritten.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
 /// `ballbot model ...`
 #[derive(Debug, Subcommand)]
 pub enum ModelCommand {
@@ -133,19 +159,37 @@ pub fn run(cli: &Cli, out: &mut dyn Write, err: &mut dyn Write) -> u8 {
         Command::Plan { task, variant, mcap, plot, json } => {
             plan::run(task, variant, mcap.as_deref(), plot.as_deref(), *json, out, err)
         }
-        Command::Replay { file } => replay(file, out, err),
+        Command::Replay { file, allow_gaps } => replay(file, *allow_gaps, out, err),
+        Command::Log { action: LogCommand::Check { file } } => log::check(file, out, err),
+        Command::Log { action: LogCommand::Recover { file, out: to } } => log::recover(file, to.as_deref(), out, err),
     }
 }
 
-/// Exit code of a replay whose commands differ from the log.
+/// Exit code of a replay whose commands differ from the log, or of a log that is damaged
+/// or has gaps.
 pub const EXIT_REPLAY_DIFFERS: u8 = 3;
 
-fn replay(file: &std::path::Path, out: &mut dyn Write, err: &mut dyn Write) -> u8 {
-    match crate::daemon::replay::replay(file) {
+fn replay(file: &std::path::Path, allow_gaps: bool, out: &mut dyn Write, err: &mut dyn Write) -> u8 {
+    let options = crate::daemon::replay::ReplayOptions { allow_gaps };
+    match crate::daemon::replay::replay(file, options) {
         Ok(r) => {
-            let _ = writeln!(out, "replayed {} ticks of {}", r.ticks, file.display());
+            let _ = writeln!(out, "replayed {} of the {} ticks of {}", r.ticks, r.logged_ticks, file.display());
+            let gaps = !r.problems.is_empty();
+            for p in &r.problems {
+                let _ = writeln!(out, "skipped: {p}");
+            }
+            if gaps {
+                let missing: u64 = r.missing.iter().map(|(a, b)| b - a + 1).sum();
+                let _ = writeln!(
+                    out,
+                    "not replayed: {} ticks ({missing} missing, {} logged after the first gap)",
+                    r.logged_ticks - r.ticks,
+                    r.after_gap
+                );
+            }
             if r.differing == 0 && r.mode_differences == 0 {
-                let _ = writeln!(out, "identical: every command bit for bit, every supervisor mode");
+                let replayed = if gaps { "every replayed command" } else { "every command" };
+                let _ = writeln!(out, "identical: {replayed} bit for bit, every supervisor mode");
                 EXIT_OK
             } else {
                 let first = r.first_difference.map_or("-".to_owned(), |k| k.to_string());
@@ -156,6 +200,10 @@ fn replay(file: &std::path::Path, out: &mut dyn Write, err: &mut dyn Write) -> u
                 );
                 EXIT_REPLAY_DIFFERS
             }
+        }
+        Err(e @ crate::daemon::replay::ReplayError::Damaged { .. }) => {
+            let _ = writeln!(err, "error: {e}");
+            EXIT_REPLAY_DIFFERS
         }
         Err(e) => {
             let _ = writeln!(err, "error: {e}");

@@ -5,12 +5,20 @@
 //! package; each channel carries its JSON Schema, `schema`). Channels: /config (once),
 //! /sensors, /command, /estimates, /supervisor, /timing every tick; /inputs, /events and /mpc
 //! (what crossed the MPC thread's rings, for replays) when there are some.
+//!
+//! Logs are never lost: a log is created new (never over an existing file; `--log-dir` names
+//! each run's file by its start time and pid), held under an exclusive lock while it is
+//! written, its chunk closed at least every [`CHUNK_CLOSE_S`] of log time (SIGKILL loses at
+//! most that much), and closed with a `ballbotd.run` metadata record of the ticks written and
+//! dropped, which `ballbot replay` checks.
 
 use std::collections::BTreeMap;
-use std::fs::File;
+use std::fs::{File, OpenOptions};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, SystemTime};
 
 use serde_json::json;
 use thiserror::Error;
@@ -18,10 +26,20 @@ use thiserror::Error;
 use super::core::Record;
 use crate::supervisor::{Cause, EventKind, Request};
 
+/// Longest log time a chunk stays open (s): what a SIGKILL can lose.
+pub const CHUNK_CLOSE_S: f64 = 1.0;
+
+/// Name of the metadata record that closes a whole log: ticks written and dropped.
+pub const RUN_METADATA: &str = "ballbotd.run";
+
 #[derive(Debug, Error)]
 pub enum LogError {
     #[error("cannot create log {path}: {reason}")]
     Create { path: String, reason: String },
+    #[error("log {path} exists: a log is never overwritten (use a new name, or --log-dir)")]
+    Exists { path: String },
+    #[error("log {path} is locked by another process writing it")]
+    Locked { path: String },
     #[error("log {path}: {reason}")]
     Write { path: String, reason: String },
     #[error("the log writer thread panicked")]
@@ -31,7 +49,8 @@ pub enum LogError {
 /// The control thread's end: pushing never allocates or blocks.
 pub struct LogSink {
     producer: rtrb::Producer<Record>,
-    dropped: u64,
+    /// Shared with the writer, which records the count in the log's last record.
+    dropped: Arc<AtomicU64>,
 }
 
 impl LogSink {
@@ -40,13 +59,64 @@ impl LogSink {
         match self.producer.push(*record) {
             Ok(()) => true,
             Err(_) => {
-                self.dropped += 1;
+                self.dropped.fetch_add(1, Ordering::Relaxed);
                 false
             }
         }
     }
     pub fn dropped(&self) -> u64 {
-        self.dropped
+        self.dropped.load(Ordering::Relaxed)
+    }
+}
+
+/// Where a run's log goes.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum LogTarget {
+    /// This file, which must not exist.
+    File(PathBuf),
+    /// A new file in this directory (made if missing), named by the start time and pid.
+    Dir(PathBuf),
+}
+
+impl LogTarget {
+    /// The file a run starting at `now` with process id `pid` writes.
+    pub fn path(&self, now: SystemTime, pid: u32) -> PathBuf {
+        match self {
+            LogTarget::File(p) => p.clone(),
+            LogTarget::Dir(d) => {
+                let stamp = humantime::format_rfc3339_seconds(now).to_string().replace([':', '-'], "");
+                d.join(format!("ballbotd-{stamp}-{pid}.mcap"))
+            }
+        }
+    }
+}
+
+/// Create the log file new and lock it: an existing file (a previous run's log, another
+/// daemon's) is refused, never truncated.
+fn create_new(path: &Path) -> Result<File, LogError> {
+    let p = path.display().to_string();
+    let file = OpenOptions::new().write(true).create_new(true).open(path).map_err(|e| {
+        if e.kind() == std::io::ErrorKind::AlreadyExists {
+            LogError::Exists { path: p.clone() }
+        } else {
+            LogError::Create { path: p.clone(), reason: e.to_string() }
+        }
+    })?;
+    match file.try_lock() {
+        Ok(()) => Ok(file),
+        Err(std::fs::TryLockError::WouldBlock) => Err(LogError::Locked { path: p }),
+        Err(std::fs::TryLockError::Error(e)) => Err(LogError::Create { path: p, reason: format!("lock: {e}") }),
+    }
+}
+
+/// Refuse a log that a running daemon holds (its writer's exclusive lock).
+pub fn check_unlocked(path: &Path) -> Result<(), LogError> {
+    let p = path.display().to_string();
+    let file = File::open(path).map_err(|e| LogError::Create { path: p.clone(), reason: e.to_string() })?;
+    match file.try_lock_shared() {
+        Ok(()) => Ok(()),
+        Err(std::fs::TryLockError::WouldBlock) => Err(LogError::Locked { path: p }),
+        Err(std::fs::TryLockError::Error(e)) => Err(LogError::Create { path: p, reason: format!("lock: {e}") }),
     }
 }
 
@@ -60,23 +130,44 @@ pub struct LogSummary {
 /// The writer thread; [`LogWriter::finish`] waits for it to drain the ring and close the file.
 pub struct LogWriter {
     handle: JoinHandle<Result<LogSummary, LogError>>,
+    path: PathBuf,
 }
 
 impl LogWriter {
+    /// The file being written.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     /// Drop the sink first (the writer stops once the ring is empty and abandoned).
     pub fn finish(self, sink: LogSink) -> Result<LogSummary, LogError> {
         drop(sink);
         self.handle.join().map_err(|_| LogError::Panicked)?
     }
+
+    /// Close and delete the log of a run that never ticked (its start failed): it holds
+    /// nothing but /config, and a failed start leaves no file behind.
+    pub fn discard(self, sink: LogSink) -> Result<(), LogError> {
+        let path = self.path.clone();
+        self.finish(sink)?;
+        std::fs::remove_file(&path)
+            .map_err(|e| LogError::Write { path: path.display().to_string(), reason: format!("remove: {e}") })
+    }
 }
 
-/// Open `path` and start the writer; `config` (TOML) goes to /config for replays.
+/// Create `path` new (locked) and start the writer; `config` (TOML) goes to /config for
+/// replays.
 pub fn start(path: &Path, config: &str, chunk_kib: u64, queue_ticks: usize) -> Result<(LogSink, LogWriter), LogError> {
     let create = |reason: String| LogError::Create { path: path.display().to_string(), reason };
-    let file = File::create(path).map_err(|e| create(e.to_string()))?;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| create(format!("directory {}: {e}", dir.display())))?;
+    }
+    let file = create_new(path)?;
     let writer = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
-        .chunk_size(Some(chunk_kib * 1024))
+        // Chunks are closed by the writer thread at tick boundaries (`Mcap::record`), so
+        // that a killed log holds whole ticks only.
+        .chunk_size(None)
         .profile("")
         .library("ballbotd")
         .create(file)
@@ -85,14 +176,15 @@ pub fn start(path: &Path, config: &str, chunk_kib: u64, queue_ticks: usize) -> R
     let drivers = crate::config::Config::from_toml(config)
         .map(|c| c.transport.udp.drivers.into_iter().map(|d| d.name).collect())
         .unwrap_or_default();
-    let mut log = Mcap::new(writer, path.to_path_buf(), drivers)?;
+    let dropped = Arc::new(AtomicU64::new(0));
+    let mut log = Mcap::new(writer, path.to_path_buf(), drivers, Arc::clone(&dropped), chunk_kib * 1024)?;
     log.write_config(config)?;
     let (producer, consumer) = rtrb::RingBuffer::new(queue_ticks);
     let handle = std::thread::Builder::new()
         .name("ballbotd-log".into())
         .spawn(move || log.run(consumer))
         .map_err(|e| create(e.to_string()))?;
-    Ok((LogSink { producer, dropped: 0 }, LogWriter { handle }))
+    Ok((LogSink { producer, dropped }, LogWriter { handle, path: path.to_path_buf() }))
 }
 
 /// The log's channels: topic and schema name (`schema::channel_schema`).
@@ -115,10 +207,22 @@ struct Mcap {
     sequence: u32,
     summary: LogSummary,
     drivers: Vec<String>,
+    dropped: Arc<AtomicU64>,
+    /// Log time the open chunk began (s).
+    chunk_t: f64,
+    /// Uncompressed bytes in the open chunk, and the size that closes it.
+    chunk_bytes: u64,
+    chunk_limit: u64,
 }
 
 impl Mcap {
-    fn new(mut writer: mcap::Writer<File>, path: PathBuf, drivers: Vec<String>) -> Result<Mcap, LogError> {
+    fn new(
+        mut writer: mcap::Writer<File>,
+        path: PathBuf,
+        drivers: Vec<String>,
+        dropped: Arc<AtomicU64>,
+        chunk_limit: u64,
+    ) -> Result<Mcap, LogError> {
         let mut channels = [0u16; 9];
         for (slot, (topic, schema)) in channels.iter_mut().zip(CHANNELS) {
             let err = |e: mcap::McapError| LogError::Create { path: path.display().to_string(), reason: e.to_string() };
@@ -126,7 +230,18 @@ impl Mcap {
             let s = writer.add_schema(schema, "jsonschema", body.as_bytes()).map_err(err)?;
             *slot = writer.add_channel(s, topic, "json", &BTreeMap::new()).map_err(err)?;
         }
-        Ok(Mcap { writer, path, channels, sequence: 0, summary: LogSummary::default(), drivers })
+        Ok(Mcap {
+            writer,
+            path,
+            channels,
+            sequence: 0,
+            summary: LogSummary::default(),
+            drivers,
+            dropped,
+            chunk_t: 0.0,
+            chunk_bytes: 0,
+            chunk_limit,
+        })
     }
 
     fn message(&mut self, channel: usize, t: f64, value: &serde_json::Value) -> Result<(), LogError> {
@@ -143,6 +258,7 @@ impl Mcap {
             .write_to_known_channel(&header, bytes.as_bytes())
             .map_err(|e| LogError::Write { path: self.path.display().to_string(), reason: e.to_string() })?;
         self.summary.messages += 1;
+        self.chunk_bytes += bytes.len() as u64;
         Ok(())
     }
 
@@ -223,7 +339,16 @@ impl Mcap {
             self.message(8, r.t, &json!({ "tick": r.tick, "requested": h.requested, "received": received }))?;
         }
         self.summary.ticks += 1;
+        if r.t - self.chunk_t >= CHUNK_CLOSE_S || self.chunk_bytes >= self.chunk_limit {
+            self.chunk_t = r.t;
+            self.chunk_bytes = 0;
+            self.writer.flush().map_err(|e| self.write_error(e))?;
+        }
         Ok(())
+    }
+
+    fn write_error(&self, e: mcap::McapError) -> LogError {
+        LogError::Write { path: self.path.display().to_string(), reason: e.to_string() }
     }
 
     fn run(mut self, mut consumer: rtrb::Consumer<Record>) -> Result<LogSummary, LogError> {
@@ -240,9 +365,13 @@ impl Mcap {
                 std::thread::sleep(Duration::from_millis(2));
             }
         }
-        self.writer
-            .finish()
-            .map_err(|e| LogError::Write { path: self.path.display().to_string(), reason: e.to_string() })?;
+        let run = BTreeMap::from([
+            ("ticks".to_owned(), self.summary.ticks.to_string()),
+            ("dropped".to_owned(), self.dropped.load(Ordering::Relaxed).to_string()),
+        ]);
+        let metadata = mcap::records::Metadata { name: RUN_METADATA.into(), metadata: run };
+        self.writer.write_metadata(&metadata).map_err(|e| self.write_error(e))?;
+        self.writer.finish().map_err(|e| self.write_error(e))?;
         Ok(self.summary)
     }
 }

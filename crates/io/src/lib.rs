@@ -4,6 +4,7 @@
 
 mod frames;
 mod mcap_log;
+pub mod mcap_scan;
 mod messages;
 pub mod sequence;
 pub mod services;
