@@ -208,6 +208,15 @@ pub struct StatusConfig {
 const MAX_LOST_FRAMES: u32 = 50;
 /// Most ticks of a stuck IMU or a saturated drive before the stop (0.5 s at 500 Hz).
 const MAX_FAULT_TICKS: u32 = 250;
+/// Longest wall-clock gap between two ticks that is not yet a stall (ms).
+const MAX_STALL_MS: f64 = 1000.0;
+/// Most consecutive late ticks before the stop: 1 s at 500 Hz, the longest `stall_ms`. A loop
+/// that catches up after a hiccup is late for about as long as the hiccup lasted, so a loop
+/// behind its schedule for longer is as blind as one that stalled.
+const MAX_OVERRUN_STREAK: u32 = 500;
+/// Most consecutive late or failed MPC steps before station keeping: the kept plan reaches the
+/// MPC horizon ahead (6.3.2, N = 10 knots, 1 s); beyond its end there is nothing to follow.
+const MAX_MPC_FAULT_STREAK: u32 = ballbot_plan::mpc::MAX_HORIZON as u32;
 
 /// A number as its shortest readable text: Rust prints 1e308 with all its 309 digits.
 fn compact(text: String) -> String {
@@ -401,17 +410,21 @@ impl Config {
         if !(2..=MAX_FAULT_TICKS).contains(&s.imu_stuck_ticks) {
             return invalid("supervisor.imu_stuck_ticks", &s.imu_stuck_ticks, "must be in [2, 250] ticks");
         }
-        if !(s.stall_ms.is_finite() && (5.0..=1000.0).contains(&s.stall_ms)) {
+        if !(s.stall_ms.is_finite() && (5.0..=MAX_STALL_MS).contains(&s.stall_ms)) {
             return invalid("supervisor.stall_ms", &s.stall_ms, "must be in [5, 1000] ms");
         }
         if !(1..=MAX_FAULT_TICKS).contains(&s.saturation_ticks) {
             return invalid("supervisor.saturation_ticks", &s.saturation_ticks, "must be in [1, 250] ticks");
         }
-        if s.overrun_streak == 0 {
-            return invalid("supervisor.overrun_streak", &s.overrun_streak, "must be at least 1");
+        if !(1..=MAX_OVERRUN_STREAK).contains(&s.overrun_streak) {
+            return invalid("supervisor.overrun_streak", &s.overrun_streak, "must be in [1, 500] ticks");
         }
-        if s.mpc_fault_streak == 0 {
-            return invalid("supervisor.mpc_fault_streak", &s.mpc_fault_streak, "must be at least 1");
+        if !(1..=MAX_MPC_FAULT_STREAK).contains(&s.mpc_fault_streak) {
+            return invalid(
+                "supervisor.mpc_fault_streak",
+                &s.mpc_fault_streak,
+                "must be in [1, 10] MPC steps (the MPC horizon: the kept plan ends there)",
+            );
         }
         if !(s.transition_s.is_finite() && (0.0..=60.0).contains(&s.transition_s)) {
             return invalid("supervisor.transition_s", &s.transition_s, "must be in [0, 60] s");
@@ -556,6 +569,11 @@ mod tests {
             ("period_s", "period_s = 1e-300", "status.period_s"),
             ("stall_ms", "stall_ms = 1e9", "supervisor.stall_ms"),
             ("stall_ms", "stall_ms = 0.0", "supervisor.stall_ms"),
+            ("overrun_streak", "overrun_streak = 0", "supervisor.overrun_streak"),
+            ("overrun_streak", "overrun_streak = 501", "supervisor.overrun_streak"),
+            ("overrun_streak", "overrun_streak = 1000000", "supervisor.overrun_streak"),
+            ("mpc_fault_streak", "mpc_fault_streak = 11", "supervisor.mpc_fault_streak"),
+            ("mpc_fault_streak", "mpc_fault_streak = 1000000", "supervisor.mpc_fault_streak"),
             ("period_s", "period_s = -1.0", "status.period_s"),
             ("bind", "bind = \"0.0.0.0:47000\"", "transport.udp.bind"),
             ("bind", "bind = \"127.0.0.1:0\"", "transport.udp.bind"),
@@ -567,6 +585,19 @@ mod tests {
                 other => panic!("{replacement}: expected an invalid {key}, got {other:?}"),
             }
         }
+    }
+
+    #[test]
+    fn the_streaks_are_taken_up_to_their_bounds_and_the_messages_name_them() {
+        let text = with("overrun_streak", &format!("overrun_streak = {MAX_OVERRUN_STREAK}"));
+        let text = text.replace("mpc_fault_streak = 3", &format!("mpc_fault_streak = {MAX_MPC_FAULT_STREAK}"));
+        let c = Config::from_toml(&text).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((c.supervisor.overrun_streak, c.supervisor.mpc_fault_streak), (500, 10));
+        assert!((f64::from(MAX_OVERRUN_STREAK) * c.period() * 1e3 - MAX_STALL_MS).abs() < 1e-9);
+        let e = Config::from_toml(&with("overrun_streak", "overrun_streak = 501")).unwrap_err().to_string();
+        assert!(e.contains("[1, 500]"), "{e}");
+        let e = Config::from_toml(&with("mpc_fault_streak", "mpc_fault_streak = 11")).unwrap_err().to_string();
+        assert!(e.contains("[1, 10]"), "{e}");
     }
 
     /// The default config on the UDP transport with `boards` as its driver tables.

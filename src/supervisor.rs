@@ -6,6 +6,7 @@
 
 use ballbot_arms::Arm;
 use ballbot_io::{ActuatorCommand, DriverLinks, LegCommand, LinkStats, SensorFrame, MAX_ARM, MAX_DRIVERS};
+use ballbot_model::ballbot::ActuatorLimits;
 
 use crate::config::SupervisorConfig;
 use crate::executive::Supervise;
@@ -85,9 +86,10 @@ pub enum Fault {
     /// `max_lost_frames` consecutive frames of one arm-joint board lost: the base still
     /// reports, so the safe stop holds station before the legs go down.
     JointDriverSilence = 16,
-    /// A reading that changed faster than its body can since the last accepted frame (a lean
-    /// beyond the IMU's rate range, an arm joint beyond the fastest joint's speed): the frame is
-    /// not acted on (counts as lost).
+    /// A reading its body cannot produce: changed faster than it can since the last accepted
+    /// frame (a lean beyond the IMU's rate range, an arm joint beyond the fastest joint's speed),
+    /// or an arm joint torque beyond its actuator's peak: the frame is not acted on (counts as
+    /// lost).
     ImplausibleFrame = 17,
     /// The base board read the legs down for `LEGS_MISMATCH_S` while they were to be up (its
     /// own watchdog lowered them, or it refused the daemon's commands): the robot stands on
@@ -181,15 +183,6 @@ pub enum MpcOutcome {
     Failed,
 }
 
-/// Torque limits the supervisor judges saturation against.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Limits {
-    /// Drive torque limit per axis (N m).
-    pub drive: f64,
-    /// Yaw torque limit (N m).
-    pub yaw: f64,
-}
-
 /// Events one tick can hold; more are counted in [`Supervisor::events_dropped`].
 pub const MAX_EVENTS: usize = 8;
 
@@ -205,7 +198,7 @@ pub struct FaultCounts {
     /// longer than the buffer holds).
     pub overflow: u64,
     pub imu_invalid: u64,
-    /// Frames whose readings changed faster than the robot can move ([`Fault::ImplausibleFrame`]).
+    /// Frames whose readings the robot cannot produce ([`Fault::ImplausibleFrame`]).
     pub implausible: u64,
     pub saturated_ticks: u64,
     pub overruns: u64,
@@ -218,7 +211,8 @@ pub struct FaultCounts {
 
 pub struct Supervisor {
     config: SupervisorConfig,
-    limits: Limits,
+    /// The actuators' limits (Table 4.3 for the 7-DOF arms): saturation and plausibility.
+    limits: ActuatorLimits,
     period: f64,
     mode: Mode,
     /// Tick the mode was entered.
@@ -265,8 +259,19 @@ const LEAN_NOISE: f64 = 0.005;
 /// time after the transition.
 const LEGS_MISMATCH_S: f64 = 0.2;
 
-/// The fastest an arm joint turns (rad/s): above Table 4.3's fastest, the wrists' 8.9 rad/s.
+/// The fastest an arm joint turns (rad/s): above Table 4.3's fastest, the wrists' 8.9 rad/s, and
+/// one bound for every joint, since Table 4.3's speeds bound what a motor drives, not how fast a
+/// joint is back-driven: gravity, a push or the other joints turn it faster (the simulated right
+/// shoulder at 4 rad/s, 1.8 times its 2.2 rad/s, in `daemon_joint_limits`), and frames judged
+/// against a last accepted one that real motion outruns would all be refused.
 const MAX_ARM_JOINT_RATE: f64 = 12.0;
+/// How far beyond its actuator's peak torque (Table 4.3) an arm joint's torque sensor may read:
+/// it reads what the link transmits, and against a push or an impact the gear's friction and the
+/// rotor's reflected inertia add to the motor's peak, but not half of it (Table A.1's sensors
+/// themselves stop at 200, 80 and 20 N m, 1.7, 0.8 and 1.05 times the peaks). The motor's current
+/// loop (10 kHz) swings its whole range within a tick, so no bound on the change per tick is
+/// tighter than this one.
+const ARM_TORQUE_MARGIN: f64 = 1.5;
 /// What an arm encoder reading may differ beyond that (rad): its noise, several times over.
 const ENCODER_NOISE: f64 = 0.005;
 
@@ -277,7 +282,7 @@ const LIMIT_APPROACH_QUIET: f64 = 3.0;
 
 impl Supervisor {
     /// Starts on the legs.
-    pub fn new(config: SupervisorConfig, limits: Limits, period: f64) -> Supervisor {
+    pub fn new(config: SupervisorConfig, limits: ActuatorLimits, period: f64) -> Supervisor {
         let blank = Event { tick: 0, kind: EventKind::Fault { fault: Fault::FrameLost, count: 0 } };
         Supervisor {
             config,
@@ -535,21 +540,25 @@ impl Supervisor {
             self.fault(Fault::ImuOutOfRange, 1);
             return false;
         }
+        // In every mode: the arms are controlled on the legs too, on these torques.
+        let torque_beyond =
+            frame.arm_torque.iter().zip(self.limits.arm()).any(|(t, l)| t.abs() > ARM_TORQUE_MARGIN * l.torque);
         // While it balances; on its legs the robot stands whatever a board reads, and a board's
         // first frames after its boot are the anchor.
         let balancing = self.upright() || (self.mode == Mode::SafeStop && !self.legs_phase);
-        if let Some((last, tick)) = self.last_accepted.filter(|_| balancing) {
+        let jumped = self.last_accepted.filter(|_| balancing).is_some_and(|(last, tick)| {
             let dt = self.tick.saturating_sub(tick).max(1) as f64 * self.period;
             let lean_step = self.config.imu_rate_range * dt + LEAN_NOISE;
-            let joint_step = MAX_ARM_JOINT_RATE * dt + ENCODER_NOISE;
             let lean_jumped = frame.lean.iter().zip(&last.lean).any(|(a, b)| (a - b).abs() > lean_step);
+            let joint_step = MAX_ARM_JOINT_RATE * dt + ENCODER_NOISE;
             let joint_jumped =
                 frame.arm_position.iter().zip(&last.arm_position).any(|(a, b)| (a - b).abs() > joint_step);
-            if lean_jumped || joint_jumped {
-                self.counts.implausible += 1;
-                self.fault(Fault::ImplausibleFrame, 1);
-                return false;
-            }
+            lean_jumped || joint_jumped
+        });
+        if torque_beyond || jumped {
+            self.counts.implausible += 1;
+            self.fault(Fault::ImplausibleFrame, 1);
+            return false;
         }
         self.last_accepted = Some((*frame, self.tick));
         let bits = imu.map(f64::to_bits);
@@ -685,8 +694,8 @@ impl Supervise for Supervisor {
             self.enter(Mode::EStop, Cause::Fault(Fault::ControllerNonFinite));
         }
         if fresh && self.upright() {
-            let saturated = command.drive.iter().any(|d| d.abs() >= 0.999 * self.limits.drive)
-                || command.yaw.abs() >= 0.999 * self.limits.yaw;
+            let saturated = command.drive.iter().any(|d| d.abs() >= 0.999 * self.limits.drive.torque)
+                || command.yaw.abs() >= 0.999 * self.limits.yaw.torque;
             if saturated {
                 self.counts.saturated_ticks += 1;
                 self.saturation_run = self.saturation_run.saturating_add(1);
@@ -728,10 +737,12 @@ impl Supervise for Supervisor {
 mod tests {
     use super::*;
     use crate::config::Config;
+    use ballbot_model::ballbot::{Robot, Variant, ARM_PEAK_TORQUE};
 
     fn supervisor() -> Supervisor {
         let c = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
-        Supervisor::new(c.supervisor, Limits { drive: 90.0, yaw: 40.0 }, 0.002)
+        let robot = Robot::new(Variant::SevenDof).unwrap_or_else(|e| panic!("{e}"));
+        Supervisor::new(c.supervisor, robot.limits, 0.002)
     }
 
     fn frame(k: u64, legs: bool) -> SensorFrame {
@@ -780,6 +791,46 @@ mod tests {
             }
             s.clear_events();
         }
+    }
+
+    #[test]
+    fn an_arm_torque_beyond_its_peak_torque_is_not_believed_and_a_back_driven_joint_is() {
+        let robot = Robot::new(Variant::SevenDof).unwrap_or_else(|e| panic!("{e}"));
+        let arm = robot.limits.arm();
+        let mut s = supervisor();
+        let mut cmd = ActuatorCommand::default();
+        // On the legs too, the arms are controlled on their torques.
+        let mut f = frame(0, true);
+        f.arm_torque[4] = 1.6 * ARM_PEAK_TORQUE[4];
+        assert!(!tick(&mut s, 0, Some(&f), &mut cmd));
+        s.request(Request::Balance).unwrap_or_else(|e| panic!("{e}"));
+        for k in 1..600 {
+            tick(&mut s, k, Some(&frame(k, false)), &mut cmd);
+        }
+        assert_eq!(s.mode(), Mode::Balancing);
+        let mut k = 600;
+        // Every joint's torque sensor: up to 1.5 times its peak torque it is believed, beyond
+        // it is not, whichever the sign.
+        for (j, limit) in arm.iter().enumerate() {
+            assert_eq!(limit.torque, ARM_PEAK_TORQUE[j % 7]);
+            for (factor, believed) in [(1.4, true), (-1.4, true), (1.6, false), (-1.6, false)] {
+                let mut f = frame(k, false);
+                f.arm_torque[j] = factor * limit.torque;
+                assert_eq!(tick(&mut s, k, Some(&f), &mut cmd), believed, "joint {j} at {factor} x its peak");
+                k += 1;
+            }
+        }
+        // A shoulder back-driven at 4 rad/s, beyond its 2.2 rad/s (Table 4.3), is believed; any
+        // joint beyond 12 rad/s over the tick is not.
+        let mut f = frame(k, false);
+        f.arm_position[0] = 4.0 * 0.002;
+        assert!(arm[0].velocity < 2.3 && tick(&mut s, k, Some(&f), &mut cmd));
+        let mut g = frame(k + 1, false);
+        g.arm_position = f.arm_position;
+        g.arm_position[6] += 12.5 * 0.002 + ENCODER_NOISE;
+        assert!(!tick(&mut s, k + 1, Some(&g), &mut cmd));
+        assert_eq!(s.counts().implausible, 1 + 2 * 14 + 1);
+        assert_eq!(s.mode(), Mode::Balancing, "single implausible frames stop nothing");
     }
 
     #[test]

@@ -79,7 +79,7 @@ const JOINT_END: f64 = 4.5;
 
 fn joint_run(k: u64) -> Vec<f64> {
     let (mut exec, _) = executive(k, false);
-    let mut plan = ArmPlan::new(Variant::SevenDof);
+    let mut plan = ArmPlan::new(Variant::SevenDof).unwrap_or_else(|e| panic!("{e}"));
     plan.hold_both_arms_joint(SHOULDER, SHOULDER_Q);
     plan.hold_both_arms_joint(ELBOW, ELBOW_Q);
     plan.arm_joint(MOVE_AT, RIGHT, ELBOW, MOVE_TO, MOVE_FOR).unwrap_or_else(|e| panic!("{e}"));

@@ -18,13 +18,13 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-/// The default config with the overrun and stall reactions relaxed: these tests share a loaded
-/// 2-core machine, where a streak of late ticks or a 40 ms stall is the machine's doing, not the
-/// daemon's (the stall test sets its own bound).
+/// The default config with the overrun and stall reactions relaxed to their largest values (1 s
+/// each): these tests share a loaded 2-core machine, where a streak of late ticks or a 40 ms
+/// stall is the machine's doing, not the daemon's (the stall test sets its own bound).
 fn config(dir: &Path, extra: &[(&str, &str)]) -> PathBuf {
     let prefix = format!("prefix = \"ballbot-test/{}\"", dir.file_name().and_then(|n| n.to_str()).unwrap_or("x"));
     let mut text = DEFAULT_TOML
-        .replace("overrun_streak = 10", "overrun_streak = 1000000")
+        .replace("overrun_streak = 10", "overrun_streak = 500")
         .replace("stall_ms = 50.0", "stall_ms = 1000.0")
         .replace("period_s = 1.0", "period_s = 0.5")
         .replace("prefix = \"ballbot\"", &prefix);

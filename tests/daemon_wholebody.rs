@@ -101,9 +101,10 @@ fn wb_near_ee_with_the_mpc_thread_on_the_paced_daemon_loop() {
     let _machine = alone();
     let mut c = config("wb-near-ee", true, 50.0);
     // The machine is shared with builds and other tests: an overrun streak or a streak of
-    // late steps here says nothing of the hand-off (both faults have tests of their own).
-    c.supervisor.overrun_streak = 1_000_000;
-    c.supervisor.mpc_fault_streak = 1_000_000;
+    // late steps here says nothing of the hand-off (both faults have tests of their own), so
+    // both are at their largest values: 1 s of late ticks, 10 late steps (the MPC horizon).
+    c.supervisor.overrun_streak = 500;
+    c.supervisor.mpc_fault_streak = 10;
     c.supervisor.stall_ms = 1000.0;
     let mut core = sim_core(&c).unwrap_or_else(|e| panic!("{e}"));
     let stop = AtomicBool::new(false);
@@ -190,20 +191,29 @@ fn late_mpc_steps_fall_back_to_station_keeping() {
 #[test]
 fn a_late_step_below_the_streak_keeps_the_plan_and_balancing() {
     let _machine = shared();
-    // Every step misses its 1-tick deadline, but the streak is longer than the run: each is
-    // an event, the supervisor stays balancing, and the plans that arrive late are used.
+    // Every step misses its 1-tick deadline, and the streak is the largest allowed, the MPC
+    // horizon of 10: each late step is an event, the supervisor stays balancing through 9 of
+    // them, and the plans that arrive late are used; the 10th falls back to station keeping.
     let mut c = config("wb-near-ee", true, 0.001);
-    c.supervisor.mpc_fault_streak = 1000;
+    c.supervisor.mpc_fault_streak = 10;
     let mut core = sim_core(&c).unwrap_or_else(|e| panic!("{e}"));
-    let records = ticks(&mut core, 0, 1500);
-    let late = faults(&records, Fault::MpcDeadline);
+    let mut records = Vec::new();
+    while faults(&records, Fault::MpcDeadline).len() < 9 && records.len() < 5000 {
+        records.extend(ticks(&mut core, records.len() as u64, 1));
+    }
     let wb = core.wholebody().unwrap_or_else(|| panic!("no whole-body task"));
     println!("{:?}", wb.counts());
-    assert!(late.len() >= 3);
+    assert_eq!(faults(&records, Fault::MpcDeadline).len(), 9);
     assert!(records.iter().all(|r| r.mode != Mode::StationKeeping));
-    // Late plans still arrive and are used: the task goes on.
-    assert!(wb.counts().used >= 1);
     assert!(matches!(wb.phase(), Phase::Running { .. }));
+    while faults(&records, Fault::MpcDeadline).len() < 10 && records.len() < 5000 {
+        records.extend(ticks(&mut core, records.len() as u64, 1));
+    }
+    let last = records.last().unwrap_or_else(|| panic!("no ticks"));
+    assert_eq!(last.mode, Mode::StationKeeping, "the 10th late step in a row");
+    // Late plans still arrived and were used: the task went on until the streak.
+    let wb = core.wholebody().unwrap_or_else(|| panic!("no whole-body task"));
+    assert!(wb.counts().used >= 1, "{:?}", wb.counts());
 }
 
 #[test]
@@ -211,7 +221,7 @@ fn failed_mpc_steps_keep_the_last_plan_and_fall_back_to_station_keeping() {
     let _machine = shared();
     use ballbot::daemon::wholebody::WholeBodyRun;
     use ballbot::executive::Supervise;
-    use ballbot::supervisor::{Limits, Supervisor};
+    use ballbot::supervisor::Supervisor;
     use ballbot_control::stack::{BallbotStack, StackConfig};
     use ballbot_io::{ActuatorCommand, DriverLinks, LinkStats, SensorFrame};
     use ballbot_sim::Variant;
@@ -224,7 +234,8 @@ fn failed_mpc_steps_keep_the_last_plan_and_fall_back_to_station_keeping() {
     let model = ballbot_model::Model::from_urdf_str(Variant::SevenDof.urdf()).unwrap_or_else(|e| panic!("{e}"));
     let mut wb = WholeBodyRun::new(&c, &model, None).unwrap_or_else(|e| panic!("{e}"));
     let mut stack = BallbotStack::new(StackConfig::new(Variant::SevenDof)).unwrap_or_else(|e| panic!("{e}"));
-    let mut sup = Supervisor::new(c.supervisor.clone(), Limits { drive: 90.0, yaw: 40.0 }, PERIOD);
+    let robot = ballbot_model::ballbot::Robot::new(Variant::SevenDof).unwrap_or_else(|e| panic!("{e}"));
+    let mut sup = Supervisor::new(c.supervisor.clone(), robot.limits, PERIOD);
     sup.request(Request::Balance).unwrap_or_else(|e| panic!("{e}"));
     let mut frame = SensorFrame { n_arm: 14, ..SensorFrame::default() };
     let mut events = Vec::new();
@@ -296,10 +307,10 @@ fn logged_and_replayed(thread: bool) -> (ballbot::daemon::replay::ReplayReport, 
         .replace("enabled = true", "enabled = false");
     // On the wall clock a loaded machine can make a streak of overruns or late steps, and
     // the fallback to station keeping that follows is logged and replayed like any plan; this
-    // test is about the replay of handed-over plans, so the streaks are set out of reach.
+    // test is about the replay of handed-over plans, so the streaks are at their largest values.
     let text = if thread {
-        text.replace("overrun_streak = 10", "overrun_streak = 1000000")
-            .replace("mpc_fault_streak = 3", "mpc_fault_streak = 1000000")
+        text.replace("overrun_streak = 10", "overrun_streak = 500")
+            .replace("mpc_fault_streak = 3", "mpc_fault_streak = 10")
             .replace("stall_ms = 50.0", "stall_ms = 1000.0")
     } else {
         text.replace("mpc_thread = true", "mpc_thread = false")
@@ -307,7 +318,7 @@ fn logged_and_replayed(thread: bool) -> (ballbot::daemon::replay::ReplayReport, 
     let c = Config::from_toml(&text).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!((c.plan.task.as_str(), c.plan.mpc_thread), ("wb-near-ee", thread));
     if thread {
-        assert_eq!((c.supervisor.overrun_streak, c.supervisor.mpc_fault_streak), (1_000_000, 1_000_000));
+        assert_eq!((c.supervisor.overrun_streak, c.supervisor.mpc_fault_streak), (500, 10));
     }
     let dir = std::env::temp_dir().join(format!("ballbotd-wb-replay-{}-{thread}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));

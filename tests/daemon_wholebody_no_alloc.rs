@@ -22,8 +22,9 @@ fn the_control_thread_allocates_nothing_while_the_mpc_thread_plans() {
     config.plan.task = "wb-near-ee".into();
     config.plan.mpc_thread = true;
     config.plan.start_s = 0.2;
-    // On a loaded machine steps may be late; the fallback would end the task early.
-    config.supervisor.mpc_fault_streak = 1_000_000;
+    // On a loaded machine steps may be late; the fallback would end the task early, so the
+    // streak is the largest allowed (10 steps, the MPC horizon).
+    config.supervisor.mpc_fault_streak = 10;
     let mut core = sim_core(&config).unwrap_or_else(|e| panic!("{e}"));
     let mut clock = MonotonicClock::start();
     let period_ns = 2_000_000;

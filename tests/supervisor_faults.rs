@@ -27,6 +27,9 @@ enum Injection {
     ForgedLean,
     /// One frame in which the left elbow's encoder jumps 1 rad.
     JointSpike,
+    /// The left elbow's torque sensor reads 500 N m, five times its actuator's 100.8 N m peak
+    /// (Table 4.3).
+    TorqueSpike,
     /// The base board reads the legs down (its watchdog lowered them, issue 16 observation 4).
     LegsDown,
     /// The link rejects this many forged, replayed and corrupt frames every tick.
@@ -91,6 +94,7 @@ impl Transport for Faulty {
             Injection::ImuOutOfRange => f.rate[1] = 50.0,
             Injection::ForgedLean => f.lean[0] = 20f64.to_radians(),
             Injection::JointSpike => f.arm_position[3] += 1.0,
+            Injection::TorqueSpike => f.arm_torque[3] = 500.0,
             Injection::LegsDown => f.legs_deployed = 1,
             Injection::ImuStuck => {
                 let frozen = *self.frozen.get_or_insert(f);
@@ -331,6 +335,33 @@ fn one_forged_20_deg_lean_or_one_joint_spike_is_not_believed_and_stops_nothing()
         assert!(max_tilt_deg(&after) < 2.0, "{injection:?}: {} deg", max_tilt_deg(&after));
     }
     row("one forged 20 deg lean, or a 1 rad joint spike", "frame not acted on; balancing goes on", 1);
+}
+
+#[test]
+fn one_forged_torque_spike_stops_nothing_and_a_persistent_one_is_a_safe_stop() {
+    // Item 2 of issue 16: a joint torque its actuator cannot produce is no reading.
+    let mut c = core(Injection::TorqueSpike, (INJECT, INJECT + 1));
+    let r = run(&mut c, INJECT + 500, no_inputs);
+    let at = r.iter().find(|x| x.tick == INJECT).unwrap_or_else(|| panic!("no tick {INJECT}"));
+    assert!(at.received && !at.fresh && at.has_fault(Fault::ImplausibleFrame), "the frame was acted on");
+    assert!(r.iter().all(|x| x.tick < 500 || x.mode == Mode::Balancing), "the mode changed");
+    assert_eq!(c.supervisor().counts().implausible, 1);
+    assert!(r.iter().all(|x| x.frame.arm_torque[3].abs() < 500.0 || !x.fresh), "the spike reached the controllers");
+    assert!(max_tilt_deg(&r) < 2.0);
+
+    let mut c = core(Injection::TorqueSpike, (INJECT, u64::MAX));
+    let r = run(&mut c, INJECT + 300, no_inputs);
+    let k = reaction(&r, INJECT, Mode::SafeStop, Cause::Fault(Fault::DriverSilence))
+        .unwrap_or_else(|| panic!("no safe stop"));
+    assert_eq!(k - INJECT, 19, "the 20th implausible frame in a row stops");
+    assert_eq!(c.supervisor().counts().implausible, 300);
+    assert!(r.iter().filter(|x| x.tick >= k).all(|x| x.mode == Mode::SafeStop && x.legs_phase));
+    assert_eq!(r.last().map(|x| x.frame.legs_deployed), Some(1));
+    row(
+        "arm torque beyond 1.5 x its peak (500 N m at the elbow)",
+        "frame not acted on; persistent: safe stop, legs",
+        k - INJECT + 1,
+    );
 }
 
 #[test]

@@ -26,7 +26,7 @@ if not DAEMON.exists():
 def _config(tmp_path, prefix):
     text = (ROOT / "deploy" / "ballbotd.toml").read_text()
     # A loaded test machine makes late ticks: that is not the daemon's fault here.
-    text = text.replace("overrun_streak = 10", "overrun_streak = 1000000")
+    text = text.replace("overrun_streak = 10", "overrun_streak = 500")
     text = text.replace("stall_ms = 50.0", "stall_ms = 1000.0")
     text = text.replace('prefix = "ballbot"', f'prefix = "{prefix}"')
     path = tmp_path / "ballbotd.toml"

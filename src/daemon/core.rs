@@ -9,7 +9,7 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 use crate::config::Config;
 use crate::executive::{ExecError, Executive, Schedule};
-use crate::supervisor::{Event, EventKind, Fault, Limits, Mode, Request, Supervisor, MAX_EVENTS};
+use crate::supervisor::{Event, EventKind, Fault, Mode, Request, Supervisor, MAX_EVENTS};
 use ballbot_control::stack::{BallbotStack, StackConfig, StackError};
 use ballbot_control::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig};
 
@@ -80,7 +80,7 @@ pub enum CommandError {
     #[error("ee.duration must be in (0, 30] s")]
     BadDuration,
     #[error(
-        "ee.duration is too short for the {hand} hand's move: it would peak beyond 1.5 m/s, 10 m/s^2, 4 rad/s or 40 rad/s^2"
+        "ee.duration is too short for the {hand} hand's move: it would peak beyond {MAX_HAND_SPEED} m/s, {MAX_HAND_ACCELERATION} m/s^2, {MAX_HAND_RATE} rad/s or {MAX_HAND_ANGULAR_ACCELERATION} rad/s^2"
     )]
     EeTooFast { hand: &'static str },
     #[error("ee.hand: the {hand} arm has no task-space controller on this robot")]
@@ -182,7 +182,6 @@ impl<T: Transport> Core<T> {
         sc.safety_check = config.control.safety_check;
         let mut stack = BallbotStack::new(sc)?;
         let robot = Robot::from_model(stack.model(), variant).map_err(StackError::from)?;
-        let limits = Limits { drive: robot.limits.drive.torque, yaw: robot.limits.yaw.torque };
         let schedule = Schedule { period: config.period(), arm_divider: config.control.arm_divider };
         // The offline plan is solved here, before the loop starts.
         let wholebody =
@@ -202,7 +201,7 @@ impl<T: Transport> Core<T> {
             stack.set_task_space(arms);
         }
         let exec = Executive::new(transport, stack, schedule)?;
-        let supervisor = Supervisor::new(config.supervisor.clone(), limits, config.period());
+        let supervisor = Supervisor::new(config.supervisor.clone(), robot.limits, config.period());
         Ok(Core {
             exec,
             supervisor,

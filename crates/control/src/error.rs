@@ -2,6 +2,7 @@
 
 use ballbot_balance::BalanceError;
 use ballbot_estimation::EstimationError;
+use ballbot_model::ballbot::Arm;
 use ballbot_model::ModelError;
 use thiserror::Error;
 
@@ -16,6 +17,12 @@ pub enum StackError {
     Estimation(#[from] EstimationError),
     #[error("arm plan: {reason}")]
     Plan { reason: String },
+    /// A joint move whose peak velocity is beyond its joint's maximum velocity (Table 4.3).
+    #[error("arm plan: the move of {side}_j{joint} peaks at {peak:.3} rad/s, beyond the joint's {limit:.3} rad/s", side = arm.prefix())]
+    JointTooFast { arm: Arm, joint: u8, peak: f64, limit: f64 },
+    /// A joint move whose peak acceleration is beyond `stack::MAX_JOINT_ACCELERATION`.
+    #[error("arm plan: the move of {side}_j{joint} peaks at {peak:.3} rad/s^2, beyond the joints' {limit} rad/s^2", side = arm.prefix())]
+    JointAccelerationTooHigh { arm: Arm, joint: u8, peak: f64, limit: f64 },
     #[error("the arm joint-space inertia is not positive definite at a gain design pose")]
     ArmInertia,
     #[error("arm joint controller: {0}")]

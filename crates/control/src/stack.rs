@@ -5,6 +5,7 @@
 //! safety check (4.4.1).
 
 use ballbot_arms::min_jerk_profile;
+use ballbot_arms::trajectory::{MIN_JERK_PEAK_ACCELERATION, MIN_JERK_PEAK_VELOCITY};
 use ballbot_balance::{
     BalanceConfig, BalanceController, BalanceDesign, BalanceInput, BalanceReference, BallbotParams, ComLean,
     DesignSpec, FlatPlan,
@@ -14,8 +15,7 @@ use ballbot_estimation::{
     SiteMassConfig, SiteMassEstimator, SiteMassInput, VelocityEstimator, VelocityEstimatorConfig, VelocityFilterKind,
 };
 use ballbot_io::{ActuatorCommand, SensorFrame, MAX_ARM};
-use ballbot_model::ballbot::Variant;
-use ballbot_model::ballbot::{forearm_point, Arm, MAX_NV, NB};
+use ballbot_model::ballbot::{forearm_point, Arm, Robot, Variant, MAX_NV, NB};
 use ballbot_model::{Data, FrameId, Model};
 use nalgebra::{SVector, Vector3};
 
@@ -620,15 +620,28 @@ struct ArmInertia {
 pub struct ArmPlan {
     n_arm: usize,
     arm_dof: usize,
+    /// Maximum velocity of each arm joint (rad/s): the URDF's, Table 4.3 on the 7-DOF arms.
+    velocity: [f64; MAX_ARM],
     start: [f64; MAX_ARM],
     /// (start time, duration, from, to), in time order.
     moves: Vec<(f64, f64, [f64; MAX_ARM], [f64; MAX_ARM])>,
 }
 
+/// Largest peak acceleration a joint move may ask of an arm joint (rad/s^2). The thesis states
+/// none: the weakest joint, the 7-DOF shoulder, gets 45 rad/s^2 from its 120 N m peak (Table
+/// 4.3) beyond the outstretched arm's weight, and this is less than half of it, leaving torque
+/// for a payload and the feedback (the 6.18-6.20 plan asks 8 rad/s^2).
+pub const MAX_JOINT_ACCELERATION: f64 = 20.0;
+
 impl ArmPlan {
-    pub fn new(variant: Variant) -> ArmPlan {
+    /// An empty plan for `variant`'s arms, its moves held to their joints' limits.
+    pub fn new(variant: Variant) -> Result<ArmPlan, StackError> {
         let arm_dof = variant.arm_dof();
-        ArmPlan { n_arm: 2 * arm_dof, arm_dof, start: [0.0; MAX_ARM], moves: Vec::new() }
+        let mut velocity = [0.0; MAX_ARM];
+        for (v, limit) in velocity.iter_mut().zip(Robot::new(variant)?.limits.arm()) {
+            *v = limit.velocity;
+        }
+        Ok(ArmPlan { n_arm: 2 * arm_dof, arm_dof, velocity, start: [0.0; MAX_ARM], moves: Vec::new() })
     }
 
     fn last(&self) -> [f64; MAX_ARM] {
@@ -643,6 +656,25 @@ impl ArmPlan {
             });
         }
         let from = self.last();
+        // Refused rather than time-scaled, as an end-effector move is: the caller chose the duration.
+        for (i, ((a, b), limit)) in from.iter().zip(&to).zip(&self.velocity).take(self.n_arm).enumerate() {
+            let (arm, k) = if i < self.arm_dof { (Arm::Left, i) } else { (Arm::Right, i - self.arm_dof) };
+            let joint = u8::try_from(k + 1).unwrap_or(u8::MAX);
+            let distance = (b - a).abs();
+            let velocity = MIN_JERK_PEAK_VELOCITY * distance / duration;
+            if velocity > *limit {
+                return Err(StackError::JointTooFast { arm, joint, peak: velocity, limit: *limit });
+            }
+            let acceleration = MIN_JERK_PEAK_ACCELERATION * distance / (duration * duration);
+            if acceleration > MAX_JOINT_ACCELERATION {
+                return Err(StackError::JointAccelerationTooHigh {
+                    arm,
+                    joint,
+                    peak: acceleration,
+                    limit: MAX_JOINT_ACCELERATION,
+                });
+            }
+        }
         self.moves.push((at, duration, from, to));
         Ok(())
     }
@@ -829,5 +861,75 @@ mod tests {
         assert!(damp_diagonal * arm_period > 4.0, "{damp_diagonal}");
         // Both arms get the same gains.
         assert_eq!(kp[..7], kp[7..14]);
+    }
+
+    #[test]
+    fn a_joint_move_beyond_its_joints_table_4_3_speed_or_the_acceleration_limit_is_refused() {
+        use ballbot_model::ballbot::ARM_MAX_RPM;
+        let mut plan = ArmPlan::new(Variant::SevenDof).unwrap_or_else(|e| panic!("{e}"));
+        let shoulder = ARM_MAX_RPM[0] * std::f64::consts::TAU / 60.0;
+        // The right shoulder (2.2 rad/s) 1 rad in 0.8 s peaks at 2.34 rad/s: refused, named; the
+        // same move in 0.9 s (2.08 rad/s) and a wrist's 1 rad in 0.8 s are taken.
+        match plan.arm_joint(1.0, 1, 0, 1.0, 0.8) {
+            Err(e @ StackError::JointTooFast { arm: Arm::Right, joint: 1, peak, limit }) => {
+                assert!((peak - MIN_JERK_PEAK_VELOCITY / 0.8).abs() < 1e-12 && (limit - shoulder).abs() < 1e-9);
+                let text = e.to_string();
+                assert!(text.contains("right_j1") && text.contains("2.344") && text.contains("2.199"), "{text}");
+            }
+            other => panic!("{other:?}"),
+        }
+        plan.arm_joint(1.0, 1, 0, 1.0, 0.9).unwrap_or_else(|e| panic!("{e}"));
+        plan.arm_joint(2.0, 0, 6, 1.0, 0.8).unwrap_or_else(|e| panic!("{e}"));
+        // A short quick move of the left wrist: 0.1 rad in 0.15 s is 1.25 rad/s, within its
+        // 8.9 rad/s, but 25.7 rad/s^2.
+        match plan.arm_joint(3.0, 0, 4, 0.1, 0.15) {
+            Err(e @ StackError::JointAccelerationTooHigh { arm: Arm::Left, joint: 5, limit, .. }) => {
+                assert_eq!(limit, MAX_JOINT_ACCELERATION);
+                assert!(e.to_string().contains("left_j5"), "{e}");
+            }
+            other => panic!("{other:?}"),
+        }
+        // A refused move leaves the plan as it was: the next starts where the last taken one ends.
+        plan.arm_joint(3.0, 0, 4, 0.1, 0.2).unwrap_or_else(|e| panic!("{e}"));
+        let (q, _) = plan.sample(10.0);
+        assert_eq!((q[7], q[6], q[4]), (1.0, 1.0, 0.1));
+        // The 2-DOF arms' assumed 2 rad/s (robots/README.md).
+        let mut two = ArmPlan::new(Variant::TwoDof).unwrap_or_else(|e| panic!("{e}"));
+        assert!(matches!(two.both_arms_joint(0.0, 0, 1.4, 1.0), Err(StackError::JointTooFast { joint: 1, .. })));
+        two.both_arms_joint(0.0, 0, 1.4, 2.5).unwrap_or_else(|e| panic!("{e}"));
+    }
+
+    /// The acceleration limit is what every arm joint's peak torque (Table 4.3) gives its arm
+    /// twice over, beyond the arm's weight, over poses through the joints' ranges.
+    #[test]
+    fn every_arm_joint_can_give_twice_the_joint_acceleration_limit() {
+        for variant in [Variant::SevenDof, Variant::TwoDof] {
+            let model = Model::from_urdf_str(variant.urdf()).unwrap_or_else(|e| panic!("{e}"));
+            let mut data = Data::new(&model);
+            let nv = model.nv();
+            let (mut inertia, mut weight) = ([0.0f64; MAX_ARM], [0.0f64; MAX_ARM]);
+            let mut seed = 7u64;
+            for _ in 0..2000 {
+                let mut q = vec![0.0; nv];
+                for (i, x) in q.iter_mut().enumerate().skip(NB) {
+                    seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    let u = (seed >> 11) as f64 / (1u64 << 53) as f64;
+                    let j = &model.joints()[i];
+                    let (lo, hi) = (j.lower.max(-std::f64::consts::PI), j.upper.min(std::f64::consts::PI));
+                    *x = lo + (hi - lo) * u;
+                }
+                let m = model.crba(&mut data, &q).unwrap_or_else(|e| panic!("{e}")).clone();
+                let g = model.generalized_gravity(&mut data, &q).unwrap_or_else(|e| panic!("{e}"));
+                for i in 0..nv - NB {
+                    inertia[i] = inertia[i].max(m[(NB + i, NB + i)]);
+                    weight[i] = weight[i].max(g[NB + i].abs());
+                }
+            }
+            for i in 0..nv - NB {
+                let j = &model.joints()[NB + i];
+                let reach = (j.effort - weight[i]) / inertia[i];
+                assert!(reach >= 2.0 * MAX_JOINT_ACCELERATION, "{} gives {reach:.1} rad/s^2", j.name);
+            }
+        }
     }
 }

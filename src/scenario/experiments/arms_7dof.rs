@@ -46,7 +46,7 @@ pub(crate) fn arms_7dof(p: &Params, shape: ArmShape) -> Result<(Setup, Box<dyn S
     let sim = Sim::new(sim_config)?;
     let mut stack = BallbotStack::new(stack_config)?;
     let duration = p.real("duration_s");
-    let mut plan = ArmPlan::new(variant);
+    let mut plan = ArmPlan::new(variant)?;
     let mut weights = Vec::new();
     let last_motion = match shape {
         ArmShape::SingleExtension => {

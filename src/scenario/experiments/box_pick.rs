@@ -288,7 +288,7 @@ pub(crate) fn box_pick_legs(p: &Params, schedule: &Schedule) -> Result<(Setup, B
     // From hanging to the hands beside the box (joint impedance, 4.4.1).
     let pregrasp = hands_forward(0.0, 1.8, 0.15);
     let pose = |side: usize| -> [f64; 7] { std::array::from_fn(|i| pregrasp[5 + 7 * side + i]) };
-    let mut plan = ArmPlan::new(variant);
+    let mut plan = ArmPlan::new(variant)?;
     plan.arms_to(0.5, &pose(0), &pose(1), APPROACH_S)?;
     stack.initialise_arms(&plan.sample(0.0).0);
     let (k, m) = (p.real("admittance_stiffness"), p.real("admittance_mass"));

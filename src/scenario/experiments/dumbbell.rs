@@ -53,7 +53,7 @@ pub(crate) fn dumbbell_lift(p: &Params) -> Result<(Setup, Box<dyn Script>), Scen
     let k = 1.0 / p.real("speed_scale");
     let d = f64::to_radians;
     let right = 1;
-    let mut plan = ArmPlan::new(variant);
+    let mut plan = ArmPlan::new(variant)?;
     // Zero configuration to elbow flexion.
     plan.arm_joint(1.0, right, ELBOW_FLEXION, d(90.0), 3.0 * k)?;
     // The mass over the turret: the upper arm raised, the forearm across above the head.

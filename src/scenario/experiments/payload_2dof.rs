@@ -50,7 +50,7 @@ pub(crate) fn lift_2dof(p: &Params, shape: LiftShape) -> Result<(Setup, Box<dyn 
     let payload_kg = p.real("payload_kg");
     let t0 = p.real("lift_start_s");
     let lift = p.real("lift_s");
-    let mut plan = ArmPlan::new(variant);
+    let mut plan = ArmPlan::new(variant)?;
     let mut t_release = f64::INFINITY;
     let (mut yaw_start, mut yaw_end, mut yaw) = (f64::INFINITY, f64::INFINITY, 0.0);
     let mut transport = None;
