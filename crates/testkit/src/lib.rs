@@ -1,4 +1,6 @@
-//! Test support shared by the workspace's zero-allocation tests (SPEC.md §1, §8).
+//! Test support shared by the workspace's zero-allocation tests (SPEC.md §1, §8), and by the
+//! fuzz tests: the TOML mutator of the loaders' ([`toml_mutation`]) and the driver protocol's
+//! frame layout read apart from the decoder ([`protocol`]).
 //!
 //! A test binary installs the counting allocator as its global allocator and measures the
 //! allocations its own thread makes over the code under test:
@@ -13,6 +15,9 @@
 //!
 //! The count is per thread, so the test harness's other threads (parallel tests, a log
 //! writer) never disturb a measurement.
+
+pub mod protocol;
+pub mod toml_mutation;
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
