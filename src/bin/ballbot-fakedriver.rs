@@ -6,13 +6,16 @@
 //! channels (reusing the last when none came; after 20 missed periods the base board cuts the
 //! drive and deploys the legs, a joint board cuts its torque), the simulator steps, and each
 //! board sends the sensor frame of its channels. Fault injection: seeded frame loss per board,
-//! a blackout of all or some boards, forged / replayed / corrupt frames, and frames from one
-//! board's address carrying the base board's id.
+//! a blackout of all or some boards, forged / replayed / corrupt frames, frames from one
+//! board's address carrying the base board's id, and any datagram a test pipes in to be sent
+//! from a board's own address.
 
+use std::io::Read;
 use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{channel, Receiver};
 use std::sync::Arc;
 
 use ballbot::config::{Config, DEFAULT_TOML};
@@ -66,6 +69,11 @@ struct Args {
     /// A board whose port sends frames claiming the base board's id (a miswired board).
     #[arg(long)]
     impostor: Option<String>,
+    /// Datagrams to send from the boards' own sockets, read from stdin (a test's forgeries),
+    /// each after that period's frames: a record is the board's index in the config (u8), the
+    /// datagram's length (u16, little-endian) and its bytes.
+    #[arg(long)]
+    inject_stdin: bool,
     /// Periods without a command before a board acts on its own (legs down / torque off).
     #[arg(long, default_value_t = 20)]
     max_missed: u64,
@@ -97,6 +105,9 @@ struct Counts {
     corrupt: u64,
     impostor: u64,
     refused: u64,
+    /// Datagrams from stdin sent, and those that could not be (no such board, a send error).
+    piped: u64,
+    unsent: u64,
 }
 
 /// One simulated board.
@@ -188,6 +199,7 @@ fn drive(args: &Args) -> Result<(), String> {
     let mut command = ActuatorCommand::default();
     let mut c = Counts::default();
     let mut k = 0u64;
+    let piped = if args.inject_stdin { Some(pipe_in()) } else { None };
     let stop = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
         signal_hook::flag::register(signal, Arc::clone(&stop)).map_err(|e| e.to_string())?;
@@ -282,13 +294,37 @@ fn drive(args: &Args) -> Result<(), String> {
                 c.corrupt += 1;
             }
         }
+        for (index, datagram) in piped.iter().flat_map(|p| p.try_iter()) {
+            let from = names.get(usize::from(index)).and_then(|n| boards.iter().find(|b| b.name == *n));
+            match from.map(|b| b.socket.send_to(&datagram, daemon)) {
+                Some(Ok(n)) if n == datagram.len() => c.piped += 1,
+                _ => c.unsent += 1,
+            }
+        }
         k += 1;
     };
     eprintln!(
-        "ballbot-fakedriver: {k} periods; frames sent {} dropped {}; commands applied {} reused {} (watchdog {}) refused {}; injected forged {} replayed {} corrupt {} impostor {}",
-        c.sent, c.dropped, c.applied, c.reused, c.watchdog, c.refused, c.forged, c.replayed, c.corrupt, c.impostor
+        "ballbot-fakedriver: {k} periods; frames sent {} dropped {}; commands applied {} reused {} (watchdog {}) refused {}; injected forged {} replayed {} corrupt {} impostor {}; piped sent {} unsent {}",
+        c.sent, c.dropped, c.applied, c.reused, c.watchdog, c.refused, c.forged, c.replayed, c.corrupt, c.impostor, c.piped, c.unsent
     );
     result
+}
+
+/// The records of `--inject-stdin`, read on a thread of their own (the loop never blocks on
+/// stdin): (board index, datagram), until stdin closes or a record is cut short.
+fn pipe_in() -> Receiver<(u8, Vec<u8>)> {
+    let (tx, rx) = channel();
+    std::thread::spawn(move || {
+        let mut stdin = std::io::stdin().lock();
+        let mut head = [0u8; 3];
+        while stdin.read_exact(&mut head).is_ok() {
+            let mut datagram = vec![0u8; usize::from(u16::from_le_bytes([head[1], head[2]]))];
+            if stdin.read_exact(&mut datagram).is_err() || tx.send((head[0], datagram)).is_err() {
+                break;
+            }
+        }
+    });
+    rx
 }
 
 /// A board's watchdog: the base cuts drive and yaw and deploys the legs; a joint cuts its torque.
