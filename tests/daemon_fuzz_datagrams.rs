@@ -54,7 +54,11 @@ fn udp_config(dir: &Path) -> PathBuf {
 
 /// A child whose stderr lines arrive on a channel.
 fn spawn(mut cmd: Command) -> (Child, Receiver<String>) {
-    let mut child = ok(cmd.stderr(Stdio::piped()).stdout(Stdio::null()).spawn());
+    let mut child = cmd
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{:?}: {e}", cmd.get_program()));
     let stderr = child.stderr.take().unwrap_or_else(|| panic!("no stderr"));
     let (tx, rx) = channel();
     std::thread::spawn(move || {
