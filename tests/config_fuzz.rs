@@ -70,7 +70,7 @@ fn check_accepted(c: &Config) -> Result<(), TestCaseError> {
     prop_assert!(s.imu_lean_range_deg < 90.0);
     prop_assert!(s.imu_rate_range.is_finite() && s.imu_rate_range > 0.0);
     prop_assert!((2..=250).contains(&s.imu_stuck_ticks) && (1..=250).contains(&s.saturation_ticks));
-    prop_assert!(s.overrun_streak >= 1 && s.mpc_fault_streak >= 1);
+    prop_assert!((1..=500).contains(&s.overrun_streak) && (1..=10).contains(&s.mpc_fault_streak));
     prop_assert!((5.0..=1000.0).contains(&s.stall_ms), "stall_ms {}", s.stall_ms);
     prop_assert!((0.0..=60.0).contains(&s.hold_s) && (0.0..=60.0).contains(&s.transition_s));
     prop_assert!((10.0..=10_000.0).contains(&c.control.rate_hz), "rate_hz {}", c.control.rate_hz);

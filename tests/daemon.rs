@@ -190,6 +190,8 @@ fn sigterm_holds_station_then_legs_and_leaves_a_complete_log() {
 
 #[test]
 fn sigkill_leaves_a_log_that_reads_up_to_its_last_chunk() {
+    // Its replays and extra daemons load both cores: not beside a UDP run (see the lock).
+    let _pair = one_driver_pair_at_a_time();
     let dir = scratch("sigkill");
     let cfg = config(&dir, &[("chunk_kib = 64", "chunk_kib = 32")]);
     let log = dir.join("run.mcap");
@@ -268,6 +270,8 @@ fn python_mcap() -> bool {
 
 #[test]
 fn a_log_is_never_overwritten_nor_shared_and_a_failed_start_leaves_none() {
+    // Its replays and extra daemons load both cores: not beside a UDP run (see the lock).
+    let _pair = one_driver_pair_at_a_time();
     let dir = scratch("never-lost");
     let cfg = config(&dir, &[]);
     let log = dir.join("run.mcap");
@@ -343,6 +347,8 @@ fn a_log_is_never_overwritten_nor_shared_and_a_failed_start_leaves_none() {
 
 #[test]
 fn a_damaged_log_is_refused_naming_the_damage_and_allow_gaps_replays_what_is_there() {
+    // Its replays and extra daemons load both cores: not beside a UDP run (see the lock).
+    let _pair = one_driver_pair_at_a_time();
     let dir = scratch("damaged");
     let cfg = config(&dir, &[]);
     let log = dir.join("run.mcap");
@@ -561,7 +567,8 @@ fn udp_config(dir: &Path) -> PathBuf {
 
 /// The tests that pair the daemon with the fake driver (15 boards, 7500 frames/s each way)
 /// run one pair at a time: two pairs side by side on a 2-core machine, at normal scheduling,
-/// preempt each other past the 0.5 ms assembly window, and that tests the machine.
+/// preempt each other past the 0.5 ms assembly window, and that tests the machine. The log
+/// tests whose replays and extra daemons load both cores take the same turn.
 fn one_driver_pair_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     static PAIR: std::sync::Mutex<()> = std::sync::Mutex::new(());
     PAIR.lock().unwrap_or_else(std::sync::PoisonError::into_inner)

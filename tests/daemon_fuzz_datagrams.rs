@@ -36,7 +36,7 @@ fn udp_config(dir: &Path) -> PathBuf {
     let ports: Vec<u16> = sockets.iter().map(|s| ok(s.local_addr()).port()).collect();
     let prefix = format!("prefix = \"ballbot-test/{}\"", dir.file_name().and_then(|n| n.to_str()).unwrap_or("x"));
     let mut text = DEFAULT_TOML
-        .replace("overrun_streak = 10", "overrun_streak = 1000000")
+        .replace("overrun_streak = 10", "overrun_streak = 500")
         .replace("stall_ms = 50.0", "stall_ms = 1000.0")
         .replace("period_s = 1.0", "period_s = 0.5")
         .replace("prefix = \"ballbot\"", &prefix)
