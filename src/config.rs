@@ -191,7 +191,8 @@ const CHANNEL_NAMES: &str = "base, left_arm, right_arm, left_j1.., right_j1..";
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LogConfig {
-    /// Uncompressed chunk size (KiB): SIGKILL loses at most one chunk.
+    /// Uncompressed chunk size (KiB); a chunk also closes after 1 s of log time, so SIGKILL
+    /// loses at most the smaller of the two.
     pub chunk_kib: u64,
     /// Ticks the queue between the control thread and the writer holds.
     pub queue_ticks: usize,

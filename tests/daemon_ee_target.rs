@@ -76,8 +76,14 @@ fn ee_targets_are_validated_reached_and_re_planned_without_a_jump() {
         (ee([hand[0], hand[1], hand[2]], q, 31.0), CommandError::BadDuration),
         (ee(far, q, 2.0), CommandError::OutOfReach { hand: "right" }),
         // 0.18 m in a microsecond (it would command 86 N m); a 1 rad turn in 0.3 s (6 rad/s).
-        (ee([hand[0] + 0.15, hand[1], hand[2] + 0.10], q, 1e-6), CommandError::EeTooFast { hand: "right" }),
-        (ee([hand[0], hand[1], hand[2]], turned(q, 1.0), 0.3), CommandError::EeTooFast { hand: "right" }),
+        (
+            ee([hand[0] + 0.15, hand[1], hand[2] + 0.10], q, 1e-6),
+            CommandError::EeTooFast { hand: "right", quantity: "speed" },
+        ),
+        (
+            ee([hand[0], hand[1], hand[2]], turned(q, 1.0), 0.3),
+            CommandError::EeTooFast { hand: "right", quantity: "rate" },
+        ),
     ];
     for (inputs, expected) in &cases {
         let r = tick(inputs);

@@ -2,7 +2,9 @@
 //! -> supervised executive tick (BallbotStack) -> hold station on a safe stop -> one
 //! fixed-size [`Record`] for the log.
 
-use ballbot_arms::{Arm, Pose, TaskSpaceConfig};
+use ballbot_arms::{
+    Arm, Pose, TaskSpaceConfig, MAX_HAND_ACCELERATION, MAX_HAND_ANGULAR_ACCELERATION, MAX_HAND_RATE, MAX_HAND_SPEED,
+};
 use ballbot_io::{ActuatorCommand, DriverLinks, LinkStats, SensorFrame, Transport};
 use ballbot_model::ballbot::{Robot, Variant, MAX_NV};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -42,18 +44,6 @@ pub const MAX_EE_DURATION: f64 = 30.0;
 /// Tolerance on the norm of an end-effector orientation quaternion.
 pub const QUATERNION_TOLERANCE: f64 = 1e-6;
 
-/// Peak hand speeds and accelerations an end-effector move may ask of an arm: the shoulder
-/// joints' 2.2 rad/s (Table 4.3) at the arm's 0.7 m reach and the elbow's 3.56 rad/s, with
-/// accelerations the arm's peak torques give its links (thesis 5.4.2.1 peaks at 0.6 m/s).
-pub const MAX_HAND_SPEED: f64 = 1.5;
-pub const MAX_HAND_ACCELERATION: f64 = 10.0;
-pub const MAX_HAND_RATE: f64 = 4.0;
-pub const MAX_HAND_ANGULAR_ACCELERATION: f64 = 40.0;
-
-/// A minimum-jerk move of length 1 over 1 s peaks at this speed and acceleration (eq. 5.37).
-const MIN_JERK_PEAK_SPEED: f64 = 1.875;
-const MIN_JERK_PEAK_ACCELERATION: f64 = 5.773_502_691_896_258;
-
 /// Farthest a target may lie from the origin (m): the flat station-keeping range.
 pub const MAX_TARGET_DISTANCE: f64 = 5.0;
 /// Largest planned lean of a commanded ball move (rad, 2 deg): a station target is reached by
@@ -80,9 +70,9 @@ pub enum CommandError {
     #[error("ee.duration must be in (0, 30] s")]
     BadDuration,
     #[error(
-        "ee.duration is too short for the {hand} hand's move: it would peak beyond {MAX_HAND_SPEED} m/s, {MAX_HAND_ACCELERATION} m/s^2, {MAX_HAND_RATE} rad/s or {MAX_HAND_ANGULAR_ACCELERATION} rad/s^2"
+        "ee.duration is too short for the {hand} hand's move: its {quantity} would peak beyond the arm's {MAX_HAND_SPEED} m/s, {MAX_HAND_ACCELERATION} m/s^2, {MAX_HAND_RATE} rad/s or {MAX_HAND_ANGULAR_ACCELERATION} rad/s^2"
     )]
-    EeTooFast { hand: &'static str },
+    EeTooFast { hand: &'static str, quantity: &'static str },
     #[error("ee.hand: the {hand} arm has no task-space controller on this robot")]
     NoTaskSpace { hand: &'static str },
     #[error("target refused: the whole-body plan (plan.task) drives the ball")]
@@ -305,24 +295,6 @@ impl<T: Transport> Core<T> {
             return Err(CommandError::NoTaskSpace { hand });
         }
         let pose = Pose::new(Vector3::from(ee.position), UnitQuaternion::new_normalize(q));
-        if !arms.within_reach(ee.hand, &pose.position) {
-            return Err(CommandError::OutOfReach { hand });
-        }
-        // Refused rather than time-scaled: the operator asked for this duration. A move starts
-        // at the reference in task space, at the measured hand in joint space.
-        let from = match arms.mode(ee.hand) {
-            ArmMode::Task => arms.reference(ee.hand, t).map_or(arms.hand_pose(ee.hand), |r| r.pose),
-            ArmMode::Joint => arms.hand_pose(ee.hand),
-        };
-        let (d, angle, tt) =
-            ((pose.position - from.position).norm(), from.orientation.angle_to(&pose.orientation), ee.duration);
-        if MIN_JERK_PEAK_SPEED * d / tt > MAX_HAND_SPEED
-            || MIN_JERK_PEAK_ACCELERATION * d / (tt * tt) > MAX_HAND_ACCELERATION
-            || MIN_JERK_PEAK_SPEED * angle / tt > MAX_HAND_RATE
-            || MIN_JERK_PEAK_ACCELERATION * angle / (tt * tt) > MAX_HAND_ANGULAR_ACCELERATION
-        {
-            return Err(CommandError::EeTooFast { hand });
-        }
         let previous = arms.mode(ee.hand);
         if previous == ArmMode::Joint {
             arms.set_mode(ee.hand, ArmMode::Task, t).map_err(|_| CommandError::NoTaskSpace { hand })?;
@@ -336,6 +308,7 @@ impl<T: Transport> Core<T> {
             ballbot_arms::ArmsError::NonUnitQuaternion { .. } => CommandError::NonUnitQuaternion,
             ballbot_arms::ArmsError::NotFinite { .. } => CommandError::EeNonFinite { field: "position" },
             ballbot_arms::ArmsError::NotPositive { .. } => CommandError::BadDuration,
+            ballbot_arms::ArmsError::MoveTooFast { quantity, .. } => CommandError::EeTooFast { hand, quantity },
             _ => CommandError::OutOfReach { hand },
         })
     }

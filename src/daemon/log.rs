@@ -40,6 +40,8 @@ pub enum LogError {
     Exists { path: String },
     #[error("log {path} is locked by another process writing it")]
     Locked { path: String },
+    #[error("cannot open log {path}: {reason}")]
+    Open { path: String, reason: String },
     #[error("log {path}: {reason}")]
     Write { path: String, reason: String },
     #[error("the log writer thread panicked")]
@@ -112,11 +114,11 @@ fn create_new(path: &Path) -> Result<File, LogError> {
 /// Refuse a log that a running daemon holds (its writer's exclusive lock).
 pub fn check_unlocked(path: &Path) -> Result<(), LogError> {
     let p = path.display().to_string();
-    let file = File::open(path).map_err(|e| LogError::Create { path: p.clone(), reason: e.to_string() })?;
+    let file = File::open(path).map_err(|e| LogError::Open { path: p.clone(), reason: e.to_string() })?;
     match file.try_lock_shared() {
         Ok(()) => Ok(()),
         Err(std::fs::TryLockError::WouldBlock) => Err(LogError::Locked { path: p }),
-        Err(std::fs::TryLockError::Error(e)) => Err(LogError::Create { path: p, reason: format!("lock: {e}") }),
+        Err(std::fs::TryLockError::Error(e)) => Err(LogError::Open { path: p, reason: format!("lock: {e}") }),
     }
 }
 

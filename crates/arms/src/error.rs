@@ -23,6 +23,8 @@ pub enum ArmsError {
     NonUnitQuaternion { norm: f64 },
     #[error("target {distance:.3} m from the shoulder is out of the arm's reach of {reach:.3} m")]
     TargetOutOfReach { distance: f64, reach: f64 },
+    #[error("the move would peak at a hand {quantity} of {peak:.3} {unit}, beyond the {limit} {unit} a hand may move")]
+    MoveTooFast { quantity: &'static str, peak: f64, limit: f64, unit: &'static str },
     #[error("a force target needs the force or compliance law; the controller runs the motion law")]
     ForceTargetInMotionMode,
     #[error("model error in `{field}`: {source}")]

@@ -35,7 +35,7 @@ pub use pose::{
 pub use safety::{SafetyCheck, SafetyConfig, SafetyOutput};
 pub use taskspace::{
     first_coordinate, BallIntegration, EndEffectorState, TaskLaw, TaskSpaceConfig, TaskSpaceImpedance, TaskSpaceInput,
-    TaskSpaceOutput, TaskStatus,
+    TaskSpaceOutput, TaskStatus, MAX_HAND_ACCELERATION, MAX_HAND_ANGULAR_ACCELERATION, MAX_HAND_RATE, MAX_HAND_SPEED,
 };
 pub use trajectory::{
     min_jerk_duration, min_jerk_profile, JointSample, JointTrajectory, MinJerkProfile, Quintic, Waypoint,

@@ -43,6 +43,18 @@ pub const NV: usize = MAX_NV;
 /// Joints of one arm.
 pub const ARM_DOF: usize = 7;
 
+/// Peak hand speeds and accelerations a move may ask of an arm: the shoulder joints' 2.2 rad/s
+/// (Table 4.3) at the arm's 0.7 m reach and the elbow's 3.56 rad/s, with accelerations the
+/// arm's peak torques give its links (thesis 5.4.2.1 peaks at 0.6 m/s).
+pub const MAX_HAND_SPEED: f64 = 1.5;
+pub const MAX_HAND_ACCELERATION: f64 = 10.0;
+pub const MAX_HAND_RATE: f64 = 4.0;
+pub const MAX_HAND_ANGULAR_ACCELERATION: f64 = 40.0;
+
+/// A minimum-jerk move of length 1 over 1 s peaks at this speed and acceleration (eq. 5.37).
+const MIN_JERK_PEAK_SPEED: f64 = 1.875;
+const MIN_JERK_PEAK_ACCELERATION: f64 = 5.773_502_691_896_258;
+
 type Vec7 = SVector<f64, ARM_DOF>;
 
 /// First coordinate of `arm` (left arm first).
@@ -371,7 +383,25 @@ impl TaskSpaceImpedance {
         if distance > self.config.reach {
             return Err(ArmsError::TargetOutOfReach { distance, reach: self.config.reach });
         }
+        positive("duration", duration)?;
         let from = self.spline.sample(t);
+        // Refused rather than time-scaled: the caller asked for this duration.
+        let (d, angle) =
+            ((target.position - from.pose.position).norm(), from.pose.orientation.angle_to(&target.orientation));
+        let peaks = [
+            ("speed", MIN_JERK_PEAK_SPEED * d / duration, MAX_HAND_SPEED, "m/s"),
+            ("acceleration", MIN_JERK_PEAK_ACCELERATION * d / (duration * duration), MAX_HAND_ACCELERATION, "m/s^2"),
+            ("rate", MIN_JERK_PEAK_SPEED * angle / duration, MAX_HAND_RATE, "rad/s"),
+            (
+                "angular acceleration",
+                MIN_JERK_PEAK_ACCELERATION * angle / (duration * duration),
+                MAX_HAND_ANGULAR_ACCELERATION,
+                "rad/s^2",
+            ),
+        ];
+        if let Some(&(quantity, peak, limit, unit)) = peaks.iter().find(|(_, peak, limit, _)| peak > limit) {
+            return Err(ArmsError::MoveTooFast { quantity, peak, limit, unit });
+        }
         self.spline = PoseSpline::plan(t, &from, target, duration)?;
         self.started = true;
         Ok(())

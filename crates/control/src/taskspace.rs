@@ -443,11 +443,6 @@ impl TaskSpaceArms {
     pub fn reference(&self, arm: Arm, t: f64) -> Option<PoseSample> {
         self.controllers[arm as usize].as_ref().map(|c| c.reference(t))
     }
-    /// Whether `position` is within the arm's reach of its shoulder (what `set_target` checks).
-    pub fn within_reach(&self, arm: Arm, position: &Vector3<f64>) -> bool {
-        let shoulder = self.shoulder(arm);
-        self.controllers[arm as usize].as_ref().is_some_and(|c| (position - shoulder).norm() <= c.config().reach)
-    }
     pub fn target(&self, arm: Arm) -> Option<Pose> {
         self.controllers[arm as usize].as_ref().map(|c| *c.target())
     }
