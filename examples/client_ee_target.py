@@ -10,7 +10,10 @@ import time
 
 import ballbot
 
-client = ballbot.Client()  # the services ballbot/state, ballbot/command, ballbot/events
+client = ballbot.Client(name="example-ee-target")  # ballbot/state, ballbot/command, ballbot/events
+accepted, reason = client.lock()  # motion commands come only from the operator lock's holder
+if not accepted:
+    raise SystemExit(f"operator lock: {reason}")
 state = client.state()
 while state is None or state["mode"] != "balancing":
     time.sleep(0.05)

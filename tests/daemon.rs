@@ -961,13 +961,77 @@ fn forged_replayed_corrupt_and_misaddressed_frames_are_counted_and_ignored() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A command client of its own (its own iceoryx2 node and client port), named `name`.
+struct Operator {
+    _node: iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
+    client: iceoryx2::port::client::Client<
+        iceoryx2::prelude::ipc::Service,
+        ballbot_io::services::CommandRequest,
+        (),
+        ballbot_io::services::CommandReply,
+        (),
+    >,
+    name: [u8; ballbot_io::services::CLIENT_NAME_LEN],
+    next_id: u64,
+}
+
+impl Operator {
+    fn new(prefix: &str, name: &str) -> Operator {
+        use iceoryx2::prelude::*;
+        set_log_level(LogLevel::Error);
+        let node = NodeBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .unwrap_or_else(|e| panic!("{e:?}"));
+        let client = ballbot_io::services::command_service(&node, prefix)
+            .unwrap_or_else(|e| panic!("{e}"))
+            .client_builder()
+            .create()
+            .unwrap_or_else(|e| panic!("{e:?}"));
+        let name = ballbot_io::services::ClientName::new(name).unwrap_or_else(|e| panic!("{e}")).bytes();
+        Operator { _node: node, client, name, next_id: 0 }
+    }
+
+    /// Send `req` numbered, with the name it carries, and wait for the answer.
+    fn send(&mut self, mut req: ballbot_io::services::CommandRequest) -> (bool, String) {
+        self.next_id += 1;
+        req.id = self.next_id;
+        let pending = self.client.send_copy(req).unwrap_or_else(|e| panic!("{e:?}"));
+        let end = Instant::now() + Duration::from_secs(5);
+        loop {
+            if let Some(r) = pending.receive().unwrap_or_else(|e| panic!("{e:?}")) {
+                assert_eq!(r.id, req.id);
+                return (r.accepted == 1, r.reason().to_owned());
+            }
+            assert!(Instant::now() < end, "no reply");
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    fn ask(&mut self, kind: u32, ball: [f64; 2]) -> (bool, String) {
+        self.send(ballbot_io::services::CommandRequest { kind, ball, client: self.name, ..Default::default() })
+    }
+}
+
+fn ok() -> (bool, String) {
+    (true, String::new())
+}
+
+fn no(reason: &str) -> (bool, String) {
+    (false, reason.to_owned())
+}
+
+fn services_prefix(dir: &Path) -> String {
+    format!("ballbot-test/{}", dir.file_name().and_then(|n| n.to_str()).unwrap_or("x"))
+}
+
 #[test]
 fn commands_over_iceoryx2_are_answered_with_accepted_or_a_reason() {
-    use ballbot_io::services::{command_kind, command_service, state_service, CommandRequest};
+    use ballbot_io::services::{command_kind, state_service};
     use iceoryx2::prelude::*;
     let dir = scratch("services");
     let cfg = config(&dir, &[]);
-    let prefix = format!("ballbot-test/{}", dir.file_name().and_then(|n| n.to_str()).unwrap_or("x"));
+    let prefix = services_prefix(&dir);
     let mut d = spawn(&cfg, &["--duration", "5"], &[]);
     d.wait_for("mode=balancing", Duration::from_secs(20));
     set_log_level(LogLevel::Error);
@@ -980,28 +1044,15 @@ fn commands_over_iceoryx2_are_answered_with_accepted_or_a_reason() {
         .subscriber_builder()
         .create()
         .unwrap_or_else(|e| panic!("{e:?}"));
-    let client = command_service(&node, &prefix)
-        .unwrap_or_else(|e| panic!("{e}"))
-        .client_builder()
-        .create()
-        .unwrap_or_else(|e| panic!("{e:?}"));
-    let ask = |id: u64, kind: u32, ball: [f64; 2]| {
-        let pending = client
-            .send_copy(CommandRequest { id, kind, reserved: 0, ball, yaw: 0.0, ..CommandRequest::default() })
-            .unwrap_or_else(|e| panic!("{e:?}"));
-        let end = Instant::now() + Duration::from_secs(5);
-        loop {
-            if let Some(r) = pending.receive().unwrap_or_else(|e| panic!("{e:?}")) {
-                return (r.id, r.accepted, r.reason().to_owned());
-            }
-            assert!(Instant::now() < end, "no reply");
-            std::thread::sleep(Duration::from_millis(1));
-        }
-    };
-    assert_eq!(ask(1, command_kind::TARGET, [0.1, 0.0]), (1, 1, String::new()));
-    assert_eq!(ask(2, command_kind::TARGET, [f64::NAN, 0.0]), (2, 0, "target.ball is not finite".to_owned()));
-    assert_eq!(ask(3, command_kind::RESET, [0.0; 2]), (3, 0, "reset refused: nothing is latched".to_owned()));
-    assert_eq!(ask(4, 99, [0.0; 2]), (4, 0, "unknown command kind".to_owned()));
+    let mut op = Operator::new(&prefix, "test-operator");
+    // Motion needs the operator lock: nobody holds it yet.
+    let not_locked = "refused: motion commands need the operator lock and nobody holds it (send lock first)";
+    assert_eq!(op.ask(command_kind::TARGET, [0.1, 0.0]), no(not_locked));
+    assert_eq!(op.ask(command_kind::LOCK, [0.0; 2]), ok());
+    assert_eq!(op.ask(command_kind::TARGET, [0.1, 0.0]), ok());
+    assert_eq!(op.ask(command_kind::TARGET, [f64::NAN, 0.0]), no("target.ball is not finite"));
+    assert_eq!(op.ask(command_kind::RESET, [0.0; 2]), no("reset refused: nothing is latched"));
+    assert_eq!(op.ask(99, [0.0; 2]), no("unknown command kind"));
     let end = Instant::now() + Duration::from_secs(5);
     let s = loop {
         if let Some(s) = state.receive().unwrap_or_else(|e| panic!("{e:?}")) {
@@ -1013,11 +1064,235 @@ fn commands_over_iceoryx2_are_answered_with_accepted_or_a_reason() {
         std::thread::sleep(Duration::from_millis(1));
     };
     assert_eq!(s.mode, 2);
-    // Any client may e-stop; a run that ends in e-stop says so in its exit code.
-    assert_eq!(ask(5, command_kind::ESTOP, [0.0; 2]), (5, 1, String::new()));
+    // A run that ends in e-stop says so in its exit code.
+    assert_eq!(op.ask(command_kind::ESTOP, [0.0; 2]), ok());
     let status = d.wait_exit(Duration::from_secs(20));
     assert_eq!(status.code(), Some(i32::from(ballbot::daemon::run::exit_code::ESTOP)), "{}", d.seen.join("\n"));
     assert!(d.seen.iter().any(|l| l.contains("the run ended in e-stop")), "{}", d.seen.join("\n"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Run by `the_operator_lock_...` as a child process: take the lock and hold it until killed.
+#[test]
+#[ignore = "a child process of the_operator_lock_admits_only_its_holder_and_any_client_e_stops"]
+fn lock_holder_child() {
+    let prefix = std::env::var("BALLBOT_TEST_LOCK_PREFIX").unwrap_or_else(|e| panic!("{e}"));
+    let mut op = Operator::new(&prefix, "doomed-holder");
+    assert_eq!(op.ask(ballbot_io::services::command_kind::LOCK, [0.0; 2]), ok());
+    println!("locked");
+    loop {
+        std::thread::sleep(Duration::from_secs(1));
+    }
+}
+
+#[test]
+fn the_operator_lock_admits_only_its_holder_and_any_client_e_stops() {
+    use ballbot_io::services::{command_kind, event_kind, events_service, hand, state_service, CommandRequest};
+    use iceoryx2::prelude::*;
+    let dir = scratch("authority");
+    let cfg = config(&dir, &[]);
+    let prefix = services_prefix(&dir);
+    let mut d = spawn(&cfg, &["--duration", "10"], &[]);
+    d.wait_for("mode=balancing", Duration::from_secs(20));
+    let (mut a, mut b) = (Operator::new(&prefix, "operator-a"), Operator::new(&prefix, "operator-b"));
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    let state = state_service(&node, &prefix)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .subscriber_builder()
+        .create()
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    let events = events_service(&node, &prefix)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .subscriber_builder()
+        .create()
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    let mut said = Vec::new();
+    let drain = |said: &mut Vec<String>| {
+        while let Some(e) = events.receive().unwrap_or_else(|e| panic!("{e:?}")) {
+            if e.kind == event_kind::AUTHORITY {
+                said.push(e.text().to_owned());
+            }
+        }
+    };
+    let newest = || {
+        let mut last = None;
+        let end = Instant::now() + Duration::from_secs(2);
+        while last.is_none() && Instant::now() < end {
+            while let Some(s) = state.receive().unwrap_or_else(|e| panic!("{e:?}")) {
+                last = Some(*s);
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        last.unwrap_or_else(|| panic!("no state"))
+    };
+
+    // A takes the lock; every motion command of B is refused naming A and never reaches the loop.
+    let station = newest().ball_ref;
+    assert_eq!(a.ask(command_kind::LOCK, [0.0; 2]), ok());
+    let held = no("refused: the operator lock is held by operator-a");
+    assert_eq!(b.ask(command_kind::LOCK, [0.0; 2]), held);
+    for kind in [command_kind::TARGET, command_kind::BALANCE, command_kind::STOP, command_kind::RESET] {
+        assert_eq!(b.ask(kind, [0.2, 0.0]), held, "kind {kind}");
+    }
+    assert_eq!(b.ask(command_kind::RESET, [0.0; 2]), held, "a repeat, refused again");
+    let ee = CommandRequest {
+        kind: command_kind::EE_TARGET,
+        hand: hand::RIGHT,
+        duration: 2.0,
+        client: b.name,
+        ..Default::default()
+    };
+    assert_eq!(b.send(ee), held);
+    assert_eq!(b.ask(command_kind::UNLOCK, [0.0; 2]), no("unlock refused: the operator lock is held by operator-a"));
+    // A request without a valid name is refused at the edge.
+    let unnamed = CommandRequest { kind: command_kind::LOCK, ..Default::default() };
+    assert_eq!(b.send(unnamed), no("refused: client name is empty"));
+    let mut bad = [0u8; 32];
+    bad[..3].copy_from_slice(&[0x6f, 0xff, 0x6b]);
+    assert_eq!(
+        b.send(CommandRequest { kind: command_kind::LOCK, client: bad, ..Default::default() }),
+        no("refused: client name is not UTF-8")
+    );
+    drain(&mut said);
+    // B's refused commands moved nothing; the holder's target is followed.
+    std::thread::sleep(Duration::from_millis(100));
+    let s = newest();
+    assert_eq!((s.ball_ref, s.mode), (station, 2));
+    assert_eq!(a.ask(command_kind::TARGET, [0.1, 0.0]), ok());
+    let end = Instant::now() + Duration::from_secs(5);
+    while newest().ball_ref[0] != 0.1 {
+        assert!(Instant::now() < end, "the holder's target never reached the state");
+    }
+    assert_eq!(a.ask(command_kind::UNLOCK, [0.0; 2]), ok());
+    assert_eq!(a.ask(command_kind::UNLOCK, [0.0; 2]), no("unlock refused: nobody holds the operator lock"));
+    drain(&mut said);
+
+    // A holder that dies (SIGKILL) gives the lock up once the daemon has cleaned up its node.
+    let mut child = Command::new(std::env::current_exe().unwrap_or_else(|e| panic!("{e}")))
+        .args(["--exact", "lock_holder_child", "--ignored", "--nocapture", "--test-threads", "1"])
+        .env("BALLBOT_TEST_LOCK_PREFIX", &prefix)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut out = BufReader::new(child.stdout.take().unwrap_or_else(|| panic!("no stdout")));
+    let mut line = String::new();
+    while !line.contains("locked") {
+        line.clear();
+        assert!(out.read_line(&mut line).unwrap_or_else(|e| panic!("{e}")) > 0, "the holder child ended");
+    }
+    assert_eq!(b.ask(command_kind::LOCK, [0.0; 2]), no("refused: the operator lock is held by doomed-holder"));
+    child.kill().unwrap_or_else(|e| panic!("{e}"));
+    let _ = child.wait();
+    let killed = Instant::now();
+    while b.ask(command_kind::LOCK, [0.0; 2]) != ok() {
+        assert!(killed.elapsed() < Duration::from_secs(5), "the dead holder's lock was never released");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+
+    // B holds it now: A is refused naming B, and A's e-stop, from a client without the lock, stops the robot.
+    assert_eq!(a.ask(command_kind::TARGET, [0.0, 0.0]), no("refused: the operator lock is held by operator-b"));
+    assert_eq!(a.ask(command_kind::ESTOP, [0.0; 2]), ok());
+    let end = Instant::now() + Duration::from_secs(2);
+    while newest().mode != 4 {
+        assert!(Instant::now() < end, "the e-stop never reached the state");
+    }
+    drain(&mut said);
+    for text in [
+        "lock: taken by operator-a",
+        "operator-b balance: refused: the operator lock is held by operator-a",
+        "an unnamed client lock: refused: client name is empty",
+        "lock: given back by operator-a",
+        "lock: taken by doomed-holder",
+        "lock: released, its holder doomed-holder is gone",
+        "lock: taken by operator-b",
+        "e-stop from operator-a",
+    ] {
+        assert!(said.iter().any(|s| s.starts_with(text)), "no event `{text}` in {said:#?}");
+    }
+    // A refusal repeated back to back is said once: a client looping on it floods no history.
+    let repeats = said.iter().filter(|s| s.starts_with("operator-b reset: refused")).count();
+    assert_eq!(repeats, 1, "{said:#?}");
+    let status = d.wait_exit(Duration::from_secs(20));
+    assert_eq!(status.code(), Some(i32::from(ballbot::daemon::run::exit_code::ESTOP)), "{}", d.seen.join("\n"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Permission bits of `path` beyond the owner's.
+fn group_other_bits(path: &Path) -> u32 {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::metadata(path)
+        .map(|m| m.permissions().mode() & 0o077)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn dir_files(dir: &Path) -> Vec<PathBuf> {
+    std::fs::read_dir(dir).map(|r| r.flatten().map(|e| e.path()).collect()).unwrap_or_default()
+}
+
+fn toml_value<'a>(text: &'a str, key: &str) -> &'a str {
+    let line = text.lines().find(|l| l.starts_with(&format!("{key} = "))).unwrap_or_else(|| panic!("no {key}: {text}"));
+    line.split(" = ").nth(1).unwrap_or_default().trim_matches('"')
+}
+
+#[test]
+fn the_services_shared_memory_is_open_only_to_the_daemons_user() {
+    let dir = scratch("permissions");
+    let cfg = config(&dir, &[]);
+    let prefix = services_prefix(&dir);
+    let mut d = spawn(&cfg, &["--duration", "3"], &[]);
+    d.wait_for("mode=balancing", Duration::from_secs(20));
+    // The services' static configs name them; their ids name the shared memory.
+    let root = Path::new("/tmp/iceoryx2");
+    let (mut checked, mut hashes, mut dynamic) = (Vec::new(), Vec::new(), Vec::new());
+    for f in dir_files(&root.join("services")) {
+        let text = std::fs::read_to_string(&f).unwrap_or_default();
+        if text.contains(&format!("service_name = \"{prefix}/")) {
+            hashes.push(toml_value(&text, "service_hash").to_owned());
+            let id = |k: &str| toml_value(&text, k).parse::<u128>().unwrap_or_else(|e| panic!("{k}: {e}"));
+            dynamic.push(format!("_{}.dynamic", (id("unique_value") << 64) | id("payload_value")));
+            checked.push(f);
+        }
+    }
+    assert_eq!(hashes.len(), 3, "state, command, events: {hashes:?}");
+    // The daemon's node: the one node tagged with its services; its ports' data segments.
+    let mut ports = Vec::new();
+    for node in dir_files(&root.join("nodes")).into_iter().filter(|p| p.is_dir()) {
+        let files = dir_files(&node);
+        if hashes.iter().any(|h| files.iter().any(|f| f.ends_with(format!("iox2_{h}.service_tag")))) {
+            for f in files {
+                let name = f.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_owned();
+                if let Some(port) = name.strip_prefix("iox2_").and_then(|n| n.strip_suffix(".port_tag")) {
+                    ports.push(format!("_{port}.data"));
+                }
+                checked.push(f);
+            }
+            let id = node.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_owned();
+            let monitor = dir_files(&root.join("nodes")).into_iter().filter(|f| {
+                f.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with(&format!("iox2_{id}.")))
+            });
+            checked.extend(monitor);
+            checked.push(node);
+        }
+    }
+    assert_eq!(ports.len(), 3, "the state and events publishers and the command server: {ports:?}");
+    let shm: Vec<PathBuf> = dir_files(Path::new("/dev/shm"))
+        .into_iter()
+        .filter(|f| {
+            let name = f.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+            ports.iter().chain(&dynamic).any(|s| name.ends_with(s.as_str()))
+        })
+        .collect();
+    assert_eq!(shm.len(), 6, "3 services' dynamic configs and 3 ports' data segments: {shm:?}");
+    checked.extend(shm);
+    // Directories (0750) may let the group list names; no file opens to anyone but the owner.
+    let open: Vec<_> =
+        checked.iter().filter(|f| group_other_bits(f) & if f.is_dir() { 0o027 } else { 0o077 } != 0).collect();
+    assert!(open.is_empty(), "open beyond the daemon's user: {open:?}");
+    assert!(d.wait_exit(Duration::from_secs(20)).success(), "{}", d.seen.join("\n"));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -1,13 +1,14 @@
 //! `ballbot.Client`: a running `ballbotd` over iceoryx2 (shared memory, same user, no
 //! broker). `state()` reads the newest `ballbot/state` sample, `send(...)` a target or a
-//! mode request on `ballbot/command` and waits for the answer, `events()` drains
+//! mode request on `ballbot/command` and waits for the answer (each request names the client;
+//! motion needs the operator lock: `lock()`, `unlock()`), `events()` drains
 //! `ballbot/events`. A client that dies is cleaned up by the daemon; it never slows the loop.
 
 use std::time::{Duration, Instant};
 
 use ballbot_io::services::{
-    command_kind, command_service, event_kind, events_service, state_service, CommandReply, CommandRequest, EventMsg,
-    StateMsg, DEFAULT_PREFIX,
+    command_kind, command_service, event_kind, events_service, state_service, ClientName, CommandReply, CommandRequest,
+    EventMsg, StateMsg, DEFAULT_PREFIX,
 };
 use iceoryx2::port::client::Client as RrClient;
 use iceoryx2::port::subscriber::Subscriber;
@@ -21,14 +22,17 @@ const MODES: [&str; 6] = ["on-legs", "transition", "balancing", "safe-stop", "e-
 
 /// A connection to a running ``ballbotd`` (same machine, same user).
 ///
-/// ``Client(prefix="ballbot")`` opens ``{prefix}/state``, ``{prefix}/command`` and
-/// ``{prefix}/events``; it raises ``ConnectionError`` when they cannot be opened.
+/// ``Client(prefix="ballbot", name=None)`` opens ``{prefix}/state``, ``{prefix}/command`` and
+/// ``{prefix}/events``; it raises ``ConnectionError`` when they cannot be opened. Every
+/// command names the client ``name`` (default ``python-<pid>``; 1 to 32 bytes of UTF-8
+/// without control characters, else ``ValueError``).
 #[pyclass(name = "Client", module = "ballbot", unsendable)]
 pub struct PyClient {
     node: Node<ipc::Service>,
     state: Subscriber<ipc::Service, StateMsg, ()>,
     events: Subscriber<ipc::Service, EventMsg, ()>,
     command: RrClient<ipc::Service, CommandRequest, (), CommandReply, ()>,
+    name: ClientName,
     next_id: u64,
     /// The newest state received, kept for the calls that find nothing new.
     last_state: Option<StateMsg>,
@@ -41,8 +45,13 @@ fn connection(e: impl std::fmt::Display) -> PyErr {
 #[pymethods]
 impl PyClient {
     #[new]
-    #[pyo3(signature = (prefix = DEFAULT_PREFIX))]
-    fn new(prefix: &str) -> PyResult<PyClient> {
+    #[pyo3(signature = (prefix = DEFAULT_PREFIX, name = None))]
+    fn new(prefix: &str, name: Option<&str>) -> PyResult<PyClient> {
+        let name = match name {
+            Some(n) => ClientName::new(n),
+            None => ClientName::new(&format!("python-{}", std::process::id())),
+        }
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
         set_log_level(LogLevel::Error);
         let node = NodeBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -63,7 +72,7 @@ impl PyClient {
             .client_builder()
             .create()
             .map_err(|e| connection(format!("{prefix}/command: {e:?}")))?;
-        Ok(PyClient { node, state, events, command, next_id: 0, last_state: None })
+        Ok(PyClient { node, state, events, command, name, next_id: 0, last_state: None })
     }
 
     /// The newest state as a dict (``tick``, ``t``, ``mode``, ``ball``, ``ball_ref``,
@@ -171,9 +180,31 @@ impl PyClient {
         self.request(py, req, timeout)
     }
 
+    /// Take the operator lock: until ``unlock()`` (or this client's end, its process's too),
+    /// only this client's motion commands (targets, balance, stop, reset, end-effector
+    /// targets) are accepted; any client may still e-stop. ``(accepted, reason)``: refused
+    /// naming the holder while another client holds it.
+    #[pyo3(signature = (timeout = 2.0))]
+    fn lock(&mut self, py: Python<'_>, timeout: f64) -> PyResult<(bool, String)> {
+        self.request(py, CommandRequest { kind: command_kind::LOCK, ..CommandRequest::default() }, timeout)
+    }
+
+    /// Give the operator lock back; refused when this client does not hold it.
+    #[pyo3(signature = (timeout = 2.0))]
+    fn unlock(&mut self, py: Python<'_>, timeout: f64) -> PyResult<(bool, String)> {
+        self.request(py, CommandRequest { kind: command_kind::UNLOCK, ..CommandRequest::default() }, timeout)
+    }
+
+    /// The name this client's commands carry.
+    #[getter]
+    fn name(&self) -> String {
+        self.name.to_string()
+    }
+
     /// Daemon events since the last call: a list of dicts ``{tick, t, kind, text}``
     /// (``kind`` "fault", "mode" or "joint-limit" from the supervisor, "clients" when the
-    /// daemon freed the resources of dead clients).
+    /// daemon freed the resources of dead clients, "authority" for the operator lock taken,
+    /// given back or released, a command refused for it, and e-stops, naming the client).
     fn events<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
         let mut out = Vec::new();
         while let Some(e) = self.events.receive().map_err(|e| connection(format!("{e:?}")))? {
@@ -185,6 +216,7 @@ impl PyClient {
                 event_kind::MODE => "mode",
                 event_kind::CLIENTS => "clients",
                 event_kind::JOINT_LIMIT => "joint-limit",
+                event_kind::AUTHORITY => "authority",
                 _ => "unknown",
             };
             d.set_item("kind", kind)?;
@@ -206,6 +238,7 @@ impl PyClient {
     fn request(&mut self, py: Python<'_>, mut req: CommandRequest, timeout: f64) -> PyResult<(bool, String)> {
         self.next_id += 1;
         req.id = self.next_id;
+        req.client = self.name.bytes();
         let pending = self.command.send_copy(req).map_err(|e| connection(format!("{e:?}")))?;
         let end = Instant::now() + Duration::from_secs_f64(timeout.max(0.0));
         loop {

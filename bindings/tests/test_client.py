@@ -64,7 +64,7 @@ c = ballbot.Client(sys.argv[1])
 print("connected", flush=True)
 while True:
     c.state()
-    c.send(request="balance", timeout=1.0)  # a no-op while balancing
+    c.send(request="balance", timeout=1.0)  # refused: the test's client holds the lock
     time.sleep(0.001)
 """
 
@@ -86,7 +86,11 @@ def test_a_client_reads_state_commands_and_a_killed_client_changes_nothing(tmp_p
         first, second = client.state(), client.state()
         assert first is not None and second is not None and second["tick"] >= first["tick"]
 
-        # A target is accepted and becomes the reference; bad ones come back with a reason.
+        # Motion needs the operator lock; with it a target is accepted and becomes the
+        # reference; bad ones come back with a reason.
+        ok, reason = client.send(ball=(0.1, 0.0))
+        assert not ok and "nobody holds it" in reason, reason
+        assert client.lock() == (True, "")
         assert client.send(ball=(0.1, 0.0)) == (True, "")
         s = _wait_state(client, lambda s: abs(s["ball_ref"][0] - 0.1) < 1e-12)
         ok, reason = client.send(ball=(float("nan"), 0.0))
@@ -101,7 +105,8 @@ def test_a_client_reads_state_commands_and_a_killed_client_changes_nothing(tmp_p
         assert any("transition -> balancing" in t for t in texts), texts
         assert any("bad-command" in t for t in texts), texts
 
-        # A second client, busy reading and commanding, killed without warning.
+        # A second client, busy reading and commanding (refused: it holds no lock), killed
+        # without warning.
         victim = subprocess.Popen([sys.executable, "-c", KILLED_CLIENT, prefix], stdout=subprocess.PIPE, text=True)
         assert victim.stdout.readline().strip() == "connected"
         time.sleep(0.5)
@@ -183,6 +188,7 @@ def test_an_end_effector_target_is_reached_and_a_bad_one_refused(tmp_path):
     try:
         client = _connect(prefix, daemon)
         s = _wait_state(client, lambda s: s["mode"] == "balancing")
+        assert client.lock() == (True, "")
         assert s["task_mode"] == (False, False)
         hand = s["hand_pose"][1]
         position, quaternion = tuple(hand[:3]), tuple(hand[3:])
@@ -259,3 +265,44 @@ def test_on_the_simulator_there_are_no_boards(tmp_path):
         assert s["driver_lost"] == [] and s["driver_rejected"] == []
     finally:
         daemon.wait(timeout=30)
+
+
+def test_the_operator_lock_admits_its_holder_and_any_client_e_stops(tmp_path):
+    prefix = f"ballbot-pytest-lock/{os.getpid()}"
+    daemon = subprocess.Popen(
+        [str(DAEMON), "--config", str(_config(tmp_path, prefix)), "--sim", "--duration", "6"],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        a = _connect(prefix, daemon)
+        assert a.name == f"python-{os.getpid()}"
+        b = ballbot.Client(prefix, name="operator-b")
+        assert b.name == "operator-b"
+        for bad in ("", "x" * 33, "a\nb"):
+            with pytest.raises(ValueError):
+                ballbot.Client(prefix, name=bad)
+        _wait_state(a, lambda s: s["mode"] == "balancing")
+
+        # A holds the lock: B's motion is refused naming A, B cannot unlock it.
+        assert a.lock() == (True, "")
+        held = (False, f"refused: the operator lock is held by {a.name}")
+        assert b.lock() == held
+        assert b.send(ball=(0.2, 0.0)) == held
+        assert b.send(request="balance") == held
+        assert b.unlock() == (False, f"unlock refused: the operator lock is held by {a.name}")
+        assert a.send(ball=(0.1, 0.0)) == (True, "")
+        # A gives it back; B takes it; A, now without it, still e-stops the robot.
+        assert a.unlock() == (True, "")
+        assert b.lock() == (True, "")
+        assert a.send(ball=(0.0, 0.0)) == (False, "refused: the operator lock is held by operator-b")
+        assert a.send(request="estop") == (True, "")
+        assert _wait_state(b, lambda s: s["mode"] == "e-stop")["mode"] == "e-stop"
+        texts = [e["text"] for e in b.events() if e["kind"] == "authority"]
+        assert f"lock: taken by {a.name}" in texts and "lock: taken by operator-b" in texts, texts
+        assert f"e-stop from {a.name}" in texts, texts
+        assert any(t.startswith("operator-b target: refused") for t in texts), texts
+        assert daemon.wait(timeout=30) == 4  # exit_code::ESTOP
+    finally:
+        if daemon.poll() is None:
+            daemon.kill()

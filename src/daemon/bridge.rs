@@ -2,8 +2,8 @@
 //! thread of its own: the control thread only touches three preallocated lock-free SPSC
 //! rings (records out, commands in, replies out), so no client, slow or dead, can delay a
 //! tick. The bridge thread publishes every tick's state and events, takes requests (one per
-//! tick reaches the loop), answers each with accepted or the reason, and cleans up the
-//! resources of dead client processes.
+//! tick reaches the loop), answers each with accepted or the reason, keeps the operator lock
+//! (`authority`: who may command motion) and cleans up the resources of dead client processes.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -12,9 +12,12 @@ use std::time::{Duration, Instant};
 
 use ballbot_arms::Arm;
 use ballbot_io::services::{
-    command_kind, command_service, event_kind, events_service, hand, state_service, CommandReply, EventMsg, StateMsg,
+    command_kind, command_service, event_kind, events_service, hand, state_service, ClientName, CommandReply, EventMsg,
+    StateMsg,
 };
 use iceoryx2::prelude::*;
+
+use super::authority::{Action, Authority, Granted};
 
 use super::core::{CommandError, EeTarget, Record, Target};
 use super::log::request_name;
@@ -163,6 +166,20 @@ fn event_text(kind: &EventKind, drivers: &[String]) -> (u32, String) {
     }
 }
 
+fn kind_name(kind: u32) -> &'static str {
+    match kind {
+        command_kind::TARGET => "target",
+        command_kind::BALANCE => "balance",
+        command_kind::STOP => "stop",
+        command_kind::ESTOP => "estop",
+        command_kind::RESET => "reset",
+        command_kind::EE_TARGET => "ee-target",
+        command_kind::LOCK => "lock",
+        command_kind::UNLOCK => "unlock",
+        _ => "unknown",
+    }
+}
+
 fn serve(
     prefix: &str,
     drivers: &[String],
@@ -188,14 +205,11 @@ fn serve(
             .publisher_builder()
             .create()
             .map_err(|e| format!("{prefix}/events publisher: {e:?}"))?;
-        let server = command_service(&node, prefix)
-            .map_err(|e| e.to_string())?
-            .server_builder()
-            .create()
-            .map_err(|e| format!("{prefix}/command server: {e:?}"))?;
-        Ok((node, publisher, events, server))
+        let command = command_service(&node, prefix).map_err(|e| e.to_string())?;
+        let server = command.server_builder().create().map_err(|e| format!("{prefix}/command server: {e:?}"))?;
+        Ok((node, publisher, events, command, server))
     };
-    let (node, publisher, events, server) = match setup() {
+    let (node, publisher, events, command, server) = match setup() {
         Ok(s) => {
             let _ = ready.send(Ok(()));
             s
@@ -206,6 +220,9 @@ fn serve(
         }
     };
     let mut pending = Vec::new();
+    let mut authority = Authority::new();
+    // The last refusal said: a client looping on a refused command floods no event history.
+    let mut last_refusal = String::new();
     let mut next_id = 0u64;
     let mut last_cleanup = Instant::now();
     let (mut tick, mut t) = (0, 0.0);
@@ -223,36 +240,66 @@ fn serve(
         while let Ok(Some(active)) = server.receive() {
             busy = true;
             let req = *active.payload();
-            let mut ee = None;
-            let request = match req.kind {
-                command_kind::TARGET => None,
-                command_kind::EE_TARGET => {
-                    let hand = match req.hand {
-                        hand::LEFT => Arm::Left,
-                        hand::RIGHT => Arm::Right,
-                        _ => {
-                            let _ = active
-                                .send_copy(CommandReply::new(req.id, Err("ee.hand must be 0 (left) or 1 (right)")));
-                            continue;
-                        }
-                    };
-                    ee = Some(EeTarget {
-                        hand,
-                        position: req.position,
-                        orientation: req.orientation,
-                        duration: req.duration,
-                    });
-                    None
-                }
-                command_kind::BALANCE => Some(Request::Balance),
-                command_kind::STOP => Some(Request::Stop),
-                command_kind::ESTOP => Some(Request::EStop),
-                command_kind::RESET => Some(Request::Reset),
+            let say = |text: &str| {
+                let _ = events.send_copy(EventMsg::new(tick, t, event_kind::AUTHORITY, text));
+            };
+            let who =
+                ClientName::from_bytes(&req.client).map_or_else(|_| "an unnamed client".to_owned(), |n| n.to_string());
+            let (action, request) = match req.kind {
+                command_kind::ESTOP => (Action::EStop, Some(Request::EStop)),
+                command_kind::LOCK => (Action::Lock, None),
+                command_kind::UNLOCK => (Action::Unlock, None),
+                command_kind::TARGET | command_kind::EE_TARGET => (Action::Motion, None),
+                command_kind::BALANCE => (Action::Motion, Some(Request::Balance)),
+                command_kind::STOP => (Action::Motion, Some(Request::Stop)),
+                command_kind::RESET => (Action::Motion, Some(Request::Reset)),
                 _ => {
                     let _ = active.send_copy(CommandReply::new(req.id, Err("unknown command kind")));
                     continue;
                 }
             };
+            // Judged before anything else is read: a refused client learns only who holds the lock.
+            match authority.judge(active.origin(), &req.client, action) {
+                Err(e) => {
+                    let reason = e.to_string();
+                    let text = format!("{who} {}: {reason}", kind_name(req.kind));
+                    if text != last_refusal {
+                        say(&text);
+                        last_refusal = text;
+                    }
+                    let _ = active.send_copy(CommandReply::new(req.id, Err(&reason)));
+                    continue;
+                }
+                Ok(Granted::Pass) if action == Action::EStop => say(&format!("e-stop from {who}")),
+                Ok(Granted::Pass) => {}
+                Ok(granted) => {
+                    if granted == Granted::Taken {
+                        say(&format!("lock: taken by {who}"));
+                    } else if granted == Granted::Given {
+                        say(&format!("lock: given back by {who}"));
+                    }
+                    let _ = active.send_copy(CommandReply::new(req.id, Ok(())));
+                    continue;
+                }
+            }
+            let mut ee = None;
+            if req.kind == command_kind::EE_TARGET {
+                let hand = match req.hand {
+                    hand::LEFT => Arm::Left,
+                    hand::RIGHT => Arm::Right,
+                    _ => {
+                        let _ =
+                            active.send_copy(CommandReply::new(req.id, Err("ee.hand must be 0 (left) or 1 (right)")));
+                        continue;
+                    }
+                };
+                ee = Some(EeTarget {
+                    hand,
+                    position: req.position,
+                    orientation: req.orientation,
+                    duration: req.duration,
+                });
+            }
             let target = (request.is_none() && ee.is_none()).then_some(Target { ball: req.ball, yaw: req.yaw });
             next_id += 1;
             if commands.push(Incoming { id: next_id, request, target, ee }).is_err() {
@@ -278,6 +325,23 @@ fn serve(
                 let text =
                     format!("clients: {} dead cleaned up, {} could not be", cleaned.cleanups, cleaned.failed_cleanups);
                 let _ = events.send_copy(EventMsg::new(tick, t, event_kind::CLIENTS, &text));
+            }
+            // The lock lives as long as its holder's client port (dropped, or its dead node cleaned).
+            let released = authority.release_unless(|id| {
+                let mut alive = false;
+                command.dynamic_config().list_clients(|c| {
+                    alive = c.client_id == id;
+                    if alive {
+                        CallbackProgression::Stop
+                    } else {
+                        CallbackProgression::Continue
+                    }
+                });
+                alive
+            });
+            if let Some(name) = released {
+                let text = format!("lock: released, its holder {name} is gone");
+                let _ = events.send_copy(EventMsg::new(tick, t, event_kind::AUTHORITY, &text));
             }
         }
         if !busy {

@@ -451,8 +451,11 @@ class TaskSpaceImpedance:
 class Client:
     """A running ``ballbotd`` over iceoryx2 (same machine, same user): ``{prefix}/state``,
     ``{prefix}/command``, ``{prefix}/events``. Raises ``ConnectionError`` when they cannot be
-    opened. Not shareable across threads."""
-    def __init__(self, prefix: str = "ballbot") -> None: ...
+    opened. Not shareable across threads. Every command names the client ``name`` (default
+    ``python-<pid>``; 1 to 32 bytes of UTF-8 without control characters, else ValueError).
+    Motion commands (targets, balance, stop, reset, end-effector targets) are accepted only
+    from the holder of the operator lock (``lock()``); any client may e-stop."""
+    def __init__(self, prefix: str = "ballbot", name: Optional[str] = None) -> None: ...
     def state(self) -> Optional[Dict[str, object]]:
         """The newest state (``tick``, ``t``, ``mode``, ``ball``, ``ball_ref``, ``ball_error``,
         ``lean``, ``arm_position``, ``hand_pose`` (left, right: x, y, z, qx, qy, qz, qw),
@@ -480,9 +483,18 @@ class Client:
         """An end-effector target: ``hand`` "left" or "right", world ``position`` (m),
         ``quaternion`` (x, y, z, w), move ``duration`` (s); returns ``(accepted, reason)``.
         ValueError for an unknown hand, TimeoutError without an answer."""
+    def lock(self, timeout: float = 2.0) -> tuple[bool, str]:
+        """Take the operator lock (held until ``unlock()`` or this client's end, its process's
+        too); ``(accepted, reason)``, refused naming the holder while another client holds it."""
+    def unlock(self, timeout: float = 2.0) -> tuple[bool, str]:
+        """Give the operator lock back; refused when this client does not hold it."""
+    @property
+    def name(self) -> str: ...
     def events(self) -> List[Dict[str, object]]:
         """Daemon events since the last call: ``{tick, t, kind, text}``; ``kind`` "fault",
-        "mode" or "joint-limit" (supervisor), "clients" (dead clients' resources freed)."""
+        "mode" or "joint-limit" (supervisor), "clients" (dead clients' resources freed),
+        "authority" (the operator lock taken, given back or released, a command refused for
+        it, e-stops; naming the client)."""
     @property
     def node_id(self) -> str: ...
 class PlanError(ValueError):

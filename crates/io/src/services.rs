@@ -2,9 +2,10 @@
 //! payloads and the one place that opens them, so that the daemon, the Python client and the
 //! benches agree on every attribute:
 //! - `ballbot/state` (publish-subscribe): the robot state every tick.
-//! - `ballbot/command` (request-response): targets and mode requests, each answered with
-//!   accepted or a reason.
-//! - `ballbot/events` (publish-subscribe): supervisor faults and mode changes.
+//! - `ballbot/command` (request-response): targets, mode requests and the operator lock, each
+//!   from a named client and answered with accepted or a reason.
+//! - `ballbot/events` (publish-subscribe): supervisor faults and mode changes, the operator
+//!   lock's changes and refusals.
 
 use iceoryx2::node::Node;
 use iceoryx2::prelude::*;
@@ -82,6 +83,9 @@ pub mod event_kind {
     pub const CLIENTS: u32 = 2;
     /// An arm joint's approach to its limit, held off by the safety check (4.4.1).
     pub const JOINT_LIMIT: u32 = 3;
+    /// The operator lock taken, given back or released, a command refused for it, an e-stop:
+    /// each naming the client.
+    pub const AUTHORITY: u32 = 4;
 }
 
 /// Kinds of [`CommandRequest`].
@@ -94,6 +98,75 @@ pub mod command_kind {
     pub const RESET: u32 = 4;
     /// An end-effector target: `hand`, `position`, `orientation`, `duration`.
     pub const EE_TARGET: u32 = 5;
+    /// Take the operator lock: only its holder may send motion commands (any client may e-stop).
+    pub const LOCK: u32 = 6;
+    /// Give the operator lock back (its holder only).
+    pub const UNLOCK: u32 = 7;
+}
+
+/// Bytes of a client's name ([`CommandRequest::client`]).
+pub const CLIENT_NAME_LEN: usize = 32;
+
+/// Why a client name is refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum ClientNameError {
+    #[error("client name is empty")]
+    Empty,
+    #[error("client name is longer than 32 bytes")]
+    TooLong,
+    #[error("client name is not UTF-8")]
+    NotUtf8,
+    #[error("client name has a zero byte inside it or bytes after its padding")]
+    BadPadding,
+    #[error("client name has a control character")]
+    Control,
+}
+
+/// A validated client name: UTF-8 without control characters, 1 to 32 bytes, zero padded.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct ClientName([u8; CLIENT_NAME_LEN]);
+
+impl ClientName {
+    pub fn new(name: &str) -> Result<ClientName, ClientNameError> {
+        let mut b = [0u8; CLIENT_NAME_LEN];
+        b.get_mut(..name.len()).ok_or(ClientNameError::TooLong)?.copy_from_slice(name.as_bytes());
+        ClientName::from_bytes(&b)
+    }
+    /// The name of a request's zero-padded field, checked.
+    pub fn from_bytes(b: &[u8; CLIENT_NAME_LEN]) -> Result<ClientName, ClientNameError> {
+        let n = b.iter().position(|&c| c == 0).unwrap_or(CLIENT_NAME_LEN);
+        let (name, pad) = b.split_at(n);
+        if n == 0 {
+            return Err(ClientNameError::Empty);
+        }
+        if pad.iter().any(|&c| c != 0) {
+            return Err(ClientNameError::BadPadding);
+        }
+        let s = std::str::from_utf8(name).map_err(|_| ClientNameError::NotUtf8)?;
+        if s.chars().any(char::is_control) {
+            return Err(ClientNameError::Control);
+        }
+        Ok(ClientName(*b))
+    }
+    pub fn bytes(&self) -> [u8; CLIENT_NAME_LEN] {
+        self.0
+    }
+    pub fn as_str(&self) -> &str {
+        let n = self.0.iter().position(|&c| c == 0).unwrap_or(CLIENT_NAME_LEN);
+        self.0.get(..n).and_then(|b| std::str::from_utf8(b).ok()).unwrap_or("")
+    }
+}
+
+impl std::fmt::Display for ClientName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::fmt::Debug for ClientName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?}", self.as_str())
+    }
 }
 
 /// Hands of an end-effector target ([`CommandRequest::hand`]).
@@ -119,6 +192,9 @@ pub struct CommandRequest {
     pub position: [f64; 3],
     pub orientation: [f64; 4],
     pub duration: f64,
+    /// The sending client's name ([`ClientName`]): UTF-8, zero padded; the daemon refuses a
+    /// request without a valid one.
+    pub client: [u8; CLIENT_NAME_LEN],
 }
 
 /// Bytes of text a reply or an event carries.
@@ -262,6 +338,22 @@ mod tests {
         assert_eq!(r.reason(), "é".repeat(48));
         assert_eq!(CommandReply::new(4, Ok(())).reason(), "");
         assert_eq!(EventMsg::new(1, 0.5, 1, "on-legs -> transition").text(), "on-legs -> transition");
+    }
+
+    #[test]
+    fn client_names_are_checked_at_the_edge() {
+        let a = ClientName::new("operator-a").unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(a.as_str(), "operator-a");
+        assert_eq!(ClientName::from_bytes(&a.bytes()), Ok(a));
+        assert_eq!(ClientName::new(&"x".repeat(32)).map(|n| n.as_str().len()), Ok(32));
+        assert_eq!(ClientName::new(""), Err(ClientNameError::Empty));
+        assert_eq!(ClientName::new(&"x".repeat(33)), Err(ClientNameError::TooLong));
+        assert_eq!(ClientName::new("a\nb"), Err(ClientNameError::Control));
+        assert_eq!(ClientName::new("a\0b"), Err(ClientNameError::BadPadding));
+        let mut b = [0u8; CLIENT_NAME_LEN];
+        b[..2].copy_from_slice(&[0xff, 0xfe]);
+        assert_eq!(ClientName::from_bytes(&b), Err(ClientNameError::NotUtf8));
+        assert_eq!(ClientName::from_bytes(&[0u8; CLIENT_NAME_LEN]), Err(ClientNameError::Empty));
     }
 
     #[test]
