@@ -55,10 +55,6 @@ impl<Id: Copy + Eq> Authority<Id> {
         Authority { holder: None }
     }
 
-    pub fn holder(&self) -> Option<ClientName> {
-        self.holder.map(|h| h.1)
-    }
-
     /// Judge `action` from the client `id` named `name` (unchecked bytes of the request). An
     /// e-stop passes even without a valid name: like the button, it is never refused.
     pub fn judge(&mut self, id: Id, name: &[u8; 32], action: Action) -> Result<Granted, AuthorityError> {
@@ -126,7 +122,7 @@ mod tests {
         assert_eq!(auth.judge(1, &a, Action::Unlock), Ok(Granted::Given));
         assert_eq!(auth.judge(1, &a, Action::Unlock), Err(AuthorityError::UnlockFree));
         assert_eq!(auth.judge(2, &b, Action::Lock), Ok(Granted::Taken));
-        assert_eq!(auth.holder().map(|h| h.to_string()), Some("b".to_owned()));
+        assert!(matches!(auth.judge(1, &a, Action::Lock), Err(AuthorityError::HeldBy(h)) if h.as_str() == "b"));
     }
 
     #[test]
@@ -138,7 +134,7 @@ mod tests {
         assert_eq!(auth.judge(1, &name("a"), Action::Lock), Ok(Granted::Taken));
         assert_eq!(auth.release_unless(|id| id == 1), None);
         assert_eq!(auth.release_unless(|id| id == 2).map(|n| n.to_string()), Some("a".to_owned()));
-        assert_eq!(auth.holder(), None);
         assert_eq!(auth.release_unless(|_| false), None);
+        assert_eq!(auth.judge(2, &name("b"), Action::Lock), Ok(Granted::Taken));
     }
 }
