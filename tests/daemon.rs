@@ -133,6 +133,7 @@ fn logged_ticks(path: &Path) -> (Vec<u64>, u64) {
 
 #[test]
 fn sigterm_holds_station_then_legs_and_leaves_a_complete_log() {
+    let _turn = one_driver_pair_at_a_time();
     let dir = scratch("sigterm");
     let cfg = config(&dir, &[]);
     let log = dir.join("run.mcap");
@@ -400,6 +401,7 @@ fn a_damaged_log_is_refused_naming_the_damage_and_allow_gaps_replays_what_is_the
 
 #[test]
 fn ready_and_the_watchdog_cadence_reach_our_notify_socket() {
+    let _turn = one_driver_pair_at_a_time();
     let dir = scratch("notify");
     let cfg = config(&dir, &[]);
     let socket_path = dir.join("notify.sock");
@@ -443,6 +445,7 @@ fn ready_and_the_watchdog_cadence_reach_our_notify_socket() {
 
 #[test]
 fn the_systemd_unit_verifies_where_systemd_analyze_exists() {
+    let _turn = one_driver_pair_at_a_time();
     let Ok(out) = Command::new("systemd-analyze").arg("--version").output() else {
         eprintln!("systemd-analyze not installed: unit not verified");
         return;
@@ -477,6 +480,7 @@ fn the_systemd_unit_verifies_where_systemd_analyze_exists() {
 
 #[test]
 fn a_bad_config_names_the_key_and_fails() {
+    let _turn = one_driver_pair_at_a_time();
     let dir = scratch("badcfg");
     let cfg = config(&dir, &[("max_lost_frames = 20", "max_lost_frames = 20\nmax_lost_frame = 3")]);
     let out = Command::new(env!("CARGO_BIN_EXE_ballbotd"))
@@ -494,6 +498,7 @@ fn a_bad_config_names_the_key_and_fails() {
 
 #[test]
 fn replay_reproduces_the_log_bit_for_bit_and_spots_a_tampered_command() {
+    let _turn = one_driver_pair_at_a_time();
     let dir = scratch("replay");
     let cfg = config(&dir, &[]);
     let log = dir.join("run.mcap");
@@ -565,10 +570,10 @@ fn udp_config(dir: &Path) -> PathBuf {
     config(dir, &swaps)
 }
 
-/// The tests that pair the daemon with the fake driver (15 boards, 7500 frames/s each way)
-/// run one pair at a time: two pairs side by side on a 2-core machine, at normal scheduling,
-/// preempt each other past the 0.5 ms assembly window, and that tests the machine. The log
-/// tests whose replays and extra daemons load both cores take the same turn.
+/// The daemon runs of these tests take turns: two daemons side by side on a 2-core machine,
+/// at normal scheduling, preempt each other (ticks computed in 2-30 ms instead of 0.1 ms),
+/// and that tests the machine: the UDP run with 5 % loss then tilted 3.2-9 deg where alone it
+/// tilts 0.4 deg. On the robot the control thread runs SCHED_FIFO on its own CPU.
 fn one_driver_pair_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     static PAIR: std::sync::Mutex<()> = std::sync::Mutex::new(());
     PAIR.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
@@ -1034,6 +1039,7 @@ fn services_prefix(dir: &Path) -> String {
 
 #[test]
 fn commands_over_iceoryx2_are_answered_with_accepted_or_a_reason() {
+    let _turn = one_driver_pair_at_a_time();
     use ballbot_io::services::{command_kind, state_service};
     use iceoryx2::prelude::*;
     let dir = scratch("services");
@@ -1094,6 +1100,7 @@ fn lock_holder_child() {
 
 #[test]
 fn the_operator_lock_admits_only_its_holder_and_any_client_e_stops() {
+    let _turn = one_driver_pair_at_a_time();
     use ballbot_io::services::{command_kind, event_kind, events_service, hand, state_service, CommandRequest};
     use iceoryx2::prelude::*;
     let dir = scratch("authority");
@@ -1247,6 +1254,7 @@ fn toml_value<'a>(text: &'a str, key: &str) -> &'a str {
 
 #[test]
 fn the_services_shared_memory_is_open_only_to_the_daemons_user() {
+    let _turn = one_driver_pair_at_a_time();
     let dir = scratch("permissions");
     let cfg = config(&dir, &[]);
     let prefix = services_prefix(&dir);
@@ -1305,6 +1313,7 @@ fn the_services_shared_memory_is_open_only_to_the_daemons_user() {
 
 #[test]
 fn refused_real_time_setup_is_said_once_and_the_daemon_runs_on() {
+    let _turn = one_driver_pair_at_a_time();
     let dir = scratch("rt-refused");
     let cfg = config(&dir, &[("priority = 0", "priority = 80"), ("lock_memory = false", "lock_memory = true")]);
     let daemon = env!("CARGO_BIN_EXE_ballbotd");
@@ -1360,6 +1369,7 @@ fn thread_policies(pid: u32) -> Vec<(String, u32, u32)> {
 
 #[test]
 fn only_the_control_thread_runs_at_the_real_time_priority() {
+    let _turn = one_driver_pair_at_a_time();
     // SAFETY: plain getter.
     if unsafe { libc::geteuid() } != 0 {
         eprintln!("not root: SCHED_FIFO would be refused; thread priorities not tested");
