@@ -222,10 +222,16 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
             eprintln!("ballbotd: the start failed before the first tick: log {path} removed");
             None
         }
-        (Some(w), Some(s), _) => Some(w.finish(s)?),
+        (Some(w), Some(s), _) => Some(w.finish(s)),
         _ => None,
     };
     let summary = summary?;
+    // A failed log (a full disk) does not hide how the run ended: the summary is said first.
+    let (logged, log_error) = match logged {
+        Some(Err(e)) => (None, Some(e)),
+        Some(Ok(l)) => (Some(l), None),
+        None => (None, None),
+    };
     let boards = match &summary.drivers {
         Some(d) => {
             let each: Vec<String> = d
@@ -255,6 +261,7 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
         summary.counts.overflow,
         match logged {
             Some(l) => format!("{} ticks, {} messages, {} dropped", l.ticks, l.messages, summary.log_dropped),
+            None if log_error.is_some() => "FAILED".into(),
             None => "off".into(),
         },
         boards
@@ -265,5 +272,13 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
         exit_code::LEGS_NOT_DOWN => eprintln!("ballbotd: the run ended without the legs read down (exit {code})"),
         _ => {}
     }
-    Ok(code)
+    match log_error {
+        // The run's own failure codes say more than the log's; the log error is said either way.
+        Some(e) if code == exit_code::STOPPED => Err(e.into()),
+        Some(e) => {
+            eprintln!("ballbotd: {e}");
+            Ok(code)
+        }
+        None => Ok(code),
+    }
 }
