@@ -371,7 +371,15 @@ pub fn scan(bytes: &[u8], on_message: &mut dyn FnMut(&ScannedChannel, &MessageHe
     let mut off = MAGIC.len();
     let mut footer = false;
     while off < bytes.len() {
-        match record_at(bytes, off) {
+        // A footer ends the file; one anywhere else is a damaged opcode (a chunk's 0x06 with
+        // one bit flipped is a footer's 0x02), never the end of the read.
+        let step = record_at(bytes, off).and_then(|r| match r.op {
+            mcap::records::op::FOOTER if r.end + MAGIC.len() != bytes.len() => {
+                Err("a footer record before the end of the file".to_owned())
+            }
+            _ => Ok(r),
+        });
+        match step {
             Ok(r) => {
                 w.record(bytes, off, &r);
                 off = r.end;
@@ -652,8 +660,28 @@ mod tests {
         );
     }
 
+    #[test]
+    fn a_chunk_whose_opcode_reads_as_a_footer_is_damage_not_the_end() {
+        let mut bytes = log(300);
+        let last_chunk = offsets_of(&bytes, mcap::records::op::CHUNK).last().copied().unwrap_or(0);
+        bytes[last_chunk] ^= 0x04;
+        let (seen, s) = ticks(&bytes);
+        assert_eq!(seen.len(), 250, "the chunks before it");
+        assert!(
+            s.damage.iter().any(|d| matches!(d, Damage::Unreadable { reason, .. } if reason.contains("footer"))),
+            "{:?}",
+            s.damage
+        );
+        assert!(s.damage.iter().any(|d| matches!(d, Damage::Count { summary: 300, found: 250, .. })), "{:?}", s.damage);
+    }
+
     proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig { cases: 2000, failure_persistence: None, ..Default::default() })]
+        #![proptest_config(proptest::prelude::ProptestConfig {
+            cases: 2000,
+            failure_persistence: None,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(0x5eed_0010),
+            ..Default::default()
+        })]
 
         /// Bit flips, zeroed spans and cuts anywhere: no panic, and every message read is one
         /// the log holds, in order (a damaged chunk's messages are dropped, never altered).
