@@ -4,9 +4,10 @@
 
 use std::net::SocketAddr;
 
+use ballbot_io::auth::{KeyError, LinkKey};
 use ballbot_io::udp::{ChannelSet, DriverSpec};
 use ballbot_io::MAX_DRIVERS;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 use thiserror::Error;
@@ -28,6 +29,9 @@ pub enum ConfigError {
     Driver { index: usize, key: &'static str, value: String, reason: String },
     #[error("config key `transport.udp.drivers`: channel `{channel}` is owned by no board")]
     Unowned { channel: String },
+    /// `transport.udp.key_file` names no usable key.
+    #[error("config key `transport.udp.key_file`: {0}")]
+    Key(#[from] KeyError),
 }
 
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -166,11 +170,15 @@ pub struct UdpConfig {
     /// The socket's receive buffer asked of the kernel (KiB): frames that come while the
     /// daemon is held off the CPU wait there, and what does not fit is dropped unread.
     pub receive_buffer_kib: u32,
+    /// The robot's link key (PROTOCOL.md v3, authentication); relative to the config file's
+    /// directory. None: the link is unauthenticated.
+    #[serde(default)]
+    pub key_file: Option<PathBuf>,
     /// The drivers: only these peers are accepted.
     pub drivers: Vec<DriverEndpoint>,
 }
 
-/// One motor-driver board (PROTOCOL.md v2).
+/// One motor-driver board (PROTOCOL.md v3).
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DriverEndpoint {
@@ -256,6 +264,17 @@ impl Config {
     /// The embedded default (`deploy/ballbotd.toml`).
     pub fn embedded() -> Result<Config, ConfigError> {
         Config::from_toml(DEFAULT_TOML)
+    }
+
+    /// The link key of `transport.udp.key_file`, read and checked; a relative path is taken
+    /// from `config_dir` (the config file's directory; the current one for the embedded config).
+    pub fn link_key(&self, config_dir: Option<&Path>) -> Result<Option<LinkKey>, ConfigError> {
+        let Some(file) = &self.transport.udp.key_file else { return Ok(None) };
+        let path = match config_dir {
+            Some(dir) if file.is_relative() => dir.join(file),
+            _ => file.clone(),
+        };
+        Ok(Some(LinkKey::load(&path)?))
     }
 
     /// Control period (s).

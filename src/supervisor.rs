@@ -98,9 +98,31 @@ pub enum Fault {
     /// The loop started a tick `stall_ms` or more after the last one (the process was held off
     /// the CPU or stopped): what it balanced on is stale.
     Stall = 19,
+    /// Frames outside a board's session window: too far ahead of its last accepted one, or of
+    /// a session not (yet) opened. Counted, never acted on.
+    OutOfWindowFrame = 20,
+    /// Intact frames without the link key's tag. Counted, never acted on.
+    UnauthenticatedFrame = 21,
+    /// A board says it refused datagrams sent to it as commands (a driver event, with how
+    /// many since its last frame).
+    CommandsRefused = 22,
+    /// The base board says it applied none of the daemon's commands for `max_lost_frames`
+    /// periods (lost or refused): its own watchdog is lowering the legs, so the stop lowers
+    /// them at once.
+    CommandsUnapplied = 23,
+    /// A joint board says so: the stop holds station before the legs go down.
+    JointCommandsUnapplied = 24,
+    /// A board opened a new session (it restarted): a driver event.
+    BoardRestarted = 25,
 }
 
 impl Fault {
+    /// A safe stop for this fault lowers the legs at once instead of holding station: the
+    /// sensors it would balance on are gone, or the robot already stands on its legs.
+    fn lowers_legs_at_once(self) -> bool {
+        matches!(self, Fault::DriverSilence | Fault::ImuStuck | Fault::LegsMismatch | Fault::CommandsUnapplied)
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Fault::FrameLost => "frame-lost",
@@ -123,6 +145,12 @@ impl Fault {
             Fault::ImplausibleFrame => "implausible-frame",
             Fault::LegsMismatch => "legs-mismatch",
             Fault::Stall => "stall",
+            Fault::OutOfWindowFrame => "out-of-window-frame",
+            Fault::UnauthenticatedFrame => "unauthenticated-frame",
+            Fault::CommandsRefused => "commands-refused",
+            Fault::CommandsUnapplied => "commands-unapplied",
+            Fault::JointCommandsUnapplied => "joint-commands-unapplied",
+            Fault::BoardRestarted => "board-restarted",
         }
     }
 }
@@ -193,7 +221,13 @@ pub struct FaultCounts {
     pub lost: u64,
     pub corrupt: u64,
     pub replayed: u64,
+    pub out_of_window: u64,
+    pub unauthenticated: u64,
     pub foreign: u64,
+    /// Datagrams the boards say they refused as commands.
+    pub commands_refused: u64,
+    /// Sessions the boards opened after their first (restarts).
+    pub board_restarts: u64,
     /// Datagrams the link's receive buffer dropped unread (the daemon was held off the CPU
     /// longer than the buffer holds).
     pub overflow: u64,
@@ -224,6 +258,8 @@ pub struct Supervisor {
     /// Per driver board: counters at the last tick and the run of lost frames.
     drivers: DriverLinks,
     driver_runs: [u32; MAX_DRIVERS],
+    /// Per board: its last frame said it applied no command for `max_lost_frames` periods.
+    unapplied: [bool; MAX_DRIVERS],
     stuck_run: u32,
     last_imu: Option<[u64; 5]>,
     saturation_run: u32,
@@ -295,6 +331,7 @@ impl Supervisor {
             loss_run: 0,
             drivers: DriverLinks::default(),
             driver_runs: [0; MAX_DRIVERS],
+            unapplied: [false; MAX_DRIVERS],
             stuck_run: 0,
             last_imu: None,
             saturation_run: 0,
@@ -491,7 +528,7 @@ impl Supervisor {
         // A safe stop holds station unless the sensors it would balance on are gone, or the
         // robot already stands on its legs.
         self.legs_phase = match (to, cause) {
-            (Mode::SafeStop, Cause::Fault(Fault::DriverSilence | Fault::ImuStuck | Fault::LegsMismatch)) => true,
+            (Mode::SafeStop, Cause::Fault(f)) if f.lowers_legs_at_once() => true,
             (Mode::SafeStop, _) => !matches!(from, Mode::Transition | Mode::Balancing | Mode::StationKeeping),
             _ => true,
         };
@@ -504,10 +541,7 @@ impl Supervisor {
         self.fault(fault, 1);
         if self.upright() {
             self.enter(Mode::SafeStop, Cause::Fault(fault));
-        } else if self.mode == Mode::SafeStop
-            && !self.legs_phase
-            && matches!(fault, Fault::DriverSilence | Fault::ImuStuck | Fault::LegsMismatch)
-        {
+        } else if self.mode == Mode::SafeStop && !self.legs_phase && fault.lowers_legs_at_once() {
             self.legs_phase = true;
         }
     }
@@ -578,14 +612,20 @@ impl Supervise for Supervisor {
         self.next = tick.saturating_add(1);
         let corrupt = delta(link.corrupt, self.link.corrupt);
         let replayed = delta(link.replayed, self.link.replayed);
+        let out_of_window = delta(link.out_of_window, self.link.out_of_window);
+        let unauthenticated = delta(link.unauthenticated, self.link.unauthenticated);
         let foreign = delta(link.foreign, self.link.foreign);
         self.counts.overflow += u64::from(delta(link.overflow, self.link.overflow));
         self.link = *link;
         self.counts.corrupt += u64::from(corrupt);
         self.counts.replayed += u64::from(replayed);
+        self.counts.out_of_window += u64::from(out_of_window);
+        self.counts.unauthenticated += u64::from(unauthenticated);
         self.counts.foreign += u64::from(foreign);
         self.fault(Fault::CorruptFrame, corrupt);
         self.fault(Fault::ReplayedFrame, replayed);
+        self.fault(Fault::OutOfWindowFrame, out_of_window);
+        self.fault(Fault::UnauthenticatedFrame, unauthenticated);
         self.fault(Fault::ForeignFrame, foreign);
 
         if self.overrun_pending {
@@ -602,12 +642,44 @@ impl Supervise for Supervisor {
             self.safe_stop(Fault::Stall);
         }
 
-        // Per board (PROTOCOL.md v2): a board's missing frame is a loss of that board; its run
+        // Per board (PROTOCOL.md v3): a board's missing frame is a loss of that board; its run
         // of max_lost_frames is its silence, named in the log.
         let mut base_silent = false;
         // The first joint board to fall silent this tick, and how many did.
         let mut joint_silent: Option<(u8, u32)> = None;
         let mut boards_lost = 0u32;
+        // The boards' own word on the daemon's commands (PROTOCOL.md v3, command status): the
+        // first board whose age reached max_lost_frames this tick, and how many did. The daemon
+        // sends from its first tick, so a board's age counts from then on.
+        let mut base_unapplied = false;
+        let mut joint_unapplied: Option<(u8, u32)> = None;
+        let sending = tick >= u64::from(self.config.max_lost_frames) + 2;
+        for (i, now) in drivers.active().iter().enumerate() {
+            let before = self.drivers.links.get(i).copied().unwrap_or_default();
+            let driver = u8::try_from(i).unwrap_or(u8::MAX);
+            let refused = delta(now.refused_commands, before.refused_commands);
+            if refused > 0 {
+                self.counts.commands_refused += u64::from(refused);
+                self.push(EventKind::Driver { driver, fault: Fault::CommandsRefused, count: refused });
+            }
+            let restarts = delta(now.resynchronised, before.resynchronised);
+            if restarts > 0 {
+                self.counts.board_restarts += u64::from(restarts);
+                self.push(EventKind::Driver { driver, fault: Fault::BoardRestarted, count: restarts });
+            }
+            let age = drivers.command_age.get(i).copied().unwrap_or(0);
+            let unapplied = sending && u32::from(age) >= self.config.max_lost_frames;
+            if let Some(flag) = self.unapplied.get_mut(i) {
+                if unapplied && !*flag {
+                    if i == drivers.base {
+                        base_unapplied = true;
+                    } else {
+                        joint_unapplied = Some(joint_unapplied.map_or((driver, 1), |(d, n)| (d, n.saturating_add(1))));
+                    }
+                }
+                *flag = unapplied;
+            }
+        }
         for (i, now) in drivers.active().iter().enumerate() {
             let lost = delta(now.lost, self.drivers.links.get(i).map_or(0, |l| l.lost));
             boards_lost = boards_lost.saturating_add(lost);
@@ -636,6 +708,15 @@ impl Supervise for Supervisor {
             // One event per tick names the first board (count: how many fell silent).
             self.push(EventKind::Driver { driver, fault: Fault::JointDriverSilence, count });
             self.safe_stop(Fault::JointDriverSilence);
+        }
+        if base_unapplied {
+            let driver = u8::try_from(drivers.base).unwrap_or(u8::MAX);
+            self.push(EventKind::Driver { driver, fault: Fault::CommandsUnapplied, count: 1 });
+            self.safe_stop(Fault::CommandsUnapplied);
+        }
+        if let Some((driver, count)) = joint_unapplied {
+            self.push(EventKind::Driver { driver, fault: Fault::JointCommandsUnapplied, count });
+            self.safe_stop(Fault::JointCommandsUnapplied);
         }
         let usable = match frame {
             None => {
@@ -930,6 +1011,57 @@ mod tests {
                 }
             })
             .collect()
+    }
+
+    #[test]
+    fn boards_that_stop_applying_the_daemons_commands_are_a_fault_and_their_refusals_are_named() {
+        // At start the boards have applied nothing yet (their age is high): the daemon's first
+        // commands are on their way, and no fault is raised for it.
+        let mut s = supervisor();
+        let mut links = DriverLinks { n: 3, base: 0, command_age: [255; MAX_DRIVERS], ..DriverLinks::default() };
+        for k in 0..3 {
+            boards_tick(&mut s, k, &mut links, [false; 3]);
+        }
+        links.command_age = [0; MAX_DRIVERS];
+        let mut k = balancing(&mut s, &mut links);
+        // A joint board refuses: its refusals are counted and named, and at max_lost_frames
+        // periods without an applied command the stop holds station (the base still reports).
+        for age in 1..=20u8 {
+            links.command_age[2] = age;
+            links.links[2].refused_commands += 3;
+            boards_tick(&mut s, k, &mut links, [false; 3]);
+            k += 1;
+            let expected = if age < 20 {
+                vec![(2, Fault::CommandsRefused, 3)]
+            } else {
+                vec![(2, Fault::CommandsRefused, 3), (2, Fault::JointCommandsUnapplied, 1)]
+            };
+            assert_eq!(driver_events(&s), expected, "age {age}");
+        }
+        assert_eq!((s.mode(), s.legs_phase()), (Mode::SafeStop, false));
+        assert_eq!(s.counts().commands_refused, 60);
+        boards_tick(&mut s, k, &mut links, [false; 3]);
+        assert!(driver_events(&s).is_empty(), "one fault per run of unapplied commands");
+        // The base board: the stop lowers the legs at once, its watchdog is lowering them.
+        let mut s = supervisor();
+        let mut links = DriverLinks { n: 3, base: 0, ..DriverLinks::default() };
+        let mut k = balancing(&mut s, &mut links);
+        links.command_age[0] = 19;
+        boards_tick(&mut s, k, &mut links, [false; 3]);
+        k += 1;
+        assert_eq!(s.mode(), Mode::Balancing);
+        links.command_age[0] = 20;
+        boards_tick(&mut s, k, &mut links, [false; 3]);
+        assert_eq!(driver_events(&s), [(0, Fault::CommandsUnapplied, 1)]);
+        assert_eq!((s.mode(), s.legs_phase()), (Mode::SafeStop, true));
+        // A board's restart is named, and is no stop by itself.
+        let mut s = supervisor();
+        let mut links = DriverLinks { n: 3, base: 0, ..DriverLinks::default() };
+        let k = balancing(&mut s, &mut links);
+        links.links[1].resynchronised = 1;
+        boards_tick(&mut s, k, &mut links, [false; 3]);
+        assert_eq!(driver_events(&s), [(1, Fault::BoardRestarted, 1)]);
+        assert_eq!((s.mode(), s.counts().board_restarts), (Mode::Balancing, 1));
     }
 
     #[test]

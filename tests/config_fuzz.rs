@@ -99,6 +99,7 @@ fn check_refused(e: &ConfigError, text: &str) -> Result<(), TestCaseError> {
             return Ok(());
         }
         ConfigError::Read { .. } => return Err(TestCaseError::fail("a read error from text")),
+        ConfigError::Key(_) => return Err(TestCaseError::fail("a key file read from text")),
     };
     prop_assert!(text.contains(named), "{} names `{}`, which the text does not have", e, named);
     Ok(())

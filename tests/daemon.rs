@@ -330,6 +330,7 @@ fn a_log_is_never_overwritten_nor_shared_and_a_failed_start_leaves_none() {
             ("bind = \"127.0.0.1:47000\"", &format!("bind = \"127.0.0.1:{port}\"")),
         ],
     );
+    ballbot_io::auth::LinkKey::generate(&dir.join("link.key")).unwrap_or_else(|e| panic!("{e}"));
     let failed_dir = dir.join("failed");
     let failed = Command::new(env!("CARGO_BIN_EXE_ballbotd"))
         .arg("--config")
@@ -567,7 +568,10 @@ fn udp_config(dir: &Path) -> PathBuf {
         swaps.push((format!("address = \"127.0.0.1:{}\"", 47100 + i), format!("address = \"127.0.0.1:{port}\"")));
     }
     let swaps: Vec<(&str, &str)> = swaps.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
-    config(dir, &swaps)
+    let path = config(dir, &swaps);
+    // The robot's config names `link.key` beside it: the daemon and the fake driver share it.
+    ballbot_io::auth::LinkKey::generate(&dir.join("link.key")).unwrap_or_else(|e| panic!("{e}"));
+    path
 }
 
 /// The daemon runs of these tests take turns: two daemons side by side on a 2-core machine,
@@ -696,6 +700,22 @@ fn board_lost_ticks(path: &Path, name: &str) -> Vec<u64> {
     out
 }
 
+/// The ticks of the `/events` entries of fault `name`.
+fn fault_events(path: &Path, name: &str) -> Vec<u64> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
+    let mut out = Vec::new();
+    for m in mcap::MessageStream::new(&bytes)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .filter_map(Result::ok)
+        .filter(|m| m.channel.topic == "/events")
+    {
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_else(|e| panic!("{e}"));
+        let tick = v["tick"].as_u64().unwrap_or(0);
+        out.extend(v["events"].as_array().into_iter().flatten().filter(|e| e["fault"] == name).map(|_| tick));
+    }
+    out
+}
+
 /// The `/events` entries naming a driver board: (tick, fault, board).
 fn board_events(path: &Path) -> Vec<(u64, String, String)> {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
@@ -811,8 +831,14 @@ fn a_300_ms_stall_of_the_daemon_on_udp_is_seen_and_stops_it_safely() {
     unsafe { libc::kill(pid, libc::SIGCONT) };
     let status = d.wait_exit(Duration::from_secs(40));
     let (causes, _, _) = log_story(&log);
-    let stall = causes.iter().find(|c| c.1 == "fault:stall").unwrap_or_else(|| panic!("no stall stop: {causes:?}"));
-    assert!(causes.iter().any(|c| c.1 == "transition-done" && c.0 < stall.0), "{causes:?}");
+    // The tick the stop interrupted reads the newest queued frames, in which the base board
+    // says it has applied no command for the whole stall (protocol v3): that stops the robot
+    // with the legs down, and the next tick's start sees the stall itself.
+    let stop = causes.iter().find(|c| c.1.starts_with("fault:")).unwrap_or_else(|| panic!("no fault stop: {causes:?}"));
+    assert!(["fault:stall", "fault:commands-unapplied"].contains(&stop.1.as_str()), "{causes:?}");
+    assert!(causes.iter().any(|c| c.1 == "transition-done" && c.0 < stop.0), "{causes:?}");
+    let stalls = fault_events(&log, "stall");
+    assert!(stalls.len() == 1 && stalls[0] <= stop.0 + 1, "the stall is seen by the next tick: {stalls:?} {causes:?}");
     let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_default();
     assert!(last.contains("stopped in safe-stop") && last.contains("legs down: true"), "{last}");
     assert!(status.success(), "{status:?}\n{}", d.seen.join("\n"));
@@ -970,6 +996,130 @@ fn forged_replayed_corrupt_and_misaddressed_frames_are_counted_and_ignored() {
     let (causes, tilt, _) = log_story(&log);
     assert!(causes.iter().all(|c| !c.1.starts_with("fault:")), "{causes:?}");
     assert!(tilt < 3.0);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Board `name`'s entry of the last `/supervisor` message.
+fn last_board(path: &Path, name: &str) -> serde_json::Value {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
+    let last = mcap::MessageStream::new(&bytes)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .filter_map(Result::ok)
+        .filter(|m| m.channel.topic == "/supervisor")
+        .last()
+        .unwrap_or_else(|| panic!("no /supervisor"));
+    let v: serde_json::Value = serde_json::from_slice(&last.data).unwrap_or_else(|e| panic!("{e}"));
+    v["drivers"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .find(|d| d["name"] == name)
+        .cloned()
+        .unwrap_or_else(|| panic!("no {name} in {v}"))
+}
+
+#[test]
+fn rebooted_boards_open_a_new_session_on_their_fifth_frame_and_the_robot_keeps_its_balance() {
+    // Protocol v3: a board that restarts draws a new session epoch and numbers its frames from
+    // 1; the daemon opens the new session on its fifth consecutive frame, and the board's new
+    // window takes the daemon's next command.
+    let _pair = one_driver_pair_at_a_time();
+    let dir = scratch("udp-reboot");
+    let cfg = udp_config(&dir);
+    let log = dir.join("run.mcap");
+    let driver = fakedriver(&cfg, &["--reboot-at", "3.0", "--reboot-boards", "base,right_j4", "--duration", "60"]);
+    let mut d = spawn(&cfg, &["--duration", "5", "--log", log.to_str().unwrap_or_default()], &[]);
+    assert!(d.wait_exit(Duration::from_secs(40)).success(), "{}", d.seen.join("\n"));
+    assert!(d.seen.iter().any(|l| l.contains("link authenticated")), "{}", d.seen.join("\n"));
+    let (causes, tilt, _) = log_story(&log);
+    let names: Vec<&str> = causes.iter().map(|c| c.1.as_str()).collect();
+    assert_eq!(names, ["request:balance", "transition-done", "request:stop", "hold-done"], "no fault stopped it");
+    assert!(tilt < 3.0, "max tilt {tilt} deg");
+    for board in ["base", "right_j4"] {
+        let b = last_board(&log, board);
+        assert_eq!((b["resynchronised"].as_u64(), b["out_of_window"].as_u64()), (Some(1), Some(4)), "{board}: {b}");
+    }
+    assert_eq!(last_board(&log, "left_j1")["resynchronised"].as_u64(), Some(0));
+    let restarts: Vec<String> =
+        board_events(&log).into_iter().filter(|e| e.1 == "board-restarted").map(|e| e.2).collect();
+    assert_eq!(restarts.len(), 2, "{restarts:?}");
+    assert!(restarts.contains(&"base".to_owned()) && restarts.contains(&"right_j4".to_owned()), "{restarts:?}");
+    let out = driver_output(driver);
+    assert_eq!(count(&out, "reboots "), 2, "{out}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_base_board_that_refuses_the_daemons_commands_is_seen_and_the_legs_go_down_at_once() {
+    // Issue 16, observation 4: the base board refused 5954 of the daemon's commands while the
+    // daemon reported balancing. In v3 the board says so in every frame.
+    let _pair = one_driver_pair_at_a_time();
+    let dir = scratch("udp-refuse");
+    let cfg = udp_config(&dir);
+    let log = dir.join("run.mcap");
+    let driver = fakedriver(&cfg, &["--refuse-from", "3.0", "--duration", "60"]);
+    let mut d = spawn(&cfg, &["--duration", "5", "--log", log.to_str().unwrap_or_default()], &[]);
+    assert!(d.wait_exit(Duration::from_secs(40)).success(), "{}", d.seen.join("\n"));
+    let last = d.seen.iter().find(|l| l.contains("stopped in")).cloned().unwrap_or_default();
+    assert!(last.contains("stopped in safe-stop") && last.contains("legs down: true"), "{last}");
+    assert!(count(&last, "commands refused by the boards ") > 0, "{last}");
+    let (causes, _, received) = log_story(&log);
+    let stop = causes.iter().find(|c| c.1.starts_with("fault:")).unwrap_or_else(|| panic!("no fault stop: {causes:?}"));
+    assert_eq!(stop.1, "fault:commands-unapplied", "{causes:?}");
+    assert!(
+        !causes.iter().any(|c| c.1 == "hold-done" && c.0 > stop.0 && c.0 < stop.0 + 400),
+        "the base board's watchdog is lowering the legs: no station hold"
+    );
+    let named = board_events(&log);
+    let first_refusal = named
+        .iter()
+        .find(|e| e.1 == "commands-refused" && e.2 == "base")
+        .map(|e| e.0)
+        .unwrap_or_else(|| panic!("no commands-refused event: {named:?}"));
+    assert!(named.iter().any(|e| e.0 == stop.0 && e.1 == "commands-unapplied" && e.2 == "base"), "{named:?}");
+    assert!(named.iter().all(|e| e.2 == "base"), "no other board refused: {named:?}");
+    // 20 refused periods (max_lost_frames), and the board's age reaches the daemon one period
+    // later in its next frame.
+    let ticks = stop.0 - first_refusal;
+    assert!((18..=24).contains(&ticks), "stopped {ticks} ticks after the first refusal was reported");
+    let wall = |k: u64| received.iter().find(|r| r.0 == k).map_or(0, |r| r.2);
+    let react_ms = (wall(stop.0) - wall(first_refusal)) as f64 * 1e-6;
+    println!("FAULT | the base board refuses every command over UDP | safe stop, legs at once | {react_ms:.1} ms ({ticks} ticks) after its first reported refusal");
+    let out = driver_output(driver);
+    assert!(count(&out, "refused ") > 0, "{out}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn boards_of_another_key_are_refused_and_the_daemon_does_not_start_and_says_why() {
+    let _pair = one_driver_pair_at_a_time();
+    let dir = scratch("udp-wrong-key");
+    let cfg = udp_config(&dir);
+    let other = dir.join("other.key");
+    ballbot_io::auth::LinkKey::generate(&other).unwrap_or_else(|e| panic!("{e}"));
+    let driver = fakedriver(&cfg, &["--key-file", other.to_str().unwrap_or_default(), "--duration", "60"]);
+    let mut d = spawn(&cfg, &["--duration", "2"], &[]);
+    let status = d.wait_exit(Duration::from_secs(30));
+    assert_eq!(status.code(), Some(1), "{}", d.seen.join("\n"));
+    let err = d
+        .seen
+        .iter()
+        .find(|l| l.contains("no sensor frame"))
+        .cloned()
+        .unwrap_or_else(|| panic!("{}", d.seen.join("\n")));
+    assert!(count(&err, "(") > 0 && err.contains("frames refused unauthenticated"), "{err}");
+    let _ = driver_output(driver);
+    // A key file others may read is refused before anything starts, naming it.
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(dir.join("link.key"), std::fs::Permissions::from_mode(0o644))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut d = spawn(&cfg, &["--duration", "2"], &[]);
+    assert_eq!(d.wait_exit(Duration::from_secs(30)).code(), Some(1));
+    assert!(
+        d.seen.iter().any(|l| l.contains("transport.udp.key_file") && l.contains("mode 0644")),
+        "{}",
+        d.seen.join("\n")
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -1,8 +1,9 @@
 //! `ballbotd` on UDP with `ballbot-fakedriver`'s 15 boards on loopback, balancing, under a
 //! flood of 20 000 random and forged datagrams (issue 16, item 10), most of them sent from the
 //! boards' own addresses (piped to the fake driver, which sends them from the board's socket):
-//! random bytes, valid CRCs over garbage, bit-flipped frames, frames numbered far outside the
-//! board's window, commands, v1 frames, frames of the wrong length or channels, frames with
+//! random bytes, valid CRCs over garbage, bit-flipped frames, frames without the link's tag or
+//! with another key's, authentic frames of sessions that are not the board's and numbered far
+//! outside its window, commands, v2 frames, frames of the wrong length or channels, frames with
 //! another board's id, and valid frames from an address that is no board's. Each one's fate is
 //! known when it is made; the daemon must count every one exactly so, on the board it came
 //! from, and never act on one: it balances through the flood, with no fault, to exit code 0.
@@ -16,9 +17,13 @@ use std::sync::mpsc::{channel, Receiver};
 use std::time::{Duration, Instant};
 
 use ballbot::config::{Config, DEFAULT_TOML};
-use ballbot_io::udp::{encode_command, encode_sensors, ChannelSet, MAX_DATAGRAM};
+use ballbot_io::auth::LinkKey;
+use ballbot_io::udp::{encode_command, encode_sensors, ChannelSet, Header, MAX_DATAGRAM};
 use ballbot_io::{ActuatorCommand, SensorFrame, MAX_ARM};
-use ballbot_testkit::protocol::{intact, seal, u32_at, u64_at};
+use ballbot_testkit::protocol::{authentic, intact, seal, u32_at};
+
+/// The robot's link key of this test, written to the config's `link.key`.
+const KEY: [u8; 16] = *b"flood test key!!";
 
 /// Datagrams sent, and the pace: 8 every 2 ms period, 5 s in all.
 const FORGED: usize = 20_000;
@@ -49,6 +54,11 @@ fn udp_config(dir: &Path) -> PathBuf {
     }
     let path = dir.join("ballbotd.toml");
     ok(std::fs::write(&path, text));
+    let hex: String = KEY.iter().map(|b| format!("{b:02x}")).collect();
+    let key = dir.join("link.key");
+    ok(std::fs::write(&key, hex));
+    use std::os::unix::fs::PermissionsExt;
+    ok(std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)));
     path
 }
 
@@ -122,122 +132,125 @@ impl Rng {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Fate {
     Corrupt,
-    Replayed,
+    Unauthenticated,
+    /// Refused by the board's session window: replayed or out of window.
+    Window,
     Foreign,
 }
 
-/// Sequence numbers outside every board's window whatever its last frame: at most 100 (the
-/// flood starts once the daemon balances, past every board's 500th frame) or 2^40 and beyond
-/// (decades of frames ahead).
-fn wild_seq(rng: &Rng) -> u64 {
-    match rng.below(3) {
-        0 => rng.below(101),
-        1 => u64::MAX - rng.below(3),
-        _ => (1 << 40) + rng.below(u64::MAX - (1 << 40)),
-    }
-}
+const FATES: usize = 4;
 
-/// A sensor frame of board `id` owning `ch`, numbered `seq`, with any bits as values.
-fn frame(rng: &Rng, id: u8, ch: ChannelSet, seq: u64) -> Vec<u8> {
+/// A sensor frame of board `id` owning `ch`, of a random session (the boards draw theirs at
+/// random too: one of these is the board's own with odds of 2^-32), numbered `seq`, with any
+/// bits as values, tagged with `key`.
+fn frame(rng: &Rng, id: u8, ch: ChannelSet, seq: u64, key: Option<&LinkKey>) -> Vec<u8> {
     let v = || f64::from_bits(rng.next());
     let mut f = SensorFrame { t: v(), lean: [v(), v()], yaw: v(), rate: [v(), v(), v()], ..SensorFrame::default() };
     for j in 0..MAX_ARM {
         (f.arm_position[j], f.arm_torque[j]) = (v(), v());
     }
     let mut buf = [0u8; MAX_DATAGRAM];
-    let n = encode_sensors(id, ch, &f, seq, rng.next(), &mut buf);
+    let h =
+        Header { driver: id, channels: ch, epoch: rng.next() as u32, seq, stamp_ns: rng.next(), ..Header::default() };
+    let n = encode_sensors(&h, &f, key, &mut buf);
     buf[..n].to_vec()
 }
 
-/// What the daemon's checks make of `b` from board `id` owning `ch` (PROTOCOL.md's order), if
-/// its fate does not hang on the board's window; `None` for a frame the window could accept.
-fn judged(b: &[u8], id: u8, ch: ChannelSet) -> Option<Fate> {
-    let seq = |b: &[u8]| u64_at(b, 16);
-    if !intact(b, 1) || (b[8] == id && u32_at(b, 12) != ch.bits()) {
-        Some(Fate::Corrupt)
+/// What the daemon's checks make of `b` from board `id` owning `ch` (PROTOCOL.md's order); an
+/// authentic frame of the board's id and channels is refused by its window, being of a random
+/// session (two in a row of one session never come).
+fn judged(b: &[u8], id: u8, ch: ChannelSet) -> Fate {
+    if !intact(b, 1) {
+        Fate::Corrupt
+    } else if !authentic(b, Some(&KEY)) {
+        Fate::Unauthenticated
     } else if b[8] != id {
-        Some(Fate::Foreign)
-    } else if seq(b) <= 100 || seq(b) >= 1 << 40 {
-        Some(Fate::Replayed)
+        Fate::Foreign
+    } else if u32_at(b, 12) != ch.bits() {
+        Fate::Corrupt
     } else {
-        None
+        Fate::Window
     }
 }
 
 /// One forged datagram from board `board` (its id and channels) and the fate it is made for.
-fn forge(rng: &Rng, id: u8, ch: ChannelSet, last_wild: &mut Option<u64>) -> (Vec<u8>, Fate) {
+fn forge(rng: &Rng, id: u8, ch: ChannelSet) -> (Vec<u8>, Fate) {
+    let k = LinkKey::from_bytes(KEY);
+    let key = Some(&k);
+    let seq = || rng.next();
     loop {
-        let (b, fate) = match rng.below(9) {
+        let (b, fate) = match rng.below(12) {
             0 => (rng.bytes(rng.below(1100) as usize), Fate::Corrupt),
             1 => {
                 // A valid start and a valid CRC over garbage.
-                let mut b = rng.bytes(36 + rng.below(500) as usize);
-                b[..6].copy_from_slice(&[b'B', b'B', b'O', b'T', 2, 1]);
+                let mut b = rng.bytes(44 + rng.below(500) as usize);
+                b[..6].copy_from_slice(&[b'B', b'B', b'O', b'T', 3, 1]);
                 seal(&mut b);
                 (b, Fate::Corrupt)
             }
             2 => {
                 // Up to three bits flipped: CRC-32 catches them all in frames this short.
-                let mut b = frame(rng, id, ch, wild_seq(rng));
+                let mut b = frame(rng, id, ch, seq(), key);
                 for _ in 0..1 + rng.below(3) {
                     let bit = rng.below(b.len() as u64 * 8) as usize;
                     b[bit / 8] ^= 1 << (bit % 8);
                 }
                 (b, Fate::Corrupt)
             }
-            3 | 4 => {
-                // Valid, numbered outside the window; never one above the last such number, so
-                // that no run of them passes for the board's restart.
-                let mut seq = wild_seq(rng);
-                if last_wild.and_then(|l| l.checked_add(1)) == Some(seq) {
-                    seq = seq.wrapping_add(2);
-                }
-                (frame(rng, id, ch, seq), Fate::Replayed)
-            }
+            3 | 4 => (frame(rng, id, ch, seq(), key), Fate::Window),
             5 => {
                 let mut buf = [0u8; MAX_DATAGRAM];
-                let n = encode_command(id, ch, &ActuatorCommand::default(), rng.below(1 << 20), 0, &mut buf);
+                let h = Header { driver: id, channels: ch, epoch: rng.next() as u32, seq: seq(), ..Header::default() };
+                let n = encode_command(&h, &ActuatorCommand::default(), key, &mut buf);
                 (buf[..n].to_vec(), Fate::Corrupt)
             }
             6 => {
-                // Cut short, extended, or another board's channels (with a valid CRC).
-                let mut b = frame(rng, id, ch, rng.below(1 << 20));
+                // Cut short, extended, or another board's channels (with a valid tag and CRC).
+                let mut b = frame(rng, id, ch, seq(), key);
                 match rng.below(3) {
                     0 => b.truncate(rng.below(b.len() as u64) as usize),
                     1 => b.extend(rng.bytes(1 + rng.below(100) as usize)),
                     _ => {
                         let other = ChannelSet::from_bits(1 + rng.below((1 << 15) - 1) as u32).unwrap_or(ch);
-                        b = frame(rng, id, other, rng.below(1 << 20));
+                        b = frame(rng, id, other, seq(), key);
                     }
                 }
                 (b, Fate::Corrupt)
             }
             7 => {
-                // A v1 frame, sealed.
-                let mut b = frame(rng, id, ch, rng.below(1 << 20));
-                b[4] = 1;
+                // A v2 frame, sealed.
+                let mut b = frame(rng, id, ch, seq(), key);
+                b[4] = 2;
                 seal(&mut b);
                 (b, Fate::Corrupt)
             }
-            _ => {
+            8 => {
                 let other = loop {
                     let other = rng.next() as u8;
                     if other != id {
                         break other;
                     }
                 };
-                (frame(rng, other, ch, rng.below(1 << 20)), Fate::Foreign)
+                (frame(rng, other, ch, seq(), key), Fate::Foreign)
+            }
+            9 => (frame(rng, id, ch, seq(), None), Fate::Unauthenticated),
+            10 => {
+                let other = LinkKey::from_bytes(rng.next().to_le_bytes().repeat(2).try_into().unwrap_or([1; 16]));
+                (frame(rng, id, ch, seq(), Some(&other)), Fate::Unauthenticated)
+            }
+            _ => {
+                // The forger's own tag: a byte of the tag changed, the CRC made right.
+                let mut b = frame(rng, id, ch, seq(), key);
+                let at = b.len() - 4 - 16 + rng.below(16) as usize;
+                b[at] ^= 1 + rng.below(255) as u8;
+                seal(&mut b);
+                (b, Fate::Unauthenticated)
             }
         };
         // The design's fate is the protocol's; random bytes that happen to make a valid frame
         // (the same channels drawn, a miraculous CRC) are drawn again.
         match judged(&b, id, ch) {
-            Some(f) if f == fate => {
-                if fate == Fate::Replayed {
-                    *last_wild = Some(u64_at(&b, 16));
-                }
-                return (b, fate);
-            }
+            f if f == fate => return (b, fate),
             _ if fate == Fate::Corrupt => {}
             other => panic!("a datagram made to be {fate:?} reads as {other:?}"),
         }
@@ -303,9 +316,9 @@ fn a_flood_of_forged_datagrams_is_counted_exactly_and_never_acted_on() {
     // The flood: a third on the base board, the rest on the joint boards and from no board.
     let stranger = ok(UdpSocket::bind("127.0.0.1:0"));
     let rng = Rng(Cell::new(0x9E37_79B9_7F4A_7C15));
-    let mut expected = vec![[0u64; 3]; layout.len()];
+    let mut expected = vec![[0u64; FATES]; layout.len()];
     let mut from_stranger = 0u64;
-    let mut last_wild = vec![None; layout.len()];
+    let key = LinkKey::from_bytes(KEY);
     let start = Instant::now();
     for k in 0..FORGED {
         if k % PER_PERIOD == 0 {
@@ -315,14 +328,14 @@ fn a_flood_of_forged_datagrams_is_counted_exactly_and_never_acted_on() {
         match rng.below(12) {
             0 => {
                 let d = &layout[rng.below(layout.len() as u64) as usize];
-                let b = frame(&rng, d.id, d.channels, rng.below(1 << 20));
+                let b = frame(&rng, d.id, d.channels, rng.below(1 << 20), Some(&key));
                 ok(stranger.send_to(&b, daemon));
                 from_stranger += 1;
             }
             r => {
                 let board = if r < 5 { 0 } else { 1 + rng.below(layout.len() as u64 - 1) as usize };
                 let d = &layout[board];
-                let (b, fate) = forge(&rng, d.id, d.channels, &mut last_wild[board]);
+                let (b, fate) = forge(&rng, d.id, d.channels);
                 expected[board][fate as usize] += 1;
                 pipe(&mut stdin, board, &b);
             }
@@ -367,29 +380,37 @@ fn a_flood_of_forged_datagrams_is_counted_exactly_and_never_acted_on() {
     let ticks = n(&last, "tick") + 1;
     for ((b, want), name) in boards.iter().zip(&expected).zip(&names) {
         assert_eq!(b["name"].as_str(), Some(name.as_str()));
-        let got = [n(b, "corrupt"), n(b, "replayed"), n(b, "foreign")];
+        let got = [n(b, "corrupt"), n(b, "unauthenticated"), n(b, "replayed") + n(b, "out_of_window"), n(b, "foreign")];
         assert!(got.iter().zip(want).all(|(g, w)| g <= w), "{name}: counted {got:?}, sent {want:?}");
         if overflow == 0 {
-            assert_eq!(got, *want, "{name}: corrupt, replayed, foreign");
+            assert_eq!(got, *want, "{name}: corrupt, unauthenticated, replayed or out of window, foreign");
         }
+        assert_eq!(n(b, "resynchronised"), 0, "{name}: no forged run opened a session");
         // Each tick a board's real frame was taken or its loss counted: the flood hid none.
         assert!(n(b, "received") + n(b, "lost") >= ticks, "{name}: {b} in {ticks} ticks");
     }
-    let totals = [n(link, "corrupt"), n(link, "replayed"), n(link, "foreign")];
-    let sent = [0, 1, 2].map(|f| expected.iter().map(|e| e[f]).sum::<u64>() + if f == 2 { from_stranger } else { 0 });
+    let totals = [
+        n(link, "corrupt"),
+        n(link, "unauthenticated"),
+        n(link, "replayed") + n(link, "out_of_window"),
+        n(link, "foreign"),
+    ];
+    let foreign = Fate::Foreign as usize;
+    let sent =
+        [0, 1, 2, 3].map(|f| expected.iter().map(|e| e[f]).sum::<u64>() + if f == foreign { from_stranger } else { 0 });
     assert!(totals.iter().zip(&sent).all(|(t, s)| t <= s), "counted {totals:?}, sent {sent:?}");
     // A datagram the kernel dropped unread (the daemon held off the CPU longer than its receive
     // buffer holds) is counted as overflow, whoever sent it.
     let short = sent.iter().sum::<u64>() - totals.iter().sum::<u64>();
     assert!(short <= overflow, "{short} datagrams neither counted nor dropped unread (overflow {overflow})");
     if overflow == 0 {
-        assert_eq!(totals, sent, "corrupt, replayed, foreign in all");
+        assert_eq!(totals, sent, "corrupt, unauthenticated, replayed or out of window, foreign in all");
         assert_eq!(totals.iter().sum::<u64>(), FORGED as u64);
     }
     let lost: u64 = boards.iter().map(|b| n(b, "lost")).sum();
     println!(
-        "FUZZ | {FORGED} forged datagrams in {flood_s:.1} s over UDP ({piped} from the boards' addresses, {from_stranger} from no board's) | counted corrupt {} replayed {} foreign {} (sent {sent:?}), overflow {overflow} | {ticks} ticks, no fault, {lost} board frames lost, max tilt {tilt:.2} deg",
-        totals[0], totals[1], totals[2]
+        "FUZZ | {FORGED} forged datagrams in {flood_s:.1} s over UDP ({piped} from the boards' addresses, {from_stranger} from no board's) | counted corrupt {} unauthenticated {} replayed or out of window {} foreign {} (sent {sent:?}), overflow {overflow} | {ticks} ticks, no fault, {lost} board frames lost, max tilt {tilt:.2} deg",
+        totals[0], totals[1], totals[2], totals[3]
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,14 +1,15 @@
 //! `ballbot-fakedriver`: the robot's motor-driver boards on loopback, backed by one simulator,
-//! speaking protocol v2 of `crates/io/PROTOCOL.md`, so that `ballbotd` can be tested end to end
-//! over real sockets. It serves every board of a `ballbotd` config from one process (one socket
-//! per board's address; `--boards` serves a subset, the others stay silent). It is the clock
-//! (500 Hz, absolute deadlines): each period each board applies the newest command for its
-//! channels (reusing the last when none came; after 20 missed periods the base board cuts the
-//! drive and deploys the legs, a joint board cuts its torque), the simulator steps, and each
-//! board sends the sensor frame of its channels. Fault injection: seeded frame loss per board,
-//! a blackout of all or some boards, forged / replayed / corrupt frames, frames from one
-//! board's address carrying the base board's id, and any datagram a test pipes in to be sent
-//! from a board's own address.
+//! speaking protocol v3 of `crates/io/PROTOCOL.md` (with the config's link key, when it names
+//! one), so that `ballbotd` can be tested end to end over real sockets. It serves every board
+//! of a `ballbotd` config from one process (one socket per board's address; `--boards` serves a
+//! subset, the others stay silent). It is the clock (500 Hz, absolute deadlines): each period
+//! each board applies the newest valid command for its channels (reusing the last when none
+//! came; after 20 missed periods the base board cuts the drive and deploys the legs, a joint
+//! board cuts its torque), the simulator steps, and each board sends the sensor frame of its
+//! channels with its command status. Fault injection: seeded frame loss per board, a blackout
+//! of all or some boards, forged / replayed / corrupt frames, frames from one board's address
+//! carrying the base board's id, boards that reboot (a new session) or refuse every command,
+//! and any datagram a test pipes in to be sent from a board's own address.
 
 use std::io::Read;
 use std::net::{SocketAddr, UdpSocket};
@@ -21,8 +22,9 @@ use std::sync::Arc;
 use ballbot::config::{Config, DEFAULT_TOML};
 use ballbot::daemon::core::variant;
 use ballbot::daemon::rt::{Clock, MonotonicClock};
-use ballbot_io::sequence::{SequenceWindow, Verdict};
-use ballbot_io::udp::{encode_sensors, open, ChannelSet, DriverSpec, Kind, MAX_DATAGRAM};
+use ballbot_io::auth::{new_epoch, LinkKey};
+use ballbot_io::sequence::SessionWindow;
+use ballbot_io::udp::{encode_sensors, open, ChannelSet, CommandStatus, DriverSpec, Header, Kind, MAX_DATAGRAM};
 use ballbot_io::{ActuatorCommand, LegCommand, Transport, TransportError};
 use ballbot_sim::SimTransport;
 use ballbot_sim::{Sim, SimConfig};
@@ -77,6 +79,23 @@ struct Args {
     /// Periods without a command before a board acts on its own (legs down / torque off).
     #[arg(long, default_value_t = 20)]
     max_missed: u64,
+    /// The link key instead of the config's `transport.udp.key_file` (a board of another key).
+    #[arg(long)]
+    key_file: Option<PathBuf>,
+    /// At this time (s) the --reboot-boards restart: a new session, numbered from 1, and a new
+    /// window over the daemon's commands.
+    #[arg(long)]
+    reboot_at: Option<f64>,
+    /// Boards that reboot (by name, comma-separated; default: the base board).
+    #[arg(long, value_delimiter = ',')]
+    reboot_boards: Vec<String>,
+    /// From this time (s) the --refuse-boards refuse every command (a board whose key or
+    /// window no longer matches the daemon's), and say so in their frames.
+    #[arg(long)]
+    refuse_from: Option<f64>,
+    /// Boards that refuse (by name, comma-separated; default: the base board).
+    #[arg(long, value_delimiter = ',')]
+    refuse_boards: Vec<String>,
     /// Seconds to run (default: until SIGTERM).
     #[arg(long)]
     duration: Option<f64>,
@@ -105,6 +124,7 @@ struct Counts {
     corrupt: u64,
     impostor: u64,
     refused: u64,
+    reboots: u64,
     /// Datagrams from stdin sent, and those that could not be (no such board, a send error).
     piped: u64,
     unsent: u64,
@@ -115,31 +135,66 @@ struct Board {
     name: String,
     spec: DriverSpec,
     socket: UdpSocket,
-    /// The daemon's commands' sequence window (one forged number blinds no board) and the
-    /// last frame sent.
-    commands: SequenceWindow,
+    /// The daemon's commands' session window (one forged number blinds no board), this
+    /// board's session and the number of its last frame.
+    commands: SessionWindow,
+    epoch: u32,
     seq: u64,
     missed: u64,
+    /// Datagrams refused as commands in this session.
+    refused: u32,
     blackout: bool,
+    reboots: bool,
+    refuses: bool,
 }
 
-fn config(args: &Args) -> Result<Config, String> {
+impl Board {
+    /// A new session: what a reboot does to the board's link state.
+    fn restart(&mut self) -> Result<(), String> {
+        self.epoch = new_epoch().map_err(|e| e.to_string())?;
+        self.seq = 0;
+        self.commands = SessionWindow::default();
+        self.refused = 0;
+        Ok(())
+    }
+}
+
+fn config(args: &Args) -> Result<(Config, Option<LinkKey>), String> {
     let text = match &args.config {
         Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
         None => DEFAULT_TOML.to_owned(),
     };
-    Config::from_toml(&text).map_err(|e| e.to_string())
+    let config = Config::from_toml(&text).map_err(|e| e.to_string())?;
+    let key = match &args.key_file {
+        Some(k) => Some(LinkKey::load(k).map_err(|e| e.to_string())?),
+        None => {
+            let dir = args.config.as_deref().map(|p| p.parent().unwrap_or(std::path::Path::new(".")));
+            config.link_key(dir).map_err(|e| e.to_string())?
+        }
+    };
+    Ok((config, key))
+}
+
+/// Whether board `name` is in `list` (an empty list: the base board alone).
+fn listed(list: &[String], name: &str, spec: &DriverSpec) -> bool {
+    if list.is_empty() {
+        spec.channels.has_base()
+    } else {
+        list.iter().any(|b| b == name)
+    }
 }
 
 fn drive(args: &Args) -> Result<(), String> {
     if !(args.rate.is_finite() && args.rate > 0.0 && (0.0..=1.0).contains(&args.loss) && args.forge_every > 0) {
         return Err("--rate must be positive, --loss in [0, 1], --forge-every >= 1".into());
     }
-    let config = config(args)?;
+    let (config, key) = config(args)?;
+    let key = key.as_ref();
     let layout = config.udp_layout().map_err(|e| e.to_string())?;
     let daemon = config.transport.udp.bind;
     let names: Vec<&str> = config.transport.udp.drivers.iter().map(|d| d.name.as_str()).collect();
-    for n in args.boards.iter().chain(&args.blackout_boards).chain(&args.impostor) {
+    let lists = [&args.boards, &args.blackout_boards, &args.reboot_boards, &args.refuse_boards];
+    for n in lists.into_iter().flatten().chain(&args.impostor) {
         if !names.contains(&n.as_str()) {
             return Err(format!("no board named {n} in the config (boards: {})", names.join(", ")));
         }
@@ -156,10 +211,14 @@ fn drive(args: &Args) -> Result<(), String> {
             name: (*name).to_owned(),
             spec: *spec,
             socket,
-            commands: SequenceWindow::default(),
+            commands: SessionWindow::default(),
+            epoch: new_epoch().map_err(|e| e.to_string())?,
             seq: 0,
             missed: 0,
+            refused: 0,
             blackout,
+            reboots: listed(&args.reboot_boards, name, spec),
+            refuses: listed(&args.refuse_boards, name, spec),
         });
     }
     let base = boards.iter().position(|b| b.spec.channels.has_base());
@@ -176,11 +235,12 @@ fn drive(args: &Args) -> Result<(), String> {
     };
     let served: Vec<&str> = boards.iter().map(|b| b.name.as_str()).collect();
     eprintln!(
-        "ballbot-fakedriver: {} simulator, {} boards ({}) for {daemon} at {} Hz",
+        "ballbot-fakedriver: {} simulator, {} boards ({}) for {daemon} at {} Hz, {}",
         config.sim.variant,
         boards.len(),
         served.join(", "),
-        args.rate
+        args.rate,
+        if key.is_some() { "authenticated" } else { "unauthenticated" }
     );
     let period_ns = (period * 1e9).round() as u64;
     let ticks = args.duration.map(|d| (d / period).round() as u64);
@@ -211,22 +271,34 @@ fn drive(args: &Args) -> Result<(), String> {
         clock.sleep_until(k * period_ns);
         let t = k as f64 * period;
         let in_blackout = args.blackout_at.is_some_and(|b| t >= b && t < b + args.blackout_ms * 1e-3);
+        let rebooting = args.reboot_at.is_some_and(|r| t >= r && t - period < r);
+        let refusing = args.refuse_from.is_some_and(|r| t >= r);
         for b in &mut boards {
+            if rebooting && b.reboots {
+                b.restart()?;
+                c.reboots += 1;
+            }
             let dark = in_blackout && b.blackout;
             let mut fresh = false;
             while let Ok((n, from)) = b.socket.recv_from(&mut buf) {
-                match open(buf.get(..n).unwrap_or(&[]), Kind::Command) {
+                if dark {
+                    continue;
+                }
+                match open(buf.get(..n).unwrap_or(&[]), Kind::Command, key) {
                     Ok(f)
                         if from == daemon
-                            && !dark
+                            && !(refusing && b.refuses)
                             && f.header.driver == b.spec.id
                             && f.header.channels == b.spec.channels
-                            && b.commands.judge(f.header.seq) != Verdict::OutOfWindow =>
+                            && b.commands.judge(f.header.epoch, f.header.seq).accepted() =>
                     {
                         f.command_into(&mut command);
                         fresh = true;
                     }
-                    _ => c.refused += 1,
+                    _ => {
+                        c.refused += 1;
+                        b.refused = b.refused.wrapping_add(1);
+                    }
                 }
             }
             if fresh {
@@ -252,7 +324,16 @@ fn drive(args: &Args) -> Result<(), String> {
         let now = clock.now_ns();
         for b in &mut boards {
             b.seq += 1;
-            let n = encode_sensors(b.spec.id, b.spec.channels, &frame, b.seq, now, &mut out);
+            let status = CommandStatus { age: u8::try_from(b.missed).unwrap_or(u8::MAX), refused: b.refused };
+            let h = Header {
+                driver: b.spec.id,
+                channels: b.spec.channels,
+                epoch: b.epoch,
+                seq: b.seq,
+                stamp_ns: now,
+                status,
+            };
+            let n = encode_sensors(&h, &frame, key, &mut out);
             let drop = uniform() < args.loss;
             if (in_blackout && b.blackout) || drop {
                 c.dropped += 1;
@@ -262,8 +343,15 @@ fn drive(args: &Args) -> Result<(), String> {
             }
         }
         if let (Some(from), Some(base)) = (args.forge_from, base.and_then(|i| boards.get(i))) {
-            let (id, channels, seq) = (base.spec.id, base.spec.channels, base.seq);
-            let n = encode_sensors(id, channels, &frame, seq, now, &mut out);
+            let h = Header {
+                driver: base.spec.id,
+                channels: base.spec.channels,
+                epoch: base.epoch,
+                seq: base.seq,
+                stamp_ns: now,
+                ..Header::default()
+            };
+            let n = encode_sensors(&h, &frame, key, &mut out);
             if old_len == 0 && t >= from {
                 // This frame, sent again later, is a replay.
                 old = out;
@@ -272,7 +360,8 @@ fn drive(args: &Args) -> Result<(), String> {
             if t >= from && t < args.forge_until && k.is_multiple_of(args.forge_every) {
                 // A valid frame, newer than any, from a port that is not the board's.
                 let mut forged = [0u8; MAX_DATAGRAM];
-                let fl = encode_sensors(id, channels, &frame, seq + 1_000_000, 0, &mut forged);
+                let ahead = Header { seq: h.seq + 1_000_000, stamp_ns: 0, ..h };
+                let fl = encode_sensors(&ahead, &frame, key, &mut forged);
                 if let Some(f) = &forger {
                     let _ = f.send_to(forged.get(..fl).unwrap_or(&[]), daemon);
                     c.forged += 1;
@@ -304,8 +393,8 @@ fn drive(args: &Args) -> Result<(), String> {
         k += 1;
     };
     eprintln!(
-        "ballbot-fakedriver: {k} periods; frames sent {} dropped {}; commands applied {} reused {} (watchdog {}) refused {}; injected forged {} replayed {} corrupt {} impostor {}; piped sent {} unsent {}",
-        c.sent, c.dropped, c.applied, c.reused, c.watchdog, c.refused, c.forged, c.replayed, c.corrupt, c.impostor, c.piped, c.unsent
+        "ballbot-fakedriver: {k} periods; frames sent {} dropped {}; commands applied {} reused {} (watchdog {}) refused {}; reboots {}; injected forged {} replayed {} corrupt {} impostor {}; piped sent {} unsent {}",
+        c.sent, c.dropped, c.applied, c.reused, c.watchdog, c.refused, c.reboots, c.forged, c.replayed, c.corrupt, c.impostor, c.piped, c.unsent
     );
     result
 }

@@ -15,6 +15,7 @@ use ballbot::daemon::notify::Notifier;
 use ballbot::daemon::rt::{apply_realtime, MonotonicClock};
 use ballbot::daemon::run::{exit_code, run, DaemonError, LoopOptions};
 use ballbot::daemon::{log, sim_core};
+use ballbot_io::udp::VERSION;
 use ballbot_io::{Transport, UdpTransport};
 use clap::Parser;
 
@@ -89,6 +90,14 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
     if args.sim {
         config.transport.kind = TransportKind::Sim;
     }
+    // The link key is part of a valid config for the UDP link: read before the log is opened.
+    let key = match config.transport.kind {
+        TransportKind::Udp => {
+            let dir = args.config.as_deref().map(|p| p.parent().unwrap_or(std::path::Path::new(".")));
+            config.link_key(dir)?
+        }
+        TransportKind::Sim => None,
+    };
     if let Some(d) = args.duration {
         if !(d.is_finite() && d > 0.0) {
             return Err(DaemonError::Setup(format!("--duration {d} must be a positive number of seconds")));
@@ -166,8 +175,13 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
                 Duration::from_secs_f64(u.timeout_ms * 1e-3),
                 Duration::from_secs_f64(u.assembly_ms * 1e-3),
                 config.period(),
+                key,
             )
             .map_err(|e| DaemonError::Setup(e.to_string()))?;
+            match (&key, &u.key_file) {
+                (Some(_), Some(file)) => eprintln!("ballbotd: link authenticated (key file {})", file.display()),
+                _ => eprintln!("ballbotd: warning: link unauthenticated (no transport.udp.key_file): any host that can send from a board's address can steer the robot"),
+            }
             let asked = u.receive_buffer_kib as usize * 1024;
             let honoured = udp.reserve_receive_buffer(asked).map_err(|e| DaemonError::Setup(e.to_string()))? / 1024;
             if honoured < u.receive_buffer_kib as usize {
@@ -188,8 +202,15 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
                         .filter(|(l, _)| l.received == 0)
                         .map(|(_, n)| *n)
                         .collect();
+                    let l = udp.link();
+                    let refused = match (l.unauthenticated, l.corrupt) {
+                        (0, 0) => String::new(),
+                        (a, c) => format!(
+                            " ({a} frames refused unauthenticated, {c} corrupt: do the boards hold this link's key and speak protocol v{VERSION}?)"
+                        ),
+                    };
                     return Err(DaemonError::Setup(format!(
-                        "no sensor frame within {DRIVER_WAIT:?} from the driver boards {}",
+                        "no sensor frame within {DRIVER_WAIT:?} from the driver boards {}{refused}",
                         silent.join(", ")
                     )));
                 }
@@ -238,15 +259,24 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
                 .active()
                 .iter()
                 .zip(&config.transport.udp.drivers)
-                .map(|(l, e)| format!("{} {}/{}/{}", e.name, l.lost, l.corrupt + l.replayed, l.foreign))
+                .map(|(l, e)| {
+                    let window = l.replayed + l.out_of_window;
+                    format!(
+                        "{} {}/{}/{}/{window}/{}/{}",
+                        e.name, l.lost, l.corrupt, l.unauthenticated, l.foreign, l.refused_commands
+                    )
+                })
                 .collect();
-            format!("; per board lost/corrupt+replayed/foreign: {}", each.join(", "))
+            format!(
+                "; per board lost/corrupt/unauthenticated/replayed+out-of-window/foreign/commands-refused: {}",
+                each.join(", ")
+            )
         }
         None => String::new(),
     };
     let j = &summary.jitter;
     eprintln!(
-        "ballbotd: stopped in {} after {} ticks (legs down: {}); jitter mean {:.1} us p99 {:.0} us max {:.0} us; overruns {}; lost frames {}; rejected corrupt {} replayed {} foreign {}; receive-buffer overflow {}; log {}{}",
+        "ballbotd: stopped in {} after {} ticks (legs down: {}); jitter mean {:.1} us p99 {:.0} us max {:.0} us; overruns {}; lost frames {}; rejected corrupt {} unauthenticated {} replayed {} out-of-window {} foreign {}; commands refused by the boards {}; board restarts {}; receive-buffer overflow {}; log {}{}",
         summary.mode.name(),
         summary.ticks,
         summary.at_rest,
@@ -256,8 +286,12 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
         j.overruns,
         summary.counts.lost,
         summary.counts.corrupt,
+        summary.counts.unauthenticated,
         summary.counts.replayed,
+        summary.counts.out_of_window,
         summary.counts.foreign,
+        summary.counts.commands_refused,
+        summary.counts.board_restarts,
         summary.counts.overflow,
         match logged {
             Some(l) => format!("{} ticks, {} messages, {} dropped", l.ticks, l.messages, summary.log_dropped),

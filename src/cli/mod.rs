@@ -52,6 +52,11 @@ pub enum Command {
         #[command(subcommand)]
         action: LogCommand,
     },
+    /// The motor-driver link's key (crates/io/PROTOCOL.md v3, authentication).
+    Link {
+        #[command(subcommand)]
+        action: LinkCommand,
+    },
     /// Solve a whole-body plan (thesis 6.3.1) from a TOML task file.
     Plan {
         /// Task file (horizon, dt, weights, targets, payload_kg, limits, q0, v0).
@@ -125,6 +130,16 @@ pub enum LogCommand {
     },
 }
 
+/// `ballbot link ...`
+#[derive(Debug, Subcommand)]
+pub enum LinkCommand {
+    /// Make a new link key: 16 bytes of the OS's entropy as 32 hex digits, in a new file of
+    /// mode 0600 (never overwritten). Give the boards the same key.
+    Keygen { file: PathBuf },
+    /// Check that a key file is one the daemon accepts (its mode and its form).
+    Check { file: PathBuf },
+}
+
 /// `ballbot model ...`
 #[derive(Debug, Subcommand)]
 pub enum ModelCommand {
@@ -162,6 +177,25 @@ pub fn run(cli: &Cli, out: &mut dyn Write, err: &mut dyn Write) -> u8 {
         Command::Replay { file, allow_gaps } => replay(file, *allow_gaps, out, err),
         Command::Log { action: LogCommand::Check { file } } => log::check(file, out, err),
         Command::Log { action: LogCommand::Recover { file, out: to } } => log::recover(file, to.as_deref(), out, err),
+        Command::Link { action } => link(action, out, err),
+    }
+}
+
+fn link(action: &LinkCommand, out: &mut dyn Write, err: &mut dyn Write) -> u8 {
+    use ballbot_io::auth::LinkKey;
+    let (result, file, done) = match action {
+        LinkCommand::Keygen { file } => (LinkKey::generate(file), file, "a new link key, mode 0600"),
+        LinkCommand::Check { file } => (LinkKey::load(file), file, "a valid link key, owner-only"),
+    };
+    match result {
+        Ok(_) => {
+            let _ = writeln!(out, "{}: {done}", file.display());
+            EXIT_OK
+        }
+        Err(e) => {
+            let _ = writeln!(err, "error: {e}");
+            EXIT_BAD_INPUT
+        }
     }
 }
 
@@ -368,5 +402,30 @@ mod tests {
         assert!(out.is_empty());
         let msg = String::from_utf8_lossy(&err);
         assert!(msg.starts_with("error: cannot read URDF file /nonexistent/robot.urdf"), "{msg}");
+    }
+
+    #[test]
+    fn link_keygen_makes_a_key_the_daemon_accepts_and_never_overwrites_it() {
+        let dir = std::env::temp_dir().join(format!("ballbot-cli-link-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("scratch");
+        let file = dir.join("link.key");
+        let path = file.to_str().expect("utf-8");
+        let go = |args: &[&str]| {
+            let cli = Cli::try_parse_from(args).expect("parses");
+            let (mut out, mut err) = (Vec::new(), Vec::new());
+            let code = run(&cli, &mut out, &mut err);
+            (code, String::from_utf8_lossy(&out).into_owned() + &String::from_utf8_lossy(&err))
+        };
+        assert_eq!(go(&["ballbot", "link", "keygen", path]).0, EXIT_OK);
+        assert_eq!(go(&["ballbot", "link", "check", path]).0, EXIT_OK);
+        let (code, text) = go(&["ballbot", "link", "keygen", path]);
+        assert_eq!(code, EXIT_BAD_INPUT);
+        assert!(text.contains("exists: a key is never overwritten"), "{text}");
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&file, std::fs::Permissions::from_mode(0o644)).expect("chmod");
+        let (code, text) = go(&["ballbot", "link", "check", path]);
+        assert_eq!(code, EXIT_BAD_INPUT);
+        assert!(text.contains("mode 0644"), "{text}");
     }
 }

@@ -136,11 +136,14 @@ fn state(r: &Record) -> StateMsg {
         late_ns: r.late_ns,
         compute_ns: r.compute_ns,
         lost: r.link.lost,
-        rejected: r.link.corrupt + r.link.replayed + r.link.foreign,
+        rejected: r.link.corrupt + r.link.replayed + r.link.out_of_window + r.link.unauthenticated + r.link.foreign,
         n_drivers: u32::try_from(r.drivers.n).unwrap_or(0),
         reserved3: 0,
         driver_lost: r.drivers.links.map(|l| l.lost),
-        driver_rejected: r.drivers.links.map(|l| l.corrupt + l.replayed + l.foreign),
+        driver_rejected: r
+            .drivers
+            .links
+            .map(|l| l.corrupt + l.replayed + l.out_of_window + l.unauthenticated + l.foreign),
     }
 }
 

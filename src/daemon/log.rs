@@ -299,11 +299,14 @@ impl Mcap {
             .active()
             .iter()
             .enumerate()
-            .map(|(i, l)| json!({ "name": self.driver_name(i), "received": l.received, "lost": l.lost, "corrupt": l.corrupt, "replayed": l.replayed, "foreign": l.foreign }))
+            .map(|(i, l)| {
+                let age = r.drivers.command_age.get(i).copied().unwrap_or(0);
+                json!({ "name": self.driver_name(i), "received": l.received, "lost": l.lost, "corrupt": l.corrupt, "replayed": l.replayed, "out_of_window": l.out_of_window, "unauthenticated": l.unauthenticated, "foreign": l.foreign, "resynchronised": l.resynchronised, "refused_commands": l.refused_commands, "command_age": age })
+            })
             .collect();
         self.message(4, r.t, &json!({
             "tick": r.tick, "mode": r.mode.name(), "legs_phase": r.legs_phase, "loss_run": r.loss_run,
-            "link": { "received": l.received, "lost": l.lost, "corrupt": l.corrupt, "replayed": l.replayed, "foreign": l.foreign, "overflow": l.overflow },
+            "link": { "received": l.received, "lost": l.lost, "corrupt": l.corrupt, "replayed": l.replayed, "out_of_window": l.out_of_window, "unauthenticated": l.unauthenticated, "foreign": l.foreign, "resynchronised": l.resynchronised, "refused_commands": l.refused_commands, "overflow": l.overflow },
             "drivers": drivers, "base_driver": r.drivers.base,
         }))?;
         self.message(5, r.t, &json!({ "tick": r.tick, "wall_ns": r.wall_ns, "late_ns": r.late_ns, "compute_ns": r.compute_ns, "overrun": r.inputs.overrun, "arms_ran": r.arms_ran }))?;

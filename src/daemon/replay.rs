@@ -201,7 +201,11 @@ fn read_message(t: &mut Logged, topic: &str, v: &Value) {
                     lost: c("lost"),
                     corrupt: c("corrupt"),
                     replayed: c("replayed"),
+                    out_of_window: c("out_of_window"),
+                    unauthenticated: c("unauthenticated"),
                     foreign: c("foreign"),
+                    resynchronised: c("resynchronised"),
+                    refused_commands: c("refused_commands"),
                     overflow: c("overflow"),
                 }
             };
@@ -209,8 +213,9 @@ fn read_message(t: &mut Logged, topic: &str, v: &Value) {
             let boards = v["drivers"].as_array().map_or(&[][..], Vec::as_slice);
             t.drivers.n = boards.len().min(t.drivers.links.len());
             t.drivers.base = v["base_driver"].as_u64().unwrap_or(0) as usize;
-            for (slot, b) in t.drivers.links.iter_mut().zip(boards) {
+            for ((slot, age), b) in t.drivers.links.iter_mut().zip(t.drivers.command_age.iter_mut()).zip(boards) {
                 *slot = stats(b);
+                *age = u8::try_from(b["command_age"].as_u64().unwrap_or(0)).unwrap_or(u8::MAX);
             }
         }
         "/inputs" => {

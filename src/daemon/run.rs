@@ -192,7 +192,7 @@ pub fn run<T: Transport, C: Clock>(
                     jitter.summary().overruns,
                     record.ball_error(),
                     c.lost,
-                    c.corrupt + c.replayed + c.foreign,
+                    c.corrupt + c.replayed + c.out_of_window + c.unauthenticated + c.foreign,
                     c.overflow,
                 );
             }

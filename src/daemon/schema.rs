@@ -95,10 +95,15 @@ pub fn channel_schema(schema_name: &str) -> Option<Value> {
                 ("lost", count()),
                 ("corrupt", count()),
                 ("replayed", count()),
+                ("out_of_window", count()),
+                ("unauthenticated", count()),
                 ("foreign", count()),
+                ("resynchronised", count()),
+                ("refused_commands", count()),
             ];
             let mut board = vec![("name", string())];
             board.extend(stats.iter().cloned());
+            board.push(("command_age", count()));
             let mut link = stats.to_vec();
             link.push(("overflow", count()));
             object(

@@ -2,6 +2,7 @@
 //! (the motor drivers, or the simulator, which implements it in `ballbot-sim`: the executive cannot tell them apart), and the
 //! message types that cross it, the UDP driver protocol (`PROTOCOL.md`) and the MCAP log.
 
+pub mod auth;
 mod frames;
 mod mcap_log;
 pub mod mcap_scan;
@@ -48,10 +49,10 @@ pub trait Transport {
     }
 }
 
-/// Driver boards one link holds (protocol v2 ids 0..16): the base and 14 joint boards fit.
+/// Driver boards one link holds (protocol v3 ids 0..16): the base and 14 joint boards fit.
 pub const MAX_DRIVERS: usize = 16;
 
-/// Per-board counters of a link to several driver boards (PROTOCOL.md v2).
+/// Per-board counters of a link to several driver boards (PROTOCOL.md v3).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct DriverLinks {
     /// Boards in use: `links[..n]`, in config order.
@@ -59,6 +60,9 @@ pub struct DriverLinks {
     /// The board owning the base channels (IMU, drive encoders, drive and yaw motors, legs).
     pub base: usize,
     pub links: [LinkStats; MAX_DRIVERS],
+    /// Per board, from its last accepted frame: periods since it last applied a command of the
+    /// daemon (0: the last period's).
+    pub command_age: [u8; MAX_DRIVERS],
 }
 
 impl DriverLinks {
@@ -75,12 +79,22 @@ pub struct LinkStats {
     pub received: u64,
     /// Periods without the board's frame within the deadline (summed over the boards).
     pub lost: u64,
-    /// Frames rejected: bad length, version, channel mask or CRC.
+    /// Frames rejected: bad length, version, flags, channel mask or CRC.
     pub corrupt: u64,
-    /// Frames rejected for their sequence number, outside the acceptance window
-    /// ([`sequence`]): not newer than the board's last accepted one (a replay), or too far
-    /// ahead of it (a jump).
+    /// Frames rejected for their sequence number ([`sequence`]): of the board's session but not
+    /// newer than its last accepted one (a replay).
     pub replayed: u64,
+    /// Frames rejected outside the acceptance window ([`sequence`]): too far ahead of the
+    /// board's last accepted one (a jump), or of another session not (yet) opened.
+    pub out_of_window: u64,
+    /// Intact frames rejected for their authentication tag: missing on a link with a key, of
+    /// another key, or present on a link without one.
+    pub unauthenticated: u64,
+    /// Sessions a board opened after its first (a restart of the board).
+    pub resynchronised: u64,
+    /// Commands of the daemon, or datagrams sent as such, the board says it refused (from its
+    /// frames' command status).
+    pub refused_commands: u64,
     /// Frames rejected: from an address that is not a configured board, or from a board's
     /// address carrying another board's id.
     pub foreign: u64,

@@ -1,21 +1,23 @@
-//! UDP to the motor-driver boards (4.3.3), protocol v2 of `crates/io/PROTOCOL.md`: one
+//! UDP to the motor-driver boards (4.3.3), protocol v3 of `crates/io/PROTOCOL.md`: one
 //! endpoint per board, each owning its channels ([`ChannelSet`]). Each period the transport
 //! waits (up to the timeout) for every board's sensor frame and assembles the full
 //! [`SensorFrame`]; a board whose frame is missing is a loss for that board and its last values
 //! stay in the frame. It accepts frames only from the configured addresses, carrying that
-//! address's driver id and channels, intact and newer than that board's last one; everything
-//! else is counted per board in [`LinkStats`] and never acted on. No allocation per frame.
+//! address's driver id and channels, intact, authentic (with the robot's key) and within that
+//! board's session window; everything else is counted per board in [`LinkStats`] and never
+//! acted on. No allocation per frame.
 
 use std::net::{SocketAddr, UdpSocket};
 use std::os::fd::AsRawFd;
 use std::time::{Duration, Instant};
 
+use crate::auth::{new_epoch, LinkKey};
 pub use crate::frames::{
-    decode_command, decode_sensors, encode_command, encode_sensors, open, ChannelSet, FrameError, Header, Kind,
-    MAX_DATAGRAM, VERSION,
+    decode_command, decode_sensors, encode_command, encode_sensors, open, ChannelSet, CommandStatus, FrameError,
+    Header, Kind, MAX_DATAGRAM, VERSION,
 };
 use crate::messages::{ActuatorCommand, SensorFrame, MAX_ARM};
-use crate::sequence::{SequenceWindow, Verdict};
+use crate::sequence::{SessionWindow, Verdict};
 use crate::{DriverLinks, LinkStats, Transport, TransportError, MAX_DRIVERS};
 
 /// Block until `socket` is readable or `timeout` passes (ppoll: nanosecond timeouts, unlike
@@ -60,12 +62,16 @@ pub enum UdpError {
     NoSuchChannels { id: u8, mask: u32 },
     #[error("cannot size the receive buffer to {bytes} bytes: {reason}")]
     ReceiveBuffer { bytes: usize, reason: String },
+    #[error("no session epoch: {0}")]
+    Epoch(String),
 }
 
 #[derive(Clone, Copy, Debug)]
 struct Peer {
     spec: DriverSpec,
-    window: SequenceWindow,
+    window: SessionWindow,
+    /// The command status of the board's last accepted frame, and its session.
+    status: Option<(u32, CommandStatus)>,
     /// A frame arrived this period.
     fresh: bool,
     /// A frame arrived since the link opened.
@@ -85,6 +91,10 @@ pub struct UdpTransport {
     timeout: Duration,
     assembly: Duration,
     period: f64,
+    /// The robot's link key: every frame either way is tagged with it and checked.
+    key: Option<LinkKey>,
+    /// This daemon's session of commands, and their sequence number in it.
+    epoch: u32,
     seq: u64,
     origin: Instant,
     link: LinkStats,
@@ -136,11 +146,12 @@ pub fn check_layout(drivers: &[DriverSpec], n_arm: usize) -> Result<usize, UdpEr
 }
 
 impl UdpTransport {
-    /// Bind `bind`; talk to `drivers` only (a valid layout for `n_arm` arm joints); a read
-    /// waits at most `timeout` for the first board's frame of a period, and from that frame
-    /// at most `assembly` for the others (the boards send at the same instant; a window
-    /// anchored on the period's first frame keeps a lost frame from pushing the loop out of
-    /// step with the boards).
+    /// Bind `bind`; talk to `drivers` only (a valid layout for `n_arm` arm joints), tagging
+    /// and checking every frame with `key`; a read waits at most `timeout` for the first
+    /// board's frame of a period, and from that frame at most `assembly` for the others (the
+    /// boards send at the same instant; a window anchored on the period's first frame keeps a
+    /// lost frame from pushing the loop out of step with the boards). The commands are of a
+    /// new random session.
     pub fn new(
         bind: SocketAddr,
         drivers: &[DriverSpec],
@@ -148,15 +159,18 @@ impl UdpTransport {
         timeout: Duration,
         assembly: Duration,
         period: f64,
+        key: Option<LinkKey>,
     ) -> Result<UdpTransport, UdpError> {
         let base = check_layout(drivers, n_arm.min(MAX_ARM))?;
+        let epoch = new_epoch().map_err(|e| UdpError::Epoch(e.to_string()))?;
         let socket = UdpSocket::bind(bind).map_err(|e| UdpError::Bind { addr: bind, reason: e.to_string() })?;
         socket.set_nonblocking(true).map_err(|e| UdpError::Bind { addr: bind, reason: e.to_string() })?;
         let mut peers = [None; MAX_DRIVERS];
         for (slot, d) in peers.iter_mut().zip(drivers) {
             *slot = Some(Peer {
                 spec: *d,
-                window: SequenceWindow::default(),
+                window: SessionWindow::default(),
+                status: None,
                 fresh: false,
                 heard: false,
                 link: LinkStats::default(),
@@ -172,6 +186,8 @@ impl UdpTransport {
             timeout,
             assembly: assembly.min(timeout),
             period,
+            key,
+            epoch,
             seq: 0,
             origin: Instant::now(),
             link: LinkStats::default(),
@@ -252,10 +268,18 @@ impl UdpTransport {
             self.link.foreign += 1;
             return;
         };
-        let Ok(frame) = open(self.buf.get(..len).unwrap_or(&[]), Kind::Sensors) else {
-            peer.link.corrupt += 1;
-            self.link.corrupt += 1;
-            return;
+        let frame = match open(self.buf.get(..len).unwrap_or(&[]), Kind::Sensors, self.key.as_ref()) {
+            Ok(frame) => frame,
+            Err(e) if e.is_unauthenticated() => {
+                peer.link.unauthenticated += 1;
+                self.link.unauthenticated += 1;
+                return;
+            }
+            Err(_) => {
+                peer.link.corrupt += 1;
+                self.link.corrupt += 1;
+                return;
+            }
         };
         let h = frame.header;
         if h.driver != peer.spec.id {
@@ -270,11 +294,31 @@ impl UdpTransport {
             self.link.corrupt += 1;
             return;
         }
-        if peer.window.judge(h.seq) == Verdict::OutOfWindow {
-            peer.link.replayed += 1;
-            self.link.replayed += 1;
-            return;
+        match peer.window.judge(h.epoch, h.seq) {
+            Verdict::Accepted => {}
+            Verdict::Resynchronised => {
+                peer.link.resynchronised += 1;
+                self.link.resynchronised += 1;
+            }
+            Verdict::Replayed => {
+                peer.link.replayed += 1;
+                self.link.replayed += 1;
+                return;
+            }
+            Verdict::Ahead | Verdict::OtherSession => {
+                peer.link.out_of_window += 1;
+                self.link.out_of_window += 1;
+                return;
+            }
         }
+        // The board counts its refusals from its session's start.
+        let refused = match peer.status {
+            Some((epoch, before)) if epoch == h.epoch => h.status.refused.wrapping_sub(before.refused),
+            _ => h.status.refused,
+        };
+        peer.status = Some((h.epoch, h.status));
+        peer.link.refused_commands += u64::from(refused);
+        self.link.refused_commands += u64::from(refused);
         peer.fresh = true;
         peer.heard = true;
         peer.link.received += 1;
@@ -337,9 +381,17 @@ impl Transport for UdpTransport {
     /// Each board its own command frame with its channels only.
     fn write(&mut self, command: &ActuatorCommand) -> Result<(), TransportError> {
         self.seq += 1;
-        let stamp = u64::try_from(self.origin.elapsed().as_nanos()).unwrap_or(u64::MAX);
+        let stamp_ns = u64::try_from(self.origin.elapsed().as_nanos()).unwrap_or(u64::MAX);
         for p in self.peers.iter().flatten() {
-            let len = encode_command(p.spec.id, p.spec.channels, command, self.seq, stamp, &mut self.buf);
+            let h = Header {
+                driver: p.spec.id,
+                channels: p.spec.channels,
+                epoch: self.epoch,
+                seq: self.seq,
+                stamp_ns,
+                status: CommandStatus::default(),
+            };
+            let len = encode_command(&h, command, self.key.as_ref(), &mut self.buf);
             // A full socket buffer drops this command: the board reuses its last one.
             let _ = self.socket.send_to(self.buf.get(..len).unwrap_or(&[]), p.spec.address);
         }
@@ -356,9 +408,10 @@ impl Transport for UdpTransport {
 
     fn drivers(&self) -> DriverLinks {
         let mut d = DriverLinks { n: self.n, base: self.base, ..DriverLinks::default() };
-        for (slot, p) in d.links.iter_mut().zip(self.peers.iter()) {
+        for ((slot, age), p) in d.links.iter_mut().zip(d.command_age.iter_mut()).zip(self.peers.iter()) {
             if let Some(p) = p {
                 *slot = p.link;
+                *age = p.status.map_or(0, |(_, s)| s.age);
             }
         }
         d
@@ -441,6 +494,8 @@ mod tests {
         stranger: UdpSocket,
     }
 
+    const KEY: LinkKey = LinkKey::from_bytes(*b"udp test key 16b");
+
     fn bench() -> Bench {
         let (base, ba) = sock();
         let (arms, aa) = sock();
@@ -453,16 +508,23 @@ mod tests {
             Duration::from_millis(30),
             Duration::from_millis(20),
             0.002,
+            Some(KEY),
         ));
         let to = t.local_addr().unwrap_or_else(|| panic!("no address"));
         Bench { t, to, base, arms, stranger }
     }
 
+    /// A board's frame of session 1, tagged with the robot's key.
     fn send(s: &UdpSocket, to: SocketAddr, id: u8, channels: ChannelSet, f: &SensorFrame, seq: u64, corrupt: bool) {
+        let h = Header { driver: id, channels, epoch: 1, seq, ..Header::default() };
+        send_as(s, to, &h, f, Some(&KEY), corrupt);
+    }
+
+    fn send_as(s: &UdpSocket, to: SocketAddr, h: &Header, f: &SensorFrame, key: Option<&LinkKey>, corrupt: bool) {
         let mut b = [0u8; MAX_DATAGRAM];
-        let n = encode_sensors(id, channels, f, seq, 0, &mut b);
+        let n = encode_sensors(h, f, key, &mut b);
         if corrupt {
-            b[40] ^= 0xff;
+            b[48] ^= 0xff;
         }
         ok(s.send_to(&b[..n], to));
     }
@@ -539,11 +601,12 @@ mod tests {
         send(&b.arms, b.to, 5, ChannelSet::joints_below(7), &strange, 9, false);
         assert_eq!(b.t.read(), Err(TransportError::Timeout));
         let d = b.t.drivers();
-        assert_eq!(d.links[0], LinkStats { received: 1, lost: 1, corrupt: 1, replayed: 1, foreign: 0, overflow: 0 });
-        assert_eq!(d.links[1], LinkStats { received: 1, lost: 1, corrupt: 1, replayed: 0, foreign: 1, overflow: 0 });
+        let l = LinkStats::default();
+        assert_eq!(d.links[0], LinkStats { received: 1, lost: 1, corrupt: 1, replayed: 1, ..l });
+        assert_eq!(d.links[1], LinkStats { received: 1, lost: 1, corrupt: 1, foreign: 1, ..l });
         assert_eq!(
             b.t.link(),
-            LinkStats { received: 2, lost: 2, corrupt: 2, replayed: 1, foreign: 2, overflow: 0 },
+            LinkStats { received: 2, lost: 2, corrupt: 2, replayed: 1, foreign: 2, ..l },
             "the stranger is foreign on no board"
         );
         // The newest queued frame wins; the arm board's sequence is its own.
@@ -559,8 +622,9 @@ mod tests {
             let mut buf = [0u8; MAX_DATAGRAM];
             let (n, from) = ok(s.recv_from(&mut buf));
             assert_eq!(from, b.to);
-            let (h, c) = ok(decode_command(&buf[..n]));
-            assert_eq!((h.driver, h.channels, h.seq), (id, channels, 1));
+            assert!(decode_command(&buf[..n], None).is_err(), "commands are tagged too");
+            let (h, c) = ok(decode_command(&buf[..n], Some(&KEY)));
+            assert_eq!((h.driver, h.channels, h.seq, h.epoch), (id, channels, 1, b.t.epoch));
             assert_eq!(
                 (c.drive, c.arm),
                 if id == 0 { ([1.0, 2.0], [0.0; MAX_ARM]) } else { ([0.0; 2], [3.0; MAX_ARM]) }
@@ -587,12 +651,13 @@ mod tests {
             both(&b, seq);
             assert_eq!(ok(b.t.read()).seq, seq, "the base's real frame {seq}");
         }
-        assert_eq!(b.t.drivers().links[0].replayed, 1, "the forged frame, counted");
-        // The base board restarts its counter: its first frames are refused, until the fifth
-        // consecutive one moves the window.
+        assert_eq!(b.t.drivers().links[0].out_of_window, 1, "the forged frame, counted");
+        // The base board reboots: a new session, numbered from 1. Its first frames are refused,
+        // until the fifth consecutive one opens the session.
         let mut read = Vec::new();
         for seq in 1..=7 {
-            send(&b.base, b.to, 0, ChannelSet::BASE, &frame(), seq, false);
+            let h = Header { driver: 0, channels: ChannelSet::BASE, epoch: 2, seq, ..Header::default() };
+            send_as(&b.base, b.to, &h, &frame(), Some(&KEY), false);
             send(&b.arms, b.to, 5, arms, &frame(), 10 + seq, false);
             read.push(b.t.read().ok().map(|f| f.seq));
         }
@@ -601,5 +666,67 @@ mod tests {
             [None, None, None, None, Some(5), Some(6), Some(7)],
             "from the restarted board's fifth frame on"
         );
+        let l = b.t.drivers().links[0];
+        assert_eq!((l.out_of_window, l.resynchronised), (5, 1));
+    }
+
+    #[test]
+    fn frames_without_the_robots_key_are_refused_and_counted_unauthenticated() {
+        let mut b = bench();
+        let arms = ChannelSet::joints_below(14);
+        let other = LinkKey::from_bytes(*b"not the robot's!");
+        let h = Header { driver: 0, channels: ChannelSet::BASE, epoch: 1, seq: 1, ..Header::default() };
+        // Issue 16, observation 2: a forged 20 deg lean from the base board's own address.
+        let forged = SensorFrame { lean: [0.35, 0.0], ..frame() };
+        send_as(&b.base, b.to, &h, &forged, None, false);
+        send_as(&b.base, b.to, &Header { seq: 2, ..h }, &forged, Some(&other), false);
+        send(&b.arms, b.to, 5, arms, &frame(), 1, false);
+        assert_eq!(b.t.read(), Err(TransportError::Timeout), "no base frame is acted on");
+        let l = b.t.drivers().links[0];
+        assert_eq!((l.received, l.unauthenticated, l.corrupt), (0, 2, 0));
+        send(&b.base, b.to, 0, ChannelSet::BASE, &frame(), 3, false);
+        send(&b.arms, b.to, 5, arms, &frame(), 2, false);
+        assert_eq!(ok(b.t.read()).lean, frame().lean, "the real board's frame");
+    }
+
+    #[test]
+    fn the_boards_command_status_is_read_per_board_and_refusals_summed_per_session() {
+        let mut b = bench();
+        let arms = ChannelSet::joints_below(14);
+        let status = |age, refused| CommandStatus { age, refused };
+        let steps = [(1, 0, status(0, 0)), (1, 1, status(0, 7)), (1, 2, status(30, 9)), (2, 3, status(0, 4))];
+        let mut seen = Vec::new();
+        let mut arm_seq = 0;
+        let mut arm = |b: &Bench| {
+            arm_seq += 1;
+            send(&b.arms, b.to, 5, arms, &frame(), arm_seq, false);
+        };
+        for (epoch, seq, st) in steps {
+            let h =
+                Header { driver: 0, channels: ChannelSet::BASE, epoch, seq: seq + 1, status: st, ..Header::default() };
+            if epoch == 2 {
+                // A new session opens on its fifth frame; the first four are refused.
+                for s in 0..4 {
+                    send_as(
+                        &b.base,
+                        b.to,
+                        &Header { seq: s + 1, status: status(0, 0), ..h },
+                        &frame(),
+                        Some(&KEY),
+                        false,
+                    );
+                    arm(&b);
+                    let _ = b.t.read();
+                }
+                send_as(&b.base, b.to, &Header { seq: 5, ..h }, &frame(), Some(&KEY), false);
+            } else {
+                send_as(&b.base, b.to, &h, &frame(), Some(&KEY), false);
+            }
+            arm(&b);
+            assert!(b.t.read().is_ok());
+            let d = b.t.drivers();
+            seen.push((d.command_age[0], d.links[0].refused_commands));
+        }
+        assert_eq!(seen, [(0, 0), (0, 7), (30, 9), (0, 13)], "the new session's 4 count from its start");
     }
 }

@@ -1,11 +1,13 @@
 //! The UDP transport's read and write, as the control thread calls them every period, touch
 //! no heap: frames are decoded from and encoded into fixed buffers, the boards' state is
-//! fixed-size. A counting global allocator wraps `System`, per thread.
+//! fixed-size, and the tags are computed on the stack. A counting global allocator wraps
+//! `System`, per thread.
 
 use std::net::{SocketAddr, UdpSocket};
 use std::time::Duration;
 
-use ballbot_io::udp::{encode_sensors, ChannelSet, DriverSpec, MAX_DATAGRAM};
+use ballbot_io::auth::LinkKey;
+use ballbot_io::udp::{encode_sensors, ChannelSet, DriverSpec, Header, MAX_DATAGRAM};
 use ballbot_io::{ActuatorCommand, SensorFrame, Transport, UdpTransport, MAX_ARM};
 use ballbot_testkit::allocations_during;
 
@@ -21,6 +23,8 @@ fn board() -> (UdpSocket, SocketAddr) {
     let a = ok(s.local_addr());
     (s, a)
 }
+
+const KEY: LinkKey = LinkKey::from_bytes(*b"no-alloc key 16b");
 
 #[test]
 fn reading_and_writing_every_period_allocates_nothing() {
@@ -41,6 +45,7 @@ fn reading_and_writing_every_period_allocates_nothing() {
         Duration::from_millis(50),
         Duration::from_millis(20),
         0.002,
+        Some(KEY),
     ));
     let to = t.local_addr().unwrap_or_else(|| panic!("no address"));
     let mut frame = SensorFrame { n_arm: MAX_ARM as u32, ..SensorFrame::default() };
@@ -55,7 +60,8 @@ fn reading_and_writing_every_period_allocates_nothing() {
             if i == 14 && seq % 5 == 0 {
                 continue;
             }
-            let n = encode_sensors(spec.id, spec.channels, &frame, seq, 0, &mut buf);
+            let h = Header { driver: spec.id, channels: spec.channels, epoch: 1, seq, ..Header::default() };
+            let n = encode_sensors(&h, &frame, Some(&KEY), &mut buf);
             ok(s.send_to(buf.get(..n).unwrap_or_default(), to));
         }
         let (a, read) = allocations_during(|| t.read());
