@@ -269,12 +269,19 @@ impl Config {
     /// The link key of `transport.udp.key_file`, read and checked; a relative path is taken
     /// from `config_dir` (the config file's directory; the current one for the embedded config).
     pub fn link_key(&self, config_dir: Option<&Path>) -> Result<Option<LinkKey>, ConfigError> {
-        let Some(file) = &self.transport.udp.key_file else { return Ok(None) };
-        let path = match config_dir {
+        match self.key_path(config_dir) {
+            Some(path) => Ok(Some(LinkKey::load(&path)?)),
+            None => Ok(None),
+        }
+    }
+
+    /// Where `transport.udp.key_file` is, taken from `config_dir` when relative.
+    pub fn key_path(&self, config_dir: Option<&Path>) -> Option<PathBuf> {
+        let file = self.transport.udp.key_file.as_ref()?;
+        Some(match config_dir {
             Some(dir) if file.is_relative() => dir.join(file),
             _ => file.clone(),
-        };
-        Ok(Some(LinkKey::load(&path)?))
+        })
     }
 
     /// Control period (s).
@@ -548,6 +555,29 @@ mod tests {
     fn a_wrong_type_names_the_key() {
         let e = Config::from_toml(&with("rate_hz", "rate_hz = \"fast\"")).unwrap_err().to_string();
         assert!(e.contains("rate_hz"), "{e}");
+    }
+
+    #[test]
+    fn the_link_key_is_read_from_beside_the_config_and_a_readable_one_is_refused() {
+        let dir = std::env::temp_dir().join(format!("ballbot-config-key-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+        let c = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.key_path(Some(&dir)), Some(dir.join("link.key")), "the robot's config names one");
+        assert!(matches!(c.link_key(Some(&dir)), Err(ConfigError::Key(KeyError::Read { .. }))), "missing");
+        let key = LinkKey::generate(&dir.join("link.key")).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.link_key(Some(&dir)), Ok(Some(key)));
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(dir.join("link.key"), std::fs::Permissions::from_mode(0o604))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let e = c.link_key(Some(&dir)).map(|_| ()).unwrap_err().to_string();
+        assert!(e.starts_with("config key `transport.udp.key_file`: key file") && e.contains("mode 0604"), "{e}");
+        let absolute = with("key_file", &format!("key_file = \"{}\"", dir.join("k").display()));
+        let c = Config::from_toml(&absolute).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.key_path(Some(Path::new("/elsewhere"))), Some(dir.join("k")), "an absolute path stays");
+        let none = DEFAULT_TOML.replace("key_file = \"link.key\"\n", "");
+        let c = Config::from_toml(&none).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.link_key(Some(&dir)), Ok(None), "no key: an unauthenticated link");
     }
 
     #[test]

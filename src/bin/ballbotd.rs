@@ -91,11 +91,9 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
         config.transport.kind = TransportKind::Sim;
     }
     // The link key is part of a valid config for the UDP link: read before the log is opened.
+    let config_dir = args.config.as_deref().map(|p| p.parent().unwrap_or(std::path::Path::new(".")));
     let key = match config.transport.kind {
-        TransportKind::Udp => {
-            let dir = args.config.as_deref().map(|p| p.parent().unwrap_or(std::path::Path::new(".")));
-            config.link_key(dir)?
-        }
+        TransportKind::Udp => config.link_key(config_dir)?,
         TransportKind::Sim => None,
     };
     if let Some(d) = args.duration {
@@ -178,7 +176,7 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
                 key,
             )
             .map_err(|e| DaemonError::Setup(e.to_string()))?;
-            match (&key, &u.key_file) {
+            match (&key, config.key_path(config_dir)) {
                 (Some(_), Some(file)) => eprintln!("ballbotd: link authenticated (key file {})", file.display()),
                 _ => eprintln!("ballbotd: warning: link unauthenticated (no transport.udp.key_file): any host that can send from a board's address can steer the robot"),
             }
