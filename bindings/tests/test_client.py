@@ -222,6 +222,7 @@ def test_an_end_effector_target_is_reached_and_a_bad_one_refused(tmp_path):
 
 
 FAKEDRIVER = ROOT / "target" / "release" / "ballbot-fakedriver"
+BALLBOT = ROOT / "target" / "release" / "ballbot"
 
 
 def _free_port():
@@ -241,6 +242,10 @@ def test_over_udp_the_state_carries_every_boards_counters(tmp_path):
     for i in range(15):
         text = text.replace(f'address = "127.0.0.1:{47100 + i}"', f'address = "127.0.0.1:{_free_port()}"')
     path.write_text(text)
+    # The robot's config authenticates the link with link.key beside it (PROTOCOL.md v3).
+    key = tmp_path / "link.key"
+    subprocess.run([str(BALLBOT), "link", "keygen", str(key)], check=True, stdout=subprocess.DEVNULL)
+    assert key.stat().st_mode & 0o777 == 0o600
     driver = subprocess.Popen([str(FAKEDRIVER), "--config", str(path), "--loss", "0.05", "--duration", "30"], stderr=subprocess.DEVNULL)
     daemon = subprocess.Popen([str(DAEMON), "--config", str(path), "--duration", "4"], stderr=subprocess.PIPE, text=True)
     try:
