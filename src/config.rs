@@ -32,6 +32,9 @@ pub enum ConfigError {
     /// `transport.udp.key_file` names no usable key.
     #[error("config key `transport.udp.key_file`: {0}")]
     Key(#[from] KeyError),
+    /// An override names a key inside something that is not a table of the config.
+    #[error("config override `{key}`: {reason}")]
+    Override { key: String, reason: &'static str },
 }
 
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -253,6 +256,25 @@ impl Config {
         let c: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string().trim_end().to_owned()))?;
         c.validate()?;
         Ok(c)
+    }
+
+    /// Parse `text` with `overrides` applied, each a dotted key (`control.rate_hz`,
+    /// `supervisor.lean_limit_deg`) and its TOML value, then validate the whole; an override of a
+    /// key the config does not have is an error naming it, as in a file.
+    pub fn from_toml_with(text: &str, overrides: &[(String, toml::Value)]) -> Result<Config, ConfigError> {
+        let mut doc: toml::Table = text.parse().map_err(|e: toml::de::Error| ConfigError::Parse(e.to_string()))?;
+        for (key, value) in overrides {
+            let bad = |reason| ConfigError::Override { key: key.clone(), reason };
+            let mut parts: Vec<&str> = key.split('.').collect();
+            let last = parts.pop().filter(|k| !k.is_empty()).ok_or_else(|| bad("is empty"))?;
+            let mut table = &mut doc;
+            for part in parts {
+                table = table.get_mut(part).and_then(toml::Value::as_table_mut).ok_or_else(|| bad("names no table"))?;
+            }
+            table.insert(last.to_owned(), value.clone());
+        }
+        let text = toml::to_string(&doc).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        Config::from_toml(&text)
     }
 
     pub fn from_file(path: &Path) -> Result<Config, ConfigError> {
@@ -578,6 +600,23 @@ mod tests {
         let none = DEFAULT_TOML.replace("key_file = \"link.key\"\n", "");
         let c = Config::from_toml(&none).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(c.link_key(Some(&dir)), Ok(None), "no key: an unauthenticated link");
+    }
+
+    #[test]
+    fn overrides_change_only_their_keys_and_unknown_ones_are_named() {
+        let over = |k: &str, v: toml::Value| Config::from_toml_with(DEFAULT_TOML, &[(k.to_owned(), v)]);
+        let c = over("supervisor.lean_limit_deg", toml::Value::Float(6.0)).unwrap_or_else(|e| panic!("{e}"));
+        let d = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.supervisor.lean_limit_deg, 6.0);
+        assert_eq!(Config { supervisor: d.supervisor.clone(), ..c }, d, "nothing else changed");
+        let c = over("sim.variant", toml::Value::String("2dof".into())).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.sim.variant, "2dof");
+        let e = over("supervisor.lean_limit", toml::Value::Float(6.0)).unwrap_err().to_string();
+        assert!(e.contains("lean_limit"), "{e}");
+        let e = over("control.rate_hz.x", toml::Value::Float(6.0)).unwrap_err().to_string();
+        assert_eq!(e, "config override `control.rate_hz.x`: names no table");
+        let e = over("supervisor.lean_limit_deg", toml::Value::Float(80.0)).unwrap_err();
+        assert!(matches!(e, ConfigError::Invalid { key: "supervisor.lean_limit_deg", .. }), "{e}");
     }
 
     #[test]

@@ -3,6 +3,7 @@
 
 pub mod cli;
 pub mod config;
+pub mod controller;
 pub mod daemon;
 
 pub mod executive;

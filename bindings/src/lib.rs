@@ -10,6 +10,7 @@
 use std::borrow::Cow;
 
 mod client;
+mod controller;
 mod plan;
 mod scenario;
 mod sim;
@@ -627,6 +628,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     scenario::add_to_module(m)?;
     taskspace::add_to_module(m)?;
     client::add_to_module(m)?;
+    controller::add_to_module(m)?;
     plan::add_to_module(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     // The CMU ballbot URDFs, embedded so that an installed wheel needs no repository checkout.

@@ -18,6 +18,14 @@ Quick start::
         s = sim.step()                           # u = zeros(sim.nu), in sim.input_names order
     print(s.fall_time, sim.sensors.lean)
 
+Bring your own plant: ``ballbot.Controller`` is the controller exactly as ``ballbotd`` runs it
+(supervisor included); each ``step(sensors)`` returns the command for the next period::
+
+    ctrl = ballbot.Controller()                  # the daemon's default config, or config=path
+    ctrl.send(request="balance")
+    cmd = ctrl.step(my_plant_sensors)            # a dict or object of SensorFrame fields
+    my_plant.apply(cmd.drive, cmd.yaw, cmd.arm, cmd.legs)
+
 Conventions (follow Pinocchio where it has one): SI units; one coordinate per moving joint
 (``nq == nv``, a continuous joint is one angle, not Pinocchio's cos/sin pair); spatial vectors
 and Jacobians ``[linear; angular]``; frame Jacobians LOCAL_WORLD_ALIGNED; centroidal momentum
@@ -29,6 +37,8 @@ from ._native import (
     CMU_BALLBOT_2DOF_URDF,
     Client,
     CMU_BALLBOT_7DOF_URDF,
+    Command,
+    Controller,
     FallenError,
     Model,
     ModelError,
@@ -51,6 +61,8 @@ __all__ = [
     "CMU_BALLBOT_2DOF_URDF",
     "Client",
     "CMU_BALLBOT_7DOF_URDF",
+    "Command",
+    "Controller",
     "FallenError",
     "Model",
     "ModelError",

@@ -448,6 +448,78 @@ class TaskSpaceImpedance:
     def error(self) -> _F64:
         """Pose error ``[p_d - p; e_theta]`` of the last step."""
     def reference_position(self, t: float) -> _F64: ...
+class Command:
+    """What one ``Controller.step`` commands for the period that starts now."""
+    @property
+    def tick(self) -> int: ...
+    @property
+    def mode(self) -> str:
+        """The supervisor's mode after the tick."""
+    @property
+    def fresh(self) -> bool:
+        """The sensors were acted on (not lost, not refused as implausible)."""
+    @property
+    def refused(self) -> Optional[str]:
+        """Why the request or target queued for this step was refused, or None."""
+    @property
+    def drive(self) -> _F64:
+        """Ball drive torques x, y (N m), shape (2,)."""
+    @property
+    def yaw(self) -> float:
+        """Yaw motor torque (N m)."""
+    @property
+    def arm(self) -> _F64:
+        """Arm joint torques (N m), shape (n_arm,), left arm first."""
+    @property
+    def legs(self) -> str:
+        """"keep", "deploy" or "retract"."""
+    @property
+    def u(self) -> _F64:
+        """The torques as ``Sim.step``'s input vector ``[drive x, drive y, yaw, arm...]``."""
+
+class Controller:
+    """The controller exactly as ``ballbotd`` runs it, supervisor included, over your plant.
+    ``config`` a ballbotd TOML file (default: the embedded deploy/ballbotd.toml), ``variant``
+    "7dof" or "2dof", ``overrides`` dotted keys to values; ValueError naming a bad key. Not
+    shareable across threads; ``step`` releases the GIL during the tick."""
+    def __init__(
+        self,
+        config: Optional[Union[str, PathLike[str]]] = None,
+        variant: Optional[str] = None,
+        overrides: Optional[Dict[str, object]] = None,
+    ) -> None: ...
+    def step(self, sensors: Optional[object], legs_deployed: Optional[bool] = None) -> Command:
+        """One control period on the plant's sensors (a dict or an object such as ``Sensors``
+        with ``t``, ``lean``, ``yaw``, ``rate``, ``ball_angle``, ``arm_position``,
+        ``arm_position_incremental``, ``arm_torque`` and ``legs_deployed``); None: a lost frame."""
+    def send(
+        self,
+        ball: Optional[tuple[float, float]] = None,
+        yaw: float = 0.0,
+        request: Optional[str] = None,
+    ) -> None:
+        """Queue a station target or a request ("balance", "stop", "estop", "reset") for the
+        next step; a refusal is that step's ``Command.refused``."""
+    def send_ee(
+        self,
+        hand: str,
+        position: tuple[float, float, float],
+        quaternion: tuple[float, float, float, float],
+        duration: float,
+    ) -> None:
+        """Queue an end-effector target for the next step."""
+    @property
+    def period(self) -> float: ...
+    @property
+    def variant(self) -> str: ...
+    @property
+    def n_arm(self) -> int: ...
+    @property
+    def mode(self) -> str: ...
+    @property
+    def mean_tick_ns(self) -> float:
+        """Mean wall time of the Rust ticks so far (ns)."""
+
 class Client:
     """A running ``ballbotd`` over iceoryx2 (same machine, same user): ``{prefix}/state``,
     ``{prefix}/command``, ``{prefix}/events``. Raises ``ConnectionError`` when they cannot be

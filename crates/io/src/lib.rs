@@ -7,12 +7,14 @@ mod frames;
 mod mcap_log;
 pub mod mcap_scan;
 mod messages;
+pub mod plant;
 pub mod sequence;
 pub mod services;
 pub mod udp;
 
 pub use mcap_log::{Channel, LogError, McapLog};
 pub use messages::{ActuatorCommand, LegCommand, SensorFrame, MAX_ARM};
+pub use plant::ExternalPlant;
 pub use udp::UdpTransport;
 
 use thiserror::Error;
