@@ -7,6 +7,7 @@ use std::net::SocketAddr;
 use ballbot_io::auth::{KeyError, LinkKey};
 use ballbot_io::udp::{ChannelSet, DriverSpec};
 use ballbot_io::MAX_DRIVERS;
+use ballbot_sim::ModelError;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
@@ -144,6 +145,64 @@ pub struct SimSection {
     pub seed: u64,
     /// Sensor noise, bias and quantisation.
     pub noise: bool,
+    /// How the simulated robot differs from the model the controller keeps (nominal when
+    /// left out).
+    #[serde(default)]
+    pub model_error: ModelErrorSection,
+}
+
+/// `[sim.model_error]`: the plant's departures from the nominal URDF, in the config's units.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelErrorSection {
+    pub body_mass_scale: f64,
+    /// Forward (x) and up (z), m.
+    pub body_com_offset_m: [f64; 2],
+    pub arm_mass_scale: f64,
+    pub ball_radius_scale: f64,
+    pub drive_delay_ms: f64,
+    pub current_lag_scale: f64,
+    /// x, y (deg).
+    pub imu_lean_bias_deg: [f64; 2],
+    /// Descending toward +x, +y (deg).
+    pub floor_slope_deg: [f64; 2],
+}
+
+impl Default for ModelErrorSection {
+    fn default() -> Self {
+        ModelErrorSection::from(&ModelError::NOMINAL)
+    }
+}
+
+impl From<&ModelError> for ModelErrorSection {
+    fn from(e: &ModelError) -> Self {
+        ModelErrorSection {
+            body_mass_scale: e.body_mass_scale,
+            body_com_offset_m: e.body_com_offset,
+            arm_mass_scale: e.arm_mass_scale,
+            ball_radius_scale: e.ball_radius_scale,
+            drive_delay_ms: e.drive_delay * 1e3,
+            current_lag_scale: e.current_lag_scale,
+            imu_lean_bias_deg: e.imu_lean_bias.map(f64::to_degrees),
+            floor_slope_deg: e.floor_slope.map(f64::to_degrees),
+        }
+    }
+}
+
+impl ModelErrorSection {
+    /// The simulator's model error.
+    pub fn model_error(&self) -> ModelError {
+        ModelError {
+            body_mass_scale: self.body_mass_scale,
+            body_com_offset: self.body_com_offset_m,
+            arm_mass_scale: self.arm_mass_scale,
+            ball_radius_scale: self.ball_radius_scale,
+            drive_delay: self.drive_delay_ms * 1e-3,
+            current_lag_scale: self.current_lag_scale,
+            imu_lean_bias: self.imu_lean_bias_deg.map(f64::to_radians),
+            floor_slope: self.floor_slope_deg.map(f64::to_radians),
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
@@ -415,6 +474,9 @@ impl Config {
         if !(1..=100).contains(&c.arm_divider) {
             return invalid("control.arm_divider", &c.arm_divider, "must be in [1, 100]");
         }
+        if let Err((field, reason)) = self.sim.model_error.model_error().check() {
+            return invalid("sim.model_error", &field, reason);
+        }
         let r = &self.realtime;
         if r.priority > 99 {
             return invalid(
@@ -603,6 +665,17 @@ mod tests {
     }
 
     #[test]
+    fn the_simulated_plants_model_error_is_read_and_held_to_its_ranges() {
+        let c = Config::from_toml(&with("drive_delay_ms", "drive_delay_ms = 4.0")).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.sim.model_error.model_error().drive_delay, 0.004);
+        assert_eq!(Config::embedded().map(|c| c.sim.model_error.model_error()), Ok(ballbot_sim::ModelError::NOMINAL));
+        let e = Config::from_toml(&with("drive_delay_ms", "drive_delay_ms = 60.0")).unwrap_err().to_string();
+        assert!(e.contains("`sim.model_error` = drive_delay") && e.contains("50 ms"), "{e}");
+        let e = Config::from_toml(&with("body_mass_scale", "body_mass_scale = -1.0")).unwrap_err().to_string();
+        assert!(e.contains("body_mass_scale"), "{e}");
+    }
+
+    #[test]
     fn overrides_change_only_their_keys_and_unknown_ones_are_named() {
         let over = |k: &str, v: toml::Value| Config::from_toml_with(DEFAULT_TOML, &[(k.to_owned(), v)]);
         let c = over("supervisor.lean_limit_deg", toml::Value::Float(6.0)).unwrap_or_else(|e| panic!("{e}"));
@@ -616,7 +689,7 @@ mod tests {
         let e = over("control.rate_hz.x", toml::Value::Float(6.0)).unwrap_err().to_string();
         assert_eq!(e, "config override `control.rate_hz.x`: names no table");
         let e = over("supervisor.lean_limit_deg", toml::Value::Float(80.0)).unwrap_err();
-        assert!(matches!(e, ConfigError::Invalid { key: "supervisor.lean_limit_deg", .. }), "{e}");
+        assert!(matches!(e, ConfigError::Invalid { .. }) && e.to_string().contains("lean_limit_deg"), "{e}");
     }
 
     #[test]

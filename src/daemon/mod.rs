@@ -23,6 +23,7 @@ pub fn sim_transport(config: &Config) -> Result<SimTransport, CoreError> {
     let mut sc = SimConfig::new(variant(config));
     sc.seed = config.sim.seed;
     sc.sensors.noise = config.sim.noise;
+    sc.model_error = config.sim.model_error.model_error();
     let mut sim = Sim::new(sc).map_err(|e| CoreError::Plant(e.to_string()))?;
     sim.deploy_legs();
     SimTransport::new(sim, config.period()).map_err(|e| CoreError::Plant(e.to_string()))

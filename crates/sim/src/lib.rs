@@ -7,6 +7,7 @@
 pub mod actuators;
 mod error;
 pub mod events;
+pub mod model_error;
 pub mod payload;
 pub mod plant;
 pub mod props;
@@ -16,6 +17,7 @@ mod sim_transport;
 
 pub use error::SimError;
 pub use events::{Action, Event};
+pub use model_error::ModelError;
 pub use payload::{Attachment, Payload};
 pub use plant::{Plant, Variant};
 pub use props::{BoxContact, FreeObject};

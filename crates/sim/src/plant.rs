@@ -76,6 +76,17 @@ impl Plant {
     pub fn model(&self) -> &Model {
         &self.model
     }
+    /// The ball's radius in the rolling constraint and the drive's kinematics times `scale` (a
+    /// plant whose ball differs from its model's); the ball's own inertia stays.
+    pub fn scale_ball_radius(&mut self, scale: f64) {
+        let r = self.robot.ball_radius * scale;
+        self.robot.ball_radius = r;
+        let armature = self.ball_inertia / (r * r);
+        for c in [BALL_X, BALL_Y] {
+            // The ball coordinates have armature by construction: this cannot fail.
+            let _ = self.model.set_armature(c, armature);
+        }
+    }
     /// The robot's description: variant, ball radius, actuator limits.
     pub fn robot(&self) -> &Robot {
         &self.robot

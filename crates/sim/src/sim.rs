@@ -7,6 +7,7 @@ use nalgebra::DVector;
 use crate::actuators::{applied_torque, Actuator, Friction};
 use crate::error::SimError;
 use crate::events::{Action, Event};
+use crate::model_error::ModelError;
 use crate::payload::{Attachment, Payload, PayloadSites};
 use crate::plant::{Plant, Variant, BALL_X, BALL_Y, LEAN_X, LEAN_Y, MAX_NV, NB};
 use crate::sensors::{SensorConfig, SensorModel, Sensors, Truth};
@@ -125,6 +126,8 @@ pub struct SimConfig {
     /// Where a plank across the forearms (`Attachment::Forearms`) rests, as the fraction of
     /// the way from elbow to wrist (0.5: the forearm midpoints).
     pub plank_at: f64,
+    /// How the plant differs from the nominal model its controller uses.
+    pub model_error: ModelError,
 }
 
 impl SimConfig {
@@ -140,6 +143,7 @@ impl SimConfig {
             actuator_lag: true,
             fall_angle: 20f64.to_radians(),
             plank_at: 0.5,
+            model_error: ModelError::NOMINAL,
         }
     }
     /// No noise, no friction, no lag, no sensor latency: for exact tests.
@@ -171,7 +175,7 @@ impl SimConfig {
         if !(self.sensors.imu_period > 0.0 && self.sensors.joint_period > 0.0) {
             return Err(SimError::InvalidConfig { field: "sensor periods", reason: "must be positive".into() });
         }
-        Ok(())
+        self.model_error.validate()
     }
 }
 
@@ -233,6 +237,10 @@ pub struct Sim {
     sensors: Sensors,
     initial_q: Vec<f64>,
     initial_v: Vec<f64>,
+    /// The drive and yaw commands on their way (`model_error.drive_delay`), one per step, and
+    /// the next slot.
+    delay_line: Vec<[f64; 3]>,
+    delay_at: usize,
     // RK4 workspaces
     q0: [f64; MAX_NV],
     v0: [f64; MAX_NV],
@@ -244,7 +252,10 @@ pub struct Sim {
 impl Sim {
     pub fn new(config: SimConfig) -> Result<Sim, SimError> {
         config.validate()?;
-        let plant = Plant::new(config.variant)?;
+        let mut model = ballbot_model::Model::from_urdf_str(config.variant.urdf())?;
+        config.model_error.apply_to(&mut model, config.variant)?;
+        let mut plant = Plant::from_model(model, config.variant)?;
+        plant.scale_ball_radius(config.model_error.ball_radius_scale);
         Sim::with_plant(config, plant)
     }
 
@@ -262,6 +273,10 @@ impl Sim {
         for (k, actuator) in actuators.iter_mut().take(nu).skip(3).enumerate() {
             *actuator = ac.arm[(k % arm_dof).min(6)];
         }
+        for actuator in &mut actuators {
+            actuator.lag_time_constant *= config.model_error.current_lag_scale;
+        }
+        let delay_steps = (config.model_error.drive_delay / config.dt).round() as usize;
         let sites = PayloadSites::new(plant.model(), config.plank_at)?;
         let sensor_model = SensorModel::new(config.sensors, config.seed, arm_dof);
         let mut sim = Sim {
@@ -294,6 +309,8 @@ impl Sim {
             sensors: Sensors::default(),
             initial_q: vec![0.0; nv],
             initial_v: vec![0.0; nv],
+            delay_line: vec![[0.0; 3]; delay_steps],
+            delay_at: 0,
             q0: [0.0; MAX_NV],
             v0: [0.0; MAX_NV],
             qs: [0.0; MAX_NV],
@@ -367,6 +384,8 @@ impl Sim {
         self.state.work_external = 0.0;
         self.state.dissipated = 0.0;
         self.steps = 0;
+        self.delay_line.fill([0.0; 3]);
+        self.delay_at = 0;
         self.lag = [0.0; MAX_NU];
         self.applied = [0.0; MAX_NU];
         self.arm_torque = [0.0; MAX_NU];
@@ -590,9 +609,18 @@ impl Sim {
         self.apply_due_events()?;
         let nv = self.nv();
         let dt = self.config.dt;
+        // The drive and yaw commands of `drive_delay` ago reach their motors now.
+        let mut delayed = [0.0; MAX_NU];
+        delayed[..nu].copy_from_slice(u);
+        if let Some(slot) = self.delay_line.get_mut(self.delay_at) {
+            let now = [u[0], u[1], u[2]];
+            delayed[..3].copy_from_slice(slot);
+            *slot = now;
+            self.delay_at = (self.delay_at + 1) % self.delay_line.len();
+        }
         // Actuators: limits and current-loop lag, constant over the step.
         let dk = self.plant.drive_kinematics(self.state.q.as_slice(), self.state.v.as_slice());
-        let inputs = self.applied.iter_mut().zip(&self.actuators).zip(self.lag.iter_mut()).zip(u);
+        let inputs = self.applied.iter_mut().zip(&self.actuators).zip(self.lag.iter_mut()).zip(&delayed[..nu]);
         for (i, (((applied, actuator), lag), &command)) in inputs.enumerate() {
             let vel = if i < 2 { dk.theta_dot[i] } else { self.state.v[i + 2] };
             *applied = applied_torque(actuator, command, vel, dt, lag);
@@ -631,9 +659,16 @@ impl Sim {
     }
 
     fn sample_sensors(&mut self) -> Sensors {
+        // The IMU's lean from gravity: the lean from the floor, plus the slope and its bias.
+        let mut q = [0.0; MAX_NV];
+        let nv = self.nv();
+        q[..nv].copy_from_slice(self.state.q.as_slice());
+        let offset = self.config.model_error.lean_offset();
+        q[LEAN_X] += offset[0];
+        q[LEAN_Y] += offset[1];
         let truth = Truth {
             t: self.state.t,
-            q: self.state.q.as_slice(),
+            q: &q[..nv],
             v: self.state.v.as_slice(),
             theta: self.state.theta,
             arm_torque: &self.arm_torque[..self.nu().saturating_sub(3)],

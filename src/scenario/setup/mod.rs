@@ -4,7 +4,7 @@
 
 pub(crate) mod hands;
 
-use ballbot_sim::{SensorConfig, SimConfig, Variant};
+use ballbot_sim::{ModelError, SensorConfig, SimConfig, Variant};
 
 use super::params::{Params, Spec};
 use ballbot_control::stack::{PayloadSensing, StackConfig};
@@ -26,6 +26,32 @@ pub(crate) fn common_specs() -> Vec<Spec> {
         Spec::flag("com_compensation", true, "COM-lean feed-forward phi_m (the thesis's ablation switch)"),
         Spec::flag("lean_rate_feedback", true, "lean-rate feedback of eq. 4.20"),
         Spec::flag("friction", true, "joint friction in the simulator"),
+        // The plant's departures from the model the controller keeps (model error).
+        Spec::real("plant_body_mass_scale", 1.0, 0.2, 5.0, "", "the simulated body's mass and inertia times this"),
+        Spec::real("plant_body_com_x_m", 0.0, -0.5, 0.5, "m", "the simulated body's COM moved forward"),
+        Spec::real("plant_body_com_z_m", 0.0, -0.5, 0.5, "m", "the simulated body's COM moved up"),
+        Spec::real(
+            "plant_arm_mass_scale",
+            1.0,
+            0.2,
+            5.0,
+            "",
+            "the simulated arm links' masses and inertias times this",
+        ),
+        Spec::real("plant_ball_radius_scale", 1.0, 0.5, 2.0, "", "the simulated ball's radius times this"),
+        Spec::real("plant_drive_delay_ms", 0.0, 0.0, 50.0, "ms", "extra delay of the simulated drive and yaw torques"),
+        Spec::real(
+            "plant_current_lag_scale",
+            1.0,
+            0.0,
+            100.0,
+            "",
+            "the simulated current loops' time constants times this",
+        ),
+        Spec::real("plant_imu_bias_x_deg", 0.0, -20.0, 20.0, "deg", "a constant error of the IMU's lean x"),
+        Spec::real("plant_imu_bias_y_deg", 0.0, -20.0, 20.0, "deg", "a constant error of the IMU's lean y"),
+        Spec::real("plant_floor_slope_x_deg", 0.0, -20.0, 20.0, "deg", "the floor descends toward +x"),
+        Spec::real("plant_floor_slope_y_deg", 0.0, -20.0, 20.0, "deg", "the floor descends toward +y"),
         Spec::real(
             "settle_s",
             3.0,
@@ -71,6 +97,16 @@ pub(crate) fn sim_config(p: &Params, variant: Variant) -> SimConfig {
     c.sensors.noise = p.flag("noise");
     c.sensors.imu_lean.bias_max = p.real("lean_bias_deg").to_radians();
     c.friction = p.flag("friction");
+    c.model_error = ModelError {
+        body_mass_scale: p.real("plant_body_mass_scale"),
+        body_com_offset: [p.real("plant_body_com_x_m"), p.real("plant_body_com_z_m")],
+        arm_mass_scale: p.real("plant_arm_mass_scale"),
+        ball_radius_scale: p.real("plant_ball_radius_scale"),
+        drive_delay: p.real("plant_drive_delay_ms") * 1e-3,
+        current_lag_scale: p.real("plant_current_lag_scale"),
+        imu_lean_bias: [p.real("plant_imu_bias_x_deg").to_radians(), p.real("plant_imu_bias_y_deg").to_radians()],
+        floor_slope: [p.real("plant_floor_slope_x_deg").to_radians(), p.real("plant_floor_slope_y_deg").to_radians()],
+    };
     c
 }
 
