@@ -55,6 +55,10 @@ pub struct PyCommand {
     /// Why the request or target queued for this step was refused, or None.
     #[pyo3(get)]
     refused: Option<String>,
+    /// The supervisor's events of the tick, as ``Client.events()`` words them
+    /// (``"fault:implausible-frame x1"``, ``"balancing -> safe-stop (fault:lean-limit)"``).
+    #[pyo3(get)]
+    events: Vec<String>,
 }
 
 #[pymethods]
@@ -159,6 +163,7 @@ fn record_command(r: &Record, n_arm: usize) -> PyCommand {
         mode: r.mode.name(),
         fresh: r.fresh,
         refused: r.input_result.map(|e| e.to_string()),
+        events: r.events.iter().flatten().map(|e| ballbot::daemon::bridge::event_text(&e.kind, &[]).1).collect(),
     }
 }
 

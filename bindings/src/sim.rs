@@ -594,6 +594,13 @@ impl PySim {
         self.sim.push(frame, w, duration).map_err(sim_err)
     }
 
+    /// The arm joints' friction (Coulomb and viscous: N m, N m s/rad), in ``input_names`` order
+    /// from the first arm joint (DERIVATION.md, actuators).
+    #[getter]
+    fn arm_friction(&self) -> Vec<(f64, f64)> {
+        self.sim.actuators().iter().skip(3).map(|a| (a.friction.coulomb, a.friction.viscous)).collect()
+    }
+
     /// Deploy the legs now: the ball and body are held where they are, at rest (the arms
     /// move on). No fall is detected while the legs are down.
     fn deploy_legs(&mut self) {
@@ -667,7 +674,61 @@ impl PySim {
 }
 
 /// Register the simulator's classes and exceptions in `ballbot._native`.
+/// The simulator's sensor models (2.3.1, Table A.1: noise, per-run bias, quantisation, sampling
+/// periods and latency), for a plant of the caller's (``ballbot.mujoco``).
+///
+/// ``SensorModel(variant="7dof", seed=0, noise=True)``; ``sample(t, q, v, theta, arm_torque)``
+/// takes the true state in the simulator's coordinates (``q``, ``v``: ball x, y, lean x, lean y,
+/// yaw, the arms), the drive encoders' true ball angles ``theta`` (2,) and the arm links'
+/// transmitted torques, and returns the ``Sensors`` the controller gets now.
+#[pyclass(name = "SensorModel", module = "ballbot")]
+pub struct PySensorModel {
+    model: ballbot_sim::sensors::SensorModel,
+    nv: usize,
+    n_arm: usize,
+}
+
+#[pymethods]
+impl PySensorModel {
+    #[new]
+    #[pyo3(signature = (variant = "7dof", seed = 0, noise = true))]
+    fn new(variant: &str, seed: u64, noise: bool) -> PyResult<PySensorModel> {
+        let v = Variant::parse(variant).ok_or_else(|| {
+            SimError::new_err(format!("unknown ballbot variant {variant:?}: expected \"7dof\" or \"2dof\""))
+        })?;
+        let cfg = if noise { SimConfig::new(v) } else { SimConfig::exact(v) };
+        let n_arm = 2 * v.arm_dof();
+        Ok(PySensorModel {
+            model: ballbot_sim::sensors::SensorModel::new(cfg.sensors, seed, v.arm_dof()),
+            nv: 5 + n_arm,
+            n_arm,
+        })
+    }
+
+    fn sample(
+        &mut self,
+        py: Python<'_>,
+        t: f64,
+        q: &Bound<'_, PyAny>,
+        v: &Bound<'_, PyAny>,
+        theta: &Bound<'_, PyAny>,
+        arm_torque: &Bound<'_, PyAny>,
+    ) -> PyResult<PySensors> {
+        let (q, v) = (vec_arg("q", q)?, vec_arg("v", v)?);
+        let arm_torque = vec_arg("arm_torque", arm_torque)?;
+        let theta: [f64; 2] = fixed_arg("theta", theta)?;
+        for (name, x, n) in [("q", &q, self.nv), ("v", &v, self.nv), ("arm_torque", &arm_torque, self.n_arm)] {
+            if x.len() != n {
+                return Err(length_err(name, n, x.len()));
+            }
+        }
+        let truth = ballbot_sim::sensors::Truth { t, q: &q, v: &v, theta, arm_torque: &arm_torque };
+        Ok(PySensors::new(py, &self.model.sample(&truth)))
+    }
+}
+
 pub(crate) fn add_to_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PySensorModel>()?;
     let py = m.py();
     m.add_class::<PySim>()?;
     m.add_class::<PySimState>()?;

@@ -5,6 +5,7 @@
 pub mod log;
 pub mod model_info;
 pub mod plan;
+pub mod sweep;
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -51,6 +52,34 @@ pub enum Command {
     Log {
         #[command(subcommand)]
         action: LogCommand,
+    },
+    /// A scenario over a grid of parameters (the plant's model errors included) times noise
+    /// seeds, on every core: a CSV table (resumed from its journal after an interruption) and
+    /// a heatmap PNG of one metric's mean over the seeds.
+    Sweep {
+        name: String,
+        /// An axis of the grid: `key=v1,v2,...` or `key=lo:hi:n` (repeatable; the first two make
+        /// the heatmap's columns and rows).
+        #[arg(long, required = true)]
+        grid: Vec<String>,
+        /// Noise seeds per grid point (0..N).
+        #[arg(long, default_value_t = 10)]
+        seeds: u64,
+        /// A fixed override: key=value (repeatable).
+        #[arg(long)]
+        set: Vec<String>,
+        /// The CSV table to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// The metric whose mean over the seeds the heatmap shows (written beside the table, .png).
+        #[arg(long)]
+        heatmap: Option<String>,
+        /// Threads (0: every core).
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
     },
     /// The motor-driver link's key (crates/io/PROTOCOL.md v3, authentication).
     Link {
@@ -178,6 +207,19 @@ pub fn run(cli: &Cli, out: &mut dyn Write, err: &mut dyn Write) -> u8 {
         Command::Log { action: LogCommand::Check { file } } => log::check(file, out, err),
         Command::Log { action: LogCommand::Recover { file, out: to } } => log::recover(file, to.as_deref(), out, err),
         Command::Link { action } => link(action, out, err),
+        Command::Sweep { name, grid, seeds, set, out: table, heatmap, jobs, quiet } => {
+            let args = sweep::Args {
+                name,
+                grid,
+                seeds: *seeds,
+                set,
+                out: table,
+                heatmap: heatmap.as_deref(),
+                jobs: *jobs,
+                quiet: *quiet,
+            };
+            sweep::run(&args, out, err)
+        }
     }
 }
 

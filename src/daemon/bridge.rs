@@ -147,7 +147,8 @@ fn state(r: &Record) -> StateMsg {
     }
 }
 
-fn event_text(kind: &EventKind, drivers: &[String]) -> (u32, String) {
+/// The text of a supervisor event, as the services and `ballbot.Controller` give it, and its kind.
+pub fn event_text(kind: &EventKind, drivers: &[String]) -> (u32, String) {
     match kind {
         EventKind::Fault { fault, count } => (event_kind::FAULT, format!("fault:{} x{count}", fault.name())),
         EventKind::Driver { driver, fault, count } => {

@@ -18,6 +18,7 @@ pub mod registry;
 mod runner;
 pub mod script;
 mod setup;
+pub mod sweep;
 
 pub use metrics::{Metric, Metrics};
 pub use params::{ParamError, Params, Spec, Value};

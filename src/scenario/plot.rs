@@ -8,7 +8,7 @@ use plotters::style::register_font;
 
 use super::record::Recorder;
 
-const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans-subset.ttf");
+pub(crate) const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans-subset.ttf");
 
 /// A panel: a title, a y-axis label and the channels drawn in it (name, legend, scale).
 pub struct Panel<'a> {

@@ -369,6 +369,9 @@ class Sim:
     def push(self, frame: str, wrench: _F64, duration: float) -> None:
         """Wrench ``[force; moment]`` (6,), world axes, at the origin of ``frame``, for
         ``duration`` s from now. SimUnknownFrameError (a KeyError) for an unknown frame."""
+    @property
+    def arm_friction(self) -> List[tuple[float, float]]:
+        """The arm joints' friction (Coulomb N m, viscous N m s/rad), first arm joint first."""
     def deploy_legs(self) -> None:
         """Hold the ball and body still (statically stable); no fall detection meanwhile."""
     def retract_legs(self) -> None:
@@ -448,6 +451,13 @@ class TaskSpaceImpedance:
     def error(self) -> _F64:
         """Pose error ``[p_d - p; e_theta]`` of the last step."""
     def reference_position(self, t: float) -> _F64: ...
+class SensorModel:
+    """The simulator's sensor models (Table A.1 noise, bias, quantisation, sampling and latency)
+    for a plant of the caller's."""
+    def __init__(self, variant: str = "7dof", seed: int = 0, noise: bool = True) -> None: ...
+    def sample(self, t: float, q: _F64, v: _F64, theta: _F64, arm_torque: _F64) -> Sensors:
+        """The readings now, from the true state in the simulator's coordinates."""
+
 class Command:
     """What one ``Controller.step`` commands for the period that starts now."""
     @property
@@ -461,6 +471,9 @@ class Command:
     @property
     def refused(self) -> Optional[str]:
         """Why the request or target queued for this step was refused, or None."""
+    @property
+    def events(self) -> List[str]:
+        """The supervisor's events of the tick, worded as ``Client.events()`` words them."""
     @property
     def drive(self) -> _F64:
         """Ball drive torques x, y (N m), shape (2,)."""

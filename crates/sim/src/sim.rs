@@ -321,6 +321,10 @@ impl Sim {
         Ok(sim)
     }
 
+    /// The actuators of the inputs (drive x, drive y, yaw, the arm joints): limits, lag, friction.
+    pub fn actuators(&self) -> &[Actuator] {
+        self.actuators.get(..self.nu()).unwrap_or(&[])
+    }
     pub fn config(&self) -> &SimConfig {
         &self.config
     }
