@@ -145,11 +145,84 @@ fn scenario_describe<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, Py
     Ok(d)
 }
 
+/// Run the sweep of ``name`` over ``grid`` (a dict of parameter -> list of values) times seeds
+/// ``0..seeds`` with the ``fixed`` overrides, on ``jobs`` threads (0: every core), as ``ballbot
+/// sweep`` does: resumed from the journal of ``out`` (the CSV table it writes) and, with
+/// ``heatmap``, a PNG beside it of that metric's mean over the seeds. ``progress`` is called with
+/// (rows done, rows in all) as rows finish. Returns the rows in grid order: dicts of the grid's
+/// values, ``seed`` and ``metrics``.
+#[pyfunction]
+#[pyo3(signature = (name, grid, out, *, seeds = 10, fixed = None, heatmap = None, jobs = 0, progress = None))]
+#[allow(clippy::too_many_arguments)]
+fn scenario_sweep<'py>(
+    py: Python<'py>,
+    name: &str,
+    grid: &Bound<'py, PyDict>,
+    out: PathBuf,
+    seeds: u64,
+    fixed: Option<&Bound<'py, PyDict>>,
+    heatmap: Option<String>,
+    jobs: usize,
+    progress: Option<Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyList>> {
+    use ballbot::scenario::sweep::{self, Axis, Sweep};
+    let mut axes = Vec::new();
+    for (k, values) in grid.iter() {
+        let key: String = k.extract()?;
+        let values: Vec<Bound<'py, PyAny>> = values.extract()?;
+        let texts = values.iter().map(|v| override_text(&key, v)).collect::<PyResult<Vec<String>>>()?;
+        axes.push(Axis { key, values: texts });
+    }
+    let mut fixed_texts = Vec::new();
+    for (k, v) in fixed.into_iter().flat_map(|d| d.iter()) {
+        let key: String = k.extract()?;
+        fixed_texts.push(format!("{key}={}", override_text(&key, &v)?));
+    }
+    let plan = Sweep { scenario: name.to_owned(), fixed: fixed_texts, axes, seeds };
+    let callback = progress.map(Bound::unbind);
+    let rows = py
+        .detach(|| {
+            let tick = |done: usize, total: usize| {
+                if let Some(cb) = &callback {
+                    Python::attach(|py| {
+                        let _ = cb.call1(py, (done, total));
+                    });
+                }
+            };
+            let rows = sweep::run_local(&plan, &out, jobs, &tick)?;
+            sweep::write_csv(&plan, &rows, &out)?;
+            if let Some(metric) = &heatmap {
+                sweep::heatmap(&plan, &rows, metric, &out.with_extension("png"))?;
+            }
+            Ok::<_, sweep::SweepError>(rows)
+        })
+        .map_err(|e| ScenarioError::new_err(e.to_string()))?;
+    let list = PyList::empty(py);
+    for r in rows {
+        let d = PyDict::new(py);
+        for (axis, v) in plan.axes.iter().zip(&r.point) {
+            d.set_item(&axis.key, v)?;
+        }
+        d.set_item("seed", r.seed)?;
+        let metrics = PyDict::new(py);
+        for (k, m) in &r.metrics {
+            match m {
+                Metric::Number(x) => metrics.set_item(k, x)?,
+                Metric::Flag(b) => metrics.set_item(k, b)?,
+            }
+        }
+        d.set_item("metrics", metrics)?;
+        list.append(d)?;
+    }
+    Ok(list)
+}
+
 /// Register the scenario functions and `ScenarioError` in `ballbot._native`.
 pub(crate) fn add_to_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(scenario_run, m)?)?;
     m.add_function(wrap_pyfunction!(scenario_list, m)?)?;
     m.add_function(wrap_pyfunction!(scenario_describe, m)?)?;
+    m.add_function(wrap_pyfunction!(scenario_sweep, m)?)?;
     m.add("ScenarioError", m.py().get_type::<ScenarioError>())?;
     Ok(())
 }

@@ -152,3 +152,24 @@ def test_mcap_log_and_png_are_written(tmp_path):
     assert len(r["series"]["t"]) == 1000
     assert mcap.read_bytes()[:8] == b"\x89MCAP0\r\n"
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_sweep_runs_the_grid_times_the_seeds_resumes_and_matches_single_runs(tmp_path):
+    out = tmp_path / "sweep.csv"
+    grid = {"plant_body_mass_scale": [0.9, 1.1], "plant_drive_delay_ms": [0, 4]}
+    fixed = {"duration_s": 4.0, "lift_start_s": 1.0, "settle_s": 1.0}
+    seen = []
+    rows = ballbot.scenario.sweep("lift-10kg-2dof", grid, out, seeds=2, fixed=fixed, heatmap="ball_error_max_m", progress=lambda d, t: seen.append((d, t)))
+    assert len(rows) == 8 and seen[-1] == (8, 8)
+    assert (rows[0]["plant_body_mass_scale"], rows[0]["plant_drive_delay_ms"], rows[0]["seed"]) == ("0.9", "0", 0)
+    # A row is the single run of its overrides and seed, bit for bit.
+    r = rows[5]
+    single = ballbot.scenario.run("lift-10kg-2dof", seed=r["seed"], plant_body_mass_scale=float(r["plant_body_mass_scale"]), plant_drive_delay_ms=float(r["plant_drive_delay_ms"]), **fixed)
+    assert single["metrics"]["ball_error_max_m"] == r["metrics"]["ball_error_max_m"]
+    assert out.exists() and out.with_suffix(".png").exists()
+    # Nothing is run again on a resumed sweep.
+    seen.clear()
+    again = ballbot.scenario.sweep("lift-10kg-2dof", grid, out, seeds=2, fixed=fixed, progress=lambda d, t: seen.append((d, t)))
+    assert again == rows and seen == [(8, 8)]
+    with pytest.raises(ballbot.ScenarioError, match="no_such_key"):
+        ballbot.scenario.sweep("lift-10kg-2dof", {"no_such_key": [1]}, tmp_path / "bad.csv")

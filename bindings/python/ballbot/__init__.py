@@ -57,6 +57,7 @@ from ._native import (
     plan,
 )
 from . import scenario
+from .scenario import sweep
 
 __all__ = [
     "CMU_BALLBOT_2DOF_URDF",
@@ -80,5 +81,6 @@ __all__ = [
     "UnknownFrameError",
     "__version__",
     "scenario",
+    "sweep",
     "plan",
 ]

@@ -71,6 +71,19 @@ def scenario_run(
 def scenario_list() -> List[str]:
     """Names of the scenarios, in catalogue order."""
 
+def scenario_sweep(
+    name: str,
+    grid: Dict[str, List[Any]],
+    out: Union[str, "PathLike[str]"],
+    *,
+    seeds: int = 10,
+    fixed: Optional[Dict[str, Any]] = None,
+    heatmap: Optional[str] = None,
+    jobs: int = 0,
+    progress: Optional[Callable[[int, int], Any]] = None,
+) -> List[Dict[str, Any]]:
+    """A sweep of a scenario over a grid times seeds (see ``ballbot.scenario.sweep``)."""
+
 def scenario_describe(name: str) -> Dict[str, Any]:
     """A scenario's thesis section, summary, target and parameters (see
     ``ballbot.scenario.describe``)."""

@@ -23,9 +23,9 @@ from __future__ import annotations
 from os import PathLike
 from typing import Any, Dict, List, Optional, Union
 
-from ._native import ScenarioError, scenario_describe, scenario_list, scenario_run
+from ._native import ScenarioError, scenario_describe, scenario_list, scenario_run, scenario_sweep
 
-__all__ = ["ScenarioError", "describe", "list", "run"]
+__all__ = ["ScenarioError", "describe", "list", "run", "sweep"]
 
 _Path = Union[str, "PathLike[str]"]
 
@@ -65,3 +65,23 @@ def run(
     stderr every simulated second. The GIL is released while the scenario runs.
     """
     return scenario_run(name, mcap=mcap, plot=plot, progress=progress, **overrides)
+
+
+def sweep(
+    name: str,
+    grid: Dict[str, List[Any]],
+    out: _Path,
+    *,
+    seeds: int = 10,
+    fixed: Optional[Dict[str, Any]] = None,
+    heatmap: Optional[str] = None,
+    jobs: int = 0,
+    progress: Optional[Any] = None,
+) -> List[Dict[str, Any]]:
+    """Run scenario ``name`` over every combination of ``grid`` (parameter -> values; the plant's
+    model errors ``plant_*`` included) times seeds ``0..seeds``, with the ``fixed`` overrides, on
+    ``jobs`` threads (0: every core), as ``ballbot sweep`` does. Writes the CSV table ``out``
+    (resumed from ``out.journal`` after an interruption) and, with ``heatmap``, a PNG beside it of
+    that metric's mean over the seeds. ``progress(done, total)`` is called as rows finish. Returns
+    the rows in grid order: the grid's values (as text), ``seed`` and ``metrics``."""
+    return scenario_sweep(name, grid, out, seeds=seeds, fixed=fixed, heatmap=heatmap, jobs=jobs, progress=progress)
