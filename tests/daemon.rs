@@ -700,6 +700,20 @@ fn board_lost_ticks(path: &Path, name: &str) -> Vec<u64> {
     out
 }
 
+/// The sample time of each tick's sensor frame (the base board's clock).
+fn frame_times(path: &Path) -> std::collections::HashMap<u64, f64> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
+    mcap::MessageStream::new(&bytes)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .filter_map(Result::ok)
+        .filter(|m| m.channel.topic == "/sensors")
+        .map(|m| {
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_else(|e| panic!("{e}"));
+            (v["tick"].as_u64().unwrap_or(0), v["t"].as_f64().unwrap_or(f64::NAN))
+        })
+        .collect()
+}
+
 /// The ticks of the `/events` entries of fault `name`.
 fn fault_events(path: &Path, name: &str) -> Vec<u64> {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
@@ -1078,10 +1092,16 @@ fn a_base_board_that_refuses_the_daemons_commands_is_seen_and_the_legs_go_down_a
         .unwrap_or_else(|| panic!("no commands-refused event: {named:?}"));
     assert!(named.iter().any(|e| e.0 == stop.0 && e.1 == "commands-unapplied" && e.2 == "base"), "{named:?}");
     assert!(named.iter().all(|e| e.2 == "base"), "no other board refused: {named:?}");
-    // 20 refused periods (max_lost_frames), and the board's age reaches the daemon one period
-    // later in its next frame.
+    // The frame that reports the first refusal says age 1, the one that stops the robot age 20
+    // (max_lost_frames): 19 of the board's periods apart, 18 to 20 as the daemon read them (a
+    // loaded machine's tick takes the newest of two queued frames), however many ticks ran.
     let ticks = stop.0 - first_refusal;
-    assert!((18..=24).contains(&ticks), "stopped {ticks} ticks after the first refusal was reported");
+    let board_t = frame_times(&log);
+    let periods = (board_t[&stop.0] - board_t[&first_refusal]) / 0.002;
+    assert!(
+        (17.5..=20.5).contains(&periods),
+        "stopped {periods:.1} board periods after the first refusal was reported"
+    );
     let wall = |k: u64| received.iter().find(|r| r.0 == k).map_or(0, |r| r.2);
     let react_ms = (wall(stop.0) - wall(first_refusal)) as f64 * 1e-6;
     println!("FAULT | the base board refuses every command over UDP | safe stop, legs at once | {react_ms:.1} ms ({ticks} ticks) after its first reported refusal");
