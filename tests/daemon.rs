@@ -652,14 +652,7 @@ fn log_story(path: &Path) -> Story {
 
 /// The per-board counters of the last `/supervisor` message: name -> (lost, corrupt, replayed, foreign).
 fn board_counts(path: &Path) -> Vec<(String, [u64; 4])> {
-    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
-    let last = mcap::MessageStream::new(&bytes)
-        .unwrap_or_else(|e| panic!("{e}"))
-        .filter_map(Result::ok)
-        .filter(|m| m.channel.topic == "/supervisor")
-        .last()
-        .unwrap_or_else(|| panic!("no /supervisor"));
-    let v: serde_json::Value = serde_json::from_slice(&last.data).unwrap_or_else(|e| panic!("{e}"));
+    let v = last_supervisor(path);
     let c = |d: &serde_json::Value, k: &str| d[k].as_u64().unwrap_or_else(|| panic!("no {k} in {d}"));
     v["drivers"]
         .as_array()
@@ -1013,8 +1006,8 @@ fn forged_replayed_corrupt_and_misaddressed_frames_are_counted_and_ignored() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// Board `name`'s entry of the last `/supervisor` message.
-fn last_board(path: &Path, name: &str) -> serde_json::Value {
+/// The last `/supervisor` message of a log.
+fn last_supervisor(path: &Path) -> serde_json::Value {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{e}"));
     let last = mcap::MessageStream::new(&bytes)
         .unwrap_or_else(|e| panic!("{e}"))
@@ -1022,7 +1015,12 @@ fn last_board(path: &Path, name: &str) -> serde_json::Value {
         .filter(|m| m.channel.topic == "/supervisor")
         .last()
         .unwrap_or_else(|| panic!("no /supervisor"));
-    let v: serde_json::Value = serde_json::from_slice(&last.data).unwrap_or_else(|e| panic!("{e}"));
+    serde_json::from_slice(&last.data).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Board `name`'s entry of the last `/supervisor` message.
+fn last_board(path: &Path, name: &str) -> serde_json::Value {
+    let v = last_supervisor(path);
     v["drivers"]
         .as_array()
         .into_iter()
