@@ -1,6 +1,7 @@
 //! Configuration of `ballbotd` (SPEC.md §4 executive, §9): TOML, every key documented in
-//! `deploy/ballbotd.toml` (which is also the embedded default). Unknown keys and bad values
-//! are errors that name the key.
+//! `deploy/ballbotd.toml` (which is also the embedded default). Config files are layers over
+//! that default, each holding only the keys it changes (`deploy/robot.toml`, `deploy/sim.toml`).
+//! Unknown keys and bad values are errors that name the key, and the file.
 
 use std::net::SocketAddr;
 
@@ -36,6 +37,43 @@ pub enum ConfigError {
     /// An override names a key inside something that is not a table of the config.
     #[error("config override `{key}`: {reason}")]
     Override { key: String, reason: &'static str },
+    /// A layer's own fault (syntax, an unknown key, a value of the wrong type), named by file.
+    #[error("{layer}: {source}")]
+    Layer { layer: String, source: Box<ConfigError> },
+}
+
+/// A config as the daemon loads it: the embedded default with each file's keys laid over it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Loaded {
+    pub config: Config,
+    /// The effective TOML: what the log records and `ballbotd --print-config` prints.
+    pub text: String,
+    /// Where a relative `transport.udp.key_file` is taken from: the directory of the last file
+    /// that set it, else of the last file (the current directory with none).
+    pub key_dir: Option<PathBuf>,
+}
+
+impl Loaded {
+    /// The link key of `transport.udp.key_file`, read and checked.
+    pub fn link_key(&self) -> Result<Option<LinkKey>, ConfigError> {
+        self.config.link_key(self.key_dir.as_deref())
+    }
+    pub fn key_path(&self) -> Option<PathBuf> {
+        self.config.key_path(self.key_dir.as_deref())
+    }
+}
+
+/// Lay `layer` over `base`: tables merge key by key; any other value (an array of driver
+/// tables included) replaces the base's whole.
+fn merge(base: &mut toml::Table, layer: toml::Table) {
+    for (key, value) in layer {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(l)) => merge(b, l),
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -91,6 +129,18 @@ pub struct ControlConfig {
     pub balance_on_start: bool,
     /// The arm joints' safety check at their limits (4.4.1).
     pub safety_check: bool,
+    /// How the COM-lean weighs a payload (one of [`PAYLOAD_SENSING`]): "none", the robot and
+    /// the known hand loads (the default), or "two-dof-torque", a payload split between both
+    /// hands weighed from the joint torques (3.2.3.1; the 2-DOF arms' lifts of 3.3).
+    #[serde(default = "default_payload_sensing")]
+    pub payload_sensing: String,
+}
+
+/// The values of `control.payload_sensing`.
+pub const PAYLOAD_SENSING: [&str; 2] = ["none", "two-dof-torque"];
+
+fn default_payload_sensing() -> String {
+    "none".to_owned()
 }
 
 /// Real-time mode of the executive.
@@ -166,6 +216,10 @@ pub struct ModelErrorSection {
     pub imu_lean_bias_deg: [f64; 2],
     /// Descending toward +x, +y (deg).
     pub floor_slope_deg: [f64; 2],
+    /// Coulomb friction between ball and floor (0: the ball never slips).
+    pub floor_friction: f64,
+    /// Rolling resistance, a fraction of the normal force.
+    pub rolling_resistance: f64,
 }
 
 impl Default for ModelErrorSection {
@@ -185,6 +239,8 @@ impl From<&ModelError> for ModelErrorSection {
             current_lag_scale: e.current_lag_scale,
             imu_lean_bias_deg: e.imu_lean_bias.map(f64::to_degrees),
             floor_slope_deg: e.floor_slope.map(f64::to_degrees),
+            floor_friction: e.floor_friction,
+            rolling_resistance: e.rolling_resistance,
         }
     }
 }
@@ -201,6 +257,8 @@ impl ModelErrorSection {
             current_lag_scale: self.current_lag_scale,
             imu_lean_bias: self.imu_lean_bias_deg.map(f64::to_radians),
             floor_slope: self.floor_slope_deg.map(f64::to_radians),
+            floor_friction: self.floor_friction,
+            rolling_resistance: self.rolling_resistance,
         }
     }
 }
@@ -232,8 +290,8 @@ pub struct UdpConfig {
     /// The socket's receive buffer asked of the kernel (KiB): frames that come while the
     /// daemon is held off the CPU wait there, and what does not fit is dropped unread.
     pub receive_buffer_kib: u32,
-    /// The robot's link key (PROTOCOL.md v3, authentication); relative to the config file's
-    /// directory. None: the link is unauthenticated.
+    /// The robot's link key (PROTOCOL.md v3, authentication); relative to the directory of
+    /// the config file that sets it. Absent or "": the link is unauthenticated.
     #[serde(default)]
     pub key_file: Option<PathBuf>,
     /// The drivers: only these peers are accepted.
@@ -336,10 +394,34 @@ impl Config {
         Config::from_toml(&text)
     }
 
-    pub fn from_file(path: &Path) -> Result<Config, ConfigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ConfigError::Read { path: path.display().to_string(), reason: e.to_string() })?;
-        Config::from_toml(&text)
+    /// The embedded default with the files `layers` laid over it in order, each holding only
+    /// the keys it changes; none: the default. A file's syntax, unknown keys and wrongly typed
+    /// values are errors naming it; the values are validated together, once all are laid.
+    pub fn load(layers: &[PathBuf]) -> Result<Loaded, ConfigError> {
+        let parse = |text: &str| text.parse::<toml::Table>().map_err(|e| ConfigError::Parse(e.to_string()));
+        let mut doc = parse(DEFAULT_TOML)?;
+        let mut key_dir = None;
+        let dir_of = |path: &Path| path.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+        for path in layers {
+            let name = path.display().to_string();
+            let in_layer = |e: ConfigError| ConfigError::Layer { layer: name.clone(), source: Box::new(e) };
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| ConfigError::Read { path: name.clone(), reason: e.to_string() })?;
+            let layer = parse(&text).map_err(in_layer)?;
+            let sets_key = layer.get("transport").and_then(|t| t.get("udp")).and_then(|u| u.get("key_file")).is_some();
+            // The layer's own keys and types, checked on the default alone: its fault, named.
+            let mut alone = parse(DEFAULT_TOML)?;
+            merge(&mut alone, layer.clone());
+            toml::Value::Table(alone).try_into::<Config>().map_err(|e| in_layer(ConfigError::Parse(e.to_string())))?;
+            merge(&mut doc, layer);
+            if sets_key {
+                key_dir = Some(dir_of(path));
+            }
+        }
+        let key_dir = key_dir.or_else(|| layers.last().map(|p| dir_of(p)));
+        let text = toml::to_string(&doc).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        let config = Config::from_toml(&text)?;
+        Ok(Loaded { config, text: if layers.is_empty() { DEFAULT_TOML.to_owned() } else { text }, key_dir })
     }
 
     /// The embedded default (`deploy/ballbotd.toml`).
@@ -358,7 +440,7 @@ impl Config {
 
     /// Where `transport.udp.key_file` is, taken from `config_dir` when relative.
     pub fn key_path(&self, config_dir: Option<&Path>) -> Option<PathBuf> {
-        let file = self.transport.udp.key_file.as_ref()?;
+        let file = self.transport.udp.key_file.as_ref().filter(|f| !f.as_os_str().is_empty())?;
         Some(match config_dir {
             Some(dir) if file.is_relative() => dir.join(file),
             _ => file.clone(),
@@ -473,6 +555,9 @@ impl Config {
         }
         if !(1..=100).contains(&c.arm_divider) {
             return invalid("control.arm_divider", &c.arm_divider, "must be in [1, 100]");
+        }
+        if !PAYLOAD_SENSING.contains(&c.payload_sensing.as_str()) {
+            return invalid("control.payload_sensing", &c.payload_sensing, "must be \"none\" or \"two-dof-torque\"");
         }
         if let Err((field, reason)) = self.sim.model_error.model_error().check() {
             return invalid("sim.model_error", &field, reason);
@@ -665,6 +750,67 @@ mod tests {
     }
 
     #[test]
+    fn config_files_are_layers_over_the_default_holding_only_what_they_change() {
+        let dir = std::env::temp_dir().join(format!("ballbot-config-layers-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("etc")).unwrap_or_else(|e| panic!("{e}"));
+        let write = |name: &str, text: &str| {
+            let p = dir.join(name);
+            std::fs::write(&p, text).unwrap_or_else(|e| panic!("{e}"));
+            p
+        };
+        let d = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
+        let none = Config::load(&[]).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((none.config.clone(), none.text.as_str(), none.key_dir.clone()), (d.clone(), DEFAULT_TOML, None));
+        let robot = Config::load(&[PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/robot.toml"))])
+            .unwrap_or_else(|e| panic!("{e}"));
+        let r = &robot.config;
+        assert_eq!(
+            (r.transport.kind, r.control.balance_on_start, r.realtime.priority),
+            (TransportKind::Udp, false, 80)
+        );
+        assert!(r.realtime.lock_memory && r.transport.udp.drivers.len() == 15);
+        assert_eq!(robot.key_path(), Some(PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/link.key"))));
+        assert_eq!(
+            (&r.supervisor, &r.log, r.control.rate_hz),
+            (&d.supervisor, &d.log, d.control.rate_hz),
+            "the rest is the default's"
+        );
+        let sim = Config::load(&[PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/sim.toml"))])
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(sim.config, d, "sim.toml restates the default's simulator");
+        // Later layers win key by key; an array of driver tables is replaced whole; the key is
+        // taken from the directory of the file that named it; "" names none.
+        let a = write("etc/a.toml", "[control]\nrate_hz = 400.0\n[transport.udp]\nkey_file = \"robot.key\"\n");
+        let b = write(
+            "b.toml",
+            "[control]\narm_divider = 4\n[[transport.udp.drivers]]\nname = \"all\"\nid = 0\naddress = \"127.0.0.1:47100\"\nchannels = [\"base\", \"left_arm\", \"right_arm\"]\n",
+        );
+        let ab = Config::load(&[a.clone(), b.clone()]).unwrap_or_else(|e| panic!("{e}"));
+        let default_key = Config::load(std::slice::from_ref(&b)).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(default_key.key_path(), Some(dir.join("link.key")), "the default's key beside the last file");
+        assert_eq!((ab.config.control.rate_hz, ab.config.control.arm_divider), (400.0, 4));
+        assert_eq!(ab.config.transport.udp.drivers.len(), 1);
+        assert_eq!(ab.key_path(), Some(dir.join("etc/robot.key")));
+        let unkeyed = write("c.toml", "[transport.udp]\nkey_file = \"\"\n");
+        assert_eq!(Config::load(&[a.clone(), unkeyed]).map(|l| l.key_path()), Ok(None));
+        // A layer's unknown key or wrong type is its fault, named; values are judged together.
+        let typo = write("typo.toml", "[control]\nbalance_on_strat = true\n");
+        let e = Config::load(&[a.clone(), typo]).unwrap_err().to_string();
+        assert!(
+            e.starts_with(&format!("{}: ", dir.join("typo.toml").display())) && e.contains("balance_on_strat"),
+            "{e}"
+        );
+        let wrong = write("wrong.toml", "[control]\nrate_hz = \"fast\"\n");
+        assert!(Config::load(&[wrong]).unwrap_err().to_string().contains("wrong.toml"));
+        let bad = write("bad.toml", "[control]\nrate_hz = 5.0\n");
+        assert!(Config::load(&[bad]).unwrap_err().to_string().contains("control.rate_hz"));
+        let missing = dir.join("missing.toml");
+        assert!(matches!(Config::load(&[missing]), Err(ConfigError::Read { .. })));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn the_simulated_plants_model_error_is_read_and_held_to_its_ranges() {
         let c = Config::from_toml(&with("drive_delay_ms", "drive_delay_ms = 4.0")).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(c.sim.model_error.model_error().drive_delay, 0.004);
@@ -673,6 +819,12 @@ mod tests {
         assert!(e.contains("`sim.model_error` = drive_delay") && e.contains("50 ms"), "{e}");
         let e = Config::from_toml(&with("body_mass_scale", "body_mass_scale = -1.0")).unwrap_err().to_string();
         assert!(e.contains("body_mass_scale"), "{e}");
+        let c = Config::from_toml(&with("floor_friction", "floor_friction = 0.4")).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.sim.model_error.model_error().floor_friction, 0.4);
+        let e = Config::from_toml(&with("floor_friction", "floor_friction = 0.01")).unwrap_err().to_string();
+        assert!(e.contains("floor_friction") && e.contains("no slip"), "{e}");
+        let e = Config::from_toml(&with("rolling_resistance", "rolling_resistance = nan")).unwrap_err().to_string();
+        assert!(e.contains("rolling_resistance"), "{e}");
     }
 
     #[test]

@@ -3,24 +3,75 @@
 //! ([`ExternalPlant`]): each [`Controller::step`] hands in the plant's sensor frame and returns
 //! the command for the period that starts, ros2_control's read -> update -> write with the
 //! caller as the hardware. Operator requests and targets queue for the next step, as the
-//! daemon's services hand them to its next tick.
+//! daemon's services hand them to its next tick. Arm joint moves ([`Controller::move_arms`])
+//! drive the arm joint references as the scenarios' scripts do (an [`ArmPlan`]).
 
+use ballbot_control::stack::{ArmPlan, StackError};
 use ballbot_io::{ActuatorCommand, ExternalPlant, SensorFrame};
+use ballbot_model::ballbot::Variant;
 
 use crate::config::Config;
-use crate::daemon::core::{Core, CoreError, EeTarget, Record, Target, TickInputs};
+use crate::daemon::core::{variant, Core, CoreError, EeTarget, Record, Target, TickInputs};
 use crate::supervisor::Request;
 
 pub struct Controller {
     core: Core<ExternalPlant>,
     inputs: TickInputs,
+    variant: Variant,
+    period: f64,
+    /// The arm joint moves queued by `move_arms`, sampled every step once there is one.
+    arm_plan: Option<ArmPlan>,
+    /// Time of the next step (s): the executive's.
+    next_t: f64,
 }
 
 impl Controller {
     /// The daemon's controller for `config` (its `[control]`, `[supervisor]`, `[sim] variant`
     /// and `[plan]`), at the config's control period.
     pub fn new(config: &Config) -> Result<Controller, CoreError> {
-        Ok(Controller { core: Core::new(config, ExternalPlant::new(config.period()))?, inputs: TickInputs::default() })
+        Ok(Controller {
+            core: Core::new(config, ExternalPlant::new(config.period()))?,
+            inputs: TickInputs::default(),
+            variant: variant(config),
+            period: config.period(),
+            arm_plan: None,
+            next_t: 0.0,
+        })
+    }
+
+    /// Queue a minimum-jerk move of every arm joint to `q` (rad, both arms, left arm first)
+    /// lasting `duration` s from `at` (the controller's time, s; `None`: the next step), after
+    /// the moves queued before: the scenarios' arm script ([`ArmPlan`], which starts from the
+    /// arms' zero pose, where the arm references start). Refused if `q` has not one value per
+    /// arm joint, if the move would start before the last queued one ends, or if it would ask
+    /// more of a joint than its velocity limit or the plan's acceleration limit, or while a
+    /// whole-body task (`plan.task`) drives the arms. From the first move on, every step sets
+    /// the arm joint references from the plan, before the tick, as the scenarios' scripts do.
+    pub fn move_arms(&mut self, at: Option<f64>, q: &[f64], duration: f64) -> Result<(), StackError> {
+        let dof = self.variant.arm_dof();
+        if q.len() != 2 * dof || dof > 7 {
+            return Err(StackError::Plan {
+                reason: format!("move_arms: {} joint angles for {} arm joints", q.len(), 2 * dof),
+            });
+        }
+        let (mut left, mut right) = ([0.0; 7], [0.0; 7]);
+        for (k, (l, r)) in left.iter_mut().zip(right.iter_mut()).take(dof).enumerate() {
+            *l = q.get(k).copied().unwrap_or(0.0);
+            *r = q.get(dof + k).copied().unwrap_or(0.0);
+        }
+        if self.core.wholebody().is_some() {
+            return Err(StackError::Plan {
+                reason: "move_arms: the whole-body plan (plan.task) drives the arms".into(),
+            });
+        }
+        let mut plan = match &self.arm_plan {
+            Some(p) => p.clone(),
+            None => ArmPlan::new(self.variant)?,
+        };
+        // A refused move leaves the plan as it was (and no plan before the first move).
+        plan.arms_to(at.unwrap_or(self.next_t), &left, &right, duration)?;
+        self.arm_plan = Some(plan);
+        Ok(())
     }
 
     /// A mode request for the next step (the last one given wins).
@@ -45,8 +96,16 @@ impl Controller {
         if let Some(frame) = sensors {
             self.core.transport_mut().offer(frame);
         }
+        if let Some(plan) = &self.arm_plan {
+            let (q, qd) = plan.sample(self.next_t);
+            let r = self.core.stack_mut().references_mut();
+            r.arm_q = q;
+            r.arm_qd = qd;
+        }
         let inputs = std::mem::take(&mut self.inputs);
-        self.core.tick(&inputs)
+        let record = self.core.tick(&inputs)?;
+        self.next_t = record.tick.saturating_add(1) as f64 * self.period;
+        Ok(record)
     }
 
     /// The command of the last step.
@@ -95,6 +154,32 @@ mod tests {
             assert_eq!(*controller.command(), got.command);
         }
         assert_eq!(controller.core().supervisor().mode(), Mode::Balancing);
+    }
+
+    #[test]
+    fn arm_moves_set_the_arm_references_as_the_scenarios_plans_do() {
+        let config = Config::embedded().unwrap_or_else(|e| panic!("{e}"));
+        let mut plant = sim_transport(&config).unwrap_or_else(|e| panic!("{e}"));
+        let mut controller = Controller::new(&config).unwrap_or_else(|e| panic!("{e}"));
+        assert!(controller.move_arms(None, &[0.0; 3], 1.0).is_err(), "3 angles for 14 joints");
+        let (mut left, right) = ([0.0; 7], [0.0; 7]);
+        left[3] = 1.0;
+        let mut q = [0.0; 14];
+        q[3] = 1.0;
+        assert!(controller.move_arms(Some(0.1), &q, 0.05).is_err(), "too fast");
+        controller.move_arms(Some(0.1), &q, 1.0).unwrap_or_else(|e| panic!("{e}"));
+        assert!(controller.move_arms(Some(0.5), &[0.0; 14], 1.0).is_err(), "overlaps");
+        let mut expected = ArmPlan::new(Variant::SevenDof).unwrap_or_else(|e| panic!("{e}"));
+        expected.arms_to(0.1, &left, &right, 1.0).unwrap_or_else(|e| panic!("{e}"));
+        for k in 0..700u64 {
+            let frame = plant.read().unwrap_or_else(|e| panic!("{e}"));
+            let r = controller.step(Some(&frame)).unwrap_or_else(|e| panic!("{e}"));
+            plant.write(&r.command).unwrap_or_else(|e| panic!("{e}"));
+            let (q_ref, qd_ref) = expected.sample(k as f64 * config.period());
+            let refs = controller.core().stack().references();
+            assert_eq!((refs.arm_q, refs.arm_qd), (q_ref, qd_ref), "tick {k}");
+        }
+        assert_eq!(controller.core().stack().references().arm_q[3], 1.0);
     }
 
     #[test]

@@ -101,6 +101,7 @@ fn check_refused(e: &ConfigError, text: &str) -> Result<(), TestCaseError> {
         ConfigError::Read { .. } => return Err(TestCaseError::fail("a read error from text")),
         ConfigError::Key(_) => return Err(TestCaseError::fail("a key file read from text")),
         ConfigError::Override { .. } => return Err(TestCaseError::fail("an override from text")),
+        ConfigError::Layer { .. } => return Err(TestCaseError::fail("a config file's layer from text")),
     };
     prop_assert!(text.contains(named), "{} names `{}`, which the text does not have", e, named);
     Ok(())

@@ -432,6 +432,9 @@ fn ready_and_the_watchdog_cadence_reach_our_notify_socket() {
     assert!(status.success());
     assert_eq!(got.first().map(|g| g.1.as_str()), Some("READY=1"));
     assert_eq!(got.last().map(|g| g.1.as_str()), Some("STOPPING=1"));
+    // `systemctl status` follows the mode: said once per change, from the loop.
+    let statuses: Vec<&str> = got.iter().filter_map(|g| g.1.strip_prefix("STATUS=")).collect();
+    assert_eq!(statuses, ["transition", "balancing"], "{got:?}");
     let pings: Vec<Instant> = got.iter().filter(|g| g.1 == "WATCHDOG=1").map(|g| g.0).collect();
     // 3 s at one ping per 50 ticks (100 ms): 30 (exact in ticks; the wall clock may stretch).
     assert_eq!(pings.len(), 30, "{got:?}");
@@ -578,6 +581,40 @@ fn udp_config(dir: &Path) -> PathBuf {
 /// at normal scheduling, preempt each other (ticks computed in 2-30 ms instead of 0.1 ms),
 /// and that tests the machine: the UDP run with 5 % loss then tilted 3.2-9 deg where alone it
 /// tilts 0.4 deg. On the robot the control thread runs SCHED_FIFO on its own CPU.
+#[test]
+fn a_start_after_a_run_that_did_not_stop_with_its_legs_down_waits_on_the_legs() {
+    let _turn = one_driver_pair_at_a_time();
+    let dir = scratch("marker");
+    let cfg = config(&dir, &[]);
+    let state = dir.join("state");
+    std::fs::create_dir_all(&state).unwrap_or_else(|e| panic!("{e}"));
+    let marker = state.join(ballbot::daemon::marker::MARKER);
+    let state_arg = state.to_str().unwrap_or_default();
+    // A run killed in its stride leaves its marker.
+    let mut d = spawn(&cfg, &["--state-dir", state_arg], &[]);
+    d.wait_for("mode=balancing", Duration::from_secs(20));
+    assert!(marker.exists(), "a run under way is marked");
+    d.child.kill().unwrap_or_else(|e| panic!("{e}"));
+    let _ = d.child.wait();
+    assert!(marker.exists(), "a killed run leaves its marker");
+    // The next start (the service manager's restart, with balance_on_start = true) does not
+    // balance: on its legs, waiting for an operator, it says why; a stop with the legs down
+    // then clears the marker.
+    let mut d = spawn(&cfg, &["--state-dir", state_arg, "--duration", "2"], &[]);
+    d.wait_for("the last run did not stop with its legs down (pid", Duration::from_secs(20));
+    let stopped = d.wait_for("ballbotd: stopped in", Duration::from_secs(20));
+    assert!(d.wait_exit(Duration::from_secs(20)).success());
+    assert!(stopped.contains("stopped in on-legs") && stopped.contains("legs down: true"), "{stopped}");
+    assert!(!d.seen.iter().any(|l| l.contains("mode=transition") || l.contains("mode=balancing")), "{:?}", d.seen);
+    assert!(!marker.exists(), "a stop with the legs down clears the marker");
+    // And with no marker left, the start balances as configured.
+    let mut d = spawn(&cfg, &["--state-dir", state_arg, "--duration", "3"], &[]);
+    d.wait_for("mode=balancing", Duration::from_secs(20));
+    assert!(d.wait_exit(Duration::from_secs(20)).success());
+    assert!(!marker.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 fn one_driver_pair_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     static PAIR: std::sync::Mutex<()> = std::sync::Mutex::new(());
     PAIR.lock().unwrap_or_else(std::sync::PoisonError::into_inner)

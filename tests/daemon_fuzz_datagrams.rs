@@ -297,7 +297,7 @@ fn a_flood_of_forged_datagrams_is_counted_exactly_and_never_acted_on() {
     let _ = std::fs::remove_dir_all(&dir);
     ok(std::fs::create_dir_all(&dir));
     let cfg = udp_config(&dir);
-    let config = ok(Config::from_file(&cfg));
+    let config = ok(Config::load(std::slice::from_ref(&cfg))).config;
     let layout = ok(config.udp_layout());
     let names: Vec<String> = config.transport.udp.drivers.iter().map(|d| d.name.clone()).collect();
     let daemon: SocketAddr = config.transport.udp.bind;

@@ -59,6 +59,14 @@ pub struct PyCommand {
     /// (``"fault:implausible-frame x1"``, ``"balancing -> safe-stop (fault:lean-limit)"``).
     #[pyo3(get)]
     events: Vec<String>,
+    /// The payload the COM-lean weighs (kg; 0 unless ``control.payload_sensing`` weighs one).
+    #[pyo3(get)]
+    payload_kg: f64,
+    hands: [[f64; 7]; 2],
+    /// Which arms (left, right) run the task-space impedance (ch. 5) rather than the joint
+    /// controller, as ``Client.state()["task_mode"]``.
+    #[pyo3(get)]
+    task_mode: (bool, bool),
 }
 
 #[pymethods]
@@ -77,6 +85,13 @@ impl PyCommand {
     #[getter]
     fn arm<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         vec_out(py, self.command.arm.get(..self.n_arm).unwrap_or(&[]))
+    }
+    /// Both hands' poses (left, right) from the measured configuration, as
+    /// ``Client.state()["hand_pose"]``: position (m) and quaternion ``[x, y, z, w]``, shape
+    /// (7,) each; NaN without task-space arms (the 2-DOF robot).
+    #[getter]
+    fn hand_pose<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
+        (vec_out(py, &self.hands[0]), vec_out(py, &self.hands[1]))
     }
     /// The legs: "keep", "deploy" or "retract".
     #[getter]
@@ -164,6 +179,9 @@ fn record_command(r: &Record, n_arm: usize) -> PyCommand {
         fresh: r.fresh,
         refused: r.input_result.map(|e| e.to_string()),
         events: r.events.iter().flatten().map(|e| ballbot::daemon::bridge::event_text(&e.kind, &[]).1).collect(),
+        payload_kg: r.payload_kg,
+        hands: r.hands,
+        task_mode: (r.task_mode[0], r.task_mode[1]),
     }
 }
 
@@ -285,6 +303,20 @@ impl PyController {
         let (qx, qy, qz, qw) = quaternion;
         self.inner.set_ee_target(EeTarget { hand, position: [px, py_, pz], orientation: [qx, qy, qz, qw], duration });
         Ok(())
+    }
+
+    /// Queue a minimum-jerk move of every arm joint to ``q`` (rad, ``n_arm`` values, left arm
+    /// first) lasting ``duration`` s, starting at ``at`` (the controller's time, s: the next
+    /// step's by default), after the moves queued before: the scenarios' arm script, which
+    /// starts from the arms' zero pose (where the arm references start). From the first move
+    /// on, every step sets the arm joint references (position and rate) from the plan before
+    /// the tick, as our simulator's scenarios do. ``ValueError`` if ``q`` has the wrong length,
+    /// the move would start before the last one ends, or it would ask more of a joint than its
+    /// velocity limit or the plan's acceleration limit (20 rad/s^2).
+    #[pyo3(signature = (q, duration, at = None))]
+    fn move_arms(&mut self, q: &Bound<'_, PyAny>, duration: f64, at: Option<f64>) -> PyResult<()> {
+        let q = vec_arg("q", q)?;
+        self.inner.move_arms(at, &q, duration).map_err(|e| PyValueError::new_err(e.to_string()))
     }
 
     /// Control period (s): call ``step`` once per period of plant time.

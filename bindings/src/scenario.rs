@@ -7,6 +7,7 @@
 
 use std::path::PathBuf;
 
+use ballbot::scenario::sweep;
 use ballbot::scenario::{self as rs, Metric, Outcome, RunOptions, ScenarioError as RsScenarioError, Value};
 use numpy::PyArray1;
 use pyo3::exceptions::PyTypeError;
@@ -51,13 +52,7 @@ fn value_to_py<'py>(py: Python<'py>, v: &Value) -> PyResult<Bound<'py, PyAny>> {
 }
 
 fn outcome_to_py<'py>(py: Python<'py>, out: Outcome) -> PyResult<Bound<'py, PyDict>> {
-    let metrics = PyDict::new(py);
-    for (k, m) in &out.metrics {
-        match m {
-            Metric::Number(x) => metrics.set_item(k, x)?,
-            Metric::Flag(b) => metrics.set_item(k, b)?,
-        }
-    }
+    let metrics = metrics_to_py(py, &out.metrics)?;
     let series = PyDict::new(py);
     for (name, data) in out.series.names.into_iter().zip(out.series.data) {
         series.set_item(name, PyArray1::from_vec(py, data))?;
@@ -145,43 +140,169 @@ fn scenario_describe<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, Py
     Ok(d)
 }
 
-/// Run the sweep of ``name`` over ``grid`` (a dict of parameter -> list of values) times seeds
-/// ``0..seeds`` with the ``fixed`` overrides, on ``jobs`` threads (0: every core), as ``ballbot
-/// sweep`` does: resumed from the journal of ``out`` (the CSV table it writes) and, with
-/// ``heatmap``, a PNG beside it of that metric's mean over the seeds. ``progress`` is called with
-/// (rows done, rows in all) as rows finish. Returns the rows in grid order: dicts of the grid's
-/// values, ``seed`` and ``metrics``.
-#[pyfunction]
-#[pyo3(signature = (name, grid, out, *, seeds = 10, fixed = None, heatmap = None, jobs = 0, progress = None))]
-#[allow(clippy::too_many_arguments)]
-fn scenario_sweep<'py>(
-    py: Python<'py>,
-    name: &str,
-    grid: &Bound<'py, PyDict>,
+fn sweep_err(e: ballbot::scenario::sweep::SweepError) -> PyErr {
+    ScenarioError::new_err(e.to_string())
+}
+
+/// The metrics as a dict: numbers as floats, flags as bools.
+fn metrics_to_py<'py>(py: Python<'py>, metrics: &rs::Metrics) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, m) in metrics {
+        match m {
+            Metric::Number(x) => d.set_item(k, x)?,
+            Metric::Flag(b) => d.set_item(k, b)?,
+        }
+    }
+    Ok(d)
+}
+
+/// The metrics of a dict made by [`metrics_to_py`] (after a trip through Ray): a float is the
+/// same f64, so a row keeps its bits.
+fn metrics_of_py(metrics: &Bound<'_, PyDict>) -> PyResult<rs::Metrics> {
+    let mut m = rs::Metrics::new();
+    for (k, v) in metrics.iter() {
+        let key: String = k.extract()?;
+        let metric = if v.is_instance_of::<PyBool>() {
+            Metric::Flag(v.extract()?)
+        } else {
+            Metric::Number(v.extract().map_err(|_| {
+                PyTypeError::new_err(format!(
+                    "metric `{key}` must be a float or a bool, got {}",
+                    v.repr().map(|r| r.to_string()).unwrap_or_default()
+                ))
+            })?)
+        };
+        m.insert(key, metric);
+    }
+    Ok(m)
+}
+
+/// A sweep's plan and journal, opened on its table ``out``: the rows still to run after a
+/// resume (``todo``), each finished row journalled as it arrives (``record``), then the table,
+/// the PNG and the rows (``finish``). The local backend runs the rows on threads
+/// (``run_local``); ``ballbot._ray`` runs them as Ray tasks with :func:`sweep_run_row`.
+#[pyclass(name = "SweepPlan", module = "ballbot")]
+struct PySweepPlan {
+    journal: Option<sweep::Journal>,
     out: PathBuf,
-    seeds: u64,
-    fixed: Option<&Bound<'py, PyDict>>,
-    heatmap: Option<String>,
-    jobs: usize,
-    progress: Option<Bound<'py, PyAny>>,
-) -> PyResult<Bound<'py, PyList>> {
-    use ballbot::scenario::sweep::{self, Axis, Sweep};
-    let mut axes = Vec::new();
-    for (k, values) in grid.iter() {
-        let key: String = k.extract()?;
-        let values: Vec<Bound<'py, PyAny>> = values.extract()?;
-        let texts = values.iter().map(|v| override_text(&key, v)).collect::<PyResult<Vec<String>>>()?;
-        axes.push(Axis { key, values: texts });
+}
+
+impl PySweepPlan {
+    fn journal(&mut self) -> PyResult<&mut sweep::Journal> {
+        self.journal.as_mut().ok_or_else(|| ScenarioError::new_err("the sweep has finished: make another SweepPlan"))
     }
-    let mut fixed_texts = Vec::new();
-    for (k, v) in fixed.into_iter().flat_map(|d| d.iter()) {
-        let key: String = k.extract()?;
-        fixed_texts.push(format!("{key}={}", override_text(&key, &v)?));
+
+    fn open(plan: sweep::Sweep, out: PathBuf) -> PyResult<Self> {
+        let journal = sweep::Journal::open(plan, &out).map_err(sweep_err)?;
+        Ok(PySweepPlan { journal: Some(journal), out })
     }
-    let plan = Sweep { scenario: name.to_owned(), fixed: fixed_texts, axes, seeds };
-    let callback = progress.map(Bound::unbind);
-    let rows = py
-        .detach(|| {
+}
+
+#[pymethods]
+impl PySweepPlan {
+    /// The sweep of scenario ``name`` over ``grid`` (parameter -> list of values; every
+    /// combination) or over the random design ``random`` (parameter -> (lo, hi); a Latin
+    /// hypercube of ``points`` points drawn from ``design_seed``), times seeds ``0..seeds``, with
+    /// the ``fixed`` overrides; its table is ``out`` and its journal ``out.journal``.
+    #[new]
+    #[pyo3(signature = (name, out, *, grid = None, random = None, points = None, design_seed = 0, seeds = 10, fixed = None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        name: &str,
+        out: PathBuf,
+        grid: Option<&Bound<'_, PyDict>>,
+        random: Option<&Bound<'_, PyDict>>,
+        points: Option<usize>,
+        design_seed: u64,
+        seeds: u64,
+        fixed: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let mut axes = Vec::new();
+        for (k, values) in grid.into_iter().flat_map(|d| d.iter()) {
+            let key: String = k.extract()?;
+            let values: Vec<Bound<'_, PyAny>> = values.extract()?;
+            let texts = values.iter().map(|v| override_text(&key, v)).collect::<PyResult<Vec<String>>>()?;
+            axes.push(sweep::Axis { key, values: texts });
+        }
+        let mut ranges = Vec::new();
+        for (k, span) in random.into_iter().flat_map(|d| d.iter()) {
+            let key: String = k.extract()?;
+            let (lo, hi): (f64, f64) = span
+                .extract()
+                .map_err(|_| PyTypeError::new_err(format!("random range `{key}` must be a (lo, hi) pair of floats")))?;
+            ranges.push(sweep::Range::new(&key, lo, hi).ok_or_else(|| {
+                ScenarioError::new_err(format!("random range `{key}`: expected finite lo < hi, got ({lo}, {hi})"))
+            })?);
+        }
+        let mut fixed_texts = Vec::new();
+        for (k, v) in fixed.into_iter().flat_map(|d| d.iter()) {
+            let key: String = k.extract()?;
+            fixed_texts.push(format!("{key}={}", override_text(&key, &v)?));
+        }
+        let design = (random.is_some() || points.is_some()).then(|| sweep::Design {
+            ranges,
+            points: points.unwrap_or(0),
+            seed: design_seed,
+        });
+        let plan = sweep::Sweep { scenario: name.to_owned(), fixed: fixed_texts, axes, random: design, seeds };
+        Self::open(plan, out)
+    }
+
+    /// The sweep described by ``spec`` (the JSON identity ``ballbot sweep`` hands its Ray
+    /// driver, :attr:`spec`) on the table ``out``.
+    #[staticmethod]
+    fn from_spec(spec: &str, out: PathBuf) -> PyResult<Self> {
+        let v: serde_json::Value =
+            serde_json::from_str(spec).map_err(|e| ScenarioError::new_err(format!("the sweep's description: {e}")))?;
+        Self::open(sweep::Sweep::from_identity(&v).map_err(sweep_err)?, out)
+    }
+
+    /// The sweep's identity, as JSON (the journal's first line).
+    #[getter]
+    fn spec(&mut self) -> PyResult<String> {
+        Ok(self.journal()?.sweep().identity().to_string())
+    }
+
+    /// The scenario's name.
+    #[getter]
+    fn scenario(&mut self) -> PyResult<String> {
+        Ok(self.journal()?.sweep().scenario.clone())
+    }
+
+    /// Rows in all.
+    #[getter]
+    fn total(&mut self) -> PyResult<usize> {
+        Ok(self.journal()?.total())
+    }
+
+    /// Rows finished, those resumed from the journal included.
+    #[getter]
+    fn done(&mut self) -> PyResult<usize> {
+        Ok(self.journal()?.done())
+    }
+
+    /// The rows still to run, in row order: (index, overrides, seed), the overrides in the
+    /// ``key=value`` form :func:`sweep_run_row` takes.
+    fn todo(&mut self) -> PyResult<Vec<(usize, Vec<String>, u64)>> {
+        let j = self.journal()?;
+        let todo = j.todo();
+        Ok(todo.into_iter().map(|(i, point, seed)| (i, j.sweep().overrides(&point), seed)).collect())
+    }
+
+    /// Journal the finished row ``index`` with its ``metrics`` (what :func:`sweep_run_row`
+    /// returned). A row that is not still to run raises :class:`ScenarioError`.
+    fn record(&mut self, index: usize, metrics: &Bound<'_, PyDict>) -> PyResult<()> {
+        let m = metrics_of_py(metrics)?;
+        self.journal()?.record(index, m).map_err(sweep_err)
+    }
+
+    /// Run the rows still to run on ``jobs`` threads (0: every core), the GIL released;
+    /// ``progress(done, total)`` is called as rows finish.
+    #[pyo3(signature = (jobs = 0, progress = None))]
+    fn run_local(&mut self, py: Python<'_>, jobs: usize, progress: Option<Bound<'_, PyAny>>) -> PyResult<()> {
+        let callback = progress.map(Bound::unbind);
+        let journal = self.journal()?;
+        py.detach(|| {
             let tick = |done: usize, total: usize| {
                 if let Some(cb) = &callback {
                     Python::attach(|py| {
@@ -189,40 +310,66 @@ fn scenario_sweep<'py>(
                     });
                 }
             };
-            let rows = sweep::run_local(&plan, &out, jobs, &tick)?;
-            sweep::write_csv(&plan, &rows, &out)?;
-            if let Some(metric) = &heatmap {
-                sweep::heatmap(&plan, &rows, metric, &out.with_extension("png"))?;
-            }
-            Ok::<_, sweep::SweepError>(rows)
+            sweep::run_journal(journal, jobs, &tick)
         })
-        .map_err(|e| ScenarioError::new_err(e.to_string()))?;
-    let list = PyList::empty(py);
-    for r in rows {
-        let d = PyDict::new(py);
-        for (axis, v) in plan.axes.iter().zip(&r.point) {
-            d.set_item(&axis.key, v)?;
-        }
-        d.set_item("seed", r.seed)?;
-        let metrics = PyDict::new(py);
-        for (k, m) in &r.metrics {
-            match m {
-                Metric::Number(x) => metrics.set_item(k, x)?,
-                Metric::Flag(b) => metrics.set_item(k, b)?,
-            }
-        }
-        d.set_item("metrics", metrics)?;
-        list.append(d)?;
+        .map_err(sweep_err)
     }
-    Ok(list)
+
+    /// Once every row has finished: write the CSV table and, with ``heatmap``, the PNG of that
+    /// metric's mean over the seeds beside it (a heatmap of a grid, a scatter of a random
+    /// design), and return the rows in row order: dicts of the swept values (as text),
+    /// ``seed`` and ``metrics``.
+    #[pyo3(signature = (heatmap = None))]
+    fn finish<'py>(&mut self, py: Python<'py>, heatmap: Option<String>) -> PyResult<Bound<'py, PyList>> {
+        let j = self.journal.take().ok_or_else(|| ScenarioError::new_err("the sweep has finished already"))?;
+        let plan = j.sweep().clone();
+        let out = self.out.clone();
+        let rows = py
+            .detach(|| {
+                let rows = j.finish()?;
+                sweep::write_csv(&plan, &rows, &out)?;
+                if let Some(metric) = &heatmap {
+                    sweep::plot(&plan, &rows, metric, &out.with_extension("png"))?;
+                }
+                Ok::<_, sweep::SweepError>(rows)
+            })
+            .map_err(sweep_err)?;
+        let list = PyList::empty(py);
+        for r in rows {
+            let d = PyDict::new(py);
+            for (key, v) in plan.keys().into_iter().zip(&r.point) {
+                d.set_item(key, v)?;
+            }
+            d.set_item("seed", r.seed)?;
+            d.set_item("metrics", metrics_to_py(py, &r.metrics)?)?;
+            list.append(d)?;
+        }
+        Ok(list)
+    }
 }
 
-/// Register the scenario functions and `ScenarioError` in `ballbot._native`.
+/// The metrics of one sweep row: scenario ``scenario`` with ``overrides`` (``key=value`` texts,
+/// as :meth:`SweepPlan.todo` gives them) and noise seed ``seed``, the GIL released; the same
+/// row runner as the local backend's, so a row gives the same bits wherever it ran.
+#[pyfunction]
+fn sweep_run_row<'py>(
+    py: Python<'py>,
+    scenario: &str,
+    overrides: Vec<String>,
+    seed: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let scenario = scenario.to_owned();
+    let metrics = py.detach(move || sweep::run_overrides(&scenario, &overrides, seed)).map_err(scenario_err)?;
+    metrics_to_py(py, &metrics)
+}
+
+/// Register the scenario functions, `SweepPlan` and `ScenarioError` in `ballbot._native`.
 pub(crate) fn add_to_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(scenario_run, m)?)?;
     m.add_function(wrap_pyfunction!(scenario_list, m)?)?;
     m.add_function(wrap_pyfunction!(scenario_describe, m)?)?;
-    m.add_function(wrap_pyfunction!(scenario_sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_run_row, m)?)?;
+    m.add_class::<PySweepPlan>()?;
     m.add("ScenarioError", m.py().get_type::<ScenarioError>())?;
     Ok(())
 }

@@ -19,6 +19,7 @@ SCENARIOS = [
     "max-payload-2dof",
     "transport-handover-2dof",
     "lift-yaw-place-2dof",
+    "push-recovery-2dof",
     "single-arm-extension",
     "double-arm-flexion",
     "choreography",
@@ -173,3 +174,22 @@ def test_a_sweep_runs_the_grid_times_the_seeds_resumes_and_matches_single_runs(t
     assert again == rows and seen == [(8, 8)]
     with pytest.raises(ballbot.ScenarioError, match="no_such_key"):
         ballbot.scenario.sweep("lift-10kg-2dof", {"no_such_key": [1]}, tmp_path / "bad.csv")
+
+
+def test_a_random_sweep_is_a_latin_hypercube_fixed_by_its_seed_and_its_rows_are_single_runs(tmp_path):
+    fixed = {"duration_s": 4.0, "lift_start_s": 1.0, "settle_s": 1.0}
+    random = {"plant_body_mass_scale": (0.9, 1.1), "plant_drive_delay_ms": (0.0, 6.0)}
+    rows = ballbot.sweep("lift-10kg-2dof", out=tmp_path / "a.csv", random=random, points=3, design_seed=4, seeds=1, fixed=fixed, heatmap="ball_error_max_m")
+    same = ballbot.sweep("lift-10kg-2dof", out=tmp_path / "b.csv", random=random, points=3, design_seed=4, seeds=1, fixed=fixed)
+    assert same == rows and (tmp_path / "a.png").read_bytes()[:4] == b"\x89PNG"
+    masses = sorted(float(r["plant_body_mass_scale"]) for r in rows)
+    assert [int((m - 0.9) / 0.2 * 3) for m in masses] == [0, 1, 2], "one point per stratum"
+    r = rows[1]
+    single = ballbot.scenario.run("lift-10kg-2dof", seed=0, plant_body_mass_scale=float(r["plant_body_mass_scale"]), plant_drive_delay_ms=float(r["plant_drive_delay_ms"]), **fixed)
+    assert single["metrics"] == r["metrics"]
+    other = ballbot.sweep("lift-10kg-2dof", out=tmp_path / "c.csv", random=random, points=3, design_seed=5, seeds=1, fixed=fixed)
+    assert [r["plant_body_mass_scale"] for r in other] != [r["plant_body_mass_scale"] for r in rows]
+    with pytest.raises(ballbot.ScenarioError, match="not both"):
+        ballbot.sweep("lift-10kg-2dof", {"payload_kg": [1.0]}, tmp_path / "d.csv", random=random, points=3)
+    with pytest.raises(ballbot.ScenarioError, match="lo < hi"):
+        ballbot.sweep("lift-10kg-2dof", out=tmp_path / "e.csv", random={"payload_kg": (2.0, 1.0)}, points=3)

@@ -19,7 +19,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{channel, Receiver};
 use std::sync::Arc;
 
-use ballbot::config::{Config, DEFAULT_TOML};
+use ballbot::config::Config;
 use ballbot::daemon::core::variant;
 use ballbot::daemon::rt::{Clock, MonotonicClock};
 use ballbot_io::auth::{new_epoch, LinkKey};
@@ -33,11 +33,11 @@ use clap::Parser;
 #[derive(Debug, Parser)]
 #[command(name = "ballbot-fakedriver", version, about = "Simulated motor-driver boards on UDP (crates/io/PROTOCOL.md)")]
 struct Args {
-    /// The `ballbotd` config whose `[transport.udp]` boards to serve (default: the embedded
-    /// deploy/ballbotd.toml); the daemon's address is its `transport.udp.bind`, the robot its
-    /// `sim.variant`.
-    #[arg(long)]
-    config: Option<PathBuf>,
+    /// The `ballbotd` config whose `[transport.udp]` boards to serve, laid over the embedded
+    /// default as `ballbotd --config` lays it (repeatable); the daemon's address is its
+    /// `transport.udp.bind`, the robot its `sim.variant`.
+    #[arg(long, action = clap::ArgAction::Append)]
+    config: Vec<PathBuf>,
     /// Serve only these boards (by name, comma-separated; default: all).
     #[arg(long, value_delimiter = ',')]
     boards: Vec<String>,
@@ -160,19 +160,12 @@ impl Board {
 }
 
 fn config(args: &Args) -> Result<(Config, Option<LinkKey>), String> {
-    let text = match &args.config {
-        Some(p) => std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?,
-        None => DEFAULT_TOML.to_owned(),
-    };
-    let config = Config::from_toml(&text).map_err(|e| e.to_string())?;
+    let loaded = Config::load(&args.config).map_err(|e| e.to_string())?;
     let key = match &args.key_file {
         Some(k) => Some(LinkKey::load(k).map_err(|e| e.to_string())?),
-        None => {
-            let dir = args.config.as_deref().map(|p| p.parent().unwrap_or(std::path::Path::new(".")));
-            config.link_key(dir).map_err(|e| e.to_string())?
-        }
+        None => loaded.link_key().map_err(|e| e.to_string())?,
     };
-    Ok((config, key))
+    Ok((loaded.config, key))
 }
 
 /// Whether board `name` is in `list` (an empty list: the base board alone).

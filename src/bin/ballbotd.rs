@@ -7,10 +7,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use ballbot::config::{Config, TransportKind, DEFAULT_TOML};
+use ballbot::config::{Config, TransportKind};
 use ballbot::daemon::bridge::Bridge;
 use ballbot::daemon::core::Core;
 use ballbot::daemon::log::LogTarget;
+use ballbot::daemon::marker::RunMarker;
 use ballbot::daemon::notify::Notifier;
 use ballbot::daemon::rt::{apply_realtime, MonotonicClock};
 use ballbot::daemon::run::{exit_code, run, DaemonError, LoopOptions};
@@ -29,9 +30,22 @@ use clap::Parser;
                   5 ended without the legs read down."
 )]
 struct Args {
-    /// TOML config (default: the embedded deploy/ballbotd.toml).
+    /// TOML config laid over the embedded default (deploy/ballbotd.toml), holding only the keys
+    /// it changes (deploy/robot.toml, deploy/sim.toml); repeat to lay several in order.
+    #[arg(long, action = clap::ArgAction::Append)]
+    config: Vec<PathBuf>,
+    /// Check the config (and the link key a UDP link names), say what it sets up, and exit:
+    /// 0 valid, 1 not.
+    #[arg(long, conflicts_with = "print_config")]
+    check_config: bool,
+    /// Print the effective config (the default with the files laid over it) and exit.
     #[arg(long)]
-    config: Option<PathBuf>,
+    print_config: bool,
+    /// Directory of the run marker that makes a start after a run that did not stop with its
+    /// legs down wait on the legs (default: $STATE_DIRECTORY, from systemd's StateDirectory=;
+    /// neither: no marker).
+    #[arg(long)]
+    state_dir: Option<PathBuf>,
     /// Run on the built-in simulator whatever the config's transport says.
     #[arg(long)]
     sim: bool,
@@ -81,21 +95,42 @@ fn report_plan<T: Transport>(core: &mut Core<T>) {
 
 /// Runs the daemon; the exit code of how the run ended ([`exit_code`]).
 fn daemon(args: &Args) -> Result<u8, DaemonError> {
-    let text = match &args.config {
-        Some(p) => std::fs::read_to_string(p)
-            .map_err(|e| DaemonError::Setup(format!("cannot read config {}: {e}", p.display())))?,
-        None => DEFAULT_TOML.to_owned(),
-    };
-    let mut config = Config::from_toml(&text)?;
+    let loaded = Config::load(&args.config)?;
+    if args.print_config {
+        print!("{}", loaded.text);
+        return Ok(exit_code::STOPPED);
+    }
+    let text = loaded.text.clone();
+    let mut config = loaded.config.clone();
     if args.sim {
         config.transport.kind = TransportKind::Sim;
     }
     // The link key is part of a valid config for the UDP link: read before the log is opened.
-    let config_dir = args.config.as_deref().map(|p| p.parent().unwrap_or(std::path::Path::new(".")));
     let key = match config.transport.kind {
-        TransportKind::Udp => config.link_key(config_dir)?,
+        TransportKind::Udp => loaded.link_key()?,
         TransportKind::Sim => None,
     };
+    if args.check_config {
+        let link = match (config.transport.kind, loaded.key_path()) {
+            (TransportKind::Sim, _) => format!("the {} simulator", config.sim.variant),
+            (TransportKind::Udp, Some(k)) => format!(
+                "{} driver boards over UDP on {}, authenticated by {}",
+                config.transport.udp.drivers.len(),
+                config.transport.udp.bind,
+                k.display()
+            ),
+            (TransportKind::Udp, None) => format!(
+                "{} driver boards over UDP on {}, UNAUTHENTICATED",
+                config.transport.udp.drivers.len(),
+                config.transport.udp.bind
+            ),
+        };
+        println!(
+            "config valid: {link}; {} Hz; balance on start {}; real-time priority {}",
+            config.control.rate_hz, config.control.balance_on_start, config.realtime.priority
+        );
+        return Ok(exit_code::STOPPED);
+    }
     if let Some(d) = args.duration {
         if !(d.is_finite() && d > 0.0) {
             return Err(DaemonError::Setup(format!("--duration {d} must be a positive number of seconds")));
@@ -107,6 +142,24 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
             .map_err(|e| DaemonError::Setup(format!("signal handler: {e}")))?;
     }
     let notifier = Notifier::from_env();
+    let state_dir = args.state_dir.clone().or_else(|| {
+        let dirs = std::env::var_os("STATE_DIRECTORY")?;
+        dirs.to_str().and_then(|d| d.split(':').next()).filter(|d| !d.is_empty()).map(PathBuf::from)
+    });
+    let marker = match &state_dir {
+        Some(dir) => {
+            let (marker, left) = RunMarker::start(dir)?;
+            if let Some(left) = left {
+                config.control.balance_on_start = false;
+                eprintln!("ballbotd: the last run did not stop with its legs down ({left}): on the legs, waiting for an operator's balance request");
+                if let Some(n) = &notifier {
+                    n.status("on-legs: the last run did not stop with its legs down; waiting for an operator");
+                }
+            }
+            Some(marker)
+        }
+        None => None,
+    };
     let mut services = if config.services.enabled {
         let boards: Vec<String> = config.transport.udp.drivers.iter().map(|d| d.name.clone()).collect();
         match Bridge::start(&config.services.prefix, &boards, config.realtime.priority.saturating_sub(1)) {
@@ -176,7 +229,7 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
                 key,
             )
             .map_err(|e| DaemonError::Setup(e.to_string()))?;
-            match (&key, config.key_path(config_dir)) {
+            match (&key, loaded.key_path()) {
                 (Some(_), Some(file)) => eprintln!("ballbotd: link authenticated (key file {})", file.display()),
                 _ => eprintln!("ballbotd: warning: link unauthenticated (no transport.udp.key_file): any host that can send from a board's address can steer the robot"),
             }
@@ -311,6 +364,11 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
             eprintln!("ballbotd: {e}");
             Ok(code)
         }
-        None => Ok(code),
+        None => {
+            if let (Some(m), exit_code::STOPPED) = (marker, code) {
+                m.clear()?;
+            }
+            Ok(code)
+        }
     }
 }

@@ -53,16 +53,27 @@ pub enum Command {
         #[command(subcommand)]
         action: LogCommand,
     },
-    /// A scenario over a grid of parameters (the plant's model errors included) times noise
-    /// seeds, on every core: a CSV table (resumed from its journal after an interruption) and
-    /// a heatmap PNG of one metric's mean over the seeds.
+    /// A scenario over a grid of parameters or a random (Latin-hypercube) design of their
+    /// ranges (the plant's model errors included) times noise seeds, on every core or on a Ray
+    /// cluster: a CSV table (resumed from its journal after an interruption) and a PNG of one
+    /// metric's mean over the seeds.
     Sweep {
         name: String,
         /// An axis of the grid: `key=v1,v2,...` or `key=lo:hi:n` (repeatable; the first two make
         /// the heatmap's columns and rows).
-        #[arg(long, required = true)]
+        #[arg(long)]
         grid: Vec<String>,
-        /// Noise seeds per grid point (0..N).
+        /// A range of the random design instead of a grid: `key=lo:hi` (repeatable; the first two
+        /// are the scatter's axes).
+        #[arg(long, conflicts_with = "grid", requires = "points")]
+        random: Vec<String>,
+        /// Points of the random design (a Latin hypercube over the --random ranges).
+        #[arg(long)]
+        points: Option<usize>,
+        /// Seed of the random design (the points; the noise seeds are --seeds).
+        #[arg(long, default_value_t = 0)]
+        design_seed: u64,
+        /// Noise seeds per point (0..N).
         #[arg(long, default_value_t = 10)]
         seeds: u64,
         /// A fixed override: key=value (repeatable).
@@ -71,12 +82,19 @@ pub enum Command {
         /// The CSV table to write.
         #[arg(long)]
         out: PathBuf,
-        /// The metric whose mean over the seeds the heatmap shows (written beside the table, .png).
+        /// The metric whose mean over the seeds the PNG shows (written beside the table, .png).
         #[arg(long)]
         heatmap: Option<String>,
-        /// Threads (0: every core).
+        /// Threads (0: every core); on a local Ray, its CPUs (0: every core).
         #[arg(long, default_value_t = 0)]
         jobs: usize,
+        /// Where the rows run: `local` (threads) or `ray` (a Ray cluster, through Python:
+        /// `pip install ./bindings[ray]`; the interpreter is $BALLBOT_PYTHON, else python3).
+        #[arg(long, value_enum, default_value_t = sweep::Backend::Local)]
+        backend: sweep::Backend,
+        /// The Ray cluster to join (`ray.init(address=...)`); without it a local Ray is started.
+        #[arg(long)]
+        address: Option<String>,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
@@ -207,15 +225,34 @@ pub fn run(cli: &Cli, out: &mut dyn Write, err: &mut dyn Write) -> u8 {
         Command::Log { action: LogCommand::Check { file } } => log::check(file, out, err),
         Command::Log { action: LogCommand::Recover { file, out: to } } => log::recover(file, to.as_deref(), out, err),
         Command::Link { action } => link(action, out, err),
-        Command::Sweep { name, grid, seeds, set, out: table, heatmap, jobs, quiet } => {
+        Command::Sweep {
+            name,
+            grid,
+            random,
+            points,
+            design_seed,
+            seeds,
+            set,
+            out: table,
+            heatmap,
+            jobs,
+            backend,
+            address,
+            quiet,
+        } => {
             let args = sweep::Args {
                 name,
                 grid,
+                random,
+                points: *points,
+                design_seed: *design_seed,
                 seeds: *seeds,
                 set,
                 out: table,
                 heatmap: heatmap.as_deref(),
                 jobs: *jobs,
+                backend: *backend,
+                address: address.as_deref(),
                 quiet: *quiet,
             };
             sweep::run(&args, out, err)

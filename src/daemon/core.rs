@@ -12,7 +12,7 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use crate::config::Config;
 use crate::executive::{ExecError, Executive, Schedule};
 use crate::supervisor::{Event, EventKind, Fault, Mode, Request, Supervisor, MAX_EVENTS};
-use ballbot_control::stack::{BallbotStack, StackConfig, StackError};
+use ballbot_control::stack::{BallbotStack, PayloadSensing, StackConfig, StackError};
 use ballbot_control::taskspace::{effort, reach, ArmMode, TaskSpaceArms, TaskSpaceArmsConfig};
 
 use super::wholebody::{HandOff, WholeBodyError, WholeBodyRun};
@@ -170,6 +170,9 @@ impl<T: Transport> Core<T> {
         let mut sc = StackConfig::new(variant);
         sc.design.dt = config.period();
         sc.safety_check = config.control.safety_check;
+        if config.control.payload_sensing == "two-dof-torque" {
+            sc.payload = PayloadSensing::TwoDofTorque;
+        }
         let mut stack = BallbotStack::new(sc)?;
         let robot = Robot::from_model(stack.model(), variant).map_err(StackError::from)?;
         let schedule = Schedule { period: config.period(), arm_divider: config.control.arm_divider };

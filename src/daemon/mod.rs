@@ -5,6 +5,7 @@ pub mod authority;
 pub mod bridge;
 pub mod core;
 pub mod log;
+pub mod marker;
 pub mod notify;
 pub mod replay;
 pub mod rt;

@@ -36,4 +36,21 @@ impl Notifier {
     pub fn notify(&self, state: &str) -> bool {
         self.socket.send_to_addr(state.as_bytes(), &self.address).is_ok()
     }
+
+    /// `STATUS=` and `words`, what `systemctl status` shows, cut to 120 bytes at a character
+    /// boundary; assembled on the stack, so the control loop may say it.
+    pub fn status(&self, words: &str) -> bool {
+        const PREFIX: &[u8] = b"STATUS=";
+        let mut line = [0u8; 127];
+        let mut n = words.len().min(line.len() - PREFIX.len());
+        while !words.is_char_boundary(n) {
+            n -= 1;
+        }
+        let (head, tail) = line.split_at_mut(PREFIX.len());
+        head.copy_from_slice(PREFIX);
+        let (Some(dst), Some(src)) = (tail.get_mut(..n), words.as_bytes().get(..n)) else { return false };
+        dst.copy_from_slice(src);
+        let Some(datagram) = line.get(..PREFIX.len() + n) else { return false };
+        self.socket.send_to_addr(datagram, &self.address).is_ok()
+    }
 }

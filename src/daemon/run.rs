@@ -114,6 +114,7 @@ pub fn run<T: Transport, C: Clock>(
     let mut pings = 0u64;
     let mut tick = 0u64;
     let mut at_rest = false;
+    let mut mode = None;
     if let Some(n) = opts.notifier {
         n.notify("READY=1");
     }
@@ -148,6 +149,12 @@ pub fn run<T: Transport, C: Clock>(
             }
         }
         let mut record = core.tick(&inputs)?;
+        if let Some(n) = opts.notifier {
+            if mode != Some(record.mode) {
+                mode = Some(record.mode);
+                n.status(record.mode.name());
+            }
+        }
         let end = clock.now_ns();
         deadline = deadline.saturating_add(period_ns);
         if !opts.pace {

@@ -52,6 +52,12 @@ pub fn max_abs_after(rec: &Recorder, name: &str, from: f64) -> f64 {
     t.iter().zip(c).filter(|(t, _)| **t >= from).map(|(_, v)| v.abs()).fold(0.0, f64::max)
 }
 
+/// Largest norm of the two channels `x`, `y` taken together over `t >= from`.
+pub fn max_norm_after(rec: &Recorder, x: &str, y: &str, from: f64) -> f64 {
+    let (Some(t), Some(x), Some(y)) = (rec.channel("t"), rec.channel(x), rec.channel(y)) else { return f64::NAN };
+    t.iter().zip(x.iter().zip(y)).filter(|(t, _)| **t >= from).map(|(_, (x, y))| x.hypot(*y)).fold(0.0, f64::max)
+}
+
 /// Mean of a channel over `from <= t <= to`.
 pub fn mean_between(rec: &Recorder, name: &str, from: f64, to: f64) -> f64 {
     let (Some(t), Some(c)) = (rec.channel("t"), rec.channel(name)) else { return f64::NAN };

@@ -34,7 +34,7 @@ impl Definition {
     }
 }
 
-pub const CATALOG: [Definition; 21] = [
+pub const CATALOG: [Definition; 22] = [
     Definition {
         name: "lift-10kg-2dof",
         thesis: "3.3.1, Fig. 3.7",
@@ -108,6 +108,27 @@ pub const CATALOG: [Definition; 21] = [
             ]
         },
         build: |p, _| payload_2dof::lift_2dof(p, LiftShape::LiftYawPlace),
+    },
+    Definition {
+        name: "push-recovery-2dof",
+        thesis: "1.1 (no figure)",
+        summary: "the 2-DOF robot holding a payload lifted to 80 deg is pushed on the body, 0.1 s at 1 m above the ball centre",
+        target: "not upset by a strong push (1.1): recovered, the largest push held in docs/ROBUSTNESS.md",
+        specs: || {
+            vec![
+                Spec::real("payload_kg", 0.0, 0.0, 20.0, "kg", "payload held in both hands"),
+                Spec::real("lift_deg", 80.0, 0.0, 120.0, "deg", "final arm angle alpha"),
+                Spec::real("lift_s", 2.5, 0.2, 30.0, "s", "duration of the lift"),
+                Spec::real("lift_start_s", 1.0, 0.0, 60.0, "s", "time the payload is grasped and the lift starts"),
+                Spec::real("push_ns", 20.0, 0.0, 500.0, "N s", "impulse of the push"),
+                Spec::real("push_s", 0.1, 0.01, 2.0, "s", "duration of the push (a constant force)"),
+                Spec::real("push_height_m", 1.0, 0.0, 1.7, "m", "height of the push above the ball centre"),
+                Spec::real("push_dir_deg", 0.0, -180.0, 180.0, "deg", "direction of the push from +x toward +y"),
+                Spec::real("push_delay_s", 2.0, 0.0, 60.0, "s", "time from the end of the lift to the push"),
+                Spec::real("duration_s", 12.0, 1.0, 600.0, "s", "simulated time"),
+            ]
+        },
+        build: |p, _| payload_2dof::lift_2dof(p, LiftShape::Push),
     },
     Definition {
         name: "single-arm-extension",

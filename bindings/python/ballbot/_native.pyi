@@ -18,7 +18,7 @@ mass nor the COM.
 """
 
 from os import PathLike
-from typing import Any, Callable, Dict, List, Optional, Union
+from typing import Any, Callable, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -71,18 +71,48 @@ def scenario_run(
 def scenario_list() -> List[str]:
     """Names of the scenarios, in catalogue order."""
 
-def scenario_sweep(
-    name: str,
-    grid: Dict[str, List[Any]],
-    out: Union[str, "PathLike[str]"],
-    *,
-    seeds: int = 10,
-    fixed: Optional[Dict[str, Any]] = None,
-    heatmap: Optional[str] = None,
-    jobs: int = 0,
-    progress: Optional[Callable[[int, int], Any]] = None,
-) -> List[Dict[str, Any]]:
-    """A sweep of a scenario over a grid times seeds (see ``ballbot.scenario.sweep``)."""
+class SweepPlan:
+    """A sweep's plan and journal, opened on its table ``out`` (see ``ballbot.scenario.sweep``):
+    the rows still to run after a resume, each finished row journalled as it arrives, then the
+    table, the PNG and the rows."""
+
+    def __init__(
+        self,
+        name: str,
+        out: Union[str, "PathLike[str]"],
+        *,
+        grid: Optional[Dict[str, List[Any]]] = None,
+        random: Optional[Dict[str, Tuple[float, float]]] = None,
+        points: Optional[int] = None,
+        design_seed: int = 0,
+        seeds: int = 10,
+        fixed: Optional[Dict[str, Any]] = None,
+    ) -> None: ...
+    @staticmethod
+    def from_spec(spec: str, out: Union[str, "PathLike[str]"]) -> "SweepPlan":
+        """The sweep described by ``spec`` (its JSON identity, :attr:`spec`) on table ``out``."""
+    @property
+    def spec(self) -> str:
+        """The sweep's identity as JSON (the journal's first line)."""
+    @property
+    def scenario(self) -> str: ...
+    @property
+    def total(self) -> int:
+        """Rows in all."""
+    @property
+    def done(self) -> int:
+        """Rows finished, resumed ones included."""
+    def todo(self) -> List[Tuple[int, List[str], int]]:
+        """The rows still to run: (index, ``key=value`` overrides, seed)."""
+    def record(self, index: int, metrics: Dict[str, Union[float, bool]]) -> None:
+        """Journal the finished row ``index`` (what :func:`sweep_run_row` returned)."""
+    def run_local(self, jobs: int = 0, progress: Optional[Callable[[int, int], Any]] = None) -> None:
+        """Run the rows still to run on ``jobs`` threads (0: every core)."""
+    def finish(self, heatmap: Optional[str] = None) -> List[Dict[str, Any]]:
+        """Write the table (and the PNG of ``heatmap``) and return the rows in row order."""
+
+def sweep_run_row(scenario: str, overrides: List[str], seed: int) -> Dict[str, Union[float, bool]]:
+    """The metrics of one sweep row, by the local backend's row runner."""
 
 def scenario_describe(name: str) -> Dict[str, Any]:
     """A scenario's thesis section, summary, target and parameters (see
@@ -502,6 +532,16 @@ class Command:
     @property
     def u(self) -> _F64:
         """The torques as ``Sim.step``'s input vector ``[drive x, drive y, yaw, arm...]``."""
+    @property
+    def payload_kg(self) -> float:
+        """The payload the COM-lean weighs (kg; 0 unless ``control.payload_sensing`` weighs one)."""
+    @property
+    def hand_pose(self) -> tuple[_F64, _F64]:
+        """Both hands' poses (left, right) from the measured configuration, (7,) each: x, y, z,
+        qx, qy, qz, qw, as ``Client.state()["hand_pose"]``; NaN on the 2-DOF robot."""
+    @property
+    def task_mode(self) -> tuple[bool, bool]:
+        """Which arms (left, right) run the task-space impedance rather than the joint controller."""
 
 class Controller:
     """The controller exactly as ``ballbotd`` runs it, supervisor included, over your plant.
@@ -534,6 +574,13 @@ class Controller:
         duration: float,
     ) -> None:
         """Queue an end-effector target for the next step."""
+    def move_arms(self, q: _F64, duration: float, at: Optional[float] = None) -> None:
+        """Queue a minimum-jerk move of every arm joint to ``q`` (rad, (n_arm,) float64, left arm
+        first) lasting ``duration`` s from ``at`` (the controller's time, s; default the next
+        step), after the moves queued before: the scenarios' arm script (from the arms' zero
+        pose). From the first move on every step sets the arm joint references from the plan.
+        ValueError for a wrong length, an overlapping move, or one beyond a joint's velocity
+        limit or the plan's 20 rad/s^2."""
     @property
     def period(self) -> float: ...
     @property

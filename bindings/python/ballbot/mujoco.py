@@ -27,6 +27,12 @@ The modelling, against our simulator's (``crates/sim/DERIVATION.md``):
   ``frictionloss``, viscous as ``damping``; ``arm_friction=False`` leaves it out, and the 7-DOF
   arms' joint loops then go unstable within a second of balancing on noisy sensors: they
   rely on that friction's damping).
+- **Payloads** held in the hands (``MujocoPlant.add_payload``) are point masses on the
+  end-effector bodies (``ee_left``, ``ee_right``), as our simulator's ``Payload.point``: one held
+  in both hands is two halves, one at each hand, and the object's closed loop between the hands
+  is not modelled (``crates/sim/src/payload.rs``). They are attached by changing those bodies'
+  mass (``model.body_mass``, then ``mj_setConst`` on a scratch ``MjData``), so that the robot
+  grasps them at rest, with no impact.
 - **The legs** are a constraint: deployed, equality constraints hold the base's slides and the
   lean hinges where they are. ``hold_arms()`` holds the arm joints the same way.
 - **Sensors** are MuJoCo's state through our simulator's own sensor models
@@ -201,7 +207,8 @@ class MujocoPlant:
     friction=(1.0, 0.005, 0.0001), floor_slope=(0, 0))``. ``sensors()`` returns the dict
     ``Controller.step`` takes; ``step(command)`` applies a ``Command`` for one period;
     ``push(force, duration, height)`` pushes the body horizontally (N, s, m above the ball's
-    centre); ``state`` holds the ball position and the lean."""
+    centre); ``add_payload(mass, where)`` and ``remove_payload(where)`` put a point mass in the
+    hands and take it away; ``state`` holds the ball position and the lean."""
 
     def __init__(self, variant="7dof", period=0.002, dt=0.001, seed=0, noise=True, friction=(1.0, 0.005, 0.0001), floor_slope=(0.0, 0.0), arm_friction=True):
         self.variant = variant
@@ -270,6 +277,50 @@ class MujocoPlant:
             e = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"hold_{name}")
             m.eq_data[e, 0] = self.data.qpos[q]
             self.data.eq_active[e] = int(held)
+
+    HANDS = {"left_hand": ("ee_left",), "right_hand": ("ee_right",), "both_hands": ("ee_left", "ee_right")}
+
+    def add_payload(self, mass: float, where: str = "both_hands") -> None:
+        """Attach (or replace) a point mass of ``mass`` kg held at ``where``: ``"both_hands"`` (half
+        at each end-effector frame), ``"left_hand"`` or ``"right_hand"``, as our simulator's
+        ``Sim.add_payload(where, mass)``; the hands' bodies are massless in both URDFs, and what a
+        hand holds is replaced (our simulator's attachments add up). ``ValueError`` for a mass
+        not positive and finite or an unknown ``where``."""
+        if not (math.isfinite(mass) and mass > 0.0):
+            raise ValueError(f"payload mass {mass} must be positive and finite")
+        self._set_hand_masses(where, mass)
+
+    def remove_payload(self, where: str = "both_hands") -> None:
+        """Take away the payload held at ``where``."""
+        self._set_hand_masses(where, 0.0)
+
+    def payload(self, where: str = "both_hands") -> float:
+        """The mass held at ``where`` (kg)."""
+        return float(sum(self.model.body_mass[self._hand_body(n)] for n in self._hands(where)))
+
+    def _hands(self, where: str) -> tuple:
+        if where not in self.HANDS:
+            raise ValueError(f"unknown payload site {where!r}: {', '.join(self.HANDS)}")
+        return self.HANDS[where]
+
+    def _hand_body(self, name: str) -> int:
+        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+
+    def _set_hand_masses(self, where: str, mass: float) -> None:
+        m = self.model
+        hands = self._hands(where)
+        for name in hands:
+            b = self._hand_body(name)
+            # A point at the frame's origin (the compiler gives a massless body no inertial frame
+            # of its own).
+            m.body_mass[b] = mass / len(hands)
+            m.body_ipos[b] = 0.0
+            m.body_iquat[b] = (1.0, 0.0, 0.0, 0.0)
+            m.body_inertia[b] = 0.0
+        # The derived constants (subtree masses, the constraint solver's weights) at qpos0, on a
+        # scratch MjData: mj_setConst overwrites the state of the one it is given.
+        mujoco.mj_setConst(m, mujoco.MjData(m))
+        mujoco.mj_forward(m, self.data)
 
     def _imbd_axes(self):
         R = self.data.xmat[self.imbd_body].reshape(3, 3)

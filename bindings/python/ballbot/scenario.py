@@ -21,11 +21,11 @@ message lists the valid ones. A fall is a result (``metrics["fell"]``), not an e
 from __future__ import annotations
 
 from os import PathLike
-from typing import Any, Dict, List, Optional, Union
+from typing import Any, Callable, Dict, List, Optional, Tuple, Union
 
-from ._native import ScenarioError, scenario_describe, scenario_list, scenario_run, scenario_sweep
+from ._native import ScenarioError, SweepPlan, scenario_describe, scenario_list, scenario_run
 
-__all__ = ["ScenarioError", "describe", "list", "run", "sweep"]
+__all__ = ["ScenarioError", "SweepPlan", "describe", "list", "run", "sweep"]
 
 _Path = Union[str, "PathLike[str]"]
 
@@ -69,19 +69,43 @@ def run(
 
 def sweep(
     name: str,
-    grid: Dict[str, List[Any]],
-    out: _Path,
+    grid: Optional[Dict[str, List[Any]]] = None,
+    out: Optional[_Path] = None,
     *,
+    random: Optional[Dict[str, Tuple[float, float]]] = None,
+    points: Optional[int] = None,
+    design_seed: int = 0,
     seeds: int = 10,
     fixed: Optional[Dict[str, Any]] = None,
     heatmap: Optional[str] = None,
     jobs: int = 0,
-    progress: Optional[Any] = None,
+    progress: Optional[Callable[[int, int], Any]] = None,
+    backend: str = "local",
+    address: Optional[str] = None,
 ) -> List[Dict[str, Any]]:
     """Run scenario ``name`` over every combination of ``grid`` (parameter -> values; the plant's
-    model errors ``plant_*`` included) times seeds ``0..seeds``, with the ``fixed`` overrides, on
-    ``jobs`` threads (0: every core), as ``ballbot sweep`` does. Writes the CSV table ``out``
-    (resumed from ``out.journal`` after an interruption) and, with ``heatmap``, a PNG beside it of
-    that metric's mean over the seeds. ``progress(done, total)`` is called as rows finish. Returns
-    the rows in grid order: the grid's values (as text), ``seed`` and ``metrics``."""
-    return scenario_sweep(name, grid, out, seeds=seeds, fixed=fixed, heatmap=heatmap, jobs=jobs, progress=progress)
+    model errors ``plant_*`` included), or over the random design ``random`` (parameter ->
+    ``(lo, hi)``: a Latin hypercube of ``points`` points drawn from ``design_seed``; not with a
+    grid), times seeds ``0..seeds``, with the ``fixed`` overrides, as ``ballbot sweep`` does.
+
+    ``backend="local"`` runs the rows on ``jobs`` threads (0: every core); ``backend="ray"`` runs
+    them as Ray tasks (``pip install ballbot[ray]``) on the cluster at ``address``, or on a local
+    Ray of ``jobs`` CPUs (0: every core), with the same results bit for bit. Writes the CSV table
+    ``out`` (resumed from ``out.journal`` after an interruption) and, with ``heatmap``, a PNG
+    beside it of that metric's mean over the seeds (a heatmap of a grid, a scatter of a random
+    design). ``progress(done, total)`` is called as rows finish. Returns the rows in row order:
+    the swept values (as text), ``seed`` and ``metrics``."""
+    if out is None:
+        raise TypeError("sweep() needs out, the CSV table to write")
+    if backend not in ("local", "ray"):
+        raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
+    if address is not None and backend != "ray":
+        raise ValueError("address names a Ray cluster: it needs backend='ray'")
+    plan = SweepPlan(name, out, grid=grid, random=random, points=points, design_seed=design_seed, seeds=seeds, fixed=fixed)
+    if backend == "ray":
+        from . import _ray
+
+        _ray.run(plan, address=address, jobs=jobs, progress=progress)
+    else:
+        plan.run_local(jobs, progress)
+    return plan.finish(heatmap)

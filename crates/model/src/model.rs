@@ -223,8 +223,8 @@ impl Model {
     }
     /// Set the armature of coordinate `joint`; it must be finite and non-negative.
     pub fn set_armature(&mut self, joint: usize, value: f64) -> Result<(), ModelError> {
-        let name = self.joints.get(joint).map(|j| j.name.clone()).unwrap_or_default();
         if !(value.is_finite() && value >= 0.0) {
+            let name = self.joints.get(joint).map(|j| j.name.clone()).unwrap_or_default();
             return Err(ModelError::InvalidArmature { joint: name, value });
         }
         match self.armature.get_mut(joint) {

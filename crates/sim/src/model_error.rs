@@ -32,6 +32,14 @@ pub struct ModelError {
     /// Gravity tilts downhill in the floor's frame, and the IMU, reading its lean from
     /// gravity, reads the lean from the floor's normal plus the slope.
     pub floor_slope: [f64; 2],
+    /// Coulomb friction coefficient between ball and floor, static and sliding alike: when the
+    /// drive asks the floor for more than this times the normal force, the ball slips (and
+    /// the drive encoders, reading the ball's rolling, no longer read its travel). 0: the ball
+    /// grips whatever the force (rolls without slip, the thesis's assumption 6.2).
+    pub floor_friction: f64,
+    /// Rolling resistance of the floor (a carpet): a force of this times the normal force
+    /// against the ball's rolling.
+    pub rolling_resistance: f64,
 }
 
 /// Longest extra drive delay (s): beyond it the delay line would outgrow its fixed buffer.
@@ -47,6 +55,8 @@ impl ModelError {
         current_lag_scale: 1.0,
         imu_lean_bias: [0.0; 2],
         floor_slope: [0.0; 2],
+        floor_friction: 0.0,
+        rolling_resistance: 0.0,
     };
 
     /// Every departure within the range the simulator takes: `Err((field, reason))` names
@@ -79,7 +89,19 @@ impl ModelError {
         if !angle(&self.floor_slope) {
             return bad("floor_slope", "each must be within 0.35 rad (20 deg)");
         }
+        let mu = self.floor_friction;
+        if !(mu.is_finite() && (mu == 0.0 || (0.02..=3.0).contains(&mu))) {
+            return bad("floor_friction", "must be 0 (no slip) or in [0.02, 3]");
+        }
+        if !(self.rolling_resistance.is_finite() && (0.0..=0.2).contains(&self.rolling_resistance)) {
+            return bad("rolling_resistance", "must be in [0, 0.2]");
+        }
         Ok(())
+    }
+
+    /// Whether the ball can slip on the floor.
+    pub(crate) fn slips(&self) -> bool {
+        self.floor_friction > 0.0
     }
 
     pub(crate) fn validate(&self) -> Result<(), SimError> {
@@ -202,6 +224,9 @@ mod tests {
             (ModelError { drive_delay: 0.06, ..ModelError::NOMINAL }, "drive_delay"),
             (ModelError { floor_slope: [f64::NAN, 0.0], ..ModelError::NOMINAL }, "floor_slope"),
             (ModelError { body_com_offset: [0.0, 0.6], ..ModelError::NOMINAL }, "body_com_offset"),
+            (ModelError { floor_friction: 0.01, ..ModelError::NOMINAL }, "floor_friction"),
+            (ModelError { floor_friction: f64::INFINITY, ..ModelError::NOMINAL }, "floor_friction"),
+            (ModelError { rolling_resistance: -0.01, ..ModelError::NOMINAL }, "rolling_resistance"),
         ] {
             let mut c = SimConfig::exact(Variant::TwoDof);
             c.model_error = e;

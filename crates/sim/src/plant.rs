@@ -76,16 +76,28 @@ impl Plant {
     pub fn model(&self) -> &Model {
         &self.model
     }
+    /// Whether the ball grips the floor: gripping, its rotational inertia rides on the ball
+    /// coordinates as armature (it rolls with them); slipping, it spins on its own and the
+    /// simulator integrates its rolling apart.
+    pub(crate) fn set_ball_grip(&mut self, grips: bool) {
+        let r = self.robot.ball_radius;
+        let armature = if grips { self.ball_inertia / (r * r) } else { 0.0 };
+        for c in [BALL_X, BALL_Y] {
+            // The ball coordinates exist and the armature is finite: this cannot fail.
+            let _ = self.model.set_armature(c, armature);
+        }
+    }
+    /// The ball's rotational inertia reflected onto its rolling, `I_b / r^2` (kg).
+    pub fn ball_rolling_mass(&self) -> f64 {
+        let r = self.robot.ball_radius;
+        self.ball_inertia / (r * r)
+    }
     /// The ball's radius in the rolling constraint and the drive's kinematics times `scale` (a
     /// plant whose ball differs from its model's); the ball's own inertia stays.
     pub fn scale_ball_radius(&mut self, scale: f64) {
         let r = self.robot.ball_radius * scale;
         self.robot.ball_radius = r;
-        let armature = self.ball_inertia / (r * r);
-        for c in [BALL_X, BALL_Y] {
-            // The ball coordinates have armature by construction: this cannot fail.
-            let _ = self.model.set_armature(c, armature);
-        }
+        self.set_ball_grip(true);
     }
     /// The robot's description: variant, ball radius, actuator limits.
     pub fn robot(&self) -> &Robot {
@@ -140,12 +152,19 @@ impl Plant {
     /// Drive kinematics at `(q, v)`: the IMBD frame is the body frame before the yaw bearing,
     /// `R = Ry(lean_x) Rx(-lean_y)`.
     pub fn drive_kinematics(&self, q: &[f64], v: &[f64]) -> DriveKinematics {
+        self.drive_kinematics_rolling(q, v, [v[BALL_X], v[BALL_Y]])
+    }
+
+    /// Drive kinematics with the ball rolling at `roll` (m/s, `r` times its angular velocity
+    /// about `+y` and `-x`), which is the ball's velocity while it grips the floor and differs
+    /// from it while it slips.
+    pub fn drive_kinematics_rolling(&self, q: &[f64], v: &[f64], roll: [f64; 2]) -> DriveKinematics {
         let (sx, cx) = q[LEAN_X].sin_cos();
         let (sy, cy) = q[LEAN_Y].sin_cos();
         let e_x = Vector3::new(cx, 0.0, -sx);
         let e_y = Vector3::new(-sy * sx, cy, -sy * cx);
         let r = self.robot.ball_radius;
-        let w_ball = Vector3::new(-v[BALL_Y] / r, v[BALL_X] / r, 0.0);
+        let w_ball = Vector3::new(-roll[1] / r, roll[0] / r, 0.0);
         let w_imbd = Vector3::new(0.0, v[LEAN_X], 0.0) - e_x * v[LEAN_Y];
         let rel = w_ball - w_imbd;
         DriveKinematics { theta_dot: [rel.dot(&e_y), -rel.dot(&e_x)], e_x, e_y }
@@ -154,8 +173,21 @@ impl Plant {
     /// Generalised forces of the inputs `tau` (drive x, drive y, yaw, arms): the drive torque
     /// acts on the ball and, reacted, on the IMBD; its power is `tau . theta_dot`.
     pub fn input_forces(&self, q: &[f64], v: &[f64], tau: &[f64], out: &mut DVector<f64>) -> DriveKinematics {
+        self.input_forces_rolling(q, v, [v[BALL_X], v[BALL_Y]], tau, out)
+    }
+
+    /// [`Plant::input_forces`] with the ball rolling at `roll`: the entries of the ball
+    /// coordinates are then the drive's force on the ball's rolling (`tau_w / r`).
+    pub fn input_forces_rolling(
+        &self,
+        q: &[f64],
+        v: &[f64],
+        roll: [f64; 2],
+        tau: &[f64],
+        out: &mut DVector<f64>,
+    ) -> DriveKinematics {
         out.fill(0.0);
-        let dk = self.drive_kinematics(q, v);
+        let dk = self.drive_kinematics_rolling(q, v, roll);
         let tw = dk.e_y * tau[0] - dk.e_x * tau[1];
         let r = self.robot.ball_radius;
         out[BALL_X] += tw.y / r;
@@ -169,9 +201,9 @@ impl Plant {
     }
 
     /// Set `gen_force` to the generalised forces of the inputs.
-    pub(crate) fn set_input_forces(&mut self, q: &[f64], v: &[f64], tau: &[f64]) -> DriveKinematics {
+    pub(crate) fn set_input_forces(&mut self, q: &[f64], v: &[f64], roll: [f64; 2], tau: &[f64]) -> DriveKinematics {
         let mut out = std::mem::take(&mut self.gen_force);
-        let dk = self.input_forces(q, v, tau, &mut out);
+        let dk = self.input_forces_rolling(q, v, roll, tau, &mut out);
         self.gen_force = out;
         dk
     }

@@ -16,6 +16,10 @@ use crate::sensors::{SensorConfig, SensorModel, Sensors, Truth};
 pub const MAX_NU: usize = MAX_NV - 2;
 /// Pushes that can be active at the same time.
 pub const MAX_PUSHES: usize = 16;
+/// Rolling speed (m/s) below which the rolling resistance fades (a regularised Coulomb law).
+const ROLLING_RESISTANCE_VELOCITY: f64 = 0.01;
+/// Substeps of a step in which a slip may end.
+const SLIP_END_SUBSTEPS: usize = 20;
 
 /// Time integration scheme.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -188,6 +192,11 @@ pub struct SimState {
     pub v: DVector<f64>,
     /// Ball angles relative to the body (the drive encoders' truth, eq. 5.2).
     pub theta: [f64; 2],
+    /// The ball's rolling (m/s): its radius times its angular velocity about `+y` and `-x`.
+    /// It is the ball's velocity while the ball grips the floor, and differs while it slips.
+    pub roll: [f64; 2],
+    /// The ball slips on the floor (`model_error.floor_friction`).
+    pub slipping: bool,
     pub legs_deployed: bool,
     pub fell: bool,
     pub fall_time: Option<f64>,
@@ -208,6 +217,8 @@ struct ActivePush {
 #[derive(Clone, Copy, Debug, Default)]
 struct Rates {
     theta_dot: [f64; 2],
+    /// Force on the ball's rolling from the drive and the floor's rolling resistance (N).
+    rolling_force: [f64; 2],
     power_actuators: f64,
     power_external: f64,
     power_friction: f64,
@@ -247,6 +258,9 @@ pub struct Sim {
     qs: [f64; MAX_NV],
     vs: [f64; MAX_NV],
     dv: [f64; MAX_NV],
+    roll0: [f64; 2],
+    rolls: [f64; 2],
+    droll: [f64; 2],
 }
 
 impl Sim {
@@ -285,6 +299,8 @@ impl Sim {
                 q: DVector::zeros(nv),
                 v: DVector::zeros(nv),
                 theta: [0.0; 2],
+                roll: [0.0; 2],
+                slipping: false,
                 legs_deployed: false,
                 fell: false,
                 fall_time: None,
@@ -316,6 +332,9 @@ impl Sim {
             qs: [0.0; MAX_NV],
             vs: [0.0; MAX_NV],
             dv: [0.0; MAX_NV],
+            roll0: [0.0; 2],
+            rolls: [0.0; 2],
+            droll: [0.0; 2],
         };
         sim.reset(None, None)?;
         Ok(sim)
@@ -381,6 +400,7 @@ impl Sim {
         let r = self.plant.ball_radius();
         let q = &self.state.q;
         self.state.theta = [q[BALL_X] / r - q[LEAN_X], q[BALL_Y] / r - q[LEAN_Y]];
+        self.grip();
         self.state.t = 0.0;
         self.state.fell = false;
         self.state.fall_time = None;
@@ -502,6 +522,67 @@ impl Sim {
             }
         }
         self.state.legs_deployed = deployed;
+        if deployed {
+            self.grip();
+        }
+    }
+
+    /// The ball grips the floor: its rolling is its velocity.
+    fn grip(&mut self) {
+        self.state.slipping = false;
+        self.plant.set_ball_grip(true);
+        self.state.roll = [self.state.v[BALL_X], self.state.v[BALL_Y]];
+    }
+
+    /// The floor's normal force on the ball (N): the weight of robot and payloads across the
+    /// floor (the body's vertical accelerations are small beside gravity).
+    fn normal_force(&self) -> f64 {
+        let model = self.plant.model();
+        (model.total_mass() * -model.gravity().z).max(0.0)
+    }
+
+    /// Whether a slipping ball's slip could end within a step of `dt`: the drive and friction
+    /// together change it at most at this rate.
+    fn slip_may_end(&self, dt: f64) -> bool {
+        if !self.state.slipping {
+            return false;
+        }
+        let slip = (self.v0[BALL_X] - self.roll0[0]).hypot(self.v0[BALL_Y] - self.roll0[1]);
+        let drive = self.applied[0].hypot(self.applied[1]) / self.plant.ball_radius();
+        let friction = self.config.model_error.floor_friction * self.normal_force();
+        slip <= (drive + friction) / self.plant.ball_rolling_mass() * dt
+    }
+
+    /// After an integration step (on the step's workspace): a gripping ball whose drive asked
+    /// the floor for more than friction holds starts to slip; a slipping ball whose slip
+    /// reversed within the step grips again, its rolling snapped onto its velocity (the
+    /// rolling energy that takes is dissipated).
+    fn update_grip(&mut self, rolling_force: [f64; 2], v_before: [f64; 2], slip_before: [f64; 2], h: f64) {
+        let v = [self.v0[BALL_X], self.v0[BALL_Y]];
+        if !self.state.slipping {
+            self.roll0 = v;
+        }
+        if !self.config.model_error.slips() || self.state.legs_deployed {
+            return;
+        }
+        let m = self.plant.ball_rolling_mass();
+        if self.state.slipping {
+            let slip = [v[0] - self.roll0[0], v[1] - self.roll0[1]];
+            if slip[0] * slip_before[0] + slip[1] * slip_before[1] < 0.0 {
+                let [a, b] = self.roll0;
+                self.state.dissipated += 0.5 * m * (a * a + b * b - v[0] * v[0] - v[1] * v[1]);
+                self.state.slipping = false;
+                self.plant.set_ball_grip(true);
+                self.roll0 = v;
+            }
+            return;
+        }
+        let held = |k: usize| rolling_force[k] - m * (v[k] - v_before[k]) / h;
+        let limit = self.config.model_error.floor_friction * self.normal_force();
+        if held(0).hypot(held(1)) > limit {
+            self.state.slipping = true;
+            self.plant.set_ball_grip(false);
+        }
     }
 
     /// Change gravity (world frame, m/s^2), e.g. for conservation tests in free fall.
@@ -599,7 +680,14 @@ impl Sim {
 
     /// Total mechanical energy of the robot and its payloads (J).
     pub fn energy(&mut self) -> Result<f64, SimError> {
-        self.plant.energy(self.state.q.as_slice(), self.state.v.as_slice())
+        let tree = self.plant.energy(self.state.q.as_slice(), self.state.v.as_slice())?;
+        let rolling = if self.state.slipping {
+            let [a, b] = self.state.roll;
+            0.5 * self.plant.ball_rolling_mass() * (a * a + b * b)
+        } else {
+            0.0
+        };
+        Ok(tree + rolling)
     }
 
     /// Advance one step with inputs `u` (drive x, drive y, yaw torques, then the arm joint
@@ -623,7 +711,7 @@ impl Sim {
             self.delay_at = (self.delay_at + 1) % self.delay_line.len();
         }
         // Actuators: limits and current-loop lag, constant over the step.
-        let dk = self.plant.drive_kinematics(self.state.q.as_slice(), self.state.v.as_slice());
+        let dk = self.plant.drive_kinematics_rolling(self.state.q.as_slice(), self.state.v.as_slice(), self.state.roll);
         let inputs = self.applied.iter_mut().zip(&self.actuators).zip(self.lag.iter_mut()).zip(&delayed[..nu]);
         for (i, (((applied, actuator), lag), &command)) in inputs.enumerate() {
             let vel = if i < 2 { dk.theta_dot[i] } else { self.state.v[i + 2] };
@@ -631,12 +719,39 @@ impl Sim {
         }
         self.q0[..nv].copy_from_slice(self.state.q.as_slice());
         self.v0[..nv].copy_from_slice(self.state.v.as_slice());
-        let (dtheta, power) = match self.config.integrator {
-            Integrator::Rk4 => self.rk4(dt)?,
-            Integrator::SemiImplicitEuler => self.semi_implicit_euler(dt)?,
-        };
+        self.roll0 = self.state.roll;
+        // A slip that may end within the step is integrated in substeps: the sliding force
+        // turns over where it ends, which one step would integrate as smooth.
+        let substeps = if self.slip_may_end(dt) { SLIP_END_SUBSTEPS } else { 1 };
+        let h = dt / substeps as f64;
+        let mut dtheta = [0.0; 2];
+        let mut power = Rates::default();
+        for _ in 0..substeps {
+            let v_before = [self.v0[BALL_X], self.v0[BALL_Y]];
+            let slip_before = [v_before[0] - self.roll0[0], v_before[1] - self.roll0[1]];
+            let (d, p) = match self.config.integrator {
+                Integrator::Rk4 => self.rk4(h)?,
+                Integrator::SemiImplicitEuler => self.semi_implicit_euler(h)?,
+            };
+            self.update_grip(p.rolling_force, v_before, slip_before, h);
+            if substeps == 1 {
+                (dtheta, power) = (d, p);
+                continue;
+            }
+            let share = 1.0 / substeps as f64;
+            for k in 0..2 {
+                dtheta[k] += d[k];
+            }
+            power.power_actuators += p.power_actuators;
+            power.power_external += p.power_external;
+            power.power_friction += p.power_friction;
+            for (acc, x) in power.transmitted.iter_mut().zip(p.transmitted.iter()) {
+                *acc += share * x;
+            }
+        }
         self.state.q.copy_from_slice(&self.q0[..nv]);
         self.state.v.copy_from_slice(&self.v0[..nv]);
+        self.state.roll = self.roll0;
         self.state.theta[0] += dtheta[0];
         self.state.theta[1] += dtheta[1];
         self.state.work_actuators += power.power_actuators;
@@ -685,8 +800,40 @@ impl Sim {
         let nv = self.nv();
         let nu = self.nu();
         let (q, v) = (&self.qs[..nv], &self.vs[..nv]);
-        let dk = self.plant.set_input_forces(q, v, &self.applied[..nu]);
+        let slipping = self.state.slipping;
+        let roll = if slipping { self.rolls } else { [v[BALL_X], v[BALL_Y]] };
+        let dk = self.plant.set_input_forces(q, v, roll, &self.applied[..nu]);
         let mut rates = Rates { theta_dot: dk.theta_dot, ..Rates::default() };
+        rates.rolling_force = [self.plant.gen_force[BALL_X], self.plant.gen_force[BALL_Y]];
+        if slipping {
+            // The drive turns the slipping ball, not the robot: only friction moves the centre.
+            self.plant.gen_force[BALL_X] = 0.0;
+            self.plant.gen_force[BALL_Y] = 0.0;
+        }
+        let e = self.config.model_error;
+        let normal = if e.slips() || e.rolling_resistance > 0.0 { self.normal_force() } else { 0.0 };
+        if e.rolling_resistance > 0.0 {
+            for (k, c) in [BALL_X, BALL_Y].into_iter().enumerate() {
+                let f = e.rolling_resistance * normal * (roll[k] / ROLLING_RESISTANCE_VELOCITY).tanh();
+                rates.rolling_force[k] -= f;
+                rates.power_friction += f * roll[k];
+                if !slipping {
+                    self.plant.gen_force[c] -= f;
+                }
+            }
+        }
+        if slipping {
+            let slip = [v[BALL_X] - roll[0], v[BALL_Y] - roll[1]];
+            let speed = slip[0].hypot(slip[1]);
+            let scale = if speed > 0.0 { e.floor_friction * normal / speed } else { 0.0 };
+            let m = self.plant.ball_rolling_mass();
+            for (k, c) in [BALL_X, BALL_Y].into_iter().enumerate() {
+                let f = -scale * slip[k];
+                self.plant.gen_force[c] += f;
+                self.droll[k] = (rates.rolling_force[k] - f) / m;
+            }
+            rates.power_friction += scale * speed * speed;
+        }
         rates.power_actuators = self.applied[0] * dk.theta_dot[0] + self.applied[1] * dk.theta_dot[1];
         for i in 2..nu {
             rates.power_actuators += self.applied[i] * v[i + 2];
@@ -719,11 +866,14 @@ impl Sim {
         let mut total = Rates::default();
         let mut prev_v = [0.0; MAX_NV];
         let mut prev_a = [0.0; MAX_NV];
+        let mut prev_droll = [0.0; 2];
+        let mut acc_roll = [0.0; 2];
         for s in 0..4 {
             for i in 0..nv {
                 self.qs[i] = self.q0[i] + offsets[s] * h * prev_v[i];
                 self.vs[i] = self.v0[i] + offsets[s] * h * prev_a[i];
             }
+            self.rolls = [0, 1].map(|k| self.roll0[k] + offsets[s] * h * prev_droll[k]);
             let r = self.evaluate()?;
             let w = weights[s] * h / 6.0;
             prev_v[..nv].copy_from_slice(&self.vs[..nv]);
@@ -731,6 +881,11 @@ impl Sim {
             for i in 0..nv {
                 acc_q[i] += w * prev_v[i];
                 acc_v[i] += w * prev_a[i];
+            }
+            prev_droll = self.droll;
+            for (k, acc) in acc_roll.iter_mut().enumerate() {
+                *acc += w * prev_droll[k];
+                total.rolling_force[k] += weights[s] / 6.0 * r.rolling_force[k];
             }
             theta[0] += w * r.theta_dot[0];
             theta[1] += w * r.theta_dot[1];
@@ -745,6 +900,11 @@ impl Sim {
             self.q0[i] += acc_q[i];
             self.v0[i] += acc_v[i];
         }
+        if self.state.slipping {
+            for (roll, acc) in self.roll0.iter_mut().zip(acc_roll) {
+                *roll += acc;
+            }
+        }
         Ok((theta, total))
     }
 
@@ -752,16 +912,23 @@ impl Sim {
         let nv = self.nv();
         self.qs[..nv].copy_from_slice(&self.q0[..nv]);
         self.vs[..nv].copy_from_slice(&self.v0[..nv]);
+        self.rolls = self.roll0;
         let r = self.evaluate()?;
         for i in 0..nv {
             self.v0[i] += h * self.dv[i];
             self.q0[i] += h * self.v0[i];
+        }
+        if self.state.slipping {
+            for k in 0..2 {
+                self.roll0[k] += h * self.droll[k];
+            }
         }
         let scale = |x: f64| x * h;
         Ok((
             [scale(r.theta_dot[0]), scale(r.theta_dot[1])],
             Rates {
                 theta_dot: r.theta_dot,
+                rolling_force: r.rolling_force,
                 power_actuators: scale(r.power_actuators),
                 power_external: scale(r.power_external),
                 power_friction: scale(r.power_friction),
@@ -783,6 +950,7 @@ impl Sim {
         self.config.friction = false;
         self.qs[..nv].copy_from_slice(q);
         self.vs[..nv].copy_from_slice(v);
+        self.rolls = [v[BALL_X], v[BALL_Y]];
         let r = self.evaluate();
         self.applied = saved;
         self.config.friction = saved_friction;

@@ -23,7 +23,7 @@ use ballbot_control::stack::{BallbotStack, PayloadSensing, StackError};
 use ballbot_control::taskspace::WrenchSource;
 
 /// A push on the body `height` above the ball centre: `[force; moment]` at the body origin.
-fn body_push(force: Vector3<f64>, height: f64) -> [f64; 6] {
+pub(crate) fn body_push(force: Vector3<f64>, height: f64) -> [f64; 6] {
     let m = Vector3::new(0.0, 0.0, height).cross(&force);
     [force.x, force.y, force.z, m.x, m.y, m.z]
 }

@@ -1,11 +1,14 @@
 //! The 2-DOF payload experiments of 3.3 (lift-10kg-2dof, max-payload-2dof,
 //! transport-handover-2dof, lift-yaw-place-2dof): a payload of unknown mass held in both
 //! hands, weighed from the joint torques for the COM-lean while the robot station-keeps,
-//! yaws or carries it with the flat planner.
+//! yaws or carries it with the flat planner; and push-recovery-2dof, a push on the body once
+//! the payload is lifted.
 
 use ballbot_arms::trajectory::min_jerk_profile;
 use ballbot_sim::{Attachment, Payload, Sim, Variant};
+use nalgebra::Vector3;
 
+use super::hold::body_push;
 use crate::scenario::metrics::{self, Metric, Metrics};
 use crate::scenario::params::Params;
 use crate::scenario::record::Recorder;
@@ -20,6 +23,7 @@ pub(crate) enum LiftShape {
     CarryAndYaw,
     Transport,
     LiftYawPlace,
+    Push,
 }
 
 /// The 2-DOF scenarios of 3.3: a payload of unknown mass held in both hands, the arms lifted
@@ -38,6 +42,9 @@ struct Lift2Dof {
     /// The human takes the weight over this time (s).
     release_s: f64,
     transport: Option<(f64, f64, f64)>,
+    /// A push: its time, wrench at the body origin and duration.
+    push: Option<(f64, [f64; 6], f64)>,
+    pushed: bool,
 }
 
 /// Build the experiment `shape`.
@@ -54,11 +61,20 @@ pub(crate) fn lift_2dof(p: &Params, shape: LiftShape) -> Result<(Setup, Box<dyn 
     let mut t_release = f64::INFINITY;
     let (mut yaw_start, mut yaw_end, mut yaw) = (f64::INFINITY, f64::INFINITY, 0.0);
     let mut transport = None;
+    let mut push = None;
     let mut last_motion = t0 + lift;
     // Every 2-DOF scenario grasps the payload at t0 and lifts both arms (alpha = joint 1).
     plan.both_arms_joint(t0, 0, alpha, lift)?;
     match shape {
         LiftShape::Lift => {}
+        LiftShape::Push => {
+            let at = t0 + lift + p.real("push_delay_s");
+            let d = p.real("push_s");
+            let dir = p.real("push_dir_deg").to_radians();
+            let force = Vector3::new(dir.cos(), dir.sin(), 0.0) * (p.real("push_ns") / d);
+            push = Some((at, body_push(force, p.real("push_height_m")), d));
+            last_motion = at + d;
+        }
         LiftShape::CarryAndYaw | LiftShape::LiftYawPlace => {
             yaw = p.real("yaw_deg").to_radians();
             yaw_start = t0 + lift + 1.0;
@@ -97,6 +113,8 @@ pub(crate) fn lift_2dof(p: &Params, shape: LiftShape) -> Result<(Setup, Box<dyn 
         released: false,
         release_s: if shape == LiftShape::Transport { p.real("release_s") } else { 0.0 },
         transport,
+        push,
+        pushed: false,
     };
     Ok((Setup { sim, stack, duration, steady_from }, Box::new(script)))
 }
@@ -128,11 +146,20 @@ impl Script for Lift2Dof {
         if let Some((start, time, dist)) = self.transport {
             stack.plan_ball_move(t, start, time, [dist, 0.0])?;
         }
+        if let Some((at, wrench, d)) = self.push {
+            if !self.pushed && t >= at {
+                sim.push("body", wrench, d)?;
+                self.pushed = true;
+            }
+        }
         Ok(())
     }
 
     fn finish(&self, rec: &Recorder, m: &mut Metrics) {
         let end = rec.channel("t").and_then(|t| t.last().copied()).unwrap_or(0.0);
+        // Fig. 3.7's transient: from the lift's start, the robot station-keeping before it.
+        let from_lift = metrics::max_norm_after(rec, "ball_err_x", "ball_err_y", self.t_grasp);
+        m.insert("ball_error_from_lift_m".into(), Metric::Number(from_lift));
         m.insert("mass_true_kg".into(), Metric::Number(if self.released { 0.0 } else { self.payload_kg }));
         if self.shape == LiftShape::Transport {
             // The estimate while carrying, and the ball error after the sudden removal.
@@ -151,6 +178,11 @@ impl Script for Lift2Dof {
         } else {
             let est = metrics::mean_between(rec, "payload_est_kg", end - 1.0, end);
             m.insert("mass_estimate_kg".into(), Metric::Number(est));
+        }
+        if let Some((at, _, _)) = self.push {
+            let excursion =
+                metrics::max_abs_after(rec, "ball_err_x", at).max(metrics::max_abs_after(rec, "ball_err_y", at));
+            m.insert("push_excursion_m".into(), Metric::Number(excursion));
         }
         let lean = metrics::mean_between(rec, "lean_x", end - 1.0, end);
         m.insert("lean_steady_deg".into(), Metric::Number(lean.to_degrees()));

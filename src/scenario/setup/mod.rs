@@ -53,6 +53,22 @@ pub(crate) fn common_specs() -> Vec<Spec> {
         Spec::real("plant_floor_slope_x_deg", 0.0, -20.0, 20.0, "deg", "the floor descends toward +x"),
         Spec::real("plant_floor_slope_y_deg", 0.0, -20.0, 20.0, "deg", "the floor descends toward +y"),
         Spec::real(
+            "plant_floor_friction",
+            0.0,
+            0.0,
+            3.0,
+            "",
+            "ball-floor Coulomb friction; beyond it the ball slips (0: it never slips; else >= 0.02)",
+        ),
+        Spec::real(
+            "plant_rolling_resistance",
+            0.0,
+            0.0,
+            0.2,
+            "",
+            "the floor's rolling resistance, a fraction of the normal force",
+        ),
+        Spec::real(
             "settle_s",
             3.0,
             0.0,
@@ -106,6 +122,8 @@ pub(crate) fn sim_config(p: &Params, variant: Variant) -> SimConfig {
         current_lag_scale: p.real("plant_current_lag_scale"),
         imu_lean_bias: [p.real("plant_imu_bias_x_deg").to_radians(), p.real("plant_imu_bias_y_deg").to_radians()],
         floor_slope: [p.real("plant_floor_slope_x_deg").to_radians(), p.real("plant_floor_slope_y_deg").to_radians()],
+        floor_friction: p.real("plant_floor_friction"),
+        rolling_resistance: p.real("plant_rolling_resistance"),
     };
     c
 }
