@@ -779,6 +779,12 @@ mod tests {
         let sim = Config::load(&[PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/sim.toml"))])
             .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(sim.config, d, "sim.toml restates the default's simulator");
+        let task = Config::load(&[
+            PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/sim.toml")),
+            PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/wb-base-task.toml")),
+        ])
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((task.config.plan.task.as_str(), task.config.supervisor.lean_limit_deg), ("wb-base", 18.0));
         // Later layers win key by key; an array of driver tables is replaced whole; the key is
         // taken from the directory of the file that named it; "" names none.
         let a = write("etc/a.toml", "[control]\nrate_hz = 400.0\n[transport.udp]\nkey_file = \"robot.key\"\n");

@@ -474,7 +474,7 @@ fn the_systemd_unit_verifies_where_systemd_analyze_exists() {
     // A restart after a failure logs to a new file: never over the failed run's log.
     let exec = unit.lines().find(|l| l.starts_with("ExecStart=")).unwrap_or_default();
     assert!(exec.contains("--log-dir /var/log/ballbot") && !exec.contains("--log "), "{exec}");
-    let unit = unit.replace("/usr/local/bin/ballbotd", env!("CARGO_BIN_EXE_ballbotd"));
+    let unit = unit.replace("/usr/bin/ballbotd", env!("CARGO_BIN_EXE_ballbotd"));
     let path = dir.join("ballbotd.service");
     std::fs::write(&path, unit).unwrap_or_else(|e| panic!("{e}"));
     let out = Command::new("systemd-analyze").arg("verify").arg(&path).output().unwrap_or_else(|e| panic!("{e}"));
@@ -495,8 +495,11 @@ fn a_bad_config_names_the_key_and_fails() {
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("max_lost_frame"), "{err}");
-    // Said once: the prefix `config:` printed twice was a finding of issue 16.
-    assert!(err.contains("ballbotd: config: ") && !err.contains("config: config"), "{err}");
+    // Named by its file, said once: the prefix `config:` printed twice was a finding of issue 16.
+    assert!(
+        err.contains(&format!("ballbotd: {}: config: ", cfg.display())) && !err.contains("config: config"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

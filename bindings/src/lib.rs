@@ -84,16 +84,34 @@ fn describe(obj: &Bound<'_, PyAny>) -> String {
     }
 }
 
+/// An array-like converted as numpy converts it, `numpy.asarray(obj, dtype=float64)` (a list, a
+/// tuple, an integer or float32 array); `None` when numpy refuses it or for `None` itself.
+pub(crate) fn as_float64<'py>(obj: &Bound<'py, PyAny>) -> Option<Bound<'py, PyAny>> {
+    if obj.is_none() {
+        return None;
+    }
+    let kwargs = PyDict::new(obj.py());
+    kwargs.set_item("dtype", "float64").ok()?;
+    PyModule::import(obj.py(), "numpy").ok()?.getattr("asarray").ok()?.call((obj,), Some(&kwargs)).ok()
+}
+
 /// Borrow a 1-D float64 numpy array as a slice: in place when it is contiguous and aligned,
-/// gathered into a Vec when it is strided, copied by numpy when it is unaligned.
+/// gathered into a Vec when it is strided, copied by numpy when it is unaligned. Any other
+/// 1-D array-like is converted as numpy converts it (`as_float64`) and copied.
 fn vec_arg<'a>(name: &str, obj: &'a Bound<'_, PyAny>) -> PyResult<Cow<'a, [f64]>> {
     let arr = match obj.cast::<PyArray1<f64>>() {
         Ok(a) => a,
         Err(_) => {
+            if let Some(converted) = as_float64(obj) {
+                if let Ok(a) = converted.cast::<PyArray1<f64>>() {
+                    // SAFETY: a fresh array numpy just made, not shared with any Python code.
+                    return Ok(Cow::Owned(unsafe { a.as_array().iter().copied().collect() }));
+                }
+            }
             return Err(PyTypeError::new_err(format!(
-                "argument `{name}` must be a 1-D numpy array of dtype float64, got {}",
+                "argument `{name}` must be a 1-D array of numbers (float64, or what numpy converts to it), got {}",
                 describe(obj)
-            )))
+            )));
         }
     };
     // SAFETY: the GIL is held for the whole call (abi3 builds exclude free-threaded Python), no

@@ -18,7 +18,7 @@ use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyInt, PyList, PyString, PyTuple, PyType};
 
-use crate::{describe, unknown_frame_error_type, vec_arg, vec_out};
+use crate::{as_float64, describe, unknown_frame_error_type, vec_arg, vec_out};
 
 pyo3::create_exception!(
     ballbot,
@@ -104,11 +104,12 @@ fn fixed_arg<const N: usize>(name: &'static str, obj: &Bound<'_, PyAny>) -> PyRe
     Ok(out)
 }
 
-/// A (3, 3) float64 array (any strides).
+/// A (3, 3) float64 array (any strides), or an array-like numpy converts to one.
 fn mat3_arg(name: &'static str, obj: &Bound<'_, PyAny>) -> PyResult<Matrix3<f64>> {
-    let arr = obj.cast::<PyArray2<f64>>().map_err(|_| {
+    let converted = if obj.cast::<PyArray2<f64>>().is_ok() { None } else { as_float64(obj) };
+    let arr = converted.as_ref().unwrap_or(obj).cast::<PyArray2<f64>>().map_err(|_| {
         PyTypeError::new_err(format!(
-            "argument `{name}` must be a (3, 3) numpy array of dtype float64, got {}",
+            "argument `{name}` must be a (3, 3) array of numbers (float64, or what numpy converts to it), got {}",
             describe(obj)
         ))
     })?;

@@ -112,7 +112,7 @@ def test_lost_frames_are_the_supervisors_and_bad_sensors_are_refused_naming_the_
     with pytest.raises(ValueError, match="no `rate`"):
         ctrl.step({k: v for k, v in good.items() if k != "rate"})
     with pytest.raises(TypeError, match="float64"):
-        ctrl.step({**good, "lean": np.zeros(2, dtype=np.float32)})
+        ctrl.step({**good, "lean": "level"})
     with pytest.raises(ValueError, match="unknown request"):
         ctrl.send(request="jump")
     with pytest.raises(ValueError, match="unknown hand"):

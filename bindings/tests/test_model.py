@@ -252,8 +252,10 @@ def test_gravity_vector_setter():
     np.testing.assert_array_equal(m.gravity_vector, [0, 0, -19.62])
     with pytest.raises(ValueError, match="gravity_vector"):
         m.gravity_vector = np.zeros(2)
+    m.gravity_vector = [0, 0, -9.81]
+    np.testing.assert_array_equal(m.gravity_vector, [0, 0, -9.81])
     with pytest.raises(TypeError):
-        m.gravity_vector = [0.0, 0.0, -9.81]
+        m.gravity_vector = "down"
     m.gravity_vector = np.zeros(3)
     np.testing.assert_array_equal(m.gravity(q), np.zeros(m.nv))
 
@@ -333,14 +335,17 @@ def test_wrong_length_raises_value_error_naming_the_argument(ballbot_model):
         assert f"`{arg}`" in msg and "length 3" in msg and f"expected {m.nv}" in msg, msg
 
 
-def test_wrong_dtype_or_type_raises_type_error(ballbot_model):
+def test_array_likes_convert_as_numpy_converts_them_and_the_rest_raise_type_error(ballbot_model):
     m = ballbot_model
     q, v, a, _ = random_state(m)
-    for bad in (q.astype(np.float32), q.astype(np.int64), list(q), tuple(q), q.reshape(1, -1), 1.0, None):
+    # Lists, tuples, integer and float32 arrays: what numpy.asarray(x, float64) makes of them.
+    for like in (q.astype(np.float32), q.astype(np.int64), list(q), tuple(q), [int(x) for x in q]):
+        np.testing.assert_array_equal(m.rnea(like, v, a), m.rnea(np.asarray(like, dtype=np.float64), v, a))
+    for bad in (q.reshape(1, -1), 1.0, None, "q", ["a"] * m.nv):
         with pytest.raises(TypeError, match="`q`.*float64"):
             m.rnea(bad, v, a)
     with pytest.raises(TypeError, match="`v`"):
-        m.rnea(q, v.astype(np.float32), a)
+        m.rnea(q, np.stack([v, v]), a)
     with pytest.raises(TypeError, match="frame"):
         m.frame_jacobian(q, 1.5)
 

@@ -241,7 +241,7 @@ def test_bad_inputs_raise_sim_error_and_leave_the_state_untouched(variant):
         sim.reset(np.zeros(2))
     with pytest.raises(ballbot.SimError, match="`v`"):
         sim.reset(None, np.full(sim.nv, np.nan))
-    for bad in (np.zeros(sim.nu, dtype=np.float32), list(np.zeros(sim.nu)), np.zeros((1, sim.nu)), 0.0):
+    for bad in (np.zeros((1, sim.nu)), 0.0, "u"):
         with pytest.raises(TypeError, match="`u`.*float64"):
             sim.step(bad)
     with pytest.raises(ballbot.SimError, match="`tau`"):
@@ -268,7 +268,7 @@ def test_push_errors():
     with pytest.raises(ballbot.SimError, match="duration"):
         sim.push("body", wrench, -1.0)
     with pytest.raises(TypeError, match="`wrench`"):
-        sim.push("body", [10.0, 0, 0, 0, 0, 0], 0.1)
+        sim.push("body", [[10.0, 0, 0, 0, 0, 0]], 0.1)
     with pytest.raises(KeyError):
         sim.schedule_push(1.0, "nowhere", wrench, 0.1)
     sim.step()
@@ -293,7 +293,7 @@ def test_payload_errors():
     with pytest.raises(ballbot.SimError, match="`com` has length 2"):
         sim.add_payload("left_hand", 2.0, com=np.zeros(2))
     with pytest.raises(TypeError, match="`inertia`"):
-        sim.add_payload("left_hand", 2.0, inertia=np.eye(3, dtype=np.float32))
+        sim.add_payload("left_hand", 2.0, inertia="eye")
     with pytest.raises(ballbot.SimError, match="no payload"):
         sim.set_payload_mass("right_hand", 1.0)
     assert sim.payload_mass == 0.0 and sim.payload("left_hand") is None

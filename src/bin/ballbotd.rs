@@ -125,8 +125,12 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
                 config.transport.udp.bind
             ),
         };
+        let task = match config.plan.task.as_str() {
+            "" => String::new(),
+            t => format!("; whole-body task {t}"),
+        };
         println!(
-            "config valid: {link}; {} Hz; balance on start {}; real-time priority {}",
+            "config valid: {link}; {} Hz; balance on start {}; real-time priority {}{task}",
             config.control.rate_hz, config.control.balance_on_start, config.realtime.priority
         );
         return Ok(exit_code::STOPPED);

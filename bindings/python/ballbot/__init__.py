@@ -29,8 +29,9 @@ Bring your own plant: ``ballbot.Controller`` is the controller exactly as ``ball
 Conventions (follow Pinocchio where it has one): SI units; one coordinate per moving joint
 (``nq == nv``, a continuous joint is one angle, not Pinocchio's cos/sin pair); spatial vectors
 and Jacobians ``[linear; angular]``; frame Jacobians LOCAL_WORLD_ALIGNED; centroidal momentum
-``[l; k]`` about the centre of mass. Inputs are 1-D numpy float64 arrays (float32 raises
-TypeError); NaN inputs propagate to the outputs unchecked.
+``[l; k]`` about the centre of mass. Inputs are array-likes, converted as
+``numpy.asarray(x, dtype=float64)`` converts them (a float64 array is read in place); NaN inputs
+propagate to the outputs unchecked.
 """
 
 from ._native import (

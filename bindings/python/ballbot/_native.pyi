@@ -2,10 +2,10 @@
 robot model (``Model``), the simulator (``Sim``) and the scenario runner (``scenario_*``, wrapped
 by ``ballbot.scenario``).
 
-Array arguments: ``q``, ``v``, ``a``, ``tau`` must be 1-D numpy arrays of dtype float64 and
-length ``nv`` (contiguous or strided views are both fine; a strided one is gathered once).
-float32 or integer arrays, lists and other objects raise ``TypeError`` (convert with
-``np.asarray(x, dtype=np.float64)``); a wrong length raises :class:`ModelError` (a
+Array arguments: ``q``, ``v``, ``a``, ``tau`` are 1-D arrays of length ``nv``: a float64 numpy
+array is read in place (a strided view is gathered once), and any other array-like (a list, a
+tuple, an integer or float32 array) is converted as ``np.asarray(x, dtype=np.float64)`` converts
+it; what numpy cannot convert to a 1-D float64 array raises ``TypeError``; a wrong length raises :class:`ModelError` (a
 ``ValueError``) naming the argument, its length and the expected one. NaN or inf entries are not
 checked: they propagate into the results. Every call returns a new array (C-ordered).
 
@@ -309,8 +309,9 @@ class Sim:
 
     ``noise=False`` is the exact configuration: no sensor noise, bias, quantisation or
     latency, frictionless joints, fall detection off (``fall_angle`` pi). Same configuration,
-    seed and inputs: bit-identical runs. Arrays are 1-D numpy float64 (other dtypes and lists
-    raise TypeError); a wrong length or a NaN raises SimError naming the argument, and a
+    seed and inputs: bit-identical runs. Arrays are 1-D array-likes, converted as
+    ``np.asarray(x, dtype=np.float64)`` converts them (what it cannot make 1-D float64 raises
+    TypeError); a wrong length or a NaN raises SimError naming the argument, and a
     rejected call leaves the simulator untouched.
     """
 
