@@ -401,6 +401,7 @@ impl Sim {
         let q = &self.state.q;
         self.state.theta = [q[BALL_X] / r - q[LEAN_X], q[BALL_Y] / r - q[LEAN_Y]];
         self.grip();
+        self.state.roll = [self.state.v[BALL_X], self.state.v[BALL_Y]];
         self.state.t = 0.0;
         self.state.fell = false;
         self.state.fall_time = None;
@@ -524,14 +525,14 @@ impl Sim {
         self.state.legs_deployed = deployed;
         if deployed {
             self.grip();
+            self.state.roll = [0.0; 2];
         }
     }
 
-    /// The ball grips the floor: its rolling is its velocity.
+    /// The ball grips the floor (its rolling, which the caller sets, is its velocity).
     fn grip(&mut self) {
         self.state.slipping = false;
         self.plant.set_ball_grip(true);
-        self.state.roll = [self.state.v[BALL_X], self.state.v[BALL_Y]];
     }
 
     /// The floor's normal force on the ball (N): the weight of robot and payloads across the
@@ -571,8 +572,7 @@ impl Sim {
             if slip[0] * slip_before[0] + slip[1] * slip_before[1] < 0.0 {
                 let [a, b] = self.roll0;
                 self.state.dissipated += 0.5 * m * (a * a + b * b - v[0] * v[0] - v[1] * v[1]);
-                self.state.slipping = false;
-                self.plant.set_ball_grip(true);
+                self.grip();
                 self.roll0 = v;
             }
             return;
