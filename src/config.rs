@@ -63,6 +63,21 @@ impl Loaded {
     }
 }
 
+/// Largest config file read (bytes): the documented default is 12 KiB; a device or a runaway
+/// file (`--config /dev/zero`) is refused, not read until memory runs out.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
+fn read_capped(path: &Path) -> Result<String, String> {
+    use std::io::Read;
+    let file = std::fs::File::open(path).map_err(|e| e.to_string())?;
+    let mut text = String::new();
+    file.take(MAX_CONFIG_BYTES + 1).read_to_string(&mut text).map_err(|e| e.to_string())?;
+    if text.len() as u64 > MAX_CONFIG_BYTES {
+        return Err(format!("larger than {MAX_CONFIG_BYTES} bytes"));
+    }
+    Ok(text)
+}
+
 /// Lay `layer` over `base`: tables merge key by key; any other value (an array of driver
 /// tables included) replaces the base's whole.
 fn merge(base: &mut toml::Table, layer: toml::Table) {
@@ -405,8 +420,7 @@ impl Config {
         for path in layers {
             let name = path.display().to_string();
             let in_layer = |e: ConfigError| ConfigError::Layer { layer: name.clone(), source: Box::new(e) };
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| ConfigError::Read { path: name.clone(), reason: e.to_string() })?;
+            let text = read_capped(path).map_err(|reason| ConfigError::Read { path: name.clone(), reason })?;
             let layer = parse(&text).map_err(in_layer)?;
             let sets_key = layer.get("transport").and_then(|t| t.get("udp")).and_then(|u| u.get("key_file")).is_some();
             // The layer's own keys and types, checked on the default alone: its fault, named.
@@ -813,6 +827,8 @@ mod tests {
         assert!(Config::load(&[bad]).unwrap_err().to_string().contains("control.rate_hz"));
         let missing = dir.join("missing.toml");
         assert!(matches!(Config::load(&[missing]), Err(ConfigError::Read { .. })));
+        let e = Config::load(&[PathBuf::from("/dev/zero")]).unwrap_err().to_string();
+        assert!(e.contains("/dev/zero") && e.contains("larger than"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 
