@@ -351,7 +351,7 @@ pub fn journal_path(out: &Path) -> PathBuf {
 
 /// The rows an earlier, interrupted run of the same sweep finished (a line cut short by the
 /// interruption is dropped); a journal of another sweep is an error.
-fn resume(sweep: &Sweep, journal: &Path) -> Result<BTreeMap<usize, Row>, SweepError> {
+fn resume(sweep: &Sweep, rows: &[(Vec<String>, u64)], journal: &Path) -> Result<BTreeMap<usize, Row>, SweepError> {
     let fail = |reason: String| SweepError::Journal { path: journal.display().to_string(), reason };
     let Ok(file) = File::open(journal) else { return Ok(BTreeMap::new()) };
     let mut lines = BufReader::new(file).lines();
@@ -369,9 +369,12 @@ fn resume(sweep: &Sweep, journal: &Path) -> Result<BTreeMap<usize, Row>, SweepEr
         else {
             continue;
         };
-        let point = point.iter().filter_map(|p| p.as_str().map(str::to_owned)).collect();
+        let point: Vec<String> = point.iter().filter_map(|p| p.as_str().map(str::to_owned)).collect();
         let index = usize::try_from(index).unwrap_or(usize::MAX);
-        done.insert(index, Row { index, point, seed, metrics: metrics_of(&v["metrics"]) });
+        // Only a row of this sweep, at its place: a forged or foreign line is not taken.
+        if rows.get(index).is_some_and(|(p, s)| *p == point && *s == seed) {
+            done.insert(index, Row { index, point, seed, metrics: metrics_of(&v["metrics"]) });
+        }
     }
     Ok(done)
 }
@@ -392,7 +395,7 @@ impl Journal {
     pub fn open(sweep: Sweep, out: &Path) -> Result<Journal, SweepError> {
         let rows = sweep.rows()?;
         let path = journal_path(out);
-        let done = resume(&sweep, &path)?;
+        let done = resume(&sweep, &rows, &path)?;
         let fail = |e: std::io::Error| SweepError::Journal { path: path.display().to_string(), reason: e.to_string() };
         let mut file = OpenOptions::new().create(true).append(true).open(&path).map_err(fail)?;
         if done.is_empty() {
@@ -780,7 +783,13 @@ mod tests {
         // its table is the whole one's.
         let journal = std::fs::read_to_string(journal_path(&out)).unwrap_or_else(|e| panic!("{e}"));
         let lines: Vec<&str> = journal.lines().collect();
-        let cut = format!("{}\n{}", lines[..6].join("\n"), &lines[6][..10]);
+        // Forged lines besides: a row beyond the sweep's, and row 7 under another point; neither
+        // is taken, so row 7 runs and the table is still the whole one's.
+        let forged = [
+            r#"{"index": 999, "point": ["9", "9"], "seed": 0, "metrics": {"fell": true}}"#,
+            r#"{"index": 7, "point": ["9", "9"], "seed": 1, "metrics": {"fell": true}}"#,
+        ];
+        let cut = format!("{}\n{}\n{}", lines[..6].join("\n"), forged.join("\n"), &lines[6][..10]);
         std::fs::write(journal_path(&out), cut).unwrap_or_else(|e| panic!("{e}"));
         let ran = std::sync::atomic::AtomicUsize::new(0);
         let resumed = run_local(&s, &out, 1, &|done, _| {
