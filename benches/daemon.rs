@@ -216,8 +216,8 @@ fn benches(c: &mut Criterion) {
     }
     let dir = std::env::temp_dir().join(format!("ballbot-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
-    let (mut sink, writer) =
-        log::start(&dir.join("bench.mcap"), DEFAULT_TOML, 64, 8192).unwrap_or_else(|e| panic!("{e}"));
+    let (mut sink, writer) = log::start(log::Outputs::file(&dir.join("bench.mcap")), DEFAULT_TOML, 64, 8192)
+        .unwrap_or_else(|e| panic!("{e}"));
     // With the real MCAP writer thread, at the real 500 Hz pace for 2 s: each push timed.
     let mut push_us = Vec::with_capacity(1000);
     for _ in 0..1000 {

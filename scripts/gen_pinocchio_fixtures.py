@@ -5,6 +5,11 @@ Usage (from anywhere):
 
     python3 scripts/gen_pinocchio_fixtures.py            # all robots
     python3 scripts/gen_pinocchio_fixtures.py panda ur5  # a subset
+    python3 scripts/gen_pinocchio_fixtures.py --keep-urdfs  # on the URDFs already in the repo
+
+``--keep-urdfs`` neither copies the public URDFs nor rewrites the random trees: the models stay
+bit for bit as they are (another numpy rounds the random inertias differently in the last digit),
+so that adding a quantity leaves every existing fixture value as it was.
 
 Requirements: pinocchio (tested with 4.1.0), numpy, example-robot-data (cmeel wheel).
 
@@ -17,7 +22,10 @@ Conventions mirrored from our library (see crates/model/tests/pinocchio.rs):
   * fixed base (no root joint), mimic joints are independent joints (mimic=False);
   * one coordinate per moving joint; a continuous joint's angle theta maps to Pinocchio's
     q = (cos theta, sin theta);
-  * spatial vectors / Jacobians are [linear; angular], Jacobians LOCAL_WORLD_ALIGNED;
+  * spatial vectors / Jacobians are [linear; angular], Jacobians LOCAL_WORLD_ALIGNED ("jacobian",
+    "djv"); on the first MAX_REFERENCE_FRAMES Jacobian frames also the Jacobian in LOCAL and WORLD
+    ("jacobian_local", "jacobian_world") and Pinocchio's dJ/dt (6 x nv,
+    getFrameJacobianTimeVariation) in all three ("jacobian_dot_lwa", "_local", "_world");
   * centroidal momentum h = [l; k] about the COM;
   * Pinocchio excludes bodies welded to the world (root link and its fixed children) from the
     total mass / COM; the fixture's "total_mass" is pin.computeTotalMass(model).
@@ -47,7 +55,9 @@ MAX_LEAF_JACOBIAN_FRAMES = 8
 COND_LIMIT = 1e12
 PRISMATIC_UNLIMITED = 10.0  # m
 RANDOM_TREE_SEEDS = {"random_tree_1": 1729, "random_tree_2": 31415}
+MAX_REFERENCE_FRAMES = 6  # frames with the LOCAL / WORLD Jacobians and the dJ/dt matrices
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+REFERENCE_FRAMES = {"lwa": LWA, "local": pin.ReferenceFrame.LOCAL, "world": pin.ReferenceFrame.WORLD}
 
 
 # --------------------------------------------------------------------------------------------
@@ -356,6 +366,7 @@ def generate(robot: str, urdf_path: Path, urdf_rel: str) -> dict:
         rest = [n for n in frame_names if n not in jac_frames]
         jac_frames += evenly(rest, MAX_JACOBIAN_FRAMES - len(jac_frames))
     jac_set = set(jac_frames)
+    ref_frames = evenly(jac_frames, MAX_REFERENCE_FRAMES)
 
     rng = np.random.default_rng(zlib.crc32(robot.encode()))
     samples = []
@@ -406,6 +417,9 @@ def generate(robot: str, urdf_path: Path, urdf_rel: str) -> dict:
             entry = {"pose": mat(data.oMf[fid].homogeneous)}
             if name in jac_set:
                 entry["jacobian"] = mat(pin.getFrameJacobian(model, data, fid, LWA))
+            if name in ref_frames:
+                for key in ("local", "world"):
+                    entry[f"jacobian_{key}"] = mat(pin.getFrameJacobian(model, data, fid, REFERENCE_FRAMES[key]))
             frames[name] = entry
         pin.computeJointJacobiansTimeVariation(model, data, qp, v)
         pin.updateFramePlacements(model, data)
@@ -419,6 +433,9 @@ def generate(robot: str, urdf_path: Path, urdf_rel: str) -> dict:
             acc = pin.getFrameClassicalAcceleration(model, data2, fid, LWA).vector
             assert np.max(np.abs(djv - acc)) <= 1e-9 * scale(acc), (name, djv, acc)
             frames[name]["djv"] = vec(djv)
+            if name in ref_frames:
+                for key, rf in REFERENCE_FRAMES.items():
+                    frames[name][f"jacobian_dot_{key}"] = mat(pin.getFrameJacobianTimeVariation(model, data, fid, rf))
 
         samples.append(
             {
@@ -457,6 +474,7 @@ def generate(robot: str, urdf_path: Path, urdf_rel: str) -> dict:
         "urdf_link_mass_sum": info.mass_sum,
         "frame_names_checked": frame_names,
         "jacobian_frames_checked": jac_frames,
+        "reference_frames_checked": ref_frames,
         "samples": samples,
     }
 
@@ -475,7 +493,8 @@ def write_fixture(robot: str, fixture: dict):
 
 
 def main(argv):
-    wanted = set(argv[1:])
+    keep_urdfs = "--keep-urdfs" in argv[1:]
+    wanted = set(a for a in argv[1:] if a != "--keep-urdfs")
     erd = example_robot_data_dir()
     erd_version = example_robot_data_version(erd)
     print(f"pinocchio {pin.__version__}, example-robot-data {erd_version} at {erd}")
@@ -484,12 +503,12 @@ def main(argv):
     jobs = []  # (robot, absolute urdf, relative urdf)
     for robot, rel in PUBLIC_ROBOTS.items():
         dst = URDF_DIR / f"{robot}.urdf"
-        if not wanted or robot in wanted:
+        if (not wanted or robot in wanted) and not keep_urdfs:
             shutil.copyfile(erd / rel, dst)
         jobs.append((robot, dst))
     for robot, seed in RANDOM_TREE_SEEDS.items():
         dst = URDF_DIR / f"{robot}.urdf"
-        if not wanted or robot in wanted:
+        if (not wanted or robot in wanted) and not keep_urdfs:
             dst.write_text(make_random_tree_urdf(robot, seed))
         jobs.append((robot, dst))
     for robot, rel in OWN_ROBOTS.items():

@@ -4,9 +4,9 @@
 # pytest suite.
 #
 # Usage, from anywhere in the repository:   scripts/test-python.sh [extra pytest arguments]
-# Needs: a Rust toolchain and a Python >= 3.9 with its venv module. Pinocchio (`pip install pin`
-# into target/venv) is optional: without it the direct comparison tests skip and the
-# JSON-fixture comparison still runs.
+# Needs: a Rust toolchain and a Python >= 3.9 with its venv module. Pinocchio and
+# example-robot-data come with the default `pinocchio` extra (scripts/venv.sh); without them
+# (BALLBOT_TEST_EXTRAS=) the live comparison tests skip and the JSON-fixture comparison still runs.
 #
 # maturin gets its own target dir (target/maturin): sharing target/ with `cargo build` would
 # rebuild pyo3 on every switch between the two.

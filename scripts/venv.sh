@@ -2,7 +2,8 @@
 # environment in target/venv (made once, then reused; BALLBOT_VENV moves it) holding the one
 # list of test dependencies, bindings/pyproject.toml's: its build system (maturin), the
 # package's dependencies and its `test` extra, with the extras BALLBOT_TEST_EXTRAS names
-# (default "mujoco,ray": the MuJoCo and Ray tests; "" leaves them out, and they skip). Needs
+# (default "mujoco,ray,pinocchio": the MuJoCo, Ray and live Pinocchio tests; "" leaves them
+# out, and they skip). Needs
 # only a Python >= 3.9 with its venv module. Its python3 comes first on PATH for the rest of
 # the run: the Rust tests that read logs with Python's mcap use it too.
 VENV="${BALLBOT_VENV:-$PWD/target/venv}"
@@ -13,7 +14,7 @@ fi
 "$VENV/bin/python" -c "import tomllib" 2>/dev/null \
     || "$VENV/bin/python" -m pip install --disable-pip-version-check --no-input -q "tomli>=2"
 mkdir -p target
-"$VENV/bin/python" - "${BALLBOT_TEST_EXTRAS-mujoco,ray}" > target/test-requirements.txt <<'PY'
+"$VENV/bin/python" - "${BALLBOT_TEST_EXTRAS-mujoco,ray,pinocchio}" > target/test-requirements.txt <<'PY'
 import sys
 try:
     import tomllib

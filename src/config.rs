@@ -103,6 +103,29 @@ pub struct Config {
     pub status: StatusConfig,
     pub services: ServicesConfig,
     pub plan: PlanConfig,
+    pub foxglove: FoxgloveConfig,
+}
+
+/// The live view: the Foxglove WebSocket server.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FoxgloveConfig {
+    /// "auto" (127.0.0.1:8765 on the simulator, off on the robot), "off", or `host:port`.
+    pub listen: String,
+}
+
+/// Where `auto` serves the live view on the simulator.
+pub const FOXGLOVE_SIM_LISTEN: &str = "127.0.0.1:8765";
+
+impl FoxgloveConfig {
+    /// The address to serve on, for a run on `transport`: `None` is off.
+    pub fn address(&self, transport: TransportKind) -> Option<&str> {
+        match (self.listen.as_str(), transport) {
+            ("off", _) | ("auto", TransportKind::Udp) => None,
+            ("auto", TransportKind::Sim) => Some(FOXGLOVE_SIM_LISTEN),
+            (a, _) => Some(a),
+        }
+    }
 }
 
 /// A whole-body task of ch. 6 run once balancing: the offline plan (6.3.1) solved before the
@@ -664,6 +687,10 @@ impl Config {
         if !(1..=65_536).contains(&self.log.chunk_kib) {
             return invalid("log.chunk_kib", &self.log.chunk_kib, "must be in [1, 65536] KiB");
         }
+        let listen = self.foxglove.listen.as_str();
+        if !matches!(listen, "auto" | "off") && listen.parse::<std::net::SocketAddr>().is_err() {
+            return invalid("foxglove.listen", &listen, "must be \"auto\", \"off\" or host:port (an IP address)");
+        }
         if !(16..=1 << 20).contains(&self.log.queue_ticks) {
             return invalid("log.queue_ticks", &self.log.queue_ticks, "must be in [16, 1048576]");
         }
@@ -793,6 +820,8 @@ mod tests {
         let sim = Config::load(&[PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/sim.toml"))])
             .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(sim.config, d, "sim.toml restates the default's simulator");
+        assert_eq!(sim.config.foxglove.address(sim.config.transport.kind), Some(FOXGLOVE_SIM_LISTEN));
+        assert_eq!(r.foxglove.address(r.transport.kind), None, "no live view on the robot unless asked");
         let task = Config::load(&[
             PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/sim.toml")),
             PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/wb-base-task.toml")),
@@ -889,6 +918,8 @@ mod tests {
             ("assembly_ms", "assembly_ms = 4.0", "transport.udp.assembly_ms"),
             ("receive_buffer_kib", "receive_buffer_kib = 8", "transport.udp.receive_buffer_kib"),
             ("queue_ticks", "queue_ticks = 2", "log.queue_ticks"),
+            ("listen", "listen = \"localhost:8765\"", "foxglove.listen"),
+            ("listen", "listen = \"on\"", "foxglove.listen"),
             ("prefix", "prefix = \"a b\"", "services.prefix"),
             ("mpc_fault_streak", "mpc_fault_streak = 0", "supervisor.mpc_fault_streak"),
             ("task", "task = \"wb-moon\"", "plan.task"),

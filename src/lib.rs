@@ -7,5 +7,6 @@ pub mod controller;
 pub mod daemon;
 
 pub mod executive;
+pub mod messages;
 pub mod scenario;
 pub mod supervisor;

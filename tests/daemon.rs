@@ -662,7 +662,11 @@ fn log_story(path: &Path) -> Story {
     let mut tilt = 0.0f64;
     let mut wall = std::collections::HashMap::new();
     let mut received = Vec::new();
-    for m in mcap::MessageStream::new(&bytes).unwrap_or_else(|e| panic!("{e}")).filter_map(Result::ok) {
+    let json = mcap::MessageStream::new(&bytes)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .filter_map(Result::ok)
+        .filter(|m| m.channel.message_encoding == "json");
+    for m in json {
         let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_else(|e| panic!("{e}"));
         let tick = v["tick"].as_u64().unwrap_or(0);
         match m.channel.topic.as_str() {

@@ -138,8 +138,13 @@ fn a_log_with_end_effector_targets_replays_bit_for_bit() {
     let dir = std::env::temp_dir().join(format!("ballbotd-ee-replay-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
     let path = dir.join("ee.mcap");
-    let (mut sink, writer) =
-        ballbot::daemon::log::start(&path, ballbot::config::DEFAULT_TOML, 64, 4096).unwrap_or_else(|e| panic!("{e}"));
+    let (mut sink, writer) = ballbot::daemon::log::start(
+        ballbot::daemon::log::Outputs::file(&path),
+        ballbot::config::DEFAULT_TOML,
+        64,
+        4096,
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
     let mut hand = [0.0; 7];
     for k in 0..2500u64 {
         let inputs = match k {

@@ -21,7 +21,8 @@ fn the_control_thread_allocates_nothing_per_tick() {
     let dir = std::env::temp_dir().join(format!("ballbotd-noalloc-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
     let (mut sink, writer) =
-        log::start(&dir.join("t.mcap"), ballbot::config::DEFAULT_TOML, 64, 4096).unwrap_or_else(|e| panic!("{e}"));
+        log::start(log::Outputs::file(&dir.join("t.mcap")), ballbot::config::DEFAULT_TOML, 64, 4096)
+            .unwrap_or_else(|e| panic!("{e}"));
     let mut clock = MonotonicClock::start();
     let mut jitter = JitterStats::default();
     let mut tick = |k: u64, inputs: &TickInputs| {

@@ -323,7 +323,7 @@ fn logged_and_replayed(thread: bool) -> (ballbot::daemon::replay::ReplayReport, 
     let dir = std::env::temp_dir().join(format!("ballbotd-wb-replay-{}-{thread}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
     let path = dir.join("wb.mcap");
-    let (mut sink, writer) = log::start(&path, &text, 64, 8192).unwrap_or_else(|e| panic!("{e}"));
+    let (mut sink, writer) = log::start(log::Outputs::file(&path), &text, 64, 8192).unwrap_or_else(|e| panic!("{e}"));
     let mut core = sim_core(&c).unwrap_or_else(|e| panic!("{e}"));
     let stop = AtomicBool::new(false);
     let opts =

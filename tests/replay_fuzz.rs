@@ -28,8 +28,13 @@ fn original() -> &'static [u8] {
         let _ = std::fs::create_dir_all(dir());
         let path = dir().join("original.mcap");
         let _ = std::fs::remove_file(&path);
-        let (mut sink, writer) = ballbot::daemon::log::start(&path, ballbot::config::DEFAULT_TOML, 8, 4096)
-            .unwrap_or_else(|e| panic!("{e}"));
+        let (mut sink, writer) = ballbot::daemon::log::start(
+            ballbot::daemon::log::Outputs::file(&path),
+            ballbot::config::DEFAULT_TOML,
+            8,
+            4096,
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
         for k in 0..TICKS {
             let request = (k == 0).then_some(Request::Balance);
             let r = core.tick(&TickInputs { request, ..TickInputs::default() }).unwrap_or_else(|e| panic!("{e}"));

@@ -315,3 +315,26 @@ fn a_run_writes_an_mcap_log_and_a_png() {
     assert_eq!(out.series.len(), 1500);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_same_scenario_and_seed_give_a_bit_identical_log_timed_from_its_start() {
+    let dir = std::env::temp_dir().join(format!("ballbot-scenario-same-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+    let start = 1_766_534_400_000_000_000;
+    let log = |name: &str| {
+        let options = RunOptions { mcap: Some(dir.join(name)), log_start_ns: Some(start), ..RunOptions::default() };
+        run("lift-10kg-2dof", &["duration_s=1".to_string()], &options).unwrap_or_else(|e| panic!("{e}"));
+        std::fs::read(dir.join(name)).unwrap_or_else(|e| panic!("{e}"))
+    };
+    let (a, b) = (log("a.mcap"), log("b.mcap"));
+    assert!(a == b, "two runs of one seed differ");
+    let times: Vec<u64> = mcap::MessageStream::new(&a)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .filter_map(|m| m.ok())
+        .map(|m| m.log_time)
+        .collect();
+    let (first, last) = (times.iter().min().copied().unwrap_or(0), times.iter().max().copied().unwrap_or(0));
+    assert_eq!(first, start, "the log starts at its start");
+    assert!((last - first) as f64 * 1e-9 > 0.99 && (last - first) as f64 * 1e-9 < 1.01, "{}", last - first);
+    let _ = std::fs::remove_dir_all(&dir);
+}

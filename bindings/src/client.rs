@@ -45,7 +45,8 @@ fn connection(e: impl std::fmt::Display) -> PyErr {
 #[pymethods]
 impl PyClient {
     #[new]
-    #[pyo3(signature = (prefix = DEFAULT_PREFIX, name = None))]
+    // The default spelled out: PyO3 renders a const default as `...` in __text_signature__.
+    #[pyo3(signature = (prefix = DEFAULT_PREFIX, name = None), text_signature = "(prefix='ballbot', name=None)")]
     fn new(prefix: &str, name: Option<&str>) -> PyResult<PyClient> {
         let name = match name {
             Some(n) => ClientName::new(n),

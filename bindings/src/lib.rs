@@ -12,12 +12,13 @@ use std::borrow::Cow;
 mod client;
 mod controller;
 mod plan;
+mod progress;
 mod scenario;
 mod sim;
 mod taskspace;
 
 use ballbot_model::ballbot::Variant;
-use ballbot_model::{Data, FrameId, Model as RsModel, ModelError as RsModelError};
+use ballbot_model::{Data, FrameId, Model as RsModel, ModelError as RsModelError, ReferenceFrame};
 use nalgebra::{DMatrix, Vector3};
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
@@ -33,6 +34,26 @@ pyo3::create_exception!(
      error text and names the offending element: link, joint, frame or argument (for a wrong\n\
      length: the argument, its length and the expected one)."
 );
+
+pyo3::create_exception!(
+    ballbot,
+    UrdfWarning,
+    pyo3::exceptions::PyRuntimeWarning,
+    "A defect in a URDF that the lenient loader accepted (a RuntimeWarning): a link inertia\n\
+     invalid within the tolerance, or welded to the fixed root. The message names the link, the\n\
+     defect and by how much; the values are loaded as given. ``strict=True`` refuses them."
+);
+
+/// One `warnings.warn(message, ballbot.UrdfWarning)` per loader warning (an exception when
+/// the warnings filter turns them into errors).
+fn warn_urdf(py: Python<'_>, warnings: &[ballbot_model::UrdfWarning]) -> PyResult<()> {
+    let category = py.get_type::<UrdfWarning>();
+    for w in warnings {
+        let message = std::ffi::CString::new(w.to_string()).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        PyErr::warn(py, &category, &message, 1)?;
+    }
+    Ok(())
+}
 
 /// `ballbot.UnknownFrameError(ModelError, KeyError)`: created at import (PyO3's
 /// `create_exception!` takes a single base class).
@@ -69,6 +90,23 @@ fn to_py_err(e: RsModelError) -> PyErr {
         }
         other => ModelError::new_err(other.to_string()),
     }
+}
+
+/// The `reference` argument: None (LOCAL_WORLD_ALIGNED), a name (any case; `ballbot.ReferenceFrame`
+/// members are str) or an enum member whose `.name` is one (e.g. `pinocchio.ReferenceFrame`).
+fn reference_arg(reference: Option<&Bound<'_, PyAny>>) -> PyResult<ReferenceFrame> {
+    let Some(obj) = reference.filter(|r| !r.is_none()) else { return Ok(ReferenceFrame::LocalWorldAligned) };
+    let name = if let Ok(s) = obj.cast::<PyString>() {
+        s.to_cow()?.into_owned()
+    } else if let Ok(name) = obj.getattr("name").and_then(|n| n.extract::<String>()) {
+        name
+    } else {
+        return Err(PyTypeError::new_err(format!(
+            "argument `reference` must be \"LOCAL\", \"WORLD\" or \"LOCAL_WORLD_ALIGNED\" (or a ballbot.ReferenceFrame), got {}",
+            describe(obj)
+        )));
+    };
+    ReferenceFrame::parse(&name).map_err(to_py_err)
 }
 
 /// Describe a non-conforming argument for a TypeError message.
@@ -183,7 +221,8 @@ fn pose_out<'py>(py: Python<'py>, pose: &ballbot_model::Se3) -> Bound<'py, PyArr
 /// N m); one coordinate per moving joint, so ``nq == nv`` and a continuous joint is one angle
 /// (not Pinocchio's (cos, sin) pair); joints in depth-first URDF order, children in document
 /// order (see ``joint_names``); spatial vectors and Jacobians ``[linear; angular]``; frame
-/// Jacobians LOCAL_WORLD_ALIGNED (origin of the frame, axes of the world); centroidal
+/// Jacobians LOCAL_WORLD_ALIGNED (origin of the frame, axes of the world) unless a
+/// ``reference`` says LOCAL or WORLD; centroidal
 /// quantities ``[l; k]`` with the angular part about the centre of mass; the fixed root link
 /// is not counted in the mass or the COM (as in Pinocchio).
 ///
@@ -247,18 +286,30 @@ impl PyModel {
     /// Load a model from a URDF file (``str`` or ``os.PathLike``).
     ///
     /// Raises ModelError (naming the link or joint) for an unreadable file, malformed XML or an
-    /// invalid model (unsupported joint type, missing limit, non-positive-definite inertia,
-    /// cycle, several roots, ...).
+    /// invalid model (unsupported joint type, missing limit, invalid inertia, cycle, several
+    /// roots, ...). Lenient by default: a link inertia invalid by at most
+    /// max(1e-6 kg m^2, 1e-6 * the sum of its principal moments), or by any amount on a link
+    /// welded to the fixed root, loads as given with a ``UrdfWarning`` (``warnings.warn``) naming
+    /// the link, the defect and its size; ``strict=True`` raises ModelError for it instead.
     #[staticmethod]
-    fn from_urdf(path: std::path::PathBuf) -> PyResult<PyModel> {
-        RsModel::from_urdf_file(&path).map(PyModel::wrap).map_err(to_py_err)
+    #[pyo3(signature = (path, strict = false))]
+    fn from_urdf(py: Python<'_>, path: std::path::PathBuf, strict: bool) -> PyResult<PyModel> {
+        let (model, warnings) =
+            RsModel::from_urdf_file_with(&path, ballbot_model::UrdfOptions { strict }).map_err(to_py_err)?;
+        warn_urdf(py, &warnings)?;
+        Ok(PyModel::wrap(model))
     }
 
-    /// Load a model from URDF text. Raises ModelError naming the offending element.
+    /// Load a model from URDF text. Raises ModelError naming the offending element; lenient
+    /// or ``strict`` about invalid inertias as ``from_urdf``.
     #[staticmethod]
-    fn from_urdf_string(text: &Bound<'_, PyString>) -> PyResult<PyModel> {
+    #[pyo3(signature = (text, strict = false))]
+    fn from_urdf_string(py: Python<'_>, text: &Bound<'_, PyString>, strict: bool) -> PyResult<PyModel> {
         let text = text.to_cow()?;
-        RsModel::from_urdf_str(&text).map(PyModel::wrap).map_err(to_py_err)
+        let (model, warnings) =
+            RsModel::from_urdf_str_with(&text, ballbot_model::UrdfOptions { strict }).map_err(to_py_err)?;
+        warn_urdf(py, &warnings)?;
+        Ok(PyModel::wrap(model))
     }
 
     /// The CMU ballbot model embedded in the package: ``"7dof"`` (ball, body lean, two 7-DOF
@@ -465,37 +516,71 @@ impl PyModel {
         Ok(pose_out(py, self.data.frame_placement(id).expect("frame index in range")))
     }
 
-    /// Jacobian of a frame (name or index) at ``q``: shape (6, nv), LOCAL_WORLD_ALIGNED,
-    /// rows ``[linear (m/s); angular (rad/s)]`` per unit joint velocity: the velocity of the
-    /// frame origin and the angular velocity, both in world axes (Pinocchio's
-    /// ``computeFrameJacobian(model, data, q, id, LOCAL_WORLD_ALIGNED)``).
+    /// Jacobian of a frame (name or index) at ``q``: shape (6, nv), rows ``[linear (m/s);
+    /// angular (rad/s)]`` per unit joint velocity, in ``reference`` (Pinocchio's
+    /// ``computeFrameJacobian(model, data, q, id, rf)``): ``"LOCAL_WORLD_ALIGNED"`` (default)
+    /// the velocity of the frame origin and the angular velocity in world axes; ``"WORLD"`` the
+    /// spatial velocity in world axes (linear part: the velocity of the point at the world
+    /// origin moving with the frame, ``v_p + p x w``); ``"LOCAL"`` both in the frame's axes.
+    /// ``reference`` is a name (any case) or a ``ballbot.ReferenceFrame``.
+    #[pyo3(signature = (q, frame, reference = None), text_signature = "($self, q, frame, reference='LOCAL_WORLD_ALIGNED')")]
     fn frame_jacobian<'py>(
         &mut self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         frame: &Bound<'py, PyAny>,
+        reference: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let q = vec_arg("q", q)?;
         let id = self.frame(frame)?;
-        let j = self.model.frame_jacobian(&mut self.data, &q, id).map_err(to_py_err)?;
+        let rf = reference_arg(reference)?;
+        let j = self.model.frame_jacobian_in(&mut self.data, &q, id, rf).map_err(to_py_err)?;
         Ok(mat_out(py, j))
     }
 
-    /// ``dJ/dt v`` of a frame (name or index), LOCAL_WORLD_ALIGNED, shape (6,):
-    /// ``[classical acceleration of the frame origin (m/s^2); angular acceleration (rad/s^2)]``
-    /// at zero joint acceleration, so that the frame's acceleration is ``J a + dJ/dt v``.
+    /// The acceleration of a frame (name or index) at zero joint acceleration, ``dJ/dt v``,
+    /// shape (6,), so that the frame's acceleration is ``J a + dJ/dt v`` in the same
+    /// ``reference``. ``"LOCAL_WORLD_ALIGNED"`` (default): ``[classical acceleration of the
+    /// frame origin (m/s^2); angular acceleration (rad/s^2)]`` in world axes; ``"WORLD"`` and
+    /// ``"LOCAL"``: the spatial acceleration (not the classical one), in world axes at the world
+    /// origin or in the frame's axes. Equals ``frame_jacobian_time_variation(q, v, frame,
+    /// reference) @ v``.
+    #[pyo3(signature = (q, v, frame, reference = None), text_signature = "($self, q, v, frame, reference='LOCAL_WORLD_ALIGNED')")]
+    fn frame_bias_acceleration<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        v: &Bound<'py, PyAny>,
+        frame: &Bound<'py, PyAny>,
+        reference: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let q = vec_arg("q", q)?;
+        let v = vec_arg("v", v)?;
+        let id = self.frame(frame)?;
+        let rf = reference_arg(reference)?;
+        let x = self.model.frame_bias_acceleration(&mut self.data, &q, &v, id, rf).map_err(to_py_err)?;
+        Ok(vec_out(py, x.as_slice()))
+    }
+
+    /// Time derivative ``dJ/dt`` of the frame Jacobian in ``reference`` at ``(q, v)``, shape
+    /// (6, nv), as Pinocchio's ``computeJointJacobiansTimeVariation`` then
+    /// ``getFrameJacobianTimeVariation(model, data, id, rf)``. ``dJ/dt @ v`` is
+    /// ``frame_bias_acceleration``.
+    #[pyo3(signature = (q, v, frame, reference = None), text_signature = "($self, q, v, frame, reference='LOCAL_WORLD_ALIGNED')")]
     fn frame_jacobian_time_variation<'py>(
         &mut self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         v: &Bound<'py, PyAny>,
         frame: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        reference: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let q = vec_arg("q", q)?;
         let v = vec_arg("v", v)?;
         let id = self.frame(frame)?;
-        let x = self.model.frame_jacobian_time_variation_v(&mut self.data, &q, &v, id).map_err(to_py_err)?;
-        Ok(vec_out(py, x.as_slice()))
+        let rf = reference_arg(reference)?;
+        let dj = self.model.frame_jacobian_time_variation(&mut self.data, &q, &v, id, rf).map_err(to_py_err)?;
+        Ok(mat_out(py, dj))
     }
 
     /// Inverse dynamics (recursive Newton-Euler): ``tau = M(q) a + C(q, v) v + g(q)``,
@@ -641,6 +726,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     m.add_class::<PyModel>()?;
     m.add("ModelError", py.get_type::<ModelError>())?;
+    m.add("UrdfWarning", py.get_type::<UrdfWarning>())?;
     m.add("UnknownFrameError", unknown_frame_error_type(py)?)?;
     sim::add_to_module(m)?;
     scenario::add_to_module(m)?;

@@ -3,6 +3,7 @@
 //! rejects, or a solve that does not converge, raises `ballbot.PlanError` (a ValueError).
 
 use ballbot_model::Model as RsModel;
+use ballbot_plan::sqp::SqpSettings;
 use ballbot_plan::{Planner, Task};
 use ballbot_sim::Variant;
 use nalgebra::DMatrix;
@@ -11,6 +12,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
 
 use crate::mat_out;
+use crate::progress::Progress;
 
 pyo3::create_exception!(
     ballbot,
@@ -35,18 +37,22 @@ fn rows<'py>(py: Python<'py>, rows: &[Vec<f64>]) -> Bound<'py, numpy::PyArray2<f
 ///
 /// ``task`` is a dict with the keys of a ``ballbot plan`` task file (``horizon``, ``dt``,
 /// ``weights``, ``targets`` with ``ee_left`` / ``ee_right`` / ``base``, ``payload_kg``,
-/// ``limits``, ``q0``, ``v0``) or the TOML text of one. ``progress``, if given, is called after
-/// every SQP iteration with a dict (iteration, cost, violation, stationarity, step).
+/// ``limits``, ``q0``, ``v0``) or the TOML text of one. ``progress`` (None, a bool, a callable
+/// ``progress(done, total)`` or a tqdm-like object; see ``ballbot._progress``) is told the SQP
+/// iterations done of the most allowed after every iteration; ``on_iteration``, if given, is
+/// called after every iteration with a dict (iteration, cost, violation, stationarity, step).
+/// An exception either raises is raised when the solve returns (the SQP has no stop hook).
 /// Returns a dict: ``t`` (knots,), ``q``, ``v``, ``a`` (knots, nv), ``h``, ``hdot`` (knots, 6,
 /// ``[l; k]``), ``com``, ``contact_force``, ``ee_left``, ``ee_right`` (knots, 3), and
 /// ``iterations``, ``solve_s``, ``cost``, ``stationarity``, ``violation``.
 #[pyfunction]
-#[pyo3(signature = (task, variant = "7dof", progress = None))]
+#[pyo3(signature = (task, variant = "7dof", progress = None, on_iteration = None))]
 fn plan<'py>(
     py: Python<'py>,
     task: &Bound<'py, PyAny>,
     variant: &str,
     progress: Option<Bound<'py, PyAny>>,
+    on_iteration: Option<Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let task: Task = if let Ok(text) = task.cast::<PyString>() {
         Task::from_toml(&text.to_cow()?).map_err(plan_err)?
@@ -60,9 +66,13 @@ fn plan<'py>(
         Variant::parse(variant).ok_or_else(|| plan_err(format!("unknown variant `{variant}` (7dof or 2dof)")))?;
     let model = RsModel::from_urdf_str(variant.urdf()).map_err(plan_err)?;
     let mut planner = Planner::new(&model, &task).map_err(plan_err)?;
+    let reporter = Progress::new(py, progress.as_ref(), "plan", "iterations")?;
+    let most = SqpSettings::default().max_iterations;
     let mut callback_error = None;
     let result = planner.solve(None, &mut |it| {
-        if let (Some(f), None) = (&progress, &callback_error) {
+        // After an exception the reporter is not called again (`report` returns false).
+        reporter.report(it.iteration.min(most), most);
+        if let (Some(f), None) = (&on_iteration, &callback_error) {
             let d = PyDict::new(py);
             let fill = || -> PyResult<()> {
                 d.set_item("iteration", it.iteration)?;
@@ -78,6 +88,7 @@ fn plan<'py>(
             }
         }
     });
+    reporter.finish(py, result.is_ok())?;
     if let Some(e) = callback_error {
         return Err(e);
     }

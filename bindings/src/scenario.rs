@@ -10,6 +10,8 @@ use std::path::PathBuf;
 use ballbot::scenario::sweep;
 use ballbot::scenario::{self as rs, Metric, Outcome, RunOptions, ScenarioError as RsScenarioError, Value};
 use numpy::PyArray1;
+
+use crate::progress::Progress;
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString};
@@ -79,15 +81,16 @@ fn outcome_to_py<'py>(py: Python<'py>, out: Outcome) -> PyResult<Bound<'py, PyDi
 /// sample per 2 ms control tick: ``t``, ball position and reference, lean and commanded lean,
 /// yaw, payload true and estimated, every arm joint and its reference); ``"params"`` (every
 /// parameter as run, key -> text). ``mcap`` and ``plot`` write the MCAP log and the PNG;
-/// ``progress`` prints a line to stderr every simulated second.
+/// ``progress`` (None, a bool, a callable ``progress(done, total)`` or a tqdm-like object; see
+/// ``ballbot._progress``) is told the simulated seconds run after every simulated second.
 #[pyfunction]
-#[pyo3(signature = (name, *, mcap = None, plot = None, progress = false, **overrides))]
+#[pyo3(signature = (name, *, mcap = None, plot = None, progress = None, **overrides))]
 fn scenario_run<'py>(
     py: Python<'py>,
     name: &str,
     mcap: Option<PathBuf>,
     plot: Option<PathBuf>,
-    progress: bool,
+    progress: Option<Bound<'py, PyAny>>,
     overrides: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let mut texts = Vec::new();
@@ -98,10 +101,13 @@ fn scenario_run<'py>(
             texts.push(format!("{key}={text}"));
         }
     }
-    let options = RunOptions { seed: None, mcap, plot, progress };
+    let reporter = Progress::new(py, progress.as_ref(), name, "s")?;
+    let options = RunOptions { seed: None, mcap, plot, progress: false, ..RunOptions::default() };
     let name = name.to_owned();
-    let out = py.detach(move || rs::run(&name, &texts, &options)).map_err(scenario_err)?;
-    outcome_to_py(py, out)
+    let out = py.detach(|| rs::run_observed(&name, &texts, &options, &mut |t, total| reporter.report(t, total)));
+    // The callback's exception first: it is why an interrupted run stopped.
+    reporter.finish(py, out.is_ok())?;
+    outcome_to_py(py, out.map_err(scenario_err)?)
 }
 
 /// Names of the scenarios, in catalogue order.
@@ -297,22 +303,17 @@ impl PySweepPlan {
     }
 
     /// Run the rows still to run on ``jobs`` threads (0: every core), the GIL released;
-    /// ``progress(done, total)`` is called as rows finish.
+    /// ``progress`` (None, a bool, a callable ``progress(done, total)`` or a tqdm-like object;
+    /// see ``ballbot._progress``) is told the rows done as they finish. An exception it raises
+    /// stops the sweep (the rows running finish and are journalled) and propagates.
     #[pyo3(signature = (jobs = 0, progress = None))]
     fn run_local(&mut self, py: Python<'_>, jobs: usize, progress: Option<Bound<'_, PyAny>>) -> PyResult<()> {
-        let callback = progress.map(Bound::unbind);
+        let desc = format!("sweep {}", self.journal()?.sweep().scenario);
+        let reporter = Progress::new(py, progress.as_ref(), &desc, "rows")?;
         let journal = self.journal()?;
-        py.detach(|| {
-            let tick = |done: usize, total: usize| {
-                if let Some(cb) = &callback {
-                    Python::attach(|py| {
-                        let _ = cb.call1(py, (done, total));
-                    });
-                }
-            };
-            sweep::run_journal(journal, jobs, &tick)
-        })
-        .map_err(sweep_err)
+        let ran = py.detach(|| sweep::run_journal_while(journal, jobs, &|done, total| reporter.report(done, total)));
+        reporter.finish(py, ran.is_ok())?;
+        ran.map_err(sweep_err)
     }
 
     /// Once every row has finished: write the CSV table and, with ``heatmap``, the PNG of that

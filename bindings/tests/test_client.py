@@ -153,7 +153,8 @@ def test_a_client_reads_state_commands_and_a_killed_client_changes_nothing(tmp_p
 
 def _assert_foxglove_readable(path):
     """What Foxglove needs to decode and plot a channel: `json` messages under a `jsonschema`
-    schema; every message of every channel valid against its channel's schema."""
+    schema, every message valid against its channel's schema; the frame tree and the log lines
+    as Foxglove's own protobuf messages, which decode."""
     ci = os.environ.get("CI")
     mcap = pytest.importorskip("mcap.reader") if not ci else __import__("mcap.reader").reader
     jsonschema = pytest.importorskip("jsonschema") if not ci else __import__("jsonschema")
@@ -162,16 +163,43 @@ def _assert_foxglove_readable(path):
     validators, counts = {}, {}
     with open(path, "rb") as f:
         for schema, channel, message in mcap.make_reader(f).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic in WELL_KNOWN:
+                assert (channel.message_encoding, schema.encoding, schema.name) == ("protobuf", "protobuf", WELL_KNOWN[channel.topic])
+                _decode(schema.name, message.data)
+                continue
             assert channel.message_encoding == "json" and schema.encoding == "jsonschema", channel.topic
             if channel.id not in validators:
                 body = json.loads(schema.data)
                 jsonschema.Draft202012Validator.check_schema(body)
                 validators[channel.id] = jsonschema.Draft202012Validator(body)
             validators[channel.id].validate(json.loads(message.data))
-            counts[channel.topic] = counts.get(channel.topic, 0) + 1
     every_tick = ["/sensors", "/command", "/estimates", "/supervisor", "/timing"]
     assert counts.get("/config") == 1 and {counts.get(t) for t in every_tick} == {counts["/sensors"]}, counts
     assert counts.get("/inputs", 0) > 0 and counts.get("/events", 0) > 0, counts
+    assert counts.get("/log") == sum(len(json.loads(m.data)["events"]) for m in _messages(path, "/events")), counts
+    assert counts.get("/tf", 0) * 10 >= counts["/sensors"] - 10 and counts.get("/robot_description") == 1, counts
+
+
+WELL_KNOWN = {"/tf": "foxglove.FrameTransforms", "/log": "foxglove.Log"}
+
+
+def _decode(schema_name, data):
+    if schema_name == "foxglove.FrameTransforms":
+        from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+
+        assert len(FrameTransforms.FromString(data).transforms) > 0
+    else:
+        from foxglove_schemas_protobuf.Log_pb2 import Log
+
+        assert Log.FromString(data).message
+
+
+def _messages(path, topic):
+    import mcap.reader
+
+    with open(path, "rb") as f:
+        return [m for _, c, m in mcap.reader.make_reader(f).iter_messages(topics=[topic])]
 
 
 def _distance(a, b):

@@ -127,7 +127,8 @@ def test_shapes_and_dtypes(ballbot_model):
         "frame_pose": (m.frame_pose(q, frame), (4, 4)),
         "frame_poses": (m.frame_poses(q), (m.nframes, 4, 4)),
         "frame_jacobian": (m.frame_jacobian(q, frame), (6, nv)),
-        "frame_jacobian_time_variation": (m.frame_jacobian_time_variation(q, v, frame), (6,)),
+        "frame_bias_acceleration": (m.frame_bias_acceleration(q, v, frame), (6,)),
+        "frame_jacobian_time_variation": (m.frame_jacobian_time_variation(q, v, frame), (6, nv)),
         "rnea": (m.rnea(q, v, a), (nv,)),
         "crba": (m.crba(q), (nv, nv)),
         "aba": (m.aba(q, v, tau), (nv,)),
@@ -215,9 +216,41 @@ def test_frame_jacobian_is_lwa_by_finite_differences(ballbot_model):
     ang = np.array([W[2, 1], W[0, 2], W[1, 0]])
     np.testing.assert_allclose(J @ v, np.concatenate([lin, ang]), atol=1e-6)
     # dJ/dt v by differences of J v along the motion
-    djv = m.frame_jacobian_time_variation(q, v, name)
+    djv = m.frame_bias_acceleration(q, v, name)
     fd = (m.frame_jacobian(q + h * v, name) @ v - m.frame_jacobian(q - h * v, name) @ v) / (2 * h)
     np.testing.assert_allclose(djv, fd, atol=1e-5)
+    # dJ/dt in every frame by differences of J along the motion, and dJ/dt v is the bias
+    for rf in ("LOCAL", "WORLD", "LOCAL_WORLD_ALIGNED"):
+        dJ = m.frame_jacobian_time_variation(q, v, name, rf)
+        fd = (m.frame_jacobian(q + h * v, name, rf) - m.frame_jacobian(q - h * v, name, rf)) / (2 * h)
+        np.testing.assert_allclose(dJ, fd, atol=1e-5, err_msg=rf)
+        np.testing.assert_allclose(m.frame_bias_acceleration(q, v, name, rf), dJ @ v, atol=1e-12, err_msg=rf)
+
+
+def test_reference_frames_by_name_enum_or_default(ballbot_model):
+    m = ballbot_model
+    q, v, _, _ = random_state(m, seed=6)
+    name = m.frame_names[-1]
+    T = m.frame_pose(q, name)
+    R, p = T[:3, :3], T[:3, 3]
+    lwa = m.frame_jacobian(q, name)
+    assert [r.value for r in ballbot.ReferenceFrame] == ["LOCAL", "WORLD", "LOCAL_WORLD_ALIGNED"]
+    for rf in ("local_world_aligned", "LOCAL_WORLD_ALIGNED", ballbot.ReferenceFrame.LOCAL_WORLD_ALIGNED, None):
+        np.testing.assert_array_equal(m.frame_jacobian(q, name, rf), lwa)
+        np.testing.assert_array_equal(m.frame_bias_acceleration(q, v, name, reference=rf), m.frame_bias_acceleration(q, v, name))
+    # LOCAL: R^T on both blocks; WORLD: the linear part at the world origin, v_p + p x w.
+    local = np.vstack([R.T @ lwa[:3], R.T @ lwa[3:]])
+    world = np.vstack([lwa[:3] + np.cross(p, lwa[3:], axis=0), lwa[3:]])
+    for rf in ("local", "Local", ballbot.ReferenceFrame.LOCAL):
+        np.testing.assert_allclose(m.frame_jacobian(q, name, rf), local, atol=1e-14)
+    for rf in ("world", ballbot.ReferenceFrame.WORLD):
+        np.testing.assert_allclose(m.frame_jacobian(q, name, reference=rf), world, atol=1e-14)
+    with pytest.raises(ballbot.ModelError, match="LOCAL_WORLD_ALIGNED"):
+        m.frame_jacobian(q, name, "WORLD_ALIGNED")
+    with pytest.raises(ValueError):
+        m.frame_jacobian_time_variation(q, v, name, "nope")
+    with pytest.raises(TypeError, match="reference"):
+        m.frame_bias_acceleration(q, v, name, 3)
 
 
 def test_continuous_joint_is_one_angle():
@@ -315,6 +348,7 @@ def test_wrong_length_raises_value_error_naming_the_argument(ballbot_model):
         ("q", lambda: m.frame_pose(short, "body")),
         ("q", lambda: m.frame_jacobian(short, "body")),
         ("v", lambda: m.frame_jacobian_time_variation(q, short, "body")),
+        ("v", lambda: m.frame_bias_acceleration(q, short, "body", "LOCAL")),
         ("a", lambda: m.rnea(q, v, short)),
         ("tau", lambda: m.aba(q, v, short)),
         ("v", lambda: m.nonlinear_effects(q, short)),
@@ -357,6 +391,7 @@ def test_unknown_frame_raises_key_error_naming_it(ballbot_model):
         lambda: m.frame_pose(q, "no_such_frame"),
         lambda: m.frame_jacobian(q, "no_such_frame"),
         lambda: m.frame_jacobian_time_variation(q, v, "no_such_frame"),
+        lambda: m.frame_bias_acceleration(q, v, "no_such_frame"),
         lambda: m.frame_id("no_such_frame"),
     ):
         with pytest.raises(KeyError) as e:
@@ -415,6 +450,7 @@ def test_matches_pinocchio_fixture(path):
         return y
 
     ix = np.ix_(perm, perm)
+    checked = set()
     for s, smp in enumerate(fx["samples"]):
         q, v, a, tau = (ours(smp[k]) for k in ("q", "v", "a", "tau"))
         w = f"{fx['robot']} sample {s}"
@@ -437,7 +473,21 @@ def test_matches_pinocchio_fixture(path):
             if fr.get("jacobian") is not None:
                 assert_close(m.frame_jacobian(q, name)[:, perm], fr["jacobian"], f"{w}: J of {name}")
             if fr.get("djv") is not None:
-                assert_close(m.frame_jacobian_time_variation(q, v, name), fr["djv"], f"{w}: dJv of {name}")
+                assert_close(m.frame_bias_acceleration(q, v, name), fr["djv"], f"{w}: dJv of {name}")
+            for key, rf in (("local", "LOCAL"), ("world", "WORLD")):
+                if fr.get(f"jacobian_{key}") is not None:
+                    checked.add(f"jacobian_{key}")
+                    assert_close(m.frame_jacobian(q, name, rf)[:, perm], fr[f"jacobian_{key}"], f"{w}: J {rf} of {name}")
+            for key, rf in (("lwa", "LOCAL_WORLD_ALIGNED"), ("local", "LOCAL"), ("world", "WORLD")):
+                dref = fr.get(f"jacobian_dot_{key}")
+                if dref is not None:
+                    checked.add(f"jacobian_dot_{key}")
+                    dref = np.asarray(dref)
+                    assert_close(m.frame_jacobian_time_variation(q, v, name, rf)[:, perm], dref, f"{w}: dJ/dt {rf} of {name}")
+                    # Pinocchio's dJ/dt v: the frame's acceleration at zero joint acceleration
+                    assert_close(m.frame_bias_acceleration(q, v, name, rf), dref @ smp["v"], f"{w}: dJ/dt v {rf} of {name}")
+    # Every fixture carries the three frames' Jacobians and rates (scripts/gen_pinocchio_fixtures.py).
+    assert checked == {"jacobian_local", "jacobian_world", "jacobian_dot_lwa", "jacobian_dot_local", "jacobian_dot_world"}
 
 
 def test_fixtures_exist():
@@ -549,4 +599,14 @@ def test_matches_pinocchio_directly(urdf):
             J = pin.computeFrameJacobian(pm, pd, qp, fid, LWA)
             assert_close(m.frame_jacobian(q, name), J[:, iv], f"{w}: J of {name}")
             acc = pin.getFrameClassicalAcceleration(pm, pd2, fid, LWA).vector
-            assert_close(m.frame_jacobian_time_variation(q, v, name), acc, f"{w}: dJv of {name}")
+            assert_close(m.frame_bias_acceleration(q, v, name), acc, f"{w}: dJv of {name}")
+        pin.computeJointJacobiansTimeVariation(pm, pd, qp, vp)
+        pin.updateFramePlacements(pm, pd)
+        for name in names[:: max(1, len(names) // 8)]:
+            fid = pm.getFrameId(name)
+            for rf in (pin.ReferenceFrame.LOCAL, pin.ReferenceFrame.WORLD, LWA):
+                J = pin.getFrameJacobian(pm, pd, fid, rf)
+                assert_close(m.frame_jacobian(q, name, rf), J[:, iv], f"{w}: J {rf} of {name}")
+                dJ = pin.getFrameJacobianTimeVariation(pm, pd, fid, rf)
+                assert_close(m.frame_jacobian_time_variation(q, v, name, rf), dJ[:, iv], f"{w}: dJ/dt {rf} of {name}")
+                assert_close(m.frame_bias_acceleration(q, v, name, rf), dJ @ vp, f"{w}: dJ/dt v {rf} of {name}")

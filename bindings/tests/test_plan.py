@@ -12,7 +12,7 @@ def base_task(horizon=30):
 
 def test_plan_from_a_dict_reaches_the_base_target_and_ends_at_rest():
     seen = []
-    p = ballbot.plan(base_task(), progress=seen.append)
+    p = ballbot.plan(base_task(), on_iteration=seen.append)
     assert p["q"].shape == (31, 19) and p["h"].shape == (31, 6) and p["ee_right"].shape == (31, 3)
     assert abs(p["q"][-1, 0] - 0.4) < 0.05 and abs(p["q"][-1, 1] - 0.2) < 0.05
     assert np.all(np.abs(p["h"][-1]) < 1e-6)

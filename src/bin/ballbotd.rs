@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 use ballbot::config::{Config, TransportKind};
 use ballbot::daemon::bridge::Bridge;
 use ballbot::daemon::core::Core;
+use ballbot::daemon::live::Live;
 use ballbot::daemon::log::LogTarget;
 use ballbot::daemon::marker::RunMarker;
 use ballbot::daemon::notify::Notifier;
@@ -60,6 +61,10 @@ struct Args {
     /// pid (`ballbotd-20261223T101500Z-1234.mcap`).
     #[arg(long)]
     log_dir: Option<PathBuf>,
+    /// The Foxglove live view's address, `host:port` (port 0: a free one, which is said) or
+    /// `off`, over the config's `foxglove.listen`.
+    #[arg(long, value_name = "HOST:PORT|off")]
+    foxglove: Option<String>,
 }
 
 /// How long the daemon waits for the drivers' first frame.
@@ -184,14 +189,37 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
         (None, Some(d)) => Some(LogTarget::Dir(d.clone())),
         (None, None) => None,
     };
-    let (mut sink, writer) = match target {
-        Some(t) => {
-            let path = t.path(std::time::SystemTime::now(), std::process::id());
-            let (s, w) = log::start(&path, &text, config.log.chunk_kib, config.log.queue_ticks)?;
-            eprintln!("ballbotd: logging to {}", path.display());
-            (Some(s), Some(w))
+    let path = target.map(|t| t.path(std::time::SystemTime::now(), std::process::id()));
+    let listen = match &args.foxglove {
+        Some(a) if a == "off" => None,
+        Some(a) => Some(a.as_str()),
+        None => config.foxglove.address(config.transport.kind),
+    };
+    // The live view is an aid, never a condition of running: a port in use is said and the
+    // daemon runs without it.
+    let live = listen.and_then(|addr| match Live::start(addr, &log::topics()) {
+        Ok(l) => {
+            eprintln!(
+                "ballbotd: Foxglove live view on ws://{}:{} (open it in Foxglove or Lichtblick)",
+                addr.rsplit_once(':').map_or(addr, |(h, _)| h),
+                l.port()
+            );
+            Some(l)
         }
-        None => (None, None),
+        Err(e) => {
+            eprintln!("ballbotd: warning: {e}: running without the live view");
+            None
+        }
+    });
+    let (mut sink, writer) = if path.is_some() || live.is_some() {
+        let outputs = log::Outputs { file: path.as_deref(), live };
+        let (s, w) = log::start(outputs, &text, config.log.chunk_kib, config.log.queue_ticks)?;
+        if let Some(p) = w.path() {
+            eprintln!("ballbotd: logging to {}", p.display());
+        }
+        (Some(s), Some(w))
+    } else {
+        (None, None)
     };
     // The control thread's real-time setup, after the services and log threads started:
     // they keep their own scheduling and CPUs (a log writer compressing a chunk at the
@@ -293,9 +321,11 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
     // start that failed before the first tick holds nothing and is removed.
     let logged = match (writer, sink, &summary) {
         (Some(w), Some(s), Err(_)) if !started => {
-            let path = w.path().display().to_string();
+            let path = w.path().map(|p| p.display().to_string());
             w.discard(s)?;
-            eprintln!("ballbotd: the start failed before the first tick: log {path} removed");
+            if let Some(path) = path {
+                eprintln!("ballbotd: the start failed before the first tick: log {path} removed");
+            }
             None
         }
         (Some(w), Some(s), _) => Some(w.finish(s)),

@@ -349,7 +349,13 @@ fn scenario_command(action: &ScenarioCommand, out: &mut dyn Write, err: &mut dyn
             EXIT_OK
         }
         ScenarioCommand::Run { name, set, seed, json, mcap, plot, quiet } => {
-            let options = RunOptions { seed: *seed, mcap: mcap.clone(), plot: plot.clone(), progress: !quiet };
+            let options = RunOptions {
+                seed: *seed,
+                mcap: mcap.clone(),
+                plot: plot.clone(),
+                progress: !quiet,
+                ..RunOptions::default()
+            };
             match scenario::run(name, set, &options) {
                 Ok(outcome) => {
                     if *json {

@@ -5,16 +5,14 @@
 use std::io::Write;
 use std::path::Path;
 
-use ballbot_io::McapLog;
+use ballbot_io::{LogClock, McapLog};
 use ballbot_model::Model;
 use ballbot_plan::{Plan, Planner, Task};
 use ballbot_sim::Variant;
 
+use crate::messages as msg;
 use crate::scenario::plot::{plot, Panel};
 use crate::scenario::Recorder;
-
-const KNOT_SCHEMA: &str = r#"{"type":"object","properties":{"t":{"type":"number"},"q":{"type":"array","items":{"type":"number"}},"v":{"type":"array","items":{"type":"number"}},"a":{"type":"array","items":{"type":"number"}},"h":{"type":"array","items":{"type":"number"}},"hdot":{"type":"array","items":{"type":"number"}},"com":{"type":"array","items":{"type":"number"}},"contact_force":{"type":"array","items":{"type":"number"}},"ee_left":{"type":"array","items":{"type":"number"}},"ee_right":{"type":"array","items":{"type":"number"}}}}"#;
-const REPORT_SCHEMA: &str = r#"{"type":"object","properties":{"iterations":{"type":"integer"},"solve_s":{"type":"number"},"cost":{"type":"number"},"stationarity":{"type":"number"},"violation":{"type":"number"}}}"#;
 
 /// Solve the task in `text` on the robot `variant`, printing progress to `err`.
 pub fn solve(text: &str, variant: Variant, err: &mut dyn Write) -> Result<(Task, Plan), String> {
@@ -45,18 +43,40 @@ pub fn solve(text: &str, variant: Variant, err: &mut dyn Write) -> Result<(Task,
     Ok((task, plan))
 }
 
-/// The plan as an MCAP log: `/plan/knot` per knot, `/plan/report` once.
+/// The plan as an MCAP log: `/plan/knot` per knot, `/plan/report` once; times from the start
+/// (the reproducible `SOURCE_DATE_EPOCH` if set, else the wall clock) at the plan's time.
 pub fn write_mcap(plan: &Plan, path: &Path) -> Result<(), String> {
-    let mut log = McapLog::create(path).map_err(|e| e.to_string())?;
-    let knot = log.channel("/plan/knot", "ballbot.PlanKnot", KNOT_SCHEMA).map_err(|e| e.to_string())?;
-    let report = log.channel("/plan/report", "ballbot.PlanReport", REPORT_SCHEMA).map_err(|e| e.to_string())?;
-    for k in &plan.knots {
-        let msg = serde_json::json!({"t": k.t, "q": k.q, "v": k.v, "a": k.a, "h": k.h, "hdot": k.hdot, "com": k.com, "contact_force": k.contact_force, "ee_left": k.ee[0], "ee_right": k.ee[1]});
-        log.write(knot, k.t, msg.to_string().as_bytes()).map_err(|e| e.to_string())?;
-    }
-    let msg = serde_json::json!({"iterations": plan.iterations, "solve_s": plan.solve_s, "cost": plan.cost, "stationarity": plan.last.stationarity, "violation": plan.last.violation});
-    log.write(report, 0.0, msg.to_string().as_bytes()).map_err(|e| e.to_string())?;
-    log.finish().map_err(|e| e.to_string())
+    let write = || -> Result<(), ballbot_io::LogError> {
+        let clock = LogClock::reproducible();
+        let mut log = McapLog::create(path)?;
+        let knot = msg::channel::<msg::PlanKnot>(&mut log)?;
+        let report = msg::channel::<msg::PlanReport>(&mut log)?;
+        for k in &plan.knots {
+            let m = msg::PlanKnot {
+                t: k.t,
+                q: &k.q,
+                v: &k.v,
+                a: &k.a,
+                h: k.h,
+                hdot: k.hdot,
+                com: k.com,
+                contact_force: k.contact_force,
+                ee_left: k.ee[0],
+                ee_right: k.ee[1],
+            };
+            msg::write(&mut log, knot, clock.at(k.t), &m)?;
+        }
+        let m = msg::PlanReport {
+            iterations: plan.iterations,
+            solve_s: plan.solve_s,
+            cost: plan.cost,
+            stationarity: plan.last.stationarity,
+            violation: plan.last.violation,
+        };
+        msg::write(&mut log, report, clock.at(0.0), &m)?;
+        log.finish()
+    };
+    write().map_err(|e| e.to_string())
 }
 
 /// The plan's knots as recorder channels.

@@ -126,6 +126,8 @@ pub struct Record {
     pub wall_ns: u64,
     pub late_ns: u64,
     pub compute_ns: u64,
+    /// Log time of the wake-up: Unix ns (`Clock::log_clock`).
+    pub log_ns: u64,
     pub events: [Option<Event>; MAX_EVENTS],
     /// What crossed the MPC thread's rings (whole-body tasks).
     pub handoff: HandOff,
@@ -413,6 +415,7 @@ impl<T: Transport> Core<T> {
             hands,
             task_mode,
             wall_ns: 0,
+            log_ns: 0,
             late_ns: 0,
             compute_ns: 0,
             events,

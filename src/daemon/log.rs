@@ -1,10 +1,13 @@
-//! The MCAP log of every tick, written off the control thread: the control thread pushes a
+//! The telemetry of every tick, written off the control thread: the control thread pushes a
 //! fixed-size [`Record`] into a preallocated lock-free SPSC ring (rtrb: no allocation, no
-//! lock, never blocks; a full ring counts a drop), and a writer thread encodes JSON messages
-//! into a zstd-chunked, indexed MCAP file (readable by Foxglove and the Python `mcap`
-//! package; each channel carries its JSON Schema, `schema`). Channels: /config (once),
-//! /sensors, /command, /estimates, /supervisor, /timing every tick; /inputs, /events and /mpc
-//! (what crossed the MPC thread's rings, for replays) when there are some.
+//! lock, never blocks; a full ring counts a drop), and a writer thread encodes each tick's
+//! messages ([`crate::messages`], JSON with generated schemas) once, and writes them to the
+//! MCAP log ([`ballbot_io::McapLog`], zstd-chunked and indexed) and to the live Foxglove view
+//! ([`super::live`]) on the same channels: /config and /robot_description (once; every second
+//! live), /sensors, /command, /estimates, /supervisor, /timing every tick; /inputs, /events and
+//! /mpc when there are some; /tf (`foxglove.FrameTransforms`, forward kinematics of the
+//! measured configuration) at 50 Hz or more; /log (`foxglove.Log`), one per event. Message
+//! times are the realtime clock at the start plus the loop clock's offset.
 //!
 //! Logs are never lost: a log is created new (never over an existing file; `--log-dir` names
 //! each run's file by its start time and pid), held under an exclusive lock while it is
@@ -13,18 +16,23 @@
 //! dropped, which `ballbot replay` checks.
 
 use std::collections::BTreeMap;
-use std::fs::{File, OpenOptions};
+use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, SystemTime};
 
-use serde_json::json;
+use ballbot_io::{Chunking, LogClock, LogOptions, McapLog, Schema};
+use foxglove::messages::{log::Level, Timestamp};
+use foxglove::Encode;
+use serde::Serialize;
 use thiserror::Error;
 
 use super::core::Record;
-use crate::supervisor::{Cause, EventKind, Request};
+use super::live::{FrameTree, Live, Topic};
+use crate::messages as msg;
+use crate::supervisor::{Cause, EventKind, Mode, Request};
 
 /// Longest log time a chunk stays open (s): what a SIGKILL can lose.
 pub const CHUNK_CLOSE_S: f64 = 1.0;
@@ -32,18 +40,23 @@ pub const CHUNK_CLOSE_S: f64 = 1.0;
 /// Name of the metadata record that closes a whole log: ticks written and dropped.
 pub const RUN_METADATA: &str = "ballbotd.run";
 
+/// Slowest rate of the frame tree on /tf (Hz).
+pub const TF_MIN_HZ: f64 = 50.0;
+
+/// Period of the live view's repeats of /config and /robot_description, for clients that
+/// connect later (s).
+const LIVE_REPEAT_S: f64 = 1.0;
+
 #[derive(Debug, Error)]
 pub enum LogError {
-    #[error("cannot create log {path}: {reason}")]
-    Create { path: String, reason: String },
-    #[error("log {path} exists: a log is never overwritten (use a new name, or --log-dir)")]
-    Exists { path: String },
-    #[error("log {path} is locked by another process writing it")]
-    Locked { path: String },
+    #[error(transparent)]
+    Mcap(#[from] ballbot_io::LogError),
     #[error("cannot open log {path}: {reason}")]
     Open { path: String, reason: String },
-    #[error("log {path}: {reason}")]
-    Write { path: String, reason: String },
+    #[error("the live view's frame tree: {0}")]
+    FrameTree(String),
+    #[error("cannot start the log writer thread: {0}")]
+    Thread(String),
     #[error("the log writer thread panicked")]
     Panicked,
 }
@@ -93,31 +106,13 @@ impl LogTarget {
     }
 }
 
-/// Create the log file new and lock it: an existing file (a previous run's log, another
-/// daemon's) is refused, never truncated.
-fn create_new(path: &Path) -> Result<File, LogError> {
-    let p = path.display().to_string();
-    let file = OpenOptions::new().write(true).create_new(true).open(path).map_err(|e| {
-        if e.kind() == std::io::ErrorKind::AlreadyExists {
-            LogError::Exists { path: p.clone() }
-        } else {
-            LogError::Create { path: p.clone(), reason: e.to_string() }
-        }
-    })?;
-    match file.try_lock() {
-        Ok(()) => Ok(file),
-        Err(std::fs::TryLockError::WouldBlock) => Err(LogError::Locked { path: p }),
-        Err(std::fs::TryLockError::Error(e)) => Err(LogError::Create { path: p, reason: format!("lock: {e}") }),
-    }
-}
-
 /// Refuse a log that a running daemon holds (its writer's exclusive lock).
 pub fn check_unlocked(path: &Path) -> Result<(), LogError> {
     let p = path.display().to_string();
     let file = File::open(path).map_err(|e| LogError::Open { path: p.clone(), reason: e.to_string() })?;
     match file.try_lock_shared() {
         Ok(()) => Ok(()),
-        Err(std::fs::TryLockError::WouldBlock) => Err(LogError::Locked { path: p }),
+        Err(std::fs::TryLockError::WouldBlock) => Err(ballbot_io::LogError::Locked { path: p }.into()),
         Err(std::fs::TryLockError::Error(e)) => Err(LogError::Open { path: p, reason: format!("lock: {e}") }),
     }
 }
@@ -126,19 +121,20 @@ pub fn check_unlocked(path: &Path) -> Result<(), LogError> {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct LogSummary {
     pub ticks: u64,
+    /// Messages written to the file.
     pub messages: u64,
 }
 
 /// The writer thread; [`LogWriter::finish`] waits for it to drain the ring and close the file.
 pub struct LogWriter {
     handle: JoinHandle<Result<LogSummary, LogError>>,
-    path: PathBuf,
+    path: Option<PathBuf>,
 }
 
 impl LogWriter {
-    /// The file being written.
-    pub fn path(&self) -> &Path {
-        &self.path
+    /// The file being written, if any.
+    pub fn path(&self) -> Option<&Path> {
+        self.path.as_deref()
     }
 
     /// Drop the sink first (the writer stops once the ring is empty and abandoned).
@@ -152,61 +148,133 @@ impl LogWriter {
     pub fn discard(self, sink: LogSink) -> Result<(), LogError> {
         let path = self.path.clone();
         self.finish(sink)?;
-        std::fs::remove_file(&path)
-            .map_err(|e| LogError::Write { path: path.display().to_string(), reason: format!("remove: {e}") })
+        match path {
+            Some(p) => std::fs::remove_file(&p).map_err(|e| {
+                ballbot_io::LogError::Write { path: p.display().to_string(), reason: format!("remove: {e}") }.into()
+            }),
+            None => Ok(()),
+        }
     }
 }
 
-/// Create `path` new (locked) and start the writer; `config` (TOML) goes to /config for
-/// replays.
-pub fn start(path: &Path, config: &str, chunk_kib: u64, queue_ticks: usize) -> Result<(LogSink, LogWriter), LogError> {
-    let create = |reason: String| LogError::Create { path: path.display().to_string(), reason };
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| create(format!("directory {}: {e}", dir.display())))?;
+/// The channels, in the order both outputs declare them.
+#[derive(Clone, Copy)]
+enum Ch {
+    Config,
+    Sensors,
+    Command,
+    Estimates,
+    Supervisor,
+    Timing,
+    Inputs,
+    Events,
+    Mpc,
+    RobotDescription,
+    Tf,
+    Log,
+}
+
+/// The telemetry's channels, indexed by [`Ch`].
+pub fn topics() -> Vec<Topic> {
+    vec![
+        Topic::json::<msg::Config>(),
+        Topic::json::<msg::Sensors>(),
+        Topic::json::<msg::Command>(),
+        Topic::json::<msg::Estimates>(),
+        Topic::json::<msg::Supervisor>(),
+        Topic::json::<msg::Timing>(),
+        Topic::json::<msg::Inputs>(),
+        Topic::json::<msg::Events>(),
+        Topic::json::<msg::MpcHandOff>(),
+        Topic::json::<msg::RobotDescription>(),
+        Topic::foxglove::<foxglove::messages::FrameTransforms>("/tf"),
+        Topic::foxglove::<foxglove::messages::Log>("/log"),
+    ]
+}
+
+/// Where the telemetry goes: the MCAP file (created new, locked) and the live view.
+pub struct Outputs<'a> {
+    pub file: Option<&'a Path>,
+    pub live: Option<Live>,
+}
+
+impl<'a> Outputs<'a> {
+    /// The file only.
+    pub fn file(path: &'a Path) -> Outputs<'a> {
+        Outputs { file: Some(path), live: None }
     }
-    let file = create_new(path)?;
-    let writer = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        // Chunks are closed by the writer thread at tick boundaries (`Mcap::record`), so
-        // that a killed log holds whole ticks only.
-        .chunk_size(None)
-        .profile("")
-        .library("ballbotd")
-        .create(file)
-        .map_err(|e| create(e.to_string()))?;
+}
+
+/// Start the writer on `outputs`; `config` (TOML) goes to /config for replays.
+pub fn start(
+    outputs: Outputs<'_>,
+    config: &str,
+    chunk_kib: u64,
+    queue_ticks: usize,
+) -> Result<(LogSink, LogWriter), LogError> {
+    let topics = topics();
+    let file = match outputs.file {
+        Some(path) => {
+            let create = |reason: String| ballbot_io::LogError::Create { path: path.display().to_string(), reason };
+            if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir).map_err(|e| create(format!("directory {}: {e}", dir.display())))?;
+            }
+            // Chunks are closed by the writer at tick boundaries (`Writer::record`), so that a
+            // killed log holds whole ticks only.
+            let mut log = McapLog::create_new(path, LogOptions { library: "ballbotd", chunking: Chunking::Manual })?;
+            let mut channels = Vec::with_capacity(topics.len());
+            for t in &topics {
+                let schema = Schema { name: &t.schema_name, encoding: &t.schema_encoding, data: &t.schema };
+                channels.push(log.channel(t.topic, Some(&schema), &t.message_encoding, &BTreeMap::new())?);
+            }
+            Some(FileLog { log, channels })
+        }
+        None => None,
+    };
+    let parsed = crate::config::Config::from_toml(config).ok();
     // Driver boards are logged by name (the record holds their config index).
-    let drivers = crate::config::Config::from_toml(config)
-        .map(|c| c.transport.udp.drivers.into_iter().map(|d| d.name).collect())
-        .unwrap_or_default();
+    let drivers =
+        parsed.as_ref().map(|c| c.transport.udp.drivers.iter().map(|d| d.name.clone()).collect()).unwrap_or_default();
+    let variant = parsed.as_ref().map_or(ballbot_model::ballbot::Variant::SevenDof, super::core::variant);
+    let rate_hz = parsed.as_ref().map_or(500.0, |c| c.control.rate_hz);
+    let urdf = variant.urdf();
+    let model = ballbot_model::Model::from_urdf_str(urdf).map_err(|e| LogError::FrameTree(e.to_string()))?;
+    let tree = FrameTree::new(urdf, model).map_err(LogError::FrameTree)?;
     let dropped = Arc::new(AtomicU64::new(0));
-    let mut log = Mcap::new(writer, path.to_path_buf(), drivers, Arc::clone(&dropped), chunk_kib * 1024)?;
-    log.write_config(config)?;
+    let path = file.as_ref().map(|f| f.log.path().to_path_buf());
+    let mut writer = Writer {
+        file,
+        live: outputs.live,
+        summary: LogSummary::default(),
+        drivers,
+        dropped: Arc::clone(&dropped),
+        chunk_t: 0.0,
+        chunk_bytes: 0,
+        chunk_limit: chunk_kib * 1024,
+        tree,
+        tf_every: ((rate_hz / TF_MIN_HZ).floor() as u64).max(1),
+        buf: Vec::with_capacity(4096),
+        config: config.to_owned(),
+        urdf,
+        repeated_ns: 0,
+    };
+    writer.write_once(LogClock::wall().start_ns())?;
     let (producer, consumer) = rtrb::RingBuffer::new(queue_ticks);
     let handle = std::thread::Builder::new()
         .name("ballbotd-log".into())
-        .spawn(move || log.run(consumer))
-        .map_err(|e| create(e.to_string()))?;
-    Ok((LogSink { producer, dropped }, LogWriter { handle, path: path.to_path_buf() }))
+        .spawn(move || writer.run(consumer))
+        .map_err(|e| LogError::Thread(e.to_string()))?;
+    Ok((LogSink { producer, dropped }, LogWriter { handle, path }))
 }
 
-/// The log's channels: topic and schema name (`schema::channel_schema`).
-pub(crate) const CHANNELS: [(&str, &str); 9] = [
-    ("/config", "ballbot.Config"),
-    ("/sensors", "ballbot.Sensors"),
-    ("/command", "ballbot.Command"),
-    ("/estimates", "ballbot.Estimates"),
-    ("/supervisor", "ballbot.Supervisor"),
-    ("/timing", "ballbot.Timing"),
-    ("/inputs", "ballbot.Inputs"),
-    ("/events", "ballbot.Events"),
-    ("/mpc", "ballbot.MpcHandOff"),
-];
+struct FileLog {
+    log: McapLog,
+    channels: Vec<ballbot_io::Channel>,
+}
 
-struct Mcap {
-    writer: mcap::Writer<File>,
-    path: PathBuf,
-    channels: [u16; 9],
-    sequence: u32,
+struct Writer {
+    file: Option<FileLog>,
+    live: Option<Live>,
     summary: LogSummary,
     drivers: Vec<String>,
     dropped: Arc<AtomicU64>,
@@ -215,148 +283,262 @@ struct Mcap {
     /// Uncompressed bytes in the open chunk, and the size that closes it.
     chunk_bytes: u64,
     chunk_limit: u64,
+    tree: FrameTree,
+    /// Ticks between frame trees.
+    tf_every: u64,
+    /// The message being encoded (reused).
+    buf: Vec<u8>,
+    config: String,
+    urdf: &'static str,
+    /// Log time of the live view's last repeat of /config and /robot_description (ns).
+    repeated_ns: u64,
 }
 
-impl Mcap {
-    fn new(
-        mut writer: mcap::Writer<File>,
-        path: PathBuf,
-        drivers: Vec<String>,
-        dropped: Arc<AtomicU64>,
-        chunk_limit: u64,
-    ) -> Result<Mcap, LogError> {
-        let mut channels = [0u16; 9];
-        for (slot, (topic, schema)) in channels.iter_mut().zip(CHANNELS) {
-            let err = |e: mcap::McapError| LogError::Create { path: path.display().to_string(), reason: e.to_string() };
-            let body = super::schema::channel_schema(schema).map_or_else(String::new, |v| v.to_string());
-            let s = writer.add_schema(schema, "jsonschema", body.as_bytes()).map_err(err)?;
-            *slot = writer.add_channel(s, topic, "json", &BTreeMap::new()).map_err(err)?;
+impl Writer {
+    /// Write the message in `buf` on `ch` to both outputs.
+    fn emit(&mut self, ch: Ch, time_ns: u64) -> Result<(), LogError> {
+        if let Some(f) = self.file.as_mut() {
+            if let Some(&c) = f.channels.get(ch as usize) {
+                f.log.write(c, time_ns, &self.buf)?;
+                self.summary.messages += 1;
+                self.chunk_bytes += self.buf.len() as u64;
+            }
         }
-        Ok(Mcap {
-            writer,
-            path,
-            channels,
-            sequence: 0,
-            summary: LogSummary::default(),
-            drivers,
-            dropped,
-            chunk_t: 0.0,
-            chunk_bytes: 0,
-            chunk_limit,
-        })
+        if let Some(l) = &self.live {
+            l.send(ch as usize, time_ns, &self.buf);
+        }
+        Ok(())
     }
 
-    fn message(&mut self, channel: usize, t: f64, value: &serde_json::Value) -> Result<(), LogError> {
-        let ns = (t.max(0.0) * 1e9).round() as u64;
-        self.sequence = self.sequence.wrapping_add(1);
-        let header = mcap::records::MessageHeader {
-            channel_id: self.channels.get(channel).copied().unwrap_or(0),
-            sequence: self.sequence,
-            log_time: ns,
-            publish_time: ns,
-        };
-        let bytes = value.to_string();
-        self.writer
-            .write_to_known_channel(&header, bytes.as_bytes())
-            .map_err(|e| LogError::Write { path: self.path.display().to_string(), reason: e.to_string() })?;
-        self.summary.messages += 1;
-        self.chunk_bytes += bytes.len() as u64;
+    /// Encode `message` into `buf` and emit it.
+    fn json<T: Serialize>(&mut self, ch: Ch, time_ns: u64, message: &T) -> Result<(), LogError> {
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, message).map_err(|e| self.encode_error(e.to_string()))?;
+        self.emit(ch, time_ns)
+    }
+
+    fn foxglove<T: Encode>(&mut self, ch: Ch, time_ns: u64, message: &T) -> Result<(), LogError> {
+        self.buf.clear();
+        message.encode(&mut self.buf).map_err(|e| self.encode_error(e.to_string()))?;
+        self.emit(ch, time_ns)
+    }
+
+    fn encode_error(&self, reason: String) -> LogError {
+        let path = self.file.as_ref().map_or_else(|| "(live view)".into(), |f| f.log.path().display().to_string());
+        ballbot_io::LogError::Write { path, reason: format!("encode: {reason}") }.into()
+    }
+
+    /// /config and /robot_description: into the file once, and live.
+    fn write_once(&mut self, time_ns: u64) -> Result<(), LogError> {
+        let config = std::mem::take(&mut self.config);
+        let written = self.json(Ch::Config, time_ns, &msg::Config { toml: &config });
+        self.config = config;
+        written?;
+        self.json(Ch::RobotDescription, time_ns, &msg::RobotDescription { data: self.urdf })?;
+        self.repeated_ns = time_ns;
         Ok(())
+    }
+
+    /// The live view's repeat of the once-only channels, for clients that joined since.
+    fn repeat_live(&mut self, time_ns: u64) {
+        let Some(live) = &self.live else { return };
+        if time_ns.saturating_sub(self.repeated_ns) < (LIVE_REPEAT_S * 1e9) as u64 || live.clients() == 0 {
+            return;
+        }
+        self.repeated_ns = time_ns;
+        self.buf.clear();
+        if serde_json::to_writer(&mut self.buf, &msg::Config { toml: &self.config }).is_ok() {
+            live.send(Ch::Config as usize, time_ns, &self.buf);
+        }
+        self.buf.clear();
+        if serde_json::to_writer(&mut self.buf, &msg::RobotDescription { data: self.urdf }).is_ok() {
+            live.send(Ch::RobotDescription as usize, time_ns, &self.buf);
+        }
     }
 
     fn driver_name(&self, i: usize) -> String {
         self.drivers.get(i).cloned().unwrap_or_else(|| format!("driver{i}"))
     }
 
-    fn write_config(&mut self, config: &str) -> Result<(), LogError> {
-        self.message(0, 0.0, &json!({ "toml": config }))
-    }
-
     fn record(&mut self, r: &Record) -> Result<(), LogError> {
+        let ns = r.log_ns;
         let f = &r.frame;
         let n = (f.n_arm as usize).min(f.arm_position.len());
-        let arm = |a: &[f64]| a.get(..n).unwrap_or(&[]).to_vec();
-        self.message(1, r.t, &json!({
-            "tick": r.tick, "received": r.received, "fresh": r.fresh,
-            "t": f.t, "seq": f.seq, "lean": f.lean, "yaw": f.yaw, "rate": f.rate, "ball_angle": f.ball_angle,
-            "n_arm": f.n_arm, "legs_deployed": f.legs_deployed,
-            "arm_position": arm(&f.arm_position), "arm_position_incremental": arm(&f.arm_position_incremental), "arm_torque": arm(&f.arm_torque),
-        }))?;
+        let sensors = msg::Sensors {
+            tick: r.tick,
+            received: r.received,
+            fresh: r.fresh,
+            t: f.t,
+            seq: f.seq,
+            lean: f.lean,
+            yaw: f.yaw,
+            rate: f.rate,
+            ball_angle: f.ball_angle,
+            n_arm: f.n_arm,
+            legs_deployed: f.legs_deployed,
+            arm_position: used(&f.arm_position, n),
+            arm_position_incremental: used(&f.arm_position_incremental, n),
+            arm_torque: used(&f.arm_torque, n),
+        };
+        self.json(Ch::Sensors, ns, &sensors)?;
         let c = &r.command;
-        self.message(2, r.t, &json!({ "tick": r.tick, "seq": c.seq, "drive": c.drive, "yaw": c.yaw, "arm": arm(&c.arm), "legs": c.legs as u32 }))?;
-        self.message(
-            3,
-            r.t,
-            &json!({
-                "tick": r.tick, "ball": r.ball, "ball_ref": r.ball_ref, "ball_error": r.ball_error(),
-                "lean_command": r.lean_command, "com_lean": r.com_lean, "payload_kg": r.payload_kg,
-                "hands": r.hands, "task_mode": r.task_mode,
-            }),
-        )?;
-        let l = &r.link;
-        let drivers: Vec<serde_json::Value> = r
+        let command = msg::Command {
+            tick: r.tick,
+            seq: c.seq,
+            drive: c.drive,
+            yaw: c.yaw,
+            arm: used(&c.arm, n),
+            legs: c.legs as u32,
+        };
+        self.json(Ch::Command, ns, &command)?;
+        let estimates = msg::Estimates {
+            tick: r.tick,
+            ball: r.ball,
+            ball_ref: r.ball_ref,
+            ball_error: r.ball_error(),
+            lean_command: r.lean_command,
+            com_lean: r.com_lean,
+            payload_kg: r.payload_kg,
+            hands: r.hands,
+            task_mode: r.task_mode,
+        };
+        self.json(Ch::Estimates, ns, &estimates)?;
+        let names: Vec<String> = (0..r.drivers.active().len()).map(|i| self.driver_name(i)).collect();
+        let drivers = r
             .drivers
             .active()
             .iter()
+            .zip(&names)
             .enumerate()
-            .map(|(i, l)| {
-                let age = r.drivers.command_age.get(i).copied().unwrap_or(0);
-                json!({ "name": self.driver_name(i), "received": l.received, "lost": l.lost, "corrupt": l.corrupt, "replayed": l.replayed, "out_of_window": l.out_of_window, "unauthenticated": l.unauthenticated, "foreign": l.foreign, "resynchronised": l.resynchronised, "refused_commands": l.refused_commands, "command_age": age })
+            .map(|(i, (l, name))| msg::DriverLink {
+                name,
+                received: l.received,
+                lost: l.lost,
+                corrupt: l.corrupt,
+                replayed: l.replayed,
+                out_of_window: l.out_of_window,
+                unauthenticated: l.unauthenticated,
+                foreign: l.foreign,
+                resynchronised: l.resynchronised,
+                refused_commands: l.refused_commands,
+                command_age: r.drivers.command_age.get(i).copied().unwrap_or(0),
             })
             .collect();
-        self.message(4, r.t, &json!({
-            "tick": r.tick, "mode": r.mode.name(), "legs_phase": r.legs_phase, "loss_run": r.loss_run,
-            "link": { "received": l.received, "lost": l.lost, "corrupt": l.corrupt, "replayed": l.replayed, "out_of_window": l.out_of_window, "unauthenticated": l.unauthenticated, "foreign": l.foreign, "resynchronised": l.resynchronised, "refused_commands": l.refused_commands, "overflow": l.overflow },
-            "drivers": drivers, "base_driver": r.drivers.base,
-        }))?;
-        self.message(5, r.t, &json!({ "tick": r.tick, "wall_ns": r.wall_ns, "late_ns": r.late_ns, "compute_ns": r.compute_ns, "overrun": r.inputs.overrun, "arms_ran": r.arms_ran }))?;
+        let supervisor = msg::Supervisor {
+            tick: r.tick,
+            mode: r.mode.name(),
+            legs_phase: r.legs_phase,
+            loss_run: r.loss_run,
+            link: (&r.link).into(),
+            drivers,
+            base_driver: r.drivers.base,
+        };
+        self.json(Ch::Supervisor, ns, &supervisor)?;
+        let timing = msg::Timing {
+            tick: r.tick,
+            wall_ns: r.wall_ns,
+            late_ns: r.late_ns,
+            compute_ns: r.compute_ns,
+            overrun: r.inputs.overrun,
+            arms_ran: r.arms_ran,
+        };
+        self.json(Ch::Timing, ns, &timing)?;
         let i = &r.inputs;
         if i.request.is_some() || i.target.is_some() || i.ee.is_some() || i.overrun || i.stalled {
-            let request = i.request.map(request_name);
-            let target = i.target.map(|t| json!({ "ball": t.ball, "yaw": t.yaw }));
-            let ee = i.ee.map(|e| json!({ "hand": e.hand.prefix(), "position": e.position, "orientation": e.orientation, "duration": e.duration }));
-            let result = r.input_result.map(|e| e.to_string());
-            self.message(6, r.t, &json!({ "tick": r.tick, "overrun": i.overrun, "stalled": i.stalled, "request": request, "target": target, "ee": ee, "refused": result }))?;
+            let inputs = msg::Inputs {
+                tick: r.tick,
+                overrun: i.overrun,
+                stalled: i.stalled,
+                request: i.request.map(request_name),
+                target: i.target.map(|t| msg::Target { ball: t.ball, yaw: t.yaw }),
+                ee: i.ee.map(|e| msg::EeTarget {
+                    hand: e.hand.prefix(),
+                    position: e.position,
+                    orientation: e.orientation,
+                    duration: e.duration,
+                }),
+                refused: r.input_result.map(|e| e.to_string()),
+            };
+            self.json(Ch::Inputs, ns, &inputs)?;
         }
-        let events: Vec<serde_json::Value> = r
-            .events
-            .iter()
-            .flatten()
-            .map(|e| match e.kind {
-                EventKind::Fault { fault, count } => json!({ "fault": fault.name(), "count": count }),
-                EventKind::Driver { driver, fault, count } => {
-                    json!({ "fault": fault.name(), "driver": self.driver_name(usize::from(driver)), "count": count })
-                }
-                EventKind::Mode { from, to, cause } => {
-                    json!({ "from": from.name(), "to": to.name(), "cause": cause_name(cause) })
-                }
-                EventKind::JointLimit { arm, joint } => {
-                    json!({ "joint_limit": format!("{}_j{joint}", arm.prefix()) })
-                }
-            })
-            .collect();
-        if !events.is_empty() {
-            self.message(7, r.t, &json!({ "tick": r.tick, "events": events }))?;
+        let kinds: Vec<EventKind> = r.events.iter().flatten().map(|e| e.kind).collect();
+        if !kinds.is_empty() {
+            let driver_names: Vec<String> = kinds
+                .iter()
+                .map(|k| match k {
+                    EventKind::Driver { driver, .. } => self.driver_name(usize::from(*driver)),
+                    _ => String::new(),
+                })
+                .collect();
+            let events = kinds
+                .iter()
+                .zip(&driver_names)
+                .map(|(k, name)| match *k {
+                    EventKind::Fault { fault, count } => msg::Event::Fault { fault: fault.name(), count },
+                    EventKind::Driver { fault, count, .. } => {
+                        msg::Event::DriverFault { fault: fault.name(), driver: name, count }
+                    }
+                    EventKind::Mode { from, to, cause } => {
+                        msg::Event::ModeChange { from: from.name(), to: to.name(), cause: cause_name(cause) }
+                    }
+                    EventKind::JointLimit { arm, joint } => {
+                        msg::Event::JointLimit { joint_limit: format!("{}_j{joint}", arm.prefix()) }
+                    }
+                })
+                .collect();
+            self.json(Ch::Events, ns, &msg::Events { tick: r.tick, events })?;
+            for (k, name) in kinds.iter().zip(&driver_names) {
+                let (level, message) = log_line(k, name);
+                let line = foxglove::messages::Log {
+                    timestamp: Some(timestamp(ns)),
+                    level: level as i32,
+                    message,
+                    name: "ballbotd".into(),
+                    file: String::new(),
+                    line: 0,
+                };
+                self.foxglove(Ch::Log, ns, &line)?;
+            }
         }
         let h = &r.handoff;
         if !h.is_empty() {
-            let received: Vec<u32> = h.received.iter().flatten().copied().collect();
-            self.message(8, r.t, &json!({ "tick": r.tick, "requested": h.requested, "received": received }))?;
+            let received = h.received.iter().flatten().copied().collect();
+            self.json(Ch::Mpc, ns, &msg::MpcHandOff { tick: r.tick, requested: h.requested, received })?;
         }
+        if r.tick.is_multiple_of(self.tf_every) {
+            let tf = self.tree.transforms(r, ns).map_err(LogError::FrameTree)?;
+            self.foxglove(Ch::Tf, ns, &tf)?;
+        }
+        self.repeat_live(ns);
         self.summary.ticks += 1;
         if r.t - self.chunk_t >= CHUNK_CLOSE_S || self.chunk_bytes >= self.chunk_limit {
             self.chunk_t = r.t;
             self.chunk_bytes = 0;
-            self.writer.flush().map_err(|e| self.write_error(e))?;
+            if let Some(f) = self.file.as_mut() {
+                f.log.close_chunk()?;
+            }
         }
         Ok(())
     }
 
-    fn write_error(&self, e: mcap::McapError) -> LogError {
-        LogError::Write { path: self.path.display().to_string(), reason: e.to_string() }
+    fn run(mut self, mut consumer: rtrb::Consumer<Record>) -> Result<LogSummary, LogError> {
+        let outcome = self.drain(&mut consumer);
+        if let Some(live) = self.live.take() {
+            live.stop();
+        }
+        outcome?;
+        if let Some(mut f) = self.file.take() {
+            let run = BTreeMap::from([
+                ("ticks".to_owned(), self.summary.ticks.to_string()),
+                ("dropped".to_owned(), self.dropped.load(Ordering::Relaxed).to_string()),
+            ]);
+            f.log.metadata(RUN_METADATA, run)?;
+            f.log.finish()?;
+        }
+        Ok(self.summary)
     }
 
-    fn run(mut self, mut consumer: rtrb::Consumer<Record>) -> Result<LogSummary, LogError> {
+    fn drain(&mut self, consumer: &mut rtrb::Consumer<Record>) -> Result<(), LogError> {
         loop {
             let mut any = false;
             while let Ok(r) = consumer.pop() {
@@ -364,20 +546,38 @@ impl Mcap {
                 any = true;
             }
             if consumer.is_abandoned() && consumer.is_empty() {
-                break;
+                return Ok(());
             }
             if !any {
                 std::thread::sleep(Duration::from_millis(2));
             }
         }
-        let run = BTreeMap::from([
-            ("ticks".to_owned(), self.summary.ticks.to_string()),
-            ("dropped".to_owned(), self.dropped.load(Ordering::Relaxed).to_string()),
-        ]);
-        let metadata = mcap::records::Metadata { name: RUN_METADATA.into(), metadata: run };
-        self.writer.write_metadata(&metadata).map_err(|e| self.write_error(e))?;
-        self.writer.finish().map_err(|e| self.write_error(e))?;
-        Ok(self.summary)
+    }
+}
+
+/// The arm joints in use.
+fn used(a: &[f64], n: usize) -> &[f64] {
+    a.get(..n).unwrap_or(&[])
+}
+
+fn timestamp(ns: u64) -> Timestamp {
+    Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)
+}
+
+/// An event as a line of Foxglove's log panel.
+fn log_line(k: &EventKind, driver: &str) -> (Level, String) {
+    match *k {
+        EventKind::Fault { fault, count } => (Level::Warning, format!("fault {} (count {count})", fault.name())),
+        EventKind::Driver { fault, count, .. } => {
+            (Level::Warning, format!("driver board {driver}: fault {} (count {count})", fault.name()))
+        }
+        EventKind::Mode { from, to, cause } => {
+            let level = if to == Mode::EStop { Level::Error } else { Level::Info };
+            (level, format!("mode {} -> {} ({})", from.name(), to.name(), cause_name(cause)))
+        }
+        EventKind::JointLimit { arm, joint } => {
+            (Level::Warning, format!("joint limit reached: {}_j{joint}", arm.prefix()))
+        }
     }
 }
 

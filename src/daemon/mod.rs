@@ -4,13 +4,13 @@
 pub mod authority;
 pub mod bridge;
 pub mod core;
+pub mod live;
 pub mod log;
 pub mod marker;
 pub mod notify;
 pub mod replay;
 pub mod rt;
 pub mod run;
-pub mod schema;
 pub mod wholebody;
 
 use ballbot_sim::SimTransport;

@@ -285,6 +285,11 @@ pub fn replay(path: &Path, options: ReplayOptions) -> Result<ReplayReport, Repla
     let mut ticks: BTreeMap<u64, Logged> = BTreeMap::new();
     let mut bad_json: Option<String> = None;
     let scanned = ballbot_io::mcap_scan::scan(&bytes, &mut |channel, _, data| {
+        // The views derived from the ticks (/tf, /log: Foxglove's protobuf messages) replay
+        // nothing; a tick missing from the JSON channels is found below.
+        if channel.message_encoding != "json" {
+            return;
+        }
         let Ok(v) = serde_json::from_slice::<Value>(data) else {
             bad_json.get_or_insert_with(|| channel.topic.clone());
             return;

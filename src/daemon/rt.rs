@@ -8,6 +8,9 @@ use crate::config::RealtimeConfig;
 /// Time source of the loop (ns since the clock's start).
 pub trait Clock {
     fn now_ns(&self) -> u64;
+    /// The log time of `now_ns() == 0`: the realtime clock at the start (simulated time: the
+    /// reproducible start, `LogClock::reproducible`).
+    fn log_clock(&self) -> ballbot_io::LogClock;
     /// Sleep until `deadline_ns` (absolute); returns at once if it has passed.
     fn sleep_until(&mut self, deadline_ns: u64);
 }
@@ -23,6 +26,9 @@ impl Clock for SimClock {
     fn now_ns(&self) -> u64 {
         self.now
     }
+    fn log_clock(&self) -> ballbot_io::LogClock {
+        ballbot_io::LogClock::reproducible()
+    }
     fn sleep_until(&mut self, deadline_ns: u64) {
         self.now = self.now.max(deadline_ns);
     }
@@ -33,6 +39,7 @@ impl Clock for SimClock {
 #[derive(Clone, Copy, Debug)]
 pub struct MonotonicClock {
     origin: u64,
+    log: ballbot_io::LogClock,
 }
 
 fn monotonic_ns() -> u64 {
@@ -44,13 +51,16 @@ fn monotonic_ns() -> u64 {
 
 impl MonotonicClock {
     pub fn start() -> MonotonicClock {
-        MonotonicClock { origin: monotonic_ns() }
+        MonotonicClock { origin: monotonic_ns(), log: ballbot_io::LogClock::wall() }
     }
 }
 
 impl Clock for MonotonicClock {
     fn now_ns(&self) -> u64 {
         monotonic_ns().saturating_sub(self.origin)
+    }
+    fn log_clock(&self) -> ballbot_io::LogClock {
+        self.log
     }
     fn sleep_until(&mut self, deadline_ns: u64) {
         let abs = self.origin.saturating_add(deadline_ns);

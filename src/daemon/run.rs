@@ -105,6 +105,7 @@ pub fn run<T: Transport, C: Clock>(
     let grace_ticks = ((config.supervisor.hold_s + STOP_GRACE_S) / period).round() as u64;
     let mut jitter = JitterStats::default();
     let mut window = JitterStats::default();
+    let log_clock = clock.log_clock();
     let mut deadline = clock.now_ns();
     let mut last_woke = deadline;
     let stall_ns = (config.supervisor.stall_ms * 1e6).round() as u64;
@@ -162,6 +163,7 @@ pub fn run<T: Transport, C: Clock>(
         }
         overran = opts.pace && end > deadline;
         record.wall_ns = woke;
+        record.log_ns = log_clock.at_ns(woke);
         record.late_ns = late;
         record.compute_ns = end.saturating_sub(woke);
         jitter.record(late, overran);
@@ -272,6 +274,9 @@ mod tests {
     impl crate::daemon::rt::Clock for StallingClock {
         fn now_ns(&self) -> u64 {
             self.clock.now_ns()
+        }
+        fn log_clock(&self) -> ballbot_io::LogClock {
+            self.clock.log_clock()
         }
         fn sleep_until(&mut self, deadline_ns: u64) {
             self.ticks += 1;

@@ -24,5 +24,5 @@ pub use metrics::{Metric, Metrics};
 pub use params::{ParamError, Params, Spec, Value};
 pub use record::Recorder;
 pub use registry::{find, Definition, CATALOG};
-pub use runner::{run, Outcome, RunOptions};
+pub use runner::{run, run_observed, Outcome, RunOptions};
 pub use script::{Build, ScenarioError, Script, Setup};

@@ -4,7 +4,9 @@
 
 use std::path::PathBuf;
 
-use ballbot_io::{McapLog, TransportError};
+use ballbot_io::{LogClock, McapLog, TransportError};
+
+use crate::messages as msg;
 use ballbot_sim::{Sim, SimTransport};
 
 use super::metrics::{self, Metric, Metrics};
@@ -24,6 +26,8 @@ pub struct RunOptions {
     pub plot: Option<PathBuf>,
     /// Print progress to stderr every simulated second.
     pub progress: bool,
+    /// Start of the MCAP log's times (Unix ns); `None`: `SOURCE_DATE_EPOCH` if set, else now.
+    pub log_start_ns: Option<u64>,
 }
 
 /// The result of a run.
@@ -41,6 +45,18 @@ const HAND_CHANNELS: [&str; 2] = ["hand_err_left", "hand_err_right"];
 
 /// Run the scenario `name` with `key=value` overrides.
 pub fn run(name: &str, overrides: &[String], options: &RunOptions) -> Result<Outcome, ScenarioError> {
+    run_observed(name, overrides, options, &mut |_, _| true)
+}
+
+/// [`run`], calling `observe(t, duration)` (simulated seconds) after every simulated second and
+/// `observe(duration, duration)` once the run is over (a fall included); when it returns false
+/// the run stops with [`ScenarioError::Interrupted`].
+pub fn run_observed(
+    name: &str,
+    overrides: &[String],
+    options: &RunOptions,
+    observe: &mut dyn FnMut(f64, f64) -> bool,
+) -> Result<Outcome, ScenarioError> {
     let def = find(name).ok_or_else(|| ScenarioError::UnknownScenario {
         name: name.to_owned(),
         valid: CATALOG.iter().map(|d| d.name.to_owned()).collect(),
@@ -55,7 +71,7 @@ pub fn run(name: &str, overrides: &[String], options: &RunOptions) -> Result<Out
     // The scenario is built for the schedule it runs at.
     let schedule = Schedule::default();
     let (setup, mut script) = (def.build)(&params, &schedule)?;
-    execute(def, &params, schedule, setup, script.as_mut(), options)
+    execute(def, &params, schedule, setup, script.as_mut(), options, observe)
 }
 
 const CHANNELS: [&str; 18] = [
@@ -86,6 +102,7 @@ fn execute(
     setup: Setup,
     script: &mut dyn Script,
     options: &RunOptions,
+    observe: &mut dyn FnMut(f64, f64) -> bool,
 ) -> Result<Outcome, ScenarioError> {
     let Setup { sim, stack, duration, steady_from } = setup;
     let n_arm = sim.nu() - 3;
@@ -109,7 +126,7 @@ fn execute(
     }
     let mut rec = Recorder::new(&names.iter().map(|s| s.as_str()).collect::<Vec<_>>());
     let mut log = match &options.mcap {
-        Some(path) => Some(TickLog::create(path)?),
+        Some(path) => Some(TickLog::create(path, options.log_start_ns)?),
         None => None,
     };
     let ticks = (duration / schedule.period).round() as u64;
@@ -174,6 +191,9 @@ fn execute(
             fell = true;
             break;
         }
+        if k % 500 == 499 && !observe(s.t, duration) {
+            return Err(ScenarioError::Interrupted { t: s.t });
+        }
         if options.progress && k % 500 == 499 {
             eprintln!(
                 "{}: t = {:5.1} / {:.1} s  ball error {:.3} m  lean {:.2} deg",
@@ -187,6 +207,10 @@ fn execute(
     }
     if let Some(log) = log {
         log.finish()?;
+    }
+    // The run is over (to its end or to a fall): the observer sees it complete.
+    if !observe(duration, duration) {
+        return Err(ScenarioError::Interrupted { t: duration });
     }
     let mut m = metrics::standard(&rec, fell, steady_from);
     // The closest any arm joint came to its URDF limit (negative: beyond it), the 4.4.1 check's
@@ -257,40 +281,46 @@ fn draw(def: &Definition, rec: &Recorder, joints: &[String], path: &std::path::P
     plot(rec, &title, &panels, path).map_err(|reason| ScenarioError::Plot { path: path.display().to_string(), reason })
 }
 
-/// The per-tick MCAP log of a run: state, commands, sensors, estimates.
+/// The per-tick MCAP log of a run: state, commands, sensors. Its times are the start (the
+/// reproducible `SOURCE_DATE_EPOCH` if set, else the wall clock) plus simulated time.
 struct TickLog {
     log: McapLog,
+    clock: LogClock,
     state: ballbot_io::Channel,
     command: ballbot_io::Channel,
     sensors: ballbot_io::Channel,
 }
 
-const STATE_SCHEMA: &str = r#"{"type":"object","properties":{"t":{"type":"number"},"q":{"type":"array","items":{"type":"number"}},"v":{"type":"array","items":{"type":"number"}},"payload_kg":{"type":"number"}}}"#;
-const COMMAND_SCHEMA: &str = r#"{"type":"object","properties":{"t":{"type":"number"},"seq":{"type":"integer"},"drive":{"type":"array","items":{"type":"number"}},"yaw":{"type":"number"},"arm":{"type":"array","items":{"type":"number"}}}}"#;
-const SENSORS_SCHEMA: &str = r#"{"type":"object","properties":{"t":{"type":"number"},"lean":{"type":"array","items":{"type":"number"}},"yaw":{"type":"number"},"rate":{"type":"array","items":{"type":"number"}},"ball_angle":{"type":"array","items":{"type":"number"}},"arm_position":{"type":"array","items":{"type":"number"}},"arm_torque":{"type":"array","items":{"type":"number"}}}}"#;
-
 impl TickLog {
-    fn create(path: &std::path::Path) -> Result<TickLog, ScenarioError> {
+    fn create(path: &std::path::Path, start_ns: Option<u64>) -> Result<TickLog, ScenarioError> {
         let mut log = McapLog::create(path)?;
-        let state = log.channel("/state", "ballbot.State", STATE_SCHEMA)?;
-        let command = log.channel("/command", "ballbot.Command", COMMAND_SCHEMA)?;
-        let sensors = log.channel("/sensors", "ballbot.Sensors", SENSORS_SCHEMA)?;
-        Ok(TickLog { log, state, command, sensors })
+        let state = msg::channel::<msg::SimState>(&mut log)?;
+        let command = msg::channel::<msg::SimCommand>(&mut log)?;
+        let sensors = msg::channel::<msg::SimSensors>(&mut log)?;
+        let clock = start_ns.map_or_else(LogClock::reproducible, LogClock::at_unix_ns);
+        Ok(TickLog { log, clock, state, command, sensors })
     }
 
     fn write(&mut self, tick: &crate::executive::Tick, sim: &Sim) -> Result<(), ScenarioError> {
         let s = sim.state();
-        let n = tick.frame.n_arm as usize;
-        let state =
-            serde_json::json!({"t": s.t, "q": s.q.as_slice(), "v": s.v.as_slice(), "payload_kg": sim.payload_mass()});
+        let n = (tick.frame.n_arm as usize).min(tick.frame.arm_position.len());
+        let state = msg::SimState { t: s.t, q: s.q.as_slice(), v: s.v.as_slice(), payload_kg: sim.payload_mass() };
         let c = &tick.command;
         let command =
-            serde_json::json!({"t": tick.t, "seq": c.seq, "drive": c.drive, "yaw": c.yaw, "arm": &c.arm[..n]});
+            msg::SimCommand { t: tick.t, seq: c.seq, drive: c.drive, yaw: c.yaw, arm: c.arm.get(..n).unwrap_or(&[]) };
         let f = &tick.frame;
-        let sensors = serde_json::json!({"t": f.t, "lean": f.lean, "yaw": f.yaw, "rate": f.rate, "ball_angle": f.ball_angle, "arm_position": &f.arm_position[..n], "arm_torque": &f.arm_torque[..n]});
-        self.log.write(self.state, s.t, state.to_string().as_bytes())?;
-        self.log.write(self.command, tick.t, command.to_string().as_bytes())?;
-        self.log.write(self.sensors, f.t, sensors.to_string().as_bytes())?;
+        let sensors = msg::SimSensors {
+            t: f.t,
+            lean: f.lean,
+            yaw: f.yaw,
+            rate: f.rate,
+            ball_angle: f.ball_angle,
+            arm_position: f.arm_position.get(..n).unwrap_or(&[]),
+            arm_torque: f.arm_torque.get(..n).unwrap_or(&[]),
+        };
+        msg::write(&mut self.log, self.state, self.clock.at(s.t), &state)?;
+        msg::write(&mut self.log, self.command, self.clock.at(tick.t), &command)?;
+        msg::write(&mut self.log, self.sensors, self.clock.at(f.t), &sensors)?;
         Ok(())
     }
 

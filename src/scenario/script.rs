@@ -30,6 +30,8 @@ pub enum ScenarioError {
     Log(#[from] LogError),
     #[error("plot {path}: {reason}")]
     Plot { path: String, reason: String },
+    #[error("stopped by its progress observer at t = {t:.3} s")]
+    Interrupted { t: f64 },
 }
 
 /// What a scenario sets up before the loop.

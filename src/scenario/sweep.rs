@@ -93,6 +93,8 @@ pub enum SweepError {
     Unfinished { missing: usize, rows: usize },
     #[error("{0}")]
     Output(String),
+    #[error("stopped by its progress observer after {done} of {rows} rows (resumable from the journal)")]
+    Interrupted { done: usize, rows: usize },
 }
 
 /// Most rows one sweep runs (a 100 x 100 grid at 10 seeds).
@@ -467,8 +469,24 @@ pub fn run_local(
 /// Run the rows `journal` has still to run on `jobs` threads (0: every core), journalling each
 /// as it finishes; `tick` is called first and after each row with (rows done, rows in all).
 pub fn run_journal(journal: &mut Journal, jobs: usize, tick: &(dyn Fn(usize, usize) + Sync)) -> Result<(), SweepError> {
+    run_journal_while(journal, jobs, &|done, total| {
+        tick(done, total);
+        true
+    })
+}
+
+/// [`run_journal`] with a `tick` that may stop the sweep: once it returns false no further row
+/// starts (the rows running finish and are journalled) and the sweep ends with
+/// [`SweepError::Interrupted`]; a later run resumes from the journal.
+pub fn run_journal_while(
+    journal: &mut Journal,
+    jobs: usize,
+    tick: &(dyn Fn(usize, usize) -> bool + Sync),
+) -> Result<(), SweepError> {
     let total = journal.total();
-    tick(journal.done(), total);
+    if !tick(journal.done(), total) {
+        return Err(SweepError::Interrupted { done: journal.done(), rows: total });
+    }
     let todo = journal.todo();
     let sweep = journal.sweep().clone();
     let journal = Mutex::new(journal);
@@ -483,8 +501,11 @@ pub fn run_journal(journal: &mut Journal, jobs: usize, tick: &(dyn Fn(usize, usi
             j.record(*index, metrics)?;
             let done = j.done();
             drop(j);
-            tick(done, total);
-            Ok::<(), SweepError>(())
+            if tick(done, total) {
+                Ok(())
+            } else {
+                Err(SweepError::Interrupted { done, rows: total })
+            }
         })
     })
 }
@@ -754,6 +775,24 @@ mod tests {
 
     fn random(points: usize, seed: u64, seeds: u64) -> Sweep {
         Sweep { axes: Vec::new(), random: Some(design(points, seed)), seeds, ..sweep() }
+    }
+
+    #[test]
+    fn a_tick_that_returns_false_stops_the_sweep_and_it_resumes_from_the_journal() {
+        let s = random(3, 2, 1);
+        let dir = std::env::temp_dir().join(format!("ballbot-sweep-stop-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+        let out = dir.join("stop.csv");
+        let mut journal = Journal::open(s.clone(), &out).unwrap_or_else(|e| panic!("{e}"));
+        let stopped = run_journal_while(&mut journal, 1, &|done, _| done < 1);
+        assert!(matches!(stopped, Err(SweepError::Interrupted { done: 1, rows: 3 })), "{stopped:?}");
+        drop(journal);
+        let mut journal = Journal::open(s, &out).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(journal.done(), 1, "the finished row is journalled");
+        run_journal_while(&mut journal, 1, &|_, _| true).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(journal.finish().map(|rows| rows.len()).ok(), Some(3));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -10,6 +10,7 @@ Quick start::
     q = np.zeros(m.nq)
     M = m.crba(q)                                # (nv, nv) mass matrix
     J = m.frame_jacobian(q, "ee_left")           # (6, nv), LOCAL_WORLD_ALIGNED, [linear; angular]
+    Jl = m.frame_jacobian(q, "ee_left", "LOCAL")  # or "WORLD", or ballbot.ReferenceFrame.LOCAL
 
     sim = ballbot.Sim("7dof", seed=0)            # dt 1 ms, sensor noise on
     q0 = np.zeros(sim.nq); q0[2] = 0.05          # lean x 0.05 rad
@@ -28,7 +29,8 @@ Bring your own plant: ``ballbot.Controller`` is the controller exactly as ``ball
 
 Conventions (follow Pinocchio where it has one): SI units; one coordinate per moving joint
 (``nq == nv``, a continuous joint is one angle, not Pinocchio's cos/sin pair); spatial vectors
-and Jacobians ``[linear; angular]``; frame Jacobians LOCAL_WORLD_ALIGNED; centroidal momentum
+and Jacobians ``[linear; angular]``; frame Jacobians LOCAL_WORLD_ALIGNED unless ``reference``
+says LOCAL or WORLD (:class:`ReferenceFrame`); centroidal momentum
 ``[l; k]`` about the centre of mass. Inputs are array-likes, converted as
 ``numpy.asarray(x, dtype=float64)`` converts them (a float64 array is read in place); NaN inputs
 propagate to the outputs unchecked.
@@ -54,9 +56,11 @@ from ._native import (
     SimUnknownFrameError,
     TaskSpaceImpedance,
     UnknownFrameError,
+    UrdfWarning,
     __version__,
     plan,
 )
+from ._reference import ReferenceFrame
 from . import scenario
 from .scenario import sweep
 
@@ -72,6 +76,7 @@ __all__ = [
     "ScenarioError",
     "ResidualObserver",
     "PlanError",
+    "ReferenceFrame",
     "Sensors",
     "SensorModel",
     "Sim",
@@ -80,6 +85,7 @@ __all__ = [
     "SimUnknownFrameError",
     "TaskSpaceImpedance",
     "UnknownFrameError",
+    "UrdfWarning",
     "__version__",
     "scenario",
     "sweep",

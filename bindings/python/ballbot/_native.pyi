@@ -18,13 +18,54 @@ mass nor the COM.
 """
 
 from os import PathLike
-from typing import Any, Callable, Dict, List, Optional, Tuple, Union
+from typing import Any, Callable, Dict, List, Optional, Protocol, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
 
+# The names the extension module exports (PyO3 writes its __all__).
+__all__ = [
+    "Model",
+    "ModelError",
+    "UrdfWarning",
+    "UnknownFrameError",
+    "SensorModel",
+    "Sim",
+    "SimState",
+    "Sensors",
+    "SimError",
+    "FallenError",
+    "SimUnknownFrameError",
+    "scenario_run",
+    "scenario_list",
+    "scenario_describe",
+    "sweep_run_row",
+    "SweepPlan",
+    "ScenarioError",
+    "ResidualObserver",
+    "TaskSpaceImpedance",
+    "Client",
+    "Controller",
+    "Command",
+    "plan",
+    "PlanError",
+    "__version__",
+    "CMU_BALLBOT_7DOF_URDF",
+    "CMU_BALLBOT_2DOF_URDF",
+]
+
 _F64 = npt.NDArray[np.float64]
 _Frame = Union[str, int]
+# "LOCAL", "WORLD" or "LOCAL_WORLD_ALIGNED" in any case, a ballbot.ReferenceFrame (a str), or
+# None for LOCAL_WORLD_ALIGNED.
+_Reference = Optional[str]
+
+class _TqdmLike(Protocol):
+    def update(self, n: Any = ...) -> Any: ...
+
+# See ballbot._progress: None/False silent, True a tqdm bar or stderr lines, a callable
+# progress(done, total), or a tqdm-like object with update(n).
+_Progress = Union[None, bool, Callable[[Any, Any], Any], _TqdmLike]
 
 __version__: str
 CMU_BALLBOT_7DOF_URDF: str
@@ -38,6 +79,11 @@ class ModelError(ValueError):
 
 class UnknownFrameError(ModelError, KeyError):
     """No frame of this name (or index); both a ModelError and a KeyError."""
+
+class UrdfWarning(RuntimeWarning):
+    """A URDF defect the lenient loader accepted (an invalid link inertia within the tolerance,
+    or on a link welded to the fixed root); the message names the link, the defect and by how
+    much. ``strict=True`` raises ModelError instead."""
 
 class SimError(ValueError):
     """A simulator call was rejected: non-finite or wrong-length input (the message names the
@@ -62,7 +108,7 @@ def scenario_run(
     *,
     mcap: Optional[Union[str, "PathLike[str]"]] = None,
     plot: Optional[Union[str, "PathLike[str]"]] = None,
-    progress: bool = False,
+    progress: _Progress = None,
     **overrides: Union[bool, int, float, str],
 ) -> Dict[str, Any]:
     """Run a scenario (see ``ballbot.scenario.run``): a dict of ``name``, ``metrics``
@@ -71,13 +117,14 @@ def scenario_run(
 def scenario_list() -> List[str]:
     """Names of the scenarios, in catalogue order."""
 
+@final
 class SweepPlan:
     """A sweep's plan and journal, opened on its table ``out`` (see ``ballbot.scenario.sweep``):
     the rows still to run after a resume, each finished row journalled as it arrives, then the
     table, the PNG and the rows."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         name: str,
         out: Union[str, "PathLike[str]"],
         *,
@@ -87,7 +134,7 @@ class SweepPlan:
         design_seed: int = 0,
         seeds: int = 10,
         fixed: Optional[Dict[str, Any]] = None,
-    ) -> None: ...
+    ) -> "SweepPlan": ...
     @staticmethod
     def from_spec(spec: str, out: Union[str, "PathLike[str]"]) -> "SweepPlan":
         """The sweep described by ``spec`` (its JSON identity, :attr:`spec`) on table ``out``."""
@@ -106,8 +153,9 @@ class SweepPlan:
         """The rows still to run: (index, ``key=value`` overrides, seed)."""
     def record(self, index: int, metrics: Dict[str, Union[float, bool]]) -> None:
         """Journal the finished row ``index`` (what :func:`sweep_run_row` returned)."""
-    def run_local(self, jobs: int = 0, progress: Optional[Callable[[int, int], Any]] = None) -> None:
-        """Run the rows still to run on ``jobs`` threads (0: every core)."""
+    def run_local(self, jobs: int = 0, progress: _Progress = None) -> None:
+        """Run the rows still to run on ``jobs`` threads (0: every core); ``progress`` is told
+        the rows done (an exception it raises stops the sweep and propagates)."""
     def finish(self, heatmap: Optional[str] = None) -> List[Dict[str, Any]]:
         """Write the table (and the PNG of ``heatmap``) and return the rows in row order."""
 
@@ -118,6 +166,7 @@ def scenario_describe(name: str) -> Dict[str, Any]:
     """A scenario's thesis section, summary, target and parameters (see
     ``ballbot.scenario.describe``)."""
 
+@final
 class Model:
     """A robot model (kinematic tree of a URDF) and its reusable algorithm workspace.
 
@@ -126,12 +175,16 @@ class Model:
     """
 
     @staticmethod
-    def from_urdf(path: Union[str, "PathLike[str]"]) -> "Model":
+    def from_urdf(path: Union[str, "PathLike[str]"], strict: bool = False) -> "Model":
         """Load a URDF file. Raises ModelError naming the offending link or joint (unreadable
-        file, malformed XML, unsupported joint type, missing <limit>, bad inertia, cycle, ...)."""
+        file, malformed XML, unsupported joint type, missing <limit>, bad inertia, cycle, ...).
+        Lenient by default: a link inertia invalid by at most max(1e-6 kg m^2, 1e-6 * the sum
+        of its principal moments), or by any amount on a link welded to the fixed root, loads
+        as given with a :class:`UrdfWarning` per defect; ``strict=True`` raises ModelError."""
     @staticmethod
-    def from_urdf_string(text: str) -> "Model":
-        """Load URDF text. Raises ModelError naming the offending element."""
+    def from_urdf_string(text: str, strict: bool = False) -> "Model":
+        """Load URDF text. Raises ModelError naming the offending element; ``strict`` as for
+        :meth:`from_urdf`."""
     @staticmethod
     def cmu_ballbot(variant: str = "7dof") -> "Model":
         """The CMU ballbot embedded in the package: ``"7dof"`` (nv 19: ball x/y, lean x/y,
@@ -197,12 +250,25 @@ class Model:
         """World poses of all frames, shape (nframes, 4, 4), in ``frame_names`` order."""
     def frame_pose(self, q: _F64, frame: _Frame) -> _F64:
         """World pose of one frame (name or index), 4x4. UnknownFrameError if unknown."""
-    def frame_jacobian(self, q: _F64, frame: _Frame) -> _F64:
-        """Frame Jacobian, shape (6, nv), LOCAL_WORLD_ALIGNED, rows [linear; angular]: frame
-        origin velocity (m/s) and angular velocity (rad/s) in world axes per unit joint rate."""
-    def frame_jacobian_time_variation(self, q: _F64, v: _F64, frame: _Frame) -> _F64:
-        """``dJ/dt v``, shape (6,), LOCAL_WORLD_ALIGNED: classical acceleration of the frame
-        origin (m/s^2) and angular acceleration (rad/s^2) at zero joint acceleration."""
+    def frame_jacobian(self, q: _F64, frame: _Frame, reference: _Reference = "LOCAL_WORLD_ALIGNED") -> _F64:
+        """Frame Jacobian, shape (6, nv), rows [linear; angular] per unit joint rate, in
+        ``reference``: LOCAL_WORLD_ALIGNED (default) frame origin velocity (m/s) and angular
+        velocity (rad/s) in world axes; WORLD the spatial velocity (linear part at the world
+        origin, ``v_p + p x w``); LOCAL both in the frame's axes (Pinocchio's
+        ``computeFrameJacobian``)."""
+    def frame_bias_acceleration(
+        self, q: _F64, v: _F64, frame: _Frame, reference: _Reference = "LOCAL_WORLD_ALIGNED"
+    ) -> _F64:
+        """The frame's acceleration at zero joint acceleration, ``dJ/dt v``, shape (6,):
+        LOCAL_WORLD_ALIGNED (default) the classical acceleration of the frame origin (m/s^2) and
+        the angular acceleration (rad/s^2) in world axes; WORLD and LOCAL the spatial
+        acceleration. The full acceleration is ``J a + dJ/dt v`` in the same frame."""
+    def frame_jacobian_time_variation(
+        self, q: _F64, v: _F64, frame: _Frame, reference: _Reference = "LOCAL_WORLD_ALIGNED"
+    ) -> _F64:
+        """``dJ/dt``, shape (6, nv), of the frame Jacobian in ``reference`` (Pinocchio's
+        ``computeJointJacobiansTimeVariation`` + ``getFrameJacobianTimeVariation``);
+        ``dJ/dt @ v`` is ``frame_bias_acceleration``."""
     def rnea(self, q: _F64, v: _F64, a: _F64) -> _F64:
         """Inverse dynamics ``M(q) a + C(q, v) v + g(q)``, shape (nv,), N m or N."""
     def crba(self, q: _F64) -> _F64:
@@ -234,6 +300,7 @@ _Where = str
 """Payload attachment: "left_hand", "right_hand", "both_hands" (half at each hand) or
 "forearms" (a plank, half on each forearm); "left", "right", "both" also work."""
 
+@final
 class SimState:
     """Snapshot of the simulated state (later steps do not change it).
 
@@ -273,6 +340,7 @@ class SimState:
     def dissipated(self) -> float:
         """Energy dissipated by joint friction since the reset (J)."""
 
+@final
 class Sensors:
     """What the controller sees this tick: readings with bias, noise, quantisation, sampling
     and latency (exact with ``noise=False``). Arm arrays have length ``2 * arm_dof``, left arm
@@ -303,6 +371,7 @@ class Sensors:
     def arm_torque(self) -> _F64:
         """Arm joint torque sensors, shape (2 * arm_dof,), N m."""
 
+@final
 class Sim:
     """The CMU ballbot simulator (crates/sim): rolling ball, body lean and yaw, both arms,
     actuators with limits, lag and friction, noisy sensors, payloads, pushes, legs, falls.
@@ -315,8 +384,8 @@ class Sim:
     rejected call leaves the simulator untouched.
     """
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         variant: str = "7dof",
         seed: int = 0,
         dt: float = 0.001,
@@ -324,7 +393,7 @@ class Sim:
         *,
         integrator: str = "rk4",
         fall_angle: Optional[float] = None,
-    ) -> None:
+    ) -> "Sim":
         """``variant`` "7dof" (nv 19, nu 17) or "2dof" (nv 9, nu 7); ``dt`` in (0, 0.01] s;
         ``integrator`` "rk4" or "semi_implicit_euler"; ``fall_angle`` in rad (default 20 deg,
         pi with ``noise=False``). SimError for a bad value."""
@@ -439,6 +508,7 @@ class Sim:
     def schedule_deploy_legs(self, t: float) -> None: ...
     def schedule_retract_legs(self, t: float) -> None: ...
 
+@final
 class ResidualObserver:
     """Residual momentum observer of the 7-DOF ballbot (thesis 4.4.3, eq. 4.12 in the standard
     form of De Luca et al. 2006): ``r = K [p - p(0) - int (tau + C^T v - g + r)]`` with
@@ -449,7 +519,7 @@ class ResidualObserver:
     ``gain * dt`` must be below 1 (ValueError otherwise). Each ``step`` also updates both
     hands' wrench estimates ``W = J^T# r - W_0`` (eq. 4.13, a 50-sample moving average)."""
 
-    def __init__(self, gain: float = 50.0, dt: float = 0.002, fixed_base: bool = False, wrench_damping: float = 1e-3) -> None: ...
+    def __new__(cls, gain: float = 50.0, dt: float = 0.002, fixed_base: bool = False, wrench_damping: float = 1e-3) -> "ResidualObserver": ...
     def step(self, q: _F64, v: _F64, tau: _F64) -> _F64:
         """One sample: ``q``, ``v``, ``tau`` (19 each; ``tau`` the drive's generalised forces on
         the base coordinates and the measured joint torques on the arms). Returns the residual
@@ -463,6 +533,7 @@ class ResidualObserver:
     @property
     def residual(self) -> _F64: ...
 
+@final
 class TaskSpaceImpedance:
     """Floating-base task-space impedance of one arm on the 19-DOF ballbot (thesis ch. 5):
     ``tau = J^T F* + (I - J^T J^T#) tau_null`` with ``J^T# = Lambda J M^-1`` (eqs. 5.31-5.32),
@@ -472,7 +543,7 @@ class TaskSpaceImpedance:
     (physical stiffness, critical damping ``b = 2 sqrt(k Lambda_ii)``). Torques saturate to the
     joints' effort limits."""
 
-    def __init__(self, arm: str = "right", gains: str = "table_5_1", law: str = "motion", dt: float = 0.004) -> None: ...
+    def __new__(cls, arm: str = "right", gains: str = "table_5_1", law: str = "motion", dt: float = 0.004) -> "TaskSpaceImpedance": ...
     @property
     def joint_indices(self) -> List[int]:
         """This arm's coordinates in ``q`` (Sim input ``3 + (index - 5)``)."""
@@ -495,13 +566,15 @@ class TaskSpaceImpedance:
     def error(self) -> _F64:
         """Pose error ``[p_d - p; e_theta]`` of the last step."""
     def reference_position(self, t: float) -> _F64: ...
+@final
 class SensorModel:
     """The simulator's sensor models (Table A.1 noise, bias, quantisation, sampling and latency)
     for a plant of the caller's."""
-    def __init__(self, variant: str = "7dof", seed: int = 0, noise: bool = True) -> None: ...
+    def __new__(cls, variant: str = "7dof", seed: int = 0, noise: bool = True) -> "SensorModel": ...
     def sample(self, t: float, q: _F64, v: _F64, theta: _F64, arm_torque: _F64) -> Sensors:
         """The readings now, from the true state in the simulator's coordinates."""
 
+@final
 class Command:
     """What one ``Controller.step`` commands for the period that starts now."""
     @property
@@ -544,17 +617,18 @@ class Command:
     def task_mode(self) -> tuple[bool, bool]:
         """Which arms (left, right) run the task-space impedance rather than the joint controller."""
 
+@final
 class Controller:
     """The controller exactly as ``ballbotd`` runs it, supervisor included, over your plant.
     ``config`` a ballbotd TOML file (default: the embedded deploy/ballbotd.toml), ``variant``
     "7dof" or "2dof", ``overrides`` dotted keys to values; ValueError naming a bad key. Not
     shareable across threads; ``step`` releases the GIL during the tick."""
-    def __init__(
-        self,
+    def __new__(
+        cls,
         config: Optional[Union[str, PathLike[str]]] = None,
         variant: Optional[str] = None,
         overrides: Optional[Dict[str, object]] = None,
-    ) -> None: ...
+    ) -> "Controller": ...
     def step(self, sensors: Optional[object], legs_deployed: Optional[bool] = None) -> Command:
         """One control period on the plant's sensors (a dict or an object such as ``Sensors``
         with ``t``, ``lean``, ``yaw``, ``rate``, ``ball_angle``, ``arm_position``,
@@ -594,6 +668,7 @@ class Controller:
     def mean_tick_ns(self) -> float:
         """Mean wall time of the Rust ticks so far (ns)."""
 
+@final
 class Client:
     """A running ``ballbotd`` over iceoryx2 (same machine, same user): ``{prefix}/state``,
     ``{prefix}/command``, ``{prefix}/events``. Raises ``ConnectionError`` when they cannot be
@@ -601,7 +676,7 @@ class Client:
     ``python-<pid>``; 1 to 32 bytes of UTF-8 without control characters, else ValueError).
     Motion commands (targets, balance, stop, reset, end-effector targets) are accepted only
     from the holder of the operator lock (``lock()``); any client may e-stop."""
-    def __init__(self, prefix: str = "ballbot", name: Optional[str] = None) -> None: ...
+    def __new__(cls, prefix: str = "ballbot", name: Optional[str] = None) -> "Client": ...
     def state(self) -> Optional[Dict[str, object]]:
         """The newest state (``tick``, ``t``, ``mode``, ``ball``, ``ball_ref``, ``ball_error``,
         ``lean``, ``arm_position``, ``hand_pose`` (left, right: x, y, z, qx, qy, qz, qw),
@@ -651,9 +726,12 @@ class PlanError(ValueError):
 def plan(
     task: Union[Dict[str, object], str],
     variant: str = "7dof",
-    progress: Optional[Callable[[Dict[str, float]], None]] = None,
+    progress: _Progress = None,
+    on_iteration: Optional[Callable[[Dict[str, float]], Any]] = None,
 ) -> Dict[str, Union[npt.NDArray[np.float64], float, int]]:
     """Solve a whole-body plan (thesis 6.3.1) from a task dict or TOML text (the keys of a
-    ``ballbot plan`` task file). Returns per-knot arrays ``t``, ``q``, ``v``, ``a``, ``h``,
+    ``ballbot plan`` task file). ``progress`` is told the SQP iterations done of the most
+    allowed; ``on_iteration(dict)`` gets each iteration's ``iteration``, ``cost``,
+    ``violation``, ``stationarity``, ``step``. Returns per-knot arrays ``t``, ``q``, ``v``, ``a``, ``h``,
     ``hdot`` (``[l; k]``), ``com``, ``contact_force``, ``ee_left``, ``ee_right`` and the solve's
     ``iterations``, ``solve_s``, ``cost``, ``stationarity``, ``violation``."""

@@ -16,10 +16,11 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 from . import __version__
 from ._native import ScenarioError, SweepPlan, sweep_run_row
+from ._progress import reporter
 
 __all__ = ["run", "main"]
 
@@ -48,7 +49,7 @@ def run(
     *,
     address: Optional[str] = None,
     jobs: int = 0,
-    progress: Optional[Callable[[int, int], Any]] = None,
+    progress: Any = None,
 ) -> None:
     """Run the rows ``plan`` has still to run as Ray tasks, journalling each as it finishes.
 
@@ -58,6 +59,9 @@ def run(
     flight, so that a large sweep does not queue all its rows at once.
     """
     ray = _import_ray()
+    # None, a bool, a callable progress(done, total) or a tqdm-like object (ballbot._progress).
+    report = reporter(progress, desc=f"sweep {plan.scenario} (ray)", unit="rows")
+    complete = False
     started = not ray.is_initialized()
     if started:
         if address is not None:
@@ -67,8 +71,8 @@ def run(
     try:
         task = ray.remote(num_cpus=1)(_row)
         scenario, total = plan.scenario, plan.total
-        if progress is not None:
-            progress(plan.done, total)
+        if report is not None:
+            report(plan.done, total)
         todo = iter(plan.todo())
         window = 2 * max(1, int(ray.cluster_resources().get("CPU", 1)))
         pending: Dict[Any, int] = {}
@@ -93,10 +97,13 @@ def run(
                         "install the same ballbot on every node"
                     )
                 plan.record(index, metrics)
-                if progress is not None:
-                    progress(plan.done, total)
+                if report is not None:
+                    report(plan.done, total)
             submit()
+        complete = True
     finally:
+        if report is not None:
+            report.close(complete)
         if started:
             ray.shutdown()
 

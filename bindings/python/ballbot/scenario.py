@@ -21,9 +21,10 @@ message lists the valid ones. A fall is a result (``metrics["fell"]``), not an e
 from __future__ import annotations
 
 from os import PathLike
-from typing import Any, Callable, Dict, List, Optional, Tuple, Union
+from typing import Any, Dict, List, Optional, Tuple, Union
 
 from ._native import ScenarioError, SweepPlan, scenario_describe, scenario_list, scenario_run
+from ._progress import ProgressArg
 
 __all__ = ["ScenarioError", "SweepPlan", "describe", "list", "run", "sweep"]
 
@@ -47,7 +48,7 @@ def run(
     *,
     mcap: Optional[_Path] = None,
     plot: Optional[_Path] = None,
-    progress: bool = False,
+    progress: ProgressArg = None,
     **overrides: Union[bool, int, float, str],
 ) -> Dict[str, Any]:
     """Run scenario ``name`` with keyword overrides and return its result.
@@ -61,8 +62,12 @@ def run(
     ``q_<joint>_ref``, ...);
     ``"params"`` (every parameter as run, key -> text).
 
-    ``mcap`` writes the MCAP log of every tick, ``plot`` the PNG; ``progress`` prints a line to
-    stderr every simulated second. The GIL is released while the scenario runs.
+    ``mcap`` writes the MCAP log of every tick, ``plot`` the PNG. ``progress`` is told the
+    simulated seconds run, once a simulated second and ``(duration, duration)`` at the end (a
+    fall included): ``None``/``False`` silent, a callable ``progress(done, total)``, a tqdm-like
+    object (``.update(n)``), or ``True`` for a tqdm bar (a line on ``sys.stderr`` without
+    tqdm); an exception it raises stops the run and propagates (see ``ballbot._progress``).
+    The GIL is released while the scenario runs (and taken for each report).
     """
     return scenario_run(name, mcap=mcap, plot=plot, progress=progress, **overrides)
 
@@ -79,7 +84,7 @@ def sweep(
     fixed: Optional[Dict[str, Any]] = None,
     heatmap: Optional[str] = None,
     jobs: int = 0,
-    progress: Optional[Callable[[int, int], Any]] = None,
+    progress: ProgressArg = None,
     backend: str = "local",
     address: Optional[str] = None,
 ) -> List[Dict[str, Any]]:
@@ -93,7 +98,10 @@ def sweep(
     Ray of ``jobs`` CPUs (0: every core), with the same results bit for bit. Writes the CSV table
     ``out`` (resumed from ``out.journal`` after an interruption) and, with ``heatmap``, a PNG
     beside it of that metric's mean over the seeds (a heatmap of a grid, a scatter of a random
-    design). ``progress(done, total)`` is called as rows finish. Returns the rows in row order:
+    design). ``progress`` is told the rows done as they finish, as in :func:`run` (a callable
+    ``progress(done, total)``, a tqdm-like object or ``True``); an exception it raises stops the
+    sweep (rows running finish and are journalled, so it resumes) and propagates. Returns the
+    rows in row order:
     the swept values (as text), ``seed`` and ``metrics``."""
     if out is None:
         raise TypeError("sweep() needs out, the CSV table to write")

@@ -12,7 +12,7 @@ pub mod sequence;
 pub mod services;
 pub mod udp;
 
-pub use mcap_log::{Channel, LogError, McapLog};
+pub use mcap_log::{Channel, Chunking, LogClock, LogError, LogOptions, McapLog, Schema};
 pub use messages::{ActuatorCommand, LegCommand, SensorFrame, MAX_ARM};
 pub use plant::ExternalPlant;
 pub use udp::UdpTransport;

@@ -8,13 +8,11 @@
 
 use std::collections::BTreeMap;
 use std::fmt;
-use std::fs::{File, OpenOptions};
-use std::io::BufWriter;
 use std::path::Path;
 
 use mcap::records::{MessageHeader, Record};
 
-use crate::LogError;
+use crate::{Channel, Chunking, LogError, LogOptions, McapLog, Schema};
 
 /// Largest chunk (uncompressed) a scan decompresses; the daemon writes 64 KiB chunks.
 pub const MAX_CHUNK_BYTES: u64 = 64 << 20;
@@ -447,28 +445,20 @@ pub struct Recovered {
 /// at `out`, with its summary and indexes and a [`RECOVERED`] metadata record naming the
 /// damage; `out` must not exist.
 pub fn recover(bytes: &[u8], source: &str, out: &Path) -> Result<Recovered, LogError> {
-    let path = out.display().to_string();
-    let create = |reason: String| LogError::Create { path: path.clone(), reason };
-    let file = OpenOptions::new().write(true).create_new(true).open(out).map_err(|e| create(e.to_string()))?;
-    let mut writer = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .profile("")
-        .library("ballbot log recover")
-        .create(BufWriter::new(file))
-        .map_err(|e| create(e.to_string()))?;
-    let mut ids: BTreeMap<u16, u16> = BTreeMap::new();
-    let mut failure: Option<String> = None;
+    let options = LogOptions { library: "ballbot log recover", chunking: Chunking::Size(256 * 1024) };
+    let mut log = McapLog::create_new(out, options)?;
+    let mut ids: BTreeMap<u16, Channel> = BTreeMap::new();
+    let mut failure: Option<LogError> = None;
     let scanned = scan(bytes, &mut |channel, header, data| {
         if failure.is_some() {
             return;
         }
-        let written = copy(&mut writer, &mut ids, channel, header, data);
-        if let Err(e) = written {
-            failure = Some(e.to_string());
+        if let Err(e) = copy(&mut log, &mut ids, channel, header, data) {
+            failure = Some(e);
         }
     });
-    if let Some(reason) = failure {
-        return Err(LogError::Write(reason));
+    if let Some(e) = failure {
+        return Err(e);
     }
     let damage = scanned.damage_text();
     let note = BTreeMap::from([
@@ -476,32 +466,29 @@ pub fn recover(bytes: &[u8], source: &str, out: &Path) -> Result<Recovered, LogE
         ("damage".to_owned(), if damage.is_empty() { "none".into() } else { damage }),
         ("messages".to_owned(), scanned.messages.to_string()),
     ]);
-    let metadata = mcap::records::Metadata { name: RECOVERED.into(), metadata: note };
-    writer.write_metadata(&metadata).map_err(|e| LogError::Write(e.to_string()))?;
-    writer.finish().map_err(|e| LogError::Write(e.to_string()))?;
+    log.metadata(RECOVERED, note)?;
+    log.finish()?;
     Ok(Recovered { messages: scanned.messages, chunks: scanned.chunks, damage: scanned.damage })
 }
 
 fn copy(
-    writer: &mut mcap::Writer<BufWriter<File>>,
-    ids: &mut BTreeMap<u16, u16>,
+    log: &mut McapLog,
+    ids: &mut BTreeMap<u16, Channel>,
     channel: &ScannedChannel,
     header: &MessageHeader,
     data: &[u8],
-) -> Result<(), mcap::McapError> {
+) -> Result<(), LogError> {
     let id = match ids.get(&channel.id) {
         Some(&id) => id,
         None => {
-            let schema = match &channel.schema {
-                Some(s) => writer.add_schema(&s.name, &s.encoding, &s.data)?,
-                None => 0,
-            };
-            let id = writer.add_channel(schema, &channel.topic, &channel.message_encoding, &channel.metadata)?;
+            let schema =
+                channel.schema.as_ref().map(|s| Schema { name: &s.name, encoding: &s.encoding, data: &s.data });
+            let id = log.channel(&channel.topic, schema.as_ref(), &channel.message_encoding, &channel.metadata)?;
             ids.insert(channel.id, id);
             id
         }
     };
-    writer.write_to_known_channel(&MessageHeader { channel_id: id, ..*header }, data)
+    log.write_header(id, header, data)
 }
 
 #[cfg(test)]

@@ -57,7 +57,8 @@ impl Model {
         for b in 1..self.nbodies() {
             p += data.o_m_i[b].trans;
         }
-        p /= self.joints.len() as f64;
+        // A model without moving joints (nv = 0) has no body but the world: p_ref is the origin.
+        p /= self.joints.len().max(1) as f64;
         data.p_ref = p;
         for b in 0..self.nbodies() {
             let m = &data.o_m_i[b];

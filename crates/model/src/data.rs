@@ -54,8 +54,10 @@ pub struct Data {
     pub mass_matrix: DMatrix<f64>,
     /// Coriolis matrix `C(q, v)` with `M-dot = C + C^T`.
     pub coriolis: DMatrix<f64>,
-    /// Frame Jacobian (6 x nv, LOCAL_WORLD_ALIGNED).
+    /// Frame Jacobian (6 x nv, LOCAL_WORLD_ALIGNED, or the frame of the last `frame_jacobian_in`).
     pub jacobian: DMatrix<f64>,
+    /// Time derivative of a frame Jacobian (6 x nv), of [`Model::frame_jacobian_time_variation`].
+    pub jacobian_time_variation: DMatrix<f64>,
     /// COM Jacobian (3 x nv).
     pub com_jacobian: DMatrix<f64>,
     /// Centroidal momentum matrix `A(q)` (6 x nv, `[l; k]` about the COM).
@@ -106,6 +108,7 @@ impl Data {
             mass_matrix: DMatrix::zeros(nv, nv),
             coriolis: DMatrix::zeros(nv, nv),
             jacobian: DMatrix::zeros(6, nv),
+            jacobian_time_variation: DMatrix::zeros(6, nv),
             com_jacobian: DMatrix::zeros(3, nv),
             ag: DMatrix::zeros(6, nv),
             com: Vector3::zeros(),

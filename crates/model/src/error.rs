@@ -2,6 +2,8 @@
 
 use thiserror::Error;
 
+use crate::urdf::InertiaDefect;
+
 /// Everything that can be wrong with a URDF or with an algorithm's input. Each variant names
 /// the element (link, joint, frame or argument) and the problem.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -46,14 +48,15 @@ pub enum ModelError {
     ZeroAxis { joint: String },
     #[error("link `{link}` has a negative mass {mass}")]
     NegativeMass { link: String, mass: f64 },
-    #[error("link `{link}` has an inertia that is not positive definite or violates the triangle inequality (principal moments {moments:?})")]
-    InertiaNotPositiveDefinite { link: String, moments: [f64; 3] },
+    /// `excess` (kg m^2) is `-m0` for a negative moment, `m2 - m0 - m1` for the triangle
+    /// inequality; `tolerance` is what the options tolerated (lenient: `inertia_tolerance`,
+    /// strict: eigen-solver rounding).
+    #[error("link `{link}` has an inertia with {defect}, by {excess:e} kg m^2, more than the {tolerance:e} kg m^2 tolerated (principal moments {moments:?})")]
+    InvalidInertia { link: String, defect: InertiaDefect, moments: [f64; 3], excess: f64, tolerance: f64 },
     #[error("{element}: `{field}` = {value:e} is beyond the physical range (|x| <= {max:e})")]
     OutOfRange { element: String, field: &'static str, value: f64, max: f64 },
     #[error("{element}: `{field}` is not a finite number")]
     NonFinite { element: String, field: &'static str },
-    #[error("the model has no moving joint")]
-    NoMovingJoint,
     #[error("argument `{argument}` has length {got}, expected {expected}")]
     DimensionMismatch { argument: &'static str, expected: usize, got: usize },
     #[error("the Data workspace was made for another model ({data_bodies} bodies, the model has {model_bodies})")]
@@ -62,6 +65,8 @@ pub enum ModelError {
     InvalidArmature { joint: String, value: f64 },
     #[error("no frame named `{name}`")]
     UnknownFrame { name: String },
+    #[error("unknown reference frame `{name}`: expected LOCAL, WORLD or LOCAL_WORLD_ALIGNED (any case)")]
+    UnknownReferenceFrame { name: String },
     #[error("frame index {index} is out of range (the model has {count} frames)")]
     FrameOutOfRange { index: usize, count: usize },
     #[error("point mass on body {body}: the model has bodies 1..{count}, and the mass {mass} must be finite and not negative")]

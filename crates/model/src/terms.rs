@@ -71,7 +71,7 @@ impl Model {
         Ok((data.com, &data.com_jacobian))
     }
 
-    fn check_terms(&self, data: &Data, algorithm: &'static str) -> Result<(), ModelError> {
+    pub(crate) fn check_terms(&self, data: &Data, algorithm: &'static str) -> Result<(), ModelError> {
         self.check_data(data)?;
         if data.all_terms {
             Ok(())

@@ -30,19 +30,162 @@ pub fn read_urdf(path: impl AsRef<std::path::Path>) -> Result<String, ModelError
     std::fs::read_to_string(path).map_err(io)
 }
 
+/// How the URDF loader treats a link inertia that is physically invalid.
+///
+/// The default is lenient (`strict: false`), as in Python's `Model.from_urdf(path, strict=False)`:
+/// loaded as given and reported as a [`UrdfWarning`] are a negative principal moment no larger
+/// than [`inertia_tolerance`], moments that violate the triangle inequality (the inertia stays
+/// positive definite, so every algorithm is well-posed, though no body has it; Pinocchio loads
+/// both), and any defect on a link welded to the fixed root (whose inertia no algorithm reads).
+/// A larger negative moment on a moving link (an indefinite spatial inertia: a motion with
+/// negative kinetic energy), a negative mass or a non-finite value is refused. `strict: true`
+/// refuses every defect beyond eigen-solver rounding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct UrdfOptions {
+    /// Refuse every invalid inertia ([`ModelError::InvalidInertia`]) instead of warning.
+    pub strict: bool,
+}
+
+impl UrdfOptions {
+    /// Warn about small inertia defects (the default).
+    pub const LENIENT: UrdfOptions = UrdfOptions { strict: false };
+    /// Refuse every inertia defect.
+    pub const STRICT: UrdfOptions = UrdfOptions { strict: true };
+}
+
+/// What is wrong with a link's rotational inertia, from its principal moments
+/// `m0 <= m1 <= m2` (kg m^2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InertiaDefect {
+    /// `m0 < 0`: the spatial inertia is indefinite (some motion has a negative kinetic energy).
+    NegativeMoment,
+    /// `m2 > m0 + m1`: positive semi-definite, but no distribution of mass has these moments.
+    TriangleInequality,
+}
+
+impl InertiaDefect {
+    /// How the defect is named in messages.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            InertiaDefect::NegativeMoment => "a negative principal moment",
+            InertiaDefect::TriangleInequality => "principal moments violating the triangle inequality",
+        }
+    }
+}
+
+impl std::fmt::Display for InertiaDefect {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Something wrong in a URDF that the lenient loader accepted; the model holds the values as
+/// given (Pinocchio loads them unchanged too).
+#[derive(Debug, Clone, PartialEq)]
+pub enum UrdfWarning {
+    /// The inertia of `link` has `defect` by `excess` kg m^2 (`-m0`, or `m2 - m0 - m1`):
+    /// within `tolerance` ([`inertia_tolerance`]), a triangle-inequality violation (positive
+    /// definite), or on a link welded to the fixed root (`welded_to_root`), whose inertia no
+    /// algorithm reads.
+    InvalidInertia {
+        link: String,
+        defect: InertiaDefect,
+        moments: [f64; 3],
+        excess: f64,
+        tolerance: f64,
+        welded_to_root: bool,
+    },
+}
+
+impl std::fmt::Display for UrdfWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            UrdfWarning::InvalidInertia { link, defect, moments, excess, tolerance, welded_to_root } => {
+                write!(
+                    f,
+                    "link `{link}` has an inertia with {defect}, by {excess:e} kg m^2 (principal moments {moments:?})"
+                )?;
+                if *excess <= *tolerance {
+                    write!(f, ", within the tolerance {tolerance:e} kg m^2")?;
+                } else if *welded_to_root {
+                    write!(
+                        f,
+                        ", beyond the tolerance {tolerance:e} kg m^2 but welded to the fixed root, where no algorithm reads it"
+                    )?;
+                } else {
+                    write!(f, ": no body has it, but it is positive definite, so every algorithm is well-posed")?;
+                }
+                write!(f, "; loaded as given (strict loading refuses it)")
+            }
+        }
+    }
+}
+
+/// Absolute floor of the lenient inertia tolerance (kg m^2): a principal-moment defect this
+/// small is numerical noise, e.g. the -3.5e-8 of a 1 mg placeholder link, and is below the
+/// inertia of any real part (a robot hand's finger links have moments of 2e-6 and more).
+pub const INERTIA_ABS_TOLERANCE: f64 = 1e-6;
+/// Relative part of the lenient inertia tolerance: a defect below 1e-6 of the sum of the
+/// moments is what printing them with 6 or 7 significant digits leaves.
+pub const INERTIA_REL_TOLERANCE: f64 = 1e-6;
+/// Below this fraction of the largest moment a defect is eigen-solver rounding, not a defect.
+const INERTIA_ROUNDING: f64 = 1e-9;
+
+/// The lenient tolerance on an inertia defect for the principal moments `m` (kg m^2):
+/// `max(INERTIA_ABS_TOLERANCE, INERTIA_REL_TOLERANCE * (|m0| + |m1| + |m2|))`.
+pub fn inertia_tolerance(m: [f64; 3]) -> f64 {
+    INERTIA_ABS_TOLERANCE.max(INERTIA_REL_TOLERANCE * (m[0].abs() + m[1].abs() + m[2].abs()))
+}
+
 impl Model {
-    /// Load a model from a URDF file.
+    /// Load a model from a URDF file, leniently ([`UrdfOptions::LENIENT`]); the warnings are
+    /// dropped: [`Model::from_urdf_file_with`] returns them.
     pub fn from_urdf_file(path: impl AsRef<std::path::Path>) -> Result<Model, ModelError> {
         Model::from_urdf_str(&read_urdf(path)?)
     }
 
-    /// Load a model from URDF text.
+    /// Load a model from URDF text, leniently ([`UrdfOptions::LENIENT`]); the warnings are
+    /// dropped: [`Model::from_urdf_str_with`] returns them.
     pub fn from_urdf_str(text: &str) -> Result<Model, ModelError> {
-        check_size_and_depth(text)?;
-        let limits = check_structure(text)?;
-        let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::Xml { reason: e.to_string() })?;
-        build(&robot, &limits)
+        Model::from_urdf_str_with(text, UrdfOptions::LENIENT).map(|(model, _)| model)
     }
+
+    /// Load a model from a URDF file with `options`; returns it with the warnings.
+    pub fn from_urdf_file_with(
+        path: impl AsRef<std::path::Path>,
+        options: UrdfOptions,
+    ) -> Result<(Model, Vec<UrdfWarning>), ModelError> {
+        Model::from_urdf_str_with(&read_urdf(path)?, options)
+    }
+
+    /// Load a model from URDF text with `options`; returns it with the warnings, in document
+    /// order of the links.
+    pub fn from_urdf_str_with(text: &str, options: UrdfOptions) -> Result<(Model, Vec<UrdfWarning>), ModelError> {
+        check_size_and_depth(text)?;
+        let (limits, geometry) = check_structure(text)?;
+        // The model has no geometry: blank it, so that a defect in a <visual>, <collision> or
+        // <material> that urdf-rs would refuse (an empty <texture/>, which Pinocchio loads)
+        // refuses no model. Blanking keeps every line and column for urdf-rs's messages.
+        let text = blank(text, &geometry);
+        let robot = urdf_rs::read_from_string(&text).map_err(|e| ModelError::Xml { reason: e.to_string() })?;
+        build(&robot, &limits, options)
+    }
+}
+
+/// `text` with every character in the byte `ranges` (ascending, disjoint, on character
+/// boundaries: roxmltree's element ranges) but newlines replaced by a space.
+fn blank(text: &str, ranges: &[std::ops::Range<usize>]) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut at = 0;
+    for r in ranges {
+        if let (Some(keep), Some(gone)) = (text.get(at..r.start), text.get(r.start..r.end)) {
+            out.push_str(keep);
+            out.extend(gone.chars().map(|c| if c == '\n' { c } else { ' ' }));
+            at = r.end;
+        }
+    }
+    out.push_str(text.get(at..).unwrap_or_default());
+    out
 }
 
 /// Size and nesting depth, from the bytes alone and without recursion, before either parser
@@ -94,8 +237,12 @@ fn check_size_and_depth(text: &str) -> Result<(), ModelError> {
     Ok(())
 }
 
-/// Structural pass over the raw XML; returns, per joint name, whether it has a `<limit>`.
-fn check_structure(text: &str) -> Result<HashMap<String, bool>, ModelError> {
+/// Structural pass over the raw XML; returns, per joint name, whether it has a `<limit>`, and
+/// the byte ranges of the geometry elements (a link's `<visual>` and `<collision>`, the robot's
+/// `<material>`).
+type Structure = (HashMap<String, bool>, Vec<std::ops::Range<usize>>);
+
+fn check_structure(text: &str) -> Result<Structure, ModelError> {
     let doc = roxmltree::Document::parse(text).map_err(|e| ModelError::Xml { reason: e.to_string() })?;
     let root = doc.root_element();
     if root.tag_name().name() != "robot" {
@@ -104,10 +251,17 @@ fn check_structure(text: &str) -> Result<HashMap<String, bool>, ModelError> {
     let mut links = HashSet::new();
     let mut has_limit = HashMap::new();
     let mut n_links = 0usize;
+    let mut geometry = Vec::new();
     for (i, node) in root.children().filter(|n| n.is_element()).enumerate() {
         match node.tag_name().name() {
+            "material" => geometry.push(node.range()),
             "link" => {
                 n_links += 1;
+                geometry.extend(
+                    node.children()
+                        .filter(|c| c.has_tag_name("visual") || c.has_tag_name("collision"))
+                        .map(|c| c.range()),
+                );
                 let name = node.attribute("name").ok_or_else(|| ModelError::MissingAttribute {
                     element: format!("<link> #{}", i + 1),
                     attribute: "name",
@@ -153,7 +307,7 @@ fn check_structure(text: &str) -> Result<HashMap<String, bool>, ModelError> {
     if n_links == 0 {
         return Err(ModelError::NoLinks);
     }
-    Ok(has_limit)
+    Ok((has_limit, geometry))
 }
 
 fn child_attr_name(child: &str) -> &'static str {
@@ -193,8 +347,15 @@ fn pose(p: &urdf_rs::Pose, element: &str) -> Result<Se3, ModelError> {
     Ok(Se3::new(rpy(r.x, r.y, r.z), xyz))
 }
 
-/// Inertia of a link in the link frame, validated.
-fn link_inertia(link: &urdf_rs::Link) -> Result<Inertia, ModelError> {
+/// Inertia of a link in the link frame, validated: a defect the options tolerate is pushed
+/// onto `warnings` and the inertia kept as given. `welded_to_root`: the link is the root or
+/// fixed to it, so that its inertia is the world's, which no algorithm reads.
+fn link_inertia(
+    link: &urdf_rs::Link,
+    welded_to_root: bool,
+    options: UrdfOptions,
+    warnings: &mut Vec<UrdfWarning>,
+) -> Result<Inertia, ModelError> {
     let element = format!("link `{}`", link.name);
     let inertial = &link.inertial;
     let mass = inertial.mass.value;
@@ -217,14 +378,49 @@ fn link_inertia(link: &urdf_rs::Link) -> Result<Inertia, ModelError> {
     let eig = SymmetricEigen::new(local).eigenvalues;
     let mut m = [eig[0], eig[1], eig[2]];
     m.sort_by(|a, b| a.total_cmp(b));
-    let scale = m[2].abs().max(f64::MIN_POSITIVE);
-    let tol = 1e-9 * scale;
-    // Moments that overflow to infinity would make the tolerance infinite and pass anything.
-    if !tol.is_finite() || m[0] < -tol || m[0] + m[1] < m[2] - tol {
-        return Err(ModelError::InertiaNotPositiveDefinite { link: link.name.clone(), moments: m });
-    }
+    check_moments(&link.name, m, welded_to_root, options, warnings)?;
     let origin = pose(&inertial.origin, &format!("<inertial> of link `{}`", link.name))?;
     Ok(Inertia::new(mass, origin.trans, origin.rot * local * origin.rot.transpose()))
+}
+
+/// The two inertia defects of the sorted principal moments `m`, each refused or warned about.
+fn check_moments(
+    link: &str,
+    m: [f64; 3],
+    welded_to_root: bool,
+    options: UrdfOptions,
+    warnings: &mut Vec<UrdfWarning>,
+) -> Result<(), ModelError> {
+    let rounding = INERTIA_ROUNDING * m[2].abs().max(f64::MIN_POSITIVE);
+    let tolerance = inertia_tolerance(m);
+    for (defect, excess) in
+        [(InertiaDefect::NegativeMoment, -m[0]), (InertiaDefect::TriangleInequality, m[2] - m[0] - m[1])]
+    {
+        // Moments that overflow to infinity would make the excess NaN or infinite.
+        if excess.is_finite() && excess <= rounding {
+            continue;
+        }
+        let tolerated = excess <= tolerance || welded_to_root || defect == InertiaDefect::TriangleInequality;
+        if !options.strict && excess.is_finite() && tolerated {
+            warnings.push(UrdfWarning::InvalidInertia {
+                link: link.to_owned(),
+                defect,
+                moments: m,
+                excess,
+                tolerance,
+                welded_to_root,
+            });
+            continue;
+        }
+        return Err(ModelError::InvalidInertia {
+            link: link.to_owned(),
+            defect,
+            moments: m,
+            excess,
+            tolerance: if options.strict { rounding } else { tolerance },
+        });
+    }
+    Ok(())
 }
 
 struct PendingJoint<'a> {
@@ -233,7 +429,11 @@ struct PendingJoint<'a> {
     parent_in_body: Se3,
 }
 
-fn build<'r>(robot: &'r urdf_rs::Robot, has_limit: &HashMap<String, bool>) -> Result<Model, ModelError> {
+fn build<'r>(
+    robot: &'r urdf_rs::Robot,
+    has_limit: &HashMap<String, bool>,
+    options: UrdfOptions,
+) -> Result<(Model, Vec<UrdfWarning>), ModelError> {
     let mut link_by_name: HashMap<&'r str, &'r urdf_rs::Link> = HashMap::new();
     for link in &robot.links {
         if link_by_name.insert(link.name.as_str(), link).is_some() {
@@ -269,7 +469,14 @@ fn build<'r>(robot: &'r urdf_rs::Robot, has_limit: &HashMap<String, bool>) -> Re
         many => return Err(ModelError::MultipleRoots { roots: many.iter().map(|s| s.to_string()).collect() }),
     };
 
-    let mut tree = TreeBuilder { joints: Vec::new(), frames: Vec::new(), inertias: vec![Inertia::ZERO], visited: 0 };
+    let mut tree = TreeBuilder {
+        joints: Vec::new(),
+        frames: Vec::new(),
+        inertias: vec![Inertia::ZERO],
+        visited: 0,
+        options,
+        warnings: Vec::new(),
+    };
     let mut stack: Vec<PendingJoint<'r>> = Vec::new();
     let push_children = |stack: &mut Vec<PendingJoint<'r>>, link: &str, body: usize, link_in_body: Se3| {
         if let Some(kids) = children.get(link) {
@@ -334,7 +541,8 @@ fn build<'r>(robot: &'r urdf_rs::Robot, has_limit: &HashMap<String, bool>) -> Re
         let orphan = robot.links.iter().find(|l| !reached.contains(l.name.as_str())).map(|l| l.name.clone());
         return Err(ModelError::Cycle { link: orphan.unwrap_or_default() });
     }
-    finish(robot.name.clone(), root.to_owned(), tree)
+    let warnings = std::mem::take(&mut tree.warnings);
+    Ok((finish(robot.name.clone(), root.to_owned(), tree)?, warnings))
 }
 
 struct TreeBuilder {
@@ -342,11 +550,14 @@ struct TreeBuilder {
     frames: Vec<Frame>,
     inertias: Vec<Inertia>,
     visited: usize,
+    options: UrdfOptions,
+    warnings: Vec<UrdfWarning>,
 }
 
 impl TreeBuilder {
     fn add_link(&mut self, link: &urdf_rs::Link, body: usize, link_in_body: Se3) -> Result<(), ModelError> {
-        let inertia = link_inertia(link)?;
+        // Body 0 is the fixed world: the root link and the links fixed to it.
+        let inertia = link_inertia(link, body == 0, self.options, &mut self.warnings)?;
         if let Some(slot) = self.inertias.get_mut(body) {
             *slot = slot.add(&link_in_body.act_inertia(&inertia));
         }
@@ -428,10 +639,9 @@ fn moving_joint(
 }
 
 fn finish(name: String, root_link: String, tree: TreeBuilder) -> Result<Model, ModelError> {
+    // No moving joint (a drone's URDF, all of whose joints are fixed) is a model with nv = 0, as
+    // in Pinocchio: its frames have placements, and every algorithm returns empty arrays.
     let TreeBuilder { mut joints, frames, inertias, .. } = tree;
-    if joints.is_empty() {
-        return Err(ModelError::NoMovingJoint);
-    }
     let nv = joints.len();
     let mut parents = vec![0usize; joints.len() + 1];
     let mut subspaces = vec![Motion::ZERO; joints.len() + 1];
@@ -443,7 +653,8 @@ fn finish(name: String, root_link: String, tree: TreeBuilder) -> Result<Model, M
         };
         j.inertia = inertias[k + 1];
     }
-    let total_mass = inertias.iter().skip(1).map(|i| i.mass).sum();
+    // A fold from +0.0: `sum` of no body would be -0.0.
+    let total_mass = inertias.iter().skip(1).fold(0.0, |m, i| m + i.mass);
     let mut frame_index = HashMap::new();
     for (i, f) in frames.iter().enumerate() {
         let entry = frame_index.entry(f.name.clone()).or_insert(i);

@@ -5,7 +5,7 @@ mod common;
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-use ballbot_model::{Data, Model, ModelError};
+use ballbot_model::{Data, InertiaDefect, Model, ModelError, UrdfOptions, UrdfWarning};
 use common::{Rng, BRANCHED_URDF};
 use proptest::prelude::*;
 
@@ -198,33 +198,230 @@ fn negative_mass() {
     assert_names(&e, &["`arm`", "-1"]);
 }
 
+/// The one defect, refused by the lenient (default) and the strict loader alike.
+fn refused_in_both_modes(text: &str) -> ModelError {
+    let lenient = err(text);
+    let strict = match Model::from_urdf_str_with(text, UrdfOptions::STRICT) {
+        Ok((m, _)) => panic!("strict loading gave a model with {} joints", m.nv()),
+        Err(e) => e,
+    };
+    match (&lenient, &strict) {
+        (
+            ModelError::InvalidInertia { link: a, defect: d, moments: ma, excess: ea, .. },
+            ModelError::InvalidInertia { link: b, defect: e, moments: mb, excess: eb, .. },
+        ) => assert!(a == b && d == e && ma == mb && ea == eb, "{lenient:?} vs {strict:?}"),
+        _ => assert_eq!(lenient, strict),
+    }
+    lenient
+}
+
 #[test]
-fn inertia_not_positive_definite() {
+fn grossly_invalid_inertias_are_refused_in_both_modes() {
     let inertia = "ixx=\"0.1\" ixy=\"0\" ixz=\"0\" iyy=\"0.1\" iyz=\"0\" izz=\"0.1\"";
-    // A negative principal moment.
-    let e = err(&with(inertia, "ixx=\"-0.1\" ixy=\"0\" ixz=\"0\" iyy=\"0.1\" iyz=\"0\" izz=\"0.1\""));
+    // A negative principal moment: -0.1 is 0.1 kg m^2 beyond 0, far above the 1e-6 tolerated.
+    let e = refused_in_both_modes(&with(inertia, "ixx=\"-0.1\" ixy=\"0\" ixz=\"0\" iyy=\"0.1\" iyz=\"0\" izz=\"0.1\""));
     match &e {
-        ModelError::InertiaNotPositiveDefinite { link, moments } => {
+        ModelError::InvalidInertia { link, defect, moments, excess, tolerance } => {
             assert_eq!(link, "arm");
+            assert_eq!(*defect, InertiaDefect::NegativeMoment);
             assert!((moments[0] + 0.1).abs() < 1e-12 && (moments[2] - 0.1).abs() < 1e-12, "{moments:?}");
+            assert!((excess - 0.1).abs() < 1e-12, "{excess}");
+            assert_eq!(*tolerance, 1e-6);
         }
-        other => panic!("expected InertiaNotPositiveDefinite, got {other:?}"),
+        other => panic!("expected InvalidInertia, got {other:?}"),
     }
-    assert_names(&e, &["`arm`"]);
-    // Positive moments that violate the triangle inequality (Ixx + Iyy < Izz).
-    let e = err(&with(inertia, "ixx=\"0.1\" ixy=\"0\" ixz=\"0\" iyy=\"0.1\" iyz=\"0\" izz=\"0.5\""));
+    assert_names(&e, &["`arm`", "negative principal moment", "1e-1"]);
+    // Positive moments that violate the triangle inequality (Ixx + Iyy < Izz) by 0.3: no body
+    // has them, but the inertia is positive definite. Lenient loads them with a warning, as
+    // Pinocchio loads them; strict refuses.
+    let triangle = with(inertia, "ixx=\"0.1\" ixy=\"0\" ixz=\"0\" iyy=\"0.1\" iyz=\"0\" izz=\"0.5\"");
+    let (_, w) = Model::from_urdf_str_with(&triangle, UrdfOptions::LENIENT).unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        matches!(
+            w.as_slice(),
+            [UrdfWarning::InvalidInertia { defect: InertiaDefect::TriangleInequality, welded_to_root: false, .. }]
+        ),
+        "{w:?}"
+    );
+    assert!(w[0].to_string().contains("positive definite"), "{}", w[0]);
+    let e =
+        Model::from_urdf_str_with(&triangle, UrdfOptions::STRICT).err().unwrap_or_else(|| panic!("strict loads it"));
     match &e {
-        ModelError::InertiaNotPositiveDefinite { link, moments } => {
+        ModelError::InvalidInertia { link, defect, moments, excess, .. } => {
             assert_eq!(link, "arm");
+            assert_eq!(*defect, InertiaDefect::TriangleInequality);
             assert!((moments[2] - 0.5).abs() < 1e-12, "{moments:?}");
+            assert!((excess - 0.3).abs() < 1e-12, "{excess}");
         }
-        other => panic!("expected InertiaNotPositiveDefinite, got {other:?}"),
+        other => panic!("expected InvalidInertia, got {other:?}"),
     }
-    // Off-diagonal terms that make a diagonal-looking matrix indefinite.
-    let e = err(&with(inertia, "ixx=\"0.1\" ixy=\"0.2\" ixz=\"0\" iyy=\"0.1\" iyz=\"0\" izz=\"0.1\""));
-    assert!(matches!(&e, ModelError::InertiaNotPositiveDefinite { link, .. } if link == "arm"), "{e:?}");
-    // A point mass (zero inertia) and a massless link are fine.
-    assert!(Model::from_urdf_str(&with(inertia, "ixx=\"0\" ixy=\"0\" ixz=\"0\" iyy=\"0\" iyz=\"0\" izz=\"0\"")).is_ok());
+    assert_names(&e, &["`arm`", "triangle inequality"]);
+    // Off-diagonal terms that make a diagonal-looking matrix indefinite (moments -0.1, 0.1, 0.3).
+    let e =
+        refused_in_both_modes(&with(inertia, "ixx=\"0.1\" ixy=\"0.2\" ixz=\"0\" iyy=\"0.1\" iyz=\"0\" izz=\"0.1\""));
+    assert!(
+        matches!(&e, ModelError::InvalidInertia { link, defect: InertiaDefect::NegativeMoment, .. } if link == "arm"),
+        "{e:?}"
+    );
+    // A point mass (zero inertia) and a massless link are fine, strictly too.
+    let point = with(inertia, "ixx=\"0\" ixy=\"0\" ixz=\"0\" iyy=\"0\" iyz=\"0\" izz=\"0\"");
+    assert!(Model::from_urdf_str_with(&point, UrdfOptions::STRICT).is_ok_and(|(_, w)| w.is_empty()));
+    // Negative mass stays refused in both modes.
+    let neg = with("<mass value=\"1\"/>", "<mass value=\"-1\"/>");
+    assert!(matches!(Model::from_urdf_str_with(&neg, UrdfOptions::STRICT), Err(ModelError::NegativeMass { .. })));
+}
+
+#[test]
+fn a_valid_inertia_on_the_triangle_boundary_loads_strictly_without_warning() {
+    // diag(0.1, 0.1, 0.2) turned 45 degrees about x: m2 = m0 + m1 exactly (a thin disc), which the
+    // eigen-solver rounds by ~1e-17 either way; (1, 1, 1e-7) is a thin rod.
+    for inertia in [
+        "ixx=\"0.1\" ixy=\"0\" ixz=\"0\" iyy=\"0.15\" iyz=\"0.05\" izz=\"0.15\"",
+        "ixx=\"1\" ixy=\"0\" ixz=\"0\" iyy=\"1\" iyz=\"0\" izz=\"1e-7\"",
+    ] {
+        let text = with("ixx=\"0.1\" ixy=\"0\" ixz=\"0\" iyy=\"0.1\" iyz=\"0\" izz=\"0.1\"", inertia);
+        let (_, warnings) = Model::from_urdf_str_with(&text, UrdfOptions::STRICT).unwrap_or_else(|e| panic!("{e}"));
+        assert!(warnings.is_empty(), "{warnings:?}");
+    }
+}
+
+/// A one-link pendulum about z whose COM is on the axis: its 1x1 mass matrix is the `izz` of the
+/// file, whatever the other entries.
+fn tiny_pendulum(ixx: &str, iyy: &str, izz: &str) -> String {
+    with(
+        "<mass value=\"1\"/>\n      <inertia ixx=\"0.1\" ixy=\"0\" ixz=\"0\" iyy=\"0.1\" iyz=\"0\" izz=\"0.1\"/>",
+        &format!("<mass value=\"1e-6\"/>\n      <inertia ixx=\"{ixx}\" ixy=\"0\" ixz=\"0\" iyy=\"{iyy}\" iyz=\"0\" izz=\"{izz}\"/>"),
+    )
+}
+
+#[test]
+fn a_slightly_invalid_inertia_loads_as_given_with_warnings_and_strict_refuses_it() {
+    // The principal moments of tiago's antenna links (example-robot-data): -3.5e-8 is a negative
+    // moment by 3.5e-8, and 9.1e-8 > -3.5e-8 + 3.5e-8 violates the triangle inequality by 9.1e-8;
+    // both are within the 1e-6 kg m^2 tolerated.
+    let text = tiny_pendulum("-3.5e-8", "3.5e-8", "9.1e-8");
+    let (model, warnings) = Model::from_urdf_str_with(&text, UrdfOptions::LENIENT).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(warnings.len(), 2, "{warnings:?}");
+    let expected = [(InertiaDefect::NegativeMoment, 3.5e-8), (InertiaDefect::TriangleInequality, 9.1e-8)];
+    for (w, (kind, by)) in warnings.iter().zip(expected) {
+        let UrdfWarning::InvalidInertia { link, defect, moments, excess, tolerance, welded_to_root } = w;
+        assert_eq!((link.as_str(), *defect, *welded_to_root), ("arm", kind, false));
+        assert_eq!(*moments, [-3.5e-8, 3.5e-8, 9.1e-8]);
+        assert!((excess - by).abs() < 1e-20, "{excess} != {by}");
+        assert_eq!(*tolerance, 1e-6);
+        let msg = w.to_string();
+        for part in ["`arm`", kind.as_str(), "within the tolerance", "loaded as given"] {
+            assert!(msg.contains(part), "`{msg}` does not say `{part}`");
+        }
+    }
+    // Kept as given, not clamped: the mass matrix is the file's izz.
+    let mut data = Data::new(&model);
+    let m = model.crba(&mut data, &[0.3]).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(m[(0, 0)], 9.1e-8);
+    // The default entry point is the lenient one.
+    assert!(Model::from_urdf_str(&text).is_ok());
+    // Strict: the first defect, named.
+    match Model::from_urdf_str_with(&text, UrdfOptions::STRICT) {
+        Err(ModelError::InvalidInertia { link, defect, excess, tolerance, .. }) => {
+            assert_eq!((link.as_str(), defect), ("arm", InertiaDefect::NegativeMoment));
+            assert!((excess - 3.5e-8).abs() < 1e-20 && tolerance < 1e-15, "{excess} {tolerance}");
+        }
+        other => panic!("expected InvalidInertia, got {other:?}"),
+    }
+}
+
+#[test]
+fn the_tolerance_is_1e6_absolute_or_1e6_of_the_moments() {
+    assert_eq!(ballbot_model::inertia_tolerance([0.0, 1e-3, 1e-3]), 1e-6);
+    assert!((ballbot_model::inertia_tolerance([3.0, 3.0, 4.0]) - 1e-5).abs() < 1e-20);
+    // Just within and just beyond the absolute tolerance (a negative m0 also violates the
+    // triangle inequality, by at least |m0|: m2 >= m1 > m1 + m0).
+    let (_, w) = Model::from_urdf_str_with(&tiny_pendulum("-0.9e-6", "1e-3", "1e-3"), UrdfOptions::LENIENT)
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        matches!(
+            w.as_slice(),
+            [
+                UrdfWarning::InvalidInertia { defect: InertiaDefect::NegativeMoment, .. },
+                UrdfWarning::InvalidInertia { defect: InertiaDefect::TriangleInequality, .. }
+            ]
+        ),
+        "{w:?}"
+    );
+    let e = refused_in_both_modes(&tiny_pendulum("-1.1e-6", "1e-3", "1e-3"));
+    assert!(matches!(e, ModelError::InvalidInertia { defect: InertiaDefect::NegativeMoment, .. }), "{e:?}");
+    // The relative part: moments summing to 12 kg m^2 tolerate 1.2e-5.
+    let (_, w) = Model::from_urdf_str_with(&tiny_pendulum("3", "3", "6.000009"), UrdfOptions::LENIENT)
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(matches!(w.as_slice(), [UrdfWarning::InvalidInertia { defect: InertiaDefect::TriangleInequality, .. }]));
+    // Beyond it, a triangle-inequality violation still loads leniently (positive definite).
+    let (_, w) = Model::from_urdf_str_with(&tiny_pendulum("3", "3", "6.00002"), UrdfOptions::LENIENT)
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(matches!(w.as_slice(), [UrdfWarning::InvalidInertia { defect: InertiaDefect::TriangleInequality, .. }]));
+    assert!(Model::from_urdf_str_with(&tiny_pendulum("3", "3", "6.00002"), UrdfOptions::STRICT).is_err());
+}
+
+#[test]
+fn any_defect_of_a_link_welded_to_the_root_is_a_warning_when_lenient() {
+    // A dummy root link with a thin-rod inertia (0, 0, 3e-6) is the go1/b1/anymal pattern; a
+    // sensor fixed to it, the anymal_c cameras'. No algorithm reads them (they are the world's).
+    let text = plus(
+        r#"<link name="camera"><inertial><mass value="0.16"/>
+             <inertia ixx="1" ixy="0" ixz="0" iyy="-0.5" iyz="0" izz="3"/></inertial></link>
+           <joint name="mount" type="fixed"><parent link="base"/><child link="camera"/></joint>"#,
+    )
+    .replacen(
+        "<link name=\"base\"/>",
+        r#"<link name="base"><inertial><mass value="1e-6"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="3e-6"/></inertial></link>"#,
+        1,
+    );
+    let (model, warnings) = Model::from_urdf_str_with(&text, UrdfOptions::LENIENT).unwrap_or_else(|e| panic!("{e}"));
+    let got: Vec<(&str, InertiaDefect, bool)> = warnings
+        .iter()
+        .map(|UrdfWarning::InvalidInertia { link, defect, welded_to_root, .. }| {
+            (link.as_str(), *defect, *welded_to_root)
+        })
+        .collect();
+    assert_eq!(
+        got,
+        [
+            ("base", InertiaDefect::TriangleInequality, true),
+            ("camera", InertiaDefect::NegativeMoment, true),
+            ("camera", InertiaDefect::TriangleInequality, true),
+        ]
+    );
+    assert!(warnings[0].to_string().contains("welded to the fixed root"), "{}", warnings[0]);
+    assert_eq!(model.nv(), 1);
+    match Model::from_urdf_str_with(&text, UrdfOptions::STRICT) {
+        Err(ModelError::InvalidInertia { link, defect: InertiaDefect::TriangleInequality, .. }) => {
+            assert_eq!(link, "base")
+        }
+        other => panic!("expected InvalidInertia, got {other:?}"),
+    }
+    // The same camera on the moving arm is refused in both modes.
+    let moving = text.replacen(
+        "<parent link=\"base\"/><child link=\"camera\"/>",
+        "<parent link=\"arm\"/><child link=\"camera\"/>",
+        1,
+    );
+    let e = err(&moving);
+    assert!(matches!(&e, ModelError::InvalidInertia { link, .. } if link == "camera"), "{e:?}");
+}
+
+#[test]
+fn geometry_the_model_does_not_read_refuses_nothing() {
+    // An empty <texture/> (icub's and romeo's in example-robot-data), which urdf-rs refuses and
+    // Pinocchio loads, in a link's visual material and in a robot-level material.
+    let text = with(
+        "<link name=\"arm\">",
+        "<link name=\"arm\">\n    <visual><geometry><box size=\"1 1 1\"/></geometry>\n      <material name=\"m\"><texture /></material></visual>\n    <collision><geometry><mesh/></geometry></collision>",
+    )
+    .replacen("<link name=\"base\"/>", "<material name=\"grey\"><texture/></material>\n  <link name=\"base\"/>", 1);
+    let m = Model::from_urdf_str_with(&text, UrdfOptions::STRICT).unwrap_or_else(|e| panic!("{e}")).0;
+    assert_eq!(m.joint_names(), ["j1"]);
+    // Malformed XML inside a visual is still malformed XML.
+    let bad = with("<link name=\"arm\">", "<link name=\"arm\"><visual><geometry></visual>");
+    assert!(matches!(err(&bad), ModelError::Xml { .. }));
 }
 
 #[test]
@@ -306,8 +503,24 @@ fn invalid_limits() {
 }
 
 #[test]
-fn only_fixed_joints() {
-    assert_eq!(err(&with("type=\"revolute\"", "type=\"fixed\"")), ModelError::NoMovingJoint);
+fn only_fixed_joints_make_a_model_without_coordinates() {
+    // As Pinocchio loads it (example-robot-data's drones): nv = 0, the frames placed, the
+    // algorithms' results empty; the arm, welded to the world, is excluded from the mass.
+    let m = Model::from_urdf_str(&with("type=\"revolute\"", "type=\"fixed\"")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((m.nv(), m.total_mass().to_bits()), (0, 0.0f64.to_bits()));
+    let mut data = Data::new(&m);
+    let arm = m.frame_id("arm").unwrap_or_else(|| panic!("no frame `arm`"));
+    m.forward_kinematics(&mut data, &[]).unwrap_or_else(|e| panic!("{e}"));
+    let pose = data.frame_placement(arm).unwrap_or_else(|| panic!("no placement"));
+    assert_eq!(pose.trans.as_slice(), [0.0, 0.0, 0.2]);
+    assert_eq!(m.crba(&mut data, &[]).map(|x| x.shape()), Ok((0, 0)));
+    assert_eq!(m.rnea(&mut data, &[], &[], &[]).map(|x| x.len()), Ok(0));
+    assert_eq!(m.aba(&mut data, &[], &[], &[]).map(|x| x.len()), Ok(0));
+    assert!(matches!(m.rnea(&mut data, &[1.0], &[], &[]), Err(ModelError::DimensionMismatch { .. })));
+    // The world-frame algorithms' reference point is the mean of no body origin: the origin.
+    let bias = m.frame_jacobian_time_variation_v(&mut data, &[], &[], arm).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(bias, nalgebra::Vector6::zeros());
+    assert!(m.center_of_mass(&mut data, &[]).is_ok_and(|c| c.iter().all(|x| x.is_finite())));
 }
 
 #[test]
@@ -619,7 +832,7 @@ fn mutator_covers_the_validation() {
         "Cycle",
         "MissingLimit",
         "InvalidLimit",
-        "InertiaNotPositiveDefinite",
+        "InvalidInertia",
         "UnknownJointType",
     ] {
         assert!(kinds.contains(kind), "the mutator never produced {kind}: {kinds:?}");

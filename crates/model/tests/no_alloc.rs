@@ -5,7 +5,7 @@
 mod common;
 
 use ballbot_model::ballbot::Variant;
-use ballbot_model::{Data, Model};
+use ballbot_model::{Data, Model, ReferenceFrame};
 use common::{Rng, BRANCHED_URDF};
 
 #[global_allocator]
@@ -38,6 +38,11 @@ fn allocations_per_algorithm(model: &Model, frame: &str, seed: u64) -> Vec<(&'st
     check!("forward_kinematics", model.forward_kinematics(d, &q));
     check!("frame_jacobian", model.frame_jacobian(d, &q, frame));
     check!("frame_jacobian_time_variation_v", model.frame_jacobian_time_variation_v(d, &q, &v, frame));
+    for rf in ReferenceFrame::ALL {
+        check!("frame_jacobian_in", model.frame_jacobian_in(d, &q, frame, rf));
+        check!("frame_jacobian_time_variation", model.frame_jacobian_time_variation(d, &q, &v, frame, rf));
+        check!("frame_bias_acceleration", model.frame_bias_acceleration(d, &q, &v, frame, rf));
+    }
     check!("rnea", model.rnea(d, &q, &v, &a));
     check!("crba", model.crba(d, &q));
     check!("aba", model.aba(d, &q, &v, &tau));

@@ -11,7 +11,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use ballbot_model::{Data, Model};
+use ballbot_model::{Data, Model, ReferenceFrame};
 use nalgebra::{DMatrix, DVector};
 use serde::Deserialize;
 
@@ -57,6 +57,11 @@ struct FrameRef {
     pose: Vec<Vec<f64>>,
     jacobian: Option<Vec<Vec<f64>>>,
     djv: Option<Vec<f64>>,
+    jacobian_local: Option<Vec<Vec<f64>>>,
+    jacobian_world: Option<Vec<Vec<f64>>>,
+    jacobian_dot_lwa: Option<Vec<Vec<f64>>>,
+    jacobian_dot_local: Option<Vec<Vec<f64>>>,
+    jacobian_dot_world: Option<Vec<Vec<f64>>>,
 }
 
 /// Worst error of one comparison.
@@ -306,6 +311,34 @@ fn check_fixture(path: &Path) -> Report {
                     .expect("frame_jacobian_time_variation_v");
                 rep.check(s, "frame_djv", &what, &col(dref), &|i, _| djv[i], &by_index);
             }
+            let jacobians = [
+                ("jacobian_local", ReferenceFrame::Local, &fr.jacobian_local),
+                ("jacobian_world", ReferenceFrame::World, &fr.jacobian_world),
+            ];
+            for (quantity, rf, jref) in jacobians {
+                let Some(jref) = jref else { continue };
+                let jac: DMatrix<f64> =
+                    model.frame_jacobian_in(&mut data, &q, fid, rf).expect("frame_jacobian_in").clone();
+                rep.check(s, quantity, &what, jref, &|i, j| jac[(i, perm[j])], &by_row_joint);
+            }
+            let rates = [
+                ("jacobian_dot_lwa", "bias_acc_lwa", ReferenceFrame::LocalWorldAligned, &fr.jacobian_dot_lwa),
+                ("jacobian_dot_local", "bias_acc_local", ReferenceFrame::Local, &fr.jacobian_dot_local),
+                ("jacobian_dot_world", "bias_acc_world", ReferenceFrame::World, &fr.jacobian_dot_world),
+            ];
+            for (quantity, bias_quantity, rf, dref) in rates {
+                let Some(dref) = dref else { continue };
+                let dj: DMatrix<f64> = model
+                    .frame_jacobian_time_variation(&mut data, &q, &v, fid, rf)
+                    .expect("frame_jacobian_time_variation")
+                    .clone();
+                rep.check(s, quantity, &what, dref, &|i, j| dj[(i, perm[j])], &by_row_joint);
+                // Pinocchio's dJ/dt v, the frame's acceleration at zero joint acceleration.
+                let bias_ref: Vec<f64> =
+                    dref.iter().map(|row| row.iter().zip(&smp.v).map(|(d, x)| d * x).sum()).collect();
+                let bias = model.frame_bias_acceleration(&mut data, &q, &v, fid, rf).expect("frame_bias_acceleration");
+                rep.check(s, bias_quantity, &what, &col(&bias_ref), &|i, _| bias[i], &by_index);
+            }
         }
     }
     println!(
@@ -326,6 +359,14 @@ fn check_fixture(path: &Path) -> Report {
 #[test]
 fn pinocchio_fixtures() {
     let files = fixture_files();
+    // Every robot's fixture has the Jacobians in all three frames and the dJ/dt matrices.
+    for f in &files {
+        let text = std::fs::read_to_string(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        for key in ["jacobian_local", "jacobian_world", "jacobian_dot_lwa", "jacobian_dot_local", "jacobian_dot_world"]
+        {
+            assert!(text.contains(&format!("\"{key}\"")), "{}: no `{key}` (regenerate the fixtures)", f.display());
+        }
+    }
     assert!(!files.is_empty(), "no fixtures in tests/fixtures (run scripts/gen_pinocchio_fixtures.py)");
     let mut overall: BTreeMap<&'static str, (f64, String)> = BTreeMap::new();
     let mut failures = Vec::new();
