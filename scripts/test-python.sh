@@ -8,8 +8,9 @@
 # example-robot-data come with the default `pinocchio` extra (scripts/venv.sh); without them
 # (BALLBOT_TEST_EXTRAS=) the live comparison tests skip and the JSON-fixture comparison still runs.
 #
-# maturin gets its own target dir (target/maturin): sharing target/ with `cargo build` would
-# rebuild pyo3 on every switch between the two.
+# maturin shares target/ with `cargo test --release`: the third-party crates that build once
+# serve both (the wheel's build took 5.4 min from scratch in CI, 1.6 min after the tests), and
+# the two builds' own artifacts live side by side, so neither rebuilds the other's.
 set -euo pipefail
 
 cd "$(dirname "$0")/.."
@@ -20,7 +21,7 @@ WHEELS=target/wheels
 echo "== building the wheel (maturin, release)"
 mkdir -p "$WHEELS"
 rm -f "$WHEELS"/ballbot-*.whl
-"$PYTHON" -m maturin build --release -m bindings/Cargo.toml --target-dir target/maturin \
+"$PYTHON" -m maturin build --release -m bindings/Cargo.toml \
     --interpreter "$PYTHON" -o "$WHEELS"
 wheel=$(ls "$WHEELS"/ballbot-*.whl | head -n 1)
 

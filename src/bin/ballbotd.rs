@@ -319,6 +319,7 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
     let summary = looped();
     // The log is closed whatever ended the loop (a transport failure included); the log of a
     // start that failed before the first tick holds nothing and is removed.
+    let has_file = writer.as_ref().and_then(|w| w.path()).is_some();
     let logged = match (writer, sink, &summary) {
         (Some(w), Some(s), Err(_)) if !started => {
             let path = w.path().map(|p| p.display().to_string());
@@ -379,6 +380,7 @@ fn daemon(args: &Args) -> Result<u8, DaemonError> {
         summary.counts.board_restarts,
         summary.counts.overflow,
         match logged {
+            Some(_) if !has_file => format!("off (live view only, {} ticks dropped)", summary.log_dropped),
             Some(l) => format!("{} ticks, {} messages, {} dropped", l.ticks, l.messages, summary.log_dropped),
             None if log_error.is_some() => "FAILED".into(),
             None => "off".into(),

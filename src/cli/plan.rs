@@ -238,6 +238,13 @@ mod tests {
     }
 
     #[test]
+    fn the_example_task_file_is_the_thesis_single_end_effector_experiment() {
+        let text = include_str!("../../examples/plan-single-ee.toml");
+        let task = Task::from_toml(text).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(task, ballbot_plan::experiments::Experiment::SingleEe.thesis_task(40));
+    }
+
+    #[test]
     fn a_bad_task_is_bad_input() {
         let dir = std::env::temp_dir().join(format!("ballbot-plan-cli-bad-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();

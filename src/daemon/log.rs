@@ -361,6 +361,11 @@ impl Writer {
     }
 
     fn record(&mut self, r: &Record) -> Result<(), LogError> {
+        self.summary.ticks += 1;
+        // A live view with nobody watching and no file: nothing to encode.
+        if self.file.is_none() && self.live.as_ref().is_none_or(|l| l.clients() == 0) {
+            return Ok(());
+        }
         let ns = r.log_ns;
         let f = &r.frame;
         let n = (f.n_arm as usize).min(f.arm_position.len());
@@ -510,7 +515,6 @@ impl Writer {
             self.foxglove(Ch::Tf, ns, &tf)?;
         }
         self.repeat_live(ns);
-        self.summary.ticks += 1;
         if r.t - self.chunk_t >= CHUNK_CLOSE_S || self.chunk_bytes >= self.chunk_limit {
             self.chunk_t = r.t;
             self.chunk_bytes = 0;

@@ -399,6 +399,10 @@ impl Journal {
         let path = journal_path(out);
         let done = resume(&sweep, &rows, &path)?;
         let fail = |e: std::io::Error| SweepError::Journal { path: path.display().to_string(), reason: e.to_string() };
+        // The table's directory is made, as `--log-dir`'s is: `--out out/mass.csv` on a fresh checkout.
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(fail)?;
+        }
         let mut file = OpenOptions::new().create(true).append(true).open(&path).map_err(fail)?;
         if done.is_empty() {
             file.set_len(0).map_err(fail)?;
@@ -964,5 +968,8 @@ mod tests {
         assert_eq!(rows[1].metrics, m, "a journalled number keeps its bits");
         let unfinished = Journal::open(random(2, 2, 1), &dir.join("k.csv")).unwrap_or_else(|e| panic!("{e}"));
         assert!(matches!(unfinished.finish(), Err(SweepError::Unfinished { missing: 2, rows: 2 })));
+        // A table in a directory not made yet: the directory is made.
+        assert!(Journal::open(random(2, 1, 1), &dir.join("new").join("j.csv")).is_ok());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
