@@ -219,6 +219,18 @@ def compare(m, pm, name: str, samples: int = N_SAMPLES) -> tuple[float, str]:
                 assert m.frame_jacobian(q, n).shape == (6, 0)
             acc = pin.getFrameClassicalAcceleration(pm, pd2, fid, lwa).vector
             worst(m.frame_bias_acceleration(q, v, n), acc, f"{w}: dJv of {n}")
+        if not m.nv:
+            continue
+        # The three reference frames, on every eighth frame: J, the 6 x nv dJ/dt and dJ/dt v.
+        pin.computeJointJacobiansTimeVariation(pm, pd, qp, vp)
+        pin.updateFramePlacements(pm, pd)
+        for n in names[:: max(1, len(names) // 8)]:
+            fid = pm.getFrameId(n)
+            for rf in (pin.ReferenceFrame.LOCAL, pin.ReferenceFrame.WORLD, lwa):
+                worst(m.frame_jacobian(q, n, rf), pin.getFrameJacobian(pm, pd, fid, rf)[:, iv], f"{w}: J {rf} of {n}")
+                dj = pin.getFrameJacobianTimeVariation(pm, pd, fid, rf)
+                worst(m.frame_jacobian_time_variation(q, v, n, rf), dj[:, iv], f"{w}: dJ/dt {rf} of {n}")
+                worst(m.frame_bias_acceleration(q, v, n, rf), dj @ vp, f"{w}: dJ/dt v {rf} of {n}")
     return worst.err, worst.what
 
 

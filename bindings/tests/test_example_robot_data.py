@@ -13,21 +13,16 @@ scripts/check_example_robot_data.py, which prints the whole table.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 import warnings
 from pathlib import Path
 
 import pytest
+from conftest import pinocchio_comparison
 
 import ballbot
 
 pytest.importorskip("pinocchio")
-REPO = Path(__file__).resolve().parents[2]
-_spec = importlib.util.spec_from_file_location("check_example_robot_data", REPO / "scripts" / "check_example_robot_data.py")
-erd = importlib.util.module_from_spec(_spec)
-sys.modules[_spec.name] = erd  # dataclasses look their module up there
-_spec.loader.exec_module(erd)
+erd = pinocchio_comparison()
 
 try:
     ROOT = erd.robots_dir()

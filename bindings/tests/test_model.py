@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import pinocchio_comparison
 
 import ballbot
 
@@ -26,8 +27,6 @@ REPO = Path(__file__).resolve().parents[2]
 ROBOTS = REPO / "robots"
 FIXTURES = sorted((REPO / "crates" / "model" / "tests" / "fixtures").glob("*.json"))
 TOL = 1e-9
-COND_LIMIT = 1e12
-PRISMATIC_UNLIMITED = 10.0  # m, as in scripts/gen_pinocchio_fixtures.py
 
 BAD_URDF_MISSING_LINK = """<robot name="bad">
   <link name="base"/>
@@ -511,102 +510,12 @@ PIN_URDFS = [
 
 @pytest.mark.parametrize("urdf", PIN_URDFS, ids=[p.stem for p in PIN_URDFS])
 def test_matches_pinocchio_directly(urdf):
+    """Every algorithm against Pinocchio at random states, through the one comparison
+    (scripts/check_example_robot_data.py's `compare`: FK, frame Jacobians, dJ/dt and dJ/dt v in
+    the three reference frames, RNEA, CRBA, ABA, gravity, NLE, Coriolis, COM, centroidal)."""
     pin = pytest.importorskip("pinocchio")
     if not urdf.exists():
         pytest.skip(f"{urdf} not in this checkout")
-    LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-    m = ballbot.Model.from_urdf(urdf)
-    pm = pin.buildModelFromUrdf(str(urdf))
-    pd = pm.createData()
-    # Map by joint name: our coordinate k <-> Pinocchio joint (idx_q, idx_v, continuous?)
-    joints = []
-    for k, name in enumerate(m.joint_names):
-        jid = pm.getJointId(name)
-        assert jid < pm.njoints, f"Pinocchio has no joint {name}"
-        jm = pm.joints[jid]
-        assert jm.nv == 1
-        cont = jm.nq == 2
-        assert cont == (m.joint_types[k] == "continuous"), name
-        joints.append((jm.idx_q, jm.idx_v, cont))
-    iv = np.array([j[1] for j in joints])  # Pinocchio velocity index of our coordinate k
-    assert pm.nv == m.nv
-    assert_close(m.total_mass, pin.computeTotalMass(pm), "total_mass")
-
-    def to_pin_q(q):
-        qp = np.zeros(pm.nq)
-        for x, (iq, _, cont) in zip(q, joints):
-            if cont:
-                qp[iq], qp[iq + 1] = math.cos(x), math.sin(x)
-            else:
-                qp[iq] = x
-        return qp
-
-    def to_pin_v(x):
-        y = np.zeros(pm.nv)
-        y[iv] = x
-        return y
-
-    def sample_q(rng):
-        q = np.empty(m.nv)
-        for k, (lo, hi, ty) in enumerate(zip(m.lower_limits, m.upper_limits, m.joint_types)):
-            unlimited = not (np.isfinite(lo) and np.isfinite(hi) and hi > lo)
-            if ty == "prismatic" and max(abs(lo), abs(hi)) > PRISMATIC_UNLIMITED:
-                unlimited = True
-            if unlimited:
-                lo, hi = (-1.0, 1.0) if ty == "prismatic" else (-math.pi, math.pi)
-            q[k] = rng.uniform(lo, hi)
-        return q
-
-    # frames known to both, under a name unique in Pinocchio
-    pin_names = [f.name for f in pm.frames]
-    names = [n for n in m.frame_names if pin_names.count(n) == 1]
-    assert len(names) >= m.nv
-    rng = np.random.default_rng(20240613)
-    ixv = np.ix_(iv, iv)
-    for s in range(4):
-        q = sample_q(rng)
-        v, a, tau = (rng.standard_normal(m.nv) for _ in range(3))
-        qp, vp, ap, taup = to_pin_q(q), to_pin_v(v), to_pin_v(a), to_pin_v(tau)
-        w = f"{urdf.stem} sample {s}"
-        assert_close(m.rnea(q, v, a), pin.rnea(pm, pd, qp, vp, ap)[iv], f"{w}: rnea")
-        M = pin.crba(pm, pd, qp).copy()
-        M = np.triu(M) + np.triu(M, 1).T  # Pinocchio fills the upper triangle only
-        assert_close(m.crba(q), M[ixv], f"{w}: crba")
-        if np.linalg.cond(M) <= COND_LIMIT:
-            assert_close(m.aba(q, v, tau), pin.aba(pm, pd, qp, vp, taup)[iv], f"{w}: aba")
-        assert_close(m.gravity(q), pin.computeGeneralizedGravity(pm, pd, qp)[iv], f"{w}: gravity")
-        assert_close(m.nonlinear_effects(q, v), pin.nonLinearEffects(pm, pd, qp, vp)[iv], f"{w}: nle")
-        assert_close(m.coriolis_matrix(q, v), pin.computeCoriolisMatrix(pm, pd, qp, vp)[ixv], f"{w}: coriolis")
-        pin.centerOfMass(pm, pd, qp, vp)
-        assert_close(m.com(q), pd.com[0], f"{w}: com")
-        assert_close(m.com_velocity(q, v), pd.vcom[0], f"{w}: com_velocity")
-        assert_close(m.com_jacobian(q), pin.jacobianCenterOfMass(pm, pd, qp)[:, iv], f"{w}: com_jacobian")
-        Ag = pin.ccrba(pm, pd, qp, vp)
-        assert_close(m.centroidal_momentum_matrix(q), Ag[:, iv], f"{w}: Ag")
-        assert_close(m.centroidal_momentum(q, v), pd.hg.vector, f"{w}: hg")
-        dhg = pin.computeCentroidalMomentumTimeVariation(pm, pd, qp, vp, np.zeros(pm.nv)).vector
-        assert_close(m.centroidal_momentum_time_variation(q, v), dhg, f"{w}: dhg")
-
-        pin.forwardKinematics(pm, pd, qp)
-        pin.updateFramePlacements(pm, pd)
-        poses = m.fk(q)
-        for name in names:
-            assert_close(poses[name], pd.oMf[pm.getFrameId(name)].homogeneous, f"{w}: pose of {name}")
-        pd2 = pm.createData()
-        pin.forwardKinematics(pm, pd2, qp, vp, np.zeros(pm.nv))
-        for name in names:
-            fid = pm.getFrameId(name)
-            J = pin.computeFrameJacobian(pm, pd, qp, fid, LWA)
-            assert_close(m.frame_jacobian(q, name), J[:, iv], f"{w}: J of {name}")
-            acc = pin.getFrameClassicalAcceleration(pm, pd2, fid, LWA).vector
-            assert_close(m.frame_bias_acceleration(q, v, name), acc, f"{w}: dJv of {name}")
-        pin.computeJointJacobiansTimeVariation(pm, pd, qp, vp)
-        pin.updateFramePlacements(pm, pd)
-        for name in names[:: max(1, len(names) // 8)]:
-            fid = pm.getFrameId(name)
-            for rf in (pin.ReferenceFrame.LOCAL, pin.ReferenceFrame.WORLD, LWA):
-                J = pin.getFrameJacobian(pm, pd, fid, rf)
-                assert_close(m.frame_jacobian(q, name, rf), J[:, iv], f"{w}: J {rf} of {name}")
-                dJ = pin.getFrameJacobianTimeVariation(pm, pd, fid, rf)
-                assert_close(m.frame_jacobian_time_variation(q, v, name, rf), dJ[:, iv], f"{w}: dJ/dt {rf} of {name}")
-                assert_close(m.frame_bias_acceleration(q, v, name, rf), dJ @ vp, f"{w}: dJ/dt v {rf} of {name}")
+    m = ballbot.Model.from_urdf(urdf, strict=True)
+    err, where = pinocchio_comparison().compare(m, pin.buildModelFromUrdf(str(urdf)), urdf.stem)
+    assert err <= TOL, f"{urdf.stem}: max relative error {err:.3g} at {where}"
