@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import script
 
 import ballbot
 
@@ -34,7 +35,8 @@ fox = __import__("foxglove_schemas_protobuf") if CI else pytest.importorskip("fo
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms  # noqa: E402
 from foxglove_schemas_protobuf.Log_pb2 import Log  # noqa: E402
 
-SUBPROTOCOL = "foxglove.sdk.v1"
+snapshot = script("live_view_snapshot")
+SUBPROTOCOL = snapshot.SUBPROTOCOL
 SUMMARY = re.compile(r"jitter mean ([\d.]+) us p99 (\d+) us max (\d+) us; overruns (\d+)")
 
 
@@ -117,21 +119,6 @@ async def _read_then_stall(url, seconds):
         await asyncio.sleep(seconds)
 
 
-def _matrix(t):
-    x, y, z, w = t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w
-    r = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-    m = np.eye(4)
-    m[:3, :3] = r
-    m[:3, 3] = [t.translation.x, t.translation.y, t.translation.z]
-    return m
-
-
 def test_the_live_view_serves_the_logs_channels_and_the_frame_tree_of_the_forward_kinematics(tmp_path):
     log = tmp_path / "live.mcap"
     daemon, url, lines = _start(tmp_path, 8.0, log)
@@ -171,14 +158,7 @@ def test_the_live_view_serves_the_logs_channels_and_the_frame_tree_of_the_forwar
         q = np.array(e["ball"] + s["lean"] + [s["yaw"]] + s["arm_position"])
         tf = FrameTransforms.FromString(body)
         assert tf.transforms[0].timestamp.seconds * 10**9 + tf.transforms[0].timestamp.nanos == t
-        world = {"world": np.eye(4)}
-        pending = list(tf.transforms)
-        while pending:
-            ready = [x for x in pending if x.parent_frame_id in world]
-            assert ready, [x.parent_frame_id for x in pending]
-            for x in ready:
-                world[x.child_frame_id] = world[x.parent_frame_id] @ _matrix(x)
-                pending.remove(x)
+        world = snapshot.world_poses(tf)
         links = [n for n in world if n != "world"]
         assert len(links) == len(tf.transforms) and set(links) <= names
         for name in links:

@@ -23,7 +23,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, SystemTime};
 
-use ballbot_io::{Chunking, LogClock, LogOptions, McapLog, Schema};
+use ballbot_io::{Chunking, LogClock, LogOptions, McapLog, Schema, MAX_DRIVERS};
 use foxglove::messages::{log::Level, Timestamp};
 use foxglove::Encode;
 use serde::Serialize;
@@ -232,14 +232,24 @@ pub fn start(
         None => None,
     };
     let parsed = crate::config::Config::from_toml(config).ok();
-    // Driver boards are logged by name (the record holds their config index).
-    let drivers =
+    // Driver boards are logged by name (the record holds their config index), named once here.
+    let configured: Vec<String> =
         parsed.as_ref().map(|c| c.transport.udp.drivers.iter().map(|d| d.name.clone()).collect()).unwrap_or_default();
+    let drivers: Arc<[String]> =
+        (0..MAX_DRIVERS).map(|i| configured.get(i).cloned().unwrap_or_else(|| format!("driver{i}"))).collect();
     let variant = parsed.as_ref().map_or(ballbot_model::ballbot::Variant::SevenDof, super::core::variant);
     let rate_hz = parsed.as_ref().map_or(500.0, |c| c.control.rate_hz);
     let urdf = variant.urdf();
     let model = ballbot_model::Model::from_urdf_str(urdf).map_err(|e| LogError::FrameTree(e.to_string()))?;
     let tree = FrameTree::new(urdf, model).map_err(LogError::FrameTree)?;
+    // The once-only messages, encoded once: written at the start, repeated to live clients.
+    let encode = |m: Result<Vec<u8>, serde_json::Error>| {
+        m.map_err(|e| {
+            LogError::from(ballbot_io::LogError::Write { path: "(log)".into(), reason: format!("encode: {e}") })
+        })
+    };
+    let config_msg = encode(serde_json::to_vec(&msg::Config { toml: config }))?;
+    let description_msg = encode(serde_json::to_vec(&msg::RobotDescription { data: urdf }))?;
     let dropped = Arc::new(AtomicU64::new(0));
     let path = file.as_ref().map(|f| f.log.path().to_path_buf());
     let mut writer = Writer {
@@ -254,8 +264,8 @@ pub fn start(
         tree,
         tf_every: ((rate_hz / TF_MIN_HZ).floor() as u64).max(1),
         buf: Vec::with_capacity(4096),
-        config: config.to_owned(),
-        urdf,
+        config_msg,
+        description_msg,
         repeated_ns: 0,
     };
     writer.write_once(LogClock::wall().start_ns())?;
@@ -276,7 +286,8 @@ struct Writer {
     file: Option<FileLog>,
     live: Option<Live>,
     summary: LogSummary,
-    drivers: Vec<String>,
+    /// Every board index's name.
+    drivers: Arc<[String]>,
     dropped: Arc<AtomicU64>,
     /// Log time the open chunk began (s).
     chunk_t: f64,
@@ -288,8 +299,9 @@ struct Writer {
     tf_every: u64,
     /// The message being encoded (reused).
     buf: Vec<u8>,
-    config: String,
-    urdf: &'static str,
+    /// /config and /robot_description, encoded.
+    config_msg: Vec<u8>,
+    description_msg: Vec<u8>,
     /// Log time of the live view's last repeat of /config and /robot_description (ns).
     repeated_ns: u64,
 }
@@ -330,11 +342,11 @@ impl Writer {
 
     /// /config and /robot_description: into the file once, and live.
     fn write_once(&mut self, time_ns: u64) -> Result<(), LogError> {
-        let config = std::mem::take(&mut self.config);
-        let written = self.json(Ch::Config, time_ns, &msg::Config { toml: &config });
-        self.config = config;
-        written?;
-        self.json(Ch::RobotDescription, time_ns, &msg::RobotDescription { data: self.urdf })?;
+        for (ch, bytes) in [(Ch::Config, self.config_msg.clone()), (Ch::RobotDescription, self.description_msg.clone())]
+        {
+            self.buf = bytes;
+            self.emit(ch, time_ns)?;
+        }
         self.repeated_ns = time_ns;
         Ok(())
     }
@@ -346,18 +358,8 @@ impl Writer {
             return;
         }
         self.repeated_ns = time_ns;
-        self.buf.clear();
-        if serde_json::to_writer(&mut self.buf, &msg::Config { toml: &self.config }).is_ok() {
-            live.send(Ch::Config as usize, time_ns, &self.buf);
-        }
-        self.buf.clear();
-        if serde_json::to_writer(&mut self.buf, &msg::RobotDescription { data: self.urdf }).is_ok() {
-            live.send(Ch::RobotDescription as usize, time_ns, &self.buf);
-        }
-    }
-
-    fn driver_name(&self, i: usize) -> String {
-        self.drivers.get(i).cloned().unwrap_or_else(|| format!("driver{i}"))
+        live.send(Ch::Config as usize, time_ns, &self.config_msg);
+        live.send(Ch::RobotDescription as usize, time_ns, &self.description_msg);
     }
 
     fn record(&mut self, r: &Record) -> Result<(), LogError> {
@@ -408,12 +410,12 @@ impl Writer {
             task_mode: r.task_mode,
         };
         self.json(Ch::Estimates, ns, &estimates)?;
-        let names: Vec<String> = (0..r.drivers.active().len()).map(|i| self.driver_name(i)).collect();
+        let names = Arc::clone(&self.drivers);
         let drivers = r
             .drivers
             .active()
             .iter()
-            .zip(&names)
+            .zip(names.iter())
             .enumerate()
             .map(|(i, (l, name))| msg::DriverLink {
                 name,
@@ -468,16 +470,18 @@ impl Writer {
         }
         let kinds: Vec<EventKind> = r.events.iter().flatten().map(|e| e.kind).collect();
         if !kinds.is_empty() {
-            let driver_names: Vec<String> = kinds
+            let driver_names: Vec<&str> = kinds
                 .iter()
                 .map(|k| match k {
-                    EventKind::Driver { driver, .. } => self.driver_name(usize::from(*driver)),
-                    _ => String::new(),
+                    EventKind::Driver { driver, .. } => {
+                        names.get(usize::from(*driver)).map_or("driver?", String::as_str)
+                    }
+                    _ => "",
                 })
                 .collect();
             let events = kinds
                 .iter()
-                .zip(&driver_names)
+                .zip(driver_names.iter().copied())
                 .map(|(k, name)| match *k {
                     EventKind::Fault { fault, count } => msg::Event::Fault { fault: fault.name(), count },
                     EventKind::Driver { fault, count, .. } => {
@@ -492,7 +496,7 @@ impl Writer {
                 })
                 .collect();
             self.json(Ch::Events, ns, &msg::Events { tick: r.tick, events })?;
-            for (k, name) in kinds.iter().zip(&driver_names) {
+            for (k, name) in kinds.iter().zip(driver_names.iter().copied()) {
                 let (level, message) = log_line(k, name);
                 let line = foxglove::messages::Log {
                     timestamp: Some(timestamp(ns)),
